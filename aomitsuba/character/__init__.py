@@ -1,0 +1,69 @@
+"""Characters: a rest-pose skin, its skeleton and skin weights.
+
+``load_character("makehuman")`` reads the cached CC0 MakeHuman hm08 body
+(see :mod:`.makehuman`), ``load_character("procedural")`` builds the embedded default
+(see :mod:`.procedural`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ..errors import AomitsubaError
+from .skeleton import Skeleton
+
+CHARACTERS = ("makehuman", "procedural")
+
+
+@dataclass(frozen=True, eq=False)
+class Character:
+    """A skinned character at rest (bind pose), metres, Z up, facing -Y, its left side at +X.
+
+    Attributes:
+        name: "makehuman", "procedural", or a user's name.
+        vertices: [V,3] float64 rest positions.
+        faces: [T,3] int32 triangles (counter-clockwise seen from outside).
+        skeleton: the bone hierarchy at rest.
+        weights: [V,J] float32 skin weights, rows sum to 1, columns in skeleton order.
+        tpose: [J,3,3] float64 local rotations (see :mod:`aomitsuba.character.skinning`)
+            that take the bind pose to the T-pose (identity where the bind pose is one).
+        source_indices: [V] int64, each vertex's index in the source asset (OBJ order),
+            so per-vertex data maps back onto the original file.
+    """
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    skeleton: Skeleton
+    weights: np.ndarray
+    tpose: np.ndarray
+    source_indices: np.ndarray
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertices)
+
+    @cached_property
+    def content_hash(self) -> str:
+        """Identity of the skin: 16 hex digits over vertices, faces, weights and bone names."""
+        h = hashlib.sha256()
+        h.update(np.ascontiguousarray(self.vertices, np.float32).tobytes())
+        h.update(np.ascontiguousarray(self.faces, np.int32).tobytes())
+        h.update(np.ascontiguousarray(self.weights, np.float32).round(5).tobytes())
+        h.update("\0".join(self.skeleton.names).encode())
+        return h.hexdigest()[:16]
+
+
+def load_character(name: str) -> Character:
+    """Load a character by name ("makehuman" needs `aomitsuba assets fetch` first)."""
+    if name == "makehuman":
+        from .makehuman import load_makehuman
+        return load_makehuman()
+    if name == "procedural":
+        from .procedural import build_procedural
+        return build_procedural()
+    raise AomitsubaError(f"unknown character {name!r} (choose from {', '.join(CHARACTERS)})")

@@ -1,0 +1,13 @@
+"""User-facing errors: the CLI prints them as one line and exits non-zero (no traceback)."""
+
+from __future__ import annotations
+
+
+class AomitsubaError(Exception):
+    """A problem with the user's input or environment. The message names the file and the problem."""
+
+
+def file_error(path, problem: str, line: int | None = None) -> AomitsubaError:
+    """Build an error that names the file (and line, where known): ``path:line: problem``."""
+    where = f"{path}:{line}" if line is not None else f"{path}"
+    return AomitsubaError(f"{where}: {problem}")

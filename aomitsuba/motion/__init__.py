@@ -1,0 +1,112 @@
+"""Motions: per-frame poses in a character-independent, CMU-named form.
+
+Rotations are *canonical*: for each joint, its rotation relative to the T-pose, as a local
+delta expressed in world axes of the T-pose (Z up, character facing -Y, its left at +X).
+Composing them down the hierarchy gives each joint's global rotation relative to the
+T-pose, ``G_j = G_parent(j) @ rotations[:, j]``; a BVH's all-zero frame is exactly identity.
+:func:`aomitsuba.motion.retarget.local_rotations` maps this onto any character's rig, so one
+motion file drives both the MakeHuman and the procedural character.
+
+File format (``.npz``, ``allow_pickle=False``), ``format`` = "aomitsuba-motion", ``version`` = 1:
+
+==============  ===============  ===================================================
+key             shape, dtype     meaning
+==============  ===============  ===================================================
+joints          [J] str          CMU MotionBuilder-style joint names
+rotations       [F,J,3,3] f32    canonical local rotations (above)
+root_translation [F,3] f32       Hips head offset from its T-pose position, metres
+leg_length      [] f64           hip-to-ankle length (m) the translation is scaled for
+fps             [] f64           frames per second
+labels          [F] str          motion class per frame (walk, run, skip, reach, crouch, ...)
+sequence        [F] i32          sequence (clip/cycle) id per frame; CV folds use it
+frame_index     [F] i32          frame number in the source
+source          [] str           where it came from (file path, "synth seed=0", ...)
+==============  ===============  ===================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import AomitsubaError, file_error
+
+FORMAT, VERSION = "aomitsuba-motion", 1
+
+
+@dataclass(eq=False)
+class Motion:
+    """A motion in canonical form (see the module docstring for every field)."""
+
+    joints: tuple[str, ...]
+    rotations: np.ndarray
+    root_translation: np.ndarray
+    fps: float
+    labels: np.ndarray
+    sequence: np.ndarray
+    frame_index: np.ndarray
+    source: str
+    leg_length: float = 0.85
+
+    def __post_init__(self):
+        self.joints = tuple(self.joints)
+        f, j = len(self.rotations), len(self.joints)
+        self.rotations = np.asarray(self.rotations, np.float32)
+        self.root_translation = np.asarray(self.root_translation, np.float32)
+        self.labels = np.asarray(self.labels, dtype=str)
+        self.sequence = np.asarray(self.sequence, np.int32)
+        self.frame_index = np.asarray(self.frame_index, np.int32)
+        shapes = {"rotations": (self.rotations.shape, (f, j, 3, 3)),
+                  "root_translation": (self.root_translation.shape, (f, 3)),
+                  "labels": (self.labels.shape, (f,)), "sequence": (self.sequence.shape, (f,)),
+                  "frame_index": (self.frame_index.shape, (f,))}
+        for key, (got, want) in shapes.items():
+            if got != want:
+                raise AomitsubaError(f"motion {self.source!r}: {key} has shape {got}, expected {want}")
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.rotations)
+
+    def subset(self, frames) -> "Motion":
+        """The motion restricted to ``frames`` (indices, slice or boolean mask)."""
+        idx = np.arange(self.n_frames)[frames]
+        return Motion(self.joints, self.rotations[idx], self.root_translation[idx], self.fps,
+                      self.labels[idx], self.sequence[idx], self.frame_index[idx], self.source,
+                      self.leg_length)
+
+    def classes(self) -> dict[str, int]:
+        names, counts = np.unique(self.labels, return_counts=True)
+        return {str(n): int(c) for n, c in zip(names, counts)}
+
+    def save(self, path) -> None:
+        """Write atomically (temp file, then rename), so a crash never leaves half a file."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez_compressed(tmp, format=FORMAT, version=VERSION, joints=np.array(self.joints),
+                            rotations=self.rotations, root_translation=self.root_translation,
+                            leg_length=self.leg_length, fps=self.fps, labels=self.labels,
+                            sequence=self.sequence, frame_index=self.frame_index,
+                            source=self.source)
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path) -> "Motion":
+        path = Path(path)
+        if not path.exists():
+            raise file_error(path, "no such motion file")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if str(z["format"]) != FORMAT:
+                    raise file_error(path, f"not an aomitsuba motion (format {z['format']})")
+                if int(z["version"]) != VERSION:
+                    raise file_error(path, f"motion format version {int(z['version'])} unsupported")
+                return cls(tuple(str(s) for s in z["joints"]), z["rotations"], z["root_translation"],
+                           float(z["fps"]), z["labels"], z["sequence"], z["frame_index"],
+                           str(z["source"]), float(z["leg_length"]))
+        except AomitsubaError:
+            raise
+        except Exception as e:  # zip/npy corruption, missing keys
+            raise file_error(path, f"corrupt motion file ({type(e).__name__}: {e})") from None
