@@ -1,0 +1,45 @@
+"""Forward kinematics (batched, numpy): local bone rotations -> global bone transforms."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .skeleton import Skeleton
+
+
+def forward_kinematics(skeleton: Skeleton, local_rotations: np.ndarray,
+                       root_translation: np.ndarray | None = None) -> np.ndarray:
+    """Global bone transforms in Blender's pose-bone convention.
+
+    ``G_j = G_parent(j) @ (Rest_parent^-1 @ Rest_j) @ [R_j | 0]`` and, for a root,
+    ``G_j = T(root_translation) @ Rest_j @ [R_j | 0]``: ``R_j`` (Blender's ``matrix_basis``)
+    rotates bone j about its head, in its own rest frame; identity everywhere is the bind pose.
+
+    Args:
+        skeleton: J bones.
+        local_rotations: [F,J,3,3] rotation of each bone in its rest frame.
+        root_translation: [F,3] world offset of the root bones' heads (default zero).
+    Returns:
+        [F,J,4,4] world transform of each bone's posed frame.
+    """
+    rot = np.asarray(local_rotations, np.float64)
+    f, j = rot.shape[:2]
+    rest = skeleton.rest_matrices
+    local = np.zeros((f, j, 4, 4))
+    local[:, :, :3, :3] = rot
+    local[:, :, 3, 3] = 1.0
+    out = np.empty((f, j, 4, 4))
+    for b, p in enumerate(skeleton.parents):
+        if p < 0:
+            base = np.broadcast_to(rest[b], (f, 4, 4)).copy()
+            if root_translation is not None:
+                base[:, :3, 3] += np.asarray(root_translation, np.float64)
+        else:
+            base = out[:, p] @ (np.linalg.inv(rest[p]) @ rest[b])
+        out[:, b] = base @ local[:, b]
+    return out
+
+
+def skinning_matrices(skeleton: Skeleton, global_transforms: np.ndarray) -> np.ndarray:
+    """[F,J,4,4] transforms taking rest-pose points to posed points: ``G_j @ Rest_j^-1``."""
+    return global_transforms @ np.linalg.inv(skeleton.rest_matrices)
