@@ -1,0 +1,229 @@
+"""``.aoz``: a versioned, quantized model file.
+
+A zip (deflate) of ``.npy`` arrays (read with ``allow_pickle=False``) and ``manifest.json``::
+
+    {"format": "aomitsuba-aoz", "schema_version": 1,
+     "model": {"class": "ClusteredAO", "params": {...}},
+     "character": {"name": ..., "hash": ...} or null,
+     "sizes": {"K", "V", "D", "P"},
+     "quantization": {"format": "f32|f16|u8", "scheme": "column|vertex_cluster|",
+                      "n_static": ..., "error_bound": "<text>"},
+     "arrays": {"<name>": {"file", "dtype", "shape", "sha256"}}}
+
+Arrays: the per-cluster state (``centers_``, ``pca_components_``, ... float32), the model's
+``static_mask_`` bit-packed (``static_mask_bits``), and the quantized coefficients
+(``coef.data`` [Vd,K,D+1], ``coef.static_bits``, ``coef.static_values`` and, for u8,
+``coef.scale``/``coef.offset``/``coef.static_scale``/``coef.static_offset``; see
+:mod:`.quantize`). ``load_aoz`` checks every piece and returns a fitted ``ClusteredAO``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import tempfile
+import zipfile
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import AomitsubaError, file_error
+from . import quantize as qz
+from . import state as st
+
+FORMAT = "aomitsuba-aoz"
+SCHEMA_VERSION = 1
+MANIFEST = "manifest.json"
+_BOUND_TEXT = {
+    "f32": "exact",
+    "f16": "|c - c'| <= spacing_f16(c')/2 per coefficient",
+    "u8": "|c - c'| <= scale/2 per coefficient",
+}
+# the quantized arrays each format must hold
+_COEF_ARRAYS = {"f32": ("data", "static_bits", "static_values"),
+                "f16": ("data", "static_bits", "static_values"),
+                "u8": ("data", "static_bits", "static_values", "scale", "offset",
+                       "static_scale", "static_offset")}
+
+
+@dataclass(frozen=True, eq=False)
+class Aoz:
+    """The contents of an ``.aoz``: estimator params, fitted state (coef_ dequantized),
+    the quantized coefficients and the manifest."""
+
+    params: dict
+    state: dict[str, np.ndarray]
+    coef: qz.QuantizedCoef
+    manifest: dict
+
+    def model(self):
+        """A fitted ``ClusteredAO`` predicting with the dequantized coefficients."""
+        return st.build_model(self.params, self.state)
+
+
+def _npy(a: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(a), allow_pickle=False)
+    return buf.getvalue()
+
+
+def aoz_bytes(model, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME,
+              character: dict | None = None) -> bytes:
+    """Encode ``model`` as ``.aoz`` bytes (see the module docstring)."""
+    state = st.model_state(model)
+    sizes = st.check_state(state, "model")
+    q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme)
+    arrays = {n: state[n] for n in st.CLUSTER_ARRAYS}
+    arrays["static_mask_bits"] = np.packbits(state["static_mask_"])
+    arrays.update({f"coef.{n}": a for n, a in q.arrays().items()})
+    manifest = {
+        "format": FORMAT, "schema_version": SCHEMA_VERSION,
+        "model": {"class": "ClusteredAO", "params": st.model_params(model)},
+        "character": character,
+        "sizes": {k: sizes[k] for k in ("K", "V", "D", "P")},
+        "quantization": {"format": q.format, "scheme": q.scheme,
+                         "n_static": int(q.static_mask.sum()), "error_bound": _BOUND_TEXT[q.format]},
+        "arrays": {},
+    }
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, a in arrays.items():
+            data = _npy(a)
+            manifest["arrays"][name] = {"file": f"{name}.npy", "dtype": str(a.dtype),
+                                        "shape": list(a.shape),
+                                        "sha256": hashlib.sha256(data).hexdigest()}
+            z.writestr(f"{name}.npy", data)
+        z.writestr(MANIFEST, json.dumps(manifest, sort_keys=True, separators=(",", ":")))
+    return buf.getvalue()
+
+
+def write_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file and a rename (never a half file)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_aoz(model, path, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME,
+             character: dict | None = None) -> int:
+    """Write ``model`` to ``path`` (atomically); returns the file size in bytes."""
+    data = aoz_bytes(model, format, scheme, character)
+    write_atomic(path, data)
+    return len(data)
+
+
+def _manifest(z: zipfile.ZipFile, path) -> dict:
+    try:
+        m = json.loads(z.read(MANIFEST))
+    except KeyError:
+        raise file_error(path, f"not an .aoz file (no {MANIFEST})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise file_error(path, f"{MANIFEST} is not valid JSON ({e})") from None
+    if not isinstance(m, dict) or m.get("format") != FORMAT:
+        raise file_error(path, f"not an .aoz file ({MANIFEST} format is not {FORMAT!r})")
+    if m.get("schema_version") != SCHEMA_VERSION:
+        raise file_error(path, f"unsupported .aoz schema version {m.get('schema_version')!r} "
+                               f"(this aomitsuba reads version {SCHEMA_VERSION})")
+    for key in ("model", "sizes", "quantization", "arrays"):
+        if not isinstance(m.get(key), dict):
+            raise file_error(path, f"{MANIFEST} lacks {key!r}")
+    return m
+
+
+def _array(z: zipfile.ZipFile, m: dict, name: str, path) -> np.ndarray:
+    info = m["arrays"].get(name)
+    if not isinstance(info, dict) or not {"file", "dtype", "shape", "sha256"} <= info.keys():
+        raise file_error(path, f"manifest does not describe array {name!r}")
+    try:
+        data = z.read(info["file"])
+    except KeyError:
+        raise file_error(path, f"array {name!r} is missing ({info['file']})") from None
+    if hashlib.sha256(data).hexdigest() != info["sha256"]:
+        raise file_error(path, f"array {name!r} fails its sha256 checksum (corrupted)")
+    try:
+        a = np.load(io.BytesIO(data), allow_pickle=False)
+    except ValueError as e:
+        raise file_error(path, f"array {name!r} is not a plain .npy array ({e})") from None
+    if str(a.dtype) != info["dtype"] or list(a.shape) != list(info["shape"]):
+        raise file_error(path, f"array {name!r} is {a.dtype}{list(a.shape)}, manifest says "
+                               f"{info['dtype']}{list(info['shape'])}")
+    return a
+
+
+def read_aoz(path) -> Aoz:
+    """Read and validate an ``.aoz``: zip integrity, manifest, version, checksums, dtypes,
+    shapes and their consistency. Any problem raises a one-line AomitsubaError naming the file."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            m = _manifest(z, path)
+            arr = {n: _array(z, m, n, path) for n in m["arrays"]}
+    except FileNotFoundError:
+        raise file_error(path, "no such file") from None
+    except (zipfile.BadZipFile, zlib.error, EOFError) as e:
+        raise file_error(path, f"not a readable .aoz (truncated or corrupted: {e})") from None
+    fmt = m["quantization"].get("format")
+    if fmt not in qz.FORMATS:
+        raise file_error(path, f"unknown quantization format {fmt!r}")
+    need = [n for n in st.CLUSTER_ARRAYS + ("static_mask_bits",)] + [f"coef.{n}" for n in _COEF_ARRAYS[fmt]]
+    missing = [n for n in need if n not in arr]
+    if missing:
+        raise file_error(path, f"missing arrays {', '.join(missing)}")
+    sizes = m["sizes"]
+    try:
+        K, V, D, P = (int(sizes[k]) for k in ("K", "V", "D", "P"))
+    except (KeyError, TypeError, ValueError):
+        raise file_error(path, "manifest sizes must give integers K, V, D, P") from None
+    static = np.unpackbits(arr["coef.static_bits"], count=V).astype(bool) \
+        if arr["coef.static_bits"].size * 8 >= V else None
+    model_static = np.unpackbits(arr["static_mask_bits"], count=V).astype(bool) \
+        if arr["static_mask_bits"].size * 8 >= V else None
+    if static is None or model_static is None:
+        raise file_error(path, f"static vertex masks are shorter than V={V}")
+    Vs = int(static.sum())
+    want = {"coef.data": (V - Vs, K, D + 1), "coef.static_values": (Vs,)}
+    scheme = m["quantization"].get("scheme", "")
+    if fmt == "u8":
+        if scheme not in qz.U8_SCHEMES:
+            raise file_error(path, f"unknown 8-bit scheme {scheme!r}")
+        want.update({"coef.scale": (K, D + 1) if scheme == "column" else (V - Vs, K),
+                     "coef.static_scale": (), "coef.static_offset": ()})
+        want["coef.offset"] = want["coef.scale"]
+    for n, shape in want.items():
+        if arr[n].shape != shape:
+            raise file_error(path, f"array {n!r} has shape {arr[n].shape}, expected {shape} from the sizes")
+    want_dtype = {"f32": "float32", "f16": "float16", "u8": "uint8"}[fmt]
+    if arr["coef.data"].dtype != want_dtype or arr["coef.static_values"].dtype != want_dtype:
+        raise file_error(path, f"coefficients are not {want_dtype} as the {fmt} format requires")
+    q = qz.QuantizedCoef(fmt, scheme if fmt == "u8" else "", static, arr["coef.static_values"],
+                         arr["coef.data"], *(arr.get(f"coef.{n}") for n in
+                                             ("scale", "offset", "static_scale", "static_offset")))
+    state = {n: arr[n] for n in st.CLUSTER_ARRAYS}
+    state["coef_"] = qz.dequantize(q)
+    state["static_mask_"] = model_static
+    got = st.check_state(state, path)
+    if (got["K"], got["V"], got["D"], got["P"]) != (K, V, D, P):
+        raise file_error(path, "array shapes disagree with the manifest sizes")
+    params = m["model"].get("params", {})
+    if not isinstance(params, dict):
+        raise file_error(path, "manifest model params must be an object")
+    return Aoz(params, state, q, m)
+
+
+def load_aoz(path):
+    """Load an ``.aoz`` as a fitted ``ClusteredAO`` (coefficients dequantized), with
+    ``export_manifest_`` holding the file's manifest."""
+    aoz = read_aoz(path)
+    model = aoz.model()
+    model.export_manifest_ = aoz.manifest
+    return model

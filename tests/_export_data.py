@@ -1,0 +1,30 @@
+"""Small synthetic fits shared by the export tests (a real ClusteredAO, seconds to fit)."""
+
+from functools import lru_cache
+
+import numpy as np
+
+
+def synthetic(frames=160, n_features=12, n_vertices=400, n_static=60, seed=0):
+    """features [F,P], ao [F,V]: smooth nonlinear AO of a few pose directions, some
+    vertices constant (static), values kept inside (0,1)."""
+    rng = np.random.default_rng(seed)
+    # poses from a few clumps, so k-means has structure to find
+    centres = rng.normal(size=(4, n_features)) * 2
+    x = centres[rng.integers(0, 4, frames)] + rng.normal(size=(frames, n_features)) * 0.6
+    a = rng.normal(size=(n_features, 3))
+    h = np.tanh(x @ a / 3)                                  # [F,3]
+    mix = rng.normal(size=(3, n_vertices)) * 0.15
+    base = rng.uniform(0.3, 0.8, n_vertices)
+    ao = base + h @ mix + 0.05 * np.sin(h[:, :1] * 3) * rng.normal(size=n_vertices)
+    ao[:, :n_static] = base[:n_static]
+    return x.astype(np.float32), np.clip(ao, 0.02, 0.98).astype(np.float32)
+
+
+@lru_cache(maxsize=None)
+def fitted(n_clusters=4, n_dims=3, n_blend=3, seed=0):
+    """(model, features, ao) for a fitted ClusteredAO on :func:`synthetic` data."""
+    from aomitsuba.model import ClusteredAO
+    x, ao = synthetic(seed=seed)
+    model = ClusteredAO(n_clusters=n_clusters, n_dims=n_dims, n_blend=n_blend, n_init=2).fit(x, ao)
+    return model, x, ao

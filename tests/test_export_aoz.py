@@ -1,0 +1,134 @@
+import json
+import zipfile
+
+import numpy as np
+import pytest
+from _export_data import fitted
+
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.export import quantize as qz
+from aomitsuba.export.aoz import load_aoz, read_aoz, save_aoz
+from aomitsuba.model import ClusteredAO
+
+
+@pytest.mark.parametrize("fmt,scheme", [("f32", "column"), ("f16", "column"), ("u8", "column"),
+                                        ("u8", "vertex_cluster")])
+def test_round_trip(tmp_path, fmt, scheme):
+    model, x, _ = fitted()
+    path = tmp_path / f"m.{fmt}.aoz"
+    size = save_aoz(model, path, fmt, scheme, character={"name": "synthetic", "hash": "0" * 16})
+    assert size == path.stat().st_size
+    loaded = load_aoz(path)
+    assert isinstance(loaded, ClusteredAO)
+    assert loaded.get_params() == model.get_params()
+    for n in ("centers_", "pca_components_", "feature_scale_", "n_dims_", "static_mask_"):
+        assert np.array_equal(getattr(loaded, n), getattr(model, n))
+    expect = qz.quantized_model(model, qz.quantize(model.coef_, model.static_mask_, fmt, scheme))
+    assert np.array_equal(loaded.coef_, expect.coef_)
+    assert np.array_equal(loaded.predict(x), expect.predict(x))
+    m = loaded.export_manifest_
+    assert m["quantization"]["format"] == fmt and m["character"]["hash"] == "0" * 16
+    assert m["sizes"] == {"K": 4, "V": 400, "D": 3, "P": 12}
+
+
+def test_files_shrink(tmp_path):
+    model, _, _ = fitted()
+    size = {f: save_aoz(model, tmp_path / f"{f}.aoz", f) for f in ("f32", "f16", "u8")}
+    # a tiny model: fixed overhead (manifest, cluster arrays) is a good part of it
+    coef32 = model.coef_[:, ~model.static_mask_].nbytes
+    assert size["f32"] - size["f16"] > 0.4 * coef32 and size["f16"] - size["u8"] > 0.15 * coef32
+
+
+@pytest.fixture
+def good(tmp_path):
+    model, _, _ = fitted()
+    path = tmp_path / "good.aoz"
+    save_aoz(model, path, "u8")
+    return path
+
+
+def _rewrite(src, dst, change):
+    """Copy the zip src to dst, passing each member's (name, bytes) through change."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for name in zin.namelist():
+            out = change(name, zin.read(name))
+            if out is not None:
+                zout.writestr(name, out)
+    return dst
+
+
+def test_truncated_file_rejected(good, tmp_path):
+    data = good.read_bytes()
+    for n in (10, len(data) // 2, len(data) - 30):
+        bad = tmp_path / f"trunc{n}.aoz"
+        bad.write_bytes(data[:n])
+        with pytest.raises(AomitsubaError, match=rf"trunc{n}\.aoz: .*(truncated|corrupted)"):
+            read_aoz(bad)
+
+
+def test_flipped_byte_rejected(good, tmp_path):
+    data = bytearray(good.read_bytes())
+    data[len(data) // 3] ^= 0xFF  # inside a deflated member: zip CRC or inflate fails
+    bad = tmp_path / "flip.aoz"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(AomitsubaError, match=r"flip\.aoz: .*corrupted"):
+        read_aoz(bad)
+
+
+def test_checksum_mismatch_rejected(good, tmp_path):
+    def change(name, b):
+        if name == "coef.data.npy":
+            b = bytearray(b)
+            b[-1] ^= 1
+        return bytes(b)
+    with pytest.raises(AomitsubaError, match="'coef.data' fails its sha256"):
+        read_aoz(_rewrite(good, tmp_path / "sum.aoz", change))
+
+
+def _edit_manifest(good, dst, edit):
+    def change(name, b):
+        if name != "manifest.json":
+            return b
+        m = json.loads(b)
+        edit(m)
+        return json.dumps(m).encode()
+    return _rewrite(good, dst, change)
+
+
+def test_wrong_version_rejected(good, tmp_path):
+    bad = _edit_manifest(good, tmp_path / "v.aoz", lambda m: m.update(schema_version=99))
+    with pytest.raises(AomitsubaError, match=r"v\.aoz: unsupported .aoz schema version 99"):
+        read_aoz(bad)
+
+
+def test_inconsistent_manifest_rejected(good, tmp_path):
+    bad = _edit_manifest(good, tmp_path / "k.aoz", lambda m: m["sizes"].update(K=5))
+    with pytest.raises(AomitsubaError, match=r"k\.aoz: .*shape"):
+        read_aoz(bad)
+    bad = _rewrite(good, tmp_path / "miss.aoz", lambda n, b: None if n == "centers_.npy" else b)
+    with pytest.raises(AomitsubaError, match="'centers_' is missing"):
+        read_aoz(bad)
+
+
+def test_pickled_array_rejected(good, tmp_path):
+    import hashlib
+    import io
+    buf = io.BytesIO()
+    np.save(buf, np.array([{"x": 1}], dtype=object), allow_pickle=True)
+    evil = buf.getvalue()
+
+    def edit(m):
+        m["arrays"]["centers_"].update(sha256=hashlib.sha256(evil).hexdigest())
+    path = _edit_manifest(good, tmp_path / "p0.aoz", edit)
+    bad = _rewrite(path, tmp_path / "p.aoz", lambda n, b: evil if n == "centers_.npy" else b)
+    with pytest.raises(AomitsubaError, match="not a plain .npy"):
+        read_aoz(bad)
+
+
+def test_not_a_zip_and_missing(tmp_path):
+    p = tmp_path / "x.aoz"
+    p.write_text("hello")
+    with pytest.raises(AomitsubaError, match=r"x\.aoz: not a readable"):
+        read_aoz(p)
+    with pytest.raises(AomitsubaError, match="no such file"):
+        read_aoz(tmp_path / "none.aoz")
