@@ -22,9 +22,9 @@ def synthetic(frames=160, n_features=12, n_vertices=400, n_static=60, seed=0):
 
 
 @lru_cache(maxsize=None)
-def fitted(n_clusters=4, n_dims=3, n_blend=3, seed=0):
+def fitted(n_clusters=4, n_dims=3, n_blend=3, seed=0, n_vertices=400):
     """(model, features, ao) for a fitted ClusteredAO on :func:`synthetic` data."""
     from aomitsuba.model import ClusteredAO
-    x, ao = synthetic(seed=seed)
+    x, ao = synthetic(seed=seed, n_vertices=n_vertices, n_static=n_vertices // 7)
     model = ClusteredAO(n_clusters=n_clusters, n_dims=n_dims, n_blend=n_blend, n_init=2).fit(x, ao)
     return model, x, ao

@@ -1,0 +1,72 @@
+#version 330 core
+// Precomputed ambient occlusion of a skinned character (aomitsuba; Kirk & Arikan 2006).
+// Per vertex:  AO = clamp(sum_i w_i (c[k_i,v,0] + sum_j c[k_i,v,j+1] y_ij), 0, 1)
+// over the AO_M active pose clusters k_i of this frame, with blend weights w_i and reduced
+// pose coordinates y_i from the CPU (aomitsuba.export.glsl.frame_uniforms).
+//
+// Per-vertex data lives in texture buffers indexed by gl_VertexID:
+//   ao_slot   (R32I)  slot of the vertex's coefficients, or -1 for a static vertex
+//   ao_static (R32F)  a static vertex's value
+//   ao_coef   (R32F | R16F | R8UI)  coefficients, texel ((slot * AO_K + k) * (AO_D + 1) + j)
+//   ao_scale, ao_offset  (8-bit only) dequantization c = q * scale + offset, one pair per
+//     coefficient column (k * (AO_D + 1) + j), or per vertex slot and cluster (slot * AO_K + k)
+//
+// AO_FORMAT: 0 float32, 1 float16, 2 8-bit.  AO_U8_SCHEME: 0 per column, 1 per vertex-cluster.
+// @DEFINES@
+
+uniform isamplerBuffer ao_slot;
+uniform samplerBuffer ao_static;
+#if AO_FORMAT == 2
+uniform usamplerBuffer ao_coef;
+uniform samplerBuffer ao_scale;
+uniform samplerBuffer ao_offset;
+#else
+uniform samplerBuffer ao_coef;
+#endif
+
+uniform int ao_cluster[AO_M];        // active clusters of this frame
+uniform float ao_weight[AO_M];       // their blend weights (sum 1)
+#if AO_D > 0
+uniform float ao_y[AO_M * AO_D];     // reduced coordinates, AO_D per active cluster
+#endif
+
+uniform mat4 ao_mvp;
+in vec3 in_position;
+out float v_ao;
+
+float ao_coefficient(int slot, int k, int j) {
+    int t = (slot * AO_K + k) * (AO_D + 1) + j;
+#if AO_FORMAT == 2
+    float q = float(texelFetch(ao_coef, t).r);
+#if AO_U8_SCHEME == 0
+    int p = k * (AO_D + 1) + j;
+#else
+    int p = slot * AO_K + k;
+#endif
+    return q * texelFetch(ao_scale, p).r + texelFetch(ao_offset, p).r;
+#else
+    return texelFetch(ao_coef, t).r;
+#endif
+}
+
+float ao_value(int vertex) {
+    int slot = texelFetch(ao_slot, vertex).r;
+    if (slot < 0)
+        return clamp(texelFetch(ao_static, vertex).r, 0.0, 1.0);
+    float ao = 0.0;
+    for (int i = 0; i < AO_M; ++i) {
+        int k = ao_cluster[i];
+        float a = ao_coefficient(slot, k, 0);
+#if AO_D > 0
+        for (int j = 0; j < AO_D; ++j)
+            a += ao_coefficient(slot, k, j + 1) * ao_y[i * AO_D + j];
+#endif
+        ao += ao_weight[i] * a;
+    }
+    return clamp(ao, 0.0, 1.0);
+}
+
+void main() {
+    v_ao = ao_value(gl_VertexID);
+    gl_Position = ao_mvp * vec4(in_position, 1.0);
+}

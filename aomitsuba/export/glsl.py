@@ -1,0 +1,170 @@
+"""A GLSL 330 core vertex shader that evaluates the blended AO model per vertex.
+
+``ao_vertex.glsl`` is the template; :func:`shader_source` specializes it to one quantized
+model (K, D, m, format). The renderer uploads :func:`shader_buffers` once as texture buffers
+and, each frame, the uniforms of :func:`frame_uniforms` (a wrapper of the model's
+``blend_weights``: cost O(K P D) per frame on the CPU, then O(m D) per vertex on the GPU).
+:func:`run_shader` runs it headless (moderngl, EGL) with transform feedback of ``v_ao``;
+:func:`shader_agreement` compares that with the Python model.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+
+import numpy as np
+
+from ..errors import AomitsubaError
+from . import quantize as qz
+from . import state as st
+
+_FORMAT_CODE = {"f32": 0, "f16": 1, "u8": 2}
+_SCHEME_CODE = {"column": 0, "vertex_cluster": 1, "": 0}
+
+
+def template() -> str:
+    """The unspecialized shader (``// @DEFINES@`` marks where the constants go)."""
+    return resources.files(__package__).joinpath("ao_vertex.glsl").read_text()
+
+
+def n_active(model) -> int:
+    """m: clusters blended per frame (``blend_weights`` returns this many)."""
+    return min(int(getattr(model, "n_blend", 1)), np.shape(model.coef_)[0])
+
+
+def shader_source(q: qz.QuantizedCoef, n_blend: int) -> str:
+    """The shader for coefficients ``q`` blended over ``n_blend`` (= m) clusters per frame."""
+    K, _, D1 = q.shape
+    defines = "\n".join([f"#define AO_K {K}", f"#define AO_D {D1 - 1}", f"#define AO_M {n_blend}",
+                         f"#define AO_FORMAT {_FORMAT_CODE[q.format]}",
+                         f"#define AO_U8_SCHEME {_SCHEME_CODE[q.scheme]}"])
+    src = template()
+    if "// @DEFINES@" not in src:
+        raise AomitsubaError("ao_vertex.glsl: template lacks the '// @DEFINES@' marker")
+    return src.replace("// @DEFINES@", defines)
+
+
+def shader_buffers(q: qz.QuantizedCoef) -> dict[str, tuple[np.ndarray, str]]:
+    """Texture buffer contents: name -> (flat array, GL internal format)."""
+    static_values, _ = qz._dequantized_parts(q)
+    V = len(q.static_mask)
+    slot = np.full(V, -1, np.int32)
+    slot[~q.static_mask] = np.arange(int((~q.static_mask).sum()), dtype=np.int32)
+    static = np.zeros(V, np.float32)
+    static[q.static_mask] = static_values
+    fmt = {"f32": "R32F", "f16": "R16F", "u8": "R8UI"}[q.format]
+    out = {"ao_slot": (slot, "R32I"), "ao_static": (static, "R32F"),
+           "ao_coef": (np.ascontiguousarray(q.data).ravel(), fmt)}
+    if q.format == "u8":
+        pf = "R32F" if q.scheme == "column" else "R16F"
+        out["ao_scale"] = (np.ascontiguousarray(q.scale).ravel(), pf)
+        out["ao_offset"] = (np.ascontiguousarray(q.offset).ravel(), pf)
+    if out["ao_coef"][0].size == 0:  # every vertex static: GL wants a non-empty buffer
+        out["ao_coef"] = (np.zeros(1, out["ao_coef"][0].dtype), fmt)
+    return out
+
+
+def frame_uniforms(model, features) -> dict[str, np.ndarray]:
+    """Per-frame uniforms for F poses.
+
+    Args:
+        model: a fitted ClusteredAO.
+        features: [F,P] pose features.
+
+    Returns:
+        ``ao_cluster`` [F,m] int32, ``ao_weight`` [F,m] float32, ``ao_y`` [F,m*D] float32.
+    """
+    idx, w, y = st.blend_weights(model, features)
+    return {"ao_cluster": idx.astype(np.int32), "ao_weight": w.astype(np.float32),
+            "ao_y": y.reshape(len(y), -1).astype(np.float32)}
+
+
+def run_shader(source: str, buffers: dict, uniforms: dict[str, np.ndarray], n_vertices: int) -> np.ndarray:
+    """Run the vertex shader headless for each frame and read back ``v_ao``.
+
+    Args:
+        source: the shader (:func:`shader_source`).
+        buffers: :func:`shader_buffers`.
+        uniforms: :func:`frame_uniforms` (each [F,...]).
+        n_vertices: V.
+
+    Returns:
+        [F,V] float32 AO as the GPU computed it.
+    """
+    import os
+    import sys
+
+    import moderngl
+    if "OpenGL" not in sys.modules:  # PyOpenGL binds its platform on first import
+        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    from OpenGL import GL
+    from OpenGL import platform as gl_platform
+    if "EGL" not in type(gl_platform.PLATFORM).__name__:
+        raise AomitsubaError("PyOpenGL was loaded for a non-EGL platform; set PYOPENGL_PLATFORM=egl "
+                             "before anything imports OpenGL")
+
+    try:
+        ctx = moderngl.create_context(standalone=True, backend="egl")
+    except Exception as e:  # no EGL/GL on this machine: an environment problem, say so
+        raise AomitsubaError(f"cannot create a headless OpenGL context (EGL): {e}") from None
+    textures = []
+    try:
+        fbo = ctx.simple_framebuffer((1, 1))  # a complete framebuffer: drawing needs one
+        fbo.use()
+        try:
+            prog = ctx.program(vertex_shader=source, varyings=["v_ao"])
+        except moderngl.Error as e:
+            raise AomitsubaError(f"GLSL compile/link failed: {e}") from None
+        keep = []
+        for unit, (name, (data, fmt)) in enumerate(buffers.items()):
+            buf = ctx.buffer(np.ascontiguousarray(data).tobytes())
+            keep.append(buf)
+            tex = int(GL.glGenTextures(1))
+            textures.append(tex)
+            GL.glActiveTexture(GL.GL_TEXTURE0 + unit)
+            GL.glBindTexture(GL.GL_TEXTURE_BUFFER, tex)
+            GL.glTexBuffer(GL.GL_TEXTURE_BUFFER, getattr(GL, f"GL_{fmt}"), buf.glo)
+            loc = GL.glGetUniformLocation(prog.glo, name)
+            if loc >= 0:  # moderngl does not know buffer samplers: set the unit through GL
+                GL.glProgramUniform1i(prog.glo, loc, unit)
+        if "ao_mvp" in prog:
+            prog["ao_mvp"].write(np.eye(4, dtype=np.float32).tobytes())
+        out = ctx.buffer(reserve=4 * n_vertices)
+        vao = ctx.vertex_array(prog, [])
+        F = len(uniforms["ao_cluster"])
+        result = np.empty((F, n_vertices), np.float32)
+        for f in range(F):
+            for name, arr in uniforms.items():
+                if name in prog:  # whole arrays: a length mismatch is an error
+                    prog[name].write(np.ascontiguousarray(arr[f]).tobytes())
+            vao.transform(out, mode=moderngl.POINTS, vertices=n_vertices)
+            result[f] = np.frombuffer(out.read(), np.float32)
+        if ctx.error != "GL_NO_ERROR":
+            raise AomitsubaError(f"OpenGL error while running the AO shader: {ctx.error}")
+        return result
+    finally:
+        if textures:
+            GL.glDeleteTextures(np.array(textures, np.uint32))
+        ctx.release()
+
+
+def shader_agreement(model, q: qz.QuantizedCoef, features) -> dict:
+    """Run the shader for ``q`` on ``features`` [F,P] and compare with the Python model.
+
+    Returns:
+        ``max_abs_vs_python`` (against the same quantized model in Python),
+        ``max_abs_vs_f32`` (against the float32 ``model``), ``bound_max`` (the largest
+        quantization bound, :func:`~.quantize.ao_error_bound`), and ``excess``: the largest
+        ``|gpu - f32| - bound`` (<= 1e-4 means within the bound up to float32 rounding).
+    """
+    V = np.shape(model.coef_)[1]
+    uniforms = frame_uniforms(model, features)
+    gpu = run_shader(shader_source(q, uniforms["ao_cluster"].shape[1]), shader_buffers(q), uniforms, V)
+    f32 = model.predict(features)
+    py = qz.quantized_model(model, q).predict(features)
+    bound = qz.ao_error_bound(qz.coef_error_bound(q), *st.blend_weights(model, features))
+    d32 = np.abs(gpu.astype(np.float64) - f32)
+    return {"frames": int(len(gpu)), "vertices": int(V),
+            "max_abs_vs_python": float(np.abs(gpu.astype(np.float64) - py).max()),
+            "max_abs_vs_f32": float(d32.max()), "bound_max": float(bound.max()),
+            "excess": float((d32 - bound).max())}
