@@ -1,0 +1,12 @@
+"""The model stage: clustered linear AO (Kirk & Arikan 2006), baselines, evaluation, files.
+
+See :mod:`aomitsuba.model.clustered` for the method and the exact blending formulas.
+"""
+
+from .baselines import GlobalLinearAO, NearestClusterAO, StaticAO
+from .clustered import ClusteredAO, blend_weights
+
+ESTIMATORS = {c.__name__: c for c in (ClusteredAO, StaticAO, GlobalLinearAO, NearestClusterAO)}
+
+__all__ = ["ClusteredAO", "StaticAO", "GlobalLinearAO", "NearestClusterAO", "blend_weights",
+           "ESTIMATORS"]

@@ -1,0 +1,55 @@
+"""Baselines on the ClusteredAO API and fitted state (so evaluation, files and export are shared).
+
+- :class:`StaticAO`: per-vertex weighted mean AO over the training poses (one cluster, 0 dims).
+- :class:`GlobalLinearAO`: Kontkanen & Aila 2006, one linear function of the full standardized
+  pose features per vertex (one cluster, all dims, ridge by GCV). Its PCA basis is a rotation
+  of the feature space (rank-capped), which leaves ridge regression unchanged.
+- :class:`NearestClusterAO`: the clustered model's clusters, PCA and fits, no blending
+  (``n_blend = 1``): it jumps where the nearest cluster changes.
+"""
+
+from __future__ import annotations
+
+from ..errors import AomitsubaError
+from .clustered import ClusteredAO
+
+
+class StaticAO(ClusteredAO):
+    """AO [V] independent of pose: the weighted mean over the training frames."""
+
+    n_clusters, n_dims, n_blend, blend_width, ridge, random_state, n_init = 1, 0, 1, 1.0, "gcv", 0, 1
+
+    def __init__(self, static_tol: float = 1e-3):
+        self.static_tol = static_tol
+
+
+class GlobalLinearAO(ClusteredAO):
+    """One linear function of all standardized pose features per vertex (ridge via GCV)."""
+
+    n_clusters, n_dims, n_blend, blend_width, random_state, n_init = 1, None, 1, 1.0, 0, 1
+
+    def __init__(self, ridge: str | float = "gcv", static_tol: float = 1e-3):
+        self.ridge = ridge
+        self.static_tol = static_tol
+
+
+class NearestClusterAO(ClusteredAO):
+    """The clustered model without blending: each pose uses its nearest cluster's model."""
+
+    blend_width = 1.0
+
+    def __init__(self, n_clusters: int = 5, n_dims: int = 5, ridge: str | float = "gcv",
+                 static_tol: float = 1e-3, random_state: int = 0, n_init: int = 4, n_blend: int = 1):
+        # n_blend is a parameter only so that files (and exports) record it; it must be 1.
+        self.n_blend = n_blend
+        self.n_clusters = n_clusters
+        self.n_dims = n_dims
+        self.ridge = ridge
+        self.static_tol = static_tol
+        self.random_state = random_state
+        self.n_init = n_init
+
+    def _check_params(self, n_frames: int) -> None:
+        if self.n_blend != 1:
+            raise AomitsubaError(f"NearestClusterAO blends nothing: n_blend must be 1, got {self.n_blend!r}")
+        super()._check_params(n_frames)

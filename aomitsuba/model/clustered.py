@@ -1,0 +1,269 @@
+"""Clustered linear AO model (Kirk & Arikan 2006) with moving-least-squares blending.
+
+Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
+
+1. Standardize: ``z = (x - feature_mean_) / feature_scale_`` with the per-feature mean and
+   standard deviation over the training frames (unweighted: they describe pose space, not
+   the loss); a feature whose std is below ``1e-6`` (a joint that never moves) gets scale 1.
+2. k-means (scikit-learn, ``n_init`` seeded starts, ``sample_weight`` honoured) in z-space
+   gives ``centers_`` [K,P]. ``cluster_scale_[k] = blend_width * rms_k`` where ``rms_k`` is the
+   weighted RMS distance of cluster k's frames to its centre (a cluster whose frames all sit
+   on the centre borrows the median radius of the others; 1 if there is none). The distance
+   of a pose to cluster k is ``d_k = |z - centers_[k]| / cluster_scale_[k]``. Each training
+   frame then belongs to the cluster of smallest ``d_k`` -- the same rule prediction uses,
+   so a cluster's linear model is fitted on exactly the poses it is nearest to.
+3. Per cluster, PCA (scikit-learn, unweighted) of its frames' z to
+   ``n_dims_[k] = min(n_dims, n_k - 1, rank)`` dims (rank: singular values above ``1e-6``
+   of the largest): ``pca_mean_[k]``, ``pca_components_[k]`` [D,P] (orthonormal rows, zero
+   rows past ``n_dims_[k]``); ``y_k = pca_components_[k] @ (z - pca_mean_[k])``.
+4. Per cluster, one ridge regression of all V vertices' AO on ``[1, y_k]``
+   (:func:`aomitsuba.model.ridge.ridge_fit`: one SVD, V right-hand sides, one lambda per
+   cluster shared by its vertices, chosen by generalized cross-validation unless ``ridge``
+   is a number); ``coef_[k,v] = (bias, slopes)`` [K,V,D+1], ``ridge_`` [K] the lambdas.
+5. Vertices whose weighted AO standard deviation over the training frames is below
+   ``static_tol`` are static (``static_mask_``): bias = their weighted mean AO in every
+   cluster, slopes 0; a renderer stores one number for them.
+
+Prediction (MLS blending; :func:`blend_weights` computes it). With the distances sorted
+``d_(1) <= d_(2) <= ...`` and ``m = min(n_blend, K)``, the m nearest clusters blend with
+
+    b    = max(min(d_(m+1) - d_(1), 1), 1e-12)        (d_(m+1) = +inf when K <= m)
+    r_k  = (d_k - d_(1)) / b
+    phi(r) = (1 - r^2)^2 for r < 1, else 0
+    w_k  = phi(r_k) / sum_j phi(r_j)                   (the nearest has phi = 1: sum >= 1)
+    AO   = clamp(sum_k w_k (coef_[k,v,0] + coef_[k,v,1:] . y_k), 0, 1)
+
+Why this form: every term is continuous in the pose. Where the nearest cluster changes,
+``d_(1)`` is a continuous minimum and the two clusters trade places smoothly; where the
+m-nearest set changes (``d_(m) = d_(m+1)``), the leaving cluster has ``r >= 1`` so its
+weight is already 0. The cap ``b <= 1`` makes the support compact in absolute terms: a
+cluster more than one ``cluster_scale_`` unit (= ``blend_width`` cluster radii) farther
+than the nearest has weight exactly 0, so deep inside a cluster its own model is used
+alone and a piecewise-linear truth is reproduced exactly. ``n_blend = 1`` is
+nearest-cluster prediction (:class:`~aomitsuba.model.baselines.NearestClusterAO`).
+The only discontinuity is at exact ties of ``m + 1`` clusters (measure zero).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.cluster import KMeans
+from sklearn.decomposition import PCA
+from sklearn.exceptions import ConvergenceWarning
+
+from ..errors import AomitsubaError
+from .ridge import ridge_fit
+
+FEATURE_STD_TOL = 1e-6   # below: a constant feature, scale 1
+RANK_RTOL = 1e-6         # PCA components with smaller relative singular value are dropped
+
+
+class ClusteredAO(BaseEstimator):
+    """k-means pose clusters, per-cluster PCA and per-vertex linear AO, MLS-blended.
+
+    Args:
+        n_clusters: K, number of pose clusters (<= training frames).
+        n_dims: D, PCA dims per cluster (>= 0, or None for all P; capped per cluster by its
+            size - 1 and rank).
+        n_blend: m, clusters blended per pose (1 = nearest cluster only).
+        blend_width: width of the blending band in cluster radii (see the module docstring).
+        ridge: "gcv" or a fixed lambda >= 0 (see :func:`~aomitsuba.model.ridge.ridge_fit`).
+        static_tol: vertices whose AO std over training frames is below this are constant.
+        random_state: seed of k-means.
+        n_init: k-means restarts.
+
+    Fitted state: see the module docstring and ARCHITECTURE.md ("Fitted state").
+    """
+
+    def __init__(self, n_clusters: int = 5, n_dims: int = 5, n_blend: int = 3,
+                 blend_width: float = 0.5, ridge: str | float = "gcv", static_tol: float = 1e-3,
+                 random_state: int = 0, n_init: int = 4):
+        self.n_clusters = n_clusters
+        self.n_dims = n_dims
+        self.n_blend = n_blend
+        self.blend_width = blend_width
+        self.ridge = ridge
+        self.static_tol = static_tol
+        self.random_state = random_state
+        self.n_init = n_init
+
+    # -- fitting -----------------------------------------------------------------------------
+
+    def fit(self, features, ao, sample_weight=None) -> "ClusteredAO":
+        """Fit on features [F,P] and AO [F,V] (optional sample_weight [F] >= 0)."""
+        x, a, w = _check_fit_input(features, ao, sample_weight)
+        self._check_params(len(x))
+        self._fit_standardizer(x)
+        z = (x - self.feature_mean_) / self.feature_scale_
+        labels = self._fit_clusters(z, w)
+        self._fit_local_models(z, a, w, labels)
+        return self
+
+    def _check_params(self, n_frames: int) -> None:
+        k, d = self.n_clusters, self.n_dims
+        if not isinstance(k, (int, np.integer)) or k < 1:
+            raise AomitsubaError(f"n_clusters must be a positive integer, got {k!r}")
+        if k > n_frames:
+            raise AomitsubaError(f"n_clusters={k} exceeds the {n_frames} training frames")
+        if d is not None and (not isinstance(d, (int, np.integer)) or d < 0):
+            raise AomitsubaError(f"n_dims must be an integer >= 0, got {d!r}")
+        if not isinstance(self.n_blend, (int, np.integer)) or self.n_blend < 1:
+            raise AomitsubaError(f"n_blend must be a positive integer, got {self.n_blend!r}")
+        if not self.blend_width > 0:
+            raise AomitsubaError(f"blend_width must be > 0, got {self.blend_width!r}")
+        if self.ridge != "gcv" and not (isinstance(self.ridge, (int, float)) and self.ridge >= 0):
+            raise AomitsubaError(f"ridge must be 'gcv' or a number >= 0, got {self.ridge!r}")
+        if not self.n_init >= 1:
+            raise AomitsubaError(f"n_init must be >= 1, got {self.n_init!r}")
+
+    def _fit_standardizer(self, x: np.ndarray) -> None:
+        mean, std = x.mean(axis=0), x.std(axis=0)
+        self.feature_mean_ = mean.astype(np.float32)
+        self.feature_scale_ = np.where(std < FEATURE_STD_TOL, 1.0, std).astype(np.float32)
+
+    def _fit_clusters(self, z: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Set centers_ and cluster_scale_; return each frame's cluster (smallest d_k) [F]."""
+        k = self.n_clusters
+        if k == 1:
+            centers, labels = ((w @ z) / w.sum())[None], np.zeros(len(z), np.int64)
+        else:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", ConvergenceWarning)
+                try:
+                    km = KMeans(n_clusters=k, n_init=self.n_init, random_state=self.random_state)
+                    km.fit(z, sample_weight=w)
+                except ConvergenceWarning as e:
+                    raise AomitsubaError(f"n_clusters={k} is more than the distinct training "
+                                         f"poses ({e})") from None
+            centers, labels = km.cluster_centers_, km.labels_
+        sq = ((z - centers[labels]) ** 2).sum(axis=1)
+        rms = np.array([np.sqrt((w[labels == j] @ sq[labels == j]) / max(w[labels == j].sum(), 1e-300))
+                        if (labels == j).any() else 0.0 for j in range(k)])
+        good = rms > 1e-9 * max(1.0, rms.max(initial=0.0))
+        rms[~good] = np.median(rms[good]) if good.any() else 1.0
+        self.centers_ = centers.astype(np.float32)
+        self.cluster_scale_ = (self.blend_width * rms).astype(np.float32)
+        return cluster_distances(self, z).argmin(axis=1)
+
+    def _fit_local_models(self, z: np.ndarray, a: np.ndarray, w: np.ndarray, labels: np.ndarray):
+        k, p, v = self.n_clusters, z.shape[1], a.shape[1]
+        d = p if self.n_dims is None else int(self.n_dims)
+        mean, std = _weighted_mean_std(a, w)
+        static = std < self.static_tol
+        dyn = np.flatnonzero(~static)
+
+        self.pca_mean_ = np.zeros((k, p), np.float32)
+        self.pca_components_ = np.zeros((k, d, p), np.float32)
+        self.n_dims_ = np.zeros(k, np.int32)
+        self.coef_ = np.zeros((k, v, d + 1), np.float32)
+        self.coef_[:, static, 0] = mean[static]
+        self.ridge_ = np.zeros(k, np.float64)
+        for j in range(k):
+            rows = np.flatnonzero(labels == j)
+            if len(rows) == 0:  # no frame nearest to it: predict the overall mean
+                self.pca_mean_[j] = self.centers_[j]
+                self.coef_[j, dyn, 0] = mean[dyn]
+                continue
+            zj = z[rows]
+            self.pca_mean_[j] = zj.mean(axis=0)
+            dj = min(d, len(rows) - 1, p)
+            if dj > 0:
+                pca = PCA(n_components=dj, svd_solver="full").fit(zj)
+                sv = pca.singular_values_
+                dj = int((sv > RANK_RTOL * sv[0]).sum()) if sv[0] > 0 else 0
+                self.pca_components_[j, :dj] = pca.components_[:dj]
+                self.pca_mean_[j] = pca.mean_
+            self.n_dims_[j] = dj
+            # y from the stored float32 state, so that training sees what prediction computes
+            y = (zj - self.pca_mean_[j]) @ self.pca_components_[j, :dj].T.astype(np.float64)
+            bias, beta, lam = ridge_fit(y, a[np.ix_(rows, dyn)], w[rows], self.ridge)
+            self.coef_[j, dyn, 0] = bias
+            self.coef_[j, dyn, 1:dj + 1] = beta.T
+            self.ridge_[j] = lam
+        self.static_mask_ = static
+
+    # -- prediction --------------------------------------------------------------------------
+
+    def predict(self, features, backend: str = "numpy") -> np.ndarray:
+        """AO [F,V] float32 in [0,1] for features [F,P] (backend "numpy" or "drjit")."""
+        from .evaluate import predict
+        return predict(self, features, backend=backend)
+
+
+def _weighted_mean_std(a: np.ndarray, w: np.ndarray, chunk: int = 4096):
+    """Per-column weighted mean and std [V] (float64) of a [F,V], in column blocks."""
+    wn = w / w.sum()
+    mean, std = np.empty(a.shape[1]), np.empty(a.shape[1])
+    for s in range(0, a.shape[1], chunk):
+        blk = a[:, s:s + chunk].astype(np.float64)
+        mean[s:s + chunk] = mu = wn @ blk
+        std[s:s + chunk] = np.sqrt(np.maximum(wn @ (blk - mu) ** 2, 0.0))
+    return mean, std
+
+
+def standardize(model, features) -> np.ndarray:
+    """z [F,P] float64 = (features - feature_mean_) / feature_scale_."""
+    x = np.asarray(features, np.float64)
+    p = model.feature_mean_.shape[0]
+    if x.ndim != 2 or x.shape[1] != p:
+        raise AomitsubaError(f"features have shape {x.shape}, the model expects [F,{p}]")
+    return (x - model.feature_mean_) / model.feature_scale_
+
+
+def cluster_distances(model, z: np.ndarray) -> np.ndarray:
+    """d [F,K] = |z - centers_[k]| / cluster_scale_[k] for standardized poses z [F,P]."""
+    c = model.centers_.astype(np.float64)
+    sq = (z ** 2).sum(1)[:, None] - 2 * z @ c.T + (c ** 2).sum(1)[None, :]
+    return np.sqrt(np.maximum(sq, 0.0)) / model.cluster_scale_.astype(np.float64)
+
+
+def blend_weights(model, features):
+    """The per-frame blending state of a fitted model (the shader's uniforms).
+
+    Args:
+        model: a fitted ClusteredAO (or baseline).
+        features: [F,P] pose features.
+
+    Returns:
+        idx [F,m] int32 active clusters (nearest first), w [F,m] float32 weights (sum 1),
+        y [F,m,D] float32 reduced coordinates of the pose in each active cluster
+        (m = min(n_blend, K); D = the model's padded dims, zeros past ``n_dims_[k]``).
+    """
+    z = standardize(model, features)
+    dist = cluster_distances(model, z)
+    k = dist.shape[1]
+    m = min(int(getattr(model, "n_blend", 1)), k)
+    order = np.argsort(dist, axis=1, kind="stable")
+    idx = order[:, :m]
+    ds = np.take_along_axis(dist, order, axis=1)
+    nxt = ds[:, m] if k > m else np.full(len(z), np.inf)
+    b = np.maximum(np.minimum(nxt - ds[:, 0], 1.0), 1e-12)
+    r = (ds[:, :m] - ds[:, :1]) / b[:, None]
+    phi = np.where(r < 1.0, (1.0 - r ** 2) ** 2, 0.0)
+    w = phi / phi.sum(axis=1, keepdims=True)
+
+    comps = model.pca_components_.astype(np.float64)
+    y_all = np.zeros((len(z), k, comps.shape[1]))
+    for j in range(k):
+        y_all[:, j] = (z - model.pca_mean_[j]) @ comps[j].T
+    y = np.take_along_axis(y_all, idx[:, :, None], axis=1)
+    return idx.astype(np.int32), w.astype(np.float32), y.astype(np.float32)
+
+
+def _check_fit_input(features, ao, sample_weight):
+    x = np.asarray(features, np.float64)
+    a = np.asarray(ao, np.float32)
+    if x.ndim != 2 or a.ndim != 2 or len(x) != len(a):
+        raise AomitsubaError(f"fit needs features [F,P] and ao [F,V] with the same F, got "
+                             f"{x.shape} and {a.shape}")
+    if len(x) == 0 or a.shape[1] == 0:
+        raise AomitsubaError("fit needs at least one frame and one vertex")
+    if not (np.isfinite(x).all() and np.isfinite(a).all()):
+        raise AomitsubaError("features or ao contain NaN or infinite values")
+    w = np.ones(len(x)) if sample_weight is None else np.asarray(sample_weight, np.float64)
+    if w.shape != (len(x),) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
+        raise AomitsubaError(f"sample_weight must be [F={len(x)}] finite, >= 0, not all zero")
+    return x, a, w

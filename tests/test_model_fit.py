@@ -1,0 +1,129 @@
+import numpy as np
+import pytest
+
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, StaticAO, blend_weights
+
+from model_data import piecewise_linear, smooth
+
+
+@pytest.mark.parametrize("cls", [ClusteredAO, NearestClusterAO])
+def test_piecewise_linear_ao_is_recovered_exactly(cls):
+    x, ao, blob, sample = piecewise_linear()
+    model = cls(n_clusters=3, n_dims=2).fit(x, ao)
+    assert (model.n_dims_ == 2).all()
+    assert np.abs(model.predict(x) - ao).max() < 1e-6
+    xt, aot, _ = sample(50, np.random.default_rng(1))       # fresh poses of the same pieces
+    assert np.abs(model.predict(xt) - aot).max() < 1e-6
+
+
+def test_deep_inside_a_cluster_only_its_model_is_used():
+    x, ao, blob, _ = piecewise_linear()
+    idx, w, y = blend_weights(ClusteredAO(3, 2).fit(x, ao), x)
+    assert idx.shape == (len(x), 3) and y.shape == (len(x), 3, 2)
+    np.testing.assert_array_equal(w[:, 0], 1.0)
+    assert len(np.unique(np.stack([idx[:, 0], blob]), axis=1).T) == 3   # clusters = blobs
+
+
+def _boundary_data():
+    rng = np.random.default_rng(0)
+    centers = np.array([[-1.0, 0, 0], [1.0, 0, 0], [0, 1.5, 0], [0, -1.5, 0.5]])
+    blob = rng.integers(0, 4, 800)
+    x = centers[blob] + 0.35 * rng.normal(size=(800, 3))
+    slopes = rng.normal(size=(4, 3, 20)) * 0.05
+    ao = 0.2 + 0.15 * blob[:, None] + np.einsum("fp,fpv->fv", x, slopes[blob])
+    return x.astype(np.float32), ao.astype(np.float32)
+
+
+def _max_jump(model, start, end, n):
+    path = start + np.linspace(0, 1, n)[:, None] * (end - start)
+    return np.abs(np.diff(model.predict(path), axis=0)).max()
+
+
+@pytest.mark.parametrize("n_blend", [2, 3])
+def test_blending_is_continuous_where_the_nearest_cluster_changes(n_blend):
+    x, ao = _boundary_data()
+    mls = ClusteredAO(n_clusters=4, n_dims=3, n_blend=n_blend).fit(x, ao)
+    nearest = NearestClusterAO(n_clusters=4, n_dims=3).fit(x, ao)
+    start, end = np.array([-2.0, -1.0, 0.2]), np.array([2.0, 2.0, -0.1])
+    # the path does cross boundaries: the nearest cluster changes along it
+    path = start + np.linspace(0, 1, 2001)[:, None] * (end - start)
+    assert len(np.unique(blend_weights(mls, path)[0][:, 0])) >= 2
+    jumps = [_max_jump(mls, start, end, n) for n in (201, 2001, 20001)]
+    # Lipschitz: the largest step shrinks in proportion to the step length
+    assert jumps[2] < 2e-3 and jumps[1] / jumps[2] > 5 and jumps[0] / jumps[1] > 5, jumps
+    near = [_max_jump(nearest, start, end, n) for n in (201, 2001, 20001)]
+    assert min(near) > 0.05, near       # no blending: a jump that does not shrink
+
+
+def test_ridge_keeps_a_three_pose_cluster_finite():
+    rng = np.random.default_rng(0)
+    main = rng.normal(size=(200, 4))
+    far = np.array([100.0, 0, 0, 0]) + np.array([[0, 0, 0, 0], [0, 1.0, 0, 0], [0, 2.0, 1e-4, 0]])
+    x = np.concatenate([main, far]).astype(np.float32)
+    ao = (0.5 + 0.01 * rng.normal(size=(203, 30))).astype(np.float32)
+    gcv = ClusteredAO(n_clusters=2, n_dims=3, n_blend=2).fit(x, ao)
+    small = int(np.argmin(np.bincount(blend_weights(gcv, x)[0][:, 0], minlength=2)))
+    assert gcv.n_dims_[small] == 2                    # capped by the cluster's size - 1
+    assert np.isfinite(gcv.coef_).all() and gcv.ridge_[small] > 0
+    assert np.abs(gcv.coef_[small, :, 1:]).max() < 1.0
+    assert np.abs(gcv.predict(x[-3:]) - 0.5).max() < 0.05
+    # without the ridge the nearly collinear cluster's slopes blow up
+    plain = ClusteredAO(n_clusters=2, n_dims=3, n_blend=2, ridge=0.0).fit(x, ao)
+    assert np.abs(plain.coef_[small, :, 1:]).max() > 100.0
+
+
+def test_static_vertices_get_a_constant_model():
+    x, ao, _ = smooth()
+    model = ClusteredAO(3, 3).fit(x, ao)
+    static = model.static_mask_
+    assert static[:30].all() and not static[30:].any()
+    np.testing.assert_array_equal(model.coef_[:, static, 1:], 0.0)
+    np.testing.assert_allclose(model.coef_[:, static, 0], 1.0)
+
+
+def test_baselines_share_the_api_and_rank_sensibly():
+    x, ao, seq = smooth(f=900)
+    tr, te = seq < 4, seq >= 4
+    err = {}
+    for m in (StaticAO(), GlobalLinearAO(), NearestClusterAO(5, 3), ClusteredAO(5, 3)):
+        pred = m.fit(x[tr], ao[tr]).predict(x[te])
+        assert pred.shape == ao[te].shape and pred.dtype == np.float32
+        assert pred.min() >= 0 and pred.max() <= 1
+        err[type(m).__name__] = np.abs(pred - ao[te]).mean()
+    assert err["StaticAO"] > max(err["GlobalLinearAO"], err["ClusteredAO"])
+    g = GlobalLinearAO().fit(x, ao)
+    assert g.coef_.shape == (1, 300, 9) and g.n_dims_[0] <= 8
+
+
+def test_sample_weight_zero_drops_frames():
+    x, ao, _ = smooth()
+    w = np.ones(len(x))
+    w[::2] = 0
+    a = ClusteredAO(3, 3, n_init=2).fit(x, ao, sample_weight=w).coef_
+    assert np.isfinite(a).all()
+    with pytest.raises(AomitsubaError, match="sample_weight"):
+        ClusteredAO(3, 3).fit(x, ao, sample_weight=-w)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"n_clusters": 10}, "exceeds the 5 training frames"),
+    ({"n_dims": -1}, "n_dims must be an integer >= 0"),
+    ({"n_clusters": 0}, "n_clusters must be a positive integer"),
+    ({"n_blend": 0}, "n_blend"),
+    ({"ridge": -1.0}, "ridge"),
+])
+def test_bad_parameters_are_clear_errors(kwargs, match):
+    rng = np.random.default_rng(0)
+    with pytest.raises(AomitsubaError, match=match):
+        ClusteredAO(**{"n_clusters": 2, **kwargs}).fit(rng.normal(size=(5, 3)), rng.uniform(size=(5, 4)))
+
+
+def test_bad_input_shapes_are_clear_errors():
+    with pytest.raises(AomitsubaError, match="same F"):
+        ClusteredAO(2, 2).fit(np.zeros((5, 3)), np.zeros((4, 2)))
+    with pytest.raises(AomitsubaError, match="more than the distinct"):
+        ClusteredAO(3, 1).fit(np.zeros((5, 3)), np.zeros((5, 2)))
+    model = ClusteredAO(2, 1).fit(np.random.default_rng(0).normal(size=(9, 3)), np.zeros((9, 2)))
+    with pytest.raises(AomitsubaError, match="expects"):
+        model.predict(np.zeros((3, 4)))
