@@ -1,0 +1,172 @@
+"""Model files: a versioned, self-describing ``.npz`` (``allow_pickle=False``) with a checksum.
+
+``format`` = "aomitsuba-model", ``version`` = 1. Keys:
+
+===================  ==================  ===============================================
+key                  shape, dtype        meaning
+===================  ==================  ===============================================
+format, version      [] str, [] i64      file identity
+estimator            [] str              class name (ClusteredAO, StaticAO, ...)
+params               [] str              JSON of the estimator's ``get_params()``
+meta                 [] str              JSON: character name/hash, n_vertices, train spp, ...
+feature_mean_        [P] f32             see :mod:`aomitsuba.model.clustered`
+feature_scale_       [P] f32
+centers_             [K,P] f32
+cluster_scale_       [K] f32
+pca_mean_            [K,P] f32
+pca_components_      [K,D,P] f32
+n_dims_              [K] i32
+coef_                [K,V,D+1] f32
+static_mask_         [V] bool
+ridge_               [K] f64             chosen lambdas (diagnostic)
+checksum             [] str              sha256 over every other key (sorted): name,
+                                         dtype, shape, bytes
+===================  ==================  ===============================================
+
+``.aoz`` files (the export stage's compressed format) load through
+``aomitsuba.export.aoz.load_aoz``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import AomitsubaError, file_error
+
+FORMAT, VERSION = "aomitsuba-model", 1
+_STATE = {"feature_mean_": np.float32, "feature_scale_": np.float32, "centers_": np.float32,
+          "cluster_scale_": np.float32, "pca_mean_": np.float32, "pca_components_": np.float32,
+          "n_dims_": np.int32, "coef_": np.float32, "static_mask_": np.bool_, "ridge_": np.float64}
+
+
+def _checksum(arrays: dict) -> str:
+    h = hashlib.sha256()
+    for key in sorted(arrays):
+        a = np.ascontiguousarray(arrays[key])
+        h.update(f"{key}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _plain(o):
+    """JSON fallback for numpy scalars and arrays in params/meta."""
+    if isinstance(o, (np.generic, np.ndarray)):
+        return o.tolist()
+    raise TypeError(f"{type(o).__name__} is not JSON serializable")
+
+
+def save_model(model, path) -> Path:
+    """Write a fitted model atomically (temp file in the same folder, then rename)."""
+    from . import ESTIMATORS
+    path = Path(path)
+    name = type(model).__name__
+    if name not in ESTIMATORS or not hasattr(model, "coef_"):
+        raise AomitsubaError(f"{path}: can only save a fitted aomitsuba model, got {name}")
+    arrays = {"format": np.array(FORMAT), "version": np.array(VERSION, np.int64),
+              "estimator": np.array(name),
+              "params": np.array(json.dumps(model.get_params(), default=_plain)),
+              "meta": np.array(json.dumps(getattr(model, "meta_", {}), default=_plain))}
+    arrays.update({k: np.asarray(getattr(model, k), dt) for k, dt in _STATE.items()})
+    arrays["checksum"] = np.array(_checksum(arrays))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_model(path):
+    """Load a model file (``.npz``; ``.aoz`` through the export stage); validates everything."""
+    path = Path(path)
+    if path.suffix == ".aoz":
+        try:
+            from ..export.aoz import load_aoz
+        except ImportError:
+            raise file_error(path, ".aoz models need aomitsuba.export.aoz, not available") from None
+        return load_aoz(path)
+    if not path.is_file():
+        raise file_error(path, "no such model file")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError, KeyError) as e:
+        raise file_error(path, f"not a readable model file (truncated or corrupt: {e})") from None
+    return _from_arrays(path, arrays)
+
+
+def _from_arrays(path, arrays: dict):
+    from . import ESTIMATORS
+
+    def need(key):
+        if key not in arrays:
+            raise file_error(path, f"model file lacks {key!r}")
+        return arrays[key]
+
+    if str(need("format")) != FORMAT:
+        raise file_error(path, f"not an aomitsuba model (format {str(arrays['format'])!r})")
+    if int(need("version")) != VERSION:
+        raise file_error(path, f"model file version {int(arrays['version'])} is not supported "
+                               f"(this build reads version {VERSION})")
+    stored = str(need("checksum"))
+    if _checksum({k: v for k, v in arrays.items() if k != "checksum"}) != stored:
+        raise file_error(path, "checksum mismatch: the model file is corrupt")
+    name = str(need("estimator"))
+    if name not in ESTIMATORS:
+        raise file_error(path, f"unknown estimator {name!r}")
+    try:
+        model = ESTIMATORS[name](**json.loads(str(need("params"))))
+        model.meta_ = json.loads(str(need("meta")))
+    except (TypeError, ValueError) as e:
+        raise file_error(path, f"bad estimator parameters ({e})") from None
+    for key, dt in _STATE.items():
+        a = need(key)
+        if a.dtype != dt:
+            raise file_error(path, f"{key} has dtype {a.dtype}, expected {np.dtype(dt)}")
+        setattr(model, key, a)
+    _check_shapes(path, model)
+    return model
+
+
+def _check_shapes(path, m) -> None:
+    if m.coef_.ndim != 3 or m.centers_.ndim != 2:
+        raise file_error(path, f"coef_ {m.coef_.shape} / centers_ {m.centers_.shape} have the wrong rank")
+    k, v, d1 = m.coef_.shape
+    p = m.centers_.shape[1]
+    want = {"feature_mean_": (p,), "feature_scale_": (p,), "centers_": (k, p), "cluster_scale_": (k,),
+            "pca_mean_": (k, p), "pca_components_": (k, d1 - 1, p), "n_dims_": (k,),
+            "static_mask_": (v,), "ridge_": (k,)}
+    for key, shape in want.items():
+        if getattr(m, key).shape != shape:
+            raise file_error(path, f"{key} has shape {getattr(m, key).shape}, expected {shape}")
+    if k < 1 or ((m.n_dims_ < 0) | (m.n_dims_ > d1 - 1)).any() or not (m.cluster_scale_ > 0).all():
+        raise file_error(path, "inconsistent model state (cluster count, dims or scales)")
+    if not all(np.isfinite(getattr(m, key)).all() for key in _STATE if key != "static_mask_"):
+        raise file_error(path, "model state contains NaN or infinite values")
+
+
+def model_bytes(model) -> int:
+    """Bytes a renderer needs (float32): standardizer, centres, scales, PCA bases, the
+    coefficients of varying vertices (padded to D+1 per cluster), one number per static
+    vertex and a 1-bit static mask."""
+    k, v, d1 = model.coef_.shape
+    p = model.centers_.shape[1]
+    n_static = int(np.count_nonzero(model.static_mask_))
+    return state_bytes(k, d1 - 1, p, v, n_static)
+
+
+def state_bytes(k: int, d: int, p: int, v: int, n_static: int) -> int:
+    """:func:`model_bytes` from the sizes alone (K clusters, D dims, P features, V vertices)."""
+    floats = 2 * p + k * (2 * p + 1) + k * d * p + k * (v - n_static) * (d + 1) + n_static
+    return 4 * floats + 4 * k + (v + 7) // 8
