@@ -1,0 +1,87 @@
+"""Model selection: the smallest clustered model that meets an error budget.
+
+Candidates (clusters x dims) are tried in order of model size (:func:`~aomitsuba.model.io.
+state_bytes`, with the static vertices of the full data); each is scored by cross-validation
+with folds made of whole sequences (``GroupKFold`` on sequence ids: neighbouring frames are
+nearly equal, so random-frame folds would leak). The first candidate whose mean abs error
+over the held-out frames is <= ``max_error`` is the smallest that meets the budget; it is
+refitted on all frames. The table lists every candidate tried.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from sklearn.model_selection import GroupKFold
+
+from ..errors import AomitsubaError
+from .clustered import ClusteredAO, _weighted_mean_std
+from .io import state_bytes
+
+
+@dataclass
+class Selection:
+    """Result of :func:`select_model`: ``model`` (None if nothing met the budget), the
+    chosen table row and the table searched (dicts: clusters, dims, bytes, cv_mean_abs_error,
+    status)."""
+
+    model: ClusteredAO | None
+    best: dict | None
+    table: list[dict] = field(default_factory=list)
+
+
+def select_model(features, ao, sequence, max_error: float, max_bytes: int | None = None,
+                 clusters=(2, 5, 10, 15), dims=(2, 5, 10, 15), n_folds: int = 3,
+                 sample_weight=None, **params) -> Selection:
+    """Cross-validated search over clusters x dims (see the module docstring).
+
+    Args:
+        features: [F,P]; ao: [F,V]; sequence: [F] sequence id per frame (the CV groups).
+        max_error: budget on the cross-validated mean abs error.
+        max_bytes: optional budget on :func:`~aomitsuba.model.io.model_bytes`.
+        params: further ClusteredAO parameters (n_blend, ridge, random_state, ...).
+    """
+    x = np.asarray(features, np.float32)
+    a = np.asarray(ao, np.float32)
+    groups = np.asarray(sequence)
+    if groups.shape != (len(x),) or len(a) != len(x):
+        raise AomitsubaError(f"select_model: features {x.shape}, ao {a.shape} and sequence "
+                             f"{groups.shape} disagree in frames")
+    n_groups = len(np.unique(groups))
+    if n_groups < 2:
+        raise AomitsubaError("cross-validation by sequence needs at least 2 sequences, got "
+                             f"{n_groups}")
+    if not max_error > 0:
+        raise AomitsubaError(f"max_error must be > 0, got {max_error!r}")
+    w = np.ones(len(x)) if sample_weight is None else np.asarray(sample_weight, np.float64)
+    tol = params.get("static_tol", ClusteredAO().static_tol)
+    n_static = int((_weighted_mean_std(a, w)[1] < tol).sum())
+    p, v = x.shape[1], a.shape[1]
+    cands = sorted(((state_bytes(k, d, p, v, n_static), k, d) for k in clusters for d in dims))
+    folds = list(GroupKFold(n_splits=min(n_folds, n_groups)).split(x, groups=groups))
+    min_train = min(len(tr) for tr, _ in folds)
+
+    table, best = [], None
+    for nbytes, k, d in cands:
+        row = {"clusters": k, "dims": d, "bytes": nbytes, "cv_mean_abs_error": None}
+        table.append(row)
+        if max_bytes is not None and nbytes > max_bytes:
+            row["status"] = "over max_bytes"
+            continue
+        if k > min_train:
+            row["status"] = f"more clusters than the {min_train} frames of a fold"
+            continue
+        total = 0.0
+        for tr, te in folds:
+            m = ClusteredAO(n_clusters=k, n_dims=d, **params).fit(x[tr], a[tr], w[tr])
+            total += float(np.abs(m.predict(x[te]).astype(np.float64) - a[te]).sum())
+        row["cv_mean_abs_error"] = err = total / a.size
+        row["status"] = "meets" if err <= max_error else "over max_error"
+        if err <= max_error:
+            best = row
+            break
+    if best is None:
+        return Selection(None, None, table)
+    model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"], **params).fit(x, a, w)
+    return Selection(model, best, table)
