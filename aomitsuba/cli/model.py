@@ -1,7 +1,121 @@
-"""CLI commands of the model stage."""
+"""CLI commands of the model stage: ``aomitsuba fit`` and ``aomitsuba evaluate``."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
 
 import typer
+
+from ..errors import AomitsubaError
+
+METHODS = ("clustered", "global-linear", "static", "nearest-cluster")
+
+
+def _ints(text: str, what: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(t) for t in text.split(",") if t.strip())
+    except ValueError:
+        raise AomitsubaError(f"{what} must be comma-separated integers, got {text!r}") from None
+
+
+def _estimator(method: str, clusters: int, dims: int, blend: int, seed: int):
+    from .. import model as m
+    if method == "clustered":
+        return m.ClusteredAO(n_clusters=clusters, n_dims=dims, n_blend=blend, random_state=seed)
+    if method == "nearest-cluster":
+        return m.NearestClusterAO(n_clusters=clusters, n_dims=dims, random_state=seed)
+    if method == "global-linear":
+        return m.GlobalLinearAO()
+    if method == "static":
+        return m.StaticAO()
+    raise AomitsubaError(f"unknown --method {method!r} (one of {', '.join(METHODS)})")
+
+
+def _print_table(rows: list[dict]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+    t = Table(title="model search (cross-validated by sequence, smallest first)")
+    for col in ("clusters", "dims", "bytes", "CV mean abs error", "status"):
+        t.add_column(col, justify="right" if col != "status" else "left")
+    for r in rows:
+        e = r["cv_mean_abs_error"]
+        t.add_row(str(r["clusters"]), str(r["dims"]), f"{r['bytes']:,}",
+                  "-" if e is None else f"{e:.5f}", r["status"])
+    Console().print(t)
+
+
+def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `dataset export`)"),
+        out: Path = typer.Option(..., "--out", help="model file to write (.npz)"),
+        method: str = typer.Option("clustered", help="clustered|global-linear|static|nearest-cluster"),
+        clusters: int = typer.Option(5, help="k-means clusters K"),
+        dims: int = typer.Option(5, help="PCA dims per cluster D"),
+        blend: int = typer.Option(3, help="clusters blended per pose (clustered only)"),
+        auto: bool = typer.Option(False, "--auto", help="search clusters x dims for the smallest model"),
+        max_error: float = typer.Option(None, help="--auto: budget on CV mean abs error"),
+        max_bytes: int = typer.Option(None, help="--auto: budget on model bytes"),
+        grid_clusters: str = typer.Option("2,5,10,15", help="--auto: clusters to try"),
+        grid_dims: str = typer.Option("2,5,10,15", help="--auto: dims to try"),
+        folds: int = typer.Option(3, help="--auto: cross-validation folds (by sequence)"),
+        seed: int = typer.Option(0, help="k-means seed")) -> None:
+    """Fit an AO model to a baked dataset."""
+    from ..model.data import load_training_data
+    from ..model.io import model_bytes, save_model
+    from ..model.select import select_model
+
+    features, ao, _, _, sequence, meta = load_training_data(ds)
+    t0 = time.perf_counter()
+    if auto:
+        if max_error is None:
+            raise AomitsubaError("--auto needs --max-error")
+        sel = select_model(features, ao, sequence, max_error, max_bytes,
+                           clusters=_ints(grid_clusters, "--grid-clusters"),
+                           dims=_ints(grid_dims, "--grid-dims"), n_folds=folds,
+                           n_blend=blend, random_state=seed)
+        _print_table(sel.table)
+        if sel.model is None:
+            raise AomitsubaError(f"{ds}: no model in the grid meets --max-error {max_error}"
+                                 + (f" within --max-bytes {max_bytes}" if max_bytes else ""))
+        model = sel.model
+    else:
+        model = _estimator(method, clusters, dims, blend, seed).fit(features, ao)
+    model.meta_ = {"train_dataset": str(ds), "character": meta.get("character"),
+                   "character_hash": meta.get("character_hash"), "n_vertices": int(ao.shape[1]),
+                   "train_spp": meta.get("spp"), "train_frames": int(len(ao)),
+                   "fit_seconds": round(time.perf_counter() - t0, 3)}
+    save_model(model, out)
+    print(f"{out}: {type(model).__name__} K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1} "
+          f"{model_bytes(model):,} bytes, fitted on {len(ao)} frames x {ao.shape[1]} vertices "
+          f"in {model.meta_['fit_seconds']:.1f} s")
+
+
+def evaluate(model_path: Path = typer.Argument(..., metavar="MODEL", help="model file"),
+             ds: Path = typer.Argument(..., help="dataset to score against"),
+             as_json: bool = typer.Option(False, "--json", help="print JSON"),
+             backend: str = typer.Option("drjit", help="drjit|numpy")) -> None:
+    """Score a model against a dataset's AO."""
+    from ..model.data import check_character, load_training_data
+    from ..model.evaluate import evaluate_model
+    from ..model.io import load_model
+
+    model = load_model(model_path)
+    features, ao, std_error, labels, _, meta = load_training_data(ds)
+    check_character(model, meta, ds)
+    rep = evaluate_model(model, features, ao, std_error, labels, meta.get("spp"), backend)
+    if as_json:
+        print(json.dumps(rep, indent=2))
+        return
+    noise = "unknown" if rep["gt_noise"] is None else f"{rep['gt_noise']:.4f}"
+    print(f"{model_path} on {ds}: mean abs error {rep['mean_abs_error']:.5f}, rmse {rep['rmse']:.5f}, "
+          f"p99 {rep['p99_abs_error']:.4f}, max {rep['max_abs_error']:.4f} "
+          f"({rep['frames']} frames x {rep['vertices']} vertices; GT {rep['gt_spp']} spp, noise {noise})")
+    for name, err in rep.get("per_class", {}).items():
+        print(f"  {name}: {err:.5f}")
+    print(f"  model {rep['model_bytes']:,} bytes, {rep['eval_ms_per_frame']:.3f} ms/frame ({backend})")
 
 
 def register(app: typer.Typer) -> None:
     """Add this stage's commands to the main app."""
+    app.command("fit")(fit)
+    app.command("evaluate")(evaluate)

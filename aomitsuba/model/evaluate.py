@@ -86,3 +86,27 @@ def error_report(pred: np.ndarray, ao: np.ndarray, labels=None) -> dict:
         labels = np.asarray(labels).astype(str)
         rep["per_class"] = {str(c): float(err[labels == c].mean()) for c in np.unique(labels)}
     return rep
+
+
+def evaluate_model(model, features, ao, std_error=None, labels=None, spp=None,
+                   backend: str = "drjit") -> dict:
+    """The ``aomitsuba evaluate`` report of a model on a dataset (see the CLI for the keys).
+
+    ``eval_ms_per_frame`` times one pass over all frames after a short warm-up (which also
+    compiles the Dr.Jit kernel), blending weights included.
+    """
+    import time
+
+    from .io import model_bytes
+    predict(model, features[: min(len(features), 8)], backend=backend)
+    t0 = time.perf_counter()
+    pred = predict(model, features, backend=backend)
+    elapsed = time.perf_counter() - t0
+    rep = error_report(pred, ao, labels)
+    noise = None
+    if std_error is not None and np.isfinite(std_error).any():
+        noise = float(np.nanmean(std_error))
+    rep.update({"frames": int(ao.shape[0]), "vertices": int(ao.shape[1]),
+                "model_bytes": int(model_bytes(model)), "eval_ms_per_frame": 1e3 * elapsed / len(ao),
+                "gt_spp": spp, "gt_noise": noise})
+    return rep

@@ -1,0 +1,103 @@
+"""Training/test data for the model stage: one loader over the bake stage's datasets.
+
+Accepts the bake stage's zarr v3 dataset (through ``aomitsuba.bake.dataset.Dataset.open``)
+and the plain ``.npz`` written by ``aomitsuba dataset export``: keys ``ao`` [F,V],
+``std_error`` [F,V], ``features`` [F,P], ``frame_index`` [F], ``labels`` [F], optionally
+``sequence`` [F] and ``attrs`` (a JSON string of the dataset's attributes: ``spp``,
+``character``, ``character_hash``, ...). Without ``sequence``, a new sequence starts wherever
+``frame_index`` does not step by +1 or the label changes.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import AomitsubaError, file_error
+
+_KEYS = ("ao", "std_error", "features", "labels", "sequence", "frame_index")
+
+
+def load_training_data(path):
+    """Load a dataset for fitting or scoring.
+
+    Returns:
+        features [F,P] f32, ao [F,V] f32, std_error [F,V] f32, labels [F] str,
+        sequence [F] i64, meta (dict: path, spp, character, character_hash, n_vertices, ...).
+    """
+    path = Path(path)
+    if not path.exists():
+        raise file_error(path, "no such dataset")
+    if path.suffix == ".npz":
+        arrays, attrs = _read_npz(path)
+    else:
+        arrays, attrs = _read_zarr(path)
+    for key in ("ao", "features", "labels", "frame_index"):
+        if key not in arrays:
+            raise file_error(path, f"dataset lacks {key!r}")
+    ao = np.asarray(arrays["ao"], np.float32)
+    features = np.asarray(arrays["features"], np.float32)
+    f = len(ao)
+    std = np.asarray(arrays.get("std_error", np.full_like(ao, np.nan)), np.float32)
+    labels = np.asarray(arrays["labels"]).astype(str)
+    frame_index = np.asarray(arrays["frame_index"], np.int64)
+    seq = arrays.get("sequence")
+    sequence = _infer_sequences(frame_index, labels) if seq is None else np.asarray(seq, np.int64)
+    if ao.ndim != 2 or features.ndim != 2 or std.shape != ao.shape or len(features) != f \
+            or any(a.shape != (f,) for a in (labels, frame_index, sequence)):
+        raise file_error(path, f"inconsistent shapes: ao {ao.shape}, features {features.shape}, "
+                               f"std_error {std.shape}, labels {labels.shape}, sequence {sequence.shape}")
+    if f == 0:
+        raise file_error(path, "dataset has no frames")
+    if not (np.isfinite(ao).all() and np.isfinite(features).all()):
+        raise file_error(path, "ao or features hold NaN/inf (an unfinished bake?)")
+    meta = {"path": str(path), "n_vertices": int(ao.shape[1]), "frames": int(f)}
+    meta.update({k: v for k, v in attrs.items() if isinstance(v, (str, int, float, bool))})
+    return features, ao, std, labels, sequence, meta
+
+
+def _read_npz(path: Path):
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as e:
+        raise file_error(path, f"not a readable dataset .npz ({e})") from None
+    attrs = {}
+    if "attrs" in arrays:
+        try:
+            attrs = json.loads(str(arrays.pop("attrs")))
+        except ValueError as e:
+            raise file_error(path, f"attrs is not JSON ({e})") from None
+    return arrays, attrs
+
+
+def _read_zarr(path: Path):
+    try:
+        from ..bake.dataset import Dataset
+    except ImportError:
+        raise file_error(path, "zarr datasets need aomitsuba.bake.dataset (not available in "
+                               "this build); pass the .npz from `aomitsuba dataset export`") from None
+    ds = Dataset.open(path)
+    arrays = {k: np.asarray(getattr(ds, k)) for k in _KEYS if getattr(ds, k, None) is not None}
+    return arrays, dict(getattr(ds, "attrs", {}))
+
+
+def _infer_sequences(frame_index: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Sequence ids [F]: a new one wherever frame_index does not step by 1 or the label changes."""
+    brk = np.ones(len(frame_index), bool)
+    brk[1:] = (np.diff(frame_index) != 1) | (labels[1:] != labels[:-1])
+    return np.cumsum(brk) - 1
+
+
+def check_character(model, meta: dict, where) -> None:
+    """Refuse to score/fit-compare a model on another character's data (hash or vertex count)."""
+    mm = getattr(model, "meta_", {}) or {}
+    v = model.coef_.shape[1]
+    if meta.get("n_vertices", v) != v:
+        raise AomitsubaError(f"{where}: dataset has {meta['n_vertices']} vertices, the model {v}")
+    a, b = mm.get("character_hash"), meta.get("character_hash")
+    if a and b and a != b:
+        raise AomitsubaError(f"{where}: dataset character hash {b} differs from the model's {a}")

@@ -1,0 +1,84 @@
+import json
+
+import numpy as np
+import pytest
+
+from aomitsuba.cli import main
+from aomitsuba.model.data import load_training_data
+from aomitsuba.model.io import load_model
+
+from model_data import smooth
+
+
+def _dataset(path, v=300, character_hash="00ff", with_sequence=True):
+    x, ao, seq = smooth(f=600, v=v)
+    arrays = dict(ao=ao, std_error=np.full_like(ao, 0.003), features=x, frame_index=np.arange(600) % 100,
+                  labels=np.where(seq % 2 == 0, "walk", "run"),
+                  attrs=json.dumps({"spp": 4096, "character": "synthetic", "character_hash": character_hash}))
+    if with_sequence:
+        arrays["sequence"] = seq
+    np.savez(path, **arrays)
+    return path
+
+
+@pytest.mark.parametrize("method", ["clustered", "global-linear", "static", "nearest-cluster"])
+def test_fit_then_evaluate_json(tmp_path, capsys, method):
+    ds = _dataset(tmp_path / "ds.npz")
+    out = tmp_path / "m.npz"
+    assert main(["fit", str(ds), "--method", method, "--clusters", "3", "--dims", "2", "--out", str(out)]) == 0
+    model = load_model(out)
+    assert model.meta_["character_hash"] == "00ff" and model.meta_["train_spp"] == 4096
+    capsys.readouterr()
+    assert main(["evaluate", str(out), str(ds), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert set(rep) == {"mean_abs_error", "rmse", "p99_abs_error", "max_abs_error", "per_class", "frames",
+                        "vertices", "model_bytes", "eval_ms_per_frame", "gt_spp", "gt_noise"}
+    assert set(rep["per_class"]) == {"walk", "run"} and rep["frames"] == 600 and rep["vertices"] == 300
+    assert rep["gt_spp"] == 4096 and rep["gt_noise"] == pytest.approx(0.003)
+    assert 0 < rep["mean_abs_error"] <= rep["p99_abs_error"] <= rep["max_abs_error"]
+
+
+def test_fit_auto_prints_the_table(tmp_path, capsys):
+    ds = _dataset(tmp_path / "ds.npz")
+    out = tmp_path / "m.npz"
+    assert main(["fit", str(ds), "--auto", "--max-error", "0.05", "--grid-clusters", "2,3",
+                 "--grid-dims", "1,2", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "model search" in text and "meets" in text
+    assert load_model(out).n_clusters in (2, 3)
+    assert main(["fit", str(ds), "--auto", "--max-error", "1e-6", "--grid-clusters", "2",
+                 "--grid-dims", "1", "--out", str(tmp_path / "n.npz")]) == 1
+    assert "no model in the grid meets" in capsys.readouterr().err
+    assert not (tmp_path / "n.npz").exists()
+
+
+def test_evaluate_refuses_another_character(tmp_path, capsys):
+    out = tmp_path / "m.npz"
+    assert main(["fit", str(_dataset(tmp_path / "a.npz")), "--method", "static", "--out", str(out)]) == 0
+    other = _dataset(tmp_path / "b.npz", character_hash="beef")
+    assert main(["evaluate", str(out), str(other)]) == 1
+    assert "character hash beef differs" in capsys.readouterr().err
+    fewer = _dataset(tmp_path / "c.npz", v=200, character_hash="00ff")
+    assert main(["evaluate", str(out), str(fewer)]) == 1
+    assert "200 vertices, the model 300" in capsys.readouterr().err
+
+
+def test_bad_inputs_are_one_line_errors(tmp_path, capsys):
+    ds = _dataset(tmp_path / "ds.npz")
+    assert main(["fit", str(ds), "--clusters", "601", "--out", str(tmp_path / "m.npz")]) == 1
+    assert main(["fit", str(ds), "--dims", "-1", "--out", str(tmp_path / "m.npz")]) == 1
+    assert main(["fit", str(ds), "--method", "magic", "--out", str(tmp_path / "m.npz")]) == 1
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    assert main(["fit", str(tmp_path / "junk.npz"), "--out", str(tmp_path / "m.npz")]) == 1
+    assert main(["evaluate", str(tmp_path / "junk.npz"), str(ds)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 5 and all(line.startswith("aomitsuba: error: ") for line in err)
+    assert "exceeds the 600" in err[0] and "n_dims" in err[1] and "magic" in err[2]
+    assert "junk.npz" in err[3] and "junk.npz" in err[4]
+
+
+def test_sequences_are_inferred_without_the_key(tmp_path):
+    ds = _dataset(tmp_path / "ds.npz", with_sequence=False)
+    *_, labels, sequence, meta = load_training_data(ds)
+    # frame_index restarts every 100 frames and the label changes every 100: 6 sequences
+    assert len(np.unique(sequence)) == 6 and meta["spp"] == 4096
