@@ -1,0 +1,246 @@
+"""glTF 2.0 binary (``.glb``): the character's skinned rest mesh with the AO model attached.
+
+Mesh: POSITION, NORMAL, indices, and the skin: one node per bone (hierarchy and rest
+transforms from the skeleton), ``JOINTS_0``/``WEIGHTS_0`` the 4 largest influences
+renormalized to sum 1, ``inverseBindMatrices`` the inverse rest matrices. aomitsuba is
+Z up, glTF Y up: the joints hang under a node ``armature`` rotating -90 deg about X, so
+``(x, y, z) -> (x, z, -y)`` (the character faces +Z, glTF's front).
+
+AO model, under ``meshes[0].extras["aomitsuba"]``:
+
+- per-vertex coefficients as custom attributes ``_AO_COEF0``, ``_AO_COEF1``, ... (VEC4):
+  each vertex's [K, D+1] coefficients flattened cluster-major and zero-padded to a multiple
+  of 4. Encoding ``float32`` (FLOAT), ``unorm8`` (normalized UNSIGNED_BYTE ``n = q/255``,
+  ``c = q * scale[k,j] + offset[k,j]``, per-column parameters) or ``float16`` (UNSIGNED_SHORT
+  holding IEEE half bits: glTF has no half-float accessors). Static vertices are not pruned
+  here (attributes cover every vertex).
+- the per-cluster arrays (``centers_``, ``pca_components_``, ``cluster_scale_``,
+  ``feature_mean_``, ...; the model's ``static_mask_`` bit-packed; u8 ``scale``/``offset``)
+  as raw little-endian buffer views, each described as ``{"bufferView", "dtype", "shape"}``;
+  the estimator parameters (``n_blend``, ``blend_width``, ...) and the blending formula.
+
+:func:`read_glb` rebuilds the fitted model from such a file.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from ..errors import AomitsubaError, file_error
+from . import quantize as qz
+from . import state as st
+from .aoz import write_atomic
+
+SCHEMA_VERSION = 1
+_ENC = {"f32": "float32", "f16": "float16", "u8": "unorm8"}
+_FORMULA = ("AO = clamp(sum_i w_i (c[k_i,v,0] + c[k_i,v,1:] . y_i), 0, 1); idx, w, y from the pose "
+            "as in aomitsuba.model.clustered.blend_weights")
+FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
+ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
+_Z_UP_TO_Y_UP = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], np.float64)  # (x,y,z) -> (x,z,-y)
+
+
+def _quat_xyzw(r: np.ndarray) -> list[float]:
+    """Unit quaternion (x, y, z, w) of a rotation matrix [3,3]."""
+    m = np.asarray(r, np.float64)
+    t = np.trace(m)
+    if t > 0:
+        s = 2 * np.sqrt(1 + t)
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4]
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2 * np.sqrt(1 + m[i, i] - m[j, j] - m[k, k])
+        q = [0.0] * 4
+        q[i], q[j], q[k] = s / 4, (m[j, i] + m[i, j]) / s, (m[k, i] + m[i, k]) / s
+        q[3] = (m[k, j] - m[j, k]) / s
+    q = np.asarray(q) / np.linalg.norm(q)
+    return [float(v) for v in q]
+
+
+class _Blob:
+    """The binary chunk: appends 4-byte aligned buffer views."""
+
+    def __init__(self, gltf):
+        self.gltf, self.data = gltf, bytearray()
+
+    def view(self, a: np.ndarray, target: int | None = None) -> int:
+        import pygltflib as g
+        raw = np.ascontiguousarray(a).astype(a.dtype.newbyteorder("<"), copy=False).tobytes()
+        self.data += b"\0" * (-len(self.data) % 4)
+        self.gltf.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(self.data),
+                                                  byteLength=len(raw), target=target))
+        self.data += raw
+        return len(self.gltf.bufferViews) - 1
+
+    def accessor(self, a: np.ndarray, ctype: int, atype: str, target: int | None,
+                 normalized: bool = False, minmax: bool = False) -> int:
+        import pygltflib as g
+        acc = g.Accessor(bufferView=self.view(a, target), componentType=ctype, count=len(a),
+                         type=atype, normalized=normalized or None)
+        if minmax:
+            acc.min = [float(v) for v in a.min(axis=0)]
+            acc.max = [float(v) for v in a.max(axis=0)]
+        self.gltf.accessors.append(acc)
+        return len(self.gltf.accessors) - 1
+
+
+def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) -> bytes:
+    """Encode the character's skinned rest mesh and ``model`` as a ``.glb``."""
+    import pygltflib as g
+
+    from ..character.skinning import top_influences, vertex_normals
+
+    if format == "u8" and scheme != "column":
+        raise AomitsubaError("glTF export stores 8-bit coefficients with per-column parameters "
+                             "only (scheme 'column')")
+    state = st.model_state(model)
+    size = st.check_state(state, "model")
+    V = character.n_vertices
+    if size["V"] != V:
+        raise AomitsubaError(f"the model has {size['V']} vertices, character {character.name!r} "
+                             f"has {V}")
+    q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme, prune=False)
+    gl = g.GLTF2(asset=g.Asset(version="2.0", generator="aomitsuba"))
+    blob = _Blob(gl)
+
+    # rest mesh, Y up
+    c = _Z_UP_TO_Y_UP
+    pos = (np.asarray(character.vertices, np.float64) @ c.T).astype(np.float32)
+    nrm = vertex_normals(character.vertices, character.faces).astype(np.float64)
+    bad = np.linalg.norm(nrm, axis=1) < 0.5
+    nrm[bad] = (0, 0, 1)  # vertices on no triangle: any unit normal (glTF requires unit length)
+    nrm = (nrm @ c.T).astype(np.float32)
+    faces = np.asarray(character.faces)
+    idx_dtype, idx_type = (np.uint16, USHORT) if V < 65535 else (np.uint32, UINT)
+    attrs = {"POSITION": blob.accessor(pos, FLOAT, "VEC3", ARRAY_BUFFER, minmax=True),
+             "NORMAL": blob.accessor(nrm, FLOAT, "VEC3", ARRAY_BUFFER)}
+    joints, weights = top_influences(character.weights, 4)
+    joints = np.pad(joints, ((0, 0), (0, 4 - joints.shape[1])))
+    weights = np.pad(weights, ((0, 0), (0, 4 - weights.shape[1])))
+    weights = (weights / weights.sum(1, keepdims=True)).astype(np.float32)
+    J = len(character.skeleton)
+    jtype, jdtype = (UBYTE, np.uint8) if J <= 256 else (USHORT, np.uint16)
+    attrs["JOINTS_0"] = blob.accessor(joints.astype(jdtype), jtype, "VEC4", ARRAY_BUFFER)
+    attrs["WEIGHTS_0"] = blob.accessor(weights, FLOAT, "VEC4", ARRAY_BUFFER)
+
+    # AO coefficients as custom attributes
+    K, _, D1 = q.shape
+    flat = q.data.reshape(V, K * D1)
+    flat = np.pad(flat, ((0, 0), (0, -flat.shape[1] % 4)))
+    names = []
+    for i in range(flat.shape[1] // 4):
+        col = np.ascontiguousarray(flat[:, 4 * i:4 * i + 4])
+        if format == "f32":
+            a = blob.accessor(col, FLOAT, "VEC4", ARRAY_BUFFER)
+        elif format == "f16":
+            a = blob.accessor(col.view(np.uint16), USHORT, "VEC4", ARRAY_BUFFER)
+        else:
+            a = blob.accessor(col, UBYTE, "VEC4", ARRAY_BUFFER, normalized=True)
+        names.append(f"_AO_COEF{i}")
+        attrs[names[-1]] = a
+
+    arrays = {n: state[n] for n in st.CLUSTER_ARRAYS}
+    arrays["static_mask_bits"] = np.packbits(state["static_mask_"])
+    if format == "u8":
+        arrays["scale"], arrays["offset"] = q.scale, q.offset
+    described = {n: {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
+                 for n, a in arrays.items()}
+    extras = {"aomitsuba": {
+        "schema_version": SCHEMA_VERSION, "model": {"class": "ClusteredAO", "params": st.model_params(model)},
+        "character": {"name": character.name, "hash": character.content_hash},
+        "sizes": {k: size[k] for k in ("K", "V", "D", "P")}, "n_blend": min(int(getattr(model, "n_blend", 1)), K),
+        "formula": _FORMULA,
+        "coefficients": {"attributes": names, "encoding": _ENC[format],
+                         "layout": "per vertex [K, D+1] cluster-major, zero-padded to a multiple of 4",
+                         "dequantize": {"f32": "c = value", "f16": "c = half(bits)",
+                                        "u8": "c = round(n * 255) * scale[k,j] + offset[k,j]"}[format]},
+        "arrays": described}}
+
+    prim = g.Primitive(attributes=g.Attributes(**{k: v for k, v in attrs.items() if not k.startswith("_")}),
+                       indices=blob.accessor(faces.astype(idx_dtype).reshape(-1), idx_type, "SCALAR",
+                                             ELEMENT_ARRAY_BUFFER), mode=4)
+    for k, v in attrs.items():
+        if k.startswith("_"):
+            setattr(prim.attributes, k, v)
+    gl.meshes.append(g.Mesh(name=character.name, primitives=[prim], extras=extras))
+
+    # skeleton: nodes 0..J-1 are the bones (rest frames in Y up), node J the skinned mesh
+    sk = character.skeleton
+    c4 = np.eye(4)
+    c4[:3, :3] = c
+    rest = c4 @ sk.rest_matrices
+    roots = [j for j in range(J) if sk.parents[j] < 0]
+    for j in range(J):
+        p = sk.parents[j]
+        local = rest[j] if p < 0 else np.linalg.solve(rest[p], rest[j])
+        gl.nodes.append(g.Node(name=sk.names[j], translation=[float(v) for v in local[:3, 3]],
+                               rotation=_quat_xyzw(local[:3, :3]),
+                               children=sk.children(j) or None))
+    ibm = np.linalg.inv(rest).transpose(0, 2, 1).astype(np.float32)  # column-major
+    gl.skins.append(g.Skin(name="skeleton", joints=list(range(J)),
+                           skeleton=roots[0] if len(roots) == 1 else None,
+                           inverseBindMatrices=blob.accessor(ibm, FLOAT, "MAT4", None)))
+    gl.nodes.append(g.Node(name=character.name, mesh=0, skin=0))
+    gl.scenes.append(g.Scene(nodes=roots + [J]))
+    gl.scene = 0
+    gl.buffers.append(g.Buffer(byteLength=len(blob.data)))
+    gl.set_binary_blob(bytes(blob.data))
+    return b"".join(gl.save_to_bytes())
+
+
+def save_glb(model, character, path, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) -> int:
+    """Write the ``.glb`` atomically; returns its size in bytes."""
+    data = glb_bytes(model, character, format, scheme)
+    write_atomic(path, data)
+    return len(data)
+
+
+def _view(gl, blob: bytes, i: int) -> bytes:
+    bv = gl.bufferViews[i]
+    return blob[(bv.byteOffset or 0):(bv.byteOffset or 0) + bv.byteLength]
+
+
+def read_glb(path):
+    """Rebuild the fitted ``ClusteredAO`` stored in a ``.glb`` written by :func:`save_glb`."""
+    import pygltflib as g
+    try:
+        gl = g.GLTF2().load_binary(str(path))
+        blob = gl.binary_blob()
+        info = gl.meshes[0].extras["aomitsuba"]
+        if info["schema_version"] != SCHEMA_VERSION:
+            raise file_error(path, f"unsupported aomitsuba glTF schema version {info['schema_version']!r}")
+        arrays = {n: np.frombuffer(_view(gl, blob, d["bufferView"]), np.dtype(d["dtype"]).newbyteorder("<"))
+                  .astype(d["dtype"]).reshape(d["shape"]) for n, d in info["arrays"].items()}
+        K, V, D = (int(info["sizes"][k]) for k in ("K", "V", "D"))
+        prim = gl.meshes[0].primitives[0]
+        cols = []
+        for name in info["coefficients"]["attributes"]:
+            acc = gl.accessors[getattr(prim.attributes, name)]
+            dtype = {FLOAT: np.float32, UBYTE: np.uint8, USHORT: np.uint16}[acc.componentType]
+            cols.append(np.frombuffer(_view(gl, blob, acc.bufferView), dtype).reshape(acc.count, 4))
+        enc = info["coefficients"]["encoding"]
+    except AomitsubaError:
+        raise
+    except Exception as e:  # malformed glb/JSON/extras: one line naming the file
+        raise file_error(path, f"not an aomitsuba glTF model ({type(e).__name__}: {e})") from None
+    flat = np.concatenate(cols, axis=1)[:, :K * (D + 1)]
+    fmt = {v: k for k, v in _ENC.items()}[enc]
+    data = (flat.view(np.float16) if fmt == "f16" else flat).reshape(V, K, D + 1)
+    q = qz.QuantizedCoef(fmt, "column" if fmt == "u8" else "", np.zeros(V, bool),
+                         np.zeros(0, data.dtype), np.ascontiguousarray(data),
+                         arrays.get("scale"), arrays.get("offset"),
+                         np.float32(1) if fmt == "u8" else None, np.float32(0) if fmt == "u8" else None)
+    state = {n: arrays[n] for n in st.CLUSTER_ARRAYS}
+    state["coef_"] = qz.dequantize(q)
+    state["static_mask_"] = np.unpackbits(arrays["static_mask_bits"], count=V).astype(bool)
+    st.check_state(state, path)
+    return st.build_model(info["model"]["params"], state)
+
+
+def extras_json(path) -> dict:
+    """The ``extras["aomitsuba"]`` block of a ``.glb`` (for inspection)."""
+    import pygltflib as g
+    return json.loads(json.dumps(g.GLTF2().load_binary(str(path)).meshes[0].extras["aomitsuba"]))
