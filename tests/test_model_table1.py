@@ -1,0 +1,52 @@
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from model_data import smooth
+
+_SPEC = importlib.util.spec_from_file_location("table1", Path(__file__).parents[1] / "scripts" / "table1.py")
+table1 = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(table1)
+
+
+def _write(path, x, ao, seq, spp):
+    np.savez(path, ao=ao, std_error=np.full_like(ao, 0.002), features=x, frame_index=np.arange(len(x)),
+             labels=np.full(len(x), "walk"), sequence=seq, attrs=json.dumps({"spp": spp}))
+    return path
+
+
+@pytest.fixture(scope="module")
+def sets(tmp_path_factory):
+    d = tmp_path_factory.mktemp("t1")
+    x, ao, seq = smooth(f=600, v=60)
+    tr, te = seq < 4, seq >= 4            # held-out sequences
+    return (_write(d / "train.npz", x[tr], ao[tr], seq[tr], 256),
+            _write(d / "test.npz", x[te], ao[te], seq[te], 4096),
+            _write(d / "test_low.npz", x[te], ao[te], seq[te], 1024))
+
+
+def test_table1_on_a_tiny_synthetic_dataset(tmp_path, sets):
+    train, test, _ = sets
+    out = tmp_path / "table1"
+    assert table1.main(["--train", str(train), "--test", str(test), "--out", str(out)]) == 0
+    res = json.loads(out.with_suffix(".json").read_text())
+    assert [(r["clusters"], r["dims"]) for r in res["grid"]] == [(k, d) for k in (5, 10, 15) for d in (5, 10, 15)]
+    assert [b["method"] for b in res["baselines"]] == ["static", "global-linear"]
+    assert res["train"]["spp"] == 256 and res["test"]["spp"] == 4096
+    assert res["test"]["gt_noise"] == pytest.approx(0.002)
+    r55 = res["grid"][0]
+    assert r55["paper_error"] == 0.011 and r55["paper_mb"] == 4.5
+    assert 0 < r55["mean_abs_error"] < res["baselines"][0]["mean_abs_error"]
+    assert r55["bytes_per_vertex"] == pytest.approx(r55["bytes"] / 60)
+    md = out.with_suffix(".md").read_text()
+    assert "| 15 | 15 |" in md and "global-linear" in md and "nearest cluster" in md
+
+
+def test_table1_refuses_a_noisy_test_set(tmp_path, sets, capsys):
+    train, _, low = sets
+    assert table1.main(["--train", str(train), "--test", str(low), "--out", str(tmp_path / "t")]) == 1
+    assert "needs >= 4096" in capsys.readouterr().err
+    assert not (tmp_path / "t.md").exists()
