@@ -1,3 +1,4 @@
+import copy
 import json
 import zipfile
 
@@ -15,13 +16,16 @@ from aomitsuba.model import ClusteredAO
                                         ("u8", "vertex_cluster")])
 def test_round_trip(tmp_path, fmt, scheme):
     model, x, _ = fitted()
+    model = copy.copy(model)
+    model.meta_ = {"character": "synthetic", "character_hash": "0" * 16, "train_spp": 64}
     path = tmp_path / f"m.{fmt}.aoz"
-    size = save_aoz(model, path, fmt, scheme, character={"name": "synthetic", "hash": "0" * 16})
+    size = save_aoz(model, path, fmt, scheme)
     assert size == path.stat().st_size
     loaded = load_aoz(path)
     assert isinstance(loaded, ClusteredAO)
     assert loaded.get_params() == model.get_params()
-    for n in ("centers_", "pca_components_", "feature_scale_", "n_dims_", "static_mask_"):
+    assert loaded.meta_ == model.meta_
+    for n in ("centers_", "pca_components_", "feature_scale_", "n_dims_", "static_mask_", "ridge_"):
         assert np.array_equal(getattr(loaded, n), getattr(model, n))
     expect = qz.quantized_model(model, qz.quantize(model.coef_, model.static_mask_, fmt, scheme))
     assert np.array_equal(loaded.coef_, expect.coef_)
@@ -29,6 +33,20 @@ def test_round_trip(tmp_path, fmt, scheme):
     m = loaded.export_manifest_
     assert m["quantization"]["format"] == fmt and m["character"]["hash"] == "0" * 16
     assert m["sizes"] == {"K": 4, "V": 400, "D": 3, "P": 12}
+
+
+def test_baseline_and_model_io(tmp_path):
+    """Baselines share the state; load_model dispatches .aoz; a loaded .aoz saves as .npz."""
+    from aomitsuba.model import StaticAO
+    from aomitsuba.model.io import load_model, save_model
+    _, x, ao = fitted()
+    static = StaticAO().fit(x, ao)
+    save_aoz(static, tmp_path / "s.aoz", "f16")
+    loaded = load_model(tmp_path / "s.aoz")
+    assert type(loaded) is StaticAO
+    assert np.abs(loaded.predict(x[:3]) - static.predict(x[:3])).max() < 1e-3
+    save_model(loaded, tmp_path / "s.npz")
+    assert np.array_equal(load_model(tmp_path / "s.npz").coef_, loaded.coef_)
 
 
 def test_files_shrink(tmp_path):

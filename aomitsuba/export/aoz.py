@@ -3,8 +3,8 @@
 A zip (deflate) of ``.npy`` arrays (read with ``allow_pickle=False``) and ``manifest.json``::
 
     {"format": "aomitsuba-aoz", "schema_version": 1,
-     "model": {"class": "ClusteredAO", "params": {...}},
-     "character": {"name": ..., "hash": ...} or null,
+     "model": {"class": "ClusteredAO", "params": {...}, "meta": {...}},
+     "character": {"name": ..., "hash": ...} (from the model's meta_),
      "sizes": {"K", "V", "D", "P"},
      "quantization": {"format": "f32|f16|u8", "scheme": "column|vertex_cluster|",
                       "n_static": ..., "error_bound": "<text>"},
@@ -52,17 +52,21 @@ _COEF_ARRAYS = {"f32": ("data", "static_bits", "static_values"),
 
 @dataclass(frozen=True, eq=False)
 class Aoz:
-    """The contents of an ``.aoz``: estimator params, fitted state (coef_ dequantized),
-    the quantized coefficients and the manifest."""
+    """The contents of an ``.aoz``: fitted state (coef_ dequantized), the quantized
+    coefficients and the manifest."""
 
-    params: dict
+    path: str
     state: dict[str, np.ndarray]
     coef: qz.QuantizedCoef
     manifest: dict
 
     def model(self):
-        """A fitted ``ClusteredAO`` predicting with the dequantized coefficients."""
-        return st.build_model(self.params, self.state)
+        """The fitted estimator, predicting with the dequantized coefficients; its
+        ``export_manifest_`` holds the manifest."""
+        m = self.manifest["model"]
+        model = st.build_model(m["class"], m["params"], self.state, m.get("meta"), self.path)
+        model.export_manifest_ = self.manifest
+        return model
 
 
 def _npy(a: np.ndarray) -> bytes:
@@ -71,19 +75,19 @@ def _npy(a: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def aoz_bytes(model, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME,
-              character: dict | None = None) -> bytes:
+def aoz_bytes(model, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) -> bytes:
     """Encode ``model`` as ``.aoz`` bytes (see the module docstring)."""
     state = st.model_state(model)
     sizes = st.check_state(state, "model")
+    meta = st.model_meta(model)
     q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme)
     arrays = {n: state[n] for n in st.CLUSTER_ARRAYS}
     arrays["static_mask_bits"] = np.packbits(state["static_mask_"])
     arrays.update({f"coef.{n}": a for n, a in q.arrays().items()})
     manifest = {
         "format": FORMAT, "schema_version": SCHEMA_VERSION,
-        "model": {"class": "ClusteredAO", "params": st.model_params(model)},
-        "character": character,
+        "model": {"class": type(model).__name__, "params": st.model_params(model), "meta": meta},
+        "character": {"name": meta.get("character"), "hash": meta.get("character_hash")},
         "sizes": {k: sizes[k] for k in ("K", "V", "D", "P")},
         "quantization": {"format": q.format, "scheme": q.scheme,
                          "n_static": int(q.static_mask.sum()), "error_bound": _BOUND_TEXT[q.format]},
@@ -115,10 +119,9 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> None:
         raise
 
 
-def save_aoz(model, path, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME,
-             character: dict | None = None) -> int:
+def save_aoz(model, path, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) -> int:
     """Write ``model`` to ``path`` (atomically); returns the file size in bytes."""
-    data = aoz_bytes(model, format, scheme, character)
+    data = aoz_bytes(model, format, scheme)
     write_atomic(path, data)
     return len(data)
 
@@ -214,16 +217,14 @@ def read_aoz(path) -> Aoz:
     got = st.check_state(state, path)
     if (got["K"], got["V"], got["D"], got["P"]) != (K, V, D, P):
         raise file_error(path, "array shapes disagree with the manifest sizes")
-    params = m["model"].get("params", {})
-    if not isinstance(params, dict):
-        raise file_error(path, "manifest model params must be an object")
-    return Aoz(params, state, q, m)
+    if not isinstance(m["model"].get("params"), dict) or not isinstance(m["model"].get("class"), str):
+        raise file_error(path, "manifest model needs a class name and a params object")
+    aoz = Aoz(str(path), state, q, m)
+    aoz.model()  # the estimator and its params must load now, not at first use
+    return aoz
 
 
 def load_aoz(path):
-    """Load an ``.aoz`` as a fitted ``ClusteredAO`` (coefficients dequantized), with
-    ``export_manifest_`` holding the file's manifest."""
-    aoz = read_aoz(path)
-    model = aoz.model()
-    model.export_manifest_ = aoz.manifest
-    return model
+    """Load an ``.aoz`` as a fitted model (``ClusteredAO`` or a baseline; coefficients
+    dequantized), with ``export_manifest_`` holding the file's manifest."""
+    return read_aoz(path).model()

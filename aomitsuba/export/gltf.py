@@ -149,7 +149,8 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     described = {n: {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
                  for n, a in arrays.items()}
     extras = {"aomitsuba": {
-        "schema_version": SCHEMA_VERSION, "model": {"class": "ClusteredAO", "params": st.model_params(model)},
+        "schema_version": SCHEMA_VERSION, "model": {"class": type(model).__name__, "params": st.model_params(model),
+                                                 "meta": st.model_meta(model)},
         "character": {"name": character.name, "hash": character.content_hash},
         "sizes": {k: size[k] for k in ("K", "V", "D", "P")}, "n_blend": min(int(getattr(model, "n_blend", 1)), K),
         "formula": _FORMULA,
@@ -237,7 +238,8 @@ def read_glb(path):
     state["coef_"] = qz.dequantize(q)
     state["static_mask_"] = np.unpackbits(arrays["static_mask_bits"], count=V).astype(bool)
     st.check_state(state, path)
-    return st.build_model(info["model"]["params"], state)
+    return st.build_model(info["model"]["class"], info["model"]["params"], state,
+                          info["model"].get("meta"), path)
 
 
 def extras_json(path) -> dict:

@@ -257,7 +257,7 @@ def drop_redundant_cluster(model):
     keep = np.arange(len(c)) != int(np.argmin(d.min(axis=1)))
     return st.with_state(model, **{n: np.ascontiguousarray(np.asarray(getattr(model, n))[keep])
                                    for n in ("centers_", "cluster_scale_", "pca_mean_",
-                                             "pca_components_", "n_dims_", "coef_")})
+                                             "pca_components_", "n_dims_", "coef_", "ridge_")})
 
 
 def trim_to_budget(model, max_bytes: int, size_of) -> tuple[object, list[str]]:

@@ -7,6 +7,7 @@ Export formats store exactly these arrays plus the estimator's parameters, and r
 from __future__ import annotations
 
 import copy
+import json
 
 import numpy as np
 
@@ -23,6 +24,7 @@ FITTED = {
     "n_dims_": ("int32", ("K",)),
     "coef_": ("float32", ("K", "V", "D+1")),
     "static_mask_": ("bool", ("V",)),
+    "ridge_": ("float64", ("K",)),
 }
 #: arrays that describe clusters (kept float32 in every format: they are small and quantizing
 #: them would move the reduced coordinates y, which the error bounds take as exact)
@@ -45,8 +47,13 @@ def model_state(model) -> dict[str, np.ndarray]:
 
 def model_params(model) -> dict:
     """The estimator's constructor parameters (JSON-able)."""
-    params = model.get_params() if hasattr(model, "get_params") else dict(vars(model).get("params", {}))
-    return {k: v for k, v in params.items() if isinstance(v, (str, int, float, bool, type(None)))}
+    return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in model.get_params().items()}
+
+
+def model_meta(model) -> dict:
+    """The model's ``meta_`` (character name/hash, training set, ...), JSON-able."""
+    return json.loads(json.dumps(getattr(model, "meta_", {}) or {},
+                                 default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
 
 
 def check_state(state: dict[str, np.ndarray], where) -> dict[str, int]:
@@ -73,10 +80,12 @@ def check_state(state: dict[str, np.ndarray], where) -> dict[str, int]:
     return size
 
 
-def model_class():
-    """The estimator class files are loaded into (imported late: the model stage owns it)."""
-    from ..model import ClusteredAO
-    return ClusteredAO
+def model_class(name: str, where="model"):
+    """The estimator class called ``name`` (ClusteredAO or a baseline on its API)."""
+    from ..model import ESTIMATORS
+    if name not in ESTIMATORS:
+        raise AomitsubaError(f"{where}: unknown estimator {name!r}")
+    return ESTIMATORS[name]
 
 
 def blend_weights(model, features):
@@ -85,12 +94,17 @@ def blend_weights(model, features):
     return bw(model, features)
 
 
-def build_model(params: dict, state: dict[str, np.ndarray]):
-    """A fitted ``ClusteredAO`` with ``params`` and the arrays of ``state``."""
-    cls = model_class()
-    model = cls(**{k: v for k, v in params.items() if k in cls().get_params()})
+def build_model(name: str, params: dict, state: dict[str, np.ndarray], meta: dict | None = None,
+                where="model"):
+    """A fitted estimator ``name`` with ``params``, the arrays of ``state`` and ``meta_``."""
+    cls = model_class(name, where)
+    try:
+        model = cls(**params)
+    except TypeError as e:
+        raise AomitsubaError(f"{where}: bad estimator parameters ({e})") from None
     for n, a in state.items():
         setattr(model, n, a)
+    model.meta_ = dict(meta or {})
     return model
 
 
