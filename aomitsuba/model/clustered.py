@@ -162,8 +162,8 @@ class ClusteredAO(BaseEstimator):
         self.coef_[:, static, 0] = mean[static]
         self.ridge_ = np.zeros(k, np.float64)
         for j in range(k):
-            rows = np.flatnonzero(labels == j)
-            if len(rows) == 0:  # no frame nearest to it: predict the overall mean
+            rows = np.flatnonzero((labels == j) & (w > 0))
+            if len(rows) == 0:  # no (weighted) frame nearest to it: predict the overall mean
                 self.pca_mean_[j] = self.centers_[j]
                 self.coef_[j, dyn, 0] = mean[dyn]
                 continue
