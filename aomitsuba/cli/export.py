@@ -1,7 +1,53 @@
-"""CLI commands of the export stage."""
+"""CLI commands of the export stage: ``aomitsuba export``."""
+
+from __future__ import annotations
+
+from pathlib import Path
 
 import typer
 
 
+def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model file (.npz or .aoz)"),
+           out: Path = typer.Option(..., "--out", help="file to write (.aoz, .glb or .glsl)"),
+           fmt: str = typer.Option("aoz", "--format", help="aoz|gltf|glsl"),
+           quantize: str = typer.Option("f32", "--quantize", help="f32|f16|u8"),
+           dataset: Path = typer.Option(None, "--dataset", help="report the error increase on this dataset"),
+           max_bytes: int = typer.Option(None, "--max-bytes", help="trim dims/clusters to fit this many bytes"),
+           character: str = typer.Option(None, "--character", help="gltf: character (default: the model's)"),
+           scheme: str = typer.Option("column", "--u8-scheme", help="u8 parameters: column|vertex_cluster"),
+           validate: bool = typer.Option(False, "--validate", help="gltf: run the Khronos glTF validator")) -> None:
+    """Compress and export a model: .aoz file, glTF 2.0 binary, or GLSL vertex shader."""
+    from ..errors import AomitsubaError
+    from ..export.exporter import error_increase
+    from ..export.exporter import export as run_export
+    from ..model.io import load_model
+
+    model = load_model(model_path)
+    res = run_export(model, out, fmt, quantize, scheme, max_bytes, character)
+    for step in res.trim_steps:
+        print(f"trimmed: {step}")
+    for path, n in res.files.items():
+        print(f"{path}: {n:,} bytes")
+    print(f"total {res.size:,} bytes, {res.bytes_per_vertex:.2f} bytes/vertex ({res.n_vertices:,} vertices, "
+          f"{quantize})")
+    if validate:
+        if fmt != "gltf":
+            raise AomitsubaError("--validate checks glTF files; use it with --format gltf")
+        from ..export.validator import summary, validate_glb
+        report = validate_glb(out)
+        print(f"glTF validator: {summary(report)}")
+        if report["issues"]["numErrors"]:
+            raise AomitsubaError(f"{out}: the glTF validator reports errors")
+    if dataset is not None:
+        from ..model.data import check_character, load_training_data
+        features, ao, *_, meta = load_training_data(dataset)
+        check_character(model, meta, dataset)
+        r = error_increase(model, res.model, features, ao)
+        print(f"{dataset}: mean abs error {r['mean_abs_error']:.5f} vs {r['mean_abs_error_f32']:.5f} "
+              f"float32 (increase {r['increase']:+.5f}; max |diff| {r['max_abs_diff_vs_f32']:.4f}, "
+              f"{r['frames']} frames)")
+
+
 def register(app: typer.Typer) -> None:
     """Add this stage's commands to the main app."""
+    app.command("export")(export)

@@ -1,0 +1,101 @@
+"""One export: trim (optional), quantize, write ``.aoz`` / ``.glb`` / ``.glsl``, and measure.
+
+``--format glsl`` writes the specialized shader ``PATH`` (``.glsl``) and, next to it, the
+``.aoz`` its texture buffers and per-frame uniforms come from (the ``coef.data`` array is
+the ``ao_coef`` buffer texel for texel).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import AomitsubaError
+from . import quantize as qz
+
+FORMATS = {"aoz": ".aoz", "gltf": ".glb", "glsl": ".glsl"}
+
+
+@dataclass
+class ExportResult:
+    """What an export wrote: ``files`` (path -> bytes), the exported model as loaded back
+    from the written file, and the trimming steps taken."""
+
+    files: dict[str, int]
+    model: object
+    n_vertices: int
+    trim_steps: list[str] = field(default_factory=list)
+
+    @property
+    def size(self) -> int:
+        return sum(self.files.values())
+
+    @property
+    def bytes_per_vertex(self) -> float:
+        return self.size / self.n_vertices
+
+
+def _character(model, name: str | None):
+    from ..character import load_character
+    meta = getattr(model, "meta_", {}) or {}
+    name = name or meta.get("character")
+    if not name:
+        raise AomitsubaError("the model does not record its character; pass --character")
+    ch = load_character(name)
+    if meta.get("character_hash") and meta["character_hash"] != ch.content_hash:
+        raise AomitsubaError(f"character {name!r} (hash {ch.content_hash}) is not the one the model "
+                             f"was fitted on (hash {meta['character_hash']})")
+    return ch
+
+
+def _encode(model, fmt: str, quant: str, scheme: str, character, stem: str) -> dict[str, bytes]:
+    from . import aoz, glsl, gltf
+    if fmt == "aoz":
+        return {".aoz": aoz.aoz_bytes(model, quant, scheme)}
+    if fmt == "gltf":
+        return {".glb": gltf.glb_bytes(model, character, quant, scheme)}
+    q = qz.quantize(model.coef_, model.static_mask_, quant, scheme)
+    src = glsl.shader_source(q, glsl.n_active(model))
+    return {".glsl": src.encode(), ".aoz": aoz.aoz_bytes(model, quant, scheme)}
+
+
+def export(model, out, format: str, quantize: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME,
+           max_bytes: int | None = None, character: str | None = None) -> ExportResult:
+    """Export ``model`` to ``out`` (see the module docstring); ``max_bytes`` trims the model
+    (:func:`~.quantize.trim_to_budget`) until everything written fits."""
+    from . import aoz, gltf
+
+    out = Path(out)
+    if format not in FORMATS:
+        raise AomitsubaError(f"unknown export format {format!r} (choose from {', '.join(FORMATS)})")
+    if out.suffix != FORMATS[format]:
+        raise AomitsubaError(f"{out}: --format {format} writes a {FORMATS[format]} file")
+    if quantize not in qz.FORMATS:
+        raise AomitsubaError(f"unknown quantization {quantize!r} (choose from {', '.join(qz.FORMATS)})")
+    ch = _character(model, character) if format == "gltf" else None
+    steps = []
+    if max_bytes is not None:
+        size = lambda m: sum(len(b) for b in _encode(m, format, quantize, scheme, ch, out.stem).values())
+        model, steps = qz.trim_to_budget(model, int(max_bytes), size)
+    blobs = _encode(model, format, quantize, scheme, ch, out.stem)
+    files = {}
+    for suffix, data in blobs.items():
+        path = out.with_suffix(suffix)
+        aoz.write_atomic(path, data)
+        files[str(path)] = len(data)
+    loaded = gltf.read_glb(out) if format == "gltf" else aoz.load_aoz(out.with_suffix(".aoz"))
+    return ExportResult(files, loaded, int(np.shape(model.coef_)[1]), steps)
+
+
+def error_increase(reference, exported, features, ao) -> dict:
+    """Mean abs error against ``ao`` [F,V] of the float32 ``reference`` and the ``exported``
+    model, their difference, and the largest |exported - reference| over the frames."""
+    ref = reference.predict(features)
+    exp = exported.predict(features)
+    e_ref = float(np.abs(ref.astype(np.float64) - ao).mean())
+    e_exp = float(np.abs(exp.astype(np.float64) - ao).mean())
+    return {"frames": int(len(ao)), "mean_abs_error_f32": e_ref, "mean_abs_error": e_exp,
+            "increase": e_exp - e_ref, "max_abs_diff_vs_f32": float(np.abs(exp - ref).max()),
+            "mean_abs_diff_vs_f32": float(np.abs(exp.astype(np.float64) - ref).mean())}

@@ -1,0 +1,80 @@
+import copy
+import shutil
+
+import numpy as np
+import pytest
+from _export_data import fitted
+
+from aomitsuba.cli import main
+from aomitsuba.model.io import save_model
+
+
+@pytest.fixture
+def files(tmp_path):
+    model, x, ao = fitted()
+    model = copy.copy(model)
+    model.meta_ = {"character": "synthetic"}
+    save_model(model, tmp_path / "m.npz")
+    np.savez(tmp_path / "ds.npz", ao=ao, features=x, labels=np.array(["walk"] * len(x)),
+             frame_index=np.arange(len(x)))
+    return tmp_path
+
+
+@pytest.mark.parametrize("q", ["f32", "f16", "u8"])
+def test_export_aoz_reports_size_and_error(files, capsys, q):
+    out = files / f"m.{q}.aoz"
+    assert main(["export", str(files / "m.npz"), "--out", str(out), "--format", "aoz",
+                 "--quantize", q, "--dataset", str(files / "ds.npz")]) == 0
+    text = capsys.readouterr().out
+    assert f"{out}: {out.stat().st_size:,} bytes" in text
+    assert f"{out.stat().st_size / 400:.2f} bytes/vertex" in text
+    assert "increase +0.0000" in text or "increase +0.000" in text
+    # the exported file is a model for `aomitsuba evaluate`
+    assert main(["evaluate", str(out), str(files / "ds.npz"), "--backend", "numpy"]) == 0
+
+
+def test_export_glsl_writes_shader_and_data(files, capsys):
+    out = files / "s.glsl"
+    assert main(["export", str(files / "m.npz"), "--out", str(out), "--format", "glsl",
+                 "--quantize", "u8"]) == 0
+    assert out.read_text().startswith("#version 330 core") and (files / "s.aoz").is_file()
+
+
+def test_max_bytes_trims(files, capsys):
+    out = files / "t.aoz"
+    assert main(["export", str(files / "m.npz"), "--out", str(out), "--max-bytes", "12000"]) == 0
+    text = capsys.readouterr().out
+    assert "trimmed: dims 3 -> 2" in text and out.stat().st_size <= 12000
+
+
+def test_bad_input_is_one_line(files, capsys):
+    assert main(["export", str(files / "m.npz"), "--out", str(files / "x.glb"), "--format", "aoz"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--format aoz writes a .aoz file" in err
+    (files / "bad.aoz").write_bytes(b"PK\x03\x04 truncated")
+    assert main(["export", str(files / "bad.aoz"), "--out", str(files / "y.aoz")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bad.aoz" in err and "Traceback" not in err
+    assert main(["export", str(files / "m.npz"), "--out", str(files / "x.glb"), "--format", "gltf"]) == 1
+    assert "unknown character 'synthetic'" in capsys.readouterr().err
+
+
+def test_export_gltf_validates(tmp_path, capsys):
+    if shutil.which("node") is None or shutil.which("npm") is None:
+        pytest.skip("node/npm not installed")
+    from aomitsuba.character import load_character
+    from aomitsuba.errors import AomitsubaError
+    from aomitsuba.export import validator
+    try:
+        validator.ensure_validator()
+    except AomitsubaError as e:
+        pytest.skip(f"glTF validator unavailable: {e}")
+    ch = load_character("procedural")
+    model, _, _ = fitted(n_clusters=5, n_dims=5, n_vertices=ch.n_vertices)
+    model = copy.copy(model)
+    model.meta_ = {"character": "procedural", "character_hash": ch.content_hash}
+    save_model(model, tmp_path / "p.npz")
+    out = tmp_path / "p.glb"
+    assert main(["export", str(tmp_path / "p.npz"), "--out", str(out), "--format", "gltf",
+                 "--quantize", "u8", "--validate"]) == 0
+    assert "glTF validator: 0 errors, 0 warnings" in capsys.readouterr().out
