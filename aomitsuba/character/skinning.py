@@ -22,6 +22,7 @@ from .kinematics import forward_kinematics, skinning_matrices
 
 BACKENDS = ("drjit", "numpy")
 MAX_INFLUENCES = 8
+CHUNK = 32  # frames per numpy batch
 
 
 def lbs_numpy(vertices: np.ndarray, weights: np.ndarray, A: np.ndarray) -> np.ndarray:
@@ -36,10 +37,14 @@ def lbs_numpy(vertices: np.ndarray, weights: np.ndarray, A: np.ndarray) -> np.nd
     """
     A = np.asarray(A, np.float64)
     f, j = A.shape[:2]
-    blend = np.einsum("vj,fjk->fvk", np.asarray(weights, np.float64),
-                      A[:, :, :3, :].reshape(f, j, 12)).reshape(f, -1, 3, 4)
+    w = np.asarray(weights, np.float64)
     v = np.asarray(vertices, np.float64)
-    return (np.einsum("fvrc,vc->fvr", blend[..., :3], v) + blend[..., 3]).astype(np.float32)
+    out = np.empty((f, len(v), 3), np.float32)
+    for s in range(0, f, CHUNK):  # bounded temporaries: [CHUNK,V,12] float64
+        blend = np.einsum("vj,fjk->fvk", w, A[s:s + CHUNK, :, :3, :].reshape(-1, j, 12))
+        blend = blend.reshape(len(blend), -1, 3, 4)
+        out[s:s + CHUNK] = np.einsum("fvrc,vc->fvr", blend[..., :3], v) + blend[..., 3]
+    return out
 
 
 def top_influences(weights: np.ndarray, k: int = MAX_INFLUENCES) -> tuple[np.ndarray, np.ndarray]:
@@ -122,19 +127,22 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
         [F,V,3] (or [V,3]) float32 unit normals; zero for a vertex without any face area.
     """
     import scipy.sparse as sp
-    v = np.asarray(vertices, np.float64)
-    single = v.ndim == 2
-    v = v[None] if single else v
+    verts = np.asarray(vertices)
+    single = verts.ndim == 2
+    verts = verts[None] if single else verts
     faces = np.asarray(faces, np.int64)
-    fn = np.cross(v[:, faces[:, 1]] - v[:, faces[:, 0]], v[:, faces[:, 2]] - v[:, faces[:, 0]])
-    t = len(faces)
+    t, nv = len(faces), verts.shape[1]
     incidence = sp.csr_matrix((np.ones(3 * t), (faces.T.ravel(), np.tile(np.arange(t), 3))),
-                              shape=(v.shape[1], t))
-    vn = (incidence @ fn.transpose(1, 0, 2).reshape(t, -1)).reshape(v.shape[1], len(v), 3)
-    vn = vn.transpose(1, 0, 2)
-    length = np.linalg.norm(vn, axis=-1, keepdims=True)
-    vn = np.divide(vn, length, out=np.zeros_like(vn), where=length > 0).astype(np.float32)
-    return vn[0] if single else vn
+                              shape=(nv, t))
+    out = np.empty(verts.shape, np.float32)
+    for s in range(0, len(verts), CHUNK):
+        v = np.asarray(verts[s:s + CHUNK], np.float64)
+        fn = np.cross(v[:, faces[:, 1]] - v[:, faces[:, 0]], v[:, faces[:, 2]] - v[:, faces[:, 0]])
+        vn = (incidence @ fn.transpose(1, 0, 2).reshape(t, -1)).reshape(nv, len(v), 3)
+        vn = vn.transpose(1, 0, 2)
+        length = np.linalg.norm(vn, axis=-1, keepdims=True)
+        out[s:s + CHUNK] = np.divide(vn, length, out=np.zeros_like(vn), where=length > 0)
+    return out[0] if single else out
 
 
 @lru_cache(maxsize=4)
