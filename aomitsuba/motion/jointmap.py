@@ -1,0 +1,106 @@
+"""The canonical joint set (CMU MotionBuilder names) and user joint maps.
+
+Motions name their joints after the 31 bones of MakeHuman's ``cmu_mb`` rig, which are the
+joint names of the CMU MotionBuilder-style BVH conversions, except that the BVH's
+``LeftHandIndex1``/``RightHandIndex1`` are the rig's ``LeftHandFinger1``/``RightHandFinger1``.
+Canonical rotations compose down :data:`CMU_PARENTS`, whatever character they drive.
+
+A joint map is a JSON or TOML file with one flat table ``{bvh_name: canonical_name}``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..errors import file_error
+
+try:
+    import tomllib
+except ImportError:  # Python 3.10
+    import tomli as tomllib
+
+# Depth-first order of the CMU MotionBuilder BVH hierarchy; every parent precedes its children.
+_HIERARCHY = (
+    ("Hips", None),
+    ("LHipJoint", "Hips"), ("LeftUpLeg", "LHipJoint"), ("LeftLeg", "LeftUpLeg"),
+    ("LeftFoot", "LeftLeg"), ("LeftToeBase", "LeftFoot"),
+    ("RHipJoint", "Hips"), ("RightUpLeg", "RHipJoint"), ("RightLeg", "RightUpLeg"),
+    ("RightFoot", "RightLeg"), ("RightToeBase", "RightFoot"),
+    ("LowerBack", "Hips"), ("Spine", "LowerBack"), ("Spine1", "Spine"),
+    ("Neck", "Spine1"), ("Neck1", "Neck"), ("Head", "Neck1"),
+    ("LeftShoulder", "Spine1"), ("LeftArm", "LeftShoulder"), ("LeftForeArm", "LeftArm"),
+    ("LeftHand", "LeftForeArm"), ("LeftFingerBase", "LeftHand"),
+    ("LeftHandFinger1", "LeftFingerBase"), ("LThumb", "LeftHand"),
+    ("RightShoulder", "Spine1"), ("RightArm", "RightShoulder"), ("RightForeArm", "RightArm"),
+    ("RightHand", "RightForeArm"), ("RightFingerBase", "RightHand"),
+    ("RightHandFinger1", "RightFingerBase"), ("RThumb", "RightHand"),
+)
+CMU_JOINTS: tuple[str, ...] = tuple(n for n, _ in _HIERARCHY)
+CMU_PARENTS: tuple[int, ...] = tuple(-1 if p is None else CMU_JOINTS.index(p) for _, p in _HIERARCHY)
+
+# BVH names that differ from the canonical (rig) names.
+BVH_RENAMES = {"LeftHandIndex1": "LeftHandFinger1", "RightHandIndex1": "RightHandFinger1"}
+
+
+def default_joint_map(bvh_names) -> dict[str, str]:
+    """{bvh_name: canonical_name} for the BVH joints that have CMU MotionBuilder names."""
+    out = {}
+    for name in bvh_names:
+        target = BVH_RENAMES.get(name, name)
+        if target in CMU_JOINTS:
+            out[name] = target
+    return out
+
+
+def load_joint_map(path) -> dict[str, str]:
+    """Read a joint map file (``.json`` or ``.toml``): a flat table ``{bvh_name: canonical_name}``.
+
+    Raises AomitsubaError naming the file for unreadable files, non-string entries, targets
+    that are not canonical joints, and two BVH joints mapped onto one target.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise file_error(path, "no such joint map file")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".json":
+            data = json.loads(path.read_text())
+        elif suffix == ".toml":
+            data = tomllib.loads(path.read_text())
+        else:
+            raise file_error(path, "joint map must be a .json or .toml file")
+    except json.JSONDecodeError as e:
+        raise file_error(path, f"invalid JSON: {e.msg}", e.lineno) from None
+    except tomllib.TOMLDecodeError as e:
+        raise file_error(path, f"invalid TOML: {e}") from None
+    except UnicodeDecodeError:
+        raise file_error(path, "not a text file") from None
+    return check_joint_map(data, path)
+
+
+def check_joint_map(data, where) -> dict[str, str]:
+    """Validate a {bvh_name: canonical_name} mapping; errors name ``where`` (a file or a label)."""
+    if not isinstance(data, dict):
+        raise file_error(where, "joint map must be a table {bvh_name: rig_name}")
+    seen: dict[str, str] = {}
+    for src, dst in data.items():
+        if not isinstance(dst, str):
+            raise file_error(where, f"joint map entry {src!r} must map to a joint name, got {dst!r}")
+        if dst not in CMU_JOINTS:
+            raise file_error(where, f"joint map target {dst!r} (for {src!r}) is not a rig joint; "
+                                    f"expected one of {', '.join(CMU_JOINTS)}")
+        if dst in seen:
+            raise file_error(where, f"joints {seen[dst]!r} and {src!r} both map onto {dst!r}")
+        seen[dst] = src
+    return dict(data)
+
+
+def ancestor_in(parents, j: int, keep) -> int:
+    """The nearest proper ancestor of joint ``j`` (in ``parents``) for which ``keep`` holds, or -1."""
+    p = parents[j]
+    while p >= 0 and not keep(p):
+        p = parents[p]
+    return p
+
+

@@ -1,0 +1,62 @@
+"""Batched rotation helpers shared by the motion modules (numpy, float64)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+_AXES = {"X": 0, "Y": 1, "Z": 2}
+
+
+def axis_rotation(axis: str, angle) -> np.ndarray:
+    """[...,3,3] right-handed rotations by ``angle`` [...] (radians) about world axis "X"/"Y"/"Z"."""
+    angle = np.asarray(angle, np.float64)
+    c, s = np.cos(angle), np.sin(angle)
+    i = _AXES[axis]
+    j, k = (i + 1) % 3, (i + 2) % 3
+    out = np.zeros(angle.shape + (3, 3))
+    out[..., i, i] = 1.0
+    out[..., j, j] = c
+    out[..., k, k] = c
+    out[..., j, k] = -s
+    out[..., k, j] = s
+    return out
+
+
+def euler_matrix(angles, axes: str) -> np.ndarray:
+    """[...,3,3] ``R = R_a1(angles[...,0]) @ R_a2(angles[...,1]) @ ...`` (radians).
+
+    This is the BVH convention: channels listed in order, each rotating in the frame left by
+    the previous ones (intrinsic), so the first channel is the outermost factor.
+    """
+    angles = np.asarray(angles, np.float64)
+    out = np.broadcast_to(np.eye(3), angles.shape[:-1] + (3, 3)).copy()
+    for n, axis in enumerate(axes):
+        out = out @ axis_rotation(axis, angles[..., n])
+    return out
+
+
+def rotation_angle(r: np.ndarray) -> np.ndarray:
+    """[...] rotation angle (radians, 0..pi) of rotation matrices [...,3,3]."""
+    tr = np.trace(r, axis1=-2, axis2=-1)
+    # atan2 form is accurate near 0 and pi, unlike arccos of the trace alone.
+    skew = np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0],
+                     r[..., 1, 0] - r[..., 0, 1]], -1)
+    return np.arctan2(0.5 * np.linalg.norm(skew, axis=-1), 0.5 * (tr - 1.0))
+
+
+def yaw_about_z(r: np.ndarray) -> np.ndarray:
+    """[...] the twist angle about +Z of rotations [...,3,3] (swing-twist decomposition).
+
+    ``r = R_z(yaw) @ swing`` with ``swing`` about a horizontal axis. From the quaternion
+    (w, x, y, z) of ``r``, ``yaw = 2 atan2(z, w)``; it is continuous except for rotations by
+    exactly 180 degrees about a horizontal axis (upside down), where it is undefined.
+    """
+    tr = np.trace(r, axis1=-2, axis2=-1)
+    w2 = np.maximum(0.0, 1.0 + tr) / 4.0  # w^2
+    z2 = np.maximum(0.0, 1.0 - r[..., 0, 0] - r[..., 1, 1] + r[..., 2, 2]) / 4.0  # z^2
+    wz = (r[..., 1, 0] - r[..., 0, 1]) / 4.0  # w z
+    # q and -q give angles 2 pi apart, so fix whichever of w, z is larger to be positive.
+    big_w = w2 >= z2
+    w = np.where(big_w, np.sqrt(w2), wz / np.sqrt(np.maximum(z2, 1e-300)))
+    z = np.where(big_w, wz / np.sqrt(np.maximum(w2, 1e-300)), np.sqrt(z2))
+    return 2.0 * np.arctan2(z, w)
