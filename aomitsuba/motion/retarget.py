@@ -1,0 +1,93 @@
+"""Retargeting: canonical motions onto a character's rig (Blender ``matrix_basis`` rotations).
+
+A motion gives each canonical joint's global rotation relative to the T-pose,
+``G_j = G_parent @ rotations[:, j]`` composed down :data:`~aomitsuba.motion.jointmap.CMU_PARENTS`
+(joints absent from the motion contribute identity). Rig bone j is posed so its world
+orientation is ``W_j = G_j @ T_j``, with ``T_j`` its world rest-frame rotation in the
+character's T-pose; so every bone turns in world exactly as its mocap joint does. Rig bones
+without a canonical name follow their parent (``G_j = G_parent``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..character.kinematics import forward_kinematics
+from ..errors import AomitsubaError
+from . import Motion
+from .jointmap import CMU_JOINTS, CMU_PARENTS
+
+
+def global_deltas(motion: Motion) -> np.ndarray:
+    """[F,31,3,3] float64 canonical global rotations ``G`` of all CMU joints (:data:`CMU_JOINTS`)."""
+    unknown = [n for n in motion.joints if n not in CMU_JOINTS]
+    if unknown:
+        raise AomitsubaError(f"motion {motion.source!r}: joints {', '.join(unknown)} are not "
+                             "canonical (CMU MotionBuilder) joints")
+    f = motion.n_frames
+    local = np.broadcast_to(np.eye(3), (f, len(CMU_JOINTS), 3, 3)).copy()
+    local[:, [CMU_JOINTS.index(n) for n in motion.joints]] = motion.rotations
+    out = np.empty_like(local)
+    for k, p in enumerate(CMU_PARENTS):
+        out[:, k] = local[:, k] if p < 0 else out[:, p] @ local[:, k]
+    return out
+
+
+def tpose_rotations(character) -> np.ndarray:
+    """[J,3,3] world rotation of each rig bone's frame in the character's T-pose."""
+    return forward_kinematics(character.skeleton, character.tpose[None])[0, :, :3, :3]
+
+
+def local_rotations(character, motion: Motion) -> np.ndarray:
+    """Rig-local rotations that pose ``character`` as ``motion`` does.
+
+    Args:
+        character: a :class:`~aomitsuba.character.Character` with J bones.
+        motion: F frames.
+    Returns:
+        [F,J,3,3] float64 ``matrix_basis`` rotations for
+        :func:`~aomitsuba.character.kinematics.forward_kinematics`:
+        ``R_j = (Rest_p^-1 Rest_j)^-1 @ W_p^-1 @ W_j`` (root: ``Rest_j^-1 @ W_j``).
+    """
+    skel = character.skeleton
+    g_all = global_deltas(motion)
+    tpose = tpose_rotations(character)
+    rest = skel.rest_rotations
+    f, j = motion.n_frames, len(skel)
+    world = np.empty((f, j, 3, 3))
+    out = np.empty((f, j, 3, 3))
+    for b, p in enumerate(skel.parents):
+        name = skel.names[b]
+        if name in CMU_JOINTS:
+            g = g_all[:, CMU_JOINTS.index(name)]
+        else:  # not a canonical joint: keep its T-pose offset from the parent
+            g = world[:, p] @ tpose[p].T if p >= 0 else np.eye(3)
+        world[:, b] = g @ tpose[b]
+        if p < 0:
+            out[:, b] = rest[b].T @ world[:, b]
+        else:
+            out[:, b] = (rest[b].T @ rest[p]) @ np.swapaxes(world[:, p], -1, -2) @ world[:, b]
+    return out
+
+
+def leg_length(character) -> float:
+    """Hip-to-ankle length (m) along the bones: LeftUpLeg head -> LeftLeg head -> LeftFoot head
+    (the right side where the left is missing)."""
+    skel = character.skeleton
+    for side in ("Left", "Right"):
+        chain = [f"{side}UpLeg", f"{side}Leg", f"{side}Foot"]
+        if all(n in skel.names for n in chain):
+            heads = skel.heads[[skel.index(n) for n in chain]]
+            return float(np.linalg.norm(np.diff(heads, axis=0), axis=1).sum())
+    raise AomitsubaError(f"character {character.name!r} has no UpLeg/Leg/Foot bones to measure "
+                         "its leg length")
+
+
+def root_translation(character, motion: Motion) -> np.ndarray:
+    """[F,3] float64 offset of the rig's root head, ``motion.root_translation`` scaled by
+    ``leg_length(character) / motion.leg_length``."""
+    if not motion.leg_length > 0:
+        raise AomitsubaError(f"motion {motion.source!r}: leg length must be positive, "
+                             f"got {motion.leg_length}")
+    scale = leg_length(character) / motion.leg_length
+    return np.asarray(motion.root_translation, np.float64) * scale
