@@ -1,7 +1,90 @@
-"""CLI commands of the motion stage."""
+"""CLI commands of the motion stage: `aomitsuba motion synth|import|info`."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
 
 import typer
+
+from ..errors import AomitsubaError
+
+motion_app = typer.Typer(no_args_is_help=True, help="Create, import and inspect motions.")
+
+
+@motion_app.command("synth")
+def synth(out: Path = typer.Option(..., "--out", help="motion file to write (.npz)"),
+          frames: int = typer.Option(4130, help="total frames, split evenly over the classes"),
+          seed: int = typer.Option(0, help="random seed"),
+          classes: str = typer.Option("walk,run,skip,reach,crouch", help="comma-separated classes")):
+    """Write the seeded synthetic motion library."""
+    from ..motion.synth import synthesize
+    motion = synthesize(frames, seed, tuple(c.strip() for c in classes.split(",") if c.strip()))
+    motion.save(out)
+    _summary(motion, out)
+
+
+@motion_app.command("import")
+def import_bvh(bvh: Path = typer.Argument(..., help="BVH file"),
+               out: Path = typer.Option(..., "--out", help="motion file to write (.npz)"),
+               character: str = typer.Option(None, help="check the motion drives this character "
+                                                        "(makehuman or procedural)"),
+               joint_map: Path = typer.Option(None, "--joint-map",
+                                              help="JSON/TOML {bvh_name: rig_name} for non-CMU names"),
+               label: str = typer.Option("mocap", help="motion class of every frame")):
+    """Convert a BVH file to a motion."""
+    import numpy as np
+
+    from ..motion.bvh import bvh_to_motion, read_bvh
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        motion = bvh_to_motion(read_bvh(bvh), joint_map, label=label)
+    for w in caught:
+        typer.echo(f"aomitsuba: warning: {w.message}", err=True)
+    if character is not None:
+        from ..character import load_character
+        from ..motion.retarget import local_rotations
+        rig = load_character(character)
+        missing = [n for n in motion.joints if n not in rig.skeleton.names]
+        if missing:
+            typer.echo(f"aomitsuba: warning: character {character} has no bones for "
+                       f"{', '.join(missing)}; they pass their rotation to the bones below", err=True)
+        if not np.isfinite(local_rotations(rig, motion)).all():
+            raise AomitsubaError(f"{bvh}: retargeting onto {character} gives non-finite rotations")
+    motion.save(out)
+    _summary(motion, out)
+
+
+@motion_app.command("info")
+def info(motion_file: Path = typer.Argument(..., help="motion file (.npz)"),
+         as_json: bool = typer.Option(False, "--json", help="print JSON")):
+    """Describe a motion file."""
+    from ..motion import Motion
+    motion = Motion.load(motion_file)
+    if as_json:
+        typer.echo(json.dumps({"frames": motion.n_frames, "fps": float(motion.fps),
+                               "classes": motion.classes(), "joints": list(motion.joints)}))
+        return
+    from rich.console import Console
+    from rich.table import Table
+    table = Table(title=str(motion_file))
+    table.add_column("class")
+    table.add_column("frames", justify="right")
+    table.add_column("sequences", justify="right")
+    for name, count in motion.classes().items():
+        table.add_row(name, str(count), str(len(set(motion.sequence[motion.labels == name]))))
+    console = Console()
+    console.print(table)
+    console.print(f"{motion.n_frames} frames at {motion.fps:g} fps, {len(motion.joints)} joints, "
+                  f"leg length {motion.leg_length:g}, source: {motion.source}")
+
+
+def _summary(motion, out: Path) -> None:
+    classes = ", ".join(f"{k} {v}" for k, v in motion.classes().items())
+    typer.echo(f"wrote {out}: {motion.n_frames} frames at {motion.fps:g} fps ({classes})")
 
 
 def register(app: typer.Typer) -> None:
     """Add this stage's commands to the main app."""
+    app.add_typer(motion_app, name="motion")
