@@ -5,7 +5,6 @@ from aomitsuba.character.kinematics import forward_kinematics
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.motion import Motion
 from aomitsuba.motion.bvh import Y_UP_TO_Z_UP, Bvh, bvh_to_motion
-from aomitsuba.motion.jointmap import CMU_JOINTS
 from aomitsuba.motion.retarget import leg_length, local_rotations, root_translation
 from aomitsuba.motion.rotation import axis_rotation
 from motion_cmu import UNIT, character_from_bvh, cmu_bvh
