@@ -72,3 +72,12 @@ def test_source_is_specialized_and_bad_source_is_an_error():
     with pytest.raises(AomitsubaError, match="GLSL compile"):
         glsl.run_shader(src.replace("clamp(ao", "clamp(undefined_name"), glsl.shader_buffers(q),
                         glsl.frame_uniforms(model, x[:1]), q.shape[1])
+
+
+def test_shader_from_written_aoz(tmp_path):
+    """The buffers of a file read back from disk drive the shader (the .glsl export's data)."""
+    from aomitsuba.export.aoz import read_aoz, save_aoz
+    model, x, _ = fitted()
+    save_aoz(model, tmp_path / "m.aoz", "u8")
+    r = glsl.shader_agreement(model, read_aoz(tmp_path / "m.aoz").coef, x[:8])
+    assert r["max_abs_vs_python"] <= 1e-4 and r["excess"] <= 1e-4, r
