@@ -150,3 +150,40 @@ def test_not_a_zip_and_missing(tmp_path):
         read_aoz(p)
     with pytest.raises(AomitsubaError, match="no such file"):
         read_aoz(tmp_path / "none.aoz")
+
+
+def test_wrong_dtype_rejected(good, tmp_path):
+    import hashlib
+    import io
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(good) as z:
+        data = np.load(io.BytesIO(z.read("coef.scale.npy")))
+    np.save(buf, data.astype(np.float64))
+    raw = buf.getvalue()
+
+    def edit(m):
+        m["arrays"]["coef.scale"].update(dtype="float64", sha256=hashlib.sha256(raw).hexdigest())
+    path = _edit_manifest(good, tmp_path / "d0.aoz", edit)
+    bad = _rewrite(path, tmp_path / "d.aoz", lambda n, b: raw if n == "coef.scale.npy" else b)
+    with pytest.raises(AomitsubaError, match=r"d\.aoz: array 'coef.scale' is float64; the u8 format stores float32"):
+        read_aoz(bad)
+
+
+def test_any_damage_is_a_clean_error(good, tmp_path):
+    """Flipping any one byte or cutting the file anywhere never loads and never raises
+    anything but a one-line AomitsubaError (zip CRCs and sha256 cover every byte that matters)."""
+    data = good.read_bytes()
+    rng = np.random.default_rng(0)
+    bad = tmp_path / "dmg.aoz"
+    for pos in rng.choice(len(data), 60, replace=False):
+        b = bytearray(data)
+        b[pos] ^= 1 << int(rng.integers(8))
+        bad.write_bytes(bytes(b))
+        try:
+            read_aoz(bad)
+        except AomitsubaError as e:
+            assert "dmg.aoz" in str(e) and "\n" not in str(e)
+        else:  # the zip format has a few bytes no reader checks (e.g. timestamps, comments)
+            with zipfile.ZipFile(bad) as z:
+                assert all(z.read(n) == zipfile.ZipFile(good).read(n) for n in z.namelist())

@@ -187,6 +187,9 @@ def read_aoz(path) -> Aoz:
         K, V, D, P = (int(sizes[k]) for k in ("K", "V", "D", "P"))
     except (KeyError, TypeError, ValueError):
         raise file_error(path, "manifest sizes must give integers K, V, D, P") from None
+    for n in ("coef.static_bits", "static_mask_bits"):
+        if arr[n].dtype != np.uint8 or arr[n].ndim != 1:
+            raise file_error(path, f"array {n!r} must be uint8 [ceil(V/8)] bits")
     static = np.unpackbits(arr["coef.static_bits"], count=V).astype(bool) \
         if arr["coef.static_bits"].size * 8 >= V else None
     model_static = np.unpackbits(arr["static_mask_bits"], count=V).astype(bool) \
@@ -205,9 +208,16 @@ def read_aoz(path) -> Aoz:
     for n, shape in want.items():
         if arr[n].shape != shape:
             raise file_error(path, f"array {n!r} has shape {arr[n].shape}, expected {shape} from the sizes")
-    want_dtype = {"f32": "float32", "f16": "float16", "u8": "uint8"}[fmt]
-    if arr["coef.data"].dtype != want_dtype or arr["coef.static_values"].dtype != want_dtype:
-        raise file_error(path, f"coefficients are not {want_dtype} as the {fmt} format requires")
+    value = {"f32": "float32", "f16": "float16", "u8": "uint8"}[fmt]
+    dtypes = {"coef.data": value, "coef.static_values": value, "coef.static_bits": "uint8",
+              "static_mask_bits": "uint8"}
+    if fmt == "u8":
+        param = "float32" if scheme == "column" else "float16"
+        dtypes.update({"coef.scale": param, "coef.offset": param, "coef.static_scale": "float32",
+                       "coef.static_offset": "float32"})
+    for n, dt in dtypes.items():
+        if arr[n].dtype != dt:
+            raise file_error(path, f"array {n!r} is {arr[n].dtype}; the {fmt} format stores {dt}")
     q = qz.QuantizedCoef(fmt, scheme if fmt == "u8" else "", static, arr["coef.static_values"],
                          arr["coef.data"], *(arr.get(f"coef.{n}") for n in
                                              ("scale", "offset", "static_scale", "static_offset")))
