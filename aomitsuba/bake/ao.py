@@ -35,7 +35,7 @@ SAMPLERS = ("sobol", "independent")
 DEFAULT_SAMPLER = "sobol"
 DEFAULT_REPLICATES = 4
 EPSILON_SCALE = 1e-4  # ray offset as a fraction of the mesh's bounding-box diagonal
-_MAX_WAVEFRONT = 1 << 24  # rays per kernel launch (memory: ~40 bytes per ray in flight)
+_MAX_WAVEFRONT = 1 << 22  # rays per kernel launch (one replicate of a block of points)
 
 
 # -- variant ------------------------------------------------------------------------------
@@ -200,9 +200,9 @@ def estimate(scene, origin, normal, key, spp: int, sampler: str, replicates: int
              max_distance: float, active=True):
     """AO and its standard error at N points (the shared core of bake and integrator).
 
-    One wavefront of N*spp rays, point-major (a point's samples are adjacent lanes, in the
-    net's Morton order, for coherent tracing); visible counts are summed per replicate with
-    block reductions.
+    One wavefront of N*n rays per replicate, point-major (a point's samples are adjacent
+    lanes, in the net's Morton order, for coherent tracing); visible counts are summed per
+    point with block reductions.
 
     Args:
         origin: [N] Point3f ray origins (already offset along the normal).
@@ -216,20 +216,27 @@ def estimate(scene, origin, normal, key, spp: int, sampler: str, replicates: int
     import mitsuba as mi
     n, k = spp // replicates, replicates
     width = dr.width((origin, normal, key, active))
-    lane = dr.arange(mi.UInt32, width * spp)
-    point, j = lane // spp, lane % spp
+    lane = dr.arange(mi.UInt32, width * n)
+    point, i = lane // n, lane % n
 
-    def spread(dtype, x):  # [N] (or [1], broadcast) -> [N*spp]
+    def spread(dtype, x):  # [N] (or [1], broadcast) -> [N*n]
         return dr.gather(dtype, x, point if dr.width(x) == width else point * 0)
 
     o = mi.Point3f(*(spread(mi.Float, c) for c in origin))
     nrm = mi.Vector3f(*(spread(mi.Float, c) for c in normal))
-    u = sample_2d(sampler, j, n, spread(mi.UInt32, mi.UInt32(key)))
+    pkey = spread(mi.UInt32, mi.UInt32(key))
     act = spread(mi.Bool, mi.Bool(active)) if not isinstance(active, bool) else mi.Bool(active)
-    hit = visible(scene, o, cosine_direction(u, nrm), max_distance, act) & act
-    rep = dr.block_sum(dr.select(hit, 1.0, 0.0), n) * (1.0 / n)  # [N*K] replicate means
-    ao = dr.block_sum(rep, k) * (1.0 / k)
-    sq = dr.block_sum(rep * rep, k)
+    total = dr.zeros(mi.Float, width)
+    sq = dr.zeros(mi.Float, width)
+    for r in range(k):  # one wavefront per replicate bounds the memory at N*n rays
+        j = i + dr.opaque(mi.UInt32, r * n)  # opaque: the same kernel for every replicate
+        u = sample_2d(sampler, j, n, pkey)
+        hit = visible(scene, o, cosine_direction(u, nrm), max_distance, act) & act
+        rep = dr.block_sum(dr.select(hit, 1.0, 0.0), n) * (1.0 / n)  # [N] replicate mean
+        total += rep
+        sq += rep * rep
+        dr.eval(total, sq)
+    ao = total * (1.0 / k)
     var_rep = dr.maximum(sq - k * ao * ao, 0.0) * (1.0 / (k - 1))  # unbiased, one replicate
     return ao, dr.sqrt(var_rep * (1.0 / k))
 
@@ -244,19 +251,27 @@ class VertexScene:
     """A Mitsuba scene holding one triangle mesh whose vertices are moved in place per frame.
 
     Rebuilding only the acceleration structure (``params.update()``) keeps the scene and the
-    compiled estimator kernel alive across frames.
+    compiled estimator kernel alive across frames. ``ground``: half-size (m) of an optional
+    occluding ground quad at z = 0 (None: no ground).
     """
 
-    def __init__(self, faces: np.ndarray, n_vertices: int, variant: str | None = None):
+    def __init__(self, faces: np.ndarray, n_vertices: int, variant: str | None = None,
+                 ground: float | None = None):
         import mitsuba as mi
         self.variant = resolve_variant(variant)
         faces = np.ascontiguousarray(faces, np.uint32)
         self.n_vertices = int(n_vertices)
+        if faces.ndim != 2 or faces.shape[1] != 3 or (faces.size and faces.max() >= n_vertices):
+            raise AomitsubaError(f"faces must be [T,3] indices below {n_vertices}, got shape {faces.shape}")
         mesh = mi.Mesh("skin", self.n_vertices, len(faces), has_vertex_normals=False)
         params = mi.traverse(mesh)
         params["faces"] = mi.UInt32(faces.ravel())
         params.update()
-        self.scene = mi.load_dict({"type": "scene", "skin": mesh})
+        shapes = {"type": "scene", "skin": mesh}
+        if ground is not None:
+            shapes["ground"] = {"type": "rectangle",
+                                "to_world": mi.ScalarTransform4f().scale([ground, ground, 1.0])}
+        self.scene = mi.load_dict(shapes)
         self.params = mi.traverse(self.scene)
 
     def set_vertices(self, vertices: np.ndarray) -> None:
@@ -294,7 +309,7 @@ def point_ao(scene, points, normals, spp: int, seed: int = 0, frame_key: int = 0
     se = np.empty(len(pts), np.float32)
     seed_u = dr.opaque(mi.UInt32, seed & 0xFFFFFFFF)  # opaque: one compiled kernel for all seeds
     frame_u = dr.opaque(mi.UInt32, frame_key & 0xFFFFFFFF)
-    step = max(1, _MAX_WAVEFRONT // spp)
+    step = max(1, _MAX_WAVEFRONT // (spp // replicates))
     for a in range(0, len(pts), step):
         b = min(len(pts), a + step)
         p = mi.Point3f(*(mi.Float(c) for c in pts[a:b].T))

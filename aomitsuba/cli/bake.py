@@ -1,7 +1,146 @@
-"""CLI commands of the bake stage."""
+"""CLI commands of the bake stage: ``bake``, ``dataset info|export``, ``render``."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import List, Optional
 
 import typer
+
+from ..errors import AomitsubaError
+
+dataset_app = typer.Typer(no_args_is_help=True, help="Inspect and export baked AO datasets.")
+
+CHARACTER_HELP = "makehuman (needs `aomitsuba assets fetch`) or procedural (built in)"
+MOTION_HELP = "a .npz motion, a .bvh clip, or synth[:FRAMES[:SEED]] (the synthetic library)"
+
+
+def bake_command(
+        character: str = typer.Option(..., help=CHARACTER_HELP),
+        motion: List[str] = typer.Option(..., help=MOTION_HELP + "; repeat for more"),
+        out: Path = typer.Option(..., help="dataset directory (zarr v3); rerun to resume, add "
+                                           "--motion to extend"),
+        spp: int = typer.Option(..., help="AO samples per vertex (a multiple of --replicates)"),
+        frames: Optional[str] = typer.Option(None, help="A:B:S frames of every motion (default all)"),
+        seed: int = typer.Option(0, help="random seed"),
+        sampler: str = typer.Option("sobol", help="sobol (Owen-scrambled) or independent"),
+        replicates: int = typer.Option(4, help="independent replicates behind the standard error"),
+        variant: Optional[str] = typer.Option(None, help="Mitsuba variant (default: cuda_ad_rgb "
+                                                         "with a GPU, else llvm_ad_rgb)"),
+        max_distance: float = typer.Option(math.inf, help="max occluder distance (m)"),
+        ground: bool = typer.Option(False, help="add an occluding ground plane at z=0 (features "
+                                                "then carry the root height)"),
+        chunk_frames: int = typer.Option(16, help="frames per chunk (fixed at creation)"),
+) -> None:
+    """Bake per-vertex ground-truth AO into a resumable dataset."""
+    from rich.console import Console
+    from rich.progress import (BarColumn, Progress, TextColumn, TimeElapsedColumn,
+                               TimeRemainingColumn)
+
+    from ..bake.bake import bake
+    from ..character import load_character
+    from ..scene import load_motion
+    char = load_character(character)
+    motions = [load_motion(m, where=f"--motion {m}") for m in motion]
+    console = Console(stderr=True)
+    columns = (TextColumn("bake"), BarColumn(), TextColumn("{task.completed}/{task.total} frames"),
+               TextColumn("{task.fields[fps]:.2f} frames/s"), TextColumn("{task.fields[rps]:.1f} Mrays/s"),
+               TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
+    bar = Progress(*columns, console=console)
+    task = None
+
+    def progress(p):  # first called once the dataset is planned (frames_this_run == 0)
+        nonlocal task
+        if task is None:
+            bar.start()
+            task = bar.add_task("bake", total=p.frames_total, completed=p.frames_done, fps=0.0, rps=0.0)
+        s = max(p.seconds, 1e-9)
+        bar.update(task, completed=p.frames_done, fps=p.frames_this_run / s,
+                   rps=p.rays_this_run / s / 1e6)
+
+    try:
+        summary = bake(char, motions, out, spp, seed, frames, sampler, replicates, variant,
+                       max_distance, ground, chunk_frames, progress)
+    finally:
+        bar.stop()
+    if summary.frames_baked:
+        typer.echo(f"baked {summary.frames_baked} frames ({summary.chunks_baked} chunks) in "
+                   f"{summary.seconds:.1f} s: {summary.seconds_per_frame:.3f} s/frame, "
+                   f"{summary.rays_per_second / 1e6:.1f} M rays/s")
+    else:
+        typer.echo("nothing to bake: every chunk is finished")
+    from ..bake.dataset import Dataset
+    info = Dataset.open(out).info()
+    typer.echo(f"{out}: {info['frames']}/{info['planned_frames']} frames, {info['vertices']} vertices, "
+               f"{info['spp']} spp ({info['sampler']}), character {info['character']} "
+               f"({info['character_hash']}), classes " +
+               ", ".join(f"{k} {v}" for k, v in info["classes"].items()))
+
+
+@dataset_app.command("info")
+def dataset_info(ds: Path = typer.Argument(..., help="dataset directory"),
+                 as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
+    """Describe a baked dataset."""
+    from ..bake.dataset import Dataset
+    info = Dataset.open(ds).info()
+    if as_json:
+        typer.echo(json.dumps(info))
+        return
+    for key in ("frames", "planned_frames", "vertices", "character", "character_hash", "spp",
+                "sampler", "replicates", "seed", "variant", "epsilon", "max_distance", "ground",
+                "chunks_done", "chunks", "feature_dim", "ao_dtype"):
+        typer.echo(f"{key:>15}: {info[key]}")
+    typer.echo(f"{'classes':>15}: " + ", ".join(f"{k} {v}" for k, v in info["classes"].items()))
+    for m in info["motions"]:
+        typer.echo(f"{'motion':>15}: {m['source']} frames {m['frames']} ({m['count']} at {m['offset']})")
+
+
+@dataset_app.command("export")
+def dataset_export(ds: Path = typer.Argument(..., help="dataset directory"),
+                   out: Path = typer.Option(..., help="output .npz")) -> None:
+    """Write the finished frames as a plain .npz (ao, std_error, features, frame_index, labels, ...)."""
+    from ..bake.dataset import Dataset
+    d = Dataset.open(ds)
+    d.export_npz(out)
+    typer.echo(f"wrote {out}: {int(d.done_mask().sum())} frames x {d.attrs['n_vertices']} vertices")
+
+
+def render_command(
+        character: str = typer.Option(..., help=CHARACTER_HELP),
+        motion: str = typer.Option(..., help=MOTION_HELP),
+        frame: int = typer.Option(..., help="frame of the motion (0-based)"),
+        camera: str = typer.Option(..., help="camera name from the scene file"),
+        spp: int = typer.Option(..., help="AO samples per pixel"),
+        out: Path = typer.Option(..., help="output .exr (a .png preview is written beside it)"),
+        scene: Optional[str] = typer.Option(None, help="scene name or .toml path holding the "
+                                                       "cameras (default: the character's)"),
+        seed: int = typer.Option(0, help="random seed"),
+        variant: Optional[str] = typer.Option(None, help="Mitsuba variant"),
+        max_distance: float = typer.Option(math.inf, help="max occluder distance (m)"),
+) -> None:
+    """Render a reference per-pixel AO image of the posed character (EXR: Y = AO, NaN and A = 0
+    on the background)."""
+    from ..bake.image import render_ao_image, write_ao_exr, write_ao_png
+    from ..character import load_character
+    from ..scene import load_motion, load_scene
+    if out.suffix.lower() != ".exr":
+        raise AomitsubaError(f"{out}: --out must end in .exr")
+    char = load_character(character)
+    m = load_motion(motion, where=f"--motion {motion}")
+    spec = load_scene(scene or character).camera(camera)
+    img, se = render_ao_image(char, m, frame, spec, spp, seed, max_distance, variant)
+    write_ao_exr(out, img, se)
+    png = write_ao_png(out.with_suffix(".png"), img)
+    import numpy as np
+    fg = np.isfinite(img)
+    typer.echo(f"wrote {out} and {png}: {img.shape[1]}x{img.shape[0]}, {int(fg.sum())} character "
+               f"pixels, mean AO {float(np.nanmean(img)) if fg.any() else float('nan'):.3f}")
 
 
 def register(app: typer.Typer) -> None:
     """Add this stage's commands to the main app."""
+    app.command("bake")(bake_command)
+    app.command("render")(render_command)
+    app.add_typer(dataset_app, name="dataset")

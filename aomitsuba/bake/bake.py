@@ -1,0 +1,238 @@
+"""Resumable per-vertex AO bake of a character over motions into a :class:`Dataset`.
+
+The dataset's frame axis is the concatenation of the motions (each restricted to ``frames``),
+cut into chunks of ``chunk_frames``. :func:`bake_chunk` bakes one chunk on its own -- skin its
+frames, estimate AO, write all arrays, mark it done -- so chunks can be baked in any order, by
+any process. Frame g of the dataset is randomized with ``frame_key = g``, i.e. chunk c's noise
+is a function of (seed, c) alone: a resumed or distributed bake is bitwise identical to an
+uninterrupted one. :func:`bake` plans the dataset (create, or check and extend) and bakes every
+chunk that has no marker.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..errors import AomitsubaError
+from . import ao as ao_mod
+from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
+
+GROUND_SIZE = 100.0  # m, half-size of the optional ground quad at z = 0
+
+
+def parse_frames(spec: str | None, n_frames: int, where: str) -> np.ndarray:
+    """Frame indices [k] of ``spec`` = "A:B:S" (Python slice, B exclusive; parts optional)."""
+    if spec is None or spec == "":
+        return np.arange(n_frames)
+    parts = spec.split(":")
+    if len(parts) > 3:
+        raise AomitsubaError(f"{where}: frames {spec!r} is not A:B:S")
+    try:
+        vals = [int(p) if p.strip() else None for p in parts] + [None] * (3 - len(parts))
+    except ValueError:
+        raise AomitsubaError(f"{where}: frames {spec!r} is not A:B:S with integers") from None
+    if len(parts) == 1:  # a single frame number
+        vals = [vals[0], vals[0] + 1, 1]
+    a, b, s = vals
+    a, b, s = (0 if a is None else a), (n_frames if b is None else b), (1 if s is None else s)
+    if s <= 0 or a < 0 or b <= a:
+        raise AomitsubaError(f"{where}: frames {spec!r} selects nothing (need 0 <= A < B, S > 0)")
+    if a >= n_frames or b > n_frames:
+        raise AomitsubaError(f"{where}: frames {spec!r} out of range (the motion has {n_frames} frames)")
+    return np.arange(a, b, s)
+
+
+def motion_hash(motion) -> str:
+    """16 hex digits identifying a (selected) motion's content."""
+    h = hashlib.sha256()
+    for a in (motion.rotations, motion.root_translation, motion.sequence, motion.frame_index):
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update("\0".join(motion.joints).encode())
+    h.update("\0".join(map(str, motion.labels)).encode())
+    return h.hexdigest()[:16]
+
+
+def bake_settings(character, spp: int, seed: int = 0, sampler: str = ao_mod.DEFAULT_SAMPLER,
+                  replicates: int = ao_mod.DEFAULT_REPLICATES, variant: str | None = None,
+                  max_distance: float = math.inf, ground: bool = False) -> dict:
+    """The settings a dataset records and checks on resume (see ``dataset.SETTINGS``)."""
+    from ..motion.features import FEATURE_VERSION
+    ao_mod.check_settings(spp, sampler, replicates)
+    if not max_distance > 0:
+        raise AomitsubaError(f"max_distance must be positive, got {max_distance}")
+    return {"spp": int(spp), "sampler": sampler, "replicates": int(replicates), "seed": int(seed),
+            "variant": ao_mod.resolve_variant(variant),
+            "epsilon": ao_mod.mesh_epsilon(character.vertices),  # rest pose: one value per character
+            "max_distance": None if math.isinf(max_distance) else float(max_distance),
+            "ground": bool(ground), "feature_version": FEATURE_VERSION}
+
+
+def features_of(motion, settings: dict) -> np.ndarray:
+    """[F,P] pose features; with a ground plane they carry the root height (tilt is always in)."""
+    from ..motion.features import pose_features
+    return pose_features(motion, with_root=bool(settings["ground"]))
+
+
+@dataclass
+class Plan:
+    """An opened dataset and the selected motion of each of its entries."""
+
+    dataset: Dataset
+    motions: dict[int, object]  # entry index -> Motion (frames already selected)
+
+
+def plan(character, motions: Sequence, out, settings: dict, frames: str | None = None,
+         chunk_frames: int = DEFAULT_CHUNK_FRAMES) -> Plan:
+    """Create ``out`` or open it (refusing another character or settings); add new motions.
+
+    A motion already in the dataset (same content over the same frames) is resumed, not added.
+    """
+    if not motions:
+        raise AomitsubaError("no motion to bake")
+    selected = []
+    for m in motions:
+        idx = parse_frames(frames, m.n_frames, f"motion {m.source!r}")
+        selected.append(m.subset(idx))
+    out = Path(out)
+    if (out / "zarr.json").exists():
+        ds = Dataset.open(out, "r+")
+        ds.check_compatible(character, settings)
+    elif out.exists() and any(out.iterdir()):
+        raise AomitsubaError(f"{out}: exists and is not an aomitsuba dataset")
+    else:
+        if out.exists():
+            out.rmdir()
+        feature_dim = features_of(selected[0].subset(slice(0, 1)), settings).shape[1]
+        ds = Dataset.create(out, character, settings, selected[0].joints, feature_dim, chunk_frames)
+    by_entry = {}
+    for m in selected:
+        key = motion_hash(m)
+        entry = ds.find_motion(key)
+        if entry is None:
+            entry = ds.add_motion(m.source, frames or ":", key, m.n_frames, m.joints, m.labels)
+            ds.set_sequence_count(entry["index"], len(np.unique(m.sequence)))
+        by_entry[entry["index"]] = m
+    return Plan(ds, by_entry)
+
+
+def bake_chunk(dataset: Dataset, chunk: int, character, motions: dict, scene=None) -> dict:
+    """Bake and write one chunk; returns its stats (frames, rays, seconds).
+
+    Args:
+        dataset: opened "r+", already planned.
+        motions: entry index -> selected Motion, for every entry the chunk touches.
+        scene: an :class:`~aomitsuba.bake.ao.VertexScene` of the character to reuse.
+    """
+    from ..character.skinning import skin
+    a = dataset.attrs
+    start, stop = dataset.chunk_range(chunk)
+    if scene is None:
+        scene = make_scene(character, a)
+    classes = {c: i for i, c in enumerate(a["classes"])}
+    t0 = time.perf_counter()
+    parts = {k: [] for k in ("ao", "std_error", "features", "rotations", "root_translation",
+                             "labels", "sequence", "frame_index", "source")}
+    for entry in a["motions"]:
+        lo, hi = max(start, entry["offset"]), min(stop, entry["offset"] + entry["count"])
+        if lo >= hi:
+            continue
+        if entry["index"] not in motions:
+            raise AomitsubaError(f"chunk {chunk} needs motion {entry['source']!r}, which was not given")
+        m = motions[entry["index"]].subset(np.arange(lo, hi) - entry["offset"])
+        verts, normals = skin(character, m)
+        for i in range(len(verts)):
+            v, n = ao_mod.vertex_ao(verts[i], normals[i], character.faces, a["spp"], seed=a["seed"],
+                                    frame_key=lo + i, max_distance=_max_distance(a),
+                                    sampler=a["sampler"], replicates=a["replicates"],
+                                    epsilon=a["epsilon"], scene=scene)
+            parts["ao"].append(v)
+            parts["std_error"].append(n)
+        seq_ids = {s: k for k, s in enumerate(np.unique(motions[entry["index"]].sequence))}
+        parts["features"].append(features_of(m, a))
+        parts["rotations"].append(m.rotations)
+        parts["root_translation"].append(m.root_translation)
+        parts["labels"].append(np.array([classes[str(x)] for x in m.labels], np.int16))
+        parts["sequence"].append(np.array([entry["sequence_offset"] + seq_ids[s] for s in m.sequence]))
+        parts["frame_index"].append(m.frame_index)
+        parts["source"].append(np.full(hi - lo, entry["index"], np.int16))
+    arrays = {k: (np.stack(v) if k in ("ao", "std_error") else np.concatenate(v)) for k, v in parts.items()}
+    seconds = time.perf_counter() - t0
+    stats = {"frames": stop - start, "rays": (stop - start) * character.n_vertices * a["spp"],
+             "seconds": round(seconds, 3)}
+    dataset.write_chunk(chunk, arrays, stats)
+    return stats
+
+
+def _max_distance(attrs) -> float:
+    return math.inf if attrs["max_distance"] is None else float(attrs["max_distance"])
+
+
+def make_scene(character, attrs) -> ao_mod.VertexScene:
+    """The reusable Mitsuba scene of a dataset's bake: the character (and the ground if asked)."""
+    return ao_mod.VertexScene(character.faces, character.n_vertices, attrs["variant"],
+                              ground=GROUND_SIZE if attrs["ground"] else None)
+
+
+@dataclass
+class Progress:
+    """What a progress callback sees: once after planning, then after each chunk."""
+
+    frames_done: int      # finished frames of the dataset
+    frames_total: int
+    frames_this_run: int
+    rays_this_run: int
+    seconds: float        # wall time of this run so far
+
+
+@dataclass
+class Summary:
+    path: str
+    frames_total: int
+    frames_baked: int     # in this run
+    chunks_baked: int
+    rays: int
+    seconds: float
+
+    @property
+    def rays_per_second(self) -> float:
+        return self.rays / self.seconds if self.seconds > 0 else 0.0
+
+    @property
+    def seconds_per_frame(self) -> float:
+        return self.seconds / self.frames_baked if self.frames_baked else 0.0
+
+
+def bake(character, motions: Sequence, out, spp: int, seed: int = 0, frames: str | None = None,
+         sampler: str = ao_mod.DEFAULT_SAMPLER, replicates: int = ao_mod.DEFAULT_REPLICATES,
+         variant: str | None = None, max_distance: float = math.inf, ground: bool = False,
+         chunk_frames: int = DEFAULT_CHUNK_FRAMES,
+         progress: Callable[[Progress], None] | None = None) -> Summary:
+    """Bake (or resume, or extend) ``out`` with ``motions`` (each restricted to ``frames``).
+
+    Rerunning the same call resumes at the first unfinished chunk; adding motions appends
+    them; another character or other settings are refused.
+    """
+    settings = bake_settings(character, spp, seed, sampler, replicates, variant, max_distance, ground)
+    p = plan(character, motions, out, settings, frames, chunk_frames)
+    ds = p.dataset
+    pending = ds.pending_chunks()
+    scene = make_scene(character, ds.attrs) if pending else None
+    done = int(ds.done_mask().sum())
+    t0 = time.perf_counter()
+    frames_run = rays = 0
+    if progress is not None:
+        progress(Progress(done, ds.n_frames, 0, 0, 0.0))
+    for c in pending:
+        stats = bake_chunk(ds, c, character, p.motions, scene)
+        frames_run += stats["frames"]
+        rays += stats["rays"]
+        if progress is not None:
+            progress(Progress(done + frames_run, ds.n_frames, frames_run, rays, time.perf_counter() - t0))
+    return Summary(str(ds.path), ds.n_frames, frames_run, len(pending), rays, time.perf_counter() - t0)

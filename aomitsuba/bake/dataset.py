@@ -1,0 +1,358 @@
+"""The baked ground-truth store: a zarr v3 group chunked along frames, resumable chunk by chunk.
+
+Layout of ``DS/`` (every array is chunked ``chunk_frames`` frames at a time, so one bake
+chunk is exactly one zarr chunk file per array):
+
+=================  ================  =====================================================
+array              shape, dtype      meaning
+=================  ================  =====================================================
+ao                 [F,V] float16     per-vertex AO in [0,1] (character vertex order)
+std_error          [F,V] float16     its standard error (replicate estimate, see bake.ao)
+features           [F,P] float32     ``motion.features.pose_features`` of the frame
+rotations          [F,J,3,3] f32     the motion's canonical joint rotations (attrs joints)
+root_translation   [F,3] float32     the motion's root translation (m, before retargeting)
+labels             [F] int16         index into attrs ``classes`` (walk, run, ...)
+sequence           [F] int32         sequence id, unique across the dataset's motions
+frame_index        [F] int32         the frame's number in its source motion
+source             [F] int16         index into attrs ``motions`` (which motion it came from)
+=================  ================  =====================================================
+
+Precision: float16 for AO and its error. Its step is 2^-11 ~ 0.00049 on [0.5, 1) (finer below),
+so rounding adds at most 0.00024 and 0.00014 RMS (step / sqrt 12); the 1024-spp GT noise is
+~0.0032 RMS, so the rounding changes the total error by about 0.1 % (measured on the body in
+reports/bench_bake.md). float16 halves the store against float32.
+
+Atomicity: zarr writes every chunk file by temp file + rename. A bake chunk writes all its
+arrays, then its marker ``done/<chunk>.json`` (temp + rename, last); a chunk without a marker,
+or whose marker covers other frames (the dataset grew into it), is baked again. Readers see
+only frames of marked chunks, so a ``kill -9`` never exposes or corrupts a finished frame.
+
+Attributes (``zarr.json``): format, version, character, character_hash, n_vertices, the bake
+settings (spp, sampler, replicates, seed, variant, epsilon, max_distance, ground), joints,
+feature_version, feature_dim, classes, motions (one entry per added motion: source, frames,
+content hash, offset, count, sequence offset), n_frames, chunk_frames, versions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import AomitsubaError, file_error
+
+FORMAT, VERSION = "aomitsuba-bake", 1
+DEFAULT_CHUNK_FRAMES = 16
+AO_DTYPE = "float16"
+SETTINGS = ("spp", "sampler", "replicates", "seed", "variant", "epsilon", "max_distance", "ground",
+            "feature_version")
+_FRAME_ARRAYS = ("ao", "std_error", "features", "rotations", "root_translation", "labels",
+                 "sequence", "frame_index", "source")
+
+
+def _versions() -> dict[str, str]:
+    import drjit
+    import mitsuba
+    import zarr
+
+    from .. import __version__
+    return {"aomitsuba": __version__, "mitsuba": mitsuba.__version__, "drjit": drjit.__version__,
+            "numpy": np.__version__, "zarr": zarr.__version__}
+
+
+def _write_json_atomic(path: Path, data) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w") as f:
+        json.dump(data, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class Dataset:
+    """A baked dataset on disk. Create with :meth:`create`, open with :meth:`open`.
+
+    The array properties (``ao``, ``features``, ...) return the finished frames only, in
+    dataset order; ``ao`` and ``std_error`` come back as float32.
+    """
+
+    def __init__(self, path: Path, group, writable: bool):
+        self.path = Path(path)
+        self._group = group
+        self.writable = writable
+
+    # -- creation / opening ------------------------------------------------------------------
+
+    @classmethod
+    def create(cls, path, character, settings: dict, joints, feature_dim: int,
+               chunk_frames: int = DEFAULT_CHUNK_FRAMES) -> "Dataset":
+        """A new, empty dataset for ``character`` baked with ``settings`` (keys ``SETTINGS``)."""
+        import zarr
+        path = Path(path)
+        if path.exists():
+            raise file_error(path, "already exists")
+        if chunk_frames <= 0:
+            raise AomitsubaError(f"chunk_frames must be positive, got {chunk_frames}")
+        missing = [k for k in SETTINGS if k not in settings]
+        if missing:
+            raise AomitsubaError(f"bake settings lack {', '.join(missing)}")
+        g = zarr.open_group(str(path), mode="w-", zarr_format=3)
+        v, j, c = character.n_vertices, len(joints), chunk_frames
+        spec = {"ao": ((v,), AO_DTYPE, np.nan), "std_error": ((v,), AO_DTYPE, np.nan),
+                "features": ((feature_dim,), "float32", np.nan),
+                "rotations": ((j, 3, 3), "float32", np.nan),
+                "root_translation": ((3,), "float32", np.nan), "labels": ((), "int16", -1),
+                "sequence": ((), "int32", -1), "frame_index": ((), "int32", -1),
+                "source": ((), "int16", -1)}
+        for name, (tail, dtype, fill) in spec.items():
+            g.create_array(name, shape=(0, *tail), chunks=(c, *tail), dtype=dtype, fill_value=fill)
+        (path / "done").mkdir()
+        attrs = {"format": FORMAT, "version": VERSION, "character": character.name,
+                 "character_hash": character.content_hash, "n_vertices": int(v),
+                 **{k: settings[k] for k in SETTINGS}, "joints": list(joints),
+                 "feature_dim": int(feature_dim), "classes": [], "motions": [], "n_frames": 0,
+                 "chunk_frames": int(c), "ao_dtype": AO_DTYPE, "versions": _versions()}
+        g.attrs.update(attrs)
+        return cls(path, g, True)
+
+    @classmethod
+    def open(cls, path, mode: str = "r") -> "Dataset":
+        """Open an existing dataset (``mode`` "r" or "r+")."""
+        import zarr
+        path = Path(path)
+        if not (path / "zarr.json").is_file():
+            raise file_error(path, "no such dataset (expected a zarr v3 group from `aomitsuba bake`)")
+        try:
+            g = zarr.open_group(str(path), mode=mode, zarr_format=3)
+            fmt, ver = g.attrs.get("format"), g.attrs.get("version")
+        except Exception as e:  # malformed metadata
+            raise file_error(path, f"unreadable dataset ({type(e).__name__}: {e})") from None
+        if fmt != FORMAT:
+            raise file_error(path, f"not an aomitsuba bake dataset (format {fmt!r})")
+        if ver != VERSION:
+            raise file_error(path, f"dataset format version {ver} unsupported (expected {VERSION})")
+        missing = [a for a in _FRAME_ARRAYS if a not in g]
+        if missing:
+            raise file_error(path, f"dataset lacks arrays {', '.join(missing)}")
+        return cls(path, g, mode != "r")
+
+    # -- metadata ----------------------------------------------------------------------------
+
+    @property
+    def attrs(self) -> dict:
+        return dict(self._group.attrs)
+
+    @property
+    def n_frames(self) -> int:
+        """Planned frames (finished or not)."""
+        return int(self._group.attrs["n_frames"])
+
+    @property
+    def chunk_frames(self) -> int:
+        return int(self._group.attrs["chunk_frames"])
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n_frames // self.chunk_frames)
+
+    def chunk_range(self, chunk: int) -> tuple[int, int]:
+        """[start, stop) frames of ``chunk`` under the current plan."""
+        if not 0 <= chunk < self.n_chunks:
+            raise AomitsubaError(f"{self.path}: chunk {chunk} out of range (0..{self.n_chunks - 1})")
+        c = self.chunk_frames
+        return chunk * c, min(self.n_frames, (chunk + 1) * c)
+
+    def check_compatible(self, character, settings: dict) -> None:
+        """Refuse another character or other bake settings, naming the difference."""
+        a = self._group.attrs
+        if a["character_hash"] != character.content_hash or a["n_vertices"] != character.n_vertices:
+            raise file_error(self.path, f"dataset holds character {a['character']!r} (hash "
+                                        f"{a['character_hash']}, {a['n_vertices']} vertices), not "
+                                        f"{character.name!r} (hash {character.content_hash}, "
+                                        f"{character.n_vertices} vertices)")
+        diff = [f"{k}={a.get(k)!r} here, {settings[k]!r} asked" for k in SETTINGS
+                if a.get(k) != settings[k]]
+        if diff:
+            raise file_error(self.path, "dataset was baked with other settings: " + "; ".join(diff)
+                             + " (bake into a new --out)")
+
+    # -- planning ----------------------------------------------------------------------------
+
+    def find_motion(self, content_hash: str) -> dict | None:
+        for entry in self._group.attrs["motions"]:
+            if entry["hash"] == content_hash:
+                return entry
+        return None
+
+    def add_motion(self, source: str, frames: str, content_hash: str, count: int,
+                   joints, labels) -> dict:
+        """Append a motion of ``count`` frames to the plan; returns its entry (with ``offset``)."""
+        self._need_writable()
+        a = self.attrs
+        if list(joints) != a["joints"]:
+            raise AomitsubaError(f"motion {source!r} has joints {', '.join(joints)}; the dataset "
+                                 f"{self.path} has {', '.join(a['joints'])}")
+        entries = a["motions"]
+        seq_offset = max([e["sequence_offset"] + e["n_sequences"] for e in entries], default=0)
+        entry = {"index": len(entries), "source": source, "frames": frames, "hash": content_hash,
+                 "offset": a["n_frames"], "count": int(count), "sequence_offset": int(seq_offset),
+                 "n_sequences": 0}
+        classes = list(a["classes"]) + sorted(set(map(str, labels)) - set(a["classes"]))
+        # Arrays first, then the plan: arrays longer than the plan are harmless.
+        n = a["n_frames"] + int(count)
+        for name in _FRAME_ARRAYS:
+            arr = self._group[name]
+            arr.resize((n, *arr.shape[1:]))
+        self._group.attrs.update({"motions": entries + [entry], "classes": classes, "n_frames": n})
+        return entry
+
+    def set_sequence_count(self, index: int, n_sequences: int) -> None:
+        entries = self.attrs["motions"]
+        entries[index]["n_sequences"] = int(n_sequences)
+        self._group.attrs.update({"motions": entries})
+
+    # -- chunks ------------------------------------------------------------------------------
+
+    def _marker(self, chunk: int) -> Path:
+        return self.path / "done" / f"{chunk:08d}.json"
+
+    def chunk_done(self, chunk: int) -> bool:
+        """The chunk's marker exists and covers the chunk's current frames."""
+        try:
+            with open(self._marker(chunk)) as f:
+                m = json.load(f)
+        except (FileNotFoundError, ValueError):
+            return False
+        return [m.get("start"), m.get("stop")] == list(self.chunk_range(chunk))
+
+    def pending_chunks(self) -> list[int]:
+        return [c for c in range(self.n_chunks) if not self.chunk_done(c)]
+
+    def done_mask(self) -> np.ndarray:
+        """[F] bool: frames of finished chunks."""
+        mask = np.zeros(self.n_frames, bool)
+        for c in range(self.n_chunks):
+            if self.chunk_done(c):
+                a, b = self.chunk_range(c)
+                mask[a:b] = True
+        return mask
+
+    def write_chunk(self, chunk: int, arrays: dict[str, np.ndarray], stats: dict | None = None) -> None:
+        """Write every per-frame array of ``chunk``, then its marker (last, atomically)."""
+        self._need_writable()
+        a, b = self.chunk_range(chunk)
+        missing = [k for k in _FRAME_ARRAYS if k not in arrays]
+        if missing:
+            raise AomitsubaError(f"chunk {chunk}: missing arrays {', '.join(missing)}")
+        marker = self._marker(chunk)
+        marker.unlink(missing_ok=True)  # rewriting a grown chunk: unfinished until the new marker
+        digest = hashlib.sha256()
+        for name in _FRAME_ARRAYS:
+            arr = self._group[name]
+            data = np.asarray(arrays[name]).astype(arr.dtype)
+            if data.shape != (b - a, *arr.shape[1:]):
+                raise AomitsubaError(f"chunk {chunk}: {name} has shape {data.shape}, expected "
+                                     f"{(b - a, *arr.shape[1:])}")
+            arr[a:b] = data
+            if name in ("ao", "std_error"):
+                digest.update(np.ascontiguousarray(data).tobytes())
+        _write_json_atomic(marker, {"chunk": chunk, "start": a, "stop": b,
+                                    "sha256": digest.hexdigest(), **(stats or {})})
+
+    def verify(self) -> list[int]:
+        """Chunks whose stored AO/std_error no longer match their marker's checksum."""
+        bad = []
+        for c in range(self.n_chunks):
+            if not self.chunk_done(c):
+                continue
+            a, b = self.chunk_range(c)
+            with open(self._marker(c)) as f:
+                want = json.load(f).get("sha256")
+            d = hashlib.sha256()
+            for name in ("ao", "std_error"):
+                d.update(np.ascontiguousarray(self._group[name][a:b]).tobytes())
+            if d.hexdigest() != want:
+                bad.append(c)
+        return bad
+
+    def _need_writable(self):
+        if not self.writable:
+            raise AomitsubaError(f"{self.path}: dataset opened read-only")
+
+    # -- reading -----------------------------------------------------------------------------
+
+    def _read(self, name: str) -> np.ndarray:
+        return self._group[name][:self.n_frames][self.done_mask()]
+
+    @property
+    def ao(self) -> np.ndarray:
+        return self._read("ao").astype(np.float32)
+
+    @property
+    def std_error(self) -> np.ndarray:
+        return self._read("std_error").astype(np.float32)
+
+    @property
+    def features(self) -> np.ndarray:
+        return self._read("features")
+
+    @property
+    def rotations(self) -> np.ndarray:
+        return self._read("rotations")
+
+    @property
+    def root_translation(self) -> np.ndarray:
+        return self._read("root_translation")
+
+    @property
+    def labels(self) -> np.ndarray:
+        classes = np.array(self.attrs["classes"] or [""], dtype=str)
+        return classes[self._read("labels")]
+
+    @property
+    def sequence(self) -> np.ndarray:
+        return self._read("sequence")
+
+    @property
+    def frame_index(self) -> np.ndarray:
+        return self._read("frame_index")
+
+    @property
+    def source(self) -> np.ndarray:
+        """[F] str: the source of each finished frame's motion."""
+        names = np.array([e["source"] for e in self.attrs["motions"]] or [""], dtype=str)
+        return names[self._read("source")]
+
+    def info(self) -> dict:
+        """Summary for `aomitsuba dataset info`."""
+        a = self.attrs
+        mask = self.done_mask()
+        labels = np.array(a["classes"] or [""], dtype=str)[self._group["labels"][:][mask]] \
+            if mask.any() else np.array([], str)
+        names, counts = np.unique(labels, return_counts=True)
+        return {"path": str(self.path), "frames": int(mask.sum()), "planned_frames": self.n_frames,
+                "complete": bool(mask.all()), "vertices": a["n_vertices"],
+                "character": a["character"], "character_hash": a["character_hash"],
+                **{k: a[k] for k in SETTINGS}, "chunk_frames": a["chunk_frames"],
+                "chunks_done": int(sum(self.chunk_done(c) for c in range(self.n_chunks))),
+                "chunks": self.n_chunks, "feature_dim": a["feature_dim"],
+                "classes": {str(n): int(c) for n, c in zip(names, counts)},
+                "motions": [{k: e[k] for k in ("source", "frames", "count", "offset")} for e in a["motions"]],
+                "ao_dtype": a["ao_dtype"], "versions": a["versions"]}
+
+    def export_npz(self, out) -> Path:
+        """Plain npz of the finished frames: ao, std_error [F,V] f32, features [F,P] f32,
+        frame_index [F] int32, labels [F] str, sequence [F] int32, source [F] str, attrs (JSON)."""
+        out = Path(out)
+        if self.done_mask().sum() == 0:
+            raise file_error(self.path, "dataset has no finished frames to export")
+        tmp = out.with_name(out.name + ".tmp.npz")
+        np.savez_compressed(tmp, ao=self.ao, std_error=self.std_error, features=self.features,
+                            frame_index=self.frame_index, labels=self.labels,
+                            sequence=self.sequence, source=self.source,
+                            attrs=json.dumps(self.attrs))
+        os.replace(tmp, out)
+        return out
