@@ -30,6 +30,7 @@ from aomitsuba.export import quantize as qz
 from aomitsuba.export.aoz import load_aoz, read_aoz, save_aoz
 from aomitsuba.model import ClusteredAO, blend_weights
 from aomitsuba.model.data import load_training_data
+from aomitsuba.model.io import model_bytes
 
 CASES = [("f32", ""), ("f16", ""), ("u8", "column"), ("u8", "vertex_cluster")]
 TARGETS = {"f16": (0.5, 0.0005), "u8": (0.25, 0.002)}  # (bytes ratio to f32, mean error increase)
@@ -75,6 +76,7 @@ def run(train: Path, test: Path, clusters, dims, work: Path, shader_frames: int)
             ref = model.predict(xte)
             e32 = float(np.abs(ref.astype(np.float64) - ate).mean())
             bw = blend_weights(model, xte)
+            f32_bytes = model_bytes(model)  # the model stage's float32 count (uncompressed)
             base_bytes = base_coef = None
             for fmt, scheme in CASES:
                 path = work / f"k{K}_d{D}_{fmt}{'_' + scheme if scheme else ''}.aoz"
@@ -89,6 +91,7 @@ def run(train: Path, test: Path, clusters, dims, work: Path, shader_frames: int)
                 diff = np.abs(pred.astype(np.float64) - ref)
                 rows.append({"clusters": K, "dims": D, "format": fmt, "scheme": scheme,
                              "bytes": size, "bytes_per_vertex": size / V, "ratio_to_f32": size / base_bytes,
+                             "ratio_to_model_bytes": size / f32_bytes, "model_bytes_f32": f32_bytes,
                              "coef_bytes": q.nbytes, "coef_ratio_to_f32": q.nbytes / base_coef, "n_static": int(q.static_mask.sum()),
                              "mean_abs_error": err, "mean_abs_error_f32": e32, "increase": err - e32,
                              "mean_abs_diff_vs_f32": float(diff.mean()), "max_abs_diff_vs_f32": float(diff.max()),
@@ -118,19 +121,23 @@ def _targets(rows, smallest) -> list[str]:
         ratio, inc = TARGETS[fmt]
         ok = r["ratio_to_f32"] <= ratio and r["increase"] <= inc
         out.append(f"| {r['clusters']} | {r['dims']} | {fmt} | {r['ratio_to_f32']:.3f} (<= {ratio}) | "
-                   f"{r['coef_ratio_to_f32']:.3f} | "
+                   f"{r['coef_ratio_to_f32']:.3f} | {r['ratio_to_model_bytes']:.3f} | "
                    f"{r['increase']:+.6f} (<= {inc}) | {'pass' if ok else '**fail**'} |")
     return out
 
 
-def report(res: dict, command: str, synthetic: bool) -> str:
+def report(res: dict, command: str, synthetic: bool, note: str = "") -> str:
     rows = res["rows"]
     K0, D0 = rows[0]["clusters"], rows[0]["dims"]
     L = ["# Export: size and held-out error", "",
-         f"Command: `{command}`", "",
+         "Command:", "", "```", command, "```", "",
          f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}. "
          f"Train: `{res['train']['path']}` ({res['train']['frames']} frames), test: `{res['test']['path']}` "
-         f"({res['test']['frames']} frames), {res['n_vertices']:,} vertices."]
+         f"({res['test']['frames']} frames), {res['n_vertices']:,} vertices; character "
+         f"{res['train'].get('character')}, {res['train'].get('spp')} spp train / "
+         f"{res['test'].get('spp')} spp test."]
+    if note:
+        L += ["", note]
     if synthetic:
         L += ["", "**Stand-in data**: synthetic smooth AO (no rendering, no GT noise). Sizes are "
               "representative of a model with these K, D, V and static fraction; the errors only "
@@ -163,8 +170,10 @@ def report(res: dict, command: str, synthetic: bool) -> str:
           "Judged on the file ratio. The coefficient payload (raw stored coefficient arrays) "
           "shrinks by exactly 2x / 4x; the file also holds the per-cluster arrays, float32 in "
           "every format, and deflate gains slightly more on float32 than on float16.", "",
-          "| K | D | format | file ratio to f32 | coefficient payload ratio | MAE increase | |",
-          "|--:|--:|---|---|--:|---|---|"] + _targets(rows, (K0, D0))
+          "The last ratio divides by `model_bytes` (aomitsuba.model.io: the float32 model "
+          "uncompressed, as `aomitsuba fit` reports it).", "",
+          "| K | D | format | file ratio to f32 file | coefficient payload ratio | ratio to f32 model_bytes | MAE increase | |",
+          "|--:|--:|---|---|--:|--:|---|---|"] + _targets(rows, (K0, D0))
     small = [r for r in col if (r["clusters"], r["dims"]) == (K0, D0)]
     if small:
         b = small[0]["bytes_per_vertex"]
@@ -189,6 +198,7 @@ def main(argv=None) -> int:
     ap.add_argument("--clusters", default="5,10,15")
     ap.add_argument("--dims", default="5,10,15")
     ap.add_argument("--shader-frames", type=int, default=16)
+    ap.add_argument("--note", default="", help="a line for the report (e.g. how the data was baked)")
     ap.add_argument("--out", type=Path, default=Path("reports/export"), help="writes OUT.md and OUT.json")
     a = ap.parse_args(argv)
     clusters = [int(c) for c in a.clusters.split(",")]
@@ -208,7 +218,7 @@ def main(argv=None) -> int:
     res["command"] = command
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.with_suffix(".json").write_text(json.dumps(res, indent=1))
-    a.out.with_suffix(".md").write_text(report(res, command, bool(a.synthetic)))
+    a.out.with_suffix(".md").write_text(report(res, command, bool(a.synthetic), a.note))
     print(f"wrote {a.out.with_suffix('.md')} and {a.out.with_suffix('.json')}")
     return 0
 
