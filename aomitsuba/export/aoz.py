@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import AomitsubaError, file_error
+from ..errors import file_error
 from . import quantize as qz
 from . import state as st
 

@@ -50,7 +50,7 @@ def _character(model, name: str | None):
     return ch
 
 
-def _encode(model, fmt: str, quant: str, scheme: str, character, stem: str) -> dict[str, bytes]:
+def _encode(model, fmt: str, quant: str, scheme: str, character) -> dict[str, bytes]:
     from . import aoz, glsl, gltf
     if fmt == "aoz":
         return {".aoz": aoz.aoz_bytes(model, quant, scheme)}
@@ -77,9 +77,9 @@ def export(model, out, format: str, quantize: str = "f32", scheme: str = qz.DEFA
     ch = _character(model, character) if format == "gltf" else None
     steps = []
     if max_bytes is not None:
-        size = lambda m: sum(len(b) for b in _encode(m, format, quantize, scheme, ch, out.stem).values())
+        size = lambda m: sum(len(b) for b in _encode(m, format, quantize, scheme, ch).values())
         model, steps = qz.trim_to_budget(model, int(max_bytes), size)
-    blobs = _encode(model, format, quantize, scheme, ch, out.stem)
+    blobs = _encode(model, format, quantize, scheme, ch)
     files = {}
     for suffix, data in blobs.items():
         path = out.with_suffix(suffix)

@@ -24,8 +24,6 @@ AO model, under ``meshes[0].extras["aomitsuba"]``:
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 
 from ..errors import AomitsubaError, file_error
@@ -241,8 +239,3 @@ def read_glb(path):
     return st.build_model(info["model"]["class"], info["model"]["params"], state,
                           info["model"].get("meta"), path)
 
-
-def extras_json(path) -> dict:
-    """The ``extras["aomitsuba"]`` block of a ``.glb`` (for inspection)."""
-    import pygltflib as g
-    return json.loads(json.dumps(g.GLTF2().load_binary(str(path)).meshes[0].extras["aomitsuba"]))
