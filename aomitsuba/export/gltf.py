@@ -3,8 +3,9 @@
 Mesh: POSITION, NORMAL, indices, and the skin: one node per bone (hierarchy and rest
 transforms from the skeleton), ``JOINTS_0``/``WEIGHTS_0`` the 4 largest influences
 renormalized to sum 1, ``inverseBindMatrices`` the inverse rest matrices. aomitsuba is
-Z up, glTF Y up: the joints hang under a node ``armature`` rotating -90 deg about X, so
-``(x, y, z) -> (x, z, -y)`` (the character faces +Z, glTF's front).
+Z up, glTF Y up: positions, normals and bone frames are written turned -90 deg about X,
+``(x, y, z) -> (x, z, -y)`` (the character faces +Z, glTF's front), so viewers that do not
+skin show it upright too.
 
 AO model, under ``meshes[0].extras["aomitsuba"]``:
 
