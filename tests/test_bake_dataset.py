@@ -198,3 +198,24 @@ def test_open_rejects_non_datasets(tmp_path):
     (tmp_path / "zarr.json").write_text("{not json")
     with pytest.raises(AomitsubaError, match="unreadable dataset"):
         Dataset.open(tmp_path)
+
+
+def test_ground_plane_occludes_below_and_adds_root_height(tmp_path, character, motions):
+    """An infinite floor hides every downward direction, at any distance: AO only drops, and
+    upward-facing vertices above the floor keep theirs."""
+    from aomitsuba.character.skinning import skin
+    bake(character, [motions[0]], tmp_path / "g", spp=32, frames="0:4", ground=True)
+    bake(character, [motions[0]], tmp_path / "n", spp=32, frames="0:4")
+    g, n = Dataset.open(tmp_path / "g"), Dataset.open(tmp_path / "n")
+    assert g.features.shape[1] == n.features.shape[1] + 1
+    assert g.attrs["ground"] is True
+    se = np.sqrt(g.std_error ** 2 + n.std_error ** 2)
+    assert np.mean(g.ao <= n.ao + 3 * se + 1e-3) > 0.999
+    v, nrm = skin(character, motions[0], frames=range(4))
+    # The floor can hide at most the part of the hemisphere below the horizon, (1 - n_z) / 2
+    # of it (cosine-weighted); an unoccluded vertex loses exactly that.
+    below = (1 - nrm[..., 2]) / 2
+    drop = n.ao - g.ao
+    assert np.mean(drop - below) < 3 * np.sqrt(np.sum(se ** 2)) / se.size + 1e-3
+    side = np.abs(nrm[..., 2]) < 0.1
+    assert drop[side].mean() > 0.3

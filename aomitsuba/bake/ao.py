@@ -251,12 +251,12 @@ class VertexScene:
     """A Mitsuba scene holding one triangle mesh whose vertices are moved in place per frame.
 
     Rebuilding only the acceleration structure (``params.update()``) keeps the scene and the
-    compiled estimator kernel alive across frames. ``ground``: half-size (m) of an optional
-    occluding ground quad at z = 0 (None: no ground).
+    compiled estimator kernel alive across frames. ``ground``: height z (m) of an optional
+    occluding ground quad, ``ground_size`` m on a side (None: no ground).
     """
 
     def __init__(self, faces: np.ndarray, n_vertices: int, variant: str | None = None,
-                 ground: float | None = None):
+                 ground: float | None = None, ground_size: float = 200.0):
         import mitsuba as mi
         self.variant = resolve_variant(variant)
         faces = np.ascontiguousarray(faces, np.uint32)
@@ -269,8 +269,10 @@ class VertexScene:
         params.update()
         shapes = {"type": "scene", "skin": mesh}
         if ground is not None:
+            half = 0.5 * float(ground_size)
             shapes["ground"] = {"type": "rectangle",
-                                "to_world": mi.ScalarTransform4f().scale([ground, ground, 1.0])}
+                                "to_world": mi.ScalarTransform4f().translate([0.0, 0.0, float(ground)])
+                                @ mi.ScalarTransform4f().scale([half, half, 1.0])}
         self.scene = mi.load_dict(shapes)
         self.params = mi.traverse(self.scene)
 
@@ -400,10 +402,11 @@ def _integrator_class():
         def sample(self, scene, sampler, ray, medium=None, active=True):
             si = scene.ray_intersect(mi.Ray3f(ray), active)
             hit = active & si.is_valid()
-            # Shading normal: the interpolated vertex normals where the mesh has them, the
-            # same normals the vertex bake uses; turned towards the viewer.
+            # Shading normal: the interpolated vertex normals where the mesh has them (the
+            # normals of the vertex bake). Flipped only on back faces (geometric normal away
+            # from the viewer), not where an interpolated normal merely grazes a silhouette.
             n = si.sh_frame.n
-            n = dr.select(dr.dot(n, ray.d) > 0, -n, n)
+            n = dr.select(dr.dot(si.n, ray.d) > 0, -n, n)
             eps = self.epsilon if self.epsilon is not None else EPSILON_SCALE * dr.norm(scene.bbox().extents())
             # Per-sample key from the primary ray (distinct per pixel for perspective and
             # orthographic cameras alike) and the sampler (distinct per camera sample).

@@ -24,7 +24,6 @@ from ..errors import AomitsubaError
 from . import ao as ao_mod
 from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
 
-GROUND_SIZE = 100.0  # m, half-size of the optional ground quad at z = 0
 
 
 def parse_frames(spec: str | None, n_frames: int, where: str) -> np.ndarray:
@@ -175,9 +174,10 @@ def _max_distance(attrs) -> float:
 
 
 def make_scene(character, attrs) -> ao_mod.VertexScene:
-    """The reusable Mitsuba scene of a dataset's bake: the character (and the ground if asked)."""
-    return ao_mod.VertexScene(character.faces, character.n_vertices, attrs["variant"],
-                              ground=GROUND_SIZE if attrs["ground"] else None)
+    """The reusable Mitsuba scene of a dataset's bake: the character, and with ``ground`` a
+    floor at the rest pose's lowest point (the soles: motions keep the feet at that height)."""
+    floor = float(np.min(character.vertices[:, 2])) if attrs["ground"] else None
+    return ao_mod.VertexScene(character.faces, character.n_vertices, attrs["variant"], ground=floor)
 
 
 @dataclass

@@ -22,6 +22,28 @@ from ..errors import AomitsubaError, file_error
 from . import ao as ao_mod
 
 
+def mesh_scene(vertices, normals, faces, camera):
+    """(mi.Scene of the mesh with its vertex normals, the camera's pixel-centre mi.Sensor)."""
+    import mitsuba as mi
+    v = np.ascontiguousarray(vertices, np.float32)
+    n = np.ascontiguousarray(normals, np.float32)
+    f = np.ascontiguousarray(faces, np.uint32)
+    mesh = mi.Mesh("skin", len(v), len(f), has_vertex_normals=True)
+    params = mi.traverse(mesh)
+    params["vertex_positions"] = mi.Float(v.ravel())
+    params["vertex_normals"] = mi.Float(n.ravel())
+    params["faces"] = mi.UInt32(f.ravel())
+    params.update()
+    sensor = mi.load_dict({
+        "type": "perspective", "fov_axis": "y", "fov": float(camera.fov_deg),
+        "to_world": mi.ScalarTransform4f().look_at(origin=list(camera.eye),
+                                                   target=list(camera.target), up=list(camera.up)),
+        "film": {"type": "hdrfilm", "width": int(camera.width), "height": int(camera.height),
+                 "pixel_format": "rgba", "rfilter": {"type": "box"}},
+        "sampler": {"type": "stratified", "sample_count": 1, "jitter": False}})
+    return mi.load_dict({"type": "scene", "skin": mesh}), sensor
+
+
 def render_mesh_ao(vertices, normals, faces, camera, spp: int, seed: int = 0,
                    max_distance: float = math.inf, variant: str | None = None,
                    sampler: str = ao_mod.DEFAULT_SAMPLER, replicates: int = ao_mod.DEFAULT_REPLICATES,
@@ -38,27 +60,8 @@ def render_mesh_ao(vertices, normals, faces, camera, spp: int, seed: int = 0,
     import mitsuba as mi
     ao_mod.check_settings(spp, sampler, replicates)
     ao_mod.resolve_variant(variant)
-    v = np.ascontiguousarray(vertices, np.float32)
-    n = np.ascontiguousarray(normals, np.float32)
-    f = np.ascontiguousarray(faces, np.uint32)
-    mesh = mi.Mesh("skin", len(v), len(f), has_vertex_normals=True)
-    params = mi.traverse(mesh)
-    params["vertex_positions"] = mi.Float(v.ravel())
-    params["vertex_normals"] = mi.Float(n.ravel())
-    params["faces"] = mi.UInt32(f.ravel())
-    params.update()
-    eps = ao_mod.mesh_epsilon(v) if epsilon is None else float(epsilon)
-    w, h = int(camera.width), int(camera.height)
-
-    sensor = mi.load_dict({
-        "type": "perspective", "fov_axis": "y", "fov": float(camera.fov_deg),
-        "to_world": mi.ScalarTransform4f().look_at(origin=list(camera.eye),
-                                                   target=list(camera.target), up=list(camera.up)),
-        "film": {"type": "hdrfilm", "width": w, "height": h, "pixel_format": "rgba",
-                 "rfilter": {"type": "box"}},
-        "sampler": {"type": "stratified", "sample_count": 1, "jitter": False}})
-
-    scene = mi.load_dict({"type": "scene", "skin": mesh})
+    scene, sensor = mesh_scene(vertices, normals, faces, camera)
+    eps = ao_mod.mesh_epsilon(vertices) if epsilon is None else float(epsilon)
     props = {"type": "ao", "samples": int(spp), "sampler": sampler, "replicates": int(replicates),
              "seed": int(seed), "epsilon": eps}
     if math.isfinite(max_distance):
