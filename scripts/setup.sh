@@ -10,6 +10,8 @@ need=()
 for p in libllvm19 libegl1 libegl-mesa0 libgl1-mesa-dri chromium; do
   dpkg -s "$p" >/dev/null 2>&1 || need+=("$p")
 done
+# Node.js runs the Khronos glTF validator (npm package gltf-validator).
+command -v node >/dev/null && command -v npm >/dev/null || need+=(nodejs npm)
 if [ ${#need[@]} -gt 0 ]; then
   if [ "$(id -u)" != 0 ]; then
     echo "setup: missing Debian packages: ${need[*]} (run as root or: sudo apt-get install ${need[*]})" >&2
@@ -30,3 +32,5 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   touch "$stamp"
 fi
 "$VENV/bin/python" -m aomitsuba.checks
+"$VENV/bin/python" -c "from aomitsuba.export.validator import ensure_validator; ensure_validator()" \
+  || echo "setup: warning: could not install the glTF validator (npm); its test will skip" >&2
