@@ -11,6 +11,7 @@ import typer
 from ..errors import AomitsubaError
 
 app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False, add_completion=False,
+                  rich_markup_mode=None,  # plain help: "A:B:S" must not become an emoji
                   help="Precomputed ambient occlusion for animated character skins.")
 
 
