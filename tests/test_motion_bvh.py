@@ -216,3 +216,46 @@ def test_root_translation_units_and_axes():
     assert np.allclose(m.root_translation[0], [0.0, -2.0, 0.0], atol=1e-6)
     legs = np.linalg.norm(b.offsets[[3, 4]], axis=1).sum()  # LeftLeg + LeftFoot offsets
     assert m.leg_length == pytest.approx(legs)
+
+
+def test_rest_directions_of_cmu_bones():
+    """Each bone's zero-pose direction is its child's OFFSET (Z up); undefined for the root
+    and for zero-length bones (CMU's Spine1 -> Neck, Hand -> FingerBase)."""
+    b = cmu_bvh()
+    m = bvh_to_motion(b)
+    rest = dict(zip(m.joints, m.rest_directions))
+    c = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])
+    for name in ("Hips", "Spine1", "LeftHand", "RightHand"):
+        assert np.isnan(rest[name]).all(), name
+    off = b.offsets[b.names.index("LeftLeg")]
+    assert np.allclose(rest["LeftUpLeg"], c @ off / np.linalg.norm(off), atol=1e-7)
+    assert np.degrees(np.arccos(-rest["LeftUpLeg"][2])) == pytest.approx(20.0, abs=0.1)  # splayed
+    assert np.allclose(rest["LeftArm"], [1, 0, 0], atol=1e-7)
+    assert np.allclose(rest["LeftToeBase"], [0, -1, 0], atol=1e-7)  # End Site: forward
+    finite = np.isfinite(m.rest_directions).all(axis=1)
+    assert np.allclose(np.linalg.norm(m.rest_directions[finite], axis=1), 1.0, atol=1e-6)
+
+
+def test_rest_directions_save_load(tmp_path):
+    from aomitsuba.motion import Motion
+    m = bvh_to_motion(cmu_bvh(n_frames=3))
+    m.save(tmp_path / "m.npz")
+    back = Motion.load(tmp_path / "m.npz")
+    assert np.array_equal(back.rest_directions, m.rest_directions, equal_nan=True)
+    assert np.array_equal(back.subset([0]).rest_directions, m.rest_directions, equal_nan=True)
+    # A file written before rest_directions existed (same format version) loads with None.
+    with np.load(tmp_path / "m.npz") as z:
+        old = {k: z[k] for k in z.files if k != "rest_directions"}
+    np.savez_compressed(tmp_path / "old.npz", **old)
+    old_m = Motion.load(tmp_path / "old.npz")
+    assert old_m.rest_directions is None and np.array_equal(old_m.rotations, m.rotations)
+    # All-NaN is the same as none; a wrong shape is an error.
+    none = Motion(m.joints, m.rotations, m.root_translation, m.fps, m.labels, m.sequence,
+                  m.frame_index, m.source, m.leg_length, np.full((len(m.joints), 3), np.nan))
+    assert none.rest_directions is None
+    none.save(tmp_path / "none.npz")
+    with np.load(tmp_path / "none.npz") as z:
+        assert "rest_directions" not in z.files
+    with pytest.raises(AomitsubaError, match="rest_directions has shape"):
+        Motion(m.joints, m.rotations, m.root_translation, m.fps, m.labels, m.sequence,
+               m.frame_index, m.source, m.leg_length, np.zeros((2, 3)))

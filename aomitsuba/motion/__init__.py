@@ -9,19 +9,30 @@ motion file drives both the MakeHuman and the procedural character.
 
 File format (``.npz``, ``allow_pickle=False``), ``format`` = "aomitsuba-motion", ``version`` = 1:
 
-==============  ===============  ===================================================
-key             shape, dtype     meaning
-==============  ===============  ===================================================
-joints          [J] str          CMU MotionBuilder-style joint names
-rotations       [F,J,3,3] f32    canonical local rotations (above)
-root_translation [F,3] f32       Hips head offset from its T-pose position, metres
-leg_length      [] f64           hip-to-ankle length (m) the translation is scaled for
-fps             [] f64           frames per second
-labels          [F] str          motion class per frame (walk, run, skip, reach, crouch, ...)
-sequence        [F] i32          sequence (clip/cycle) id per frame; CV folds use it
-frame_index     [F] i32          frame number in the source
-source          [] str           where it came from (file path, "synth seed=0", ...)
-==============  ===============  ===================================================
+================  ===============  =================================================
+key               shape, dtype     meaning
+================  ===============  =================================================
+joints            [J] str          CMU MotionBuilder-style joint names
+rotations         [F,J,3,3] f32    canonical local rotations (above)
+root_translation  [F,3] f32        Hips head offset from its T-pose position, in the
+                                   units of ``leg_length`` (file units for BVH imports;
+                                   retargeting uses only the ratio)
+leg_length        [] f64           hip-to-ankle length, same units as root_translation
+fps               [] f64           frames per second
+labels            [F] str          motion class per frame (walk, run, skip, reach, crouch, ...)
+sequence          [F] i32          sequence (clip/cycle) id per frame; CV folds use it
+frame_index       [F] i32          frame number in the source
+source            [] str           where it came from (file path, "synth seed=0", ...)
+rest_directions   [J,3] f32        optional: unit direction of each joint's bone in the
+                                   source's zero pose (canonical world axes), NaN rows
+                                   where undefined; absent when the zero pose is the
+                                   T-pose by construction (synthetic motions)
+================  ===============  =================================================
+
+``rest_directions`` lets retargeting match bone *directions*, not only rotations: a source
+whose zero pose is not the rig's T-pose (CMU files have the legs ~20 deg apart) would
+otherwise pose the rig's limbs off by that difference. Files written before it existed
+(no key) load with ``rest_directions = None``.
 """
 
 from __future__ import annotations
@@ -49,6 +60,7 @@ class Motion:
     frame_index: np.ndarray
     source: str
     leg_length: float = 0.85
+    rest_directions: np.ndarray | None = None
 
     def __post_init__(self):
         self.joints = tuple(self.joints)
@@ -62,9 +74,21 @@ class Motion:
                   "root_translation": (self.root_translation.shape, (f, 3)),
                   "labels": (self.labels.shape, (f,)), "sequence": (self.sequence.shape, (f,)),
                   "frame_index": (self.frame_index.shape, (f,))}
+        if self.rest_directions is not None:
+            self.rest_directions = np.asarray(self.rest_directions, np.float32)
+            shapes["rest_directions"] = (self.rest_directions.shape, (j, 3))
         for key, (got, want) in shapes.items():
             if got != want:
                 raise AomitsubaError(f"motion {self.source!r}: {key} has shape {got}, expected {want}")
+        if self.rest_directions is not None:
+            if np.isnan(self.rest_directions).all():
+                self.rest_directions = None
+            else:
+                finite = np.isfinite(self.rest_directions).all(axis=1)
+                norms = np.linalg.norm(self.rest_directions[finite], axis=1)
+                if not np.allclose(norms, 1.0, atol=1e-4):
+                    raise AomitsubaError(f"motion {self.source!r}: rest_directions rows must be "
+                                         "unit vectors or NaN")
 
     @property
     def n_frames(self) -> int:
@@ -75,7 +99,7 @@ class Motion:
         idx = np.arange(self.n_frames)[frames]
         return Motion(self.joints, self.rotations[idx], self.root_translation[idx], self.fps,
                       self.labels[idx], self.sequence[idx], self.frame_index[idx], self.source,
-                      self.leg_length)
+                      self.leg_length, self.rest_directions)
 
     def classes(self) -> dict[str, int]:
         names, counts = np.unique(self.labels, return_counts=True)
@@ -85,11 +109,12 @@ class Motion:
         """Write atomically (temp file, then rename), so a crash never leaves half a file."""
         path = Path(path)
         tmp = path.with_name(path.name + ".tmp.npz")
+        optional = {} if self.rest_directions is None else {"rest_directions": self.rest_directions}
         np.savez_compressed(tmp, format=FORMAT, version=VERSION, joints=np.array(self.joints),
                             rotations=self.rotations, root_translation=self.root_translation,
                             leg_length=self.leg_length, fps=self.fps, labels=self.labels,
                             sequence=self.sequence, frame_index=self.frame_index,
-                            source=self.source)
+                            source=self.source, **optional)
         tmp.replace(path)
 
     @classmethod
@@ -105,7 +130,8 @@ class Motion:
                     raise file_error(path, f"motion format version {int(z['version'])} unsupported")
                 return cls(tuple(str(s) for s in z["joints"]), z["rotations"], z["root_translation"],
                            float(z["fps"]), z["labels"], z["sequence"], z["frame_index"],
-                           str(z["source"]), float(z["leg_length"]))
+                           str(z["source"]), float(z["leg_length"]),
+                           z["rest_directions"] if "rest_directions" in z.files else None)
         except AomitsubaError:
             raise
         except Exception as e:  # zip/npy corruption, missing keys

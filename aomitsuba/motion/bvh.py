@@ -21,8 +21,8 @@ import numpy as np
 
 from ..errors import AomitsubaError, file_error
 from . import Motion
-from .jointmap import CMU_JOINTS, CMU_PARENTS, ancestor_in, check_joint_map, default_joint_map, \
-    load_joint_map
+from .jointmap import BONE_CHILD, CMU_JOINTS, CMU_PARENTS, ancestor_in, check_joint_map, \
+    default_joint_map, load_joint_map
 from .rotation import axis_rotation
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
@@ -365,6 +365,41 @@ def bvh_leg_length(bvh: Bvh, joint_map: dict[str, str]) -> float:
                                "RightFoot joints); pass leg_length")
 
 
+def bvh_rest_directions(bvh: Bvh, joint_map: dict[str, str]) -> dict[str, np.ndarray]:
+    """{canonical name: [3] unit direction, Z up} of each mapped joint's bone in the zero pose.
+
+    A joint's bone runs from it to one child, whose ``OFFSET`` (turned by the joint's own
+    rotation only) gives the direction: the BVH child on the way to the joint mapped to the
+    canonical :data:`~aomitsuba.motion.jointmap.BONE_CHILD` (Spine1 -> Neck, a hand -> its
+    finger base, else the only canonical child); failing that, the joint's only child or
+    End Site. Undefined (left out), so retargeting keeps the rig's T-pose direction: the
+    root (its children diverge), joints with several children and no mapped chain child,
+    and zero-length bones (CMU's Spine1 -> Neck, Hand -> FingerBase).
+    """
+    bvh_of = {dst: bvh.names.index(src) for src, dst in joint_map.items()}
+    children = {j: [k for k, p in enumerate(bvh.parents) if p == j] for j in range(len(bvh.names))}
+    scale = max(float(np.abs(bvh.offsets).max(initial=0.0)), 1e-300)
+    out = {}
+    for name, j in bvh_of.items():
+        if bvh.parents[j] < 0 or CMU_PARENTS[CMU_JOINTS.index(name)] < 0:
+            continue
+        offset = None
+        target = bvh_of.get(BONE_CHILD[name])
+        while target is not None and target >= 0 and bvh.parents[target] != j:
+            target = int(bvh.parents[target])
+        if target is not None and target >= 0:
+            offset = bvh.offsets[target]
+        else:
+            ends = [bvh.offsets[k] for k in children[j]] + (
+                [bvh.end_sites[j]] if j in bvh.end_sites else [])
+            if len(ends) == 1:
+                offset = ends[0]
+        if offset is None or np.linalg.norm(offset) <= 1e-6 * scale:
+            continue
+        out[name] = Y_UP_TO_Z_UP @ (offset / np.linalg.norm(offset))
+    return out
+
+
 def bvh_to_motion(bvh: Bvh, joint_map=None, label: str = "mocap", source: str | None = None,
                   leg_length: float | None = None) -> Motion:
     """Convert a BVH to a canonical :class:`Motion`.
@@ -374,7 +409,10 @@ def bvh_to_motion(bvh: Bvh, joint_map=None, label: str = "mocap", source: str | 
     ``C: (x, y, z) -> (x, -z, y)``, and stored as the delta from its nearest canonical
     ancestor present in the motion, ``G_anc^-1 @ G_j``, so composing down the canonical
     hierarchy reproduces every mapped joint's global rotation exactly, even when the
-    BVH has extra joints in between.
+    BVH has extra joints in between. Each joint's bone direction in the zero pose goes to
+    ``rest_directions`` (see :func:`bvh_rest_directions`; NaN where undefined), so
+    retargeting poses the rig's bones along the mocap's even where the zero pose is not
+    the rig's T-pose.
 
     Root translation: the Hips position relative to the standing zero pose, i.e. the zero
     pose lifted so its lowest joint or end site is at height 0 (a CMU file's zero pose has
@@ -433,7 +471,9 @@ def bvh_to_motion(bvh: Bvh, joint_map=None, label: str = "mocap", source: str | 
         root_translation = np.zeros((bvh.n_frames, 3))
     if leg_length is None:
         leg_length = bvh_leg_length(bvh, mapping)
+    directions = bvh_rest_directions(bvh, mapping)
+    rest = np.array([directions.get(CMU_JOINTS[k], np.full(3, np.nan)) for k in present])
     f = bvh.n_frames
     return Motion(tuple(CMU_JOINTS[k] for k in present), rotations, root_translation,
                   1.0 / bvh.frame_time, np.full(f, label), np.zeros(f, np.int32),
-                  np.arange(f, dtype=np.int32), source or bvh.path, float(leg_length))
+                  np.arange(f, dtype=np.int32), source or bvh.path, float(leg_length), rest)

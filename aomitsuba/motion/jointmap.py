@@ -39,6 +39,23 @@ _HIERARCHY = (
 CMU_JOINTS: tuple[str, ...] = tuple(n for n, _ in _HIERARCHY)
 CMU_PARENTS: tuple[int, ...] = tuple(-1 if p is None else CMU_JOINTS.index(p) for _, p in _HIERARCHY)
 
+# The joint each canonical bone points to (head -> tail), where a joint has several children:
+# the one that continues the chain, as in the rigs (MakeHuman's Spine1 ends at the Neck, a
+# hand at its finger base). The root has no single bone direction (its children diverge).
+_BONE_CHILD_OF_FORK = {"Spine1": "Neck", "LeftHand": "LeftFingerBase",
+                       "RightHand": "RightFingerBase"}
+BONE_CHILD: dict[str, str | None] = {
+    n: (None if p < 0 else _BONE_CHILD_OF_FORK.get(n, next(
+        (c for c, q in zip(CMU_JOINTS, CMU_PARENTS) if q == CMU_JOINTS.index(n)), None)))
+    for n, p in zip(CMU_JOINTS, CMU_PARENTS)}
+
+# The limb segments whose zero-pose direction is a matter of posture (CMU files splay the
+# legs ~20 deg; arms may droop), so retargeting points them along the source's bones. Other
+# bones' zero-pose directions differ between skeletons by where their joints are placed
+# (hip joints, clavicles, neck, feet, fingers), and matching those distorts the skin.
+LIMB_BONES = tuple(f"{side}{bone}" for side in ("Left", "Right")
+                   for bone in ("UpLeg", "Leg", "Arm", "ForeArm"))
+
 # BVH names that differ from the canonical (rig) names.
 BVH_RENAMES = {"LeftHandIndex1": "LeftHandFinger1", "RightHandIndex1": "RightHandFinger1"}
 
