@@ -111,3 +111,33 @@ def character_from_bvh(bvh: Bvh, unit: float = UNIT, a_pose: bool = True, seed: 
     j = len(names)
     return Character("test-cmu", skel.heads.copy(), np.zeros((0, 3), np.int32), skel,
                      np.eye(j, dtype=np.float32), tpose, np.arange(j))
+
+
+def bvh_from_character(character, unit: float = UNIT) -> Bvh:
+    """A BVH (CMU names, Y up, ``unit`` metres per file unit) whose zero pose is ``character``'s
+    T-pose: offsets are the T-pose joint positions, leaf bones end in an End Site at their tail."""
+    from aomitsuba.character.kinematics import forward_kinematics
+    skel = character.skeleton
+    g = forward_kinematics(skel, character.tpose[None])[0]
+    heads = g[:, :3, 3] @ Y_UP_TO_Z_UP / unit  # Z up -> Y up is C^T
+    lengths = np.linalg.norm(skel.tails - skel.heads, axis=1)
+    tails = (g[:, :3, 3] + g[:, :3, 1] * lengths[:, None]) @ Y_UP_TO_Z_UP / unit
+    parents = np.asarray(skel.parents)
+    offsets = np.array([heads[j] - (heads[p] if p >= 0 else heads[j]) for j, p in enumerate(parents)])
+    leaves = {j: tails[j] - heads[j] for j in range(len(parents)) if j not in set(parents)}
+    names = [n.replace("HandFinger1", "HandIndex1") for n in skel.names]
+    channels = [("Xposition", "Yposition", "Zposition") + ZYX if p < 0 else ZYX for p in parents]
+    frames = np.zeros((1, sum(len(c) for c in channels)))
+    return Bvh(names, parents, offsets, channels, frames, 1 / 120, leaves, f"{character.name}.bvh")
+
+
+def standing_frame(bvh: Bvh) -> np.ndarray:
+    """[C] channel values of a CMU-style ``bvh``'s zero pose with both legs turned (about the
+    BVH's Z axis, at the thigh) to hang straight down, and the Hips at standing height."""
+    frame = np.zeros(bvh.n_channels)
+    cols = dict(zip(bvh.names, bvh.channel_columns()))
+    frame[1] = -bvh.rest_points()[:, 1].min()
+    for side in ("Left", "Right"):
+        x, y, _ = bvh.offsets[bvh.names.index(f"{side}Leg")]
+        frame[cols[f"{side}UpLeg"].start + ZYX.index("Zrotation")] = -np.degrees(np.arctan2(x, -y))
+    return frame

@@ -1,11 +1,22 @@
 """Retargeting: canonical motions onto a character's rig (Blender ``matrix_basis`` rotations).
 
-A motion gives each canonical joint's global rotation relative to the T-pose,
+A motion gives each canonical joint's global rotation relative to its zero pose,
 ``G_j = G_parent @ rotations[:, j]`` composed down :data:`~aomitsuba.motion.jointmap.CMU_PARENTS`
 (joints absent from the motion contribute identity). Rig bone j is posed so its world
-orientation is ``W_j = G_j @ T_j``, with ``T_j`` its world rest-frame rotation in the
-character's T-pose; so every bone turns in world exactly as its mocap joint does. Rig bones
-without a canonical name follow their parent (``G_j = G_parent``).
+orientation is ``W_j = G_j @ O_j @ T_j``, with ``T_j`` its world rest-frame rotation in the
+character's T-pose and ``O_j`` a fixed correction for a zero pose that differs from the
+rig's T-pose: for the limb bones (:data:`~aomitsuba.motion.jointmap.LIMB_BONES`: thighs,
+shins, upper arms, forearms), the minimal rotation taking the rig bone's T-pose direction
+(head -> tail) onto the motion's ``rest_directions[j]``; identity elsewhere, and where the
+direction is NaN or absent (synthetic motions). So every bone turns in world exactly as its
+mocap joint does, and each limb also points exactly along its mocap bone (``W_j`` y axis =
+``G_j @ rest_directions[j]``); the twist about the bone comes from the T-pose frame. Rig
+bones without a canonical name follow their parent (``G_j = G_parent @ O_parent``).
+
+Only limbs are matched because elsewhere the zero-pose directions differ by skeleton design,
+not posture: on MakeHuman with a standing CMU frame, also matching the hip joints (56 deg),
+fingers (30 deg) or thumbs (52 deg) stretches skin edges up to 1.5-2.3x (99.9th percentile,
+against the T-pose mesh) where limbs alone give 1.34x.
 """
 
 from __future__ import annotations
@@ -15,7 +26,8 @@ import numpy as np
 from ..character.kinematics import forward_kinematics
 from ..errors import AomitsubaError
 from . import Motion
-from .jointmap import CMU_JOINTS, CMU_PARENTS
+from .jointmap import CMU_JOINTS, CMU_PARENTS, LIMB_BONES
+from .rotation import minimal_rotation
 
 
 def global_deltas(motion: Motion) -> np.ndarray:
@@ -38,6 +50,27 @@ def tpose_rotations(character) -> np.ndarray:
     return forward_kinematics(character.skeleton, character.tpose[None])[0, :, :3, :3]
 
 
+def rest_corrections(character, motion: Motion) -> np.ndarray:
+    """[J,3,3] float64 ``O_j``: per limb bone (:data:`~aomitsuba.motion.jointmap.LIMB_BONES`),
+    the minimal rotation taking its T-pose direction onto the motion's rest direction of the
+    same joint; identity for other bones and where either direction is undefined (no rest
+    direction, bone not in the motion, zero-length bone)."""
+    skel = character.skeleton
+    out = np.tile(np.eye(3), (len(skel), 1, 1))
+    if motion.rest_directions is None:
+        return out
+    rest = dict(zip(motion.joints, np.asarray(motion.rest_directions, np.float64)))
+    tpose = tpose_rotations(character)
+    for b, name in enumerate(skel.names):
+        d = rest.get(name) if name in LIMB_BONES else None
+        if d is None or not np.isfinite(d).all():
+            continue
+        if np.linalg.norm(skel.tails[b] - skel.heads[b]) <= 0:
+            continue
+        out[b] = minimal_rotation(tpose[b][:, 1], d / np.linalg.norm(d))
+    return out
+
+
 def local_rotations(character, motion: Motion) -> np.ndarray:
     """Rig-local rotations that pose ``character`` as ``motion`` does.
 
@@ -52,6 +85,7 @@ def local_rotations(character, motion: Motion) -> np.ndarray:
     skel = character.skeleton
     g_all = global_deltas(motion)
     tpose = tpose_rotations(character)
+    offset = rest_corrections(character, motion)
     rest = skel.rest_rotations
     f, j = motion.n_frames, len(skel)
     world = np.empty((f, j, 3, 3))
@@ -59,7 +93,7 @@ def local_rotations(character, motion: Motion) -> np.ndarray:
     for b, p in enumerate(skel.parents):
         name = skel.names[b]
         if name in CMU_JOINTS:
-            g = g_all[:, CMU_JOINTS.index(name)]
+            g = g_all[:, CMU_JOINTS.index(name)] @ offset[b]
         else:  # not a canonical joint: keep its T-pose offset from the parent
             g = world[:, p] @ tpose[p].T if p >= 0 else np.eye(3)
         world[:, b] = g @ tpose[b]

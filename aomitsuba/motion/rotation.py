@@ -60,3 +60,27 @@ def yaw_about_z(r: np.ndarray) -> np.ndarray:
     w = np.where(big_w, np.sqrt(w2), wz / np.sqrt(np.maximum(z2, 1e-300)))
     z = np.where(big_w, wz / np.sqrt(np.maximum(w2, 1e-300)), np.sqrt(z2))
     return 2.0 * np.arctan2(z, w)
+
+
+def minimal_rotation(a, b) -> np.ndarray:
+    """[...,3,3] the smallest rotation taking unit vectors ``a`` [...,3] onto ``b`` [...,3].
+
+    Rodrigues form ``I + [v]x + [v]x^2 / (1 + c)`` with ``v = a x b``, ``c = a . b``; for
+    opposite vectors (``c`` near -1, axis undefined) a half turn about an axis normal to ``a``.
+    """
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    a, b = np.broadcast_arrays(a, b)
+    v, c = np.cross(a, b), np.sum(a * b, axis=-1)
+    vx = np.zeros(a.shape + (3,))
+    vx[..., 0, 1], vx[..., 0, 2], vx[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    vx[..., 1, 0], vx[..., 2, 0], vx[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    opposite = c < -1.0 + 1e-9
+    scale = 1.0 / np.where(opposite, 1.0, 1.0 + c)
+    out = np.eye(3) + vx + (vx @ vx) * scale[..., None, None]
+    if opposite.any():
+        # Normal to a: cross with the world axis least aligned with it.
+        ax = np.eye(3)[np.argmin(np.abs(a[opposite]), axis=-1)]
+        n = np.cross(a[opposite], ax)
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        out[opposite] = 2.0 * n[..., :, None] * n[..., None, :] - np.eye(3)
+    return out
