@@ -98,7 +98,8 @@ def held_out_class(template, features, ao, labels, test) -> dict:
 def transition_pops(pred, gt, nearest, sequence, frame_index) -> dict:
     """Frame-to-frame AO change at the model's cluster switches, relative to elsewhere.
 
-    For consecutive frames (same sequence, frame_index + 1), ``dm[t] = mean_v |pred[t+1] -
+    For consecutive rows of one sequence (frame_index increasing; a dataset baked at a frame
+    stride has larger steps, and normalizing by GT's change keeps that fair), ``dm[t] = mean_v |pred[t+1] -
     pred[t]|`` and ``dg[t]`` the same for ground truth. A switch is a transition where the
     nearest cluster changes. The pop metric is
 
@@ -116,7 +117,7 @@ def transition_pops(pred, gt, nearest, sequence, frame_index) -> dict:
         of each transition's first frame}
     """
     seq, fi, k = np.asarray(sequence), np.asarray(frame_index), np.asarray(nearest)
-    cons = np.flatnonzero((seq[1:] == seq[:-1]) & (fi[1:] == fi[:-1] + 1))
+    cons = np.flatnonzero((seq[1:] == seq[:-1]) & (fi[1:] > fi[:-1]))
     p, g = np.asarray(pred, np.float64), np.asarray(gt, np.float64)
     dm = np.abs(p[cons + 1] - p[cons]).mean(axis=1)
     dg = np.abs(g[cons + 1] - g[cons]).mean(axis=1)
@@ -191,22 +192,28 @@ def grid_sensitivity(template, features_train, ao_train, features_test, ao_test,
     clusters than distinct poses -- is NaN, with its message in ``failures``).
 
     Returns:
-        {"clusters", "dims", "error" [nK,nD], "models" {(k,d): fitted model}, "failures"}
+        {"clusters", "dims", "error" [nK,nD], "models" {(k,d): fitted model},
+         "fit_seconds" {(k,d): s}, "failures"}
     """
+    import time
+
     err = np.full((len(clusters), len(dims)), np.nan)
-    models, failures = {}, {}
+    models, failures, fit_s = {}, {}, {}
     for i, k in enumerate(clusters):
         for j, d in enumerate(dims):
+            m = clone(template).set_params(n_clusters=int(k), n_dims=int(d))
+            t0 = time.perf_counter()
             try:
-                m, pred = fit_predict(template, features_train, ao_train, features_test,
-                                      n_clusters=int(k), n_dims=int(d))
+                m.fit(features_train, ao_train)
             except AomitsubaError as e:
                 failures[f"{k}x{d}"] = str(e)
                 continue
+            fit_s[(int(k), int(d))] = time.perf_counter() - t0
+            pred = m.predict(features_test)
             err[i, j] = frame_errors(pred, ao_test).mean()
             models[(int(k), int(d))] = m
     return {"clusters": list(map(int, clusters)), "dims": list(map(int, dims)), "error": err,
-            "models": models, "failures": failures}
+            "models": models, "fit_seconds": fit_s, "failures": failures}
 
 
 def tiny_clusters(template, features_train, ao_train, labels_train, features_test, ao_test,

@@ -1,0 +1,256 @@
+"""What a validation run works on: the model, the dataset's arrays, the character and motion
+that pose each frame, the cameras, and extra bakes (reference and low-spp AO).
+
+:class:`Inputs` is built from files by :func:`load_inputs`, or directly from arrays (tests,
+the pipeline script). Extra bakes use the dataset's own bake settings (sampler, replicates,
+ray offset, max distance, ground) with seeds of their own (:func:`purpose_seed`), so their
+noise is independent of the dataset's; they are cached in ``work`` as ``.npz`` keyed by the
+character, the poses, spp and seed, so re-running a report does not re-trace rays.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import tempfile
+import time
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..camera import Camera
+from ..errors import AomitsubaError, file_error
+
+#: bake settings used when an Inputs is built from arrays (same defaults as the bake stage)
+DEFAULT_BAKE = {"seed": 0, "sampler": "sobol", "replicates": 4, "epsilon": None, "max_distance": None,
+                "ground": False, "variant": None}
+
+
+def purpose_seed(purpose: str, spp: int, avoid: int) -> int:
+    """A deterministic 31-bit seed for one kind of extra bake, never the dataset's own ``avoid``."""
+    s = zlib.crc32(f"aomitsuba-validate|{purpose}|{spp}".encode()) & 0x7FFFFFFF
+    return s + 1 if s == avoid else s
+
+
+@dataclass(eq=False)
+class Inputs:
+    """Everything validation reads.
+
+    Attributes:
+        model: a fitted estimator on the ClusteredAO API; model_path: its file (or a label).
+        dataset: path (or label) of the dataset.
+        features [F,P], ao [F,V], std_error [F,V], labels [F], sequence [F], frame_index [F]:
+            the dataset's arrays (rows in dataset order).
+        spp: samples per vertex of the dataset's AO (None if unknown).
+        character: :class:`aomitsuba.character.Character`; motion: :class:`aomitsuba.motion.Motion`
+            whose frame i poses dataset row i.
+        cameras: callable(row, vertices [V,3]) -> list[Camera] for one posed frame (scene
+            cameras are placed relative to the posed character).
+        bake_settings: the dataset's bake settings (keys of :data:`DEFAULT_BAKE`).
+        reference_images: False to skip Mitsuba per-pixel references (then (b), (c) and camera
+            agreement are reported as not measured).
+        work: folder for cached bakes (None: no cache).
+    """
+
+    model: object
+    model_path: str
+    dataset: str
+    features: np.ndarray
+    ao: np.ndarray
+    std_error: np.ndarray
+    labels: np.ndarray
+    sequence: np.ndarray
+    frame_index: np.ndarray
+    spp: int | None
+    character: object
+    motion: object
+    cameras: Callable[[int, np.ndarray], list[Camera]]
+    bake_settings: dict = field(default_factory=dict)
+    reference_images: bool = True
+    work: Path | None = None
+    scene_name: str = ""
+    _vertex_scene: object = field(default=None, repr=False)
+
+    def __post_init__(self):
+        f = len(self.ao)
+        self.bake_settings = {**DEFAULT_BAKE, **(self.bake_settings or {})}
+        self.labels = np.asarray(self.labels).astype(str)
+        self.sequence = np.asarray(self.sequence)
+        self.frame_index = np.asarray(self.frame_index)
+        if self.motion.n_frames != f or len(self.features) != f:
+            raise AomitsubaError(f"{self.dataset}: motion has {self.motion.n_frames} frames and features "
+                                 f"{len(self.features)} rows, the AO {f}")
+        if self.ao.shape[1] != self.character.n_vertices:
+            raise AomitsubaError(f"{self.dataset}: AO has {self.ao.shape[1]} vertices, character "
+                                 f"{self.character.name!r} {self.character.n_vertices}")
+        v = self.model.coef_.shape[1]
+        if v != self.ao.shape[1]:
+            raise AomitsubaError(f"{self.model_path}: model has {v} vertices, dataset {self.ao.shape[1]}")
+        if self.model.feature_mean_.shape[0] != self.features.shape[1]:
+            raise AomitsubaError(f"{self.model_path}: model expects {self.model.feature_mean_.shape[0]} "
+                                 f"features, the dataset has {self.features.shape[1]}")
+
+    @property
+    def faces(self) -> np.ndarray:
+        return self.character.faces
+
+    @property
+    def max_distance(self) -> float:
+        d = self.bake_settings["max_distance"]
+        return math.inf if d is None else float(d)
+
+    @property
+    def epsilon(self) -> float:
+        from ..bake.ao import mesh_epsilon
+        e = self.bake_settings["epsilon"]
+        return mesh_epsilon(self.character.vertices) if e is None else float(e)
+
+    def seed(self, purpose: str, spp: int) -> int:
+        return purpose_seed(purpose, spp, int(self.bake_settings["seed"]))
+
+    def pose(self, rows) -> tuple[np.ndarray, np.ndarray]:
+        """Posed vertices and normals [n,V,3] of dataset rows."""
+        from ..character.skinning import skin
+        return skin(self.character, self.motion, np.asarray(rows))
+
+    def bake(self, rows, spp: int, purpose: str) -> tuple[np.ndarray, np.ndarray, float]:
+        """Per-vertex AO of dataset rows at ``spp`` (seed from ``purpose``; frame key = row).
+
+        Returns ao [n,V], std_error [n,V] and the wall-clock seconds per frame of the bake
+        (posed mesh upload, BVH rebuild and tracing; the kernel-compiling first frame excluded).
+        """
+        from ..bake.ao import vertex_ao
+
+        rows = np.asarray(rows, np.int64)
+        seed = self.seed(purpose, spp)
+        st = self.bake_settings
+        key = hashlib.sha256(
+            f"{self.character.content_hash}|{spp}|{seed}|{st['sampler']}|{st['replicates']}|{self.epsilon}|"
+            f"{self.max_distance}|{st['ground']}|".encode()
+            + rows.tobytes() + np.ascontiguousarray(self.motion.rotations[rows]).tobytes())
+        path = self.work / f"bake-{purpose}-{spp}spp-{key.hexdigest()[:16]}.npz" if self.work else None
+        if path is not None and path.exists():
+            with np.load(path) as z:
+                return z["ao"], z["std_error"], float(z["seconds_per_frame"])
+        verts, normals = self.pose(rows)
+        if self._vertex_scene is None:  # the dataset's own scene (character, ground if any)
+            from ..bake.bake import make_scene
+            self._vertex_scene = make_scene(self.character, st)
+
+        def one(i):
+            return vertex_ao(verts[i], normals[i], self.faces, spp, seed, int(rows[i]), self.max_distance,
+                             sampler=st["sampler"], replicates=st["replicates"], epsilon=self.epsilon,
+                             scene=self._vertex_scene)
+
+        ao = np.empty((len(rows), self.character.n_vertices), np.float32)
+        se = np.empty_like(ao)
+        ao[0], se[0] = one(0)  # compiles the kernel: not timed
+        t0 = time.perf_counter()
+        for i in range(1, len(rows)):
+            ao[i], se[i] = one(i)
+        if len(rows) > 1:
+            per_frame = (time.perf_counter() - t0) / (len(rows) - 1)
+        else:
+            t0 = time.perf_counter()
+            one(0)
+            per_frame = time.perf_counter() - t0
+        if path is not None:
+            _save_npz(path, ao=ao, std_error=se, seconds_per_frame=np.float64(per_frame))
+        return ao, se, per_frame
+
+    def reference(self, row: int, camera: Camera, vertices, normals, spp: int):
+        """Mitsuba per-pixel AO image [H,W] (NaN = background) of one posed row and camera, or
+        None when reference images are off. Cached like the bakes."""
+        from ..bake.image import render_mesh_ao
+
+        if not self.reference_images:
+            return None
+        st = self.bake_settings
+        seed = self.seed("image", spp)
+        key = hashlib.sha256(f"{self.character.content_hash}|{row}|{camera}|{spp}|{seed}|{st['sampler']}|"
+                             f"{st['replicates']}|{self.epsilon}|{self.max_distance}".encode()
+                             + np.ascontiguousarray(vertices, np.float32).tobytes()).hexdigest()[:16]
+        path = self.work / f"image-{camera.name}-{spp}spp-{key}.npz" if self.work else None
+        if path is not None and path.exists():
+            with np.load(path) as z:
+                return z["image"]
+        img, _ = render_mesh_ao(vertices, normals, self.faces, camera, spp, seed, self.max_distance,
+                                st["variant"], st["sampler"], st["replicates"], self.epsilon)
+        img = np.asarray(img, np.float32)
+        if path is not None:
+            _save_npz(path, image=img)
+        return img
+
+
+def _save_npz(path: Path, **arrays) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp.npz", dir=path.parent)
+    os.close(fd)
+    try:
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def scene_cameras(scene, character, motion) -> Callable[[int, np.ndarray], list[Camera]]:
+    """cameras(row, vertices) for a :class:`aomitsuba.scene.Scene`'s camera specs."""
+    specs = list(scene.cameras.values())
+
+    def cameras(row: int, vertices: np.ndarray) -> list[Camera]:
+        return [spec.resolve(character, motion, int(row), vertices) for spec in specs]
+    return cameras
+
+
+def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
+    """Open a model file and a baked dataset (zarr from ``aomitsuba bake``) for validation.
+
+    Args:
+        scene: scene name or path for the cameras (default: the scene named like the dataset's
+            character, e.g. ``scenes/makehuman.toml``).
+    """
+    from ..bake.dataset import Dataset
+    from ..character import load_character
+    from ..model.data import check_character
+    from ..model.io import load_model
+    from ..motion import Motion
+    from ..scene import load_scene
+
+    model = load_model(model_path)
+    dataset_path = Path(dataset_path)
+    if dataset_path.suffix == ".npz":
+        raise file_error(dataset_path, "validation needs the zarr dataset from `aomitsuba bake` (the "
+                                       ".npz export lacks the joint rotations that pose each frame)")
+    ds = Dataset.open(dataset_path)
+    a = ds.attrs
+    arrays = {k: getattr(ds, k) for k in ("ao", "std_error", "features", "rotations", "root_translation",
+                                          "labels", "sequence", "frame_index")}
+    if len(arrays["ao"]) == 0:
+        raise file_error(dataset_path, "dataset has no finished frames (bake it first)")
+    if not (np.isfinite(arrays["ao"]).all() and np.isfinite(arrays["features"]).all()):
+        raise file_error(dataset_path, "ao or features hold NaN/inf")
+    character = load_character(a["character"])
+    if character.content_hash != a["character_hash"]:
+        raise file_error(dataset_path, f"baked for character hash {a['character_hash']}, but "
+                                       f"{a['character']!r} now has {character.content_hash}")
+    check_character(model, {"n_vertices": a["n_vertices"], "character_hash": a["character_hash"]}, dataset_path)
+    motion = Motion(tuple(a["joints"]), arrays["rotations"], arrays["root_translation"], 30.0, arrays["labels"],
+                    arrays["sequence"], arrays["frame_index"], str(dataset_path))
+    sc = load_scene(scene or a["character"])
+    if sc.character != a["character"]:
+        raise file_error(sc.path, f"scene is for character {sc.character!r}, the dataset for {a['character']!r}")
+    if not sc.cameras:
+        raise file_error(sc.path, "scene has no cameras ([cameras.NAME]) to validate images with")
+    settings = {k: a.get(k, DEFAULT_BAKE[k]) for k in DEFAULT_BAKE}
+    return Inputs(model=model, model_path=str(model_path), dataset=str(dataset_path),
+                  features=arrays["features"], ao=arrays["ao"], std_error=arrays["std_error"],
+                  labels=arrays["labels"], sequence=arrays["sequence"], frame_index=arrays["frame_index"],
+                  spp=a.get("spp"), character=character, motion=motion,
+                  cameras=scene_cameras(sc, character, motion), bake_settings=settings,
+                  reference_images=not a.get("ground", False), work=Path(work) if work else None,
+                  scene_name=str(sc.path))

@@ -1,0 +1,751 @@
+"""``aomitsuba validate``: pictures and numbers that decide whether a fitted AO model is good.
+
+:func:`run_validation` works on :class:`~aomitsuba.validate.inputs.Inputs` and writes into OUT:
+
+- ``report.html`` (+ ``img/``): self-contained, relative links only;
+- ``metrics.json``: every number of the report and each threshold's verdict;
+- ``screenshot.png``: the page as headless Chromium shows it (when Chromium is installed).
+
+Protocol. The dataset's sequences are split (:func:`~aomitsuba.validate.stability.holdout_split`,
+by default the last quarter of each class's sequences is the test set). The model *as given* is
+scored on the test frames; since it may have been fitted on all of the dataset, its
+configuration is also *refitted* on the training sequences alone and scored on the same test
+frames (both must pass). Every method of the speed-accuracy chart and the stability suite is
+refitted the same way. The chart's errors are measured against a reference bake of a subset
+of the test frames at ``ref_spp`` (>= 4096 by default), with its own seed, so the models'
+errors are not flattered by the training data's own noise pattern.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import platform
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from sklearn.base import clone
+
+from ..errors import AomitsubaError
+from . import plots, stability
+from .compare import PAIRS, compare_view
+from .html import Html, fmt
+from .metrics import heatmap_png, vertex_metrics
+from .raster import Rasterizer
+from .srgb import write_png
+from .thresholds import THRESHOLDS, judge, load_thresholds
+
+BACKGROUND = np.array([0.02, 0.025, 0.045], np.float32)  # linear; dark blue-grey, unlike any AO grey
+
+
+
+@dataclass
+class Settings:
+    """Knobs of a validation run (the CLI exposes each)."""
+
+    test_fraction: float = 0.25
+    image_frames: int = 3        # validation frames for image comparisons (from the reference frames)
+    image_spp: int = 256         # Mitsuba per-pixel reference samples
+    image_scale: float = 1.0     # scale of the scene cameras' resolution
+    ref_spp: int = 4096          # reference per-vertex bake of test frames
+    ref_frames: int = 24
+    bake_spps: tuple = (16, 64, 256, 1024)   # GT bake points on the speed-accuracy chart
+    noise_spps: tuple = (64, 256, 1024)      # noisy-GT robustness: training data spp
+    noise_frames: int = 240                  # training frames re-baked per noise level
+    grid_clusters: tuple = (2, 5, 10, 15)
+    grid_dims: tuple = (2, 5, 10, 15)
+    tiny_multiples: tuple = (1, 2, 4, 8)
+    seed: int = 0
+    timing_repeats: int = 3
+    browser: bool = True
+    cameras: tuple = ()                      # scene camera names for the image comparisons (all if empty)
+
+    def check(self) -> None:
+        if not 0 < self.test_fraction < 1:
+            raise AomitsubaError(f"--test-fraction must be in (0, 1), got {self.test_fraction}")
+        for name in ("image_frames", "ref_frames", "noise_frames", "image_spp", "ref_spp", "timing_repeats"):
+            if getattr(self, name) < 1:
+                raise AomitsubaError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if self.image_frames > self.ref_frames:
+            raise AomitsubaError(f"--image-frames {self.image_frames} exceeds --ref-frames {self.ref_frames}")
+        if not self.image_scale > 0:
+            raise AomitsubaError(f"--image-scale must be > 0, got {self.image_scale}")
+        for name in ("bake_spps", "noise_spps", "grid_clusters", "grid_dims", "tiny_multiples"):
+            vals = getattr(self, name)
+            if not vals or any(int(v) != v or v < (0 if name == "grid_dims" else 1) for v in vals):
+                raise AomitsubaError(f"--{name.replace('_', '-')}: positive integers expected, got {vals}")
+        if max(self.bake_spps) >= self.ref_spp or max(self.noise_spps) >= self.ref_spp:
+            raise AomitsubaError(f"--ref-spp {self.ref_spp} must exceed every --bake-spps/--noise-spps")
+
+
+# -- helpers ---------------------------------------------------------------------------------
+
+def _json_safe(o):
+    """numpy -> Python, inf/NaN -> None (strict JSON)."""
+    if isinstance(o, dict):
+        return {str(k): _json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_json_safe(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _json_safe(o.tolist())
+    if isinstance(o, np.generic):
+        return _json_safe(o.item())
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return o
+
+
+def _write_json(path: Path, data) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        json.dump(_json_safe(data), f, indent=2, allow_nan=False)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def _spread(n_total: int, n: int) -> np.ndarray:
+    """n indices spread evenly over range(n_total) (all of them if n >= n_total)."""
+    if n >= n_total:
+        return np.arange(n_total)
+    return np.unique(np.round(np.linspace(0, n_total - 1, n)).astype(np.int64))
+
+
+def _method_name(model) -> str:
+    return {"StaticAO": "static", "GlobalLinearAO": "global-linear", "NearestClusterAO": "nearest-cluster",
+            "ClusteredAO": "clustered+MLS"}.get(type(model).__name__, type(model).__name__)
+
+
+def _shape(model) -> tuple[int, int]:
+    """(K, D) of a fitted model's state."""
+    return int(model.coef_.shape[0]), int(model.coef_.shape[2] - 1)
+
+
+def _eval_time(model, features, repeats: int) -> float:
+    """Seconds per frame of Dr.Jit evaluation (blending weights included), best of ``repeats``
+    after a warm-up that compiles the kernel."""
+    from ..model.evaluate import predict
+    predict(model, features[:8], backend="drjit")
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        predict(model, features, backend="drjit")
+        best = min(best, time.perf_counter() - t0)
+    return best / len(features)
+
+
+def _mae(pred, ref) -> float:
+    return float(np.abs(np.asarray(pred, np.float64) - ref).mean())
+
+
+def _clustered_template(model):
+    """A ClusteredAO with the model's settings where it is one (the grid, tiny clusters)."""
+    from ..model import ClusteredAO
+    if type(model) is ClusteredAO:
+        return ClusteredAO(**model.get_params())
+    return ClusteredAO()
+
+
+# -- the run ---------------------------------------------------------------------------------
+
+@dataclass
+class _Ctx:
+    inp: object
+    s: Settings
+    out: Path
+    img: Path
+    test: np.ndarray
+    train: np.ndarray
+    metrics: dict = field(default_factory=dict)
+    page: Html = None
+    timings: dict = field(default_factory=dict)
+
+    def rel(self, name: str) -> tuple[Path, str]:
+        return self.img / name, f"img/{name}"
+
+
+def run_validation(inputs, out, settings: Settings | None = None, thresholds: dict | None = None,
+                   command: str = "") -> dict:
+    """Run everything, write the report folder, return metrics (``metrics["passed"]``)."""
+    s = settings or Settings()
+    s.check()
+    limits = thresholds or load_thresholds(None)
+    out = Path(out)
+    img = out / "img"
+    img.mkdir(parents=True, exist_ok=True)
+    if inputs.work is None:
+        inputs.work = out / "_work"
+    test = stability.holdout_split(inputs.labels, inputs.sequence, s.test_fraction)
+    if not test.any():
+        raise AomitsubaError(f"{inputs.dataset}: no class has two or more sequences, so none can be "
+                             "held out for testing (bake more frames)")
+    ctx = _Ctx(inputs, s, out, img, test, ~test)
+    ctx.page = Html(f"AO model validation: {Path(str(inputs.model_path)).name} on {Path(str(inputs.dataset)).name}")
+    t_all = time.perf_counter()
+
+    values = {}
+    sections = []  # (anchor, title, writer) filled in order; the page is written at the end
+    for step in (_reference, _accuracy, _views, _speed_accuracy, _stability):
+        t0 = time.perf_counter()
+        step(ctx, values, sections)
+        ctx.timings[step.__name__.strip("_")] = time.perf_counter() - t0
+
+    verdict = judge(values, limits)
+    passed = all(v["passed"] is not False for v in verdict.values())
+    ctx.metrics["thresholds"] = verdict
+    ctx.metrics["passed"] = passed
+    ctx.metrics["settings"] = asdict(s)
+    ctx.metrics["command"] = command
+    ctx.metrics["versions"] = _versions()
+    ctx.timings["total"] = time.perf_counter() - t_all
+    ctx.metrics["timings_s"] = ctx.timings
+
+    _write_page(ctx, verdict, passed, sections, command)
+    _write_json(out / "metrics.json", ctx.metrics)
+    if s.browser:
+        _browser_check(ctx)
+        _write_json(out / "metrics.json", ctx.metrics)
+    return ctx.metrics
+
+
+def _versions() -> dict:
+    import drjit
+    import mitsuba
+
+    from .. import __version__
+    return {"aomitsuba": __version__, "mitsuba": mitsuba.__version__, "drjit": drjit.__version__,
+            "numpy": np.__version__, "python": platform.python_version(), "machine": platform.machine()}
+
+
+def _browser_check(ctx) -> None:
+    from .browser import check_report, find_chromium
+    if find_chromium() is None:
+        ctx.metrics["browser"] = {"checked": False, "reason": "chromium not installed"}
+        return
+    r = check_report(ctx.out / "report.html", ctx.out / "screenshot.png")
+    r["screenshot"] = "screenshot.png"
+    ctx.metrics["browser"] = {"checked": True, **r}
+    if r["broken"]:
+        raise AomitsubaError(f"{ctx.out / 'report.html'}: images that do not load: {', '.join(r['broken'])}")
+
+
+# -- 1. accuracy in vertex space --------------------------------------------------------------
+
+def _accuracy(ctx, values, sections):
+    from ..model import StaticAO
+    from ..model.io import model_bytes
+
+    inp, test, train = ctx.inp, ctx.test, ctx.train
+    model = inp.model
+    xt, at = inp.features[test], inp.ao[test]
+    pred = model.predict(xt)
+    err = np.abs(pred.astype(np.float64) - at)
+    vm = vertex_metrics(pred, at)
+    per_class = {c: float(err[inp.labels[test] == c].mean()) for c in np.unique(inp.labels[test])}
+    noise = float(np.nanmean(inp.std_error[test])) if np.isfinite(inp.std_error[test]).any() else None
+
+    # the configuration refitted on the training sequences, and the static baseline alike
+    t0 = time.perf_counter()
+    refit = clone(model).fit(inp.features[train], inp.ao[train])
+    fit_s = time.perf_counter() - t0
+    static = StaticAO().fit(inp.features[train], inp.ao[train])
+    held, static_err = _mae(refit.predict(xt), at), _mae(static.predict(xt), at)
+    # against the reference bake (its noise is far below the dataset GT's): the thresholds
+    xr, ref = inp.features[ctx.ref["rows"]], ctx.ref["ao"]
+    vs_ref = {"model": _mae(model.predict(xr), ref), "refit": _mae(refit.predict(xr), ref),
+              "static": _mae(static.predict(xr), ref), "dataset_gt": _mae(inp.ao[ctx.ref["rows"]], ref)}
+
+    meta = dict(getattr(model, "meta_", {}) or {})
+    in_sample = _saw_test_frames(meta, inp, test)
+    k, d = _shape(model)
+    ctx.metrics["data"] = {
+        "dataset": str(inp.dataset), "character": inp.character.name, "character_hash": inp.character.content_hash,
+        "vertices": int(inp.character.n_vertices), "frames": int(len(inp.ao)), "gt_spp": inp.spp,
+        "classes": {c: int((inp.labels == c).sum()) for c in np.unique(inp.labels)},
+        "sequences": int(len(np.unique(inp.sequence))), "train_frames": int(train.sum()),
+        "test_frames": int(test.sum()), "test_sequences": int(len(np.unique(inp.sequence[test]))),
+        "gt_noise_test": noise}
+    ctx.metrics["model"] = {"file": str(inp.model_path), "estimator": type(model).__name__,
+                            "params": _json_safe(model.get_params()), "clusters": k, "dims": d,
+                            "bytes": int(model_bytes(model)), "meta": _json_safe(meta),
+                            "fitted_on_test_frames": in_sample}
+    frame_err = err.mean(axis=1)
+    nearest, _ = stability.nearest_cluster(model, xt)
+    seq_t, fi_t = inp.sequence[test], inp.frame_index[test]
+    switches = np.r_[False, (nearest[1:] != nearest[:-1]) & (seq_t[1:] == seq_t[:-1])]
+    ctx.metrics["accuracy"] = {"model_on_test": vm, "per_class": per_class,
+                               "refit_on_train": {"mae": held, "fit_seconds": fit_s},
+                               "static_on_test": {"mae": static_err}, "vs_reference": vs_ref,
+                               "worst_frames": [int(i) for i in np.flatnonzero(test)[np.argsort(frame_err)[-5:][::-1]]]}
+    values["vertex_mae"] = vs_ref["model"]
+    values["heldout_vertex_mae"] = vs_ref["refit"]
+    values["static_ratio"] = vs_ref["refit"] / max(vs_ref["static"], 1e-12)
+
+    p_frames, r_frames = ctx.rel("frame_errors.png")
+    plots.frame_errors_plot(p_frames, frame_err, seq_t, switches if k > 1 else None,
+                            np.nanmean(inp.std_error[test], axis=1) if noise is not None else None,
+                            inp.labels[test], title="Model error per test frame (vs dataset GT)")
+    p_hist, r_hist = ctx.rel("histogram.png")
+    plots.histogram_plot(p_hist, err, noise, title="Per-vertex, per-frame |error| on the test frames")
+    body = _paint_vertex_error(ctx, err.mean(axis=0))
+    ctx.accuracy = {"pred": pred, "err": err, "nearest": nearest, "switches": switches, "refit": refit,
+                    "static_err": static_err}
+
+    def write(page):
+        page.h2("Accuracy per vertex", "accuracy")
+        if in_sample:
+            page.p("<b>Note:</b> the model's metadata says it was fitted on this dataset, so the test frames "
+                   "were in its training set and the 'as given' numbers are in-sample. The refitted row "
+                   "(same configuration, training sequences only) is the honest held-out error.")
+        nref = len(ctx.ref["rows"])
+        page.p(f"Mean |error| per vertex on the held-out test sequences: against the reference bake of {nref} "
+               f"test frames ({ctx.s.ref_spp} spp; the thresholds use these) and against the dataset's own GT on "
+               f"all {int(test.sum())} test frames ({inp.spp} spp, which includes that GT's noise).")
+        page.table(["", f"vs reference ({nref} frames)", "vs dataset GT", "RMSE vs GT", "PSNR vs GT (dB)",
+                    "p99 vs GT", "max vs GT"],
+                   [["model as given", vs_ref["model"], vm["mae"], vm["rmse"], vm["psnr"], vm["p99"], vm["max"]],
+                    ["same configuration refitted on training sequences", vs_ref["refit"], held, None, None, None, None],
+                    ["static baseline (refitted alike)", vs_ref["static"], static_err, None, None, None, None],
+                    ["the dataset GT itself", vs_ref["dataset_gt"], None, None, None, None, None],
+                    ["GT noise (mean std error, test frames)", None, noise, None, None, None, None]])
+        page.table(["class", "mean |error|"], [[c, e] for c, e in per_class.items()])
+        page.figure(r_frames, "Mean |AO error| per test frame against the dataset's GT; grey lines separate "
+                    "sequences, red ticks mark frames where the nearest cluster changes; the dashed line is "
+                    "the GT's own standard error.")
+        page.figure(r_hist, "Distribution of |error| over all test vertices and frames (log count).")
+        for r, cap in body:
+            page.figure(r, cap, width=360)
+    sections.append(write)
+
+
+def _saw_test_frames(meta: dict, inp, test) -> bool:
+    """True when the model's metadata says it was fitted on this dataset (all of its frames)."""
+    src = meta.get("train_dataset")
+    if not src:
+        return False
+    try:
+        same = Path(src).resolve() == Path(str(inp.dataset)).resolve()
+    except OSError:
+        same = False
+    return bool(same or (Path(src).name == Path(str(inp.dataset)).name and meta.get("train_frames") == len(inp.ao)))
+
+
+def _paint_vertex_error(ctx, vertex_err: np.ndarray) -> list[tuple[str, str]]:
+    """Per-vertex mean |error| painted on the rest pose, front and back."""
+    inp = ctx.inp
+    verts = np.asarray(inp.character.vertices, np.float32)
+    views = [_framing(verts, "front", (0.0, -1.0, 0.0), ctx.s.image_scale),
+             _framing(verts, "back", (0.0, 1.0, 0.0), ctx.s.image_scale)]
+    vmax = float(np.quantile(vertex_err, 0.99))
+    out = []
+    with Rasterizer() as r:
+        for cam in views:
+            im = r.render(verts, inp.faces, cam, values=vertex_err)
+            p, rel = ctx.rel(f"vertex_error_{cam.name}.png")
+            heatmap_png(p, im.value, im.mask, vmax=vmax, title=f"mean |error| per vertex ({cam.name}, rest pose)",
+                        label="mean |AO error|")
+            out.append((rel, f"Per-vertex mean |error| over the test frames, painted on the rest pose ({cam.name})."))
+    return out
+
+
+def _framing(verts: np.ndarray, name: str, direction, scale: float, fov: float = 30.0):
+    """A camera looking at the bounding box of ``verts`` [V,3] from ``direction``, framing it."""
+    from ..camera import Camera
+    lo, hi = verts.min(0).astype(float), verts.max(0).astype(float)
+    centre = 0.5 * (lo + hi)
+    w, h = max(8, int(round(320 * scale))), max(8, int(round(400 * scale)))
+    half = 0.5 * max((hi - lo)[2], max((hi - lo)[:2]) * h / w) * 1.08
+    dist = half / math.tan(math.radians(fov) / 2) + 0.5 * max((hi - lo)[:2])
+    eye = centre + dist * np.asarray(direction, float)
+    return Camera(name, tuple(eye), tuple(centre), (0.0, 0.0, 1.0), fov, w, h)
+
+
+def _scaled(camera, scale: float) -> tuple[int, int]:
+    return max(8, int(round(camera.width * scale))), max(8, int(round(camera.height * scale)))
+
+
+# -- 2. reference bake of test frames --------------------------------------------------------
+
+def _reference(ctx, values, sections):
+    """Bake a subset of the test frames at ref_spp (the truth for the chart and noise study)."""
+    inp, s = ctx.inp, ctx.s
+    test_rows = np.flatnonzero(ctx.test)
+    rows = test_rows[_spread(len(test_rows), s.ref_frames)]
+    ref, ref_se, ref_t = inp.bake(rows, s.ref_spp, "reference")
+    ctx.ref = {"rows": rows, "ao": ref, "std_error": ref_se, "seconds_per_frame": ref_t}
+    ds_gt = inp.ao[rows]
+    ctx.metrics["reference"] = {"frames": [int(r) for r in rows], "spp": s.ref_spp,
+                                "seconds_per_frame": ref_t, "mean_std_error": float(ref_se.mean()),
+                                "dataset_gt_vs_reference": _mae(ds_gt, ref)}
+
+
+# -- 3. image comparisons -----------------------------------------------------------------
+
+def _views(ctx, values, sections):
+    inp, s = ctx.inp, ctx.s
+    ref_rows = ctx.ref["rows"]
+    pick = _spread(len(ref_rows), s.image_frames)
+    rows = ref_rows[pick]
+    gt_v = ctx.ref["ao"][pick]
+    verts, normals = inp.pose(rows)
+    model_v = inp.model.predict(inp.features[rows])
+    results, ious = [], []
+    with Rasterizer() as r:
+        for i, row in enumerate(rows):
+            cams = inp.cameras(int(row), verts[i])
+            unknown = set(s.cameras) - {c.name for c in cams}
+            if unknown:
+                raise AomitsubaError(f"{inp.scene_name or 'scene'}: no camera {', '.join(sorted(unknown))} "
+                                     f"(have {', '.join(c.name for c in cams)})")
+            for cam in cams:
+                if s.cameras and cam.name not in s.cameras:
+                    continue
+                w, h = _scaled(cam, s.image_scale)
+                cam = type(cam)(cam.name, cam.eye, cam.target, cam.up, cam.fov_deg, w, h)
+                ref_img = inp.reference(int(row), cam, verts[i], normals[i], s.image_spp)
+                vc = compare_view(r, verts[i], inp.faces, cam, model_v[i], gt_v[i], ref_img, frame=int(row))
+                if vc.iou is not None:
+                    ious.append(vc.iou)
+                results.append(_view_images(ctx, vc))
+    if not results:
+        raise AomitsubaError(f"{inp.scene_name or 'scene'}: no cameras to render")
+    agg = {}
+    for pair in PAIRS:
+        ms = [m for m, _ in results if pair in m["metrics"]]
+        if ms:
+            agg[pair] = {k: float(np.mean([m["metrics"][pair][k] for m in ms])) for k in ("mae", "rmse", "psnr", "ssim", "flip")}
+    ctx.metrics["views"] = {"per_view": [m for m, _ in results], "mean": agg,
+                            "reference_spp": s.image_spp if inp.reference_images else None,
+                            "gt_per_vertex": f"reference bake, {s.ref_spp} spp"}
+    values["image_mae"] = agg.get("model_vs_gt", {}).get("mae")
+    values["camera_iou"] = min(ious) if ious else None
+
+    def write(page):
+        page.h2("Image comparisons", "images")
+        page.p("Each row: one test frame from one scene camera. GT is the per-vertex AO of the reference "
+               f"bake ({s.ref_spp} spp) drawn by the same raster as the model; the Mitsuba reference traces "
+               f"AO per pixel ({s.image_spp} spp). Heatmaps: |difference| inside the character, silhouette "
+               "pixels excluded. (a) model vs GT = model error; (b) GT vs Mitsuba = the limit of storing AO "
+               "per vertex at all; (c) model vs Mitsuba = end to end. Images are linear AO shown through the "
+               "sRGB curve.")
+        if not inp.reference_images:
+            page.p("<b>No Mitsuba per-pixel reference renderer was available</b>: (b), (c) and camera "
+                   "agreement are not measured.")
+        rows_t = []
+        for m, _ in results:
+            for p in PAIRS:
+                mm = m["metrics"].get(p)
+                if mm:
+                    rows_t.append([str(m["frame"]), m["camera"], p, mm["mae"], mm["rmse"], mm["psnr"], mm["ssim"],
+                                   mm["flip"], m["pixels"], "-" if m["iou"] is None else fmt(m["iou"], 5)])
+        page.table(["frame", "camera", "comparison", "MAE", "RMSE", "PSNR (dB)", "SSIM", "FLIP", "pixels",
+                    "silhouette IoU"], rows_t, left_cols=3)
+        page.table(["mean over views", "MAE", "RMSE", "PSNR", "SSIM", "FLIP"],
+                   [[p] + [agg[p][k] for k in ("mae", "rmse", "psnr", "ssim", "flip")] for p in agg])
+        for m, figs in results:
+            page.h3(f"frame {m['frame']} ({inp.labels[m['frame']]}), camera {m['camera']}")
+            for rel, cap in figs:
+                page.figure(rel, cap, width=230)
+    sections.append(write)
+
+
+def _view_images(ctx, vc) -> tuple[dict, list]:
+    tag = f"f{vc.frame}_{vc.camera}"
+    figs = []
+    for name in ("gt", "model", "reference"):
+        if name in vc.images:
+            im = vc.images[name]
+            p, rel = ctx.rel(f"{tag}_{name}.png")
+            on = np.isfinite(im)[..., None]
+            write_png(p, np.where(on, np.nan_to_num(im, nan=0.0)[..., None], BACKGROUND))
+            figs.append((rel, {"gt": "GT per-vertex raster", "model": "model raster",
+                               "reference": "Mitsuba per-pixel reference"}[name]))
+    vmax = None
+    diffs = {}
+    for pair, (a, b) in PAIRS.items():
+        if a in vc.images and b in vc.images:
+            diffs[pair] = np.where(vc.mask, np.abs(vc.images[a] - vc.images[b]), np.nan)
+    if diffs:
+        allv = np.concatenate([d[vc.mask] for d in diffs.values()])
+        vmax = float(np.quantile(allv, 0.99)) if allv.size else None
+    for pair, d in diffs.items():
+        p, rel = ctx.rel(f"{tag}_{pair}.png")
+        heatmap_png(p, d, vc.mask, vmax=vmax, title=pair.replace("_", " "), label="|AO difference|")
+        figs.append((rel, f"|{pair.replace('_vs_', ' - ')}| (shared colour scale)"))
+    m = {"frame": vc.frame, "camera": vc.camera, "iou": vc.iou, "metrics": vc.metrics,
+         "pixels": int(vc.mask.sum())}
+    return m, figs
+
+
+# -- 4. speed vs accuracy ---------------------------------------------------------------------
+
+def _speed_accuracy(ctx, values, sections):
+    from ..model import GlobalLinearAO, StaticAO
+    from ..model.io import model_bytes
+
+    inp, s = ctx.inp, ctx.s
+    xtr, atr = inp.features[ctx.train], inp.ao[ctx.train]
+    rows, ref = ctx.ref["rows"], ctx.ref["ao"]
+    xr = inp.features[rows]
+    xt = inp.features[ctx.test]
+    points, table = [], []
+
+    def add(method, label, model, fit_s, extra=None):
+        pred = model.predict(xr)
+        e_ref = _mae(pred, ref)
+        e_gt = _mae(model.predict(xt), inp.ao[ctx.test])
+        t = _eval_time(model, xt, s.timing_repeats)
+        k, d = _shape(model)
+        pt = {"method": method, "label": label, "clusters": k, "dims": d, "bytes": int(model_bytes(model)),
+              "time_s": t, "error": e_ref, "error_vs_dataset_gt": e_gt, "fit_seconds": fit_s}
+        pt.update(extra or {})
+        points.append(pt)
+        return pt
+
+    for name, est in (("static", StaticAO()), ("global-linear", GlobalLinearAO())):
+        t0 = time.perf_counter()
+        m = est.fit(xtr, atr)
+        add(name, name, m, time.perf_counter() - t0)
+    grid = stability.grid_sensitivity(_clustered_template(inp.model), xtr, atr, xr, ref,
+                                      s.grid_clusters, s.grid_dims)
+    for (k, d), m in grid["models"].items():
+        add("clustered+MLS", f"K{k} D{d}", m, grid["fit_seconds"][(k, d)])
+        nearest = copy.copy(m)
+        nearest.n_blend = 1  # the same clusters and fits, no blending
+        add("nearest-cluster", f"K{k} D{d}", nearest, float("nan"))
+    refit = ctx.accuracy["refit"]
+    add("model", f"model K{_shape(refit)[0]} D{_shape(refit)[1]}", refit, ctx.metrics["accuracy"]["refit_on_train"]["fit_seconds"])
+    # the GT bake itself: ray tracing at spp, bytes = a float32 table of the test frames
+    n_test = int(ctx.test.sum())
+    bake_rows = []
+    for spp in s.bake_spps:
+        ao_s, se_s, t_s = inp.bake(rows, int(spp), "test")
+        pt = {"method": "GT bake", "label": f"{spp} spp", "clusters": None, "dims": None,
+              "bytes": int(n_test * inp.character.n_vertices * 4), "time_s": t_s, "error": _mae(ao_s, ref),
+              "error_vs_dataset_gt": None, "fit_seconds": None, "spp": int(spp),
+              "mean_std_error": float(se_s.mean())}
+        points.append(pt)
+        bake_rows.append((int(spp), ao_s))
+    ctx.bakes = dict(bake_rows)
+    front_t = plots.pareto_front([p["time_s"] for p in points], [p["error"] for p in points])
+    front_b = plots.pareto_front([p["bytes"] for p in points], [p["error"] for p in points])
+    for p, a, b in zip(points, front_t, front_b):
+        p["pareto_time"], p["pareto_bytes"] = bool(a), bool(b)
+    ctx.metrics["speed_accuracy"] = {"points": points, "reference_spp": s.ref_spp,
+                                     "reference_frames": int(len(rows)), "grid_failures": grid["failures"]}
+    ctx.grid = grid
+    p_chart, r_chart = ctx.rel("speed_accuracy.png")
+    plots.speed_accuracy_plot(p_chart, points, title=f"Speed vs accuracy ({inp.character.name}; error vs "
+                              f"{s.ref_spp}-spp reference on {len(rows)} test frames)")
+    table1 = _table1(ctx, points)
+
+    def write(page):
+        page.h2("Speed vs accuracy", "speed")
+        page.p("Every method refitted on the training sequences, scored against the reference bake of test "
+               f"frames ({s.ref_spp} spp). Evaluation time: Dr.Jit (LLVM, this machine's CPU) per frame, "
+               "blending included, best of repeats; the GT bake's time is Mitsuba ray tracing per frame and "
+               "its bytes a float32 table of the test animation's per-vertex AO. Circled: the Pareto front "
+               "(nothing else is both faster/smaller and more accurate). Timings share 2 CPU cores with "
+               "other work and are indicative.")
+        page.figure(r_chart, "Speed (left) and size (right) against mean |AO error|.", width=1100)
+        _write_table1(page, table1)
+    sections.append(write)
+
+
+def _table1(ctx, points) -> list[dict]:
+    """The Table 1 analog: every fitted configuration with size, time and error."""
+    v = ctx.inp.character.n_vertices
+    n_test = int(ctx.test.sum())
+    paper = {(5, 5): (0.011, 4.5), (5, 10): (0.008, 8.1), (5, 15): (0.007, 11.6),
+             (10, 5): (0.008, 8.8), (10, 10): (0.006, 16.0), (10, 15): (0.005, 23.2),
+             (15, 5): (0.008, 13.1), (15, 10): (0.006, 23.9), (15, 15): (0.005, 34.7)}
+    rows = []
+    for p in points:
+        k, d = p.get("clusters"), p.get("dims")
+        pe = paper.get((k, d)) if p["method"] == "clustered+MLS" else None
+        rows.append({**p, "bytes_per_vertex": p["bytes"] / v,
+                     "compression": (n_test * v * 4) / p["bytes"] if p["bytes"] else None,
+                     "paper_error": pe[0] if pe else None, "paper_mb": pe[1] if pe else None})
+    ctx.metrics["table1"] = rows
+    return rows
+
+
+def _write_table1(page, rows):
+    page.h3("Table 1 analog (Kirk & Arikan 2006)")
+    page.p("Kirk & Arikan's Table 1 reports, per clusters x dims, the mean AO error and the model size on "
+           "their character; their numbers are shown beside ours for the same (K, D) for orientation only "
+           "(another character, motion set and GT). Compression: a float32 table of the test animation's "
+           "per-vertex AO over the method's bytes.")
+    page.table(["method", "config", "bytes", "bytes/vertex", "compression", "eval ms/frame", "fit s",
+                "error vs ref", "error vs dataset GT", "paper error", "paper MB"],
+               [[r["method"], r["label"], r["bytes"], r["bytes_per_vertex"], r["compression"],
+                 1e3 * r["time_s"], r["fit_seconds"], r["error"], r["error_vs_dataset_gt"],
+                 r["paper_error"], r["paper_mb"]] for r in rows], left_cols=2)
+
+
+# -- 5. stability ------------------------------------------------------------------------------
+
+def _stability(ctx, values, sections):
+    inp, s = ctx.inp, ctx.s
+    model = inp.model
+    template = clone(model)
+    test, train = ctx.test, ctx.train
+    out = {}
+    figs = {}
+
+    # held-out class
+    ho = stability.held_out_class(template, inp.features, inp.ao, inp.labels, test)
+    out["held_out_class"] = ho
+    values["held_out_class"] = ho["max_ratio"]
+    names = list(ho["classes"])
+    p, figs["held_out"] = ctx.rel("held_out_class.png")
+    plots.bars_plot(p, names, {"in-class": [ho["classes"][c]["in_class"] for c in names],
+                               "class held out": [ho["classes"][c]["held_out"] for c in names]},
+                    "mean |error|", "Held-out motion class")
+
+    # cluster transitions (the model as given on the test frames)
+    acc = ctx.accuracy
+    k, _ = _shape(model)
+    if k > 1:
+        tp = stability.transition_pops(acc["pred"], inp.ao[test], acc["nearest"], inp.sequence[test],
+                                       inp.frame_index[test])
+        nearest = copy.copy(model)
+        nearest.n_blend = 1
+        tpn = stability.transition_pops(nearest.predict(inp.features[test]), inp.ao[test], acc["nearest"],
+                                        inp.sequence[test], inp.frame_index[test])
+        out["transitions"] = {"pop": tp["pop"], "switches": tp["switches"], "transitions": tp["transitions"],
+                              "pop_without_blending": tpn["pop"]}
+        values["pop"] = tp["pop"]
+        p, figs["transitions"] = ctx.rel("transitions.png")
+        plots.transitions_plot(p, tp["dm"], tp["dg"], tp["switch"],
+                               f"Frame-to-frame AO change; pop = {fmt(tp['pop'], 3)} "
+                               f"(same clusters without blending: {fmt(tpn['pop'], 3)})")
+    else:
+        out["transitions"] = {"pop": None, "reason": "the model has one cluster: no switches"}
+
+    # noisy GT: training frames re-baked at low spp, tested against the reference frames
+    tr_rows = np.flatnonzero(train)
+    tr_rows = tr_rows[_spread(len(tr_rows), s.noise_frames)]
+    by_spp, t_by_spp = {}, {}
+    for spp in s.noise_spps:
+        by_spp[int(spp)] = inp.bake(tr_rows, int(spp), "noisy-train")[0]
+        t_by_spp[int(spp)] = ctx.bakes.get(int(spp))
+        if t_by_spp[int(spp)] is None:
+            t_by_spp[int(spp)] = inp.bake(ctx.ref["rows"], int(spp), "test")[0]
+    nr = stability.noise_robustness(template, inp.features[tr_rows], by_spp, inp.features[ctx.ref["rows"]],
+                                    ctx.ref["ao"], t_by_spp)
+    nr["train_frames"] = int(len(tr_rows))
+    out["noisy_gt"] = nr
+    values["noise_degradation"] = nr["degradation"]
+    p, figs["noise"] = ctx.rel("noisy_gt.png")
+    plots.noise_plot(p, nr["spp"], nr["model_error"], nr["gt_noise"],
+                     f"Fitted on noisy GT ({len(tr_rows)} frames), tested vs {s.ref_spp} spp")
+
+    # extrapolation: error against distance to the nearest cluster
+    fe = acc["err"].mean(axis=1)
+    ex = stability.extrapolation(model, inp.features[test], fe)
+    out["extrapolation"] = {k2: ex[k2] for k2 in ("bin_edges", "bin_error", "bin_count", "far_near_ratio", "spearman")}
+    values["extrapolation"] = ex["far_near_ratio"]
+    p, figs["extrapolation"] = ctx.rel("extrapolation.png")
+    plots.extrapolation_plot(p, ex["distance"], ex["error"], ex["bin_edges"], ex["bin_error"],
+                             f"Error vs distance to nearest cluster (Spearman {fmt(ex['spearman'], 2)})")
+
+    # clusters x dims (from the speed-accuracy grid, errors vs reference)
+    grid = ctx.grid
+    best = float(np.nanmin(grid["error"])) if np.isfinite(grid["error"]).any() else math.nan
+    refit_err_ref = _mae(ctx.accuracy["refit"].predict(inp.features[ctx.ref["rows"]]), ctx.ref["ao"])
+    out["grid"] = {"clusters": grid["clusters"], "dims": grid["dims"], "error": grid["error"],
+                   "best": best, "model_error": refit_err_ref, "failures": grid["failures"]}
+    values["grid_best_ratio"] = refit_err_ref / best if math.isfinite(best) else None
+    p, figs["grid"] = ctx.rel("grid.png")
+    plots.grid_plot(p, grid["clusters"], grid["dims"], grid["error"],
+                    f"Clusters x dims: error vs {s.ref_spp}-spp reference", mark=_shape(ctx.accuracy["refit"]))
+
+    # tiny clusters: more clusters than distinct motions
+    tc = stability.tiny_clusters(_clustered_template(model), inp.features[train], inp.ao[train],
+                                 inp.labels[train], inp.features[ctx.ref["rows"]], ctx.ref["ao"],
+                                 s.tiny_multiples)
+    out["tiny_clusters"] = tc
+    values["tiny_clusters"] = tc["ratio"]
+    ok = [r for r in tc["rows"] if r["failure"] is None]
+    p, figs["tiny"] = ctx.rel("tiny_clusters.png")
+    plots.curve_plot(p, [r["k"] for r in ok], {"error vs reference": [r["error"] for r in ok]},
+                     "clusters K", "mean |error|", f"More clusters than the {tc['n_classes']} motion classes",
+                     logx=True)
+    ctx.metrics["stability"] = out
+
+    def write(page):
+        page.h2("Stability", "stability")
+        page.h3("Held-out motion class")
+        page.p("Each class in turn is left out of training; its test sequences are scored by that model and by "
+               "the model trained on every class. The ratio shows how far the model extrapolates to unseen motion.")
+        page.table(["class", "in-class", "held out", "ratio", "frames"],
+                   [[c, v["in_class"], v["held_out"], v["ratio"], v["frames"]] for c, v in ho["classes"].items()])
+        page.figure(figs["held_out"], "Error with and without the class in training.")
+        page.h3("Cluster transitions")
+        if "transitions" in figs:
+            t = out["transitions"]
+            page.p(f"{t['switches']} nearest-cluster switches over {t['transitions']} consecutive test transitions. "
+                   "Pop = (model change / GT change at switches) / (the same ratio elsewhere); 1 means no pop. "
+                   f"Measured {fmt(t['pop'], 3)}; the same clusters without blending: {fmt(t['pop_without_blending'], 3)}.")
+            page.figure(figs["transitions"], "Mean |AO(t+1) - AO(t)| per transition: model, GT, switches in red.")
+        else:
+            page.p(out["transitions"]["reason"])
+        page.h3("Noisy ground truth")
+        page.p(f"The configuration refitted on {nr['train_frames']} training frames re-baked at each spp, scored "
+               f"against the {s.ref_spp}-spp reference; dashed: the error of the spp data itself.")
+        page.table(["spp", "model error", "GT noise at spp"],
+                   [[sp, e, (nr["gt_noise"] or [None] * len(nr["spp"]))[i]] for i, (sp, e) in enumerate(zip(nr["spp"], nr["model_error"]))])
+        page.figure(figs["noise"], "Model error vs training spp.")
+        page.h3("Extrapolation")
+        page.p(f"Error of the 10 % farthest test poses over the nearest 50 %: {fmt(ex['far_near_ratio'], 3)}.")
+        page.figure(figs["extrapolation"], "Per test frame: distance to the nearest cluster (the model's metric) vs error.")
+        page.h3("Clusters x dims sensitivity")
+        page.p(f"Best grid error {fmt(best)}; the model's configuration {fmt(refit_err_ref)} (red box).")
+        page.figure(figs["grid"], "Mean |error| vs reference for each (clusters, dims).")
+        page.h3("Tiny clusters")
+        page.table(["clusters", "error", "smallest cluster (train frames)", "failure"],
+                   [[r["k"], r["error"], r["min_size"], r["failure"] or ""] for r in tc["rows"]])
+        page.figure(figs["tiny"], "Error as clusters outnumber the motion classes.")
+    sections.append(write)
+
+
+# -- the page ----------------------------------------------------------------------------------
+
+def _write_page(ctx, verdict, passed, sections, command):
+    page = ctx.page
+    d, m = ctx.metrics["data"], ctx.metrics["model"]
+    page.banner(passed, ("PASS" if passed else "FAIL") + f": {sum(v['passed'] is False for v in verdict.values())} "
+                f"of {len(verdict)} thresholds failed")
+    page.h2("Thresholds", "thresholds")
+    rows, cls = [], []
+    for name, v in verdict.items():
+        status = {True: "pass", False: "FAIL", None: "not measured"}[v["passed"]]
+        rows.append([name, v["what"], v["value"], ("<= " if v["direction"] == "max" else ">= ") + fmt(v["limit"]), status])
+        cls.append({4: "pass" if v["passed"] else ("fail" if v["passed"] is False else "")})
+    page.table(["threshold", "measures", "value", "limit", "result"], rows, left_cols=2, classes=cls)
+    page.p("Defaults and their justification: <code>aomitsuba/validate/thresholds.py</code>; override with "
+           "<code>--thresholds FILE</code>.")
+    page.h2("Data and model", "data")
+    page.table(["", ""], [
+        ["dataset", d["dataset"]], ["character", f"{d['character']} ({d['vertices']:,} vertices, hash {d['character_hash']})"],
+        ["frames", f"{d['frames']:,} in {d['sequences']} sequences; test: {d['test_frames']:,} frames in "
+                   f"{d['test_sequences']} sequences"],
+        ["classes", ", ".join(f"{c} {n}" for c, n in d["classes"].items())],
+        ["GT", f"{d['gt_spp']} spp per vertex, mean std error on test frames {fmt(d['gt_noise_test'])}"],
+        ["reference", f"{ctx.metrics['reference']['spp']} spp on {len(ctx.metrics['reference']['frames'])} test frames, "
+                      f"mean std error {fmt(ctx.metrics['reference']['mean_std_error'])}; dataset GT vs reference "
+                      f"{fmt(ctx.metrics['reference']['dataset_gt_vs_reference'])}"],
+        ["model", f"{m['file']}: {m['estimator']} K={m['clusters']} D={m['dims']}, {m['bytes']:,} bytes"],
+        ["parameters", json.dumps(m["params"])]], left_cols=2)
+    for write in sections:
+        write(page)
+    page.h2("Reproduce", "reproduce")
+    page.p(f"<code>{command}</code>" if command else "Generated by aomitsuba.validate.run_validation.")
+    page.p("Versions: " + ", ".join(f"{k} {v}" for k, v in _versions().items()) +
+           f". Run time {fmt(ctx.timings.get('total', 0.0), 1)} s.")
+    page.write(ctx.out / "report.html")

@@ -1,0 +1,105 @@
+"""`aomitsuba validate` end to end on the procedural scene: bake, fit, validate, open in Chromium.
+
+Small on purpose (200 frames at 64 spp, half-size images, a 512-spp reference of 6 frames,
+small grids): about half a minute. At this size the GT's own noise is ~0.015 (mean abs
+error of 64 spp against the reference), so the absolute accuracy limits, set for real bakes,
+(and the gain over the static baseline) are relaxed in the 'good model' run; the static model
+fails the default thresholds.
+"""
+
+import json
+import re
+
+import pytest
+
+from aomitsuba.cli import main
+from aomitsuba.validate.browser import find_chromium
+
+SMALL = ["--scene", "procedural", "--image-frames", "1", "--image-spp", "64", "--image-scale", "0.5",
+         "--cameras", "front,armpit", "--ref-spp", "512", "--ref-frames", "6", "--bake-spps", "16,64",
+         "--noise-spps", "16,64", "--noise-frames", "40", "--grid-clusters", "1,5,10", "--grid-dims", "0,5",
+         "--tiny-multiples", "1,3", "--timing-repeats", "2"]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    d = tmp_path_factory.mktemp("validate")
+    ds = d / "ds.zarr"
+    assert main(["bake", "--character", "procedural", "--motion", "synth:1800:0", "--out", str(ds),
+                 "--spp", "64", "--frames", "::9"]) == 0
+    assert main(["fit", str(ds), "--out", str(d / "good.npz"), "--clusters", "5", "--dims", "5"]) == 0
+    assert main(["fit", str(ds), "--out", str(d / "static.npz"), "--method", "static"]) == 0
+    return d
+
+
+def _check_folder(out):
+    html = (out / "report.html").read_text()
+    srcs = re.findall(r'<img src="([^"]+)"', html)
+    assert len(srcs) >= 15
+    for s in srcs:
+        assert not s.startswith(("/", "http")) and (out / s).is_file(), s  # self-contained folder
+    m = json.loads((out / "metrics.json").read_text())
+    for section in ("data", "model", "accuracy", "views", "speed_accuracy", "table1", "stability", "thresholds"):
+        assert section in m
+    if find_chromium() is not None:
+        assert m["browser"]["checked"] and m["browser"]["loaded"] == m["browser"]["images"] == len(srcs)
+        assert (out / "screenshot.png").stat().st_size > 10_000
+    return m
+
+
+def test_static_model_fails_default_thresholds(data, capsys):
+    out = data / "rep_static"
+    rc = main(["validate", str(data / "static.npz"), str(data / "ds.zarr"), "--out", str(out), *SMALL])
+    assert rc == 1
+    assert "FAIL" in capsys.readouterr().out
+    m = _check_folder(out)
+    t = m["thresholds"]
+    assert m["passed"] is False
+    assert t["static_ratio"]["passed"] is False and t["vertex_mae"]["passed"] is False
+    assert t["pop"]["passed"] is None  # one cluster: no switches to measure
+    assert "static_ratio" in m["command"] or m["command"].startswith("aomitsuba validate")
+
+
+def test_good_model_report(data, tmp_path):
+    limits = tmp_path / "limits.toml"
+    # tiny 64-spp data: the GT's noise alone is ~0.015, a floor under every error, which also
+    # compresses the model's gain over the static baseline (static stays at ratio 1 regardless)
+    limits.write_text("vertex_mae = 0.05\nheldout_vertex_mae = 0.05\nimage_mae = 0.05\nstatic_ratio = 0.75\n")
+    out = data / "rep_good"
+    rc = main(["validate", str(data / "good.npz"), str(data / "ds.zarr"), "--out", str(out),
+               "--thresholds", str(limits), *SMALL])
+    m = _check_folder(out)
+    assert rc == 0, {k: v for k, v in m["thresholds"].items() if v["passed"] is False}
+    assert m["passed"] is True
+    assert m["model"]["fitted_on_test_frames"] is True  # `aomitsuba fit` used every frame
+    assert m["views"]["mean"]["model_vs_gt"]["mae"] > 0
+    assert m["thresholds"]["camera_iou"]["value"] > 0.99
+    static = json.loads((data / "rep_static" / "metrics.json").read_text()) \
+        if (data / "rep_static" / "metrics.json").exists() else None
+    if static is not None:  # the clustered model beats the static one on the same frames
+        assert m["accuracy"]["vs_reference"]["refit"] < static["accuracy"]["vs_reference"]["refit"]
+    methods = {p["method"] for p in m["speed_accuracy"]["points"]}
+    assert methods == {"static", "global-linear", "nearest-cluster", "clustered+MLS", "model", "GT bake"}
+    assert any(p["pareto_time"] for p in m["speed_accuracy"]["points"])
+    assert m["command"].startswith("aomitsuba validate") and "--thresholds" in m["command"]
+
+
+def test_bad_thresholds_file_is_a_one_line_error(data, tmp_path, capsys):
+    bad = tmp_path / "t.toml"
+    bad.write_text("vertex_mea = 0.1\n")
+    rc = main(["validate", str(data / "good.npz"), str(data / "ds.zarr"), "--out", str(tmp_path / "r"),
+               "--thresholds", str(bad)])
+    err = capsys.readouterr().err
+    assert rc == 1 and "unknown threshold 'vertex_mea'" in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()  # refused before doing any work
+
+
+def test_wrong_character_model_is_refused(data, tmp_path, capsys):
+    import numpy as np
+
+    from aomitsuba.model import StaticAO
+    from aomitsuba.model.io import save_model
+    m = StaticAO().fit(np.zeros((3, 186), np.float32), np.zeros((3, 10), np.float32))
+    save_model(m, tmp_path / "small.npz")
+    rc = main(["validate", str(tmp_path / "small.npz"), str(data / "ds.zarr"), "--out", str(tmp_path / "r")])
+    assert rc == 1 and "vertices" in capsys.readouterr().err
