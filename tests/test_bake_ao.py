@@ -139,6 +139,26 @@ def test_sobol_net_is_stratified():
     assert len(np.unique(cells)) == 256
 
 
+def test_scrambled_net_stays_stratified():
+    """Owen scrambling keeps the (0,m,2)-net: for every key, each replicate's 256 points
+    fill all 16 x 16 squares and all 256 vertical strips; different keys give different points."""
+    import drjit as dr
+    import mitsuba as mi
+    ao.resolve_variant("llvm_ad_rgb")
+    n, keys = 256, 5
+    j = dr.arange(mi.UInt32, 2 * n * keys) % (2 * n)                  # 2 replicates per key
+    key = dr.arange(mi.UInt32, 2 * n * keys) // (2 * n) * 7919 + 11
+    u = ao.sample_2d("sobol", j, n, key)
+    x, y = u.x.numpy().reshape(keys, 2, n), u.y.numpy().reshape(keys, 2, n)
+    for k in range(keys):
+        for r in range(2):
+            assert len(np.unique((x[k, r] * 16).astype(int) * 16 + (y[k, r] * 16).astype(int))) == n
+            assert len(np.unique((x[k, r] * n).astype(int))) == n
+            assert len(np.unique((y[k, r] * n).astype(int))) == n
+    assert not np.allclose(x[0, 0], x[1, 0]) and not np.allclose(x[0, 0], x[0, 1])
+    assert abs(x.mean() - 0.5) < 0.01 and abs(y.mean() - 0.5) < 0.01
+
+
 @pytest.mark.parametrize("kw, match", [
     (dict(spp=0), "spp must be a positive multiple"),
     (dict(spp=30), "spp must be a positive multiple"),

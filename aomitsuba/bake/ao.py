@@ -145,10 +145,12 @@ def _owen(x, key, m: int):
     import mitsuba as mi
     out = mi.UInt32(x)
     for b in range(m):
-        prefix = (x >> (32 - b)) if b else mi.UInt32(0)
-        out ^= (hash_u32(key, b, prefix) & 1) << (31 - b)
-    high = (x >> (32 - m)) if m else mi.UInt32(0)
-    low = hash_u32(key, 0xFFFF, high)
+        # (b, prefix) as one word: the b-digit prefix under a leading marker bit, so the
+        # coins of different depths never share a hash input (one mix per digit).
+        node = ((x >> (32 - b)) if b else mi.UInt32(0)) | (1 << b)
+        out ^= (_fmix(key ^ (node * 0x9E3779B1)) >> 31) << (31 - b)
+    high = ((x >> (32 - m)) if m else mi.UInt32(0)) | (1 << m)
+    low = _fmix(_fmix(key ^ (high * 0x9E3779B1)) + 0x632BE5AB)
     if not m:
         return low
     return (out & ((0xFFFFFFFF << (32 - m)) & 0xFFFFFFFF)) | (low >> m)
@@ -216,6 +218,25 @@ def estimate(scene, origin, normal, key, spp: int, sampler: str, replicates: int
     import mitsuba as mi
     n, k = spp // replicates, replicates
     width = dr.width((origin, normal, key, active))
+    total = dr.zeros(mi.Float, width)
+    sq = dr.zeros(mi.Float, width)
+    for r in range(k):  # one wavefront per replicate bounds the memory at N*n rays
+        o, d, act = replicate_rays(origin, normal, key, active, n, r, sampler)
+        hit = visible(scene, o, d, max_distance, act) & act
+        rep = dr.block_sum(dr.select(hit, 1.0, 0.0), n) * (1.0 / n)  # [N] replicate mean
+        total += rep
+        sq += rep * rep
+        dr.eval(total, sq)
+    ao = total * (1.0 / k)
+    var_rep = dr.maximum(sq - k * ao * ao, 0.0) * (1.0 / (k - 1))  # unbiased, one replicate
+    return ao, dr.sqrt(var_rep * (1.0 / k))
+
+
+def replicate_rays(origin, normal, key, active, n: int, r: int, sampler: str):
+    """The N*n rays of replicate ``r`` (point-major): (origins, directions, active) [N*n]."""
+    import drjit as dr
+    import mitsuba as mi
+    width = dr.width((origin, normal, key, active))
     lane = dr.arange(mi.UInt32, width * n)
     point, i = lane // n, lane % n
 
@@ -224,21 +245,35 @@ def estimate(scene, origin, normal, key, spp: int, sampler: str, replicates: int
 
     o = mi.Point3f(*(spread(mi.Float, c) for c in origin))
     nrm = mi.Vector3f(*(spread(mi.Float, c) for c in normal))
-    pkey = spread(mi.UInt32, mi.UInt32(key))
     act = spread(mi.Bool, mi.Bool(active)) if not isinstance(active, bool) else mi.Bool(active)
-    total = dr.zeros(mi.Float, width)
-    sq = dr.zeros(mi.Float, width)
-    for r in range(k):  # one wavefront per replicate bounds the memory at N*n rays
-        j = i + dr.opaque(mi.UInt32, r * n)  # opaque: the same kernel for every replicate
-        u = sample_2d(sampler, j, n, pkey)
-        hit = visible(scene, o, cosine_direction(u, nrm), max_distance, act) & act
-        rep = dr.block_sum(dr.select(hit, 1.0, 0.0), n) * (1.0 / n)  # [N] replicate mean
-        total += rep
-        sq += rep * rep
-        dr.eval(total, sq)
-    ao = total * (1.0 / k)
-    var_rep = dr.maximum(sq - k * ao * ao, 0.0) * (1.0 / (k - 1))  # unbiased, one replicate
-    return ao, dr.sqrt(var_rep * (1.0 / k))
+    j = i + dr.opaque(mi.UInt32, r * n)  # opaque: the same kernel for every replicate
+    u = sample_2d(sampler, j, n, spread(mi.UInt32, mi.UInt32(key)))
+    return o, cosine_direction(u, nrm), act
+
+
+def ray_batch(points, normals, spp: int, seed: int = 0, frame_key: int = 0,
+              sampler: str = DEFAULT_SAMPLER, replicates: int = DEFAULT_REPLICATES,
+              epsilon: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The exact rays :func:`point_ao` traces, as numpy (for benchmarks against other tracers).
+
+    Returns:
+        origins [N*spp,3] float32, directions [N*spp,3] float32, replicate-major.
+    """
+    import drjit as dr
+    import mitsuba as mi
+    check_settings(spp, sampler, replicates)
+    pts = np.asarray(points, np.float32)
+    nrm = np.asarray(normals, np.float32)
+    p = mi.Point3f(*(mi.Float(c) for c in pts.T))
+    nn = mi.Vector3f(*(mi.Float(c) for c in nrm.T))
+    key = hash_u32(dr.opaque(mi.UInt32, seed & 0xFFFFFFFF), dr.opaque(mi.UInt32, frame_key & 0xFFFFFFFF),
+                   dr.arange(mi.UInt32, 0, len(pts)))
+    os_, ds_ = [], []
+    for r in range(replicates):
+        o, d, _ = replicate_rays(p + nn * epsilon, nn, key, True, spp // replicates, r, sampler)
+        os_.append(np.stack([c.numpy() for c in o], 1))
+        ds_.append(np.stack([c.numpy() for c in d], 1))
+    return np.concatenate(os_), np.concatenate(ds_)
 
 
 def mesh_epsilon(vertices: np.ndarray) -> float:

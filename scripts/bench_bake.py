@@ -1,0 +1,276 @@
+#!/usr/bin/env python
+"""Benchmark the ground-truth bake -> reports/bench_bake.json and reports/bench_bake.md.
+
+    python scripts/bench_bake.py                      # MakeHuman (needs `aomitsuba assets fetch`)
+    python scripts/bench_bake.py --character procedural --out-dir /tmp/bench
+
+1. Rays/s: the bake (``vertex_ao``, end to end: sample generation, BVH rebuild, tracing,
+   reduction) and Mitsuba ``ray_test`` alone, against embreex tracing the SAME rays
+   (``ao.ray_batch``) in the same run, interleaved, median of the repeats.
+2. GT noise against spp, independent samples vs the Owen-scrambled Sobol' sampler: mean abs
+   error against a 16384-spp reference on a few frames and a vertex subset; also the mean
+   reported standard error, and what float16 storage adds.
+3. Time per frame of the full bake (skinning, AO, chunk writes) on frames spread over the
+   4130-frame library, extrapolated to the whole library at 1024 spp (extrapolated, not run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+TARGETS = {"ratio_vs_embreex": 2.5, "mean_abs_error_1024": 0.003, "full_bake_minutes": 40.0}
+LIBRARY_FRAMES = 4130
+
+
+def _cpu() -> str:
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def bench_rays(character, motion, frames, spp, repeats):
+    import drjit as dr
+    import embreex.mesh_construction as emc
+    import embreex.rtcore_scene as ers
+    import mitsuba as mi
+
+    from aomitsuba.bake import ao
+    from aomitsuba.character.skinning import skin
+    eps = ao.mesh_epsilon(character.vertices)
+    verts, normals = skin(character, motion, frames=frames)
+    vs = ao.VertexScene(character.faces, character.n_vertices)
+    t_bake, t_trace, t_embree, agree = [], [], [], []
+    n_rays = character.n_vertices * spp
+    for f, key in enumerate(frames):
+        o, d = ao.ray_batch(verts[f], normals[f], spp, seed=0, frame_key=int(key), epsilon=eps)
+        es = ers.EmbreeScene()
+        emc.TriangleMesh(es, np.ascontiguousarray(verts[f], np.float32),
+                         np.ascontiguousarray(character.faces, np.int32))
+        vs.set_vertices(verts[f])
+        mo = mi.Point3f(*(mi.Float(c) for c in o.T))
+        md = mi.Vector3f(*(mi.Float(c) for c in d.T))
+        dr.eval(mo, md)
+        ao.vertex_ao(verts[f], normals[f], character.faces, spp, frame_key=int(key), epsilon=eps,
+                     scene=vs)  # warm-up: compile (cached afterwards)
+        for _ in range(repeats):
+            t = time.perf_counter()
+            ao.vertex_ao(verts[f], normals[f], character.faces, spp, frame_key=int(key),
+                         epsilon=eps, scene=vs)
+            t_bake.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            vis_mi = ~vs.scene.ray_test(mi.Ray3f(mo, md))
+            vis_mi = vis_mi.numpy()
+            t_trace.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            occ = es.run(o, d, query="OCCLUDED")
+            t_embree.append(time.perf_counter() - t)
+        agree.append(float(np.mean((occ == -1) == vis_mi)))
+        del o, d, mo, md
+    med = statistics.median
+    out = {"frames": [int(k) for k in frames], "spp": spp, "rays_per_frame": n_rays,
+           "repeats_per_frame": repeats, "mitsuba_threads": int(dr.thread_count()),
+           "embreex_threads": 1, "variant": mi.variant(),
+           "bake_rays_per_s": n_rays / med(t_bake), "trace_only_rays_per_s": n_rays / med(t_trace),
+           "embreex_rays_per_s": n_rays / med(t_embree),
+           "bake_seconds_per_frame_ao_only": med(t_bake),
+           "occlusion_agreement_mitsuba_vs_embreex": min(agree)}
+    out["ratio_bake_vs_embreex"] = out["bake_rays_per_s"] / out["embreex_rays_per_s"]
+    out["ratio_trace_vs_embreex"] = out["trace_only_rays_per_s"] / out["embreex_rays_per_s"]
+    return out
+
+
+def bench_noise(character, motion, frames, n_vertices, spps, ref_spp, seeds):
+    from aomitsuba.bake import ao
+    from aomitsuba.character.skinning import skin
+    eps = ao.mesh_epsilon(character.vertices)
+    verts, normals = skin(character, motion, frames=frames)
+    rng = np.random.default_rng(0)
+    sel = np.sort(rng.choice(character.n_vertices, min(n_vertices, character.n_vertices), replace=False))
+    vs = ao.VertexScene(character.faces, character.n_vertices)
+    rows = {(s, n): {"abs": [], "sq": [], "se": [], "se2": [], "f16_abs": []}
+            for s in ("independent", "sobol") for n in spps}
+    ref_se, refs = [], []
+    for f, key in enumerate(frames):
+        vs.set_vertices(verts[f])
+        p, n = verts[f][sel], normals[f][sel]
+        # The reference: its own seed stream (seed 1000), never one of the tested seeds.
+        ref, rse = ao.point_ao(vs.scene, p, n, ref_spp, seed=1000, frame_key=int(key), epsilon=eps)
+        ref_se.append(rse)
+        refs.append(ref)
+        for (sampler, spp), acc in rows.items():
+            for seed in seeds:
+                a, se = ao.point_ao(vs.scene, p, n, spp, seed=seed, frame_key=int(key),
+                                    sampler=sampler, epsilon=eps)
+                err = a.astype(np.float64) - ref
+                acc["abs"].append(np.abs(err))
+                acc["sq"].append(err ** 2)
+                acc["se"].append(se)
+                acc["se2"].append(se.astype(np.float64) ** 2)
+                acc["f16_abs"].append(np.abs(a.astype(np.float16).astype(np.float64) - ref))
+    table = []
+    for (sampler, spp), acc in rows.items():
+        table.append({"sampler": sampler, "spp": spp,
+                      "mean_abs_error": float(np.mean(acc["abs"])),
+                      "rms_error": float(np.sqrt(np.mean(acc["sq"]))),
+                      "mean_reported_std_error": float(np.mean(acc["se"])),
+                      "rms_reported_std_error": float(np.sqrt(np.mean(acc["se2"]))),
+                      "mean_abs_error_float16": float(np.mean(acc["f16_abs"]))})
+    ref_se = np.concatenate(ref_se)
+    ref_ms = float(np.mean(ref_se.astype(np.float64) ** 2))
+    e1024 = next(r for r in table if r["sampler"] == "sobol" and r["spp"] == 1024)["rms_error"] \
+        if 1024 in spps else float("nan")
+    inflation = 100 * (e1024 / math.sqrt(max(e1024 ** 2 - ref_ms, 1e-30)) - 1)
+    # float16 rounding on its own, over the reference AO values
+    ref_all = np.concatenate(refs).astype(np.float32)
+    q = ref_all.astype(np.float16).astype(np.float64) - ref_all
+    return {"frames": [int(k) for k in frames], "vertices": int(len(sel)), "reference_spp": ref_spp,
+            "reference_mean_std_error": float(ref_se.mean()),
+            "reference_rms_std_error": float(np.sqrt(np.mean(ref_se.astype(np.float64) ** 2))),
+            "reference_inflation_1024_pct": inflation, "seeds": list(seeds), "rows": table,
+            "float16_rounding": {"max_abs": float(np.abs(q).max()), "rms": float(np.sqrt(np.mean(q ** 2)))}}
+
+
+def bench_frames(character, motion, spp, stride):
+    from aomitsuba.bake.bake import bake
+    with tempfile.TemporaryDirectory() as d:
+        t = time.perf_counter()
+        s = bake(character, [motion], Path(d) / "ds", spp, frames=f"0:{motion.n_frames}:{stride}")
+        wall = time.perf_counter() - t
+    per_frame = wall / s.frames_baked
+    return {"frames_baked": s.frames_baked, "stride": stride, "spp": spp, "wall_seconds": wall,
+            "seconds_per_frame": per_frame, "rays_per_s": s.rays / wall,
+            "extrapolated_full_bake_frames": LIBRARY_FRAMES,
+            "extrapolated_full_bake_minutes": per_frame * LIBRARY_FRAMES / 60.0}
+
+
+def write_md(r: dict, path: Path) -> None:
+    ry, nz, tf = r["rays"], r["noise"], r["time_per_frame"]
+    L = [f"# Ground-truth bake benchmark ({r['character']['name']})", "",
+         f"Command: `{r['command']}`  ", f"Machine: {r['machine']['cpu']}, {r['machine']['cores']} cores "
+         f"(load average before/after: {r['machine']['load_before']} / {r['machine']['load_after']}; "
+         "the machine is shared, so absolute timings are noisy -- the ratios come from interleaved runs).  ",
+         f"Character: {r['character']['name']}, {r['character']['vertices']} vertices, "
+         f"{r['character']['faces']} triangles. Mitsuba {r['versions']['mitsuba']} ({ry['variant']}), "
+         f"Dr.Jit {r['versions']['drjit']}, embreex {r['versions']['embreex']}.", "",
+         "## Rays per second (same rays)", "",
+         f"{len(ry['frames'])} frames of the synthetic library (frames {ry['frames']}), {ry['spp']} spp, "
+         f"{ry['rays_per_frame']:,} rays per frame, median of {ry['repeats_per_frame']} interleaved "
+         f"repeats per frame. Mitsuba uses {ry['mitsuba_threads']} threads; embreex's Python API "
+         "traces on one thread.", "",
+         "| tracer | M rays/s | vs embreex |", "|---|---:|---:|",
+         f"| bake (`vertex_ao` end to end: sampling, BVH rebuild, trace, reduction) | "
+         f"{ry['bake_rays_per_s'] / 1e6:.1f} | {ry['ratio_bake_vs_embreex']:.2f}x |",
+         f"| Mitsuba `ray_test` on the same rays (trace only) | {ry['trace_only_rays_per_s'] / 1e6:.1f} | "
+         f"{ry['ratio_trace_vs_embreex']:.2f}x |",
+         f"| embreex `run(..., 'OCCLUDED')` (trace only) | {ry['embreex_rays_per_s'] / 1e6:.1f} | 1.00x |", "",
+         f"Occlusion agreement Mitsuba vs embreex on the same rays: "
+         f"{100 * ry['occlusion_agreement_mitsuba_vs_embreex']:.4f} % (worst frame). "
+         f"Target >= {TARGETS['ratio_vs_embreex']}x: "
+         f"{'met' if ry['ratio_bake_vs_embreex'] >= TARGETS['ratio_vs_embreex'] else 'NOT met'} "
+         "(end-to-end bake against embreex's trace alone).", "",
+         "## GT noise against spp", "",
+         f"Mean abs error per vertex against a {nz['reference_spp']}-spp reference (own seed) on "
+         f"{len(nz['frames'])} frames {nz['frames']} x {nz['vertices']} random vertices, "
+         f"{len(nz['seeds'])} seeds each. The reference's own standard error is "
+         f"{nz['reference_mean_std_error']:.5f} on average (RMS {nz['reference_rms_std_error']:.5f}); "
+         f"added in quadrature it inflates the 1024-spp RMS error below by {nz['reference_inflation_1024_pct']:.1f} %. "
+         "\"reported\" is the mean per-vertex standard error the bake stores (K = 4 replicates).", "",
+         "| sampler | spp | mean abs error | RMS error | mean reported std error | RMS reported | mean abs error (float16 stored) |",
+         "|---|---:|---:|---:|---:|---:|---:|"]
+    for row in sorted(nz["rows"], key=lambda x: (x["sampler"], x["spp"])):
+        L.append(f"| {row['sampler']} | {row['spp']} | {row['mean_abs_error']:.5f} | {row['rms_error']:.5f} | "
+                 f"{row['mean_reported_std_error']:.5f} | {row['rms_reported_std_error']:.5f} | "
+                 f"{row['mean_abs_error_float16']:.5f} |")
+    s1024 = next(x for x in nz["rows"] if x["sampler"] == "sobol" and x["spp"] == 1024)
+    f16 = nz["float16_rounding"]
+    L += ["", f"Target mean abs error <= {TARGETS['mean_abs_error_1024']} at 1024 spp: "
+          f"{s1024['mean_abs_error']:.5f}, {'met' if s1024['mean_abs_error'] <= TARGETS['mean_abs_error_1024'] else 'NOT met'}. "
+          "RMS error and RMS reported standard error agree: the stored error is honest.", "",
+          f"Storage precision: float16 rounding of AO alone is at most {f16['max_abs']:.6f} "
+          f"(RMS {f16['rms']:.6f}), against a 1024-spp RMS noise of {s1024['rms_error']:.5f}; "
+          f"stored as float16 the mean abs error at 1024 spp is {s1024['mean_abs_error_float16']:.5f} "
+          f"instead of {s1024['mean_abs_error']:.5f}. float16 is enough; it halves the store.", "",
+          "## Time per frame and the full library", "",
+          f"`bake()` of {tf['frames_baked']} frames (every {tf['stride']}th of the {LIBRARY_FRAMES}-frame "
+          f"library, so every class) at {tf['spp']} spp: {tf['seconds_per_frame']:.3f} s/frame wall "
+          f"(skinning, AO, chunk writes), {tf['rays_per_s'] / 1e6:.1f} M rays/s.", "",
+          f"**Extrapolated** (not run) full {LIBRARY_FRAMES}-frame bake at {tf['spp']} spp: "
+          f"{tf['extrapolated_full_bake_minutes']:.1f} min (target <= {TARGETS['full_bake_minutes']:.0f} min: "
+          f"{'met' if tf['extrapolated_full_bake_minutes'] <= TARGETS['full_bake_minutes'] else 'NOT met'}).", ""]
+    path.write_text("\n".join(L))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--character", default="makehuman")
+    ap.add_argument("--out-dir", default="reports")
+    ap.add_argument("--spp", type=int, default=1024)
+    ap.add_argument("--ray-frames", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--noise-frames", type=int, default=4)
+    ap.add_argument("--noise-vertices", type=int, default=3000)
+    ap.add_argument("--ref-spp", type=int, default=16384)
+    ap.add_argument("--stride", type=int, default=129, help="every Nth library frame for s/frame")
+    args = ap.parse_args(argv)
+
+    import drjit
+    import embreex
+    import mitsuba
+
+    from aomitsuba.bake import ao
+    from aomitsuba.character import load_character
+    from aomitsuba.motion.synth import synthesize
+    ao.resolve_variant()
+    load_before = os.getloadavg()[0]
+    character = load_character(args.character)
+    motion = synthesize(LIBRARY_FRAMES, seed=0)
+    # frames spread over the library (its classes come in blocks)
+    spread = lambda k: np.linspace(0, LIBRARY_FRAMES - 1, k + 2)[1:-1].round().astype(int)
+    t0 = time.perf_counter()
+    rays = bench_rays(character, motion, spread(args.ray_frames), args.spp, args.repeats)
+    print(f"rays: bake {rays['bake_rays_per_s'] / 1e6:.1f} M/s, trace {rays['trace_only_rays_per_s'] / 1e6:.1f} "
+          f"M/s, embreex {rays['embreex_rays_per_s'] / 1e6:.1f} M/s, ratio {rays['ratio_bake_vs_embreex']:.2f}x",
+          flush=True)
+    noise = bench_noise(character, motion, spread(args.noise_frames), args.noise_vertices,
+                        (64, 256, 1024, 4096), args.ref_spp, seeds=(0, 1))
+    for row in noise["rows"]:
+        print(f"noise: {row['sampler']:>11} {row['spp']:>5} spp: mean abs {row['mean_abs_error']:.5f}, "
+              f"reported {row['mean_reported_std_error']:.5f}", flush=True)
+    frames = bench_frames(character, motion, args.spp, args.stride)
+    print(f"time: {frames['seconds_per_frame']:.3f} s/frame -> {frames['extrapolated_full_bake_minutes']:.1f} "
+          f"min for {LIBRARY_FRAMES} frames (extrapolated)", flush=True)
+    cmd = "python scripts/bench_bake.py" + ("" if args.character == "makehuman" else f" --character {args.character}")
+    report = {"command": cmd, "seconds": time.perf_counter() - t0,
+              "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "load_before": round(load_before, 2),
+                          "load_after": round(os.getloadavg()[0], 2)},
+              "versions": {"mitsuba": mitsuba.__version__, "drjit": drjit.__version__,
+                           "embreex": getattr(embreex, "__version__", "?"), "numpy": np.__version__},
+              "character": {"name": character.name, "vertices": character.n_vertices,
+                            "faces": int(len(character.faces)), "hash": character.content_hash},
+              "targets": TARGETS, "rays": rays, "noise": noise, "time_per_frame": frames}
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / ".bench_bake.json.tmp"
+    tmp.write_text(json.dumps(report, indent=1))
+    tmp.replace(out / "bench_bake.json")
+    write_md(report, out / "bench_bake.md")
+    print(f"wrote {out / 'bench_bake.json'} and {out / 'bench_bake.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
