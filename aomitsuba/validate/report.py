@@ -323,15 +323,15 @@ def _accuracy(ctx, values, sections):
 
 
 def _saw_test_frames(meta: dict, inp, test) -> bool:
-    """True when the model's metadata says it was fitted on this dataset (all of its frames)."""
+    """True when the model's metadata says it was fitted on this dataset, unless it records that
+    it used only the training sequences of this hold-out split (``train_split``)."""
     src = meta.get("train_dataset")
-    if not src:
+    if not src or "train_split" in meta:
         return False
     try:
-        same = Path(src).resolve() == Path(str(inp.dataset)).resolve()
+        return Path(src).resolve() == Path(str(inp.dataset)).resolve()
     except OSError:
-        same = False
-    return bool(same or (Path(src).name == Path(str(inp.dataset)).name and meta.get("train_frames") == len(inp.ao)))
+        return Path(src).name == Path(str(inp.dataset)).name
 
 
 def _paint_vertex_error(ctx, vertex_err: np.ndarray) -> list[tuple[str, str]]:
