@@ -114,10 +114,12 @@ def test_pixel_ao_is_point_ao_at_the_pixel():
     img, se = render_mesh_ao(v[0], n[0], c.faces, cam, 64, epsilon=eps)
     scene, sensor = mesh_scene(v[0], n[0], c.faces, cam)
     aov = np.array(mi.render(scene, sensor=sensor, integrator=mi.load_dict(
-        {"type": "aov", "aovs": "p:position,nn:sh_normal"})))
+        {"type": "aov", "aovs": "p:position,nn:sh_normal,ng:geo_normal"})))
     fg = np.isfinite(img)
-    p, nn = aov[..., 0:3][fg], aov[..., 3:6][fg]
+    p, nn, ng = aov[..., 0:3][fg], aov[..., 3:6][fg], aov[..., 6:9][fg]
     nn /= np.linalg.norm(nn, axis=1, keepdims=True)
+    back = np.einsum("ij,ij->i", ng, p - np.asarray(cam.eye)) > 0   # seen from behind (the pose
+    nn[back] *= -1                                                  # interpenetrates): flipped
     a, sa = ao.point_ao(scene, p, nn, 64, seed=123, epsilon=eps)
     d, sd = img[fg] - a, np.sqrt(se[fg] ** 2 + sa ** 2)
     assert fg.sum() > 2000
