@@ -77,3 +77,28 @@ def test_raster_and_mitsuba_agree(mesh, camera):
     # the test can fail: a mirrored or flipped image would not match
     assert silhouette_iou(im.mask[:, ::-1], ref > 0) < 0.95
     assert silhouette_iou(im.mask[::-1], ref > 0) < 0.95
+
+
+def test_raster_matches_the_bake_stage_reference_renderer():
+    """The posed procedural character through the scene's cameras: the raster's silhouette and
+    the bake stage's Mitsuba AO image (NaN = background) cover the same pixels."""
+    from aomitsuba.bake.image import render_mesh_ao
+    from aomitsuba.character import load_character
+    from aomitsuba.character.skinning import skin
+    from aomitsuba.motion.synth import synthesize
+    from aomitsuba.scene import load_scene
+
+    ch = load_character("procedural")
+    motion = synthesize(frames=100, seed=3).subset([40])
+    verts, normals = skin(ch, motion)
+    scene = load_scene("procedural")
+    with Rasterizer() as r:
+        for name in ("three_quarter", "armpit"):
+            cam = scene.camera(name).resolve(ch, motion, 0, verts[0])
+            cam = Camera(cam.name, cam.eye, cam.target, cam.up, cam.fov_deg, cam.width // 2, cam.height // 2)
+            ao, _ = render_mesh_ao(verts[0], normals[0], ch.faces, cam, spp=4)
+            im = r.render(verts[0], ch.faces, cam, values=np.ones(ch.n_vertices))
+            ref = np.isfinite(ao)
+            assert ref.sum() > 500, name  # the character is in view
+            assert silhouette_iou(im.mask, ref) > 0.99, name
+            assert silhouette_iou(im.mask[:, ::-1], ref) < 0.97, name
