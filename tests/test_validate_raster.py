@@ -118,3 +118,14 @@ def test_srgb_curve_and_png(tmp_path):
     got = np.asarray(Image.open(p))
     assert got.shape == (4, 5, 4) and got[1, 1, 0] == 188 and got[0, 0, 3] == 0 and got[1, 1, 3] == 255
     assert not list(tmp_path.glob("*.tmp.png"))
+
+
+def test_backends_interleave_across_sizes(sphere):
+    """Both GL contexts live in one process (preview and metrics in one run), sizes change."""
+    v, f = sphere
+    with Rasterizer() as fl, Rasterizer(backend="pyrender") as pr:
+        for size in ((64, 48), (64, 48), (80, 80), (32, 40)):
+            cam = Camera("c", eye=(0.0, -DIST, 0.0), target=(0.0, 0.0, 0.0), width=size[0], height=size[1])
+            a = fl.render(v, f, cam, values=np.ones(len(v)))
+            b = pr.render(v, f, cam, values=np.ones(len(v)))
+            assert a.mask.shape == b.mask.shape == (size[1], size[0]) and a.mask.any() and b.mask.any()

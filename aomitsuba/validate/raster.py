@@ -8,10 +8,12 @@ mapping; the result is *linear* (PNGs go through :func:`aomitsuba.validate.srgb.
   context, into an RGBA32F framebuffer, one sample at each pixel centre. The attribute and the
   view depth come back as float32, so image-space errors are not limited by 8-bit storage.
 - ``backend="pyrender"``: pyrender's OffscreenRenderer with ``RenderFlags.FLAT`` and vertex
-  colours (4x MSAA). pyrender reads its colour buffer as 8 bits, so values are quantized to
-  1/255 (mean abs error 1/1020 for uniform values, up to 1/510). Kept for previews
-  (``aomitsuba preview``), where 8 bits is plenty, and as an independent check of the camera
-  convention.
+  colours (4x MSAA). pyrender reads its colour buffer as 8 bits. Measured on MakeHuman GT AO
+  (3 frames x the 6 scene cameras, silhouette pixels excluded): mean |8-bit - float| 0.0024,
+  of which the rounding is 0.00093 (~1/1020) and the rest MSAA blending across depth edges
+  inside the silhouette (p99 up to 0.1 in full-body views) -- as large as the 1024-spp GT noise
+  (0.0024), hence the float path for metrics. Kept for previews (``aomitsuba preview``), where
+  8 bits is plenty. One pyrender renderer is shared per process (see :func:`_shared_pyrender`).
 
 Cameras: :class:`aomitsuba.camera.Camera` (OpenGL ``world_from_camera()``, vertical fov).
 Image row 0 is the top of the picture, as in Mitsuba's film.
@@ -127,6 +129,20 @@ void main() { out_color = vec4(v_attr, v_depth); }
 """
 
 
+_PYRENDER = None
+
+
+def _shared_pyrender(w: int, h: int):
+    """The process's one pyrender OffscreenRenderer, resized per render. pyrender's ``delete()``
+    calls eglTerminate on the process-wide EGL display, which kills every other renderer's
+    context, so renderers are never deleted, only shared."""
+    global _PYRENDER
+    if _PYRENDER is None:
+        import pyrender
+        _PYRENDER = pyrender.OffscreenRenderer(w, h)
+    return _PYRENDER
+
+
 class Rasterizer:
     """Draws meshes with a per-vertex attribute, unlit, headless.
 
@@ -155,9 +171,7 @@ class Rasterizer:
         self.close()
 
     def close(self) -> None:
-        if self._pyr is not None:
-            self._pyr.delete()
-            self._pyr = None
+        self._pyr = None  # the shared pyrender renderer stays (see _shared_pyrender)
         if self._ctx is not None:
             self._ctx.release()
             self._ctx = self._prog = self._fbo = None
@@ -238,10 +252,9 @@ class Rasterizer:
     def _render_pyrender(self, v, f, attr, w, h, camera, world_from_camera, near, far) -> RasterImage:
         import pyrender
 
-        if self._pyr is None or (self._pyr.viewport_width, self._pyr.viewport_height) != (w, h):
-            if self._pyr is not None:
-                self._pyr.delete()
-            self._pyr = pyrender.OffscreenRenderer(w, h)
+        if self._pyr is None:
+            self._pyr = _shared_pyrender(w, h)
+        self._pyr.viewport_width, self._pyr.viewport_height = w, h
         rgba = np.concatenate([attr, np.ones((len(v), 1), np.float32)], axis=1)
         material = pyrender.MetallicRoughnessMaterial(baseColorFactor=(1.0, 1.0, 1.0, 1.0), doubleSided=True)
         prim = pyrender.Primitive(positions=v, indices=f, color_0=rgba, material=material,
