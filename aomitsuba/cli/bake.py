@@ -33,8 +33,13 @@ def bake_command(
         ground: bool = typer.Option(False, help="add an occluding ground plane at z=0 (features "
                                                 "then carry the root height)"),
         chunk_frames: int = typer.Option(16, help="frames per chunk (fixed at creation)"),
+        workers: Optional[int] = typer.Option(None, help="bake on a local Dask cluster of N "
+                                                         "worker processes"),
+        scheduler: Optional[str] = typer.Option(None, help="bake on the Dask cluster at "
+                                                           "tcp://HOST:PORT (docs/distributed.md)"),
+        retries: int = typer.Option(2, help="with --workers/--scheduler: retries of a failed chunk"),
 ) -> None:
-    """Bake per-vertex ground-truth AO into a resumable dataset."""
+    """Bake per-vertex ground-truth AO into a resumable dataset (optionally on Dask)."""
     from rich.console import Console
     from rich.progress import (BarColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
@@ -60,15 +65,22 @@ def bake_command(
         bar.update(task, completed=p.frames_done, fps=p.frames_this_run / s,
                    rps=p.rays_this_run / s / 1e6)
 
+    args = (char, motions, out, spp, seed, frames, sampler, replicates, variant, max_distance,
+            ground, chunk_frames)
     try:
-        summary = bake(char, motions, out, spp, seed, frames, sampler, replicates, variant,
-                       max_distance, ground, chunk_frames, progress)
+        if workers is None and scheduler is None:
+            summary = bake(*args, progress)
+        else:
+            from ..bake.distributed import connect, distributed_bake
+            with connect(workers, scheduler) as client:
+                summary = distributed_bake(*args, client=client, retries=retries, progress=progress)
     finally:
         bar.stop()
     if summary.frames_baked:
         typer.echo(f"baked {summary.frames_baked} frames ({summary.chunks_baked} chunks) in "
                    f"{summary.seconds:.1f} s: {summary.seconds_per_frame:.3f} s/frame, "
-                   f"{summary.rays_per_second / 1e6:.1f} M rays/s")
+                   f"{summary.rays_per_second / 1e6:.1f} M rays/s"
+                   + (f" on {summary.workers} Dask workers" if hasattr(summary, "workers") else ""))
     else:
         typer.echo("nothing to bake: every chunk is finished")
     from ..bake.dataset import Dataset
@@ -77,6 +89,13 @@ def bake_command(
                f"{info['spp']} spp ({info['sampler']}), character {info['character']} "
                f"({info['character_hash']}), classes " +
                ", ".join(f"{k} {v}" for k, v in info["classes"].items()))
+    failed = getattr(summary, "failed", {})
+    if failed:
+        for c, why in failed.items():
+            typer.echo(f"chunk {c} failed (after retries): {why}", err=True)
+        typer.echo(f"{len(failed)} chunks failed (finished chunks are kept; rerun to retry them)",
+                   err=True)
+        raise typer.Exit(1)
 
 
 @dataset_app.command("info")
