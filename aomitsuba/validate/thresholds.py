@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 from ..errors import file_error
@@ -75,7 +76,10 @@ def load_thresholds(path: Path | None) -> dict[str, float]:
                 import tomli as tomllib
             data = tomllib.loads(text)
     except Exception as e:  # TOMLDecodeError / JSONDecodeError carry line numbers in the message
-        line = getattr(e, "lineno", None)
+        line = getattr(e, "lineno", None)  # JSON; tomllib only says "(at line N, ...)"
+        if line is None:
+            m = re.search(r"line (\d+)", str(e))
+            line = int(m.group(1)) if m else None
         raise file_error(path, f"not valid {'JSON' if path.suffix == '.json' else 'TOML'} ({e})", line) from None
     if not isinstance(data, dict):
         raise file_error(path, "expected a table of name = limit")
