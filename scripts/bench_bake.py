@@ -12,6 +12,8 @@
    reported standard error, and what float16 storage adds.
 3. Time per frame of the full bake (skinning, AO, chunk writes) on frames spread over the
    4130-frame library, extrapolated to the whole library at 1024 spp (extrapolated, not run).
+4. Cross-check against an independent implementation (numpy sampling + embreex,
+   ``bake.crosscheck``) on frames of ``--bvh`` (real mocap) or, without it, the synthetic library.
 """
 
 from __future__ import annotations
@@ -157,6 +159,23 @@ def bench_frames(character, motion, spp, stride):
             "extrapolated_full_bake_minutes": per_frame * LIBRARY_FRAMES / 60.0}
 
 
+def bench_crosscheck(character, motion, frames, n_points, spp):
+    from aomitsuba.bake import ao
+    from aomitsuba.bake.crosscheck import compare, embree_ao
+    from aomitsuba.character.skinning import skin
+    eps = ao.mesh_epsilon(character.vertices)
+    verts, normals = skin(character, motion, frames=frames)
+    rng = np.random.default_rng(0)
+    parts = []
+    for f, key in enumerate(frames):
+        sel = rng.choice(character.n_vertices, min(n_points, character.n_vertices), replace=False)
+        a, sa = ao.vertex_ao(verts[f], normals[f], character.faces, spp, frame_key=int(key), epsilon=eps)
+        b, sb = embree_ao(verts[f], character.faces, verts[f][sel], normals[f][sel], spp, eps, seed=f)
+        parts.append((a[sel], sa[sel], b, sb))
+    out = compare(*(np.concatenate([p[k] for p in parts]) for k in range(4)))
+    return {"source": motion.source, "frames": [int(k) for k in frames], "spp": spp, **out}
+
+
 def write_md(r: dict, path: Path) -> None:
     ry, nz, tf = r["rays"], r["noise"], r["time_per_frame"]
     L = [f"# Ground-truth bake benchmark ({r['character']['name']})", "",
@@ -211,6 +230,16 @@ def write_md(r: dict, path: Path) -> None:
           f"**Extrapolated** (not run) full {LIBRARY_FRAMES}-frame bake at {tf['spp']} spp: "
           f"{tf['extrapolated_full_bake_minutes']:.1f} min (target <= {TARGETS['full_bake_minutes']:.0f} min: "
           f"{'met' if tf['extrapolated_full_bake_minutes'] <= TARGETS['full_bake_minutes'] else 'NOT met'}).", ""]
+    cc = r["crosscheck"]
+    L += ["## Cross-check against an independent implementation", "",
+          f"numpy sampling + embreex tracing (`aomitsuba.bake.crosscheck`), {cc['spp']} spp each, "
+          f"{cc['n']} vertices of frames {cc['frames']} of `{cc['source']}`"
+          + (" (synthetic: no real mocap was given; pass `--bvh` for that)" if cc["source"].startswith("synth") else "")
+          + ".", "",
+          f"Mean difference {cc['mean_difference']:+.5f} +- {cc['mean_difference_std_error']:.5f}; "
+          f"mean abs difference {cc['mean_abs_difference']:.5f} against {cc['mean_abs_difference_expected']:.5f} "
+          f"expected from the combined noise; RMS {cc['rms_difference']:.5f} against "
+          f"{cc['rms_difference_expected']:.5f}.", ""]
     path.write_text("\n".join(L))
 
 
@@ -225,6 +254,7 @@ def main(argv=None) -> int:
     ap.add_argument("--noise-vertices", type=int, default=3000)
     ap.add_argument("--ref-spp", type=int, default=16384)
     ap.add_argument("--stride", type=int, default=129, help="every Nth library frame for s/frame")
+    ap.add_argument("--bvh", help="real mocap clip for the cross-check (default: synthetic frames)")
     args = ap.parse_args(argv)
 
     import drjit
@@ -253,6 +283,15 @@ def main(argv=None) -> int:
     frames = bench_frames(character, motion, args.spp, args.stride)
     print(f"time: {frames['seconds_per_frame']:.3f} s/frame -> {frames['extrapolated_full_bake_minutes']:.1f} "
           f"min for {LIBRARY_FRAMES} frames (extrapolated)", flush=True)
+    if args.bvh:
+        from aomitsuba.motion.bvh import bvh_to_motion, read_bvh
+        cmotion = bvh_to_motion(read_bvh(args.bvh))
+        cframes = np.linspace(0, cmotion.n_frames - 1, 4).round().astype(int)
+    else:
+        cmotion, cframes = motion, spread(4)
+    cross = bench_crosscheck(character, cmotion, cframes, 2000, 256)
+    print(f"crosscheck: mean diff {cross['mean_difference']:+.5f} +- {cross['mean_difference_std_error']:.5f}, "
+          f"mean abs {cross['mean_abs_difference']:.5f} (expected {cross['mean_abs_difference_expected']:.5f})")
     cmd = "python scripts/bench_bake.py" + ("" if args.character == "makehuman" else f" --character {args.character}")
     report = {"command": cmd, "seconds": time.perf_counter() - t0,
               "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "load_before": round(load_before, 2),
@@ -261,7 +300,8 @@ def main(argv=None) -> int:
                            "embreex": getattr(embreex, "__version__", "?"), "numpy": np.__version__},
               "character": {"name": character.name, "vertices": character.n_vertices,
                             "faces": int(len(character.faces)), "hash": character.content_hash},
-              "targets": TARGETS, "rays": rays, "noise": noise, "time_per_frame": frames}
+              "targets": TARGETS, "rays": rays, "noise": noise, "time_per_frame": frames,
+              "crosscheck": cross}
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / ".bench_bake.json.tmp"
