@@ -1,7 +1,7 @@
 """Scale-out baking on Dask: one task per pending chunk, written straight into the shared store.
 
 The client plans the dataset (:func:`~aomitsuba.bake.bake.plan`: create, or check and extend),
-scatters the selected motions to every worker once, and submits one task per chunk without a
+sends the selected motions to the cluster once, and submits one task per chunk without a
 marker. A task opens the dataset by path, loads the character by name (from the worker's asset
 cache, checked against the dataset's content hash), sets the dataset's Mitsuba variant in its own
 process and calls :func:`~aomitsuba.bake.bake.bake_chunk`, which writes the chunk's arrays and
@@ -146,6 +146,10 @@ class DistributedSummary(Summary):
     failed: dict[int, str] = field(default_factory=dict)  # chunk -> last error
 
 
+def _motions(motions: dict) -> dict:
+    return motions
+
+
 def _error_text(future) -> str:
     if future.status == "error":
         e = future.exception()
@@ -183,8 +187,10 @@ def distributed_bake(character, motions: Sequence, out, spp: int, seed: int = 0,
         progress(Progress(done, ds.n_frames, 0, 0, 0.0))
     if not pending:
         return DistributedSummary(str(ds.path), ds.n_frames, 0, 0, 0, 0.0, n_workers, failed)
-    [motions_f] = client.scatter([p.motions], broadcast=True)
+    # The motions enter the graph as a task's argument rather than by scatter: the scheduler
+    # can then recompute them if every worker holding a copy dies.
     run = uuid.uuid4().hex[:8]
+    motions_f = client.submit(_motions, p.motions, key=f"aomitsuba-bake-{run}-motions", pure=False)
     futures = {client.submit(bake_chunk_task, str(ds.path), c, character.name, motions_f,
                              retries=retries, pure=False, key=f"aomitsuba-bake-{run}-chunk-{c}"): c
                for c in pending}
