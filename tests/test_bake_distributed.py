@@ -61,9 +61,11 @@ def test_two_workers_equal_single_process(tmp_path, character, motions, referenc
     same(tmp_path / "ds", reference)
 
 
-def test_killed_worker_still_completes_identically(tmp_path, character, motions, reference):
+@pytest.mark.parametrize("n_workers", [2, 1])   # 1: the motions' only copy dies too
+def test_killed_worker_still_completes_identically(tmp_path, character, motions, reference,
+                                                   n_workers):
     killed = []
-    with connect(workers=2) as client:
+    with connect(workers=n_workers) as client:
         pids = client.run(os.getpid)
 
         def kill_a_busy_worker(p):  # SIGKILL a worker holding a task, once, after the first chunk
