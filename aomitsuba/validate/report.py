@@ -38,7 +38,7 @@ from .html import Html, fmt
 from .metrics import heatmap_png, vertex_metrics
 from .raster import Rasterizer
 from .srgb import write_png
-from .thresholds import THRESHOLDS, judge, load_thresholds
+from .thresholds import judge, load_thresholds
 
 BACKGROUND = np.array([0.02, 0.025, 0.045], np.float32)  # linear; dark blue-grey, unlike any AO grey
 
@@ -115,11 +115,6 @@ def _spread(n_total: int, n: int) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n_total - 1, n)).astype(np.int64))
 
 
-def _method_name(model) -> str:
-    return {"StaticAO": "static", "GlobalLinearAO": "global-linear", "NearestClusterAO": "nearest-cluster",
-            "ClusteredAO": "clustered+MLS"}.get(type(model).__name__, type(model).__name__)
-
-
 def _shape(model) -> tuple[int, int]:
     """(K, D) of a fitted model's state."""
     return int(model.coef_.shape[0]), int(model.coef_.shape[2] - 1)
@@ -129,7 +124,7 @@ def _eval_time(model, features, repeats: int) -> float:
     """Seconds per frame of Dr.Jit evaluation (blending weights included), best of ``repeats``
     after a warm-up that compiles the kernel."""
     from ..model.evaluate import predict
-    predict(model, features[:8], backend="drjit")
+    predict(model, features, backend="drjit")
     best = math.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -177,6 +172,8 @@ def run_validation(inputs, out, settings: Settings | None = None, thresholds: di
     out = Path(out)
     img = out / "img"
     img.mkdir(parents=True, exist_ok=True)
+    for old in img.glob("*.png"):  # the previous run's pictures (names depend on the frames)
+        old.unlink()
     if inputs.work is None:
         inputs.work = out / "_work"
     test = stability.holdout_split(inputs.labels, inputs.sequence, s.test_fraction)
@@ -188,7 +185,7 @@ def run_validation(inputs, out, settings: Settings | None = None, thresholds: di
     t_all = time.perf_counter()
 
     values = {}
-    sections = []  # (anchor, title, writer) filled in order; the page is written at the end
+    sections = []  # page writers, in order; the page is written once everything is measured
     for step in (_reference, _accuracy, _views, _speed_accuracy, _stability):
         t0 = time.perf_counter()
         step(ctx, values, sections)
@@ -275,7 +272,7 @@ def _accuracy(ctx, values, sections):
                             "fitted_on_test_frames": in_sample}
     frame_err = err.mean(axis=1)
     nearest, _ = stability.nearest_cluster(model, xt)
-    seq_t, fi_t = inp.sequence[test], inp.frame_index[test]
+    seq_t = inp.sequence[test]
     switches = np.r_[False, (nearest[1:] != nearest[:-1]) & (seq_t[1:] == seq_t[:-1])]
     ctx.metrics["accuracy"] = {"model_on_test": vm, "per_class": per_class,
                                "refit_on_train": {"mae": held, "fit_seconds": fit_s},
@@ -374,11 +371,15 @@ def _reference(ctx, values, sections):
     """Bake a subset of the test frames at ref_spp (the truth for the chart and noise study)."""
     inp, s = ctx.inp, ctx.s
     test_rows = np.flatnonzero(ctx.test)
-    rows = test_rows[_spread(len(test_rows), s.ref_frames)]
+    # the model's worst test frame (against the dataset GT) joins the evenly spread ones
+    frame_err = np.abs(inp.model.predict(inp.features[test_rows]) - inp.ao[test_rows]).mean(axis=1)
+    worst = int(test_rows[np.argmax(frame_err)])
+    spread = test_rows[_spread(len(test_rows), max(s.ref_frames - 1, 1))]
+    rows = np.union1d(spread, [worst]) if s.ref_frames > 1 else spread
     ref, ref_se, ref_t = inp.bake(rows, s.ref_spp, "reference")
-    ctx.ref = {"rows": rows, "ao": ref, "std_error": ref_se, "seconds_per_frame": ref_t}
+    ctx.ref = {"rows": rows, "ao": ref, "std_error": ref_se, "seconds_per_frame": ref_t, "worst": worst}
     ds_gt = inp.ao[rows]
-    ctx.metrics["reference"] = {"frames": [int(r) for r in rows], "spp": s.ref_spp,
+    ctx.metrics["reference"] = {"frames": [int(r) for r in rows], "worst_frame": worst, "spp": s.ref_spp,
                                 "seconds_per_frame": ref_t, "mean_std_error": float(ref_se.mean()),
                                 "dataset_gt_vs_reference": _mae(ds_gt, ref)}
 
@@ -387,8 +388,12 @@ def _reference(ctx, values, sections):
 
 def _views(ctx, values, sections):
     inp, s = ctx.inp, ctx.s
-    ref_rows = ctx.ref["rows"]
-    pick = _spread(len(ref_rows), s.image_frames)
+    ref_rows, worst = ctx.ref["rows"], ctx.ref["worst"]
+    others = np.flatnonzero(ref_rows != worst)
+    if s.image_frames >= 2 and worst in ref_rows:  # evenly spread frames, then the worst one
+        pick = np.r_[others[_spread(len(others), s.image_frames - 1)], np.flatnonzero(ref_rows == worst)]
+    else:
+        pick = others[_spread(len(others), s.image_frames)] if len(others) else np.arange(len(ref_rows))
     rows = ref_rows[pick]
     gt_v = ctx.ref["ao"][pick]
     verts, normals = inp.pose(rows)
@@ -447,9 +452,10 @@ def _views(ctx, values, sections):
         page.table(["mean over views", "MAE", "RMSE", "PSNR", "SSIM", "FLIP"],
                    [[p] + [agg[p][k] for k in ("mae", "rmse", "psnr", "ssim", "flip")] for p in agg])
         for m, figs in results:
-            page.h3(f"frame {m['frame']} ({inp.labels[m['frame']]}), camera {m['camera']}")
-            for rel, cap in figs:
-                page.figure(rel, cap, width=230)
+            tag = ", the model's worst test frame" if m["frame"] == worst else ""
+            page.h3(f"frame {m['frame']} ({inp.labels[m['frame']]}{tag}), camera {m['camera']}")
+            for rel, cap, width in figs:
+                page.figure(rel, cap, width=width)
     sections.append(write)
 
 
@@ -463,7 +469,7 @@ def _view_images(ctx, vc) -> tuple[dict, list]:
             on = np.isfinite(im)[..., None]
             write_png(p, np.where(on, np.nan_to_num(im, nan=0.0)[..., None], BACKGROUND))
             figs.append((rel, {"gt": "GT per-vertex raster", "model": "model raster",
-                               "reference": "Mitsuba per-pixel reference"}[name]))
+                               "reference": "Mitsuba per-pixel reference"}[name], 190))
     vmax = None
     diffs = {}
     for pair, (a, b) in PAIRS.items():
@@ -475,7 +481,7 @@ def _view_images(ctx, vc) -> tuple[dict, list]:
     for pair, d in diffs.items():
         p, rel = ctx.rel(f"{tag}_{pair}.png")
         heatmap_png(p, d, vc.mask, vmax=vmax, title=pair.replace("_", " "), label="|AO difference|")
-        figs.append((rel, f"|{pair.replace('_vs_', ' - ')}| (shared colour scale)"))
+        figs.append((rel, f"|{pair.replace('_vs_', ' - ')}| (shared colour scale)", 250))
     m = {"frame": vc.frame, "camera": vc.camera, "iou": vc.iou, "metrics": vc.metrics,
          "pixels": int(vc.mask.sum())}
     return m, figs
@@ -492,7 +498,7 @@ def _speed_accuracy(ctx, values, sections):
     rows, ref = ctx.ref["rows"], ctx.ref["ao"]
     xr = inp.features[rows]
     xt = inp.features[ctx.test]
-    points, table = [], []
+    points = []
 
     def add(method, label, model, fit_s, extra=None):
         pred = model.predict(xr)
