@@ -56,6 +56,7 @@ def bench_rays(character, motion, frames, spp, repeats):
     verts, normals = skin(character, motion, frames=frames)
     vs = ao.VertexScene(character.faces, character.n_vertices)
     t_bake, t_trace, t_embree, agree = [], [], [], []
+    c_bake, c_trace, c_embree = [], [], []  # process CPU seconds (all threads)
     n_rays = character.n_vertices * spp
     for f, key in enumerate(frames):
         o, d = ao.ray_batch(verts[f], normals[f], spp, seed=0, frame_key=int(key), epsilon=eps)
@@ -69,17 +70,20 @@ def bench_rays(character, motion, frames, spp, repeats):
         ao.vertex_ao(verts[f], normals[f], character.faces, spp, frame_key=int(key), epsilon=eps,
                      scene=vs)  # warm-up: compile (cached afterwards)
         for _ in range(repeats):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             ao.vertex_ao(verts[f], normals[f], character.faces, spp, frame_key=int(key),
                          epsilon=eps, scene=vs)
             t_bake.append(time.perf_counter() - t)
-            t = time.perf_counter()
+            c_bake.append(time.process_time() - c)
+            t, c = time.perf_counter(), time.process_time()
             vis_mi = ~vs.scene.ray_test(mi.Ray3f(mo, md))
             vis_mi = vis_mi.numpy()
             t_trace.append(time.perf_counter() - t)
-            t = time.perf_counter()
+            c_trace.append(time.process_time() - c)
+            t, c = time.perf_counter(), time.process_time()
             occ = es.run(o, d, query="OCCLUDED")
             t_embree.append(time.perf_counter() - t)
+            c_embree.append(time.process_time() - c)
         agree.append(float(np.mean((occ == -1) == vis_mi)))
         del o, d, mo, md
     med = statistics.median
@@ -89,9 +93,12 @@ def bench_rays(character, motion, frames, spp, repeats):
            "bake_rays_per_s": n_rays / med(t_bake), "trace_only_rays_per_s": n_rays / med(t_trace),
            "embreex_rays_per_s": n_rays / med(t_embree),
            "bake_seconds_per_frame_ao_only": med(t_bake),
+           "bake_rays_per_cpu_s": n_rays / med(c_bake), "trace_only_rays_per_cpu_s": n_rays / med(c_trace),
+           "embreex_rays_per_cpu_s": n_rays / med(c_embree),
            "occlusion_agreement_mitsuba_vs_embreex": min(agree)}
     out["ratio_bake_vs_embreex"] = out["bake_rays_per_s"] / out["embreex_rays_per_s"]
     out["ratio_trace_vs_embreex"] = out["trace_only_rays_per_s"] / out["embreex_rays_per_s"]
+    out["ratio_per_cpu_s_bake_vs_embreex"] = out["bake_rays_per_cpu_s"] / out["embreex_rays_per_cpu_s"]
     return out
 
 
@@ -149,14 +156,22 @@ def bench_noise(character, motion, frames, n_vertices, spps, ref_spp, seeds):
 def bench_frames(character, motion, spp, stride):
     from aomitsuba.bake.bake import bake
     with tempfile.TemporaryDirectory() as d:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         s = bake(character, [motion], Path(d) / "ds", spp, frames=f"0:{motion.n_frames}:{stride}")
-        wall = time.perf_counter() - t
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+    import drjit as dr
     per_frame = wall / s.frames_baked
+    cores = int(dr.thread_count())
+    # What the 2-core machine gives when nothing else runs: the CPU seconds spread over its
+    # cores (an upper bound on the speed; assumes perfect scaling).
+    idle_per_frame = cpu / s.frames_baked / cores
     return {"frames_baked": s.frames_baked, "stride": stride, "spp": spp, "wall_seconds": wall,
             "seconds_per_frame": per_frame, "rays_per_s": s.rays / wall,
             "extrapolated_full_bake_frames": LIBRARY_FRAMES,
-            "extrapolated_full_bake_minutes": per_frame * LIBRARY_FRAMES / 60.0}
+            "extrapolated_full_bake_minutes": per_frame * LIBRARY_FRAMES / 60.0,
+            "cpu_seconds_per_frame": cpu / s.frames_baked, "threads": cores,
+            "idle_machine_seconds_per_frame": idle_per_frame,
+            "idle_machine_full_bake_minutes": idle_per_frame * LIBRARY_FRAMES / 60.0}
 
 
 def bench_crosscheck(character, motion, frames, n_points, spp):
@@ -196,6 +211,11 @@ def write_md(r: dict, path: Path) -> None:
          f"| Mitsuba `ray_test` on the same rays (trace only) | {ry['trace_only_rays_per_s'] / 1e6:.1f} | "
          f"{ry['ratio_trace_vs_embreex']:.2f}x |",
          f"| embreex `run(..., 'OCCLUDED')` (trace only) | {ry['embreex_rays_per_s'] / 1e6:.1f} | 1.00x |", "",
+         f"Per CPU second (all threads; less sensitive than wall time to the other jobs on the machine): bake "
+         f"{ry['bake_rays_per_cpu_s'] / 1e6:.1f} M, Mitsuba trace {ry['trace_only_rays_per_cpu_s'] / 1e6:.1f} M, "
+         f"embreex {ry['embreex_rays_per_cpu_s'] / 1e6:.1f} M rays: per core the bake is "
+         f"{ry['ratio_per_cpu_s_bake_vs_embreex']:.2f}x embreex, the rest of the wall-clock ratio is the "
+         "second core.", "",
          f"Occlusion agreement Mitsuba vs embreex on the same rays: "
          f"{100 * ry['occlusion_agreement_mitsuba_vs_embreex']:.4f} % (worst frame). "
          f"Target >= {TARGETS['ratio_vs_embreex']}x: "
@@ -227,9 +247,15 @@ def write_md(r: dict, path: Path) -> None:
           f"`bake()` of {tf['frames_baked']} frames (every {tf['stride']}th of the {LIBRARY_FRAMES}-frame "
           f"library, so every class) at {tf['spp']} spp: {tf['seconds_per_frame']:.3f} s/frame wall "
           f"(skinning, AO, chunk writes), {tf['rays_per_s'] / 1e6:.1f} M rays/s.", "",
-          f"**Extrapolated** (not run) full {LIBRARY_FRAMES}-frame bake at {tf['spp']} spp: "
-          f"{tf['extrapolated_full_bake_minutes']:.1f} min (target <= {TARGETS['full_bake_minutes']:.0f} min: "
-          f"{'met' if tf['extrapolated_full_bake_minutes'] <= TARGETS['full_bake_minutes'] else 'NOT met'}).", ""]
+          f"**Extrapolated** (not run) full {LIBRARY_FRAMES}-frame bake at {tf['spp']} spp from this "
+          f"wall-clock rate: {tf['extrapolated_full_bake_minutes']:.1f} min (target <= "
+          f"{TARGETS['full_bake_minutes']:.0f} min: "
+          f"{'met' if tf['extrapolated_full_bake_minutes'] <= TARGETS['full_bake_minutes'] else 'NOT met'} "
+          f"under this run's load). The bake used {tf['cpu_seconds_per_frame']:.3f} CPU s/frame; on "
+          f"the same machine with nothing else running, {tf['threads']} threads would give at best "
+          f"{tf['idle_machine_seconds_per_frame']:.3f} s/frame, i.e. "
+          f"{tf['idle_machine_full_bake_minutes']:.1f} min (also extrapolated; assumes perfect "
+          "2-core scaling).", ""]
     cc = r["crosscheck"]
     L += ["## Cross-check against an independent implementation", "",
           f"numpy sampling + embreex tracing (`aomitsuba.bake.crosscheck`), {cc['spp']} spp each, "
