@@ -85,8 +85,9 @@ def test_cameras_follow_the_character():
         g = forward_kinematics(c.skeleton, retarget.local_rotations(c, mm), retarget.root_translation(c, mm))[0]
         arm = s.camera("armpit").resolve(c, m, f)
         head = g[names.index("LeftArm"), :3, 3]
-        assert np.linalg.norm(np.asarray(arm.target) - head) < 0.11         # head + 0.10 m offset
-        assert abs(np.linalg.norm(np.subtract(arm.eye, arm.target)) - 0.6) < 1e-9
+        spec = s.camera("armpit")
+        assert abs(np.linalg.norm(np.asarray(arm.target) - head) - np.linalg.norm(spec.offset)) < 1e-9
+        assert abs(np.linalg.norm(np.subtract(arm.eye, arm.target)) - spec.distance) < 1e-9
         front = s.camera("front").resolve(c, m, f)
         # the front camera is in front of the character: along the hips' facing direction (-Y turned)
         hips_fwd = (g[names.index("Hips"), :3, :3] @ np.linalg.inv(c.skeleton.rest_matrices[names.index("Hips")][:3, :3]) @ [0, -1, 0])
