@@ -35,7 +35,7 @@ SAMPLERS = ("sobol", "independent")
 DEFAULT_SAMPLER = "sobol"
 DEFAULT_REPLICATES = 4
 EPSILON_SCALE = 1e-4  # ray offset as a fraction of the mesh's bounding-box diagonal
-_MAX_WAVEFRONT = 1 << 22  # rays per kernel launch (one replicate of a block of points)
+_MAX_WAVEFRONT = 1 << 24  # rays per kernel launch (64 MB of per-ray results)
 
 
 # -- variant ------------------------------------------------------------------------------
@@ -202,9 +202,10 @@ def estimate(scene, origin, normal, key, spp: int, sampler: str, replicates: int
              max_distance: float, active=True):
     """AO and its standard error at N points (the shared core of bake and integrator).
 
-    One wavefront of N*n rays per replicate, point-major (a point's samples are adjacent
-    lanes, in the net's Morton order, for coherent tracing); visible counts are summed per
-    point with block reductions.
+    As few wavefronts as the ray budget allows (all K replicates in one launch for a mesh;
+    one replicate per launch for a large image), point-major (a point's samples are adjacent
+    lanes, each replicate in the net's Morton order, for coherent tracing); visible counts are
+    summed per replicate and point with block reductions.
 
     Args:
         origin: [N] Point3f ray origins (already offset along the normal).
@@ -218,35 +219,38 @@ def estimate(scene, origin, normal, key, spp: int, sampler: str, replicates: int
     import mitsuba as mi
     n, k = spp // replicates, replicates
     width = dr.width((origin, normal, key, active))
+    group = max(1, min(k, _MAX_WAVEFRONT // max(1, width * n)))  # replicates per launch
     total = dr.zeros(mi.Float, width)
     sq = dr.zeros(mi.Float, width)
-    for r in range(k):  # one wavefront per replicate bounds the memory at N*n rays
-        o, d, act = replicate_rays(origin, normal, key, active, n, r, sampler)
+    for r0 in range(0, k, group):  # few launches; each bounded to ~_MAX_WAVEFRONT rays
+        g = min(group, k - r0)
+        o, d, act = replicate_rays(origin, normal, key, active, n, r0, g, sampler)
         hit = visible(scene, o, d, max_distance, act) & act
-        rep = dr.block_sum(dr.select(hit, 1.0, 0.0), n) * (1.0 / n)  # [N] replicate mean
-        total += rep
-        sq += rep * rep
+        rep = dr.block_sum(dr.select(hit, 1.0, 0.0), n) * (1.0 / n)  # [N*g] replicate means
+        total += dr.block_sum(rep, g) if g > 1 else rep
+        sq += dr.block_sum(rep * rep, g) if g > 1 else rep * rep
         dr.eval(total, sq)
     ao = total * (1.0 / k)
     var_rep = dr.maximum(sq - k * ao * ao, 0.0) * (1.0 / (k - 1))  # unbiased, one replicate
     return ao, dr.sqrt(var_rep * (1.0 / k))
 
 
-def replicate_rays(origin, normal, key, active, n: int, r: int, sampler: str):
-    """The N*n rays of replicate ``r`` (point-major): (origins, directions, active) [N*n]."""
+def replicate_rays(origin, normal, key, active, n: int, r0: int, g: int, sampler: str):
+    """The rays of replicates r0 .. r0+g-1 of N points, point-major (a point's g*n samples are
+    adjacent lanes): (origins, directions, active), each [N*g*n]."""
     import drjit as dr
     import mitsuba as mi
     width = dr.width((origin, normal, key, active))
-    lane = dr.arange(mi.UInt32, width * n)
-    point, i = lane // n, lane % n
+    lane = dr.arange(mi.UInt32, width * g * n)
+    point, i = lane // (g * n), lane % (g * n)
 
-    def spread(dtype, x):  # [N] (or [1], broadcast) -> [N*n]
+    def spread(dtype, x):  # [N] (or [1], broadcast) -> [N*g*n]
         return dr.gather(dtype, x, point if dr.width(x) == width else point * 0)
 
     o = mi.Point3f(*(spread(mi.Float, c) for c in origin))
     nrm = mi.Vector3f(*(spread(mi.Float, c) for c in normal))
     act = spread(mi.Bool, mi.Bool(active)) if not isinstance(active, bool) else mi.Bool(active)
-    j = i + dr.opaque(mi.UInt32, r * n)  # opaque: the same kernel for every replicate
+    j = i + dr.opaque(mi.UInt32, r0 * n)  # opaque: one kernel for every group
     u = sample_2d(sampler, j, n, spread(mi.UInt32, mi.UInt32(key)))
     return o, cosine_direction(u, nrm), act
 
@@ -257,7 +261,7 @@ def ray_batch(points, normals, spp: int, seed: int = 0, frame_key: int = 0,
     """The exact rays :func:`point_ao` traces, as numpy (for benchmarks against other tracers).
 
     Returns:
-        origins [N*spp,3] float32, directions [N*spp,3] float32, replicate-major.
+        origins [N*spp,3] float32, directions [N*spp,3] float32, in the bake's lane order.
     """
     import drjit as dr
     import mitsuba as mi
@@ -268,12 +272,8 @@ def ray_batch(points, normals, spp: int, seed: int = 0, frame_key: int = 0,
     nn = mi.Vector3f(*(mi.Float(c) for c in nrm.T))
     key = hash_u32(dr.opaque(mi.UInt32, seed & 0xFFFFFFFF), dr.opaque(mi.UInt32, frame_key & 0xFFFFFFFF),
                    dr.arange(mi.UInt32, 0, len(pts)))
-    os_, ds_ = [], []
-    for r in range(replicates):
-        o, d, _ = replicate_rays(p + nn * epsilon, nn, key, True, spp // replicates, r, sampler)
-        os_.append(np.stack([c.numpy() for c in o], 1))
-        ds_.append(np.stack([c.numpy() for c in d], 1))
-    return np.concatenate(os_), np.concatenate(ds_)
+    o, d, _ = replicate_rays(p + nn * epsilon, nn, key, True, spp // replicates, 0, replicates, sampler)
+    return np.stack([c.numpy() for c in o], 1), np.stack([c.numpy() for c in d], 1)
 
 
 def mesh_epsilon(vertices: np.ndarray) -> float:
@@ -346,7 +346,7 @@ def point_ao(scene, points, normals, spp: int, seed: int = 0, frame_key: int = 0
     se = np.empty(len(pts), np.float32)
     seed_u = dr.opaque(mi.UInt32, seed & 0xFFFFFFFF)  # opaque: one compiled kernel for all seeds
     frame_u = dr.opaque(mi.UInt32, frame_key & 0xFFFFFFFF)
-    step = max(1, _MAX_WAVEFRONT // (spp // replicates))
+    step = max(1, _MAX_WAVEFRONT // spp)
     for a in range(0, len(pts), step):
         b = min(len(pts), a + step)
         p = mi.Point3f(*(mi.Float(c) for c in pts[a:b].T))
