@@ -110,8 +110,11 @@ def bench_noise(character, motion, frames, n_vertices, spps, ref_spp, seeds):
     rng = np.random.default_rng(0)
     sel = np.sort(rng.choice(character.n_vertices, min(n_vertices, character.n_vertices), replace=False))
     vs = ao.VertexScene(character.faces, character.n_vertices)
-    rows = {(s, n): {"abs": [], "sq": [], "se": [], "se2": [], "f16_abs": []}
+    rows = {(s, n, 4): {"abs": [], "sq": [], "se": [], "se2": [], "f16_abs": []}
             for s in ("independent", "sobol") for n in spps}
+    # the cost of the replicates behind the standard error: K nets of 1024/K points
+    rows.update({("sobol", 1024, k): {"abs": [], "sq": [], "se": [], "se2": [], "f16_abs": []}
+                 for k in (2, 8, 16)})
     ref_se, refs = [], []
     for f, key in enumerate(frames):
         vs.set_vertices(verts[f])
@@ -120,10 +123,10 @@ def bench_noise(character, motion, frames, n_vertices, spps, ref_spp, seeds):
         ref, rse = ao.point_ao(vs.scene, p, n, ref_spp, seed=1000, frame_key=int(key), epsilon=eps)
         ref_se.append(rse)
         refs.append(ref)
-        for (sampler, spp), acc in rows.items():
+        for (sampler, spp, k), acc in rows.items():
             for seed in seeds:
                 a, se = ao.point_ao(vs.scene, p, n, spp, seed=seed, frame_key=int(key),
-                                    sampler=sampler, epsilon=eps)
+                                    sampler=sampler, replicates=k, epsilon=eps)
                 err = a.astype(np.float64) - ref
                 acc["abs"].append(np.abs(err))
                 acc["sq"].append(err ** 2)
@@ -131,8 +134,8 @@ def bench_noise(character, motion, frames, n_vertices, spps, ref_spp, seeds):
                 acc["se2"].append(se.astype(np.float64) ** 2)
                 acc["f16_abs"].append(np.abs(a.astype(np.float16).astype(np.float64) - ref))
     table = []
-    for (sampler, spp), acc in rows.items():
-        table.append({"sampler": sampler, "spp": spp,
+    for (sampler, spp, k), acc in rows.items():
+        table.append({"sampler": sampler, "spp": spp, "replicates": k,
                       "mean_abs_error": float(np.mean(acc["abs"])),
                       "rms_error": float(np.sqrt(np.mean(acc["sq"]))),
                       "mean_reported_std_error": float(np.mean(acc["se"])),
@@ -140,7 +143,8 @@ def bench_noise(character, motion, frames, n_vertices, spps, ref_spp, seeds):
                       "mean_abs_error_float16": float(np.mean(acc["f16_abs"]))})
     ref_se = np.concatenate(ref_se)
     ref_ms = float(np.mean(ref_se.astype(np.float64) ** 2))
-    e1024 = next(r for r in table if r["sampler"] == "sobol" and r["spp"] == 1024)["rms_error"] \
+    e1024 = next(r for r in table if r["sampler"] == "sobol" and r["spp"] == 1024
+                 and r["replicates"] == 4)["rms_error"] \
         if 1024 in spps else float("nan")
     inflation = 100 * (e1024 / math.sqrt(max(e1024 ** 2 - ref_ms, 1e-30)) - 1)
     # float16 rounding on its own, over the reference AO values
@@ -230,15 +234,25 @@ def write_md(r: dict, path: Path) -> None:
          "\"reported\" is the mean per-vertex standard error the bake stores (K = 4 replicates).", "",
          "| sampler | spp | mean abs error | RMS error | mean reported std error | RMS reported | mean abs error (float16 stored) |",
          "|---|---:|---:|---:|---:|---:|---:|"]
-    for row in sorted(nz["rows"], key=lambda x: (x["sampler"], x["spp"])):
+    for row in sorted((x for x in nz["rows"] if x["replicates"] == 4), key=lambda x: (x["sampler"], x["spp"])):
         L.append(f"| {row['sampler']} | {row['spp']} | {row['mean_abs_error']:.5f} | {row['rms_error']:.5f} | "
                  f"{row['mean_reported_std_error']:.5f} | {row['rms_reported_std_error']:.5f} | "
                  f"{row['mean_abs_error_float16']:.5f} |")
-    s1024 = next(x for x in nz["rows"] if x["sampler"] == "sobol" and x["spp"] == 1024)
+    s1024 = next(x for x in nz["rows"] if x["sampler"] == "sobol" and x["spp"] == 1024 and x["replicates"] == 4)
     f16 = nz["float16_rounding"]
     L += ["", f"Target mean abs error <= {TARGETS['mean_abs_error_1024']} at 1024 spp: "
           f"{s1024['mean_abs_error']:.5f}, {'met' if s1024['mean_abs_error'] <= TARGETS['mean_abs_error_1024'] else 'NOT met'}. "
           "RMS error and RMS reported standard error agree: the stored error is honest.", "",
+          "Replicates: the standard error needs K independent nets, and K nets of 1024/K points "
+          "stratify less well than one net of 1024 (sobol, 1024 spp):", "",
+          "| K | mean abs error | RMS error | RMS reported std error |", "|---:|---:|---:|---:|"]
+    for row in sorted((x for x in nz["rows"] if x["sampler"] == "sobol" and x["spp"] == 1024),
+                      key=lambda x: x["replicates"]):
+        L.append(f"| {row['replicates']} | {row['mean_abs_error']:.5f} | {row['rms_error']:.5f} | "
+                 f"{row['rms_reported_std_error']:.5f} |")
+    by_k = {x["replicates"]: x["mean_abs_error"] for x in nz["rows"] if x["sampler"] == "sobol" and x["spp"] == 1024}
+    L += ["", f"K = 4 (the default) costs {100 * (by_k[4] / by_k[2] - 1):.0f} % more error than K = 2, but "
+          "gives each vertex's standard error 3 degrees of freedom instead of 1.", "",
           f"Storage precision: float16 rounding of AO alone is at most {f16['max_abs']:.6f} "
           f"(RMS {f16['rms']:.6f}), against a 1024-spp RMS noise of {s1024['rms_error']:.5f}; "
           f"stored as float16 the mean abs error at 1024 spp is {s1024['mean_abs_error_float16']:.5f} "
@@ -304,7 +318,7 @@ def main(argv=None) -> int:
     noise = bench_noise(character, motion, spread(args.noise_frames), args.noise_vertices,
                         (64, 256, 1024, 4096), args.ref_spp, seeds=(0, 1))
     for row in noise["rows"]:
-        print(f"noise: {row['sampler']:>11} {row['spp']:>5} spp: mean abs {row['mean_abs_error']:.5f}, "
+        print(f"noise: {row['sampler']:>11} {row['spp']:>5} spp K={row['replicates']:<2}: mean abs {row['mean_abs_error']:.5f}, "
               f"reported {row['mean_reported_std_error']:.5f}", flush=True)
     frames = bench_frames(character, motion, args.spp, args.stride)
     print(f"time: {frames['seconds_per_frame']:.3f} s/frame -> {frames['extrapolated_full_bake_minutes']:.1f} "
