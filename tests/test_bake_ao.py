@@ -219,3 +219,21 @@ def test_integrator_marks_background():
     img = np.array(mi.render(scene, integrator=mi.load_dict({"type": "ao", "sample_count": 16})))
     assert img[0, 0, 3] == 0.0 and img[8, 8, 3] == 1.0
     assert img[8, 8, 0] == 1.0                        # a lone convex ball is unoccluded
+
+
+def test_integrator_from_xml():
+    import mitsuba as mi
+    ao.resolve_variant("llvm_ad_rgb")
+    scene = mi.load_string("""<scene version="3.0.0">
+        <integrator type="ao"><integer name="samples" value="32"/><float name="max_distance" value="0.25"/></integrator>
+        <shape type="rectangle"/>
+        <shape type="sphere"><point name="center" x="0" y="0" z="0.5"/><float name="radius" value="0.3"/></shape>
+        <sensor type="perspective"><float name="fov" value="50"/>
+            <transform name="to_world"><lookat origin="0, -3, 2" target="0, 0, 0" up="0, 0, 1"/></transform>
+            <film type="hdrfilm"><integer name="width" value="24"/><integer name="height" value="24"/>
+                <string name="pixel_format" value="rgba"/><rfilter type="box"/></film></sensor>
+    </scene>""")
+    assert "samples=32" in str(scene.integrator()) and "max_distance=0.25" in str(scene.integrator())
+    img = np.array(mi.render(scene))
+    fg = img[..., 3] > 0
+    assert fg.mean() > 0.5 and img[..., 0][fg].min() < 0.9 and img[..., 0][fg].max() == 1.0
