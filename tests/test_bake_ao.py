@@ -237,3 +237,25 @@ def test_integrator_from_xml():
     img = np.array(mi.render(scene))
     fg = img[..., 3] > 0
     assert fg.mean() > 0.2 and img[..., 0][fg].min() < 0.9 and img[..., 0][fg].max() == 1.0
+
+
+def test_no_kernel_recompiled_across_frames():
+    """Seeds and frame keys are opaque and the mesh is updated in place, so new frames (new
+    positions, new keys) replay the cached estimator kernel instead of compiling it. (Small
+    Mitsuba-internal update kernels may see a new buffer address and recompile; they are not
+    checked.)"""
+    import drjit as dr
+    v, n, f = bumpy()
+    scene = ao.VertexScene(f, len(v), "llvm_ad_rgb")
+    ao.vertex_ao(v, n, f, 64, seed=1, frame_key=0, scene=scene)   # compiles
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    try:
+        dr.kernel_history()                                          # clear
+        for key in (5, 6, 7):
+            w = v + 0.01 * key * np.sin(7 * v[:, :1])
+            ao.vertex_ao(w, n, f, 64, seed=key, frame_key=key, scene=scene)
+        tracing = [k for k in dr.kernel_history()
+                   if k.get("type") == dr.KernelType.JIT and k.get("size", 0) >= len(v) * 64]
+    finally:
+        dr.set_flag(dr.JitFlag.KernelHistory, False)
+    assert len(tracing) == 3 and all(k.get("cache_hit") for k in tracing)
