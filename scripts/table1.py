@@ -40,15 +40,15 @@ def _score(model, features, ao) -> float:
     return float(np.abs(predict(model, features).astype(np.float64) - ao).mean())
 
 
-def _fit(model, features, ao):
+def _fit(model, features, ao, groups):
     t0 = time.perf_counter()
-    model.fit(features, ao)
+    model.fit(features, ao, groups=groups)   # ridge by CV over whole sequences
     return model, time.perf_counter() - t0
 
 
 def run(train_path, test_path, grid=GRID, min_test_spp: int = 4096, seed: int = 0) -> dict:
     """Fit and score everything; returns the JSON-able result."""
-    xtr, atr, _, _, _, mtr = load_training_data(train_path)
+    xtr, atr, _, _, seq, mtr = load_training_data(train_path)
     xte, ate, ste, _, _, mte = load_training_data(test_path)
     if atr.shape[1] != ate.shape[1] or xtr.shape[1] != xte.shape[1]:
         raise AomitsubaError(f"{test_path}: {ate.shape[1]} vertices / {xte.shape[1]} features, "
@@ -64,7 +64,7 @@ def run(train_path, test_path, grid=GRID, min_test_spp: int = 4096, seed: int = 
     rows = []
     for k in grid:
         for d in grid:
-            model, secs = _fit(ClusteredAO(n_clusters=k, n_dims=d, random_state=seed), xtr, atr)
+            model, secs = _fit(ClusteredAO(n_clusters=k, n_dims=d, random_state=seed), xtr, atr, seq)
             nearest = copy.copy(model)
             nearest.n_blend = 1        # the same clusters and fits, no blending
             nbytes = model_bytes(model)
@@ -77,7 +77,7 @@ def run(train_path, test_path, grid=GRID, min_test_spp: int = 4096, seed: int = 
                   f"{secs:.1f} s", file=sys.stderr)
     baselines = []
     for name, est in (("static", StaticAO()), ("global-linear", GlobalLinearAO())):
-        model, secs = _fit(est, xtr, atr)
+        model, secs = _fit(est, xtr, atr, seq)
         nbytes = model_bytes(model)
         baselines.append({"method": name, "mean_abs_error": _score(model, xte, ate), "bytes": nbytes,
                           "mb": nbytes / 1e6, "bytes_per_vertex": nbytes / v, "fit_seconds": secs})

@@ -39,3 +39,25 @@ def smooth(f=600, p=8, v=300, seed=0, noise=0.01):
     ao = 0.5 + 0.3 * np.tanh(x @ w) + noise * rng.normal(size=(f, v))
     ao[:, : v // 10] = 1.0                                               # never occluded
     return x.astype(np.float32), np.clip(ao, 0, 1).astype(np.float32), np.arange(f) // (f // 6)
+
+
+
+def cycles(n_seq=10, n_frames=80, latent=2, style=20, v=40, seed=0, jitter=0.05):
+    """Animation-like data: each sequence one densely sampled cycle of a 2-D latent motion
+    (random phase and amplitudes) plus ``style`` features that are nearly constant within a
+    sequence and differ between sequences; AO a nonlinear function of the latent only.
+    Neighbouring frames are near-duplicates, and the style features can explain
+    per-sequence residuals spuriously (what overfits unseen sequences).
+    Returns features [F,latent+style] f32, ao [F,v] f32, sequence [F]."""
+    rng = np.random.default_rng(seed)
+    w = rng.normal(size=(latent, v))
+    xs, aos = [], []
+    for _ in range(n_seq):
+        t = np.linspace(0, 2 * np.pi, n_frames) + rng.uniform(0, 2 * np.pi)
+        amp = rng.uniform(0.5, 1.5, latent)
+        lat = amp * np.stack([np.sin(t * (i + 1)) for i in range(latent)], 1)
+        sty = rng.normal(size=style) + jitter * rng.normal(size=(n_frames, style))
+        xs.append(np.concatenate([lat, sty], 1))
+        aos.append(0.5 + 0.3 * np.tanh(lat @ w) + 0.002 * rng.normal(size=(n_frames, v)))
+    seq = np.repeat(np.arange(n_seq), n_frames)
+    return np.concatenate(xs).astype(np.float32), np.concatenate(aos).astype(np.float32), seq

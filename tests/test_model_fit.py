@@ -127,3 +127,34 @@ def test_bad_input_shapes_are_clear_errors():
     model = ClusteredAO(2, 1).fit(np.random.default_rng(0).normal(size=(9, 3)), np.zeros((9, 2)))
     with pytest.raises(AomitsubaError, match="expects"):
         model.predict(np.zeros((3, 4)))
+
+
+def test_reduced_coordinates_are_clamped_to_the_training_range():
+    x, ao, _ = smooth()
+    model = ClusteredAO(4, 3, y_margin=0.1).fit(x, ao)
+    k, d = model.y_lo_.shape
+    assert (k, d) == (4, 3) and (model.y_lo_ <= model.y_hi_).all()
+    idx, _, y = blend_weights(model, x)
+    own = y[:, 0]                               # training frames in their nearest cluster
+    lo, hi = model.y_lo_[idx[:, 0]], model.y_hi_[idx[:, 0]]
+    assert ((own >= lo) & (own <= hi)).all()
+    width = model.y_hi_ - model.y_lo_
+    assert (width[model.n_dims_ > 0] > 0).all()
+    # a pose far outside: its coordinates sit on the range's faces, AO stays bounded like
+    # the prediction at the clamped pose, while the unclamped model extrapolates
+    far = (x[:5] + 50.0 * (x[:5] - x.mean(0))).astype(np.float32)
+    idx_f, _, y_f = blend_weights(model, far)
+    assert ((y_f >= model.y_lo_[idx_f]) & (y_f <= model.y_hi_[idx_f])).all()
+    free = ClusteredAO(4, 3, y_margin=None).fit(x, ao)
+    np.testing.assert_array_equal(free.coef_, model.coef_)
+    y_free = blend_weights(free, far)[2]
+    assert np.abs(y_free).max() > 10 * np.abs(y_f).max()
+
+
+def test_clamp_margin_widens_the_range():
+    x, ao, _ = smooth()
+    tight = ClusteredAO(3, 2, y_margin=0.0).fit(x, ao)
+    wide = ClusteredAO(3, 2, y_margin=0.5).fit(x, ao)
+    np.testing.assert_allclose(wide.y_hi_ - wide.y_lo_, 2.0 * (tight.y_hi_ - tight.y_lo_), rtol=1e-5, atol=1e-6)
+    with pytest.raises(AomitsubaError, match="y_margin"):
+        ClusteredAO(3, 2, y_margin=-0.1).fit(x, ao)

@@ -86,3 +86,33 @@ def test_missing_file_and_unfitted_model(tmp_path):
         load_model(tmp_path / "nope.npz")
     with pytest.raises(AomitsubaError, match="fitted"):
         save_model(ClusteredAO(), tmp_path / "x.npz")
+
+
+def test_version_1_files_load_without_clamp(tmp_path, data):
+    from aomitsuba.model.io import _checksum
+    x, ao, _ = data
+    model = ClusteredAO(3, 2, y_margin=None).fit(x, ao)
+    path = save_model(model, tmp_path / "m.npz")
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files if k not in ("checksum", "y_lo_", "y_hi_")}
+    arrays["version"] = np.array(1, np.int64)
+    arrays["params"] = np.array('{"n_clusters": 3, "n_dims": 2, "n_blend": 3, "blend_width": 0.5, '
+                                '"ridge": "gcv", "static_tol": 0.001, "random_state": 0, "n_init": 4}')
+    arrays["checksum"] = np.array(_checksum(arrays))
+    np.savez(tmp_path / "v1.npz", **arrays)
+    back = load_model(tmp_path / "v1.npz")
+    assert np.isneginf(back.y_lo_).all() and np.isposinf(back.y_hi_).all()
+    far = x[:4] * 30
+    np.testing.assert_array_equal(back.predict(far), model.predict(far))
+
+
+def test_clamp_ranges_survive_aoz_export(tmp_path, data):
+    from aomitsuba.export.aoz import save_aoz
+    x, ao, _ = data
+    model = ClusteredAO(3, 2).fit(x, ao)
+    save_aoz(model, tmp_path / "m.aoz")
+    back = load_model(tmp_path / "m.aoz")
+    np.testing.assert_array_equal(back.y_lo_, model.y_lo_)
+    np.testing.assert_array_equal(back.y_hi_, model.y_hi_)
+    far = x[:4] * 30
+    np.testing.assert_array_equal(back.predict(far), model.predict(far))

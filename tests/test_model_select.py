@@ -40,3 +40,14 @@ def test_one_sequence_cannot_be_cross_validated(data):
     x, ao, _ = data
     with pytest.raises(AomitsubaError, match="at least 2 sequences"):
         select_model(x, ao, np.zeros(len(x)), max_error=0.01)
+
+
+def test_folds_by_class_never_hold_out_a_whole_class():
+    from aomitsuba.model.select import cv_folds
+    labels = np.repeat(np.array(["walk", "run", "skip", "reach", "crouch"]), 2 * 30)
+    sequence = np.repeat(np.arange(10), 30)
+    for tr, te in cv_folds(sequence, labels, n_folds=3):
+        assert not set(sequence[tr]) & set(sequence[te])           # whole sequences
+        assert set(labels[tr]) == set(labels)                     # every class still trained
+    plain = cv_folds(sequence, None, n_folds=3)
+    assert len(plain) == 3 and sorted(np.concatenate([te for _, te in plain])) == list(range(300))

@@ -64,14 +64,14 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
     from ..model.io import model_bytes, save_model
     from ..model.select import select_model
 
-    features, ao, _, _, sequence, meta = load_training_data(ds)
+    features, ao, _, labels, sequence, meta = load_training_data(ds)
     t0 = time.perf_counter()
     if auto:
         if max_error is None:
             raise AomitsubaError("--auto needs --max-error")
         sel = select_model(features, ao, sequence, max_error, max_bytes,
                            clusters=_ints(grid_clusters, "--grid-clusters"),
-                           dims=_ints(grid_dims, "--grid-dims"), n_folds=folds,
+                           dims=_ints(grid_dims, "--grid-dims"), n_folds=folds, labels=labels,
                            n_blend=blend, random_state=seed)
         _print_table(sel.table)
         if sel.model is None:
@@ -79,7 +79,8 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
                                  + (f" within --max-bytes {max_bytes}" if max_bytes else ""))
         model = sel.model
     else:
-        model = _estimator(method, clusters, dims, blend, seed).fit(features, ao)
+        # sequence ids: ridge lambdas cross-validated over whole sequences
+        model = _estimator(method, clusters, dims, blend, seed).fit(features, ao, groups=sequence)
     model.meta_ = {"train_dataset": str(ds), "character": meta.get("character"),
                    "character_hash": meta.get("character_hash"), "n_vertices": int(ao.shape[1]),
                    "train_spp": meta.get("spp"), "train_frames": int(len(ao)),

@@ -36,7 +36,7 @@ from . import quantize as qz
 from . import state as st
 
 FORMAT = "aomitsuba-aoz"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: clamp ranges y_lo_, y_hi_ (version 1 files lack them)
 MANIFEST = "manifest.json"
 _BOUND_TEXT = {
     "f32": "exact",

@@ -32,7 +32,7 @@ from . import quantize as qz
 from . import state as st
 from .aoz import write_atomic
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: clamp ranges y_lo_, y_hi_ (version 1 files lack them)
 _ENC = {"f32": "float32", "f16": "float16", "u8": "unorm8"}
 _FORMULA = ("AO = clamp(sum_i w_i (c[k_i,v,0] + c[k_i,v,1:] . y_i), 0, 1); idx, w, y from the pose "
             "as in aomitsuba.model.clustered.blend_weights")

@@ -243,7 +243,9 @@ def drop_last_dim(model):
         raise AomitsubaError("cannot drop a dimension: the model has one")
     return st.with_state(model, coef_=np.ascontiguousarray(model.coef_[:, :, :D]),
                          pca_components_=np.ascontiguousarray(model.pca_components_[:, :D - 1]),
-                         n_dims_=np.minimum(model.n_dims_, D - 1).astype(np.int32))
+                         n_dims_=np.minimum(model.n_dims_, D - 1).astype(np.int32),
+                         y_lo_=np.ascontiguousarray(model.y_lo_[:, :D - 1]),
+                         y_hi_=np.ascontiguousarray(model.y_hi_[:, :D - 1]))
 
 
 def drop_redundant_cluster(model):
@@ -257,7 +259,8 @@ def drop_redundant_cluster(model):
     keep = np.arange(len(c)) != int(np.argmin(d.min(axis=1)))
     return st.with_state(model, **{n: np.ascontiguousarray(np.asarray(getattr(model, n))[keep])
                                    for n in ("centers_", "cluster_scale_", "pca_mean_",
-                                             "pca_components_", "n_dims_", "coef_", "ridge_")})
+                                             "pca_components_", "n_dims_", "coef_", "ridge_",
+                                             "y_lo_", "y_hi_")})
 
 
 def trim_to_budget(model, max_bytes: int, size_of) -> tuple[object, list[str]]:

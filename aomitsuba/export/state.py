@@ -25,6 +25,8 @@ FITTED = {
     "coef_": ("float32", ("K", "V", "D+1")),
     "static_mask_": ("bool", ("V",)),
     "ridge_": ("float64", ("K",)),
+    "y_lo_": ("float32", ("K", "D")),
+    "y_hi_": ("float32", ("K", "D")),
 }
 #: arrays that describe clusters (kept float32 in every format: they are small and quantizing
 #: them would move the reduced coordinates y, which the error bounds take as exact)

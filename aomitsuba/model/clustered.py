@@ -18,9 +18,20 @@ Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
    rows past ``n_dims_[k]``); ``y_k = pca_components_[k] @ (z - pca_mean_[k])``.
 4. Per cluster, one ridge regression of all V vertices' AO on ``[1, y_k]``
    (:func:`aomitsuba.model.ridge.ridge_fit`: one SVD, V right-hand sides, one lambda per
-   cluster shared by its vertices, chosen by generalized cross-validation unless ``ridge``
-   is a number); ``coef_[k,v] = (bias, slopes)`` [K,V,D+1], ``ridge_`` [K] the lambdas.
-5. Vertices whose weighted AO standard deviation over the training frames is below
+   cluster shared by its vertices); ``coef_[k,v] = (bias, slopes)`` [K,V,D+1], ``ridge_``
+   [K] the per-frame lambdas. ``ridge="auto"`` (default) is ``"group-cv"`` when ``fit`` is
+   given ``groups`` (sequence ids) and ``"gcv"`` otherwise. Group CV leaves out whole
+   sequences: neighbouring frames are near-duplicates, so GCV (leave-one-frame-out) is
+   optimistic and picks lambda ~ 0. The folds clamp held-out coordinates as prediction
+   does (step 5), so they score the model as used. A cluster whose frames come from fewer than 2 groups
+   cannot be cross-validated by group; it takes the median lambda of the clusters that
+   could (their y share the standardized units), or GCV's if none could.
+5. Per cluster, the training range of its reduced coordinates, widened on each side by
+   ``y_margin`` times its width: ``y_lo_``, ``y_hi_`` [K,D] (0 past ``n_dims_[k]``).
+   Prediction clamps ``y_k`` to it: a held-out pose outside the range a cluster was
+   fitted on would otherwise make its linear model extrapolate without bound (and a
+   blended neighbour cluster sees the pose far from its own frames).
+6. Vertices whose weighted AO standard deviation over the training frames is below
    ``static_tol`` are static (``static_mask_``): bias = their weighted mean AO in every
    cluster, slopes 0; a renderer stores one number for them.
 
@@ -31,9 +42,10 @@ Prediction (MLS blending; :func:`blend_weights` computes it). With the distances
     r_k  = (d_k - d_(1)) / b
     phi(r) = (1 - r^2)^2 for r < 1, else 0
     w_k  = phi(r_k) / sum_j phi(r_j)                   (the nearest has phi = 1: sum >= 1)
+    y_k  = clip(pca_components_[k] @ (z - pca_mean_[k]), y_lo_[k], y_hi_[k])
     AO   = clamp(sum_k w_k (coef_[k,v,0] + coef_[k,v,1:] . y_k), 0, 1)
 
-Why this form: every term is continuous in the pose. Where the nearest cluster changes,
+Why this form: every term is continuous in the pose (the clip too). Where the nearest cluster changes,
 ``d_(1)`` is a continuous minimum and the two clusters trade places smoothly; where the
 m-nearest set changes (``d_(m) = d_(m+1)``), the leaving cluster has ``r >= 1`` so its
 weight is already 0. The cap ``b <= 1`` makes the support compact in absolute terms: a
@@ -42,6 +54,17 @@ than the nearest has weight exactly 0, so deep inside a cluster its own model is
 alone and a piecewise-linear truth is reproduced exactly. ``n_blend = 1`` is
 nearest-cluster prediction (:class:`~aomitsuba.model.baselines.NearestClusterAO`).
 The only discontinuity is at exact ties of ``m + 1`` clusters (measure zero).
+
+Defaults, checked by held-out error on a real bake (procedural character, 1,200 frames in
+15 sequences of 5 classes, 128 spp, hold-out = the last sequence of each class; run
+``scripts/model_holdout.py``): ``y_margin = 0.1`` -- the error is flat (within 1%) for
+margins 0 to 1, so a small margin lets a linear model extrapolate a little without letting
+it run away. ``blend_width = 0.5``, ``n_blend = 3`` -- blending does not lower the held-out
+error there (nearest-cluster only is within 2%), a narrower band (0.25) is at most 4%
+better and wider ones are worse (1.0: +17% at (5,5)); blending is for continuity, and 0.5
+keeps the transition band (and so the largest AO change per unit of pose) moderate.
+``static_tol = 1e-3`` -- 3e-3 made 2% more vertices static at unchanged error, 1e-2 made
+13% static and cost 0.3%; kept, as the saving is small.
 """
 
 from __future__ import annotations
@@ -55,10 +78,11 @@ from sklearn.decomposition import PCA
 from sklearn.exceptions import ConvergenceWarning
 
 from ..errors import AomitsubaError
-from .ridge import ridge_fit
+from .ridge import n_groups, ridge_fit
 
 FEATURE_STD_TOL = 1e-6   # below: a constant feature, scale 1
 RANK_RTOL = 1e-6         # PCA components with smaller relative singular value are dropped
+RIDGE_MODES = ("auto", "group-cv", "gcv")
 
 
 class ClusteredAO(BaseEstimator):
@@ -70,7 +94,11 @@ class ClusteredAO(BaseEstimator):
             size - 1 and rank).
         n_blend: m, clusters blended per pose (1 = nearest cluster only).
         blend_width: width of the blending band in cluster radii (see the module docstring).
-        ridge: "gcv" or a fixed lambda >= 0 (see :func:`~aomitsuba.model.ridge.ridge_fit`).
+        ridge: "auto" (group CV when ``fit`` gets ``groups``, else GCV), "group-cv", "gcv",
+            or a fixed lambda >= 0 (see :mod:`aomitsuba.model.ridge`).
+        y_margin: the clamp range of each cluster's reduced coordinates is its training
+            range widened by this fraction of its width on each side (>= 0; None: no
+            clamp, unbounded ranges).
         static_tol: vertices whose AO std over training frames is below this are constant.
         random_state: seed of k-means.
         n_init: k-means restarts.
@@ -79,8 +107,8 @@ class ClusteredAO(BaseEstimator):
     """
 
     def __init__(self, n_clusters: int = 5, n_dims: int = 5, n_blend: int = 3,
-                 blend_width: float = 0.5, ridge: str | float = "gcv", static_tol: float = 1e-3,
-                 random_state: int = 0, n_init: int = 4):
+                 blend_width: float = 0.5, ridge: str | float = "auto", static_tol: float = 1e-3,
+                 random_state: int = 0, n_init: int = 4, y_margin: float = 0.1):
         self.n_clusters = n_clusters
         self.n_dims = n_dims
         self.n_blend = n_blend
@@ -89,17 +117,31 @@ class ClusteredAO(BaseEstimator):
         self.static_tol = static_tol
         self.random_state = random_state
         self.n_init = n_init
+        self.y_margin = y_margin
 
     # -- fitting -----------------------------------------------------------------------------
 
-    def fit(self, features, ao, sample_weight=None) -> "ClusteredAO":
-        """Fit on features [F,P] and AO [F,V] (optional sample_weight [F] >= 0)."""
+    def fit(self, features, ao, sample_weight=None, groups=None) -> "ClusteredAO":
+        """Fit on features [F,P] and AO [F,V].
+
+        Args:
+            features: [F,P] pose features; ao: [F,V] AO.
+            sample_weight: optional [F] >= 0 frame weights.
+            groups: optional [F] sequence ids (scikit-learn's ``groups``): with them the
+                ridge lambdas are cross-validated over whole sequences (``ridge="auto"``).
+        """
         x, a, w = _check_fit_input(features, ao, sample_weight)
+        g = _check_groups(groups, len(x))
         self._check_params(len(x))
+        mode = self.ridge
+        if mode == "auto":
+            mode = "gcv" if g is None else "group-cv"
+        if mode == "group-cv" and g is None:
+            raise AomitsubaError("ridge='group-cv' needs fit(..., groups=sequence ids)")
         self._fit_standardizer(x)
         z = (x - self.feature_mean_) / self.feature_scale_
         labels = self._fit_clusters(z, w)
-        self._fit_local_models(z, a, w, labels)
+        self._fit_local_models(z, a, w, labels, mode, g)
         return self
 
     def _check_params(self, n_frames: int) -> None:
@@ -114,8 +156,13 @@ class ClusteredAO(BaseEstimator):
             raise AomitsubaError(f"n_blend must be a positive integer, got {self.n_blend!r}")
         if not self.blend_width > 0:
             raise AomitsubaError(f"blend_width must be > 0, got {self.blend_width!r}")
-        if self.ridge != "gcv" and not (isinstance(self.ridge, (int, float)) and self.ridge >= 0):
-            raise AomitsubaError(f"ridge must be 'gcv' or a number >= 0, got {self.ridge!r}")
+        if self.ridge not in RIDGE_MODES and not (isinstance(self.ridge, (int, float))
+                                                  and not isinstance(self.ridge, bool) and self.ridge >= 0):
+            raise AomitsubaError(f"ridge must be one of {', '.join(RIDGE_MODES)} or a number >= 0, "
+                                 f"got {self.ridge!r}")
+        if self.y_margin is not None and not (isinstance(self.y_margin, (int, float))
+                                              and np.isfinite(self.y_margin) and self.y_margin >= 0):
+            raise AomitsubaError(f"y_margin must be a finite number >= 0 or None, got {self.y_margin!r}")
         if not self.n_init >= 1:
             raise AomitsubaError(f"n_init must be >= 1, got {self.n_init!r}")
 
@@ -148,7 +195,8 @@ class ClusteredAO(BaseEstimator):
         self.cluster_scale_ = (self.blend_width * rms).astype(np.float32)
         return cluster_distances(self, z).argmin(axis=1)
 
-    def _fit_local_models(self, z: np.ndarray, a: np.ndarray, w: np.ndarray, labels: np.ndarray):
+    def _fit_local_models(self, z: np.ndarray, a: np.ndarray, w: np.ndarray, labels: np.ndarray,
+                          mode: str | float, groups: np.ndarray | None):
         k, p, v = self.n_clusters, z.shape[1], a.shape[1]
         d = p if self.n_dims is None else int(self.n_dims)
         mean, std = _weighted_mean_std(a, w)
@@ -161,6 +209,9 @@ class ClusteredAO(BaseEstimator):
         self.coef_ = np.zeros((k, v, d + 1), np.float32)
         self.coef_[:, static, 0] = mean[static]
         self.ridge_ = np.zeros(k, np.float64)
+        self.y_lo_ = np.zeros((k, d), np.float32)
+        self.y_hi_ = np.zeros((k, d), np.float32)
+        pending = []   # group-cv clusters with < 2 groups: (j, rows, y), fitted at the end
         for j in range(k):
             rows = np.flatnonzero((labels == j) & (w > 0))
             if len(rows) == 0:  # no (weighted) frame nearest to it: predict the overall mean
@@ -179,11 +230,31 @@ class ClusteredAO(BaseEstimator):
             self.n_dims_[j] = dj
             # y from the stored float32 state, so that training sees what prediction computes
             y = (zj - self.pca_mean_[j]) @ self.pca_components_[j, :dj].T.astype(np.float64)
-            bias, beta, lam = ridge_fit(y, a[np.ix_(rows, dyn)], w[rows], self.ridge)
-            self.coef_[j, dyn, 0] = bias
-            self.coef_[j, dyn, 1:dj + 1] = beta.T
-            self.ridge_[j] = lam
+            if dj > 0 and self.y_margin is None:
+                self.y_lo_[j, :dj], self.y_hi_[j, :dj] = -np.inf, np.inf
+            elif dj > 0:
+                lo, hi = y.min(axis=0), y.max(axis=0)
+                pad = self.y_margin * (hi - lo)
+                # one float32 step outward: rounding must not clip the training frames
+                self.y_lo_[j, :dj] = np.nextafter((lo - pad).astype(np.float32), np.float32(-np.inf))
+                self.y_hi_[j, :dj] = np.nextafter((hi + pad).astype(np.float32), np.float32(np.inf))
+            gj = None if groups is None else groups[rows]
+            if mode == "group-cv" and dj > 0 and n_groups(gj, w[rows]) < 2:
+                pending.append((j, rows, y))
+                continue
+            self._fit_cluster(j, y, a[np.ix_(rows, dyn)], w[rows], dyn, mode, gj)
+        cv = [self.ridge_[j] for j in range(k) if j not in {p[0] for p in pending}
+              and self.n_dims_[j] > 0]
+        for j, rows, y in pending:
+            lam = float(np.median(cv)) if cv else "gcv"
+            self._fit_cluster(j, y, a[np.ix_(rows, dyn)], w[rows], dyn, lam, None)
         self.static_mask_ = static
+
+    def _fit_cluster(self, j, y, a, w, dyn, mode, groups) -> None:
+        bias, beta, lam = ridge_fit(y, a, w, mode, groups, clip_margin=self.y_margin)
+        self.coef_[j, dyn, 0] = bias
+        self.coef_[j, dyn, 1:y.shape[1] + 1] = beta.T
+        self.ridge_[j] = lam
 
     # -- prediction --------------------------------------------------------------------------
 
@@ -229,8 +300,9 @@ def blend_weights(model, features):
 
     Returns:
         idx [F,m] int32 active clusters (nearest first), w [F,m] float32 weights (sum 1),
-        y [F,m,D] float32 reduced coordinates of the pose in each active cluster
-        (m = min(n_blend, K); D = the model's padded dims, zeros past ``n_dims_[k]``).
+        y [F,m,D] float32 reduced coordinates of the pose in each active cluster, clamped
+        to ``[y_lo_[k], y_hi_[k]]`` (m = min(n_blend, K); D = the model's padded dims,
+        zeros past ``n_dims_[k]``).
     """
     z = standardize(model, features)
     dist = cluster_distances(model, z)
@@ -246,11 +318,22 @@ def blend_weights(model, features):
     w = phi / phi.sum(axis=1, keepdims=True)
 
     comps = model.pca_components_.astype(np.float64)
-    y_all = np.zeros((len(z), k, comps.shape[1]))
-    for j in range(k):
-        y_all[:, j] = (z - model.pca_mean_[j]) @ comps[j].T
-    y = np.take_along_axis(y_all, idx[:, :, None], axis=1)
+    y = np.zeros((len(z), m, comps.shape[1]))
+    for j in range(k):   # only the active (frame, cluster) pairs: O(F m P D)
+        f, slot = np.nonzero(idx == j)
+        if len(f):
+            y[f, slot] = np.clip((z[f] - model.pca_mean_[j]) @ comps[j].T,
+                                 model.y_lo_[j], model.y_hi_[j])
     return idx.astype(np.int32), w.astype(np.float32), y.astype(np.float32)
+
+
+def _check_groups(groups, n: int):
+    if groups is None:
+        return None
+    g = np.asarray(groups)
+    if g.shape != (n,):
+        raise AomitsubaError(f"groups must be [F={n}] (one sequence id per frame), got {g.shape}")
+    return g
 
 
 def _check_fit_input(features, ao, sample_weight):

@@ -1,6 +1,8 @@
 """Model files: a versioned, self-describing ``.npz`` (``allow_pickle=False``) with a checksum.
 
-``format`` = "aomitsuba-model", ``version`` = 1. Keys:
+``format`` = "aomitsuba-model", ``version`` = 2 (version 1 files, which predate the
+clamp ranges ``y_lo_``/``y_hi_``, still load: with unbounded ranges, so they predict as
+they did). Keys:
 
 ===================  ==================  ===============================================
 key                  shape, dtype        meaning
@@ -18,6 +20,7 @@ pca_components_      [K,D,P] f32
 n_dims_              [K] i32
 coef_                [K,V,D+1] f32
 static_mask_         [V] bool
+y_lo_, y_hi_         [K,D] f32           clamp range of each cluster's reduced coordinates
 ridge_               [K] f64             chosen lambdas (diagnostic)
 checksum             [] str              sha256 over every other key (sorted): name,
                                          dtype, shape, bytes
@@ -40,10 +43,12 @@ import numpy as np
 
 from ..errors import AomitsubaError, file_error
 
-FORMAT, VERSION = "aomitsuba-model", 1
+FORMAT, VERSION = "aomitsuba-model", 2
+_V1_MISSING = ("y_lo_", "y_hi_")  # added in version 2
 _STATE = {"feature_mean_": np.float32, "feature_scale_": np.float32, "centers_": np.float32,
           "cluster_scale_": np.float32, "pca_mean_": np.float32, "pca_components_": np.float32,
-          "n_dims_": np.int32, "coef_": np.float32, "static_mask_": np.bool_, "ridge_": np.float64}
+          "n_dims_": np.int32, "coef_": np.float32, "static_mask_": np.bool_, "ridge_": np.float64,
+          "y_lo_": np.float32, "y_hi_": np.float32}
 
 
 def _checksum(arrays: dict) -> str:
@@ -116,9 +121,10 @@ def _from_arrays(path, arrays: dict):
 
     if str(need("format")) != FORMAT:
         raise file_error(path, f"not an aomitsuba model (format {str(arrays['format'])!r})")
-    if int(need("version")) != VERSION:
-        raise file_error(path, f"model file version {int(arrays['version'])} is not supported "
-                               f"(this build reads version {VERSION})")
+    version = int(need("version"))
+    if version not in (1, VERSION):
+        raise file_error(path, f"model file version {version} is not supported "
+                               f"(this build reads versions 1 and {VERSION})")
     stored = str(need("checksum"))
     if _checksum({k: v for k, v in arrays.items() if k != "checksum"}) != stored:
         raise file_error(path, "checksum mismatch: the model file is corrupt")
@@ -131,6 +137,10 @@ def _from_arrays(path, arrays: dict):
     except (TypeError, ValueError) as e:
         raise file_error(path, f"bad estimator parameters ({e})") from None
     for key, dt in _STATE.items():
+        if version == 1 and key in _V1_MISSING:
+            k, d = need("pca_components_").shape[:2] if need("pca_components_").ndim == 3 else (0, 0)
+            setattr(model, key, np.full((k, d), -np.inf if key == "y_lo_" else np.inf, np.float32))
+            continue
         a = need(key)
         if a.dtype != dt:
             raise file_error(path, f"{key} has dtype {a.dtype}, expected {np.dtype(dt)}")
@@ -146,19 +156,22 @@ def _check_shapes(path, m) -> None:
     p = m.centers_.shape[1]
     want = {"feature_mean_": (p,), "feature_scale_": (p,), "centers_": (k, p), "cluster_scale_": (k,),
             "pca_mean_": (k, p), "pca_components_": (k, d1 - 1, p), "n_dims_": (k,),
-            "static_mask_": (v,), "ridge_": (k,)}
+            "static_mask_": (v,), "ridge_": (k,), "y_lo_": (k, d1 - 1), "y_hi_": (k, d1 - 1)}
     for key, shape in want.items():
         if getattr(m, key).shape != shape:
             raise file_error(path, f"{key} has shape {getattr(m, key).shape}, expected {shape}")
     if k < 1 or ((m.n_dims_ < 0) | (m.n_dims_ > d1 - 1)).any() or not (m.cluster_scale_ > 0).all():
         raise file_error(path, "inconsistent model state (cluster count, dims or scales)")
-    if not all(np.isfinite(getattr(m, key)).all() for key in _STATE if key != "static_mask_"):
+    if not all(np.isfinite(getattr(m, key)).all() for key in _STATE
+               if key not in ("static_mask_",) + _V1_MISSING):
         raise file_error(path, "model state contains NaN or infinite values")
+    if np.isnan(m.y_lo_).any() or np.isnan(m.y_hi_).any() or (m.y_lo_ > m.y_hi_).any():
+        raise file_error(path, "y_lo_/y_hi_ are NaN or not ordered (y_lo_ <= y_hi_)")
 
 
 def model_bytes(model) -> int:
-    """Bytes a renderer needs (float32): standardizer, centres, scales, PCA bases, the
-    coefficients of varying vertices (padded to D+1 per cluster), one number per static
+    """Bytes a renderer needs (float32): standardizer, centres, scales, PCA bases, clamp
+    ranges, the coefficients of varying vertices (padded to D+1 per cluster), one number per static
     vertex and a 1-bit static mask."""
     k, v, d1 = model.coef_.shape
     p = model.centers_.shape[1]
@@ -168,5 +181,5 @@ def model_bytes(model) -> int:
 
 def state_bytes(k: int, d: int, p: int, v: int, n_static: int) -> int:
     """:func:`model_bytes` from the sizes alone (K clusters, D dims, P features, V vertices)."""
-    floats = 2 * p + k * (2 * p + 1) + k * d * p + k * (v - n_static) * (d + 1) + n_static
+    floats = 2 * p + k * (2 * p + 1) + k * d * (p + 2) + k * (v - n_static) * (d + 1) + n_static
     return 4 * floats + 4 * k + (v + 7) // 8

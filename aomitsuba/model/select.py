@@ -2,10 +2,17 @@
 
 Candidates (clusters x dims) are tried in order of model size (:func:`~aomitsuba.model.io.
 state_bytes`, with the static vertices of the full data); each is scored by cross-validation
-with folds made of whole sequences (``GroupKFold`` on sequence ids: neighbouring frames are
-nearly equal, so random-frame folds would leak). The first candidate whose mean abs error
+with folds made of whole sequences (neighbouring frames are nearly equal, so random-frame
+folds would leak). Given the frames' class labels the folds are ``StratifiedGroupKFold``:
+each fold holds out sequences of every class it can and keeps the class's other sequences
+in training, so the CV error estimates the error on new sequences of known motion classes
+(as a hold-out split by sequence does), not extrapolation to a class never seen (which a
+fold holding out all of a class's sequences would measure). Without labels: ``GroupKFold``.
+Each fold's fit gets its training frames' sequence ids as ``groups``, so the ridge lambdas
+are cross-validated inside the fold (nested; the held-out sequences never choose them).
+The first candidate whose mean abs error
 over the held-out frames is <= ``max_error`` is the smallest that meets the budget; it is
-refitted on all frames. The table lists every candidate tried.
+refitted on all frames (with ``groups``). The table lists every candidate tried.
 """
 
 from __future__ import annotations
@@ -13,7 +20,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from sklearn.model_selection import GroupKFold
+import warnings
+
+from sklearn.model_selection import GroupKFold, StratifiedGroupKFold
 
 from ..errors import AomitsubaError
 from .clustered import ClusteredAO, _weighted_mean_std
@@ -33,13 +42,14 @@ class Selection:
 
 def select_model(features, ao, sequence, max_error: float, max_bytes: int | None = None,
                  clusters=(2, 5, 10, 15), dims=(2, 5, 10, 15), n_folds: int = 3,
-                 sample_weight=None, **params) -> Selection:
+                 sample_weight=None, labels=None, **params) -> Selection:
     """Cross-validated search over clusters x dims (see the module docstring).
 
     Args:
         features: [F,P]; ao: [F,V]; sequence: [F] sequence id per frame (the CV groups).
         max_error: budget on the cross-validated mean abs error.
         max_bytes: optional budget on :func:`~aomitsuba.model.io.model_bytes`.
+        labels: optional [F] class label per frame: folds stratified by class (see above).
         params: further ClusteredAO parameters (n_blend, ridge, random_state, ...).
     """
     x = np.asarray(features, np.float32)
@@ -59,7 +69,7 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
     n_static = int((_weighted_mean_std(a, w)[1] < tol).sum())
     p, v = x.shape[1], a.shape[1]
     cands = sorted(((state_bytes(k, d, p, v, n_static), k, d) for k in clusters for d in dims))
-    folds = list(GroupKFold(n_splits=min(n_folds, n_groups)).split(x, groups=groups))
+    folds = cv_folds(groups, labels, n_folds)
     min_train = min(len(tr) for tr, _ in folds)
 
     table, best = [], None
@@ -74,7 +84,7 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
             continue
         total = 0.0
         for tr, te in folds:
-            m = ClusteredAO(n_clusters=k, n_dims=d, **params).fit(x[tr], a[tr], w[tr])
+            m = ClusteredAO(n_clusters=k, n_dims=d, **params).fit(x[tr], a[tr], w[tr], groups[tr])
             total += float(np.abs(m.predict(x[te]).astype(np.float64) - a[te]).sum())
         row["cv_mean_abs_error"] = err = total / a.size
         row["status"] = "meets" if err <= max_error else "over max_error"
@@ -83,5 +93,26 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
             break
     if best is None:
         return Selection(None, None, table)
-    model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"], **params).fit(x, a, w)
+    model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"], **params).fit(x, a, w, groups)
     return Selection(model, best, table)
+
+
+def cv_folds(sequence, labels=None, n_folds: int = 3) -> list[tuple]:
+    """(train rows, test rows) of the sequence folds (see the module docstring).
+
+    Args:
+        sequence: [F] sequence ids; labels: optional [F] class labels; n_folds: folds wanted
+            (capped by the number of sequences).
+    """
+    groups = np.asarray(sequence)
+    n = min(n_folds, len(np.unique(groups)))
+    if labels is None:
+        return list(GroupKFold(n_splits=n).split(groups, groups=groups))
+    y = np.asarray(labels).astype(str)
+    if y.shape != groups.shape:
+        raise AomitsubaError(f"select_model: labels {y.shape} and sequence {groups.shape} disagree")
+    with warnings.catch_warnings():
+        # "least populated class has fewer members than n_splits": expected with few
+        # sequences per class; the folds are still by whole sequence.
+        warnings.filterwarnings("ignore", category=UserWarning, message=".*least populated")
+        return list(StratifiedGroupKFold(n_splits=n).split(groups, y, groups))
