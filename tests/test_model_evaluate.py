@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, StaticAO
+from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, StaticAO, blend_weights
 from aomitsuba.model.evaluate import error_report, predict, predict_drjit, predict_numpy
 
 from model_data import smooth
@@ -21,6 +21,9 @@ def test_drjit_matches_numpy(model):
     assert np.abs(fast - ref).max() < 1e-5
     # some outputs are clamped, some are not: the check covers both branches
     assert (ref == 1.0).any() and ((ref > 0) & (ref < 1)).any()
+    w = blend_weights(model, query)[1]
+    if w.shape[1] > 1:   # the kernel skips zero-weight clusters: both cases occur
+        assert (w[:, 1:] == 0).any() and (w[:, 1:] > 0).any()
 
 
 def test_drjit_chunks_frames(monkeypatch):

@@ -17,6 +17,7 @@ from ..errors import AomitsubaError
 from .clustered import blend_weights
 
 _DRJIT_LANES = 1 << 24  # frames x vertices per Dr.Jit launch (64 MiB of float32 output)
+_VERTS_PER_LANE = 8     # vertices per kernel lane (frame-level values gathered once for them)
 
 
 def predict(model, features, backend: str = "numpy") -> np.ndarray:
@@ -43,38 +44,55 @@ def predict_numpy(model, features) -> np.ndarray:
 
 
 def predict_drjit(model, features) -> np.ndarray:
-    """Dr.Jit (LLVM) evaluation: one lane per (frame, vertex); gathers the coefficients of
-    the frame's m active clusters and takes the weighted dot product with [1, y]."""
+    """Dr.Jit (LLVM) evaluation, one kernel launch per chunk of frames.
+
+    Per frame the CPU computes (:func:`blend_weights`, O(K P D)) the m active clusters'
+    coefficient offsets and ``w_j [1, y_j]`` [m,D+1]. A lane of the kernel is one frame and
+    ``_VERTS_PER_LANE`` (B) vertices ``u, u + V/B, ...``: it gathers its frame's m (D+2)
+    values once and reuses them for its B vertices, whose coefficients (``coef_`` laid out
+    [K,D+1,V]: neighbouring lanes read neighbouring addresses) enter B fused dot products.
+    Gathers per output: m (D+1) + m (D+2) / B instead of 2 m (D+1) + m. The B outputs are
+    separate kernel outputs (no scatter); their [F,V/B] blocks are interleaved on the way
+    back. Sizes are literals fixed by the model, so repeated calls reuse the compiled kernel.
+    """
     import drjit as dr
     from drjit.llvm import Float, UInt32
 
     idx, w, y = blend_weights(model, features)
     f, m = idx.shape
     k, v, d1 = model.coef_.shape
-    coef = Float(np.ascontiguousarray(model.coef_).ravel())
-    out = np.empty((f, v), np.float32)
-    step = max(1, _DRJIT_LANES // v)
+    nb = _VERTS_PER_LANE
+    vb = -(-v // nb)                                                # vertices per block
+    coef_t = np.zeros((k, d1, nb * vb), np.float32)                 # [K,D+1,V padded]
+    coef_t[:, :, :v] = model.coef_.transpose(0, 2, 1)
+    coef = Float(coef_t.ravel())
+    wy = np.concatenate([w[:, :, None], w[:, :, None] * y], axis=2)  # [F,m,D+1]
+    base = idx.astype(np.uint32) * np.uint32(d1 * nb * vb)          # [F,m] offsets of the clusters
+    out = np.empty((f, nb, vb), np.float32)
+    step = max(1, _DRJIT_LANES // (nb * vb))
     for s in range(0, f, step):
         fc = min(step, f - s)
-        idx_c = UInt32(np.ascontiguousarray(idx[s:s + fc]).ravel().astype(np.uint32))
-        w_c = Float(np.ascontiguousarray(w[s:s + fc]).ravel())
-        y_c = Float(np.ascontiguousarray(y[s:s + fc]).ravel()) if d1 > 1 else None
-        lane = dr.arange(UInt32, fc * v)
-        frame = lane // v
-        vert = lane - frame * v
-        acc = dr.zeros(Float, fc * v)
+        wy_c = Float(np.ascontiguousarray(wy[s:s + fc]).ravel())
+        base_c = UInt32(np.ascontiguousarray(base[s:s + fc]).ravel())
+        lane = dr.arange(UInt32, fc * vb)
+        frame = lane // vb
+        u = lane - frame * vb
+        accs = [dr.zeros(Float, fc * vb) for _ in range(nb)]
         for j in range(m):
             slot = frame * m + j
-            base = (dr.gather(UInt32, idx_c, slot) * v + vert) * d1
-            val = dr.gather(Float, coef, base)
-            for d in range(d1 - 1):
-                val = dr.fma(dr.gather(Float, y_c, slot * (d1 - 1) + d),
-                             dr.gather(Float, coef, base + 1 + d), val)
-            acc = dr.fma(dr.gather(Float, w_c, slot), val, acc)
-        acc = dr.clip(acc, 0.0, 1.0)
-        dr.eval(acc)
-        out[s:s + fc] = acc.numpy().reshape(fc, v)
-    return out
+            # weights are sorted (nearest first) and often 0 past the first: skip the loads
+            active = True if j == 0 else dr.gather(Float, wy_c, slot * d1) > 0
+            b0 = dr.gather(UInt32, base_c, slot, active) + u
+            for d in range(d1):
+                c = dr.gather(Float, wy_c, slot * d1 + d, active)
+                row = b0 + d * nb * vb
+                for b in range(nb):
+                    accs[b] = dr.fma(c, dr.gather(Float, coef, row + b * vb, active), accs[b])
+        accs = [dr.clip(a, 0.0, 1.0) for a in accs]
+        dr.eval(*accs)
+        for b in range(nb):
+            out[s:s + fc, b] = accs[b].numpy().reshape(fc, vb)
+    return out.reshape(f, nb * vb)[:, :v]
 
 
 def error_report(pred: np.ndarray, ao: np.ndarray, labels=None) -> dict:
