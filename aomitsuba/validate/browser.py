@@ -57,7 +57,7 @@ def _run(chromium: str, args: list[str], timeout: float) -> subprocess.Completed
             raise AomitsubaError(f"{chromium}: cannot run chromium ({e.strerror or e})") from None
 
 
-def check_report(html: Path, screenshot: Path | None = None, width: int = 1280, max_height: int = 16000,
+def check_report(html: Path, screenshot: Path | None = None, width: int = 1280, max_height: int = 30000,
                  timeout: float = 120.0, chromium: str | None = None) -> dict:
     """Load ``html`` in headless Chromium.
 

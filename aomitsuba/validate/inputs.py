@@ -117,11 +117,12 @@ class Inputs:
         from ..character.skinning import skin
         return skin(self.character, self.motion, np.asarray(rows))
 
-    def bake(self, rows, spp: int, purpose: str) -> tuple[np.ndarray, np.ndarray, float]:
+    def bake(self, rows, spp: int, purpose: str, timed: bool = True) -> tuple[np.ndarray, np.ndarray, float]:
         """Per-vertex AO of dataset rows at ``spp`` (seed from ``purpose``; frame key = row).
 
         Returns ao [n,V], std_error [n,V] and the wall-clock seconds per frame of the bake
-        (posed mesh upload, BVH rebuild and tracing; the kernel-compiling first frame excluded).
+        (posed mesh upload, BVH rebuild and tracing; the kernel-compiling first frame excluded;
+        a single frame is traced twice for that unless ``timed`` is False, then NaN).
         """
         from ..bake.ao import vertex_ao
 
@@ -154,6 +155,8 @@ class Inputs:
             ao[i], se[i] = one(i)
         if len(rows) > 1:
             per_frame = (time.perf_counter() - t0) / (len(rows) - 1)
+        elif not timed:
+            per_frame = float("nan")
         else:
             t0 = time.perf_counter()
             one(0)

@@ -128,7 +128,7 @@ def speed_accuracy_plot(path, points: list[dict], title: str = "Speed vs accurac
         ax.set_xlabel(xlabel)
         ax.grid(True, which="both", alpha=0.25)
     axes[0].set_ylabel("mean |AO error| vs reference")
-    axes[1].legend(fontsize=7, loc="upper right")
+    axes[1].legend(fontsize=7, loc="lower left")
     fig.suptitle(title, fontsize=10)
     return save_figure(fig, path)
 

@@ -371,31 +371,32 @@ def _reference(ctx, values, sections):
     """Bake a subset of the test frames at ref_spp (the truth for the chart and noise study)."""
     inp, s = ctx.inp, ctx.s
     test_rows = np.flatnonzero(ctx.test)
-    # the model's worst test frame (against the dataset GT) joins the evenly spread ones
+    rows = test_rows[_spread(len(test_rows), s.ref_frames)]  # model-independent: comparable runs
+    ref, ref_se, ref_t = inp.bake(rows, s.ref_spp, "reference")
+    ctx.ref = {"rows": rows, "ao": ref, "std_error": ref_se, "seconds_per_frame": ref_t}
+    # the model's worst test frame (against the dataset GT), for the pictures only
     frame_err = np.abs(inp.model.predict(inp.features[test_rows]) - inp.ao[test_rows]).mean(axis=1)
     worst = int(test_rows[np.argmax(frame_err)])
-    spread = test_rows[_spread(len(test_rows), max(s.ref_frames - 1, 1))]
-    rows = np.union1d(spread, [worst]) if s.ref_frames > 1 else spread
-    ref, ref_se, ref_t = inp.bake(rows, s.ref_spp, "reference")
-    ctx.ref = {"rows": rows, "ao": ref, "std_error": ref_se, "seconds_per_frame": ref_t, "worst": worst}
+    ctx.worst = {"row": worst, "ao": inp.bake([worst], s.ref_spp, "reference", timed=False)[0][0]}
     ds_gt = inp.ao[rows]
-    ctx.metrics["reference"] = {"frames": [int(r) for r in rows], "worst_frame": worst, "spp": s.ref_spp,
+    ctx.metrics["reference"] = {"frames": [int(r) for r in rows], "spp": s.ref_spp,
                                 "seconds_per_frame": ref_t, "mean_std_error": float(ref_se.mean()),
-                                "dataset_gt_vs_reference": _mae(ds_gt, ref)}
+                                "dataset_gt_vs_reference": _mae(ds_gt, ref), "worst_frame": worst}
 
 
 # -- 3. image comparisons -----------------------------------------------------------------
 
 def _views(ctx, values, sections):
     inp, s = ctx.inp, ctx.s
-    ref_rows, worst = ctx.ref["rows"], ctx.ref["worst"]
-    others = np.flatnonzero(ref_rows != worst)
-    if s.image_frames >= 2 and worst in ref_rows:  # evenly spread frames, then the worst one
-        pick = np.r_[others[_spread(len(others), s.image_frames - 1)], np.flatnonzero(ref_rows == worst)]
+    ref_rows, worst = ctx.ref["rows"], ctx.worst["row"]
+    if s.image_frames >= 2:  # evenly spread test frames, then the model's worst
+        pick = _spread(len(ref_rows), s.image_frames - 1)
+        pick = pick[ref_rows[pick] != worst]
+        rows = np.r_[ref_rows[pick], worst]
+        gt_v = np.concatenate([ctx.ref["ao"][pick], ctx.worst["ao"][None]])
     else:
-        pick = others[_spread(len(others), s.image_frames)] if len(others) else np.arange(len(ref_rows))
-    rows = ref_rows[pick]
-    gt_v = ctx.ref["ao"][pick]
+        pick = _spread(len(ref_rows), 1)
+        rows, gt_v = ref_rows[pick], ctx.ref["ao"][pick]
     verts, normals = inp.pose(rows)
     model_v = inp.model.predict(inp.features[rows])
     results, ious = [], []
@@ -447,8 +448,10 @@ def _views(ctx, values, sections):
                 if mm:
                     rows_t.append([str(m["frame"]), m["camera"], p, mm["mae"], mm["rmse"], mm["psnr"], mm["ssim"],
                                    mm["flip"], m["pixels"], "-" if m["iou"] is None else fmt(m["iou"], 5)])
+        page.raw(f"<details><summary>Per-view metrics ({len(results)} views)</summary>")
         page.table(["frame", "camera", "comparison", "MAE", "RMSE", "PSNR (dB)", "SSIM", "FLIP", "pixels",
                     "silhouette IoU"], rows_t, left_cols=3)
+        page.raw("</details>")
         page.table(["mean over views", "MAE", "RMSE", "PSNR", "SSIM", "FLIP"],
                    [[p] + [agg[p][k] for k in ("mae", "rmse", "psnr", "ssim", "flip")] for p in agg])
         for m, figs in results:
@@ -469,7 +472,7 @@ def _view_images(ctx, vc) -> tuple[dict, list]:
             on = np.isfinite(im)[..., None]
             write_png(p, np.where(on, np.nan_to_num(im, nan=0.0)[..., None], BACKGROUND))
             figs.append((rel, {"gt": "GT per-vertex raster", "model": "model raster",
-                               "reference": "Mitsuba per-pixel reference"}[name], 190))
+                               "reference": "Mitsuba per-pixel reference"}[name], 150))
     vmax = None
     diffs = {}
     for pair, (a, b) in PAIRS.items():
@@ -481,7 +484,7 @@ def _view_images(ctx, vc) -> tuple[dict, list]:
     for pair, d in diffs.items():
         p, rel = ctx.rel(f"{tag}_{pair}.png")
         heatmap_png(p, d, vc.mask, vmax=vmax, title=pair.replace("_", " "), label="|AO difference|")
-        figs.append((rel, f"|{pair.replace('_vs_', ' - ')}| (shared colour scale)", 250))
+        figs.append((rel, f"|{pair.replace('_vs_', ' - ')}| (shared colour scale)", 215))
     m = {"frame": vc.frame, "camera": vc.camera, "iou": vc.iou, "metrics": vc.metrics,
          "pixels": int(vc.mask.sum())}
     return m, figs

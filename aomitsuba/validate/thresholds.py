@@ -6,30 +6,37 @@ Each threshold has a fixed direction (``max``: the measured value must be <= the
     vertex_mae = 0.02
     pop = 2.0
 
-Why these defaults (AO is in [0,1]). PROVISIONAL: measured so far only on the small
-procedural test data (200 frames, 64 spp); to be confirmed on the MakeHuman report.
+Why these defaults (AO is in [0,1]). Measured on the MakeHuman report (reports/validate-makehuman:
+13,380 vertices, 1,033 synthetic frames at 256 spp, 15 held-out sequences, ClusteredAO K=10 D=10
+fitted on the training sequences; the reference: 24 test frames at 4096 spp, mean std error
+0.0011) and on the small procedural test data (200 frames at 64 spp):
 
-- ``vertex_mae`` 0.02 / ``heldout_vertex_mae`` 0.02: mean absolute per-vertex AO error against
-  the reference bake of held-out test frames, of the model as given and of its configuration
-  refitted on the training sequences only. 0.02 is about 2.5 grey levels of 8-bit sRGB in
-  mid-tones.
+- ``vertex_mae`` 0.02 / ``heldout_vertex_mae`` 0.02: mean |AO error| per vertex against the
+  reference bake of held-out test frames, of the model as given and of its configuration refitted
+  on the training sequences only. MakeHuman: K10 D10 0.0098, static 0.037 (the pose-dependent AO
+  it ignores); 0.02 sits between them (their geometric mean is 0.019) and is about 2.5 grey levels
+  of 8-bit sRGB in mid-tones. The 256-spp GT itself is 0.0069 from the reference.
 - ``static_ratio`` 0.5: the refitted model's error over the static baseline's on the same
-  frames: a pose-dependent model must remove at least half of the error of ignoring the pose;
-  the static baseline is 1 by definition.
-- ``image_mae`` 0.02: mean image-space MAE (a), model raster vs GT raster.
-- ``camera_iou`` 0.98: silhouettes of the raster and Mitsuba's reference agree (measured
-  0.9995-1.0; a mirrored or flipped camera gives < 0.95).
-- ``pop`` 2.0: change of the model's AO across cluster switches relative to GT's, over the same
-  ratio elsewhere (1 = no pop).
-- ``held_out_class`` 6.0: error on a motion class left out of training over the in-class error.
-- ``noise_degradation`` 2.0: held-out error of a model fitted on the lowest-spp GT over one
-  fitted on the highest.
-- ``extrapolation`` 4.0: error of the 10 % test poses farthest from any cluster over the
-  nearest 50 %.
+  frames (MakeHuman 0.26; the static baseline is 1 by definition): a pose-dependent model must
+  remove at least half of the error of ignoring the pose.
+- ``image_mae`` 0.02: mean image MAE (a), model raster vs GT raster over the validation views
+  (MakeHuman 0.0125; (b), the per-vertex storage floor against Mitsuba's per-pixel AO, 0.0089).
+- ``camera_iou`` 0.98: silhouettes of the raster and Mitsuba's reference (MakeHuman 0.9998, the
+  procedural scene 0.9995-1.0; a mirrored or flipped camera gives < 0.95).
+- ``pop`` 1.5: change of the model's AO across cluster switches relative to GT's, over the same
+  ratio elsewhere (1 = no pop). MLS blending: MakeHuman 1.11, procedural 0.89-1.29; the same
+  clusters without blending: 1.21 and 2.75.
+- ``held_out_class`` 5.0: error on a motion class left out of training over its in-class error.
+  MakeHuman: 1.7 (walk) to 3.8 (reach). Unseen motion is extrapolation; note that already at
+  ~3x (0.012 -> 0.037) the model is no better there than the static baseline.
+- ``noise_degradation`` 2.0: held-out error of a model fitted on 64-spp GT over one fitted on
+  1024-spp GT (MakeHuman 1.50: 0.0133 vs 0.0088; the 64-spp data itself is 0.018 off).
+- ``extrapolation`` 3.0: error of the 10 % test poses farthest from any cluster over the nearest
+  50 % (MakeHuman 2.0, Spearman 0.41).
 - ``grid_best_ratio`` 1.5: the model's configuration against the best of the clusters x dims
-  grid (refitted alike).
-- ``tiny_clusters`` 1.5: error with 8x more clusters than motion classes over error with one
-  cluster per class.
+  grid, refitted alike (MakeHuman 1.09: K10 D10 0.0098, best K10 D15 0.0090).
+- ``tiny_clusters`` 1.25: error with 8x more clusters than motion classes over error with one
+  cluster per class (MakeHuman 0.69, procedural 0.64: more, smaller clusters still help here).
 """
 
 from __future__ import annotations
@@ -48,12 +55,12 @@ THRESHOLDS: dict[str, tuple[str, float, str]] = {
     "static_ratio": ("max", 0.5, "refitted model's held-out error / static baseline's"),
     "image_mae": ("max", 0.02, "mean image MAE, model raster vs GT raster (a)"),
     "camera_iou": ("min", 0.98, "worst silhouette IoU raster vs Mitsuba reference"),
-    "pop": ("max", 2.0, "AO change at cluster switches vs GT, over the same ratio elsewhere"),
-    "held_out_class": ("max", 6.0, "worst held-out-class error / in-class error"),
+    "pop": ("max", 1.5, "AO change at cluster switches vs GT, over the same ratio elsewhere"),
+    "held_out_class": ("max", 5.0, "worst held-out-class error / in-class error"),
     "noise_degradation": ("max", 2.0, "error fitted on lowest-spp GT / on highest-spp GT"),
-    "extrapolation": ("max", 4.0, "error of farthest 10 % poses / nearest 50 %"),
+    "extrapolation": ("max", 3.0, "error of farthest 10 % poses / nearest 50 %"),
     "grid_best_ratio": ("max", 1.5, "model configuration's error / best grid error"),
-    "tiny_clusters": ("max", 1.5, "error with 8x clusters per class / 1x"),
+    "tiny_clusters": ("max", 1.25, "error with 8x clusters per class / 1x"),
 }
 
 
