@@ -100,7 +100,7 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
                   f"budget {budget:.4f} cross-validated mean abs error")
     t0 = time.perf_counter()
     sel = select_model(ds.features[train], ds.ao[train], ds.sequence[train], budget,
-                       clusters=plan.grid_clusters, dims=plan.grid_dims)
+                       labels=ds.labels[train], clusters=plan.grid_clusters, dims=plan.grid_dims)
     for row in sel.table:
         e = row["cv_mean_abs_error"]
         console.print(f"  K={row['clusters']:>2} D={row['dims']:>2} {row['bytes']:>10,} B  "
@@ -112,7 +112,7 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
         console.print(f"[yellow]no model in the grid meets the budget {budget:.4f}; continuing with "
                       f"the most accurate, K={best['clusters']} D={best['dims']}[/]")
         model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"])
-        model.fit(ds.features[train], ds.ao[train])
+        model.fit(ds.features[train], ds.ao[train], groups=ds.sequence[train])
     a = ds.attrs
     model.meta_ = {"train_dataset": str(ds_path), "character": a["character"],
                    "character_hash": a["character_hash"], "n_vertices": int(a["n_vertices"]),
