@@ -1,0 +1,200 @@
+"""Measurements of the ground-truth bake, shared by ``scripts/bench_bake.py`` and ``aomitsuba bench``.
+
+Each function measures one thing on a character and a motion and returns a JSON-ready dict:
+
+- :func:`bench_rays`: rays/s of the bake (``vertex_ao`` end to end), of Mitsuba ``ray_test``
+  alone and of embreex on the SAME rays (``ao.ray_batch``), interleaved, median of the repeats;
+  wall clock and process CPU time.
+- :func:`bench_noise`: GT noise against spp (mean abs / RMS error against a high-spp
+  reference with its own seed stream) per sampler, and the cost of the replicates.
+- :func:`bench_frames`: time per frame of the full ``bake()`` (skinning, AO, chunk writes).
+- :func:`bench_crosscheck`: agreement with the independent numpy + embreex implementation.
+
+embreex is a development dependency (``pip install aomitsuba[dev]``).
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+LIBRARY_FRAMES = 4130  # frames of the default synthetic library (the paper's training set size)
+
+
+def cpu_model() -> str:
+    """The CPU's model name (from /proc/cpuinfo)."""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def bench_rays(character, motion, frames, spp, repeats):
+    """Rays/s of the bake, of Mitsuba ``ray_test`` and of embreex on the same rays of ``frames``
+    (library frame numbers of ``motion``) at ``spp``, current Mitsuba variant."""
+    import drjit as dr
+    import embreex.mesh_construction as emc
+    import embreex.rtcore_scene as ers
+    import mitsuba as mi
+
+    from . import ao
+    from ..character.skinning import skin
+    eps = ao.mesh_epsilon(character.vertices)
+    verts, normals = skin(character, motion, frames=frames)
+    vs = ao.VertexScene(character.faces, character.n_vertices)
+    t_bake, t_trace, t_embree, agree = [], [], [], []
+    c_bake, c_trace, c_embree = [], [], []  # process CPU seconds (all threads)
+    n_rays = character.n_vertices * spp
+    for f, key in enumerate(frames):
+        o, d = ao.ray_batch(verts[f], normals[f], spp, seed=0, frame_key=int(key), epsilon=eps)
+        es = ers.EmbreeScene()
+        emc.TriangleMesh(es, np.ascontiguousarray(verts[f], np.float32),
+                         np.ascontiguousarray(character.faces, np.int32))
+        vs.set_vertices(verts[f])
+        mo = mi.Point3f(*(mi.Float(c) for c in o.T))
+        md = mi.Vector3f(*(mi.Float(c) for c in d.T))
+        dr.eval(mo, md)
+        ao.vertex_ao(verts[f], normals[f], character.faces, spp, frame_key=int(key), epsilon=eps,
+                     scene=vs)  # warm-up: compile (cached afterwards)
+        for _ in range(repeats):
+            t, c = time.perf_counter(), time.process_time()
+            ao.vertex_ao(verts[f], normals[f], character.faces, spp, frame_key=int(key),
+                         epsilon=eps, scene=vs)
+            t_bake.append(time.perf_counter() - t)
+            c_bake.append(time.process_time() - c)
+            t, c = time.perf_counter(), time.process_time()
+            vis_mi = ~vs.scene.ray_test(mi.Ray3f(mo, md))
+            vis_mi = vis_mi.numpy()
+            t_trace.append(time.perf_counter() - t)
+            c_trace.append(time.process_time() - c)
+            t, c = time.perf_counter(), time.process_time()
+            occ = es.run(o, d, query="OCCLUDED")
+            t_embree.append(time.perf_counter() - t)
+            c_embree.append(time.process_time() - c)
+        agree.append(float(np.mean((occ == -1) == vis_mi)))
+        del o, d, mo, md
+    med = statistics.median
+    out = {"frames": [int(k) for k in frames], "spp": spp, "rays_per_frame": n_rays,
+           "repeats_per_frame": repeats, "mitsuba_threads": int(dr.thread_count()),
+           "embreex_threads": 1, "variant": mi.variant(),
+           "bake_rays_per_s": n_rays / med(t_bake), "trace_only_rays_per_s": n_rays / med(t_trace),
+           "embreex_rays_per_s": n_rays / med(t_embree),
+           "bake_seconds_per_frame_ao_only": med(t_bake),
+           "bake_rays_per_cpu_s": n_rays / med(c_bake), "trace_only_rays_per_cpu_s": n_rays / med(c_trace),
+           "embreex_rays_per_cpu_s": n_rays / med(c_embree),
+           "occlusion_agreement_mitsuba_vs_embreex": min(agree)}
+    out["ratio_bake_vs_embreex"] = out["bake_rays_per_s"] / out["embreex_rays_per_s"]
+    out["ratio_trace_vs_embreex"] = out["trace_only_rays_per_s"] / out["embreex_rays_per_s"]
+    out["ratio_per_cpu_s_bake_vs_embreex"] = out["bake_rays_per_cpu_s"] / out["embreex_rays_per_cpu_s"]
+    return out
+
+
+def bench_noise(character, motion, frames, n_vertices, spps, ref_spp, seeds,
+                samplers=("independent", "sobol"), replicate_study=(2, 8, 16)):
+    """Mean abs / RMS error against a ``ref_spp`` reference on ``n_vertices`` random vertices
+    of ``frames``, for each sampler x spp (K = 4 replicates) and, when ``"sobol"`` is among the
+    samplers, at 1024 spp for each K in ``replicate_study``."""
+    from . import ao
+    from ..character.skinning import skin
+    eps = ao.mesh_epsilon(character.vertices)
+    verts, normals = skin(character, motion, frames=frames)
+    rng = np.random.default_rng(0)
+    sel = np.sort(rng.choice(character.n_vertices, min(n_vertices, character.n_vertices), replace=False))
+    vs = ao.VertexScene(character.faces, character.n_vertices)
+    rows = {(s, n, 4): {"abs": [], "sq": [], "se": [], "se2": [], "f16_abs": []}
+            for s in samplers for n in spps}
+    # the cost of the replicates behind the standard error: K nets of 1024/K points
+    if "sobol" in samplers:
+        rows.update({("sobol", 1024, k): {"abs": [], "sq": [], "se": [], "se2": [], "f16_abs": []}
+                     for k in replicate_study})
+    ref_se, refs = [], []
+    for f, key in enumerate(frames):
+        vs.set_vertices(verts[f])
+        p, n = verts[f][sel], normals[f][sel]
+        # The reference: its own seed stream (seed 1000), never one of the tested seeds.
+        ref, rse = ao.point_ao(vs.scene, p, n, ref_spp, seed=1000, frame_key=int(key), epsilon=eps)
+        ref_se.append(rse)
+        refs.append(ref)
+        for (sampler, spp, k), acc in rows.items():
+            for seed in seeds:
+                a, se = ao.point_ao(vs.scene, p, n, spp, seed=seed, frame_key=int(key),
+                                    sampler=sampler, replicates=k, epsilon=eps)
+                err = a.astype(np.float64) - ref
+                acc["abs"].append(np.abs(err))
+                acc["sq"].append(err ** 2)
+                acc["se"].append(se)
+                acc["se2"].append(se.astype(np.float64) ** 2)
+                acc["f16_abs"].append(np.abs(a.astype(np.float16).astype(np.float64) - ref))
+    table = []
+    for (sampler, spp, k), acc in rows.items():
+        table.append({"sampler": sampler, "spp": spp, "replicates": k,
+                      "mean_abs_error": float(np.mean(acc["abs"])),
+                      "rms_error": float(np.sqrt(np.mean(acc["sq"]))),
+                      "mean_reported_std_error": float(np.mean(acc["se"])),
+                      "rms_reported_std_error": float(np.sqrt(np.mean(acc["se2"]))),
+                      "mean_abs_error_float16": float(np.mean(acc["f16_abs"]))})
+    ref_se = np.concatenate(ref_se)
+    ref_ms = float(np.mean(ref_se.astype(np.float64) ** 2))
+    e1024 = next(r for r in table if r["sampler"] == "sobol" and r["spp"] == 1024
+                 and r["replicates"] == 4)["rms_error"] \
+        if 1024 in spps and "sobol" in samplers else float("nan")
+    inflation = 100 * (e1024 / math.sqrt(max(e1024 ** 2 - ref_ms, 1e-30)) - 1)
+    # float16 rounding on its own, over the reference AO values
+    ref_all = np.concatenate(refs).astype(np.float32)
+    q = ref_all.astype(np.float16).astype(np.float64) - ref_all
+    return {"frames": [int(k) for k in frames], "vertices": int(len(sel)), "reference_spp": ref_spp,
+            "reference_mean_std_error": float(ref_se.mean()),
+            "reference_rms_std_error": float(np.sqrt(np.mean(ref_se.astype(np.float64) ** 2))),
+            "reference_inflation_1024_pct": inflation, "seeds": list(seeds), "rows": table,
+            "float16_rounding": {"max_abs": float(np.abs(q).max()), "rms": float(np.sqrt(np.mean(q ** 2)))}}
+
+
+def bench_frames(character, motion, spp, stride):
+    """Seconds per frame of ``bake()`` over every ``stride``-th frame of ``motion``, extrapolated
+    to the library."""
+    from .bake import bake
+    with tempfile.TemporaryDirectory() as d:
+        t, c = time.perf_counter(), time.process_time()
+        s = bake(character, [motion], Path(d) / "ds", spp, frames=f"0:{motion.n_frames}:{stride}")
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+    import drjit as dr
+    per_frame = wall / s.frames_baked
+    cores = int(dr.thread_count())
+    # What the 2-core machine gives when nothing else runs: the CPU seconds spread over its
+    # cores (an upper bound on the speed; assumes perfect scaling).
+    idle_per_frame = cpu / s.frames_baked / cores
+    return {"frames_baked": s.frames_baked, "stride": stride, "spp": spp, "wall_seconds": wall,
+            "seconds_per_frame": per_frame, "rays_per_s": s.rays / wall,
+            "extrapolated_full_bake_frames": LIBRARY_FRAMES,
+            "extrapolated_full_bake_minutes": per_frame * LIBRARY_FRAMES / 60.0,
+            "cpu_seconds_per_frame": cpu / s.frames_baked, "threads": cores,
+            "idle_machine_seconds_per_frame": idle_per_frame,
+            "idle_machine_full_bake_minutes": idle_per_frame * LIBRARY_FRAMES / 60.0}
+
+
+def bench_crosscheck(character, motion, frames, n_points, spp):
+    """This bake against ``bake.crosscheck`` (numpy sampling + embreex) on ``n_points`` random
+    vertices of each of ``frames``."""
+    from . import ao
+    from .crosscheck import compare, embree_ao
+    from ..character.skinning import skin
+    eps = ao.mesh_epsilon(character.vertices)
+    verts, normals = skin(character, motion, frames=frames)
+    rng = np.random.default_rng(0)
+    parts = []
+    for f, key in enumerate(frames):
+        sel = rng.choice(character.n_vertices, min(n_points, character.n_vertices), replace=False)
+        a, sa = ao.vertex_ao(verts[f], normals[f], character.faces, spp, frame_key=int(key), epsilon=eps)
+        b, sb = embree_ao(verts[f], character.faces, verts[f][sel], normals[f][sel], spp, eps, seed=f)
+        parts.append((a[sel], sa[sel], b, sb))
+    out = compare(*(np.concatenate([p[k] for p in parts]) for k in range(4)))
+    return {"source": motion.source, "frames": [int(k) for k in frames], "spp": spp, **out}
