@@ -38,6 +38,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -99,7 +100,12 @@ class Dataset:
         missing = [k for k in SETTINGS if k not in settings]
         if missing:
             raise AomitsubaError(f"bake settings lack {', '.join(missing)}")
-        g = zarr.open_group(str(path), mode="w-", zarr_format=3)
+        # Built beside its destination and renamed into place: a crash leaves no half dataset.
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.creating-{os.getpid()}")
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        g = zarr.open_group(str(tmp), mode="w-", zarr_format=3)
         v, j, c = character.n_vertices, len(joints), chunk_frames
         spec = {"ao": ((v,), AO_DTYPE, np.nan), "std_error": ((v,), AO_DTYPE, np.nan),
                 "features": ((feature_dim,), "float32", np.nan),
@@ -109,14 +115,19 @@ class Dataset:
                 "source": ((), "int16", -1)}
         for name, (tail, dtype, fill) in spec.items():
             g.create_array(name, shape=(0, *tail), chunks=(c, *tail), dtype=dtype, fill_value=fill)
-        (path / "done").mkdir()
+        (tmp / "done").mkdir()
         attrs = {"format": FORMAT, "version": VERSION, "character": character.name,
                  "character_hash": character.content_hash, "n_vertices": int(v),
                  **{k: settings[k] for k in SETTINGS}, "joints": list(joints),
                  "feature_dim": int(feature_dim), "classes": [], "motions": [], "n_frames": 0,
                  "chunk_frames": int(c), "ao_dtype": AO_DTYPE, "versions": _versions()}
         g.attrs.update(attrs)
-        return cls(path, g, True)
+        try:
+            os.rename(tmp, path)
+        except OSError:  # someone else created it meanwhile
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise file_error(path, "already exists") from None
+        return cls.open(path, "r+")
 
     @classmethod
     def open(cls, path, mode: str = "r") -> "Dataset":
