@@ -30,7 +30,7 @@ def bake_command(
         variant: Optional[str] = typer.Option(None, help="Mitsuba variant (default: cuda_ad_rgb "
                                                          "with a GPU, else llvm_ad_rgb)"),
         max_distance: float = typer.Option(math.inf, help="max occluder distance (m)"),
-        ground: bool = typer.Option(False, help="add an occluding ground plane at z=0 (features "
+        ground: bool = typer.Option(False, help="add an occluding ground plane at the soles (features "
                                                 "then carry the root height)"),
         chunk_frames: int = typer.Option(16, help="frames per chunk (fixed at creation)"),
         workers: Optional[int] = typer.Option(None, help="bake on a local Dask cluster of N "
