@@ -217,7 +217,10 @@ def bake(character, motions: Sequence, out, spp: int, seed: int = 0, frames: str
     """Bake (or resume, or extend) ``out`` with ``motions`` (each restricted to ``frames``).
 
     Rerunning the same call resumes at the first unfinished chunk; adding motions appends
-    them; another character or other settings are refused.
+    them; another character or other settings are refused. A motion is identified by its
+    content over the selected frames, so other ``frames`` of a motion already in the dataset
+    are appended as another motion. One process at a time may plan a dataset (chunks may then
+    be baked by many, see ``bake.distributed``).
     """
     settings = bake_settings(character, spp, seed, sampler, replicates, variant, max_distance, ground)
     p = plan(character, motions, out, settings, frames, chunk_frames)
