@@ -16,6 +16,20 @@ def demo(out: Path = typer.Option(Path("reports/demo"), help="report folder"),
     run_demo(out, character, data=data, browser=browser)
 
 
+def bench(out: Path = typer.Option(Path("reports/bench"), help="writes OUT/bench.json and OUT/bench.md"),
+          character: str = typer.Option("makehuman", help="makehuman|procedural"),
+          dataset: Optional[Path] = typer.Option(None, help="baked dataset to time the fit on (e.g. the "
+                                                            "4130-frame training bake); default: a small "
+                                                            "bake made here"),
+          quick: bool = typer.Option(False, help="seconds, not minutes (small sizes; for tests)")) -> None:
+    """Every headline figure in one run: bake vs embreex, GT noise, fit, evaluation, size, Dask."""
+    from ..bench import run_bench
+    command = f"aomitsuba bench --out {out} --character {character}" \
+        + (f" --dataset {dataset}" if dataset else "") + (" --quick" if quick else "")
+    run_bench(out, character, dataset=dataset, quick=quick, command=command)
+
+
 def register(app: typer.Typer) -> None:
     """Add this stage's commands to the main app."""
     app.command("demo")(demo)
+    app.command("bench")(bench)
