@@ -128,22 +128,29 @@ def scene_path(name_or_path) -> Path:
     return SCENES_DIR / f"{name_or_path}.toml"
 
 
-def load_scene(name_or_path) -> Scene:
-    """Read and validate a scene file by name ("makehuman", "procedural") or path."""
+def read_toml(path: Path, text: str | None = None) -> dict:
+    """Parse a TOML file; syntax errors name the file and line."""
     try:
         import tomllib
     except ModuleNotFoundError:  # Python 3.10
         import tomli as tomllib
+    try:
+        return tomllib.loads(Path(path).read_text() if text is None else text)
+    except tomllib.TOMLDecodeError as e:
+        line = re.search(r"line (\d+)", str(e))
+        raise file_error(path, f"invalid TOML: {e}", int(line.group(1)) if line else None) from None
+    except OSError as e:
+        raise file_error(path, f"cannot read ({e.strerror})") from None
+
+
+def load_scene(name_or_path) -> Scene:
+    """Read and validate a scene file by name ("makehuman", "procedural") or path."""
     path = scene_path(name_or_path)
     if not path.is_file():
         known = sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
         raise file_error(path, f"no such scene file (known scenes: {', '.join(known)})")
     text = path.read_text()
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        line = re.search(r"line (\d+)", str(e))
-        raise file_error(path, f"invalid TOML: {e}", int(line.group(1)) if line else None) from None
+    data = read_toml(path, text)
 
     def fail(problem, key=None):
         return file_error(path, problem, _line_of(text, key) if key else None)

@@ -59,11 +59,16 @@ class Character:
 
 
 def load_character(name: str) -> Character:
-    """Load a character by name ("makehuman" needs `aomitsuba assets fetch` first)."""
+    """Load a character by name ("makehuman" needs `aomitsuba assets fetch` first) or from a
+    character TOML file (see :func:`aomitsuba.character.makehuman.load_character_file`)."""
     if name == "makehuman":
         from .makehuman import load_makehuman
         return load_makehuman()
     if name == "procedural":
         from .procedural import build_procedural
         return build_procedural()
-    raise AomitsubaError(f"unknown character {name!r} (choose from {', '.join(CHARACTERS)})")
+    if name.endswith(".toml"):
+        from .makehuman import load_character_file
+        return load_character_file(name)
+    raise AomitsubaError(f"unknown character {name!r} (choose from {', '.join(CHARACTERS)}, "
+                         "or a character .toml file)")

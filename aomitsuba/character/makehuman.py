@@ -190,8 +190,8 @@ def read_pose(path: Path, bone_names) -> np.ndarray:
     return out
 
 
-def _parse(paths: dict[str, Path]) -> dict[str, np.ndarray]:
-    obj_verts, faces = read_obj_group(paths[OBJ], BODY_GROUP)
+def _parse(paths: dict[str, Path], group: str = BODY_GROUP) -> dict[str, np.ndarray]:
+    obj_verts, faces = read_obj_group(paths[OBJ], group)
     source = np.unique(faces)
     remap = np.full(len(obj_verts), -1, np.int64)
     remap[source] = np.arange(len(source))
@@ -199,22 +199,53 @@ def _parse(paths: dict[str, Path]) -> dict[str, np.ndarray]:
     vertices = 0.1 * np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
     skel = read_rig(paths[RIG])
     weights = read_weights(paths[WEIGHTS], skel.names, source, len(obj_verts))
-    tpose = read_pose(paths[TPOSE], skel.names)
+    tpose = read_pose(paths[TPOSE], skel.names) if paths.get(TPOSE) else np.tile(np.eye(3), (len(skel), 1, 1))
     return {"vertices": vertices, "faces": remap[faces].astype(np.int32), "weights": weights,
             "tpose": tpose, "source_indices": source, "names": np.asarray(skel.names),
             "parents": skel.parents, "heads": skel.heads, "tails": skel.tails,
             "rest_rotations": skel.rest_rotations}
 
 
-@lru_cache(maxsize=1)
-def _load(key: tuple) -> Character:
-    data = _parse({name: asset_path(name) for name in (OBJ, RIG, WEIGHTS, TPOSE)})
+def _character(name: str, data: dict[str, np.ndarray]) -> Character:
     for a in data.values():
         a.flags.writeable = False  # shared between callers
     skel = Skeleton(tuple(str(n) for n in data["names"]), data["parents"], data["heads"],
                     data["tails"], data["rest_rotations"])
-    return Character("makehuman", data["vertices"], data["faces"], skel, data["weights"],
+    return Character(name, data["vertices"], data["faces"], skel, data["weights"],
                      data["tpose"], data["source_indices"])
+
+
+@lru_cache(maxsize=1)
+def _load(key: tuple) -> Character:
+    return _character("makehuman", _parse({name: asset_path(name) for name in (OBJ, RIG, WEIGHTS, TPOSE)}))
+
+
+def load_character_file(path) -> Character:
+    """A user's character described by a TOML file in the MakeHuman formats.
+
+    Keys (paths relative to the TOML file): ``obj`` (decimetres, Y up, like MakeHuman's
+    ``base.obj``), ``group`` (OBJ group of the skin, default "body"), ``rig`` (MakeHuman rig
+    JSON: bones with parent, head/tail ``default_position`` in metres Z up, roll), ``weights``
+    (MakeHuman weights JSON), optional ``tpose`` (MakeHuman pose JSON; default: the bind pose is
+    the T-pose). The character's name is the TOML path, so datasets and models find it again.
+    """
+    from ..scene import read_toml
+    path = Path(path)
+    spec = read_toml(path)
+    missing = [k for k in ("obj", "rig", "weights") if k not in spec]
+    if missing:
+        raise file_error(path, f"character file lacks {', '.join(missing)}")
+    paths = {OBJ: path.parent / spec["obj"], RIG: path.parent / spec["rig"],
+             WEIGHTS: path.parent / spec["weights"]}
+    if "tpose" in spec:
+        paths[TPOSE] = path.parent / spec["tpose"]
+    for p in paths.values():
+        if not p.exists():
+            raise file_error(path, f"{p}: no such file")
+    try:
+        return _character(str(path), _parse(paths, spec.get("group", BODY_GROUP)))
+    except ValueError as e:
+        raise AomitsubaError(f"{paths[RIG]}: {e}")
 
 
 def load_makehuman() -> Character:

@@ -1,0 +1,45 @@
+"""A user's character from a TOML file in the MakeHuman formats."""
+
+import json
+
+import numpy as np
+import pytest
+
+from aomitsuba.character import load_character
+from aomitsuba.errors import AomitsubaError
+
+
+def _write_character(tmp_path):
+    # A two-triangle strip skinned to a two-bone chain; OBJ in MakeHuman units (dm, Y up).
+    (tmp_path / "c.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 10 0\nv 1 10 0\ng body\nf 1 2 4 3\n")
+    rig = {"Hips": {"parent": "", "roll": 0.0, "head": {"default_position": [0, 0, 0]},
+                    "tail": {"default_position": [0, 0, 0.5]}},
+           "Spine": {"parent": "Hips", "roll": 0.0, "head": {"default_position": [0, 0, 0.5]},
+                     "tail": {"default_position": [0, 0, 1.0]}}}
+    (tmp_path / "rig.json").write_text(json.dumps(rig))
+    weights = {"weights": {"Hips": [[0, 1.0], [1, 1.0]], "Spine": [[2, 1.0], [3, 1.0]]}}
+    (tmp_path / "w.json").write_text(json.dumps(weights))
+    (tmp_path / "me.toml").write_text('obj = "c.obj"\nrig = "rig.json"\nweights = "w.json"\n')
+    return tmp_path / "me.toml"
+
+
+def test_custom_character_loads_in_metres_z_up(tmp_path):
+    ch = load_character(str(_write_character(tmp_path)))
+    assert ch.n_vertices == 4 and ch.faces.shape == (2, 3)
+    assert ch.skeleton.names == ("Hips", "Spine")
+    np.testing.assert_allclose(ch.vertices[2], [0.0, 0.0, 1.0])  # 10 dm up (Y) -> 1 m up (Z)
+    np.testing.assert_allclose(ch.weights.sum(1), 1.0)
+    np.testing.assert_allclose(ch.tpose, np.tile(np.eye(3), (2, 1, 1)))
+
+
+def test_custom_character_errors_name_the_file(tmp_path):
+    path = _write_character(tmp_path)
+    path.write_text('obj = "c.obj"\n')
+    with pytest.raises(AomitsubaError, match=r"me\.toml: character file lacks rig, weights"):
+        load_character(str(path))
+    path.write_text('obj = "nope.obj"\nrig = "rig.json"\nweights = "w.json"\n')
+    with pytest.raises(AomitsubaError, match="nope.obj: no such file"):
+        load_character(str(path))
+    path.write_text('obj = "c.obj"\nrig = [\n')
+    with pytest.raises(AomitsubaError, match=r"me\.toml:\d*:? ?invalid TOML"):
+        load_character(str(path))
