@@ -46,38 +46,38 @@ GT_SAMPLER = "sobol"  # the bake's default sampler: gt_mae_by_spp's first entry
 class BenchPlan:
     """Sizes of a bench run (frames are library frame counts unless stated)."""
 
-    ray_frames: int = 2            # frames for rays/s; each timed ray_repeats times per tracer
+    ray_frames: int = 3            # frames for rays/s; each timed ray_repeats times per tracer
     ray_repeats: int = 3
     gt_spp: int = 1024             # spp of the GT bake frame (rays/s and eval_vs_gt_frame)
-    noise_frames: int = 3
-    noise_vertices: int = 2000     # random vertices per frame for the noise figures
+    noise_frames: int = 4
+    noise_vertices: int = 3000     # random vertices per frame for the noise figures
     noise_spps: tuple = (64, 256, 1024, 4096)
     noise_ref_spp: int = 16384
     noise_samplers: tuple = (GT_SAMPLER, "independent")
-    noise_seeds: tuple = (0,)
-    fit_frames: int = 258          # frames of the on-the-fly bake when no dataset is given
+    noise_seeds: tuple = (0, 1)
+    fit_frames: int = 516          # frames of the on-the-fly bake when no dataset is given
     fit_spp: int = 16
-    eval_frames: int = 1024
+    eval_frames: int = 2048
     eval_repeats: int = 5
     dask_workers: int = 2
-    dask_frames: int = 32
+    dask_frames: int = 48
     dask_spp: int = 64
     dask_chunk_frames: int = 4
 
 
 FULL = BenchPlan()
 QUICK = BenchPlan(ray_frames=1, ray_repeats=1, gt_spp=64, noise_frames=1, noise_vertices=200,
-                  noise_spps=(16, 64, 256), noise_ref_spp=4096, fit_frames=40, fit_spp=8,
+                  noise_spps=(16, 64, 256), noise_ref_spp=4096, noise_seeds=(0,), fit_frames=40, fit_spp=8,
                   eval_frames=64, eval_repeats=2, dask_frames=8, dask_spp=16, dask_chunk_frames=2)
 
 
 # -- measurements ----------------------------------------------------------------------------
 
-def peak_rss_mib() -> dict:
-    """Maximum resident set size so far (MiB): this process, and its waited-for children."""
+def peak_rss_mib() -> float:
+    """Maximum resident set size of this process so far (MiB). Not of its children: a child's
+    ru_maxrss starts from its parent's at fork, so it says nothing about the Dask workers."""
     kib = 1024.0 if sys.platform != "darwin" else 1024.0 ** 2  # ru_maxrss: KiB on Linux, bytes on macOS
-    return {"self": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / kib, 1),
-            "children": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / kib, 1)}
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / kib, 1)
 
 
 def machine_info() -> dict:
@@ -146,6 +146,11 @@ def fit_data(character, motion, dataset, plan: BenchPlan, work: Path) -> tuple:
         if meta.get("character") not in (None, character.name):
             raise AomitsubaError(f"{dataset}: a dataset of {meta['character']!r}, the bench runs on "
                                  f"{character.name!r} (pass --character {meta['character']})")
+        if meta.get("character_hash") not in (None, character.content_hash) \
+                or meta["n_vertices"] != character.n_vertices:
+            raise AomitsubaError(f"{dataset}: baked from another version of {character.name!r} "
+                                 f"(hash {meta.get('character_hash')}, {meta['n_vertices']} vertices; "
+                                 f"loaded: {character.content_hash}, {character.n_vertices})")
         return x, a, seq, {"source": str(dataset), "frames": int(len(a)), "spp": meta.get("spp"),
                            "bake_seconds": None}
     stride = max(1, LIBRARY_FRAMES // plan.fit_frames)
@@ -213,7 +218,7 @@ def run_bench(out, character: str = "makehuman", dataset=None, quick: bool = Fal
     def done(tag) -> None:
         name, t = tag
         seconds[name] = round(time.perf_counter() - t, 2)
-        memory[name] = peak_rss_mib()["self"]
+        memory[name] = peak_rss_mib()
 
     tag = section("setup", "character and motion")
     char = load_character(character)
@@ -242,8 +247,6 @@ def run_bench(out, character: str = "makehuman", dataset=None, quick: bool = Fal
     tag = section("fit", "fit ClusteredAO(5, 5)")
     with tempfile.TemporaryDirectory(prefix="aomitsuba-bench-") as work:
         x, a, seq, data = fit_data(char, motion, dataset, plan, Path(work))
-    if a.shape[1] != char.n_vertices:
-        raise AomitsubaError(f"{dataset}: {a.shape[1]} vertices, {char.name} has {char.n_vertices}")
     t, c = time.perf_counter(), time.process_time()
     model = ClusteredAO(n_clusters=5, n_dims=5).fit(x, a, groups=seq)
     fit_s, fit_cpu = time.perf_counter() - t, time.process_time() - c
@@ -300,7 +303,7 @@ def run_bench(out, character: str = "makehuman", dataset=None, quick: bool = Fal
         "aoz_u8_bytes": u8, "aoz_u8_bytes_per_vertex": u8 / V,
         "dask": dask, "dask_speedup": dask["speedup"],
         "cuda": cuda,
-        "peak_rss_mib": peak_rss_mib()["self"], "peak_rss_mib_children": peak_rss_mib()["children"],
+        "peak_rss_mib": peak_rss_mib(),
         "peak_rss_mib_after": memory, "section_seconds": seconds,
         "seconds": round(time.perf_counter() - t_start, 1),
         "machine": {**machine_info(), "variant": variant,
@@ -380,13 +383,16 @@ def markdown(r: dict) -> str:
           f"- Model bytes: `aomitsuba.model.io.model_bytes` {r['model_bytes']:,} B; `.aoz` u8 "
           f"{r['aoz_u8_bytes']:,} B.",
           f"- Dask: start-up {dk['startup_seconds']:.1f} s (not in the rate), both sides warmed up; "
-          f"the two datasets are {'bit-identical' if dk['identical'] else '**NOT identical**'}. On "
-          f"{dk['cores']} cores about 1x is expected: the point is the path to many machines.",
+          f"the two datasets are {'bit-identical' if dk['identical'] else '**NOT identical**'}. The "
+          f"{dk['workers']} workers share the {dk['cores']} cores the single process uses (Dr.Jit "
+          "threads split between them), so any gain comes from one worker's serial Python work "
+          "(skinning, chunk writes) overlapping the other's tracing; the point is the path to many "
+          "machines.",
           "- CUDA: " + (r["cuda"]["skipped"] if "skipped" in r["cuda"] else
                         f"bake {_m(r['cuda']['bake_rays_per_s'])} rays/s, embreex (CPU) "
                         f"{_m(r['cuda']['embreex_rays_per_s'])}: {r['cuda']['ratio_bake_vs_embreex']:.2f}x."),
           "- Peak RSS after each section (MiB): " + ", ".join(f"{k} {v:,.0f}" for k, v in r["peak_rss_mib_after"].items())
-          + f"; largest Dask worker process {r['peak_rss_mib_children']:,.0f}.",
+          + " (this process; the Dask workers are not included).",
           "- Section seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in r["section_seconds"].items()) + ".", ""]
     return "\n".join(L)
 

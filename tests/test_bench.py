@@ -58,3 +58,23 @@ def test_missing_dataset_is_one_line_error(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "nope.zarr" in err and "no such dataset" in err and len(err.splitlines()) == 1
     assert not out.exists()
+
+
+def test_fit_data_from_a_dataset_checks_the_character(tmp_path):
+    import dataclasses
+
+    from aomitsuba.bake.bake import bake
+    from aomitsuba.bench import QUICK, fit_data
+    from aomitsuba.character import load_character
+    from aomitsuba.errors import AomitsubaError
+    from aomitsuba.motion.synth import synthesize
+    char = load_character("procedural")
+    bake(char, [synthesize(60, seed=0)], tmp_path / "ds", 8, frames="0:60:3")
+    x, a, seq, info = fit_data(char, None, tmp_path / "ds", QUICK, tmp_path)
+    assert a.shape == (20, char.n_vertices) and len(x) == len(seq) == 20
+    assert info["frames"] == 20 and info["spp"] == 8 and info["source"] == str(tmp_path / "ds")
+    with pytest.raises(AomitsubaError, match="a dataset of 'procedural'"):
+        fit_data(dataclasses.replace(char, name="makehuman"), None, tmp_path / "ds", QUICK, tmp_path)
+    moved = dataclasses.replace(char, vertices=char.vertices + 0.01)
+    with pytest.raises(AomitsubaError, match="another version"):
+        fit_data(moved, None, tmp_path / "ds", QUICK, tmp_path)
