@@ -87,8 +87,26 @@ def run(argv=None) -> int:
     print(f"fit: {model_path} K={args.clusters} D={args.dims} {model_bytes(model):,} bytes on "
           f"{int(train.sum())} training frames ({model.meta_['fit_seconds']:.1f} s)", file=sys.stderr)
 
+    out.mkdir(parents=True, exist_ok=True)
+    _write_readme(out, scene, ds_path, model_path, argv if argv is not None else sys.argv[1:])
     return cli_main(["validate", str(model_path), str(ds_path), "--out", str(out), "--scene", str(scene.path),
                      "--test-fraction", str(args.test_fraction), *validate_args])
+
+
+def _write_readme(out: Path, scene, ds_path: Path, model_path: Path, argv) -> None:
+    """OUT/README.md: what the folder is and the command that regenerates it (atomic write)."""
+    import os
+    import shlex
+    cmd = "python scripts/validate_pipeline.py " + " ".join(shlex.quote(a) for a in argv)
+    text = (f"# Validation report: scene {scene.name}\n\n"
+            f"Open `report.html` (self-contained: `img/`, `metrics.json`, `screenshot.png` of it in headless "
+            f"Chromium). Regenerate everything (bake resumes or reuses `{ds_path}`; extra bakes are cached in "
+            f"`_work/`, not committed) from the repository root with\n\n```\n{cmd}\n```\n\n"
+            f"The model (`{model_path}`) is fitted on the training sequences of the same hold-out split the "
+            "report tests on. Thresholds and their justification: `aomitsuba/validate/thresholds.py`.\n")
+    tmp = out / "README.md.tmp"
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, out / "README.md")
 
 
 def main(argv=None) -> int:

@@ -103,3 +103,40 @@ def test_wrong_character_model_is_refused(data, tmp_path, capsys):
     save_model(m, tmp_path / "small.npz")
     rc = main(["validate", str(tmp_path / "small.npz"), str(data / "ds.zarr"), "--out", str(tmp_path / "r")])
     assert rc == 1 and "vertices" in capsys.readouterr().err
+
+
+def test_error_regions_names_the_dominant_bones():
+    import numpy as np
+
+    from aomitsuba.validate.report import error_regions
+    err = np.zeros(100)
+    err[:4] = [0.5, 0.4, 0.3, 0.2]  # the top 4 % of vertices
+    weights = np.zeros((100, 3))
+    weights[:, 0] = 1.0
+    weights[:3, :] = [0, 1, 0]
+    weights[3, :] = [0, 0.2, 0.8]
+    r = error_regions(err, weights, ["Hips", "LeftArm", "RightArm"], top=0.04)
+    assert r[0][0] == "LeftArm" and r[0][1] == 0.75 and r[0][2] == pytest.approx(0.4)
+    assert r[1][0] == "RightArm" and r[1][1] == 0.25 and r[1][2] == pytest.approx(0.2)
+
+
+def test_pipeline_script_reuses_the_dataset(data):
+    """scripts/validate_pipeline.py: bake (resumed: nothing left to do), fit on the training
+    sequences, validate; writes the README with the regenerating command."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "validate_pipeline.py"
+    spec = importlib.util.spec_from_file_location("validate_pipeline", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = data / "rep_pipe"
+    argv = ["procedural", "--out", str(out), "--dataset", str(data / "ds.zarr"), "--motion", "synth:1800:0",
+            "--frames", "::9", "--spp", "64", "--clusters", "5", "--dims", "5",
+            *[a for a in SMALL if a not in ("--scene", "procedural")], "--no-browser"]
+    rc = mod.main(argv)
+    m = json.loads((out / "metrics.json").read_text())
+    assert rc in (0, 1) and m["model"]["fitted_on_test_frames"] is False  # fitted on the split
+    assert m["model"]["meta"]["train_frames"] == m["data"]["train_frames"]
+    assert "validate_pipeline.py procedural" in (out / "README.md").read_text()
+    assert mod.main(["no-such-scene"]) == 1  # a one-line error, no traceback

@@ -61,6 +61,8 @@ def validate(
         tiny_multiples: str = typer.Option("1,2,4,8", help="clusters per motion class, tiny-cluster study"),
         timing_repeats: int = typer.Option(3, help="repeats of each timing (best is kept)"),
         browser: bool = typer.Option(True, help="open the report in headless Chromium: check images, screenshot"),
+        work: Optional[Path] = typer.Option(None, help="cache of extra bakes and renders (default OUT/_work); "
+                                                       "reports of other models on the same dataset can share it"),
 ) -> None:
     """Validate a model against a dataset: HTML report, metrics.json; exit 1 when a threshold fails."""
     from ..validate.inputs import load_inputs
@@ -77,7 +79,7 @@ def validate(
                         timing_repeats=timing_repeats, browser=browser,
                         cameras=tuple(c.strip() for c in cameras.split(",") if c.strip()) if cameras else ())
     settings.check()
-    inputs = load_inputs(model, ds, scene, work=out / "_work")
+    inputs = load_inputs(model, ds, scene, work=work or out / "_work")
     command = _command_line(locals())
     metrics = run_validation(inputs, out, settings, limits, command=command)
     failed = [n for n, v in metrics["thresholds"].items() if v["passed"] is False]

@@ -725,11 +725,71 @@ def _stability(ctx, values, sections):
 
 # -- the page ----------------------------------------------------------------------------------
 
+def _esc(text: str) -> str:
+    import html
+    return html.escape(text)
+
+
+def error_regions(vertex_err: np.ndarray, weights: np.ndarray, names, top: float = 0.02, n: int = 3):
+    """Where the largest errors sit: the bones that dominate the skin weights of the ``top``
+    fraction of vertices by error. Returns [(bone, share of those vertices, their mean error)]."""
+    k = max(1, int(round(top * len(vertex_err))))
+    idx = np.argsort(vertex_err)[-k:]
+    bone = np.asarray(weights)[idx].argmax(axis=1)
+    out = []
+    for b, c in zip(*np.unique(bone, return_counts=True)):
+        out.append((str(names[b]), c / k, float(vertex_err[idx][bone == b].mean())))
+    return sorted(out, key=lambda t: -t[1])[:n]
+
+
+def _findings(ctx) -> list[str]:
+    """A few sentences that say where and why the model errs, from the measurements."""
+    acc, st, inp = ctx.metrics["accuracy"], ctx.metrics.get("stability", {}), ctx.inp
+    vr = acc["vs_reference"]
+    out = [f"Held-out error {fmt(vr['refit'])} per vertex against the {ctx.s.ref_spp}-spp reference (model as "
+           f"given {fmt(vr['model'])}); the static baseline {fmt(vr['static'])}; the dataset's own "
+           f"{inp.spp}-spp GT is {fmt(vr['dataset_gt'])} from the reference, a floor no model fitted to it can "
+           "be expected to beat by much."]
+    pc = acc["per_class"]
+    worst_c = max(pc, key=pc.get)
+    w = ctx.worst["row"]
+    out.append(f"Worst motion class: {worst_c} ({fmt(pc[worst_c])}; best {min(pc, key=pc.get)} "
+               f"{fmt(min(pc.values()))}). Worst test frame: {w} ({inp.labels[w]}), shown under Image comparisons.")
+    regions = error_regions(ctx.accuracy["err"].mean(axis=0), inp.character.weights, inp.character.skeleton.names)
+    out.append("The largest per-vertex errors (top 2 % of vertices) are skinned mostly to "
+               + ", ".join(f"{b} ({100 * sh:.0f} %, mean {fmt(e)})" for b, sh, e in regions)
+               + ": where limbs fold against the body, AO changes fastest with pose (see the painted body).")
+    views = ctx.metrics["views"]["mean"]
+    if "gt_vs_reference" in views:
+        out.append(f"In image space the model adds {fmt(views['model_vs_gt']['mae'])} (a) to the "
+                   f"{fmt(views['gt_vs_reference']['mae'])} (b) that storing AO per vertex costs against "
+                   f"per-pixel tracing; end to end (c) {fmt(views['model_vs_reference']['mae'])}.")
+    ho = st.get("held_out_class")
+    if ho:
+        c = ho["worst_class"]
+        v = ho["classes"][c]
+        out.append(f"Unseen motion is the weak spot: with {c} left out of training its error grows "
+                   f"{fmt(v['ratio'], 2)}x to {fmt(v['held_out'])}"
+                   + (f", worse than the static baseline ({fmt(vr['static'])})." if v["held_out"] > vr["static"]
+                      else "."))
+    tr = st.get("transitions", {})
+    if tr.get("pop") is not None:
+        out.append(f"Cluster switches: pop {fmt(tr['pop'], 3)} with blending, {fmt(tr['pop_without_blending'], 3)} "
+                   f"without ({tr['switches']} switches in the test sequences).")
+    ex = st.get("extrapolation")
+    if ex:
+        out.append(f"Poses far from every cluster err more: the farthest 10 % have {fmt(ex['far_near_ratio'], 2)}x "
+                   f"the error of the nearest half (rank correlation {fmt(ex['spearman'], 2)}).")
+    return out
+
+
 def _write_page(ctx, verdict, passed, sections, command):
     page = ctx.page
     d, m = ctx.metrics["data"], ctx.metrics["model"]
     page.banner(passed, ("PASS" if passed else "FAIL") + f": {sum(v['passed'] is False for v in verdict.values())} "
                 f"of {len(verdict)} thresholds failed")
+    page.h2("Findings", "findings")
+    page.raw("<ul>" + "".join(f"<li>{_esc(x)}</li>" for x in _findings(ctx)) + "</ul>")
     page.h2("Thresholds", "thresholds")
     rows, cls = [], []
     for name, v in verdict.items():
