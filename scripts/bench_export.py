@@ -63,7 +63,7 @@ def synthetic_datasets(folder: Path, n_vertices: int, seed: int = 0) -> tuple[Pa
 
 
 def run(train: Path, test: Path, clusters, dims, work: Path, shader_frames: int) -> dict:
-    xtr, atr, _, _, _, mtr = load_training_data(train)
+    xtr, atr, _, _, seq, mtr = load_training_data(train)
     xte, ate, ste, _, _, mte = load_training_data(test)
     V = atr.shape[1]
     noise = float(np.nanmean(ste)) if np.isfinite(ste).any() else None
@@ -71,7 +71,7 @@ def run(train: Path, test: Path, clusters, dims, work: Path, shader_frames: int)
     for K in clusters:
         for D in dims:
             t0 = time.perf_counter()
-            model = ClusteredAO(n_clusters=K, n_dims=D).fit(xtr, atr)
+            model = ClusteredAO(n_clusters=K, n_dims=D).fit(xtr, atr, groups=seq)  # ridge by sequence CV
             fit_s = time.perf_counter() - t0
             ref = model.predict(xte)
             e32 = float(np.abs(ref.astype(np.float64) - ate).mean())
