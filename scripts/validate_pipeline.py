@@ -89,7 +89,7 @@ def run(argv=None) -> int:
 
     out.mkdir(parents=True, exist_ok=True)
     _write_readme(out, scene, ds_path, model_path, argv if argv is not None else sys.argv[1:])
-    return cli_main(["validate", str(model_path), str(ds_path), "--out", str(out), "--scene", str(scene.path),
+    return cli_main(["validate", str(model_path), str(ds_path), "--out", str(out), "--scene", args.scene,
                      "--test-fraction", str(args.test_fraction), *validate_args])
 
 

@@ -250,7 +250,10 @@ def _accuracy(ctx, values, sections):
     refit = clone(model).fit(inp.features[train], inp.ao[train])
     fit_s = time.perf_counter() - t0
     static = StaticAO().fit(inp.features[train], inp.ao[train])
-    held, static_err = _mae(refit.predict(xt), at), _mae(static.predict(xt), at)
+    static_pred = static.predict(xt)
+    held, static_err = _mae(refit.predict(xt), at), _mae(static_pred, at)
+    static_per_class = {c: _mae(static_pred[inp.labels[test] == c], at[inp.labels[test] == c])
+                        for c in per_class}
     # against the reference bake (its noise is far below the dataset GT's): the thresholds
     xr, ref = inp.features[ctx.ref["rows"]], ctx.ref["ao"]
     vs_ref = {"model": _mae(model.predict(xr), ref), "refit": _mae(refit.predict(xr), ref),
@@ -276,7 +279,8 @@ def _accuracy(ctx, values, sections):
     switches = np.r_[False, (nearest[1:] != nearest[:-1]) & (seq_t[1:] == seq_t[:-1])]
     ctx.metrics["accuracy"] = {"model_on_test": vm, "per_class": per_class,
                                "refit_on_train": {"mae": held, "fit_seconds": fit_s},
-                               "static_on_test": {"mae": static_err}, "vs_reference": vs_ref,
+                               "static_on_test": {"mae": static_err, "per_class": static_per_class},
+                               "vs_reference": vs_ref,
                                "worst_frames": [int(i) for i in np.flatnonzero(test)[np.argsort(frame_err)[-5:][::-1]]]}
     values["vertex_mae"] = vs_ref["model"]
     values["heldout_vertex_mae"] = vs_ref["refit"]
@@ -753,25 +757,27 @@ def _findings(ctx) -> list[str]:
     pc = acc["per_class"]
     worst_c = max(pc, key=pc.get)
     w = ctx.worst["row"]
-    out.append(f"Worst motion class: {worst_c} ({fmt(pc[worst_c])}; best {min(pc, key=pc.get)} "
-               f"{fmt(min(pc.values()))}). Worst test frame: {w} ({inp.labels[w]}), shown under Image comparisons.")
+    out.append(f"Against the dataset GT, the worst motion class is {worst_c} ({fmt(pc[worst_c])}; best "
+               f"{min(pc, key=pc.get)} {fmt(min(pc.values()))}); the worst test frame {w} ({inp.labels[w]}) is "
+               "shown under Image comparisons.")
     regions = error_regions(ctx.accuracy["err"].mean(axis=0), inp.character.weights, inp.character.skeleton.names)
     out.append("The largest per-vertex errors (top 2 % of vertices) are skinned mostly to "
                + ", ".join(f"{b} ({100 * sh:.0f} %, mean {fmt(e)})" for b, sh, e in regions)
-               + ": where limbs fold against the body, AO changes fastest with pose (see the painted body).")
+               + " (bone of the largest skin weight; see the painted body).")
     views = ctx.metrics["views"]["mean"]
     if "gt_vs_reference" in views:
-        out.append(f"In image space the model adds {fmt(views['model_vs_gt']['mae'])} (a) to the "
-                   f"{fmt(views['gt_vs_reference']['mae'])} (b) that storing AO per vertex costs against "
-                   f"per-pixel tracing; end to end (c) {fmt(views['model_vs_reference']['mae'])}.")
+        out.append(f"Image MAE: model vs GT raster (a) {fmt(views['model_vs_gt']['mae'])}; GT per-vertex raster vs "
+                   f"Mitsuba per-pixel AO (b) {fmt(views['gt_vs_reference']['mae'])}, the cost of storing AO per "
+                   f"vertex at all; end to end (c) {fmt(views['model_vs_reference']['mae'])}.")
     ho = st.get("held_out_class")
     if ho:
         c = ho["worst_class"]
         v = ho["classes"][c]
-        out.append(f"Unseen motion is the weak spot: with {c} left out of training its error grows "
-                   f"{fmt(v['ratio'], 2)}x to {fmt(v['held_out'])}"
-                   + (f", worse than the static baseline ({fmt(vr['static'])})." if v["held_out"] > vr["static"]
-                      else "."))
+        sc = acc["static_on_test"]["per_class"].get(c)
+        cmp = "" if sc is None else (f", {'worse than' if v['held_out'] > sc else 'still better than'} the "
+                                     f"static baseline on those frames ({fmt(sc)})")
+        out.append(f"Unseen motion is the weak spot: with {c} left out of training its error (vs the dataset "
+                   f"GT) grows {fmt(v['ratio'], 2)}x to {fmt(v['held_out'])}{cmp}.")
     tr = st.get("transitions", {})
     if tr.get("pop") is not None:
         out.append(f"Cluster switches: pop {fmt(tr['pop'], 3)} with blending, {fmt(tr['pop_without_blending'], 3)} "

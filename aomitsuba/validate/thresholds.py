@@ -7,36 +7,41 @@ Each threshold has a fixed direction (``max``: the measured value must be <= the
     pop = 2.0
 
 Why these defaults (AO is in [0,1]). Measured on the MakeHuman report (reports/validate-makehuman:
-13,380 vertices, 1,033 synthetic frames at 256 spp, 15 held-out sequences, ClusteredAO K=10 D=10
-fitted on the training sequences; the reference: 24 test frames at 4096 spp, mean std error
-0.0011) and on the small procedural test data (200 frames at 64 spp):
+13,380 vertices, 1,033 synthetic frames at 256 spp, 15 held-out sequences; ClusteredAO K=10 D=10
+fitted on the training sequences; reference: 24 test frames at 4096 spp, mean std error 0.0011),
+the static baseline validated the same way on the same dataset, and the small procedural test
+data (200 frames at 64 spp):
 
 - ``vertex_mae`` 0.02 / ``heldout_vertex_mae`` 0.02: mean |AO error| per vertex against the
   reference bake of held-out test frames, of the model as given and of its configuration refitted
-  on the training sequences only. MakeHuman: K10 D10 0.0098, static 0.037 (the pose-dependent AO
-  it ignores); 0.02 sits between them (their geometric mean is 0.019) and is about 2.5 grey levels
+  on the training sequences only. MakeHuman: K10 D10 0.0082, static 0.034 (the pose-dependent AO
+  it ignores); 0.02 sits between them (their geometric mean is 0.017) and is about 2.5 grey levels
   of 8-bit sRGB in mid-tones. The 256-spp GT itself is 0.0069 from the reference.
 - ``static_ratio`` 0.5: the refitted model's error over the static baseline's on the same
-  frames (MakeHuman 0.26; the static baseline is 1 by definition): a pose-dependent model must
+  frames (MakeHuman 0.24; the static baseline is 1 by definition): a pose-dependent model must
   remove at least half of the error of ignoring the pose.
 - ``image_mae`` 0.02: mean image MAE (a), model raster vs GT raster over the validation views
-  (MakeHuman 0.0125; (b), the per-vertex storage floor against Mitsuba's per-pixel AO, 0.0089).
+  (MakeHuman: K10 D10 0.012, static 0.061; (b), GT per-vertex raster vs Mitsuba's per-pixel AO --
+  the floor of any per-vertex model -- 0.0092).
 - ``camera_iou`` 0.98: silhouettes of the raster and Mitsuba's reference (MakeHuman 0.9998, the
   procedural scene 0.9995-1.0; a mirrored or flipped camera gives < 0.95).
 - ``pop`` 1.5: change of the model's AO across cluster switches relative to GT's, over the same
-  ratio elsewhere (1 = no pop). MLS blending: MakeHuman 1.11, procedural 0.89-1.29; the same
-  clusters without blending: 1.21 and 2.75.
+  ratio elsewhere (1 = no pop). MLS blending: MakeHuman 1.12, procedural 0.89-1.29; the same
+  clusters without blending: 1.23 and 2.75.
 - ``held_out_class`` 5.0: error on a motion class left out of training over its in-class error.
-  MakeHuman: 1.7 (walk) to 3.8 (reach). Unseen motion is extrapolation; note that already at
-  ~3x (0.012 -> 0.037) the model is no better there than the static baseline.
+  MakeHuman: 1.8 (walk) to 3.5 (crouch). Unseen motion is extrapolation; at these ratios the
+  model is already about as bad there as the static baseline (the report says which).
 - ``noise_degradation`` 2.0: held-out error of a model fitted on 64-spp GT over one fitted on
-  1024-spp GT (MakeHuman 1.50: 0.0133 vs 0.0088; the 64-spp data itself is 0.018 off).
+  1024-spp GT (MakeHuman 1.54: 0.0117 vs 0.0076, while the 64-spp data itself is 0.018 off).
 - ``extrapolation`` 3.0: error of the 10 % test poses farthest from any cluster over the nearest
-  50 % (MakeHuman 2.0, Spearman 0.41).
+  50 % (MakeHuman 1.9, Spearman 0.38; static 1.9).
 - ``grid_best_ratio`` 1.5: the model's configuration against the best of the clusters x dims
-  grid, refitted alike (MakeHuman 1.09: K10 D10 0.0098, best K10 D15 0.0090).
+  grid, refitted alike (MakeHuman: K10 D10 1.19, best K15 D15 0.0069; static 4.9).
 - ``tiny_clusters`` 1.25: error with 8x more clusters than motion classes over error with one
-  cluster per class (MakeHuman 0.69, procedural 0.64: more, smaller clusters still help here).
+  cluster per class (MakeHuman 0.66, procedural 0.64: more, smaller clusters still help here).
+
+The static baseline on MakeHuman fails vertex_mae, heldout_vertex_mae, static_ratio, image_mae
+and grid_best_ratio; the K10 D10 model passes all eleven.
 """
 
 from __future__ import annotations
