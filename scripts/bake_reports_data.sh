@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Bakes the MakeHuman datasets behind the committed reports (Table 1, export, validation).
+# Resumable: rerun to continue. About 20-30 min on an idle 2-core machine.
+#   train: the default 4130-frame synthetic library (seed 0) at 128 spp (least squares averages
+#          the noise; the fit sees 4130 frames, as in the paper)
+#   test:  held-out sequences (a library synthesized with seed 1), every 14th frame, 4096 spp
+set -euo pipefail
+cd "$(dirname "$0")/.."
+A=${AOMITSUBA:-.venv/bin/aomitsuba}
+D=${DATA:-data}
+$A assets fetch
+$A bake --character makehuman --motion synth:4130:1 --frames 0:4130:14 --spp 4096 --out "$D/mh_test4096.zarr"
+$A bake --character makehuman --motion synth:4130:0 --spp 128 --out "$D/mh_train128.zarr"
