@@ -74,7 +74,7 @@ def run(argv=None) -> int:
         raise AomitsubaError(f"{ds_path}: no class has two sequences to hold one out; bake more frames")
     t0 = time.perf_counter()
     model = ClusteredAO(n_clusters=args.clusters, n_dims=args.dims, n_blend=args.blend)
-    model.fit(ds.features[train], ds.ao[train])
+    model.fit(ds.features[train], ds.ao[train], groups=ds.sequence[train])  # ridge by sequence CV
     a = ds.attrs
     model.meta_ = {"train_dataset": str(ds_path), "character": a["character"],
                    "character_hash": a["character_hash"], "n_vertices": int(a["n_vertices"]),
