@@ -7,8 +7,11 @@ DS and DS_TEST are baked datasets (zarr, or the .npz of `aomitsuba dataset expor
 same character; DS_TEST must hold sequences not in DS, baked at >= 4096 spp (--min-test-spp).
 For every (clusters, dims) in {5,10,15}^2 a ClusteredAO is fitted on DS and scored (mean abs
 error over all test frames and vertices) on DS_TEST; the same clusters without blending give
-the nearest-cluster baseline; static and global-linear baselines are fitted once. Writes
-OUT.md and OUT.json (OUT defaults to reports/table1).
+the nearest-cluster baseline; static and global-linear baselines are fitted once. Every
+(clusters, dims) is also fitted with ``reduction="rrr"`` (reduced-rank regression instead of
+the paper's PCA; same state and bytes): the "error (MLS, RRR)" column. Features are centred
+only (ClusteredAO's default ``feature_scaling="none"``). Writes OUT.md and OUT.json (OUT
+defaults to reports/table1).
 """
 
 from __future__ import annotations
@@ -68,13 +71,18 @@ def run(train_path, test_path, grid=GRID, min_test_spp: int = 4096, seed: int = 
             nearest = copy.copy(model)
             nearest.n_blend = 1        # the same clusters and fits, no blending
             nbytes = model_bytes(model)
+            rrr, rrr_secs = _fit(ClusteredAO(n_clusters=k, n_dims=d, random_state=seed,
+                                             reduction="rrr"), xtr, atr, seq)
             pe, pmb = PAPER.get((k, d), (None, None))
             rows.append({"clusters": k, "dims": d, "mean_abs_error": _score(model, xte, ate),
-                         "nearest_cluster_error": _score(nearest, xte, ate), "bytes": nbytes,
+                         "nearest_cluster_error": _score(nearest, xte, ate),
+                         "rrr_mean_abs_error": _score(rrr, xte, ate), "rrr_fit_seconds": rrr_secs,
+                         "bytes": nbytes,
                          "mb": nbytes / 1e6, "bytes_per_vertex": nbytes / v,
                          "fit_seconds": secs, "paper_error": pe, "paper_mb": pmb})
-            print(f"  ({k},{d}): {rows[-1]['mean_abs_error']:.5f} {nbytes / 1e6:.2f} MB "
-                  f"{secs:.1f} s", file=sys.stderr)
+            print(f"  ({k},{d}): {rows[-1]['mean_abs_error']:.5f} (rrr "
+                  f"{rows[-1]['rrr_mean_abs_error']:.5f}) {nbytes / 1e6:.2f} MB {secs:.1f} s",
+                  file=sys.stderr)
     baselines = []
     for name, est in (("static", StaticAO()), ("global-linear", GlobalLinearAO())):
         model, secs = _fit(est, xtr, atr, seq)
@@ -102,13 +110,17 @@ def markdown(res: dict) -> str:
            f"{res['features']} pose features.", "",
            "Errors are mean abs AO error over all test frames and vertices against the test GT; "
            "an error near the GT noise is limited by the GT, not the model. Sizes: float32 arrays "
-           "a renderer needs (`aomitsuba.model.io.model_bytes`).", "",
-           "| clusters | dims | error (MLS) | error (nearest cluster) | MB | bytes/vertex | fit s "
-           "| paper error | paper MB |", "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+           "a renderer needs (`aomitsuba.model.io.model_bytes`). Pose features are centred, not "
+           "z-scored (`feature_scaling=\"none\"`). \"MLS\" is the paper's method (per-cluster PCA); "
+           "\"MLS, RRR\" replaces the PCA by reduced-rank regression (the dims that best predict "
+           "AO; same size; `reduction=\"rrr\"`, see `aomitsuba/model/clustered.py`).", "",
+           "| clusters | dims | error (MLS) | error (nearest cluster) | error (MLS, RRR) | MB "
+           "| bytes/vertex | fit s | fit s (RRR) | paper error | paper MB |",
+           "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in res["grid"]:
         out.append(f"| {r['clusters']} | {r['dims']} | {r['mean_abs_error']:.4f} | "
-                   f"{r['nearest_cluster_error']:.4f} | {r['mb']:.2f} | {r['bytes_per_vertex']:.0f} | "
-                   f"{r['fit_seconds']:.1f} | {_f(r['paper_error'], '.3f')} | {_f(r['paper_mb'], '.1f')} |")
+                   f"{r['nearest_cluster_error']:.4f} | {r['rrr_mean_abs_error']:.4f} | {r['mb']:.2f} | "
+                   f"{r['bytes_per_vertex']:.0f} | {r['fit_seconds']:.1f} | {r['rrr_fit_seconds']:.1f} | {_f(r['paper_error'], '.3f')} | {_f(r['paper_mb'], '.1f')} |")
     out += ["", "| baseline | error | MB | bytes/vertex | fit s |", "|---|---:|---:|---:|---:|"]
     for b in res["baselines"]:
         out.append(f"| {b['method']} | {b['mean_abs_error']:.4f} | {b['mb']:.2f} | "

@@ -112,6 +112,8 @@ def test_sample_weight_zero_drops_frames():
     ({"n_clusters": 0}, "n_clusters must be a positive integer"),
     ({"n_blend": 0}, "n_blend"),
     ({"ridge": -1.0}, "ridge"),
+    ({"feature_scaling": "minmax"}, "feature_scaling must be one of none, std"),
+    ({"reduction": "ica"}, "reduction must be one of pca, rrr"),
 ])
 def test_bad_parameters_are_clear_errors(kwargs, match):
     rng = np.random.default_rng(0)
@@ -158,3 +160,33 @@ def test_clamp_margin_widens_the_range():
     np.testing.assert_allclose(wide.y_hi_ - wide.y_lo_, 2.0 * (tight.y_hi_ - tight.y_lo_), rtol=1e-5, atol=1e-6)
     with pytest.raises(AomitsubaError, match="y_margin"):
         ClusteredAO(3, 2, y_margin=-0.1).fit(x, ao)
+
+
+def test_feature_scaling_none_centres_only_and_std_zscores():
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(200, 4)) * np.array([1.0, 0.01, 3.0, 0.0])
+    ao = 0.5 + 0.1 * np.tanh(x[:, :1]) + np.zeros((1, 6))
+    plain = ClusteredAO(n_clusters=2, n_dims=2).fit(x, ao)
+    assert np.array_equal(plain.feature_scale_, np.ones(4, np.float32))
+    np.testing.assert_allclose(plain.feature_mean_, x.mean(0), atol=1e-6)
+    z = ClusteredAO(n_clusters=2, n_dims=2, feature_scaling="std").fit(x, ao)
+    np.testing.assert_allclose(z.feature_scale_, [*x.std(0)[:3], 1.0], rtol=1e-5)
+
+
+def test_rrr_finds_the_low_variance_direction_that_drives_ao():
+    # AO depends only on feature 1 (small spread); feature 0 varies 30x more and is irrelevant.
+    # PCA to 1 dim keeps feature 0 and loses the signal; reduced-rank regression keeps feature 1.
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(300, 3)) * np.array([3.0, 0.1, 1.0])
+    ao = 0.5 + np.outer(x[:, 1], np.linspace(0.5, 1.5, 8))
+    groups = np.repeat(np.arange(6), 50)
+    pca = ClusteredAO(n_clusters=1, n_dims=1, y_margin=None).fit(x, ao, groups=groups)
+    rrr = ClusteredAO(n_clusters=1, n_dims=1, y_margin=None, reduction="rrr").fit(x, ao, groups=groups)
+    np.testing.assert_allclose(np.abs(rrr.pca_components_[0, 0]), [0, 1, 0], atol=1e-3)
+    assert np.abs(rrr.predict(x) - ao).max() < 1e-3
+    assert np.abs(pca.predict(x) - ao).mean() > 20 * np.abs(rrr.predict(x) - ao).mean()
+    again = ClusteredAO(n_clusters=3, n_dims=2, reduction="rrr").fit(x, ao, groups=groups)
+    comps = again.pca_components_.astype(np.float64)
+    for k in range(3):   # orthonormal rows, as the state contract says
+        dk = again.n_dims_[k]
+        np.testing.assert_allclose(comps[k, :dk] @ comps[k, :dk].T, np.eye(dk), atol=1e-5)

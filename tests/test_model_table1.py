@@ -42,7 +42,8 @@ def test_table1_on_a_tiny_synthetic_dataset(tmp_path, sets):
     assert 0 < r55["mean_abs_error"] < res["baselines"][0]["mean_abs_error"]
     assert r55["bytes_per_vertex"] == pytest.approx(r55["bytes"] / 60)
     md = out.with_suffix(".md").read_text()
-    assert "| 15 | 15 |" in md and "global-linear" in md and "nearest cluster" in md
+    assert 0 < r55["rrr_mean_abs_error"] < res["baselines"][0]["mean_abs_error"]
+    assert "| 15 | 15 |" in md and "global-linear" in md and "nearest cluster" in md and "MLS, RRR" in md
 
 
 def test_table1_refuses_a_noisy_test_set(tmp_path, sets, capsys):

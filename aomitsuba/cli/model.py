@@ -20,12 +20,14 @@ def _ints(text: str, what: str) -> tuple[int, ...]:
         raise AomitsubaError(f"{what} must be comma-separated integers, got {text!r}") from None
 
 
-def _estimator(method: str, clusters: int, dims: int, blend: int, seed: int):
+def _estimator(method: str, clusters: int, dims: int, blend: int, seed: int, reduction: str = "pca"):
     from .. import model as m
     if method == "clustered":
-        return m.ClusteredAO(n_clusters=clusters, n_dims=dims, n_blend=blend, random_state=seed)
+        return m.ClusteredAO(n_clusters=clusters, n_dims=dims, n_blend=blend, random_state=seed,
+                             reduction=reduction)
     if method == "nearest-cluster":
-        return m.NearestClusterAO(n_clusters=clusters, n_dims=dims, random_state=seed)
+        return m.NearestClusterAO(n_clusters=clusters, n_dims=dims, random_state=seed,
+                                  reduction=reduction)
     if method == "global-linear":
         return m.GlobalLinearAO()
     if method == "static":
@@ -52,6 +54,8 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         clusters: int = typer.Option(5, help="k-means clusters K"),
         dims: int = typer.Option(5, help="PCA dims per cluster D"),
         blend: int = typer.Option(3, help="clusters blended per pose (clustered only)"),
+        reduction: str = typer.Option("pca", help="per-cluster reduction: pca (the paper's) | rrr "
+                                                  "(reduced-rank regression)"),
         auto: bool = typer.Option(False, "--auto", help="search clusters x dims for the smallest model"),
         max_error: float = typer.Option(None, help="--auto: budget on CV mean abs error"),
         max_bytes: int = typer.Option(None, help="--auto: budget on model bytes"),
@@ -72,7 +76,7 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         sel = select_model(features, ao, sequence, max_error, max_bytes,
                            clusters=_ints(grid_clusters, "--grid-clusters"),
                            dims=_ints(grid_dims, "--grid-dims"), n_folds=folds, labels=labels,
-                           n_blend=blend, random_state=seed)
+                           n_blend=blend, random_state=seed, reduction=reduction)
         _print_table(sel.table)
         if sel.model is None:
             raise AomitsubaError(f"{ds}: no model in the grid meets --max-error {max_error}"
@@ -80,7 +84,7 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         model = sel.model
     else:
         # sequence ids: ridge lambdas cross-validated over whole sequences
-        model = _estimator(method, clusters, dims, blend, seed).fit(features, ao, groups=sequence)
+        model = _estimator(method, clusters, dims, blend, seed, reduction).fit(features, ao, groups=sequence)
     model.meta_ = {"train_dataset": str(ds), "character": meta.get("character"),
                    "character_hash": meta.get("character_hash"), "n_vertices": int(ao.shape[1]),
                    "train_spp": meta.get("spp"), "train_frames": int(len(ao)),

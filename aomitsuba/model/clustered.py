@@ -2,9 +2,18 @@
 
 Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
 
-1. Standardize: ``z = (x - feature_mean_) / feature_scale_`` with the per-feature mean and
-   standard deviation over the training frames (unweighted: they describe pose space, not
-   the loss); a feature whose std is below ``1e-6`` (a joint that never moves) gets scale 1.
+1. Standardize: ``z = (x - feature_mean_) / feature_scale_``, ``feature_mean_`` the
+   per-feature mean over the training frames (unweighted: it describes pose space, not the
+   loss). ``feature_scaling="none"`` (default): ``feature_scale_ = 1`` (centring only; the
+   array stays in the state so files, exports and shaders are unchanged).
+   ``feature_scaling="std"``: the per-feature standard deviation (a feature whose std is
+   below ``1e-6``, a joint that never moves, gets scale 1). Why centring: the features are
+   6D rotation-matrix entries, all in one unit, so their raw spread already says how much a
+   joint moves; z-scoring blows a joint that barely moves (std 2e-4) up to the weight of the
+   knee, and k-means and PCA then spend clusters and dims on it. Measured on MakeHuman
+   (train ``data/mh_train128.zarr``, 4130 frames at 128 spp; test ``data/mh_test4096.zarr``,
+   295 held-out frames at 4096 spp): mean abs error (5,5) 0.0183 -> 0.0138 and (10,10)
+   0.0100 -> 0.0092, "std" -> "none".
 2. k-means (scikit-learn, ``n_init`` seeded starts, ``sample_weight`` honoured) in z-space
    gives ``centers_`` [K,P]. ``cluster_scale_[k] = blend_width * rms_k`` where ``rms_k`` is the
    weighted RMS distance of cluster k's frames to its centre (a cluster whose frames all sit
@@ -12,10 +21,22 @@ Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
    of a pose to cluster k is ``d_k = |z - centers_[k]| / cluster_scale_[k]``. Each training
    frame then belongs to the cluster of smallest ``d_k`` -- the same rule prediction uses,
    so a cluster's linear model is fitted on exactly the poses it is nearest to.
-3. Per cluster, PCA (scikit-learn, unweighted) of its frames' z to
-   ``n_dims_[k] = min(n_dims, n_k - 1, rank)`` dims (rank: singular values above ``1e-6``
-   of the largest): ``pca_mean_[k]``, ``pca_components_[k]`` [D,P] (orthonormal rows, zero
-   rows past ``n_dims_[k]``); ``y_k = pca_components_[k] @ (z - pca_mean_[k])``.
+3. Per cluster, a d-dim linear reduction of its frames' z, ``n_dims_[k] = min(n_dims,
+   n_k - 1, rank)`` (rank: singular values above ``1e-6`` of the largest):
+   ``pca_mean_[k]`` (the frames' mean z), ``pca_components_[k]`` [D,P] (orthonormal rows,
+   zero rows past ``n_dims_[k]``); ``y_k = pca_components_[k] @ (z - pca_mean_[k])``.
+   ``reduction="pca"`` (default, the paper's): PCA (scikit-learn, unweighted), the d
+   directions of largest pose variance. ``reduction="rrr"``: reduced-rank regression, the d
+   pose directions that best *predict AO*: ridge regression of the centred AO [n,V] (the
+   non-static vertices) on the centred z [n,P] with all P features (``ridge_fit``, lambda
+   chosen as in step 4: group CV over sequences when given, else GCV), fitted values
+   ``Yhat = Zc B``; ``V_d`` [V,d] the top-d right singular vectors of ``Yhat`` (the best
+   rank-d approximation of the fitted AO), ``W = B V_d`` [P,d] (so ``Zc W = Yhat V_d``), and
+   the components are an orthonormal basis of W's column space (QR). Step 4 then refits the
+   per-vertex model on these y, so the state and its use are exactly as with PCA.
+   Measured on the MakeHuman sets of step 1 (``feature_scaling="none"``): (5,5) 0.0138 PCA
+   -> 0.0115 RRR, (10,10) 0.0092 -> 0.0085, for about twice the fit time (the extra ridge
+   fit with all P features); ``scripts/table1.py`` reports both over the whole grid.
 4. Per cluster, one ridge regression of all V vertices' AO on ``[1, y_k]``
    (:func:`aomitsuba.model.ridge.ridge_fit`: one SVD, V right-hand sides, one lambda per
    cluster shared by its vertices); ``coef_[k,v] = (bias, slopes)`` [K,V,D+1], ``ridge_``
@@ -83,6 +104,8 @@ from .ridge import n_groups, ridge_fit
 FEATURE_STD_TOL = 1e-6   # below: a constant feature, scale 1
 RANK_RTOL = 1e-6         # PCA components with smaller relative singular value are dropped
 RIDGE_MODES = ("auto", "group-cv", "gcv")
+FEATURE_SCALINGS = ("none", "std")
+REDUCTIONS = ("pca", "rrr")
 
 
 class ClusteredAO(BaseEstimator):
@@ -102,13 +125,18 @@ class ClusteredAO(BaseEstimator):
         static_tol: vertices whose AO std over training frames is below this are constant.
         random_state: seed of k-means.
         n_init: k-means restarts.
+        feature_scaling: "none" (centre the features only; default) or "std" (z-score them);
+            see the module docstring, step 1.
+        reduction: per-cluster reduction to D dims: "pca" (the paper's; default) or "rrr"
+            (reduced-rank regression: the D pose directions that best predict AO; step 3).
 
     Fitted state: see the module docstring and ARCHITECTURE.md ("Fitted state").
     """
 
     def __init__(self, n_clusters: int = 5, n_dims: int = 5, n_blend: int = 3,
                  blend_width: float = 0.5, ridge: str | float = "auto", static_tol: float = 1e-3,
-                 random_state: int = 0, n_init: int = 4, y_margin: float = 0.1):
+                 random_state: int = 0, n_init: int = 4, y_margin: float = 0.1,
+                 feature_scaling: str = "none", reduction: str = "pca"):
         self.n_clusters = n_clusters
         self.n_dims = n_dims
         self.n_blend = n_blend
@@ -118,6 +146,8 @@ class ClusteredAO(BaseEstimator):
         self.random_state = random_state
         self.n_init = n_init
         self.y_margin = y_margin
+        self.feature_scaling = feature_scaling
+        self.reduction = reduction
 
     # -- fitting -----------------------------------------------------------------------------
 
@@ -163,12 +193,19 @@ class ClusteredAO(BaseEstimator):
         if self.y_margin is not None and not (isinstance(self.y_margin, (int, float))
                                               and np.isfinite(self.y_margin) and self.y_margin >= 0):
             raise AomitsubaError(f"y_margin must be a finite number >= 0 or None, got {self.y_margin!r}")
+        if self.feature_scaling not in FEATURE_SCALINGS:
+            raise AomitsubaError(f"feature_scaling must be one of {', '.join(FEATURE_SCALINGS)}, "
+                                 f"got {self.feature_scaling!r}")
+        if self.reduction not in REDUCTIONS:
+            raise AomitsubaError(f"reduction must be one of {', '.join(REDUCTIONS)}, got {self.reduction!r}")
         if not self.n_init >= 1:
             raise AomitsubaError(f"n_init must be >= 1, got {self.n_init!r}")
 
     def _fit_standardizer(self, x: np.ndarray) -> None:
         mean, std = x.mean(axis=0), x.std(axis=0)
         self.feature_mean_ = mean.astype(np.float32)
+        if self.feature_scaling == "none":
+            std = np.ones_like(std)
         self.feature_scale_ = np.where(std < FEATURE_STD_TOL, 1.0, std).astype(np.float32)
 
     def _fit_clusters(self, z: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -221,7 +258,12 @@ class ClusteredAO(BaseEstimator):
             zj = z[rows]
             self.pca_mean_[j] = zj.mean(axis=0)
             dj = min(d, len(rows) - 1, p)
-            if dj > 0:
+            gj = None if groups is None else groups[rows]
+            if dj > 0 and self.reduction == "rrr":
+                comps = _rrr_components(zj, a[np.ix_(rows, dyn)], w[rows], dj, mode, gj)
+                dj = len(comps)
+                self.pca_components_[j, :dj] = comps
+            elif dj > 0:
                 pca = PCA(n_components=dj, svd_solver="full").fit(zj)
                 sv = pca.singular_values_
                 dj = int((sv > RANK_RTOL * sv[0]).sum()) if sv[0] > 0 else 0
@@ -238,7 +280,6 @@ class ClusteredAO(BaseEstimator):
                 # one float32 step outward: rounding must not clip the training frames
                 self.y_lo_[j, :dj] = np.nextafter((lo - pad).astype(np.float32), np.float32(-np.inf))
                 self.y_hi_[j, :dj] = np.nextafter((hi + pad).astype(np.float32), np.float32(np.inf))
-            gj = None if groups is None else groups[rows]
             if mode == "group-cv" and dj > 0 and n_groups(gj, w[rows]) < 2:
                 pending.append((j, rows, y))
                 continue
@@ -262,6 +303,37 @@ class ClusteredAO(BaseEstimator):
         """AO [F,V] float32 in [0,1] for features [F,P] (backend "numpy" or "drjit")."""
         from .evaluate import predict
         return predict(self, features, backend=backend)
+
+
+def _rrr_components(z: np.ndarray, a: np.ndarray, w: np.ndarray, d: int, mode: str | float,
+                    groups: np.ndarray | None) -> np.ndarray:
+    """Reduced-rank regression directions (module docstring, step 3).
+
+    Args:
+        z: [n,P] standardized poses of one cluster; a: [n,V] their AO; w: [n] weights.
+        d: wanted dims (<= n - 1); mode: the ridge mode of the fit; groups: [n] or None.
+
+    Returns:
+        [d',P] orthonormal rows (d' <= d: rank-deficient fits give fewer).
+    """
+    if mode == "group-cv" and (groups is None or n_groups(groups, w) < 2):
+        mode = "gcv"    # cannot cross-validate by sequence: GCV for this cluster's B
+    if a.shape[1] == 0:
+        return np.zeros((0, z.shape[1]))
+    _, beta, _ = ridge_fit(z, a, w, mode, groups)                    # B [P,V]
+    wn = w * (len(w) / w.sum())
+    zc = np.sqrt(wn)[:, None] * (z - (wn @ z) / len(w))
+    _, s, vt = np.linalg.svd(zc, full_matrices=False)
+    keep = s > RANK_RTOL * s[0] if s.size and s[0] > 0 else np.zeros(len(s), bool)
+    m = (s[keep, None] * vt[keep]) @ beta                            # Yhat = U m: same V_d
+    if m.size == 0:
+        return np.zeros((0, z.shape[1]))
+    _, sm, vmt = np.linalg.svd(m, full_matrices=False)
+    r = min(d, int((sm > RANK_RTOL * sm[0]).sum()) if sm[0] > 0 else 0)
+    if r == 0:
+        return np.zeros((0, z.shape[1]))
+    q, _ = np.linalg.qr(beta @ vmt[:r].T)                            # W = B V_d [P,r]
+    return q.T
 
 
 def _weighted_mean_std(a: np.ndarray, w: np.ndarray, chunk: int = 4096):
