@@ -132,7 +132,10 @@ def _from_arrays(path, arrays: dict):
     if name not in ESTIMATORS:
         raise file_error(path, f"unknown estimator {name!r}")
     try:
-        model = ESTIMATORS[name](**json.loads(str(need("params"))))
+        params = json.loads(str(need("params")))
+        if "feature_scaling" in ESTIMATORS[name]._get_param_names():
+            params.setdefault("feature_scaling", "std")  # files from before the parameter z-scored
+        model = ESTIMATORS[name](**params)
         model.meta_ = json.loads(str(need("meta")))
     except (TypeError, ValueError) as e:
         raise file_error(path, f"bad estimator parameters ({e})") from None
