@@ -25,7 +25,7 @@ class DemoPlan:
     frames: int = 1200          # synthetic library frames (five classes, ~8 sequences each)
     spp: int = 128              # training bake
     test_fraction: float = 0.25  # sequences held out (per class) for validation
-    error_margin: float = 0.004  # --auto budget: this much above the training GT's own noise
+    model_error: float = 0.02   # --auto budget for the model's own mean abs error (see run_demo)
     grid_clusters: tuple = (2, 5, 10)
     grid_dims: tuple = (2, 5, 10)
 
@@ -94,10 +94,12 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     ds = Dataset.open(ds_path)
     test = holdout_split(ds.labels, ds.sequence, plan.test_fraction)
     train = ~test
+    # CV scores against the noisy training GT: independent errors add in quadrature, so a model
+    # error e shows up as about sqrt(e^2 + noise^2).
     noise = gt_noise_mae(ds.std_error[train])
-    budget = noise + plan.error_margin
+    budget = float(np.hypot(plan.model_error, noise))
     console.print(f"training GT noise {noise:.4f} (mean abs, from the bake's standard errors); "
-                  f"budget {budget:.4f} cross-validated mean abs error")
+                  f"budget: model error {plan.model_error} -> {budget:.4f} cross-validated mean abs error")
     t0 = time.perf_counter()
     sel = select_model(ds.features[train], ds.ao[train], ds.sequence[train], budget,
                        labels=ds.labels[train], clusters=plan.grid_clusters, dims=plan.grid_dims)
