@@ -56,6 +56,7 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     from .character import load_character
     from .export.exporter import export
     from .model import ClusteredAO
+    from .model.data import training_meta
     from .model.io import model_bytes, save_model
     from .model.select import select_model
     from .motion.synth import synthesize
@@ -115,12 +116,9 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
                       f"the most accurate, K={best['clusters']} D={best['dims']}[/]")
         model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"])
         model.fit(ds.features[train], ds.ao[train], groups=ds.sequence[train])
-    a = ds.attrs
-    model.meta_ = {"train_dataset": str(ds_path), "character": a["character"],
-                   "character_hash": a["character_hash"], "n_vertices": int(a["n_vertices"]),
-                   "train_spp": a["spp"], "train_frames": int(train.sum()),
-                   "train_split": f"holdout_split(test_fraction={plan.test_fraction}): training sequences",
-                   "fit_seconds": round(time.perf_counter() - t0, 3)}
+    model.meta_ = training_meta(ds_path, ds.attrs, ds.attrs["n_vertices"], train.sum(),
+                                time.perf_counter() - t0,
+                                f"holdout_split(test_fraction={plan.test_fraction}): training sequences")
     model_path = out / "model.npz"
     save_model(model, model_path)
     console.print(f"{model_path}: K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1}, "

@@ -47,6 +47,7 @@ def run(argv=None) -> int:
     from aomitsuba.character import load_character
     from aomitsuba.cli import main as cli_main
     from aomitsuba.model import ClusteredAO
+    from aomitsuba.model.data import training_meta
     from aomitsuba.model.io import model_bytes, save_model
     from aomitsuba.scene import load_motion, load_scene
     from aomitsuba.validate.stability import holdout_split
@@ -75,12 +76,9 @@ def run(argv=None) -> int:
     t0 = time.perf_counter()
     model = ClusteredAO(n_clusters=args.clusters, n_dims=args.dims, n_blend=args.blend)
     model.fit(ds.features[train], ds.ao[train], groups=ds.sequence[train])  # ridge by sequence CV
-    a = ds.attrs
-    model.meta_ = {"train_dataset": str(ds_path), "character": a["character"],
-                   "character_hash": a["character_hash"], "n_vertices": int(a["n_vertices"]),
-                   "train_spp": a["spp"], "train_frames": int(train.sum()),
-                   "train_split": f"holdout_split(test_fraction={args.test_fraction}): training sequences",
-                   "fit_seconds": round(time.perf_counter() - t0, 3)}
+    model.meta_ = training_meta(ds_path, ds.attrs, ds.attrs["n_vertices"], train.sum(),
+                                time.perf_counter() - t0,
+                                f"holdout_split(test_fraction={args.test_fraction}): training sequences")
     model_path = args.model_out or out / "model.npz"
     model_path.parent.mkdir(parents=True, exist_ok=True)
     save_model(model, model_path)

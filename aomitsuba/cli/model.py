@@ -64,7 +64,7 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         folds: int = typer.Option(3, help="--auto: cross-validation folds (by sequence)"),
         seed: int = typer.Option(0, help="k-means seed")) -> None:
     """Fit an AO model to a baked dataset."""
-    from ..model.data import load_training_data
+    from ..model.data import load_training_data, training_meta
     from ..model.io import model_bytes, save_model
     from ..model.select import select_model
 
@@ -85,10 +85,7 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
     else:
         # sequence ids: ridge lambdas cross-validated over whole sequences
         model = _estimator(method, clusters, dims, blend, seed, reduction).fit(features, ao, groups=sequence)
-    model.meta_ = {"train_dataset": str(ds), "character": meta.get("character"),
-                   "character_hash": meta.get("character_hash"), "n_vertices": int(ao.shape[1]),
-                   "train_spp": meta.get("spp"), "train_frames": int(len(ao)),
-                   "fit_seconds": round(time.perf_counter() - t0, 3)}
+    model.meta_ = training_meta(ds, meta, ao.shape[1], len(ao), time.perf_counter() - t0)
     save_model(model, out)
     print(f"{out}: {type(model).__name__} K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1} "
           f"{model_bytes(model):,} bytes, fitted on {len(ao)} frames x {ao.shape[1]} vertices "

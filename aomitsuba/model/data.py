@@ -101,3 +101,16 @@ def check_character(model, meta: dict, where) -> None:
     a, b = mm.get("character_hash"), meta.get("character_hash")
     if a and b and a != b:
         raise AomitsubaError(f"{where}: dataset character hash {b} differs from the model's {a}")
+
+
+def training_meta(dataset, attrs: dict, n_vertices: int, train_frames: int, fit_seconds: float,
+                  split: str | None = None) -> dict:
+    """What a model file remembers of its training data (``model.meta_``): the dataset, its
+    character (name, hash, vertex count, checked by ``evaluate``), spp, frames and fit time."""
+    meta = {"train_dataset": str(dataset), "character": attrs.get("character"),
+            "character_hash": attrs.get("character_hash"), "n_vertices": int(n_vertices),
+            "train_spp": attrs.get("spp"), "train_frames": int(train_frames),
+            "fit_seconds": round(float(fit_seconds), 3)}
+    if split:
+        meta["train_split"] = split
+    return meta
