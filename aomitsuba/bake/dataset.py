@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
 
 FORMAT, VERSION = "aomitsuba-bake", 1
@@ -65,12 +66,10 @@ def _versions() -> dict[str, str]:
 
 
 def _write_json_atomic(path: Path, data) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w") as f:
+    with atomic_path(path) as tmp, open(tmp, "w") as f:
         json.dump(data, f)
         f.flush()
         os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 class Dataset:
@@ -360,10 +359,9 @@ class Dataset:
         out = Path(out)
         if self.done_mask().sum() == 0:
             raise file_error(self.path, "dataset has no finished frames to export")
-        tmp = out.with_name(out.name + ".tmp.npz")
-        np.savez_compressed(tmp, ao=self.ao, std_error=self.std_error, features=self.features,
-                            frame_index=self.frame_index, labels=self.labels,
-                            sequence=self.sequence, source=self.source,
-                            attrs=json.dumps(self.attrs))
-        os.replace(tmp, out)
+        with atomic_path(out) as tmp:
+            np.savez_compressed(tmp, ao=self.ao, std_error=self.std_error, features=self.features,
+                                frame_index=self.frame_index, labels=self.labels,
+                                sequence=self.sequence, source=self.source,
+                                attrs=json.dumps(self.attrs))
         return out

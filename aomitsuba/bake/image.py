@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
 from . import ao as ao_mod
 
@@ -123,16 +124,14 @@ def write_ao_png(path, ao: np.ndarray) -> Path:
 
 def _write(path: Path, spec, data: np.ndarray) -> None:
     import OpenImageIO as oiio
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    out = oiio.ImageOutput.create(str(tmp))
-    if out is None:
-        raise file_error(path, f"cannot write images of this type ({oiio.geterror()})")
-    ok = out.open(str(tmp), spec) and out.write_image(data)
-    out.close()
-    if not ok:
-        tmp.unlink(missing_ok=True)
-        raise file_error(path, f"image write failed: {out.geterror() or oiio.geterror()}")
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None:
+            raise file_error(path, f"cannot write images of this type ({oiio.geterror()})")
+        ok = out.open(str(tmp), spec) and out.write_image(data)
+        out.close()
+        if not ok:
+            raise file_error(path, f"image write failed: {out.geterror() or oiio.geterror()}")
 
 
 def read_ao_exr(path) -> tuple[np.ndarray, np.ndarray]:

@@ -2,28 +2,14 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .. import atomic
 from ..errors import AomitsubaError
 
 FORMATS = (".obj", ".ply")
-
-
-def _atomic_write(path: Path, data: bytes) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def obj_bytes(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None) -> bytes:
@@ -59,4 +45,6 @@ def write_mesh(path, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarra
     if suffix not in FORMATS:
         raise AomitsubaError(f"{path}: unsupported mesh format {suffix!r} (use .obj or .ply)")
     data = (obj_bytes if suffix == ".obj" else ply_bytes)(vertices, faces, normals)
-    return _atomic_write(path, data)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic.write_bytes(path, data)
+    return path

@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
 
 FORMAT, VERSION = "aomitsuba-motion", 1
@@ -108,14 +109,13 @@ class Motion:
     def save(self, path) -> None:
         """Write atomically (temp file, then rename), so a crash never leaves half a file."""
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp.npz")
         optional = {} if self.rest_directions is None else {"rest_directions": self.rest_directions}
-        np.savez_compressed(tmp, format=FORMAT, version=VERSION, joints=np.array(self.joints),
-                            rotations=self.rotations, root_translation=self.root_translation,
-                            leg_length=self.leg_length, fps=self.fps, labels=self.labels,
-                            sequence=self.sequence, frame_index=self.frame_index,
-                            source=self.source, **optional)
-        tmp.replace(path)
+        with atomic_path(path) as tmp:
+            np.savez_compressed(tmp, format=FORMAT, version=VERSION, joints=np.array(self.joints),
+                                rotations=self.rotations, root_translation=self.root_translation,
+                                leg_length=self.leg_length, fps=self.fps, labels=self.labels,
+                                sequence=self.sequence, frame_index=self.frame_index,
+                                source=self.source, **optional)
 
     @classmethod
     def load(cls, path) -> "Motion":

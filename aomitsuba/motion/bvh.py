@@ -11,14 +11,13 @@ transform is ``T(offset + position channels) @ R``; its global rotation is
 
 from __future__ import annotations
 
-import os
-import tempfile
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
 from . import Motion
 from .jointmap import BONE_CHILD, CMU_JOINTS, CMU_PARENTS, ancestor_in, check_joint_map, \
@@ -333,14 +332,8 @@ def write_bvh(bvh: Bvh, path) -> None:
     joint(roots[0], 0)
     out += ["MOTION", f"Frames: {bvh.n_frames}", f"Frame Time: {num(bvh.frame_time)}"]
     out += [" ".join(map(repr, row)) for row in bvh.frames.tolist()]
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write("\n".join(out) + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "w") as fh:
+        fh.write("\n".join(out) + "\n")
 
 
 # ---------------------------------------------------------------------------------- conversion

@@ -15,6 +15,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from ..atomic import atomic_path
 from ..errors import AomitsubaError
 
 CHROMIUM_CANDIDATES = ("/usr/bin/chromium", "chromium", "chromium-browser", "google-chrome")
@@ -95,11 +96,10 @@ def check_report(html: Path, screenshot: Path | None = None, width: int = 1280, 
     shot = None
     if screenshot is not None:
         screenshot = Path(screenshot).resolve()
-        tmp = screenshot.with_name(screenshot.name + ".tmp.png")
-        _run(chromium, [f"--screenshot={tmp}", f"--window-size={width},{height}",
-                        "--virtual-time-budget=10000", html.as_uri()], timeout)
-        if not tmp.exists():
-            raise AomitsubaError(f"{html}: chromium wrote no screenshot")
-        os.replace(tmp, screenshot)
+        with atomic_path(screenshot) as tmp:
+            _run(chromium, [f"--screenshot={tmp}", f"--window-size={width},{height}",
+                            "--virtual-time-budget=10000", html.as_uri()], timeout)
+            if not tmp.exists():
+                raise AomitsubaError(f"{html}: chromium wrote no screenshot")
         shot = str(screenshot)
     return {"images": len(tags), "loaded": len(tags) - len(broken), "broken": broken, "screenshot": shot}

@@ -5,8 +5,9 @@ from __future__ import annotations
 import html as _html
 import math
 import os
-import tempfile
 from pathlib import Path
+
+from .. import atomic
 
 _CSS = """
 body { font-family: system-ui, sans-serif; margin: 24px auto; max-width: 1240px; color: #222; }
@@ -111,8 +112,5 @@ class Html:
     def write(self, path) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(self.render())
-        os.replace(tmp, path)
+        atomic.write_text(path, self.render())
         return path

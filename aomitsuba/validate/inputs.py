@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
-import tempfile
 import time
 import zlib
 from dataclasses import dataclass, field
@@ -22,6 +20,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..camera import Camera
 from ..errors import AomitsubaError, file_error
 
@@ -191,14 +190,8 @@ class Inputs:
 
 def _save_npz(path: Path, **arrays) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp.npz", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def scene_cameras(scene, character, motion) -> Callable[[int, np.ndarray], list[Camera]]:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import AomitsubaError
 
 METRICS = ("mae", "rmse", "psnr", "ssim", "flip")
@@ -141,21 +142,13 @@ def heatmap_png(path, error: np.ndarray, mask: np.ndarray | None = None, *, vmax
 
 def save_figure(fig, path) -> Path:
     """Save a matplotlib figure as PNG atomically and close it."""
-    import os
-    import tempfile
-
     import matplotlib.pyplot as plt
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp.png", dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, format="png", bbox_inches="tight")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", bbox_inches="tight")
     finally:
         plt.close(fig)
     return path

@@ -21,9 +21,7 @@ from __future__ import annotations
 import copy
 import json
 import math
-import os
 import platform
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -31,6 +29,7 @@ from pathlib import Path
 import numpy as np
 from sklearn.base import clone
 
+from .. import atomic
 from ..errors import AomitsubaError
 from . import plots, stability
 from .compare import PAIRS, compare_view
@@ -101,11 +100,7 @@ def _json_safe(o):
 
 
 def _write_json(path: Path, data) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        json.dump(_json_safe(data), f, indent=2, allow_nan=False)
-        f.write("\n")
-    os.replace(tmp, path)
+    atomic.write_text(path, json.dumps(_json_safe(data), indent=2, allow_nan=False) + "\n")
 
 
 def _spread(n_total: int, n: int) -> np.ndarray:

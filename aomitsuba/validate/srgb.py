@@ -9,11 +9,11 @@ colour maps are defined in sRGB) and are written as they are.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from ..atomic import atomic_path
 
 
 def to_srgb(linear: np.ndarray) -> np.ndarray:
@@ -68,12 +68,6 @@ def write_png(path, image: np.ndarray, mask: np.ndarray | None = None, *, linear
             a = np.minimum(a, out[..., 3])
         out = np.concatenate([out[..., :3], a[..., None]], -1)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp.png", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         Image.fromarray(np.ascontiguousarray(out)).save(tmp, format="PNG")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path

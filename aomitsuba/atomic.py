@@ -1,0 +1,50 @@
+"""Atomic file writes: write a temp file beside the target, then rename it onto the target.
+
+A reader never sees half a file, and a failed write leaves the old file (if any) untouched.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a fresh temp path beside ``path``; rename it onto ``path`` on success, remove it on error.
+
+    The temp name keeps ``path``'s suffix, so writers that pick the format by suffix (numpy's
+    savez, OpenImageIO, PIL) still work. It is not created beforehand: the writer creates it,
+    with the usual permissions. The folder must exist.
+    """
+    path = Path(path)
+    # Same folder, so os.replace is a rename on one file system; random part for concurrent writers.
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+
+
+def write_text(path: str | os.PathLike, text: str, encoding: str = "utf-8") -> None:
+    """Write ``text`` to ``path`` atomically."""
+    with atomic_path(path) as tmp, open(tmp, "w", encoding=encoding) as f:
+        f.write(text)
+
+
+def write_json(path: str | os.PathLike, obj, **dumps_kwargs) -> None:
+    """Write ``json.dumps(obj, **dumps_kwargs)`` (no trailing newline) to ``path`` atomically."""
+    text = json.dumps(obj, **dumps_kwargs)
+    write_text(path, text)
