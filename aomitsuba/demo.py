@@ -93,7 +93,8 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
 
     step(3, "fit: smallest model within the error budget")
     ds = Dataset.open(ds_path)
-    test = holdout_split(ds.labels, ds.sequence, plan.test_fraction)
+    labels, sequence = ds.labels, ds.sequence  # each property reads the store: read once
+    test = holdout_split(labels, sequence, plan.test_fraction)
     train = ~test
     # CV scores against the noisy training GT: independent errors add in quadrature, so a model
     # error e shows up as about sqrt(e^2 + noise^2).
@@ -102,8 +103,9 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     console.print(f"training GT noise {noise:.4f} (mean abs, from the bake's standard errors); "
                   f"budget: model error {plan.model_error} -> {budget:.4f} cross-validated mean abs error")
     t0 = time.perf_counter()
-    sel = select_model(ds.features[train], ds.ao[train], ds.sequence[train], budget,
-                       labels=ds.labels[train], clusters=plan.grid_clusters, dims=plan.grid_dims)
+    x, ao = ds.features[train], ds.ao[train]
+    sel = select_model(x, ao, sequence[train], budget, labels=labels[train],
+                       clusters=plan.grid_clusters, dims=plan.grid_dims)
     for row in sel.table:
         e = row["cv_mean_abs_error"]
         console.print(f"  K={row['clusters']:>2} D={row['dims']:>2} {row['bytes']:>10,} B  "
@@ -115,7 +117,7 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
         console.print(f"[yellow]no model in the grid meets the budget {budget:.4f}; continuing with "
                       f"the most accurate, K={best['clusters']} D={best['dims']}[/]")
         model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"])
-        model.fit(ds.features[train], ds.ao[train], groups=ds.sequence[train])
+        model.fit(x, ao, groups=sequence[train])
     model.meta_ = training_meta(ds_path, ds.attrs, ds.attrs["n_vertices"], train.sum(),
                                 time.perf_counter() - t0,
                                 f"holdout_split(test_fraction={plan.test_fraction}): training sequences")

@@ -246,25 +246,23 @@ def _parse_motion_header(path, lines, motion_at):
             header.append((n, lines[n].strip()))
         n += 1
     (n1, l1), (n2, l2) = header
-    if not l1.startswith("Frames:"):
-        raise file_error(path, f"expected 'Frames: N', found {l1!r}", n1 + 1)
-    try:
-        n_frames = int(l1[len("Frames:"):])
-    except ValueError:
-        raise file_error(path, f"frame count {l1[len('Frames:'):].strip()!r} is not an integer",
-                         n1 + 1) from None
+    n_frames = _header_value(path, n1, l1, "Frames:", "N", int, "frame count", "an integer")
     if n_frames < 0:
         raise file_error(path, f"negative frame count {n_frames}", n1 + 1)
-    if not l2.startswith("Frame Time:"):
-        raise file_error(path, f"expected 'Frame Time: seconds', found {l2!r}", n2 + 1)
-    try:
-        frame_time = float(l2[len("Frame Time:"):])
-    except ValueError:
-        raise file_error(path, f"frame time {l2[len('Frame Time:'):].strip()!r} is not a number",
-                         n2 + 1) from None
+    frame_time = _header_value(path, n2, l2, "Frame Time:", "seconds", float, "frame time", "a number")
     if not frame_time > 0 or not np.isfinite(frame_time):
         raise file_error(path, f"frame time must be positive, got {frame_time}", n2 + 1)
     return n_frames, frame_time, n
+
+
+def _header_value(path, n: int, line: str, key: str, unit: str, cast, what: str, kind: str):
+    """The value after ``key`` on MOTION header line ``n`` (0-based), or a file:line error."""
+    if not line.startswith(key):
+        raise file_error(path, f"expected '{key} {unit}', found {line!r}", n + 1)
+    try:
+        return cast(line[len(key):])
+    except ValueError:
+        raise file_error(path, f"{what} {line[len(key):].strip()!r} is not {kind}", n + 1) from None
 
 
 def _parse_frames(path, lines, first, n_frames, n_channels) -> np.ndarray:
