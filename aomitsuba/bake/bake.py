@@ -115,8 +115,11 @@ def plan(character, motions: Sequence, out, settings: dict, frames: str | None =
         key = motion_hash(m)
         entry = ds.find_motion(key)
         if entry is None:
-            entry = ds.add_motion(m.source, frames or ":", key, m.n_frames, m.joints, m.labels)
+            entry = ds.add_motion(m.source, frames or ":", key, m.n_frames, m.joints, m.labels,
+                                  m.rest_directions, m.leg_length, m.fps)
             ds.set_sequence_count(entry["index"], len(np.unique(m.sequence)))
+        elif "rest_directions" not in entry:  # baked before entries kept them: record now
+            ds.set_posing(entry["index"], m.rest_directions, m.leg_length, m.fps)
         by_entry[entry["index"]] = m
     return Plan(ds, by_entry)
 

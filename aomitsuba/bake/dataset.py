@@ -30,7 +30,18 @@ only frames of marked chunks, so a ``kill -9`` never exposes or corrupts a finis
 Attributes (``zarr.json``): format, version, character, character_hash, n_vertices, the bake
 settings (spp, sampler, replicates, seed, variant, epsilon, max_distance, ground), joints,
 feature_version, feature_dim, classes, motions (one entry per added motion: source, frames,
-content hash, offset, count, sequence offset), n_frames, chunk_frames, versions.
+content hash, offset, count, sequence offset, and what re-posing its frames needs besides the
+arrays: ``leg_length``, ``fps`` and ``rest_directions``), n_frames, chunk_frames, versions.
+
+Re-posing: :meth:`Dataset.motions` rebuilds the finished frames as one
+:class:`~aomitsuba.motion.Motion` per motion entry, so each keeps its own ``rest_directions``
+(the limb correction of a mocap whose zero pose is not the T-pose, ``motion.retarget``) and
+``leg_length`` (root translation scale): a dataset may mix motions whose rest directions
+differ (BVH clips of different subjects). ``rest_directions`` is stored as [J] rows of 3
+floats, ``null`` for a row's undefined (NaN) entries, or ``null`` for a motion without them
+(synthetic ones). Datasets written before these keys existed rebuild with ``rest_directions``
+None, ``leg_length`` 0.85 and ``fps`` 30 (the Motion defaults); re-running their bake command
+with the same motions records the keys (it traces no rays when the dataset is complete).
 """
 
 from __future__ import annotations
@@ -70,6 +81,21 @@ def _write_json_atomic(path: Path, data) -> None:
         json.dump(data, f)
         f.flush()
         os.fsync(f.fileno())
+
+
+def _posing(rest_directions, leg_length: float, fps: float) -> dict:
+    """A motion entry's re-posing keys, JSON-safe (NaN -> null; float32 values round-trip)."""
+    rest = None
+    if rest_directions is not None:
+        rest = [[float(x) if np.isfinite(x) else None for x in row]
+                for row in np.asarray(rest_directions, np.float32)]
+    return {"rest_directions": rest, "leg_length": float(leg_length), "fps": float(fps)}
+
+
+def _rest_from_json(rows) -> np.ndarray | None:
+    if rows is None:
+        return None
+    return np.array([[np.nan if x is None else x for x in row] for row in rows], np.float32)
 
 
 class Dataset:
@@ -198,8 +224,12 @@ class Dataset:
         return None
 
     def add_motion(self, source: str, frames: str, content_hash: str, count: int,
-                   joints, labels) -> dict:
-        """Append a motion of ``count`` frames to the plan; returns its entry (with ``offset``)."""
+                   joints, labels, rest_directions=None, leg_length: float = 0.85,
+                   fps: float = 30.0) -> dict:
+        """Append a motion of ``count`` frames to the plan; returns its entry (with ``offset``).
+
+        ``rest_directions`` [J,3] (or None), ``leg_length`` and ``fps`` are the motion's own,
+        kept so :meth:`motions` can re-pose its frames."""
         self._need_writable()
         a = self.attrs
         if list(joints) != a["joints"]:
@@ -209,7 +239,7 @@ class Dataset:
         seq_offset = max([e["sequence_offset"] + e["n_sequences"] for e in entries], default=0)
         entry = {"index": len(entries), "source": source, "frames": frames, "hash": content_hash,
                  "offset": a["n_frames"], "count": int(count), "sequence_offset": int(seq_offset),
-                 "n_sequences": 0}
+                 "n_sequences": 0, **_posing(rest_directions, leg_length, fps)}
         classes = list(a["classes"]) + sorted(set(map(str, labels)) - set(a["classes"]))
         # Arrays first, then the plan: arrays longer than the plan are harmless.
         n = a["n_frames"] + int(count)
@@ -218,6 +248,13 @@ class Dataset:
             arr.resize((n, *arr.shape[1:]))
         self._group.attrs.update({"motions": entries + [entry], "classes": classes, "n_frames": n})
         return entry
+
+    def set_posing(self, index: int, rest_directions, leg_length: float, fps: float) -> None:
+        """Record entry ``index``'s re-posing keys (datasets baked before they existed)."""
+        self._need_writable()
+        entries = self.attrs["motions"]
+        entries[index].update(_posing(rest_directions, leg_length, fps))
+        self._group.attrs.update({"motions": entries})
 
     def set_sequence_count(self, index: int, n_sequences: int) -> None:
         entries = self.attrs["motions"]
@@ -335,6 +372,29 @@ class Dataset:
         """[F] str: the source of each finished frame's motion."""
         names = np.array([e["source"] for e in self.attrs["motions"]] or [""], dtype=str)
         return names[self._read("source")]
+
+    def motions(self) -> list:
+        """The finished frames as Motions that re-pose them: one per run of frames of one motion
+        entry, in dataset order (concatenated, frame i poses finished row i), each with its
+        entry's ``rest_directions``, ``leg_length`` and ``fps``; ``sequence`` holds the
+        dataset's sequence ids, ``source`` the entry's source."""
+        from ..motion import Motion
+        entries = {e["index"]: e for e in self.attrs["motions"]}
+        joints = tuple(self.attrs["joints"])
+        src = self._read("source")
+        arrays = {k: getattr(self, k) for k in ("rotations", "root_translation", "labels", "sequence",
+                                                 "frame_index")}
+        cuts = np.flatnonzero(src[1:] != src[:-1]) + 1
+        out = []
+        for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(src)]):
+            if a == b:
+                continue
+            e = entries[int(src[a])]
+            out.append(Motion(joints, arrays["rotations"][a:b], arrays["root_translation"][a:b],
+                              float(e.get("fps", 30.0)), arrays["labels"][a:b], arrays["sequence"][a:b],
+                              arrays["frame_index"][a:b], e["source"], float(e.get("leg_length", 0.85)),
+                              _rest_from_json(e.get("rest_directions"))))
+        return out
 
     def info(self) -> dict:
         """Summary for `aomitsuba dataset info`."""

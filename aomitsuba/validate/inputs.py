@@ -45,8 +45,10 @@ class Inputs:
         features [F,P], ao [F,V], std_error [F,V], labels [F], sequence [F], frame_index [F]:
             the dataset's arrays (rows in dataset order).
         spp: samples per vertex of the dataset's AO (None if unknown).
-        character: :class:`aomitsuba.character.Character`; motion: :class:`aomitsuba.motion.Motion`
-            whose frame i poses dataset row i.
+        character: :class:`aomitsuba.character.Character`; motions: a list of
+            :class:`aomitsuba.motion.Motion` whose frames, concatenated, pose the dataset rows
+            (one per dataset motion, as :meth:`aomitsuba.bake.dataset.Dataset.motions` gives
+            them, so each keeps its own ``rest_directions`` and ``leg_length``).
         cameras: callable(row, vertices [V,3]) -> list[Camera] for one posed frame (scene
             cameras are placed relative to the posed character).
         bake_settings: the dataset's bake settings (keys of :data:`DEFAULT_BAKE`).
@@ -66,7 +68,7 @@ class Inputs:
     frame_index: np.ndarray
     spp: int | None
     character: object
-    motion: object
+    motions: list
     cameras: Callable[[int, np.ndarray], list[Camera]]
     bake_settings: dict = field(default_factory=dict)
     reference_images: bool = True
@@ -80,8 +82,10 @@ class Inputs:
         self.labels = np.asarray(self.labels).astype(str)
         self.sequence = np.asarray(self.sequence)
         self.frame_index = np.asarray(self.frame_index)
-        if self.motion.n_frames != f or len(self.features) != f:
-            raise AomitsubaError(f"{self.dataset}: motion has {self.motion.n_frames} frames and features "
+        self.motions = list(self.motions)
+        self._starts = _starts(self.motions)
+        if self._starts[-1] != f or len(self.features) != f:
+            raise AomitsubaError(f"{self.dataset}: motions have {self._starts[-1]} frames and features "
                                  f"{len(self.features)} rows, the AO {f}")
         if self.ao.shape[1] != self.character.n_vertices:
             raise AomitsubaError(f"{self.dataset}: AO has {self.ao.shape[1]} vertices, character "
@@ -114,7 +118,14 @@ class Inputs:
     def pose(self, rows) -> tuple[np.ndarray, np.ndarray]:
         """Posed vertices and normals [n,V,3] of dataset rows."""
         from ..character.skinning import skin
-        return skin(self.character, self.motion, np.asarray(rows))
+        rows = np.asarray(rows, np.int64)
+        part = np.searchsorted(self._starts, rows, side="right") - 1
+        verts = np.empty((len(rows), self.character.n_vertices, 3), np.float32)
+        normals = np.empty_like(verts)
+        for i in np.unique(part):  # skin each motion's rows with its own retargeting
+            sel = part == i
+            verts[sel], normals[sel] = skin(self.character, self.motions[i], rows[sel] - self._starts[i])
+        return verts, normals
 
     def bake(self, rows, spp: int, purpose: str, timed: bool = True) -> tuple[np.ndarray, np.ndarray, float]:
         """Per-vertex AO of dataset rows at ``spp`` (seed from ``purpose``; frame key = row).
@@ -128,15 +139,15 @@ class Inputs:
         rows = np.asarray(rows, np.int64)
         seed = self.seed(purpose, spp)
         st = self.bake_settings
+        verts, normals = self.pose(rows)  # keyed by the posed mesh: whatever changes the pose counts
         key = hashlib.sha256(
             f"{self.character.content_hash}|{spp}|{seed}|{st['sampler']}|{st['replicates']}|{self.epsilon}|"
             f"{self.max_distance}|{st['ground']}|".encode()
-            + rows.tobytes() + np.ascontiguousarray(self.motion.rotations[rows]).tobytes())
+            + rows.tobytes() + np.ascontiguousarray(verts, np.float32).tobytes())
         path = self.work / f"bake-{purpose}-{spp}spp-{key.hexdigest()[:16]}.npz" if self.work else None
         if path is not None and path.exists():
             with np.load(path) as z:
                 return z["ao"], z["std_error"], float(z["seconds_per_frame"])
-        verts, normals = self.pose(rows)
         if self._vertex_scene is None:  # the dataset's own scene (character, ground if any)
             from ..bake.bake import make_scene
             self._vertex_scene = make_scene(self.character, st)
@@ -194,12 +205,28 @@ def _save_npz(path: Path, **arrays) -> None:
         np.savez(tmp, **arrays)
 
 
-def scene_cameras(scene, character, motion) -> Callable[[int, np.ndarray], list[Camera]]:
-    """cameras(row, vertices) for a :class:`aomitsuba.scene.Scene`'s camera specs."""
+def _starts(motions) -> np.ndarray:
+    """[M+1] first row of each motion (rows are the motions' frames, concatenated), then the total."""
+    return np.cumsum([0] + [m.n_frames for m in motions])
+
+
+def motion_at(motions, row: int) -> tuple[object, int]:
+    """(the Motion of ``motions`` posing row ``row`` of their concatenation, its frame in it)."""
+    starts = _starts(motions)
+    if not 0 <= row < starts[-1]:
+        raise AomitsubaError(f"row {row} out of range (the motions have {starts[-1]} frames)")
+    i = int(np.searchsorted(starts, row, side="right")) - 1
+    return motions[i], int(row - starts[i])
+
+
+def scene_cameras(scene, character, motions) -> Callable[[int, np.ndarray], list[Camera]]:
+    """cameras(row, vertices) for a :class:`aomitsuba.scene.Scene`'s camera specs; rows index
+    the concatenated frames of ``motions``."""
     specs = list(scene.cameras.values())
 
     def cameras(row: int, vertices: np.ndarray) -> list[Camera]:
-        return [spec.resolve(character, motion, int(row), vertices) for spec in specs]
+        motion, frame = motion_at(motions, int(row))
+        return [spec.resolve(character, motion, frame, vertices) for spec in specs]
     return cameras
 
 
@@ -214,7 +241,6 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
     from ..character import load_character
     from ..model.data import check_character
     from ..model.io import load_model
-    from ..motion import Motion
     from ..scene import load_scene
 
     model = load_model(model_path)
@@ -224,8 +250,7 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
                                        ".npz export lacks the joint rotations that pose each frame)")
     ds = Dataset.open(dataset_path)
     a = ds.attrs
-    arrays = {k: getattr(ds, k) for k in ("ao", "std_error", "features", "rotations", "root_translation",
-                                          "labels", "sequence", "frame_index")}
+    arrays = {k: getattr(ds, k) for k in ("ao", "std_error", "features", "labels", "sequence", "frame_index")}
     if len(arrays["ao"]) == 0:
         raise file_error(dataset_path, "dataset has no finished frames (bake it first)")
     if not (np.isfinite(arrays["ao"]).all() and np.isfinite(arrays["features"]).all()):
@@ -235,8 +260,7 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
         raise file_error(dataset_path, f"baked for character hash {a['character_hash']}, but "
                                        f"{a['character']!r} now has {character.content_hash}")
     check_character(model, {"n_vertices": a["n_vertices"], "character_hash": a["character_hash"]}, dataset_path)
-    motion = Motion(tuple(a["joints"]), arrays["rotations"], arrays["root_translation"], 30.0, arrays["labels"],
-                    arrays["sequence"], arrays["frame_index"], str(dataset_path))
+    motions = ds.motions()
     sc = load_scene(scene or a["character"])
     if sc.character != a["character"]:
         raise file_error(sc.path, f"scene is for character {sc.character!r}, the dataset for {a['character']!r}")
@@ -246,7 +270,7 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
     return Inputs(model=model, model_path=str(model_path), dataset=str(dataset_path),
                   features=arrays["features"], ao=arrays["ao"], std_error=arrays["std_error"],
                   labels=arrays["labels"], sequence=arrays["sequence"], frame_index=arrays["frame_index"],
-                  spp=a.get("spp"), character=character, motion=motion,
-                  cameras=scene_cameras(sc, character, motion), bake_settings=settings,
+                  spp=a.get("spp"), character=character, motions=motions,
+                  cameras=scene_cameras(sc, character, motions), bake_settings=settings,
                   reference_images=not a.get("ground", False), work=Path(work) if work else None,
                   scene_name=str(sc.path))
