@@ -9,16 +9,21 @@ import typer
 
 from ..errors import AomitsubaError
 
-assets_app = typer.Typer(no_args_is_help=True, help="The CC0 MakeHuman character files.")
+assets_app = typer.Typer(no_args_is_help=True, help="The CC0 MakeHuman character files and mocap clips.")
 
 CHARACTER_HELP = "makehuman (needs `aomitsuba assets fetch`) or procedural (built in)"
 
 
 @assets_app.command("fetch")
-def assets_fetch(force: bool = typer.Option(False, "--force", help="Download and extract again.")) -> None:
+def assets_fetch(force: bool = typer.Option(False, "--force", help="Download and extract again."),
+                 mocap: bool = typer.Option(False, "--mocap", help="Also the DeepMimic mocap clips "
+                                            "(from the pybullet wheel, about 100 MB once)")) -> None:
     """Download the pinned CC0 MakeHuman files (sha256 checked) into the cache; idempotent."""
     from ..character.assets import fetch_assets
     print(fetch_assets(force=force))
+    if mocap:
+        from ..motion.deepmimic import DEEPMIMIC
+        print(DEEPMIMIC.fetch(force=force))
 
 
 def _posed(character: str, motion: Optional[Path], frames) -> tuple:

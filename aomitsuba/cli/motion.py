@@ -25,21 +25,39 @@ def synth(out: Path = typer.Option(..., "--out", help="motion file to write (.np
     _summary(motion, out)
 
 
+@motion_app.command("mocap")
+def mocap(out: Path = typer.Option(..., "--out", help="motion file to write (.npz)"),
+          clips: str = typer.Option("all", help="comma-separated DeepMimic clips, or all"),
+          fps: float = typer.Option(15.0, help="resample each clip to about this rate")):
+    """Write real mocap (the DeepMimic clips, one sequence each); needs `assets fetch --mocap`."""
+    from ..motion.deepmimic import CLIPS, mocap_library
+    names = CLIPS if clips == "all" else tuple(c.strip() for c in clips.split(",") if c.strip())
+    motion = mocap_library(names, fps)
+    motion.save(out)
+    _summary(motion, out)
+
+
 @motion_app.command("import")
-def import_bvh(bvh: Path = typer.Argument(..., help="BVH file"),
+def import_bvh(bvh: Path = typer.Argument(..., help="BVH file, or a DeepMimic clip (JSON)"),
                out: Path = typer.Option(..., "--out", help="motion file to write (.npz)"),
                character: str = typer.Option(None, help="check the motion drives this character "
                                                         "(makehuman or procedural)"),
                joint_map: Path = typer.Option(None, "--joint-map",
                                               help="JSON/TOML {bvh_name: rig_name} for non-CMU names"),
                label: str = typer.Option("mocap", help="motion class of every frame")):
-    """Convert a BVH file to a motion."""
+    """Convert a BVH file (or a DeepMimic clip, told apart by its leading "{") to a motion."""
     import numpy as np
 
     from ..motion.bvh import bvh_to_motion, read_bvh
+    from ..motion.deepmimic import read_deepmimic
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        motion = bvh_to_motion(read_bvh(bvh), joint_map, label=label)
+        if _is_json(bvh):
+            if joint_map is not None:
+                raise AomitsubaError(f"{bvh}: a DeepMimic clip has fixed joints; drop --joint-map")
+            motion = read_deepmimic(bvh, label)
+        else:
+            motion = bvh_to_motion(read_bvh(bvh), joint_map, label=label)
     for w in caught:
         typer.echo(f"aomitsuba: warning: {w.message}", err=True)
     if character is not None:
@@ -78,6 +96,14 @@ def info(motion_file: Path = typer.Argument(..., help="motion file (.npz)"),
     console.print(table)
     console.print(f"{motion.n_frames} frames at {motion.fps:g} fps, {len(motion.joints)} joints, "
                   f"leg length {motion.leg_length:g}, source: {motion.source}")
+
+
+def _is_json(path: Path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            return f.read(4096).lstrip()[:1] == b"{"
+    except OSError:
+        return False  # the BVH reader reports the missing file
 
 
 def _summary(motion, out: Path) -> None:

@@ -21,7 +21,7 @@ validator.validateBytes(data, {maxIssues: 200})
 
 
 def validator_dir() -> Path:
-    from ..character.assets import cache_dir
+    from ..cache import cache_dir
     return cache_dir() / "node" / f"gltf-validator-{VERSION}"
 
 
