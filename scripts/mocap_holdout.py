@@ -1,0 +1,130 @@
+#!/usr/bin/env python
+"""Real mocap held out: models trained on the synthetic library, scored on DeepMimic clips.
+
+    python scripts/mocap_holdout.py --train DS --test DS_MOCAP [--out reports/mocap_holdout]
+
+DS is the synthetic training library (``synth:4130:0``); DS_MOCAP a dataset of the same
+character baked from ``aomitsuba motion mocap`` (the 15 DeepMimic clips at 15 fps), none of
+whose frames any model sees in training. Every model is fitted on DS with ``groups`` =
+sequence ids and scored by mean abs AO error over all DS_MOCAP frames and vertices, and per
+clip. The headline is all clips together, decided before any score was seen; clips far
+outside the library's repertoire (crawl, roll, cartwheel, backflip, get-ups) are in it.
+"Nearest pose" is each mocap frame's distance to its nearest training frame in the centred
+pose-feature space (median per clip): how far the clip lies from what the models learned.
+Writes OUT.md and OUT.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import time
+
+import numpy as np
+
+from aomitsuba.atomic import write_json, write_text
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, StaticAO
+from aomitsuba.model.data import load_training_data
+from aomitsuba.model.evaluate import predict
+from aomitsuba.model.io import model_bytes
+
+MODELS = (("static", lambda: StaticAO()), ("global-linear", lambda: GlobalLinearAO()),
+          ("clustered(5,5)", lambda: ClusteredAO(5, 5)),
+          ("clustered(5,5) RRR", lambda: ClusteredAO(5, 5, reduction="rrr")),
+          ("nearest-cluster(5,5)", lambda: NearestClusterAO(5, 5)),
+          ("clustered(10,10)", lambda: ClusteredAO(10, 10)),
+          ("clustered(15,15)", lambda: ClusteredAO(15, 15)))
+
+
+def nearest_pose_distance(train: np.ndarray, test: np.ndarray, block: int = 256) -> np.ndarray:
+    """[T] Euclidean distance of each test feature row to its nearest train row."""
+    tr = train.astype(np.float64)
+    sq = (tr * tr).sum(1)
+    out = []
+    for i in range(0, len(test), block):
+        q = test[i:i + block].astype(np.float64)
+        d2 = sq[None, :] - 2.0 * q @ tr.T + (q * q).sum(1)[:, None]
+        out.append(np.sqrt(np.maximum(d2.min(1), 0.0)))
+    return np.concatenate(out)
+
+
+def run(train_path, test_path) -> dict:
+    xtr, atr, _, _, seq, mtr = load_training_data(train_path)
+    xte, ate, ste, lte, _, mte = load_training_data(test_path)
+    if (atr.shape[1], xtr.shape[1]) != (ate.shape[1], xte.shape[1]):
+        raise AomitsubaError(f"{test_path}: {ate.shape[1]} vertices / {xte.shape[1]} features, "
+                             f"but {train_path} has {atr.shape[1]} / {xtr.shape[1]}")
+    if mtr.get("character_hash") != mte.get("character_hash"):
+        raise AomitsubaError(f"{test_path}: another character than {train_path}")
+    clips = list(dict.fromkeys(lte))  # first-seen order
+    near = nearest_pose_distance(xtr - xtr.mean(0), xte - xtr.mean(0))
+    res = {"train": str(train_path), "test": str(test_path), "train_frames": int(len(atr)),
+           "train_spp": mtr.get("spp"), "test_frames": int(len(ate)), "test_spp": mte.get("spp"),
+           "vertices": int(ate.shape[1]), "gt_noise": float(np.nanmean(ste)),
+           "clips": {c: {"frames": int((lte == c).sum()),
+                         "nearest_pose_median": float(np.median(near[lte == c]))} for c in clips},
+           "models": []}
+    for name, make in MODELS:
+        t0 = time.perf_counter()
+        model = make().fit(xtr, atr, groups=seq)
+        secs = time.perf_counter() - t0
+        err = np.abs(predict(model, xte).astype(np.float64) - ate)
+        row = {"model": name, "mean_abs_error": float(err.mean()),
+               "p99_abs_error": float(np.percentile(err, 99)), "bytes": model_bytes(model),
+               "fit_seconds": secs,
+               "per_clip": {c: float(err[lte == c].mean()) for c in clips}}
+        res["models"].append(row)
+        print(f"{name:22s} {row['mean_abs_error']:.4f}  ({secs:.0f} s)", flush=True)
+    return res
+
+
+def markdown(res: dict) -> str:
+    by = {m["model"]: m for m in res["models"]}
+    gl = by["global-linear"]["mean_abs_error"]
+    lines = ["# Real mocap held out (DeepMimic clips)", "",
+             f"Train: `{res['train']}`, {res['train_frames']} synthetic frames at "
+             f"{res['train_spp']} spp. Test: `{res['test']}`, {res['test_frames']} frames of "
+             f"{len(res['clips'])} mocap clips at {res['test_spp']} spp; test GT noise (mean standard "
+             f"error) {res['gt_noise']:.4f}. {res['vertices']} vertices. No test frame is seen "
+             "in training; every model's hyper-parameters are fixed in advance (ridge by "
+             "sequence CV on the training set).", "",
+             "| model | mean abs error | vs global linear | p99 | bytes/vertex | fit s |",
+             "|---|---:|---:|---:|---:|---:|"]
+    for m in res["models"]:
+        lines.append(f"| {m['model']} | {m['mean_abs_error']:.4f} | {m['mean_abs_error'] / gl:.2f}x "
+                     f"| {m['p99_abs_error']:.3f} | {m['bytes'] / res['vertices']:.0f} "
+                     f"| {m['fit_seconds']:.1f} |")
+    names = [m["model"] for m in res["models"]]
+    lines += ["", "Per clip (mean abs error; nearest pose: median distance of the clip's frames to "
+              "the nearest training frame in pose-feature space):", "",
+              "| clip | frames | nearest pose | " + " | ".join(names) + " |",
+              "|---|---:|---:|" + "---:|" * len(names)]
+    for c, info in res["clips"].items():
+        errs = " | ".join(f"{by[n]['per_clip'][c]:.4f}" for n in names)
+        lines.append(f"| {c} | {info['frames']} | {info['nearest_pose_median']:.3f} | {errs} |")
+    lines += ["", f"Regenerate: `python scripts/mocap_holdout.py --train {res['train']} --test "
+              f"{res['test']} --out reports/mocap_holdout` ({platform.platform()})", ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    ap.add_argument("--train", required=True)
+    ap.add_argument("--test", required=True)
+    ap.add_argument("--out", default="reports/mocap_holdout")
+    args = ap.parse_args(argv)
+    try:
+        res = run(args.train, args.test)
+    except AomitsubaError as e:
+        print(f"mocap_holdout: error: {e}", file=sys.stderr)
+        return 1
+    write_json(f"{args.out}.json", res)
+    write_text(f"{args.out}.md", markdown(res))
+    print(f"wrote {args.out}.md and {args.out}.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,57 @@
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from model_data import smooth
+
+_SPEC = importlib.util.spec_from_file_location(
+    "mocap_holdout", Path(__file__).parents[1] / "scripts" / "mocap_holdout.py")
+mocap_holdout = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(mocap_holdout)
+
+
+def _write(path, x, ao, seq, labels, attrs):
+    np.savez(path, ao=ao, std_error=np.full_like(ao, 0.001), features=x, frame_index=np.arange(len(x)),
+             labels=labels, sequence=seq, attrs=json.dumps(attrs))
+    return path
+
+
+def test_scores_every_model_per_clip(tmp_path):
+    x, ao, seq = smooth(f=600, v=40)
+    tr, te = seq < 4, seq >= 4
+    clips = np.where(seq[te] == 4, "jump", "kick")
+    attrs = {"spp": 256, "character_hash": "abc"}
+    train = _write(tmp_path / "train.npz", x[tr], ao[tr], seq[tr], np.full(tr.sum(), "walk"), attrs)
+    test = _write(tmp_path / "test.npz", x[te], ao[te], seq[te], clips, {**attrs, "spp": 4096})
+    out = tmp_path / "mocap"
+    assert mocap_holdout.main(["--train", str(train), "--test", str(test), "--out", str(out)]) == 0
+    res = json.loads(out.with_suffix(".json").read_text())
+    assert [m["model"] for m in res["models"]] == [n for n, _ in mocap_holdout.MODELS]
+    assert list(res["clips"]) == list(dict.fromkeys(clips))
+    by = {m["model"]: m for m in res["models"]}
+    for m in res["models"]:
+        per = m["per_clip"]
+        weights = [res["clips"][c]["frames"] for c in per]
+        assert np.average(list(per.values()), weights=weights) == pytest.approx(m["mean_abs_error"])
+    assert by["clustered(5,5)"]["mean_abs_error"] < by["static"]["mean_abs_error"]
+    assert res["gt_noise"] == pytest.approx(0.001)
+    assert "| kick |" in out.with_suffix(".md").read_text()
+
+
+def test_nearest_pose_distance_matches_brute_force():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(300, 7)), rng.normal(size=(40, 7))
+    want = np.linalg.norm(b[:, None] - a[None], axis=-1).min(1)
+    assert np.allclose(mocap_holdout.nearest_pose_distance(a, b, block=16), want)
+
+
+def test_other_character_is_refused(tmp_path, capsys):
+    x, ao, seq = smooth(f=200, v=20)
+    a = _write(tmp_path / "a.npz", x, ao, seq, np.full(len(x), "walk"), {"character_hash": "abc"})
+    b = _write(tmp_path / "b.npz", x, ao, seq, np.full(len(x), "walk"), {"character_hash": "xyz"})
+    assert mocap_holdout.main(["--train", str(a), "--test", str(b), "--out", str(tmp_path / "o")]) == 1
+    assert "another character" in capsys.readouterr().err
+    assert not (tmp_path / "o.md").exists()
