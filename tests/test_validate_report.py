@@ -78,10 +78,32 @@ def test_good_model_report(data, tmp_path):
         if (data / "rep_static" / "metrics.json").exists() else None
     if static is not None:  # the clustered model beats the static one on the same frames
         assert m["accuracy"]["vs_reference"]["refit"] < static["accuracy"]["vs_reference"]["refit"]
+    _check_refit_got_groups(data / "good.npz", data / "ds.zarr", m)
     methods = {p["method"] for p in m["speed_accuracy"]["points"]}
     assert methods == {"static", "global-linear", "nearest-cluster", "clustered+MLS", "model", "GT bake"}
     assert any(p["pareto_time"] for p in m["speed_accuracy"]["points"])
     assert m["command"].startswith("aomitsuba validate") and "--thresholds" in m["command"]
+
+
+def _check_refit_got_groups(model_path, ds_path, m):
+    """The refit's ridge lambdas are those of a fit given the training sequences as groups
+    (group CV), not GCV's."""
+    import numpy as np
+
+    from aomitsuba.bake.dataset import Dataset
+    from aomitsuba.model import ClusteredAO
+    from aomitsuba.model.io import load_model
+    from aomitsuba.validate.stability import holdout_split
+
+    ds = Dataset.open(ds_path)
+    train = ~holdout_split(ds.labels, ds.sequence, m["settings"]["test_fraction"])
+    params = load_model(model_path).get_params()
+    x, a, g = ds.features[train], ds.ao[train], ds.sequence[train]
+    with_groups = ClusteredAO(**params).fit(x, a, groups=g).ridge_
+    gcv = ClusteredAO(**params).fit(x, a).ridge_
+    got = np.array(m["accuracy"]["refit_on_train"]["ridge"])
+    np.testing.assert_allclose(got, with_groups, rtol=1e-9)
+    assert not np.allclose(got, gcv, rtol=1e-3)
 
 
 def test_bad_thresholds_file_is_a_one_line_error(data, tmp_path, capsys):

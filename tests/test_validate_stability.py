@@ -147,3 +147,35 @@ def test_grid_records_failed_fits(data):
     x, ao = data["x"][:6], data["ao"][:6]
     g = st.grid_sensitivity(ClusteredAO(), x, ao, x, ao, clusters=(1, 10), dims=(0,))
     assert np.isnan(g["error"][1, 0]) and "10x0" in g["failures"]
+
+
+class _GroupsSeen(ClusteredAO):
+    """ClusteredAO that records each fit's frame count and groups (clones share the log)."""
+
+    log: list = []
+
+    def fit(self, features, ao, sample_weight=None, groups=None):
+        _GroupsSeen.log.append((len(features), None if groups is None else np.asarray(groups).copy()))
+        return super().fit(features, ao, sample_weight, groups)
+
+
+def test_every_refit_gets_the_training_sequences_as_groups(data):
+    x, ao, test, lab, seq = data["x"], data["ao"], data["test"], data["labels"], data["sequence"]
+    tr = ~test
+    log = _GroupsSeen.log
+    log.clear()
+    tmpl = _GroupsSeen(4, 3)
+    st.held_out_class(tmpl, x, ao, lab, test, groups=seq)
+    # the all-class fit, then one per class without it: groups are those fits' own frames
+    assert [(n, g.tolist()) for n, g in log[:2]] == [(tr.sum(), seq[tr].tolist()),
+                                                      ((tr & (lab != "c0")).sum(), seq[tr & (lab != "c0")].tolist())]
+    st.noise_robustness(tmpl, x[tr], {4: ao[tr]}, x[test], ao[test], groups=seq[tr])
+    st.grid_sensitivity(tmpl, x[tr], ao[tr], x[test], ao[test], clusters=(2,), dims=(3,), groups=seq[tr])
+    st.tiny_clusters(tmpl, x[tr], ao[tr], lab[tr], x[test], ao[test], multiples=(1,), groups=seq[tr])
+    assert len(log) == 1 + 4 + 3
+    assert all(g is not None and len(g) == n for n, g in log)
+    assert all(np.array_equal(g, seq[tr]) for _, g in log[-3:])
+    # what the groups change: group-CV lambdas, not GCV's (~0 on correlated frames)
+    m, _ = st.fit_predict(ClusteredAO(4, 3), x[tr], ao[tr], x[test], seq[tr])
+    np.testing.assert_array_equal(m.ridge_, ClusteredAO(4, 3).fit(x[tr], ao[tr], groups=seq[tr]).ridge_)
+    assert not np.allclose(m.ridge_, ClusteredAO(4, 3).fit(x[tr], ao[tr]).ridge_)

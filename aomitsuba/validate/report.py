@@ -11,7 +11,8 @@ by default the last quarter of each class's sequences is the test set). The mode
 scored on the test frames; since it may have been fitted on all of the dataset, its
 configuration is also *refitted* on the training sequences alone and scored on the same test
 frames (both must pass). Every method of the speed-accuracy chart and the stability suite is
-refitted the same way. The chart's errors are measured against a reference bake of a subset
+refitted the same way, each fit given the training frames' sequence ids as ``groups`` (ridge
+lambdas cross-validated over whole sequences, as ``aomitsuba fit`` does). The chart's errors are measured against a reference bake of a subset
 of the test frames at ``ref_spp`` (>= 4096 by default), with its own seed, so the models'
 errors are not flattered by the training data's own noise pattern.
 """
@@ -242,9 +243,9 @@ def _accuracy(ctx, values, sections):
 
     # the configuration refitted on the training sequences, and the static baseline alike
     t0 = time.perf_counter()
-    refit = clone(model).fit(inp.features[train], inp.ao[train])
+    refit = clone(model).fit(inp.features[train], inp.ao[train], groups=inp.sequence[train])
     fit_s = time.perf_counter() - t0
-    static = StaticAO().fit(inp.features[train], inp.ao[train])
+    static = StaticAO().fit(inp.features[train], inp.ao[train], groups=inp.sequence[train])
     static_pred = static.predict(xt)
     held, static_err = _mae(refit.predict(xt), at), _mae(static_pred, at)
     static_per_class = {c: _mae(static_pred[inp.labels[test] == c], at[inp.labels[test] == c])
@@ -273,7 +274,8 @@ def _accuracy(ctx, values, sections):
     seq_t = inp.sequence[test]
     switches = np.r_[False, (nearest[1:] != nearest[:-1]) & (seq_t[1:] == seq_t[:-1])]
     ctx.metrics["accuracy"] = {"model_on_test": vm, "per_class": per_class,
-                               "refit_on_train": {"mae": held, "fit_seconds": fit_s},
+                               "refit_on_train": {"mae": held, "fit_seconds": fit_s,
+                                                  "ridge": [float(r) for r in getattr(refit, "ridge_", [])]},
                                "static_on_test": {"mae": static_err, "per_class": static_per_class},
                                "vs_reference": vs_ref,
                                "worst_frames": [int(i) for i in np.flatnonzero(test)[np.argsort(frame_err)[-5:][::-1]]]}
@@ -496,7 +498,7 @@ def _speed_accuracy(ctx, values, sections):
     from ..model.io import model_bytes
 
     inp, s = ctx.inp, ctx.s
-    xtr, atr = inp.features[ctx.train], inp.ao[ctx.train]
+    xtr, atr, gtr = inp.features[ctx.train], inp.ao[ctx.train], inp.sequence[ctx.train]
     rows, ref = ctx.ref["rows"], ctx.ref["ao"]
     xr = inp.features[rows]
     xt = inp.features[ctx.test]
@@ -516,10 +518,10 @@ def _speed_accuracy(ctx, values, sections):
 
     for name, est in (("static", StaticAO()), ("global-linear", GlobalLinearAO())):
         t0 = time.perf_counter()
-        m = est.fit(xtr, atr)
+        m = est.fit(xtr, atr, groups=gtr)
         add(name, name, m, time.perf_counter() - t0)
     grid = stability.grid_sensitivity(_clustered_template(inp.model), xtr, atr, xr, ref,
-                                      s.grid_clusters, s.grid_dims)
+                                      s.grid_clusters, s.grid_dims, groups=gtr)
     for (k, d), m in grid["models"].items():
         add("clustered+MLS", f"K{k} D{d}", m, grid["fit_seconds"][(k, d)])
         nearest = copy.copy(m)
@@ -606,7 +608,7 @@ def _stability(ctx, values, sections):
     figs = {}
 
     # held-out class
-    ho = stability.held_out_class(template, inp.features, inp.ao, inp.labels, test)
+    ho = stability.held_out_class(template, inp.features, inp.ao, inp.labels, test, groups=inp.sequence)
     out["held_out_class"] = ho
     values["held_out_class"] = ho["max_ratio"]
     names = list(ho["classes"])
@@ -645,7 +647,7 @@ def _stability(ctx, values, sections):
         if t_by_spp[int(spp)] is None:
             t_by_spp[int(spp)] = inp.bake(ctx.ref["rows"], int(spp), "test")[0]
     nr = stability.noise_robustness(template, inp.features[tr_rows], by_spp, inp.features[ctx.ref["rows"]],
-                                    ctx.ref["ao"], t_by_spp)
+                                    ctx.ref["ao"], t_by_spp, groups=inp.sequence[tr_rows])
     nr["train_frames"] = int(len(tr_rows))
     out["noisy_gt"] = nr
     values["noise_degradation"] = nr["degradation"]
@@ -676,7 +678,7 @@ def _stability(ctx, values, sections):
     # tiny clusters: more clusters than distinct motions
     tc = stability.tiny_clusters(_clustered_template(model), inp.features[train], inp.ao[train],
                                  inp.labels[train], inp.features[ctx.ref["rows"]], ctx.ref["ao"],
-                                 s.tiny_multiples)
+                                 s.tiny_multiples, groups=inp.sequence[train])
     out["tiny_clusters"] = tc
     values["tiny_clusters"] = tc["ratio"]
     ok = [r for r in tc["rows"] if r["failure"] is None]

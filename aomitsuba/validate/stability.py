@@ -1,9 +1,12 @@
 """Stability suite: where and how a fitted AO model fails, on in-memory arrays.
 
 Every function takes plain arrays (features [F,P], ao [F,V], labels [F], sequence [F], ...)
-and an unfitted estimator *template* on the ClusteredAO API (``fit(features, ao)``,
+and an unfitted estimator *template* on the ClusteredAO API (``fit(features, ao, groups=)``,
 ``predict(features)``); it clones the template (scikit-learn ``clone``) for each fit, so
-the suite runs on small synthetic data as well as on a baked dataset.
+the suite runs on small synthetic data as well as on a baked dataset. Every fit gets the
+training frames' sequence ids as ``groups`` when the caller passes them, so ``ridge="auto"``
+cross-validates its lambdas over whole sequences as ``aomitsuba fit`` does (without them it
+falls back to GCV, which picks lambda ~ 0 on temporally correlated frames).
 Errors are per-vertex absolute AO errors, averaged as stated in each function.
 
 The hold-out split is by sequence (a clip or cycle): frames of one sequence are strongly
@@ -45,10 +48,12 @@ def frame_errors(pred: np.ndarray, ao: np.ndarray) -> np.ndarray:
     return np.abs(np.asarray(pred, np.float64) - np.asarray(ao, np.float64)).mean(axis=1)
 
 
-def fit_predict(template, features_train, ao_train, features_test, **params) -> tuple[object, np.ndarray]:
-    """Clone ``template`` with ``params``, fit, predict: (model, pred [F_test,V])."""
+def fit_predict(template, features_train, ao_train, features_test, groups=None,
+                **params) -> tuple[object, np.ndarray]:
+    """Clone ``template`` with ``params``, fit (``groups`` [F_train] sequence ids or None),
+    predict: (model, pred [F_test,V])."""
     model = clone(template).set_params(**params) if params else clone(template)
-    model.fit(features_train, ao_train)
+    model.fit(features_train, ao_train, groups=groups)
     return model, model.predict(features_test)
 
 
@@ -63,19 +68,22 @@ def nearest_cluster(model, features: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 # -- held-out motion class --------------------------------------------------------------------
 
-def held_out_class(template, features, ao, labels, test) -> dict:
+def held_out_class(template, features, ao, labels, test, groups=None) -> dict:
     """Train without one motion class, test on it; compare with training on every class.
 
     For each class c with test frames: ``in_class`` = error on c's test frames of the model
     fitted on all training frames; ``held_out`` = error on the same frames of the model fitted
     on the training frames of the other classes. ``ratio = held_out / in_class``.
+    ``groups``: [F] sequence ids (or None), subset like the frames for each fit.
 
     Returns:
         {"classes": {c: {"in_class", "held_out", "ratio", "frames"}}, "max_ratio", "worst_class"}
     """
     labels, test = np.asarray(labels).astype(str), np.asarray(test, bool)
     train = ~test
-    _, pred_all = fit_predict(template, features[train], ao[train], features[test])
+    g = None if groups is None else np.asarray(groups)
+    _, pred_all = fit_predict(template, features[train], ao[train], features[test],
+                              None if g is None else g[train])
     err_all = frame_errors(pred_all, ao[test])
     out = {}
     for c in np.unique(labels[test]):
@@ -83,7 +91,8 @@ def held_out_class(template, features, ao, labels, test) -> dict:
         keep = train & (labels != c)
         if not keep.any():
             continue
-        _, pred = fit_predict(template, features[keep], ao[keep], features[test][sel])
+        _, pred = fit_predict(template, features[keep], ao[keep], features[test][sel],
+                              None if g is None else g[keep])
         held = float(frame_errors(pred, ao[test][sel]).mean())
         inc = float(err_all[sel].mean())
         out[c] = {"in_class": inc, "held_out": held, "ratio": held / max(inc, 1e-12), "frames": int(sel.sum())}
@@ -132,7 +141,7 @@ def transition_pops(pred, gt, nearest, sequence, frame_index) -> dict:
 # -- noisy ground truth -----------------------------------------------------------------------
 
 def noise_robustness(template, features_train, ao_train_by_spp: dict, features_test, reference_test,
-                     ao_test_by_spp: dict | None = None) -> dict:
+                     ao_test_by_spp: dict | None = None, groups=None) -> dict:
     """Fit on ground truth baked at several sample counts, test against a high-spp reference.
 
     Args:
@@ -140,6 +149,7 @@ def noise_robustness(template, features_train, ao_train_by_spp: dict, features_t
         reference_test: [F_test,V] the test frames at a much higher spp (>= 4096).
         ao_test_by_spp: optional {spp: [F_test,V]}: the test frames at the same spp, to show the
             noise of the training data itself next to the model's error.
+        groups: [F_train] sequence ids of the training frames (or None).
 
     Returns:
         {"spp": [...], "model_error": [...], "gt_noise": [...] (or None), "degradation":
@@ -148,7 +158,7 @@ def noise_robustness(template, features_train, ao_train_by_spp: dict, features_t
     spps = sorted(ao_train_by_spp)
     errs, noise = [], []
     for s in spps:
-        _, pred = fit_predict(template, features_train, ao_train_by_spp[s], features_test)
+        _, pred = fit_predict(template, features_train, ao_train_by_spp[s], features_test, groups)
         errs.append(float(frame_errors(pred, reference_test).mean()))
         if ao_test_by_spp is not None and s in ao_test_by_spp:
             noise.append(float(frame_errors(ao_test_by_spp[s], reference_test).mean()))
@@ -187,9 +197,10 @@ def extrapolation(model, features_test, errors_test, n_bins: int = 6) -> dict:
 # -- clusters x dims ------------------------------------------------------------------------
 
 def grid_sensitivity(template, features_train, ao_train, features_test, ao_test,
-                     clusters=(1, 2, 4, 8, 16), dims=(0, 1, 2, 4, 8)) -> dict:
+                     clusters=(1, 2, 4, 8, 16), dims=(0, 1, 2, 4, 8), groups=None) -> dict:
     """Test error of the template over a clusters x dims grid (a failed fit -- e.g. more
-    clusters than distinct poses -- is NaN, with its message in ``failures``).
+    clusters than distinct poses -- is NaN, with its message in ``failures``). ``groups``:
+    [F_train] sequence ids of the training frames (or None).
 
     Returns:
         {"clusters", "dims", "error" [nK,nD], "models" {(k,d): fitted model},
@@ -204,7 +215,7 @@ def grid_sensitivity(template, features_train, ao_train, features_test, ao_test,
             m = clone(template).set_params(n_clusters=int(k), n_dims=int(d))
             t0 = time.perf_counter()
             try:
-                m.fit(features_train, ao_train)
+                m.fit(features_train, ao_train, groups=groups)
             except AomitsubaError as e:
                 failures[f"{k}x{d}"] = str(e)
                 continue
@@ -217,8 +228,9 @@ def grid_sensitivity(template, features_train, ao_train, features_test, ao_test,
 
 
 def tiny_clusters(template, features_train, ao_train, labels_train, features_test, ao_test,
-                  multiples=(1, 2, 4, 8)) -> dict:
+                  multiples=(1, 2, 4, 8), groups=None) -> dict:
     """More clusters than distinct motions: K = multiple x (number of motion classes).
+    ``groups``: [F_train] sequence ids of the training frames (or None).
 
     Reports the test error and the smallest cluster's training-frame count for each K;
     ``ratio`` = error at the largest K that fitted / error at K = number of classes.
@@ -231,7 +243,7 @@ def tiny_clusters(template, features_train, ao_train, labels_train, features_tes
             rows.append({"k": k, "error": math.nan, "min_size": 0, "failure": "more clusters than frames"})
             continue
         try:
-            m, pred = fit_predict(template, features_train, ao_train, features_test, n_clusters=k)
+            m, pred = fit_predict(template, features_train, ao_train, features_test, groups, n_clusters=k)
         except AomitsubaError as e:
             rows.append({"k": k, "error": math.nan, "min_size": 0, "failure": str(e)})
             continue
