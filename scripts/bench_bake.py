@@ -19,13 +19,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 from pathlib import Path
 
 import numpy as np
 
+from aomitsuba.atomic import write_json, write_text
 from aomitsuba.bake.benchmark import (LIBRARY_FRAMES, bench_crosscheck, bench_frames, bench_noise,
                                       bench_rays)
 from aomitsuba.bake.benchmark import cpu_model as _cpu
@@ -118,7 +118,7 @@ def write_md(r: dict, path: Path) -> None:
           f"mean abs difference {cc['mean_abs_difference']:.5f} against {cc['mean_abs_difference_expected']:.5f} "
           f"expected from the combined noise; RMS {cc['rms_difference']:.5f} against "
           f"{cc['rms_difference_expected']:.5f}.", ""]
-    path.write_text("\n".join(L))
+    write_text(path, "\n".join(L))
 
 
 def main(argv=None) -> int:
@@ -182,9 +182,7 @@ def main(argv=None) -> int:
               "crosscheck": cross}
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / ".bench_bake.json.tmp"
-    tmp.write_text(json.dumps(report, indent=1))
-    tmp.replace(out / "bench_bake.json")
+    write_json(out / "bench_bake.json", report, indent=1)
     write_md(report, out / "bench_bake.md")
     print(f"wrote {out / 'bench_bake.json'} and {out / 'bench_bake.md'}")
     return 0

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.model import ClusteredAO, GlobalLinearAO, StaticAO
 from aomitsuba.model.data import load_training_data
@@ -144,9 +145,7 @@ def main(argv=None) -> int:
         return 1
     args.out.parent.mkdir(parents=True, exist_ok=True)
     for suffix, text in ((".md", markdown(res)), (".json", json.dumps(res, indent=2))):
-        tmp = args.out.with_name(args.out.name + suffix + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(args.out.with_name(args.out.name + suffix))
+        write_text(args.out.with_name(args.out.name + suffix), text)
     print(f"wrote {args.out}.md and {args.out}.json")
     return 0
 

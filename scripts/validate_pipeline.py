@@ -93,8 +93,9 @@ def run(argv=None) -> int:
 
 def _write_readme(out: Path, scene, ds_path: Path, model_path: Path, argv) -> None:
     """OUT/README.md: what the folder is and the command that regenerates it (atomic write)."""
-    import os
     import shlex
+
+    from aomitsuba.atomic import write_text
     cmd = "python scripts/validate_pipeline.py " + " ".join(shlex.quote(a) for a in argv)
     text = (f"# Validation report: scene {scene.name}\n\n"
             f"Open `report.html` (self-contained: `img/`, `metrics.json`, `screenshot.png` of it in headless "
@@ -102,9 +103,7 @@ def _write_readme(out: Path, scene, ds_path: Path, model_path: Path, argv) -> No
             f"`_work/`, not committed) from the repository root with\n\n```\n{cmd}\n```\n\n"
             f"The model (`{model_path}`) is fitted on the training sequences of the same hold-out split the "
             "report tests on. Thresholds and their justification: `aomitsuba/validate/thresholds.py`.\n")
-    tmp = out / "README.md.tmp"
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, out / "README.md")
+    write_text(out / "README.md", text)
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,87 @@
+"""scripts/table1.py, bench_bake.py and validate_pipeline.py write their outputs atomically
+(aomitsuba.atomic): a write that fails at the rename keeps the old file and leaves no temp file.
+
+The measurements are replaced by the committed reports' own results, so only the writing runs.
+"""
+
+import importlib.util
+import json
+import os
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _script(name):
+    spec = importlib.util.spec_from_file_location(f"script_{name}", ROOT / "scripts" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _fail_renames(monkeypatch):
+    def fail(src, dst):
+        raise OSError(f"disk full renaming {src}")
+    monkeypatch.setattr(os, "replace", fail)  # Path.replace goes through it too
+
+
+def _run_table1(mod, out):
+    return mod.main(["--train", "train.npz", "--test", "test.npz", "--out", str(out)])
+
+
+def _run_bench(mod, out):
+    return mod.main(["--character", "procedural", "--out-dir", str(out)])
+
+
+def _run_readme(mod, out):
+    mod._write_readme(out, SimpleNamespace(name="procedural"), Path("ds.zarr"), out / "model.npz",
+                      ["procedural", "--out", str(out)])
+
+
+def _patched(name, monkeypatch):
+    """The script with its measurement replaced by the committed report's result."""
+    mod = _script(name)
+    if name == "table1":
+        res = json.loads((ROOT / "reports" / "table1.json").read_text())
+        monkeypatch.setattr(mod, "run", lambda *a, **k: res)
+        return mod, _run_table1, ("table1.md", "table1.json"), res
+    if name == "bench_bake":
+        rep = json.loads((ROOT / "reports" / "bench_bake.json").read_text())
+        for key, fn in (("rays", "bench_rays"), ("noise", "bench_noise"), ("time_per_frame", "bench_frames"),
+                        ("crosscheck", "bench_crosscheck")):
+            monkeypatch.setattr(mod, fn, lambda *a, _v=rep[key], **k: _v)
+        return mod, _run_bench, ("bench_bake.json", "bench_bake.md"), rep
+    return mod, _run_readme, ("README.md",), None
+
+
+@pytest.mark.parametrize("name", ["table1", "bench_bake", "validate_pipeline"])
+def test_outputs_are_written_whole(name, tmp_path, monkeypatch):
+    mod, run, files, res = _patched(name, monkeypatch)
+    out = tmp_path / "table1" if name == "table1" else tmp_path
+    assert run(mod, out) in (0, None)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(files)  # no temp files left
+    if name == "table1":
+        assert json.loads((tmp_path / "table1.json").read_text()) == res
+        assert (tmp_path / "table1.md").read_text() == mod.markdown(res)
+    elif name == "bench_bake":
+        got = json.loads((tmp_path / "bench_bake.json").read_text())
+        assert got["noise"] == res["noise"] and got["character"]["name"] == "procedural"
+    else:
+        assert "validate_pipeline.py procedural --out" in (tmp_path / "README.md").read_text()
+
+
+@pytest.mark.parametrize("name", ["table1", "bench_bake", "validate_pipeline"])
+def test_failed_write_keeps_the_old_file_and_no_temp(name, tmp_path, monkeypatch):
+    mod, run, files, _ = _patched(name, monkeypatch)
+    out = tmp_path / "table1" if name == "table1" else tmp_path
+    for f in files:
+        (tmp_path / f).write_text("old")
+    _fail_renames(monkeypatch)
+    with pytest.raises(OSError, match="disk full"):
+        run(mod, out)
+    monkeypatch.undo()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(files)
+    assert all((tmp_path / f).read_text() == "old" for f in files)
