@@ -11,7 +11,8 @@ clip. The headline is all clips together, decided before any score was seen; cli
 outside the library's repertoire (crawl, roll, cartwheel, backflip, get-ups) are in it.
 "Nearest pose" is each mocap frame's distance to its nearest training frame in the centred
 pose-feature space (median per clip): how far the clip lies from what the models learned.
-Writes OUT.md and OUT.json.
+Writes OUT.md and OUT.json; with ``--figure`` (a zarr DS_MOCAP) also OUT.png: one frame of
+each of ``FIGURE_CLIPS`` drawn with ground-truth and predicted AO as a vertex attribute.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import argparse
 import platform
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -50,7 +52,12 @@ def nearest_pose_distance(train: np.ndarray, test: np.ndarray, block: int = 256)
     return np.concatenate(out)
 
 
-def run(train_path, test_path) -> dict:
+FIGURE_CLIPS = ("walk", "kick", "dance_a", "crawl")
+FIGURE_MODELS = ("clustered(15,15)", "global-linear", "static")
+
+
+def run(train_path, test_path) -> tuple[dict, dict]:
+    """Fit and score every model; returns (the JSON-able result, {name: (model, [F,V] prediction)})."""
     xtr, atr, _, _, seq, mtr = load_training_data(train_path)
     xte, ate, ste, lte, _, mte = load_training_data(test_path)
     if (atr.shape[1], xtr.shape[1]) != (ate.shape[1], xte.shape[1]):
@@ -66,18 +73,68 @@ def run(train_path, test_path) -> dict:
            "clips": {c: {"frames": int((lte == c).sum()),
                          "nearest_pose_median": float(np.median(near[lte == c]))} for c in clips},
            "models": []}
+    fitted = {}
     for name, make in MODELS:
         t0 = time.perf_counter()
         model = make().fit(xtr, atr, groups=seq)
         secs = time.perf_counter() - t0
-        err = np.abs(predict(model, xte).astype(np.float64) - ate)
+        pred = predict(model, xte)
+        fitted[name] = (model, pred)
+        err = np.abs(pred.astype(np.float64) - ate)
         row = {"model": name, "mean_abs_error": float(err.mean()),
                "p99_abs_error": float(np.percentile(err, 99)), "bytes": model_bytes(model),
                "fit_seconds": secs,
                "per_clip": {c: float(err[lte == c].mean()) for c in clips}}
         res["models"].append(row)
         print(f"{name:22s} {row['mean_abs_error']:.4f}  ({secs:.0f} s)", flush=True)
-    return res
+    return res, fitted
+
+
+def figure(test_path, fitted: dict, out_png, clips=FIGURE_CLIPS) -> None:
+    """One middle frame per clip of ``clips``: GT AO, then each FIGURE_MODELS prediction and its
+    |error|, rasterized (float32 moderngl) from a camera in front of the frame's bounding box."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from aomitsuba.bake.dataset import Dataset
+    from aomitsuba.camera import Camera
+    from aomitsuba.character import load_character
+    from aomitsuba.character.skinning import skin
+    from aomitsuba.validate.inputs import motion_at
+    from aomitsuba.validate.metrics import save_figure
+    from aomitsuba.validate.raster import Rasterizer
+
+    ds = Dataset.open(test_path)
+    character, motions, labels, gt = load_character(ds.attrs["character"]), ds.motions(), ds.labels, ds.ao
+    cols = ["ground truth"] + [c for n in FIGURE_MODELS for c in (n, f"|error| {n}")]
+    fig, axes = plt.subplots(len(clips), len(cols), figsize=(1.6 * len(cols), 2.4 * len(clips)), squeeze=False)
+    with Rasterizer(200, 300) as r:
+        for i, clip in enumerate(clips):
+            rows = np.flatnonzero(labels == clip)
+            row = int(rows[len(rows) // 2])
+            motion, k = motion_at(motions, row)
+            verts = skin(character, motion, frames=[k])[0][0]
+            lo, hi = verts.min(0), verts.max(0)
+            c, size = (lo + hi) / 2, float(np.max(hi - lo))
+            cam = Camera("front", tuple(c + np.array([0.35, -1.0, 0.25]) * 1.7 * size), tuple(c),
+                         fov_deg=30.0, width=200, height=300)
+            shown = [(gt[row], "gray")]
+            for n in FIGURE_MODELS:
+                pred = fitted[n][1][row]
+                shown += [(pred, "gray"), (np.abs(pred.astype(np.float64) - gt[row]), "magma")]
+            for j, (values, cmap) in enumerate(shown):
+                img = r.render(verts, character.faces, cam, values=np.asarray(values, np.float32)).value
+                ax = axes[i, j]
+                ax.imshow(np.ma.masked_invalid(img), cmap=cmap, vmin=0.0,
+                          vmax=1.0 if cmap == "gray" else 0.1, interpolation="nearest")
+                ax.set_facecolor((0.8, 0.8, 0.85))
+                ax.set_xticks([]), ax.set_yticks([])
+                if i == 0:
+                    ax.set_title(cols[j], fontsize=7)
+            axes[i, 0].set_ylabel(f"{clip} (frame {row})", fontsize=8)
+    fig.suptitle("Real mocap, trained on the synthetic library: AO (0..1) and |error| (0..0.1)", fontsize=9)
+    save_figure(fig, out_png)
 
 
 def markdown(res: dict) -> str:
@@ -97,6 +154,8 @@ def markdown(res: dict) -> str:
                      f"| {m['p99_abs_error']:.3f} | {m['bytes'] / res['vertices']:.0f} "
                      f"| {m['fit_seconds']:.1f} |")
     names = [m["model"] for m in res["models"]]
+    if res.get("figure"):
+        lines += ["", f"![AO on one frame per clip, ground truth against the models]({res['figure']})"]
     lines += ["", "Per clip (mean abs error; nearest pose: median distance of the clip's frames to "
               "the nearest training frame in pose-feature space):", "",
               "| clip | frames | nearest pose | " + " | ".join(names) + " |",
@@ -105,7 +164,7 @@ def markdown(res: dict) -> str:
         errs = " | ".join(f"{by[n]['per_clip'][c]:.4f}" for n in names)
         lines.append(f"| {c} | {info['frames']} | {info['nearest_pose_median']:.3f} | {errs} |")
     lines += ["", f"Regenerate: `python scripts/mocap_holdout.py --train {res['train']} --test "
-              f"{res['test']} --out reports/mocap_holdout` ({platform.platform()})", ""]
+              f"{res['test']} --out reports/mocap_holdout --figure` ({platform.platform()})", ""]
     return "\n".join(lines)
 
 
@@ -114,9 +173,13 @@ def main(argv=None) -> int:
     ap.add_argument("--train", required=True)
     ap.add_argument("--test", required=True)
     ap.add_argument("--out", default="reports/mocap_holdout")
+    ap.add_argument("--figure", action="store_true", help="also draw OUT.png (zarr test set)")
     args = ap.parse_args(argv)
     try:
-        res = run(args.train, args.test)
+        res, fitted = run(args.train, args.test)
+        if args.figure:
+            figure(args.test, fitted, f"{args.out}.png")
+            res["figure"] = f"{Path(args.out).name}.png"
     except AomitsubaError as e:
         print(f"mocap_holdout: error: {e}", file=sys.stderr)
         return 1

@@ -55,3 +55,19 @@ def test_other_character_is_refused(tmp_path, capsys):
     assert mocap_holdout.main(["--train", str(a), "--test", str(b), "--out", str(tmp_path / "o")]) == 1
     assert "another character" in capsys.readouterr().err
     assert not (tmp_path / "o.md").exists()
+
+
+def test_figure_draws_gt_and_models_on_a_baked_set(tmp_path):
+    from aomitsuba.bake.bake import bake
+    from aomitsuba.character import load_character
+    from aomitsuba.motion.synth import synthesize
+    character = load_character("procedural")
+    ds = tmp_path / "ds.zarr"
+    bake(character, [synthesize(frames=64, seed=3, classes=("walk", "crouch")).subset(slice(0, 64, 2))],
+         ds, spp=4, replicates=2)
+    res, fitted = mocap_holdout.run(ds, ds)
+    out = tmp_path / "fig.png"
+    mocap_holdout.figure(ds, fitted, out, clips=("walk", "crouch"))
+    from PIL import Image
+    w, h = Image.open(out).size
+    assert w > 4 * h / 2 and h > 200  # 2 rows of 7 panels
