@@ -190,3 +190,22 @@ def test_rrr_finds_the_low_variance_direction_that_drives_ao():
     for k in range(3):   # orthonormal rows, as the state contract says
         dk = again.n_dims_[k]
         np.testing.assert_allclose(comps[k, :dk] @ comps[k, :dk].T, np.eye(dk), atol=1e-5)
+
+
+def test_relevance_scaling_clusters_where_ao_changes():
+    # Two pose blobs along feature 0 (AO a different linear function in each) and two along
+    # feature 1 (10x wider, AO ignores it). Centred features: k-means splits feature 1 and
+    # each cluster mixes both AO pieces; weighed by relevance it splits feature 0 and the
+    # piecewise-linear AO is recovered.
+    rng = np.random.default_rng(5)
+    n = 400
+    b0, b1 = rng.integers(0, 2, n), rng.integers(0, 2, n)
+    x = np.stack([np.where(b0, 1.0, -1.0) + 0.1 * rng.normal(size=n),
+                  np.where(b1, 10.0, -10.0) + rng.normal(size=n)], axis=1)
+    ao = np.where(b0, 0.3 + 0.1 * (x[:, 0] - 1), 0.7 - 0.2 * (x[:, 0] + 1))[:, None] * np.ones((1, 5))
+    params = dict(n_clusters=2, n_dims=2, ridge=0.0, n_blend=1, y_margin=None)
+    rel = ClusteredAO(feature_scaling="relevance", **params).fit(x, ao)
+    plain = ClusteredAO(**params).fit(x, ao)
+    assert rel.feature_scale_[0] == 1.0 and rel.feature_scale_[1] > 100
+    assert np.abs(rel.predict(x) - ao).max() < 1e-5
+    assert np.abs(plain.predict(x) - ao).mean() > 1e-2

@@ -5,8 +5,11 @@ See :mod:`aomitsuba.model.clustered` for the method and the exact blending formu
 
 from .baselines import GlobalLinearAO, NearestClusterAO, StaticAO
 from .clustered import ClusteredAO, blend_weights
+from .regional import RegionalAO
+from .regions import body_regions
 
-ESTIMATORS = {c.__name__: c for c in (ClusteredAO, StaticAO, GlobalLinearAO, NearestClusterAO)}
+ESTIMATORS = {c.__name__: c for c in (ClusteredAO, StaticAO, GlobalLinearAO, NearestClusterAO,
+                                      RegionalAO)}
 
-__all__ = ["ClusteredAO", "StaticAO", "GlobalLinearAO", "NearestClusterAO", "blend_weights",
-           "ESTIMATORS"]
+__all__ = ["ClusteredAO", "StaticAO", "GlobalLinearAO", "NearestClusterAO", "RegionalAO",
+           "blend_weights", "body_regions", "ESTIMATORS"]

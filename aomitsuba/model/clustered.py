@@ -14,6 +14,15 @@ Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
    (train ``data/mh_train128.zarr``, 4130 frames at 128 spp; test ``data/mh_test4096.zarr``,
    295 held-out frames at 4096 spp): mean abs error (5,5) 0.0183 -> 0.0138 and (10,10)
    0.0100 -> 0.0092, "std" -> "none".
+   ``feature_scaling="relevance"``: a metric in which distance is change of AO. A ridge
+   regression of the centred AO (non-static vertices) on the centred x with all P features
+   (lambda as in step 4) gives ``B`` [P,V]; feature i's relevance ``r_i = |B[i,:]|`` (how
+   much AO moves per unit of it), and ``feature_scale_[i] = max_j r_j / max(r_i, 1e-3 max_j
+   r_j)``, so z weighs each feature by its relevance (the most relevant has scale 1) and
+   k-means and PCA spend clusters and dims on what moves AO. Small on its own (MakeHuman
+   (5,5), cross-validated error on the training set, see
+   :mod:`aomitsuba.model.regional`: 0.0183 -> 0.0176); it is what lets each region of a
+   :class:`~aomitsuba.model.regional.RegionalAO` cluster its own poses.
 2. k-means (scikit-learn, ``n_init`` seeded starts, ``sample_weight`` honoured) in z-space
    gives ``centers_`` [K,P]. ``cluster_scale_[k] = blend_width * rms_k`` where ``rms_k`` is the
    weighted RMS distance of cluster k's frames to its centre (a cluster whose frames all sit
@@ -104,7 +113,8 @@ from .ridge import n_groups, ridge_fit
 FEATURE_STD_TOL = 1e-6   # below: a constant feature, scale 1
 RANK_RTOL = 1e-6         # PCA components with smaller relative singular value are dropped
 RIDGE_MODES = ("auto", "group-cv", "gcv")
-FEATURE_SCALINGS = ("none", "std")
+FEATURE_SCALINGS = ("none", "std", "relevance")
+RELEVANCE_FLOOR = 1e-3  # relevance below this fraction of the largest: that scale (no infinity)
 REDUCTIONS = ("pca", "rrr")
 
 
@@ -125,8 +135,8 @@ class ClusteredAO(BaseEstimator):
         static_tol: vertices whose AO std over training frames is below this are constant.
         random_state: seed of k-means.
         n_init: k-means restarts.
-        feature_scaling: "none" (centre the features only; default) or "std" (z-score them);
-            see the module docstring, step 1.
+        feature_scaling: "none" (centre the features only; default), "std" (z-score them)
+            or "relevance" (weigh them by how much they move AO); module docstring, step 1.
         reduction: per-cluster reduction to D dims: "pca" (the paper's; default) or "rrr"
             (reduced-rank regression: the D pose directions that best predict AO; step 3).
 
@@ -168,7 +178,7 @@ class ClusteredAO(BaseEstimator):
             mode = "gcv" if g is None else "group-cv"
         if mode == "group-cv" and g is None:
             raise AomitsubaError("ridge='group-cv' needs fit(..., groups=sequence ids)")
-        self._fit_standardizer(x)
+        self._fit_standardizer(x, a, w, mode, g)
         z = (x - self.feature_mean_) / self.feature_scale_
         labels = self._fit_clusters(z, w)
         self._fit_local_models(z, a, w, labels, mode, g)
@@ -201,9 +211,12 @@ class ClusteredAO(BaseEstimator):
         if not self.n_init >= 1:
             raise AomitsubaError(f"n_init must be >= 1, got {self.n_init!r}")
 
-    def _fit_standardizer(self, x: np.ndarray) -> None:
+    def _fit_standardizer(self, x: np.ndarray, a: np.ndarray, w: np.ndarray, mode, groups) -> None:
         mean, std = x.mean(axis=0), x.std(axis=0)
         self.feature_mean_ = mean.astype(np.float32)
+        if self.feature_scaling == "relevance":
+            self.feature_scale_ = _relevance_scale(x, a, w, self.static_tol, mode, groups)
+            return
         if self.feature_scaling == "none":
             std = np.ones_like(std)
         self.feature_scale_ = np.where(std < FEATURE_STD_TOL, 1.0, std).astype(np.float32)
@@ -303,6 +316,21 @@ class ClusteredAO(BaseEstimator):
         """AO [F,V] float32 in [0,1] for features [F,P] (backend "numpy" or "drjit")."""
         from .evaluate import predict
         return predict(self, features, backend=backend)
+
+
+def _relevance_scale(x, a, w, static_tol, mode, groups) -> np.ndarray:
+    """feature_scale_ [P] f32 of ``feature_scaling="relevance"`` (module docstring, step 1)."""
+    dyn = np.flatnonzero(_weighted_mean_std(a, w)[1] >= static_tol)
+    if mode == "group-cv" and n_groups(groups, w) < 2:
+        mode = "gcv"
+    if len(dyn) == 0:
+        return np.ones(x.shape[1], np.float32)
+    _, beta, _ = ridge_fit(x, a[:, dyn], w, mode, groups)            # B [P,V]
+    rel = np.sqrt((beta ** 2).sum(axis=1))
+    top = rel.max()
+    if not top > 0:
+        return np.ones(x.shape[1], np.float32)
+    return (top / np.maximum(rel, RELEVANCE_FLOOR * top)).astype(np.float32)
 
 
 def _rrr_components(z: np.ndarray, a: np.ndarray, w: np.ndarray, d: int, mode: str | float,

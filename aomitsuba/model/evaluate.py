@@ -22,11 +22,17 @@ _VERTS_PER_LANE = 8     # vertices per kernel lane (frame-level values gathered 
 
 def predict(model, features, backend: str = "numpy") -> np.ndarray:
     """AO [F,V] float32 in [0,1] for features [F,P]; backend "numpy" or "drjit"."""
+    check_backend(backend)
+    if hasattr(model, "region_"):   # RegionalAO: one ClusteredAO view per region
+        return model.predict(features, backend=backend)
     if backend == "numpy":
         return predict_numpy(model, features)
-    if backend == "drjit":
-        return predict_drjit(model, features)
-    raise AomitsubaError(f"unknown evaluation backend {backend!r} (numpy or drjit)")
+    return predict_drjit(model, features)
+
+
+def check_backend(backend: str) -> None:
+    if backend not in ("numpy", "drjit"):
+        raise AomitsubaError(f"unknown evaluation backend {backend!r} (numpy or drjit)")
 
 
 def predict_numpy(model, features) -> np.ndarray:

@@ -26,6 +26,12 @@ checksum             [] str              sha256 over every other key (sorted): n
                                          dtype, shape, bytes
 ===================  ==================  ===============================================
 
+A ``RegionalAO`` file (estimator "RegionalAO") stores
+:data:`aomitsuba.model.regional.REGIONAL_STATE` instead of the per-cluster reduction keys
+(``region_`` [V] i32 and the ``region_*`` arrays with a leading [R] axis; see
+:mod:`aomitsuba.model.regional`); its ``params`` hold ``regions: null`` (the fitted
+``region_`` is the region list; loading sets ``regions`` from it).
+
 ``.aoz`` files (the export stage's compressed format) load through
 ``aomitsuba.export.aoz.load_aoz``.
 """
@@ -73,11 +79,14 @@ def save_model(model, path) -> Path:
     name = type(model).__name__
     if name not in ESTIMATORS or not hasattr(model, "coef_"):
         raise AomitsubaError(f"{path}: can only save a fitted aomitsuba model, got {name}")
+    params = model.get_params()
+    if "regions" in params:
+        params["regions"] = None   # stored once, as the fitted region_
     arrays = {"format": np.array(FORMAT), "version": np.array(VERSION, np.int64),
               "estimator": np.array(name),
-              "params": np.array(json.dumps(model.get_params(), default=_plain)),
+              "params": np.array(json.dumps(params, default=_plain)),
               "meta": np.array(json.dumps(getattr(model, "meta_", {}), default=_plain))}
-    arrays.update({k: np.asarray(getattr(model, k), dt) for k, dt in _STATE.items()})
+    arrays.update({k: np.asarray(getattr(model, k), dt) for k, dt in _state_keys(name).items()})
     arrays["checksum"] = np.array(_checksum(arrays))
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
@@ -132,7 +141,7 @@ def _from_arrays(path, arrays: dict):
         model.meta_ = json.loads(str(need("meta")))
     except (TypeError, ValueError) as e:
         raise file_error(path, f"bad estimator parameters ({e})") from None
-    for key, dt in _STATE.items():
+    for key, dt in _state_keys(name).items():
         if version == 1 and key in _V1_MISSING:
             k, d = need("pca_components_").shape[:2] if need("pca_components_").ndim == 3 else (0, 0)
             setattr(model, key, np.full((k, d), -np.inf if key == "y_lo_" else np.inf, np.float32))
@@ -141,8 +150,32 @@ def _from_arrays(path, arrays: dict):
         if a.dtype != dt:
             raise file_error(path, f"{key} has dtype {a.dtype}, expected {np.dtype(dt)}")
         setattr(model, key, a)
-    _check_shapes(path, model)
+    if name == "RegionalAO":
+        _check_regional_shapes(path, model)
+        model.regions = model.region_
+    else:
+        _check_shapes(path, model)
     return model
+
+
+def _state_keys(name: str) -> dict:
+    if name == "RegionalAO":
+        from .regional import REGIONAL_STATE
+        return REGIONAL_STATE
+    return _STATE
+
+
+def _check_regional_shapes(path, m) -> None:
+    from .regional import PER_REGION
+    if m.coef_.ndim != 3 or m.region_.shape != (m.coef_.shape[1],) \
+            or m.static_mask_.shape != m.region_.shape:
+        raise file_error(path, f"coef_ {m.coef_.shape}, region_ {m.region_.shape} and static_mask_ "
+                               f"{m.static_mask_.shape} disagree")
+    n = {len(getattr(m, "region_" + k)) if getattr(m, "region_" + k).ndim else -1 for k in PER_REGION}
+    if len(n) != 1 or (r := n.pop()) < 1 or (m.region_.size and (m.region_.min() < 0 or m.region_.max() >= r)):
+        raise file_error(path, "inconsistent regions (region_ and the region_* arrays disagree)")
+    for j in range(r):
+        _check_shapes(path, m.region_model(j))
 
 
 def _check_shapes(path, m) -> None:
@@ -168,7 +201,10 @@ def _check_shapes(path, m) -> None:
 def model_bytes(model) -> int:
     """Bytes a renderer needs (float32): standardizer, centres, scales, PCA bases, clamp
     ranges, the coefficients of varying vertices (padded to D+1 per cluster), one number per static
-    vertex and a 1-bit static mask."""
+    vertex and a 1-bit static mask (a RegionalAO: :func:`~aomitsuba.model.regional.regional_bytes`)."""
+    if hasattr(model, "region_"):
+        from .regional import regional_bytes
+        return regional_bytes(model)
     k, v, d1 = model.coef_.shape
     p = model.centers_.shape[1]
     n_static = int(np.count_nonzero(model.static_mask_))

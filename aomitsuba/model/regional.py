@@ -1,0 +1,132 @@
+"""One clustered AO model per body region: region-local clusters and reduced coordinates.
+
+``RegionalAO`` fits an independent :class:`~aomitsuba.model.clustered.ClusteredAO` to each
+vertex region (``regions`` [V], e.g. :func:`aomitsuba.model.regions.body_regions`) on that
+region's vertices only, with the same parameters. By default ``reduction="rrr"`` and
+``feature_scaling="relevance"``, so each region's d pose directions are the ones that
+predict *its* AO and its k-means clusters split the poses where *its* AO changes. Why: AO
+is far from linear in the pose (fitted on the 4096-spp test set itself, a single (5,5)
+ClusteredAO still leaves 0.0116 mean abs error in-sample; a global linear model 0.0091),
+and one model for the whole body spends its K clusters and d shared directions on the
+regions with the most AO variance (the hands hold half the held-out error); per region
+the same budget goes where that region needs it.
+
+Measured on MakeHuman (train ``data/mh_train128.zarr``, 4130 frames at 128 spp, 45
+sequences; 3 sequence-group folds stratified by class, as
+:func:`aomitsuba.model.select.cv_folds`; errors are mean abs error against the noisy 128-spp
+held-out folds, whose own noise adds about 0.01), (5,5), the 14 regions of
+:data:`~aomitsuba.model.regions.BODY_REGIONS`: ClusteredAO PCA 0.0183, RRR 0.0168;
+RegionalAO with RRR and shared clusters ("none" scaling) 0.0152, with "relevance" scaling
+(own clusters per region) 0.0146. ``scripts/table1.py`` reports it on the held-out test set.
+
+Fitted state: ``region_`` [V] int32 (the vertex's region r in 0..R-1: ``regions``
+relabelled in sorted order); ``coef_`` [K,V,D+1] f32 and ``static_mask_`` [V] bool, every
+vertex's coefficients as its region's model has them; and every other array ``X`` of
+ClusteredAO's fitted state stacked over regions as ``region_X`` with a leading [R] axis
+(``region_feature_mean_`` [R,P], ``region_centers_`` [R,K,P], ``region_pca_components_``
+[R,K,D,P], ...). Region r predicts as ClusteredAO with ``region_X[r]``
+(:meth:`RegionalAO.region_model`): its own blending weights over its own clusters and its
+own reduced coordinates, on its vertices.
+
+Not exportable: the ``.aoz``/``.glb``/GLSL schema has one set of blending weights and
+reduced coordinates per frame, not one per region (the exporter refuses the model, which
+lacks ClusteredAO's arrays; each ``region_model(r)`` would export on its own).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import AomitsubaError
+from .clustered import ClusteredAO, _check_fit_input, _check_groups
+from .io import _STATE
+
+#: ClusteredAO arrays stored per region (as ``region_<name>``, leading [R] axis)
+PER_REGION = ("feature_mean_", "feature_scale_", "centers_", "cluster_scale_", "pca_mean_",
+              "pca_components_", "n_dims_", "y_lo_", "y_hi_", "ridge_")
+#: RegionalAO's fitted arrays and their dtypes (the model file stores exactly these)
+REGIONAL_STATE = {"region_": np.int32, "coef_": np.float32, "static_mask_": np.bool_,
+                  **{"region_" + n: dt for n, dt in _STATE.items() if n in PER_REGION}}
+
+
+class RegionalAO(ClusteredAO):
+    """One ClusteredAO per vertex region (see the module docstring).
+
+    Args:
+        regions: [V] region label per vertex (any integers; None: one region, which is
+            ClusteredAO with the same parameters exactly).
+        reduction, feature_scaling: as ClusteredAO, but by default "rrr" and "relevance"
+            (see the module docstring).
+        Others: as :class:`~aomitsuba.model.clustered.ClusteredAO`.
+    """
+
+    def __init__(self, regions=None, n_clusters: int = 5, n_dims: int = 5, n_blend: int = 3,
+                 blend_width: float = 0.5, ridge: str | float = "auto", static_tol: float = 1e-3,
+                 random_state: int = 0, n_init: int = 4, y_margin: float = 0.1,
+                 feature_scaling: str = "relevance", reduction: str = "rrr"):
+        self.regions = regions
+        super().__init__(n_clusters=n_clusters, n_dims=n_dims, n_blend=n_blend,
+                         blend_width=blend_width, ridge=ridge, static_tol=static_tol,
+                         random_state=random_state, n_init=n_init, y_margin=y_margin,
+                         feature_scaling=feature_scaling, reduction=reduction)
+
+    def fit(self, features, ao, sample_weight=None, groups=None) -> "RegionalAO":
+        """Fit one ClusteredAO per region on features [F,P] and AO [F,V] (arguments as
+        ClusteredAO.fit)."""
+        x, a, w = _check_fit_input(features, ao, sample_weight)
+        _check_groups(groups, len(x))
+        region = self._check_regions(a.shape[1])
+        self._check_params(len(x))
+        models = [self._local().fit(x, a[:, region == r], w, groups)
+                  for r in range(int(region.max()) + 1)]
+        k, _, d1 = models[0].coef_.shape
+        self.coef_ = np.zeros((k, a.shape[1], d1), np.float32)
+        self.static_mask_ = np.zeros(a.shape[1], bool)
+        for r, m in enumerate(models):
+            self.coef_[:, region == r] = m.coef_
+            self.static_mask_[region == r] = m.static_mask_
+        for n in PER_REGION:
+            setattr(self, "region_" + n, np.stack([getattr(m, n) for m in models]))
+        self.region_ = region
+        return self
+
+    def _local(self) -> ClusteredAO:
+        return ClusteredAO(**{k: v for k, v in self.get_params().items() if k != "regions"})
+
+    def _check_regions(self, n_vertices: int) -> np.ndarray:
+        if self.regions is None:
+            return np.zeros(n_vertices, np.int32)
+        r = np.asarray(self.regions)
+        if r.shape != (n_vertices,) or not np.issubdtype(r.dtype, np.integer):
+            raise AomitsubaError(f"regions must be [V={n_vertices}] integers (one region per "
+                                 f"vertex), got {r.shape} {r.dtype}")
+        return np.unique(r, return_inverse=True)[1].astype(np.int32).reshape(-1)
+
+    def region_model(self, r: int) -> ClusteredAO:
+        """Region r as a fitted ClusteredAO over its vertices ``np.flatnonzero(region_ == r)``."""
+        m = self._local()
+        for n in PER_REGION:
+            setattr(m, n, getattr(self, "region_" + n)[r])
+        m.coef_ = self.coef_[:, self.region_ == r]
+        m.static_mask_ = self.static_mask_[self.region_ == r]
+        return m
+
+    def predict(self, features, backend: str = "numpy") -> np.ndarray:
+        """AO [F,V] float32 in [0,1] for features [F,P] (backend "numpy" or "drjit")."""
+        from .evaluate import predict_drjit, predict_numpy, check_backend
+        check_backend(backend)
+        run = predict_numpy if backend == "numpy" else predict_drjit
+        x = np.asarray(features)
+        out = np.empty((len(x), self.coef_.shape[1]), np.float32)
+        for r in range(len(self.region_centers_)):
+            out[:, self.region_ == r] = run(self.region_model(r), x)
+        return out
+
+
+def regional_bytes(model: RegionalAO) -> int:
+    """Bytes a renderer needs: every region's :func:`~aomitsuba.model.io.model_bytes` (its
+    standardizer, centres, scales, bases, clamp ranges, coefficients, static values and mask)
+    plus the region index (int32) per vertex."""
+    from .io import model_bytes
+    return sum(model_bytes(model.region_model(r)) for r in range(len(model.region_centers_))) \
+        + 4 * model.coef_.shape[1]
