@@ -9,9 +9,12 @@ For every (clusters, dims) in {5,10,15}^2 a ClusteredAO is fitted on DS and scor
 error over all test frames and vertices) on DS_TEST; the same clusters without blending give
 the nearest-cluster baseline; static and global-linear baselines are fitted once. Every
 (clusters, dims) is also fitted with ``reduction="rrr"`` (reduced-rank regression instead of
-the paper's PCA; same state and bytes): the "error (MLS, RRR)" column. Features are centred
-only (ClusteredAO's default ``feature_scaling="none"``). Writes OUT.md and OUT.json (OUT
-defaults to reports/table1).
+the paper's PCA; same state and bytes): the "error (MLS, RRR)" column; and as a RegionalAO
+(one ClusteredAO per body region of the dataset's character, ``aomitsuba.model.body_regions``,
+RRR and relevance-weighted features; more bytes, counted in its own MB column; not
+exportable): the "error (regional)" column. Features of the ClusteredAO columns are centred
+only (its default ``feature_scaling="none"``). Writes OUT.md and OUT.json (OUT defaults to
+reports/table1).
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ import numpy as np
 
 from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.model import ClusteredAO, GlobalLinearAO, StaticAO
+from aomitsuba.character import load_character
+from aomitsuba.model import ClusteredAO, GlobalLinearAO, RegionalAO, StaticAO, body_regions
 from aomitsuba.model.data import load_training_data
 from aomitsuba.model.evaluate import predict
 from aomitsuba.model.io import model_bytes
@@ -64,6 +68,7 @@ def run(train_path, test_path, grid=GRID, min_test_spp: int = 4096, seed: int = 
         raise AomitsubaError(f"{test_path}: test set spp is {mte.get('spp')}, Table 1 needs >= "
                              f"{min_test_spp} (the test GT's own noise would dominate)")
     v = atr.shape[1]
+    regions = _regions(mtr, train_path, v)
     gt_noise = float(np.nanmean(ste)) if np.isfinite(ste).any() else None
     rows = []
     for k in grid:
@@ -74,15 +79,21 @@ def run(train_path, test_path, grid=GRID, min_test_spp: int = 4096, seed: int = 
             nbytes = model_bytes(model)
             rrr, rrr_secs = _fit(ClusteredAO(n_clusters=k, n_dims=d, random_state=seed,
                                              reduction="rrr"), xtr, atr, seq)
+            reg, reg_secs = (None, None) if regions is None else _fit(
+                RegionalAO(regions, n_clusters=k, n_dims=d, random_state=seed), xtr, atr, seq)
             pe, pmb = PAPER.get((k, d), (None, None))
             rows.append({"clusters": k, "dims": d, "mean_abs_error": _score(model, xte, ate),
                          "nearest_cluster_error": _score(nearest, xte, ate),
                          "rrr_mean_abs_error": _score(rrr, xte, ate), "rrr_fit_seconds": rrr_secs,
+                         "regional_mean_abs_error": None if reg is None else _score(reg, xte, ate),
+                         "regional_mb": None if reg is None else model_bytes(reg) / 1e6,
+                         "regional_fit_seconds": reg_secs,
                          "bytes": nbytes,
                          "mb": nbytes / 1e6, "bytes_per_vertex": nbytes / v,
                          "fit_seconds": secs, "paper_error": pe, "paper_mb": pmb})
             print(f"  ({k},{d}): {rows[-1]['mean_abs_error']:.5f} (rrr "
-                  f"{rows[-1]['rrr_mean_abs_error']:.5f}) {nbytes / 1e6:.2f} MB {secs:.1f} s",
+                  f"{rows[-1]['rrr_mean_abs_error']:.5f}, regional "
+                  f"{_f(rows[-1]['regional_mean_abs_error'], '.5f')}) {nbytes / 1e6:.2f} MB {secs:.1f} s",
                   file=sys.stderr)
     baselines = []
     for name, est in (("static", StaticAO()), ("global-linear", GlobalLinearAO())):
@@ -95,6 +106,21 @@ def run(train_path, test_path, grid=GRID, min_test_spp: int = 4096, seed: int = 
                      "gt_noise": gt_noise},
             "vertices": int(v), "features": int(xtr.shape[1]), "grid": rows, "baselines": baselines,
             "machine": platform.platform(), "command": " ".join(["python", "scripts/table1.py"] + sys.argv[1:])}
+
+
+def _regions(meta: dict, path, n_vertices: int):
+    """Body region [V] of each vertex of the dataset's character (for RegionalAO); None when
+    the dataset names no character (the regional column then stays empty)."""
+    name = meta.get("character")
+    if not name:
+        return None
+    ch = load_character(name)
+    if meta.get("character_hash") and meta["character_hash"] != ch.content_hash:
+        raise AomitsubaError(f"{path}: character {name!r} here (hash {ch.content_hash}) is not the "
+                             f"one baked (hash {meta['character_hash']})")
+    if len(ch.vertices) != n_vertices:
+        raise AomitsubaError(f"{path}: {n_vertices} vertices, character {name!r} has {len(ch.vertices)}")
+    return body_regions(ch.weights, ch.skeleton.names)
 
 
 def _f(x, fmt):
@@ -114,14 +140,21 @@ def markdown(res: dict) -> str:
            "a renderer needs (`aomitsuba.model.io.model_bytes`). Pose features are centred, not "
            "z-scored (`feature_scaling=\"none\"`). \"MLS\" is the paper's method (per-cluster PCA); "
            "\"MLS, RRR\" replaces the PCA by reduced-rank regression (the dims that best predict "
-           "AO; same size; `reduction=\"rrr\"`, see `aomitsuba/model/clustered.py`).", "",
+           "AO; same size; `reduction=\"rrr\"`, see `aomitsuba/model/clustered.py`). \"Regional\" is "
+           "`RegionalAO`: one such RRR model per body region (14 groups of skin bones), its "
+           "features weighed by how much they move that region's AO, so each region has its own "
+           "clusters and dims; it stores every region's bases (its own MB column) and is not "
+           "exportable (`aomitsuba/model/regional.py`); \"-\" where the training set names no character.", "",
            "| clusters | dims | error (MLS) | error (nearest cluster) | error (MLS, RRR) | MB "
-           "| bytes/vertex | fit s | fit s (RRR) | paper error | paper MB |",
-           "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+           "| bytes/vertex | fit s | fit s (RRR) | error (regional) | MB (regional) "
+           "| fit s (regional) | paper error | paper MB |",
+           "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in res["grid"]:
         out.append(f"| {r['clusters']} | {r['dims']} | {r['mean_abs_error']:.4f} | "
                    f"{r['nearest_cluster_error']:.4f} | {r['rrr_mean_abs_error']:.4f} | {r['mb']:.2f} | "
-                   f"{r['bytes_per_vertex']:.0f} | {r['fit_seconds']:.1f} | {r['rrr_fit_seconds']:.1f} | {_f(r['paper_error'], '.3f')} | {_f(r['paper_mb'], '.1f')} |")
+                   f"{r['bytes_per_vertex']:.0f} | {r['fit_seconds']:.1f} | {r['rrr_fit_seconds']:.1f} | "
+                   f"{_f(r['regional_mean_abs_error'], '.4f')} | {_f(r['regional_mb'], '.2f')} | "
+                   f"{_f(r['regional_fit_seconds'], '.1f')} | {_f(r['paper_error'], '.3f')} | {_f(r['paper_mb'], '.1f')} |")
     out += ["", "| baseline | error | MB | bytes/vertex | fit s |", "|---|---:|---:|---:|---:|"]
     for b in res["baselines"]:
         out.append(f"| {b['method']} | {b['mean_abs_error']:.4f} | {b['mb']:.2f} | "

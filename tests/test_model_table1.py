@@ -44,6 +44,18 @@ def test_table1_on_a_tiny_synthetic_dataset(tmp_path, sets):
     md = out.with_suffix(".md").read_text()
     assert 0 < r55["rrr_mean_abs_error"] < res["baselines"][0]["mean_abs_error"]
     assert "| 15 | 15 |" in md and "global-linear" in md and "nearest cluster" in md and "MLS, RRR" in md
+    assert r55["regional_mean_abs_error"] is None     # the synthetic set names no character
+
+
+def test_table1_regional_column(tmp_path, sets, monkeypatch):
+    train, test, _ = sets
+    monkeypatch.setattr(table1, "GRID", (5,))
+    monkeypatch.setattr(table1, "_regions", lambda meta, path, v: np.arange(v) % 3)
+    res = table1.run(train, test, grid=(5,))
+    r = res["grid"][0]
+    assert 0 < r["regional_mean_abs_error"] < res["baselines"][0]["mean_abs_error"]
+    assert r["regional_mb"] > r["mb"] and r["regional_fit_seconds"] > 0
+    assert "| 5 | 5 |" in table1.markdown(res)
 
 
 def test_table1_refuses_a_noisy_test_set(tmp_path, sets, capsys):
