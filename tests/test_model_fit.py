@@ -209,3 +209,16 @@ def test_relevance_scaling_clusters_where_ao_changes():
     assert rel.feature_scale_[0] == 1.0 and rel.feature_scale_[1] > 100
     assert np.abs(rel.predict(x) - ao).max() < 1e-5
     assert np.abs(plain.predict(x) - ao).mean() > 1e-2
+
+
+def test_rrr_ignores_directions_along_which_the_poses_barely_vary():
+    # Feature 1 barely varies (1e-7, a joint that never moves) and AO ignores it. With lambda
+    # 0 the regression coefficient along it is noise / 1e-7; the RRR direction must still be
+    # feature 0, which drives AO, not the near-null feature 1.
+    rng = np.random.default_rng(6)
+    x = np.stack([rng.normal(size=300), 1e-7 * rng.normal(size=300), rng.normal(size=300)], axis=1)
+    ao = 0.5 + np.outer(0.1 * np.tanh(x[:, 0]), np.linspace(0.5, 1.5, 8))
+    ao += 0.01 * rng.normal(size=ao.shape)
+    m = ClusteredAO(n_clusters=1, n_dims=1, ridge=0.0, reduction="rrr", y_margin=None).fit(x, ao)
+    np.testing.assert_allclose(np.abs(m.pca_components_[0, 0]), [1, 0, 0], atol=0.05)
+    assert np.abs(m.coef_).max() < 10

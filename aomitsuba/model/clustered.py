@@ -40,8 +40,11 @@ Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
    non-static vertices) on the centred z [n,P] with all P features (``ridge_fit``, lambda
    chosen as in step 4: group CV over sequences when given, else GCV), fitted values
    ``Yhat = Zc B``; ``V_d`` [V,d] the top-d right singular vectors of ``Yhat`` (the best
-   rank-d approximation of the fitted AO), ``W = B V_d`` [P,d] (so ``Zc W = Yhat V_d``), and
-   the components are an orthonormal basis of W's column space (QR). Step 4 then refits the
+   rank-d approximation of the fitted AO), ``W = Pi B V_d`` [P,d] with ``Pi`` the projection
+   onto the row space of ``Zc`` (its singular directions above ``RANK_RTOL``; so ``Zc W =
+   Yhat V_d``, and a small lambda's huge, meaningless B along directions the poses barely
+   span cannot pull W there), and the components are an orthonormal basis of W's column
+   space (QR). Step 4 then refits the
    per-vertex model on these y, so the state and its use are exactly as with PCA.
    Measured on the MakeHuman sets of step 1 (``feature_scaling="none"``): (5,5) 0.0138 PCA
    -> 0.0115 RRR, (10,10) 0.0092 -> 0.0085, for about twice the fit time (the extra ridge
@@ -360,7 +363,11 @@ def _rrr_components(z: np.ndarray, a: np.ndarray, w: np.ndarray, d: int, mode: s
     r = min(d, int((sm > RANK_RTOL * sm[0]).sum()) if sm[0] > 0 else 0)
     if r == 0:
         return np.zeros((0, z.shape[1]))
-    q, _ = np.linalg.qr(beta @ vmt[:r].T)                            # W = B V_d [P,r]
+    # W = B V_d [P,r], with B restricted to the row space of the kept z directions: with a
+    # small lambda, B's parts along (near-)null directions of z are huge and carry no fitted
+    # AO, and would otherwise dominate W's span (components along which z barely varies)
+    w_dir = vt[keep].T @ (vt[keep] @ (beta @ vmt[:r].T))
+    q, _ = np.linalg.qr(w_dir)
     return q.T
 
 
