@@ -49,17 +49,19 @@ def character():
     return load_character("procedural")
 
 
-def test_zero_pose_is_identity_standing_still(tmp_path):
+def test_zero_pose_is_the_tpose_with_the_arms_lowered(tmp_path):
     frames = [_frame(), _frame()]
     frames[-1][0] = 0.0  # DeepMimic's last frame has no duration
     m = read_deepmimic(_clip(tmp_path, frames))
     assert m.joints == CMU_JOINTS and m.n_frames == 2 and m.fps == pytest.approx(30)
-    assert np.allclose(m.rotations, np.eye(3), atol=1e-7)
+    assert m.rest_directions is None and (m.labels == "test").all()
     assert np.allclose(m.root_translation, 0, atol=1e-7)
-    assert (m.labels == "test").all()
-    limbs = [CMU_JOINTS.index(n) for n in ("LeftArm", "RightForeArm", "LeftUpLeg", "RightLeg")]
-    assert np.allclose(m.rest_directions[limbs], [0, 0, -1])
-    assert np.isnan(m.rest_directions[CMU_JOINTS.index("Hips")]).all()
+    lowered = {"LeftArm": axis_rotation("Y", np.pi / 2), "RightArm": axis_rotation("Y", -np.pi / 2)}
+    for k, name in enumerate(CMU_JOINTS):  # only the arms turn; the rest of the chains follow
+        assert np.allclose(m.rotations[:, k], lowered.get(name, np.eye(3)), atol=1e-7), name
+    g = global_deltas(m)[0]
+    assert np.allclose(g[CMU_JOINTS.index("LeftHand")] @ [1, 0, 0], [0, 0, -1], atol=1e-7)
+    assert np.allclose(g[CMU_JOINTS.index("RThumb")] @ [-1, 0, 0], [0, 0, -1], atol=1e-7)
 
 
 def test_axes_walking_forward_is_canonical_forward(tmp_path):
@@ -79,9 +81,13 @@ def test_chest_is_split_evenly_over_the_spine(tmp_path):
     r_dm = read_deepmimic(_clip(tmp_path, [_frame(root_rot=q)])).rotations[0, 0]  # same quaternion on the root
     assert np.allclose(g[CMU_JOINTS.index("Spine1")], r_dm, atol=1e-6)
     assert np.allclose(g[CMU_JOINTS.index("LeftShoulder")], r_dm, atol=1e-6)  # arms ride on the chest
+    left_arm = g[CMU_JOINTS.index("LeftArm")] @ [1, 0, 0]
+    assert np.allclose(left_arm, r_dm @ [0, 0, -1], atol=1e-6)  # still hanging, turned with the chest
 
 
 def test_knee_flexion_moves_the_foot_back_and_arms_hang_down(tmp_path, character):
+    """On a real rig: limbs hang straight down in the zero pose, the hand follows the forearm
+    (DeepMimic's wrists are fixed), knees bend backwards and elbows forwards."""
     m = read_deepmimic(_clip(tmp_path, [_frame(right_knee=-1.0, left_elbow=1.2)]))
     posed = forward_kinematics(character.skeleton, local_rotations(character, m),
                                root_translation(character, m))[0]
@@ -89,6 +95,7 @@ def test_knee_flexion_moves_the_foot_back_and_arms_hang_down(tmp_path, character
     y = lambda n: posed[s.index(n), :3, 1]  # noqa: E731  bone direction (head -> tail)
     assert np.allclose(y("LeftArm"), [0, 0, -1], atol=1e-6)   # zero pose: arms hang down
     assert np.allclose(y("LeftUpLeg"), [0, 0, -1], atol=1e-6)
+    assert np.allclose(y("LeftHand"), y("LeftForeArm"), atol=1e-6)
     shin = y("RightLeg")
     assert shin[1] > 0.8 and shin[2] < 0  # foot swings back (+Y is behind: the character faces -Y)
     forearm = y("LeftForeArm")

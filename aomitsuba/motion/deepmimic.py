@@ -9,12 +9,16 @@ local rotation relative to its parent: a quaternion (w x y z) for the spherical 
 knees and elbows, in the order of :data:`_LAYOUT`.
 
 The DeepMimic humanoid's zero pose stands with the arms hanging down, Y up, facing +X, its
-right at +Z, every joint frame aligned with the world. So each local rotation, taken to the
-canonical axes (Z up, facing -Y, left at +X) by ``C @ R @ C.T``, is the canonical local
-delta of :mod:`aomitsuba.motion`, and ``rest_directions`` point the limbs straight down.
-A source joint spanning several rig joints (the chest: LowerBack, Spine, Spine1; the neck:
-Neck, Neck1, Head) is split into equal rotations about the same axis, so the chain
-composes to the source rotation.
+right at +Z, every joint frame aligned with the world. Each local rotation is taken to the
+canonical axes (Z up, facing -Y, left at +X) by ``C @ R @ C.T`` and then made relative to the
+T-pose, like the synthetic library's: the zero pose is the T-pose with each arm chain (arm,
+forearm, hand, fingers) turned down by ``Z`` (90 deg about the forward axis), so a joint's
+canonical local rotation is ``Z_parent^T @ R @ Z_joint`` (``Z`` = identity off the arms).
+The hands then follow the forearms as DeepMimic's fixed wrists do, and pose features mean
+the same pose as on synthetic motions (no ``rest_directions`` needed). A source joint
+spanning several rig joints (the chest: LowerBack, Spine, Spine1; the neck: Neck, Neck1,
+Head) is split into equal rotations about the same axis, so the chain composes to the
+source rotation.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import numpy as np
 from ..cache import PinnedWheel
 from ..errors import AomitsubaError, file_error
 from . import Motion
-from .jointmap import CMU_JOINTS, LIMB_BONES
+from .jointmap import CMU_JOINTS, CMU_PARENTS
 from .rotation import axis_rotation
 
 CLIPS = ("walk", "run", "jump", "kick", "punch", "spin", "spinkick", "dance_a", "dance_b",
@@ -64,6 +68,19 @@ LEG_LENGTH = 0.421546 + 0.409870
 STANDING_ROOT = LEG_LENGTH + 0.05
 
 
+def _zero_pose_offsets() -> np.ndarray:
+    """[31,3,3] ``Z``: each canonical joint's orientation in DeepMimic's zero pose relative to
+    the T-pose: the arm chains hang down (+X -> -Z on the left, -X -> -Z on the right)."""
+    down = {"LeftArm": axis_rotation("Y", np.pi / 2), "RightArm": axis_rotation("Y", -np.pi / 2)}
+    out = np.tile(np.eye(3), (len(CMU_JOINTS), 1, 1))
+    for k, (name, p) in enumerate(zip(CMU_JOINTS, CMU_PARENTS)):
+        out[k] = down[name] if name in down else (out[p] if p >= 0 else out[k])
+    return out
+
+
+_ZERO_POSE = _zero_pose_offsets()
+
+
 def quaternion_matrix(q: np.ndarray) -> np.ndarray:
     """[...,3,3] rotation matrices of quaternions [...,4] (w, x, y, z; normalized here)."""
     q = np.asarray(q, np.float64)
@@ -92,8 +109,8 @@ def read_deepmimic(path, label: str | None = None) -> Motion:
         path: a ``humanoid3d_*.txt`` file.
         label: the class of every frame (default: the file stem without ``humanoid3d_``).
     Returns:
-        Motion over all canonical joints (identity where DeepMimic has none: clavicles,
-        hands, fingers, toes, hip joints), one sequence, ``rest_directions`` down for the limbs.
+        Motion over all canonical joints, relative to the T-pose (joints DeepMimic lacks:
+        clavicles, hands, fingers, toes, hip joints follow their parents), one sequence.
     Raises:
         AomitsubaError naming the file (and line) for unreadable JSON, a missing ``Frames``
         list, a frame of the wrong length, non-finite values, zero quaternions or ``dt <= 0``.
@@ -135,15 +152,17 @@ def read_deepmimic(path, label: str | None = None) -> Motion:
         r = axis_rotation("Z", a[:, i]) if name in _REVOLUTE else _split(a[:, i:i + 4], len(rig))
         for joint in rig:
             local[joint] = c @ r @ c.T
-    joints = CMU_JOINTS  # all of them, so features line up with the synthetic library's
     eye = np.broadcast_to(np.eye(3), (f, 3, 3))
-    rotations = np.stack([local.get(n, eye) for n in joints], axis=1)
+    rotations = np.stack([local.get(n, eye) for n in CMU_JOINTS], axis=1)
+    parents = np.array(CMU_PARENTS)
+    z_parent = np.where((parents >= 0)[:, None, None], _ZERO_POSE[np.maximum(parents, 0)], np.eye(3))
+    rotations = np.swapaxes(z_parent, -1, -2) @ rotations @ _ZERO_POSE  # relative to the T-pose
     root = (a[:, 1:4] - np.array([0.0, STANDING_ROOT, 0.0])) @ c.T
-    rest = np.array([[0.0, 0.0, -1.0] if n in LIMB_BONES else [np.nan] * 3 for n in joints])
     name = label or path.stem.removeprefix("humanoid3d_")
-    return Motion(joints, rotations, root, 1.0 / float(np.median(durations)), np.full(f, name),
-                  np.zeros(f, np.int32), np.arange(f, dtype=np.int32),
-                  f"deepmimic {path.name}", LEG_LENGTH, rest)
+    # all 31 joints, so pose features line up with the synthetic library's
+    return Motion(CMU_JOINTS, rotations, root, 1.0 / float(np.median(durations)), np.full(f, name),
+                  np.zeros(f, np.int32), np.arange(f, dtype=np.int32), f"deepmimic {path.name}",
+                  LEG_LENGTH)
 
 
 def mocap_library(clips=CLIPS, fps: float = 15.0) -> Motion:
@@ -167,4 +186,4 @@ def mocap_library(clips=CLIPS, fps: float = 15.0) -> Motion:
     cat = lambda key: np.concatenate([getattr(m, key) for m in parts])  # noqa: E731
     return Motion(parts[0].joints, cat("rotations"), cat("root_translation"), float(fps),
                   cat("labels"), cat("sequence"), cat("frame_index"),
-                  f"deepmimic clips={','.join(clips)} fps={fps:g}", LEG_LENGTH, parts[0].rest_directions)
+                  f"deepmimic clips={','.join(clips)} fps={fps:g}", LEG_LENGTH)
