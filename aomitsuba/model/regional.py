@@ -5,19 +5,22 @@ vertex region (``regions`` [V], e.g. :func:`aomitsuba.model.regions.body_regions
 region's vertices only, with the same parameters. By default ``reduction="rrr"`` and
 ``feature_scaling="relevance"``, so each region's d pose directions are the ones that
 predict *its* AO and its k-means clusters split the poses where *its* AO changes. Why: AO
-is far from linear in the pose (fitted on the 4096-spp test set itself, a single (5,5)
-ClusteredAO still leaves 0.0116 mean abs error in-sample; a global linear model 0.0091),
-and one model for the whole body spends its K clusters and d shared directions on the
-regions with the most AO variance (the hands hold half the held-out error); per region
-the same budget goes where that region needs it.
+is far from linear in the pose -- least squares (ridge 0) fitted to the 295 frames of the
+4096-spp test set itself still leaves, in-sample, (5,5) mean abs error 0.0114 (ClusteredAO,
+PCA) or 0.0093 (RRR) -- and one model for the whole body spends its K clusters and d
+shared directions on the regions with the most AO variance (the hands hold half the
+held-out error); per region the same budget goes where that region needs it (the same
+in-sample fit: 0.0062).
 
 Measured on MakeHuman (train ``data/mh_train128.zarr``, 4130 frames at 128 spp, 45
 sequences; 3 sequence-group folds stratified by class, as
 :func:`aomitsuba.model.select.cv_folds`; errors are mean abs error against the noisy 128-spp
 held-out folds, whose own noise adds about 0.01), (5,5), the 14 regions of
 :data:`~aomitsuba.model.regions.BODY_REGIONS`: ClusteredAO PCA 0.0183, RRR 0.0168;
-RegionalAO with RRR and shared clusters ("none" scaling) 0.0152, with "relevance" scaling
-(own clusters per region) 0.0146. ``scripts/table1.py`` reports it on the held-out test set.
+RegionalAO with centred features (``feature_scaling="none"``: every region gets the same
+clusters, only its dims differ) 0.0152, with "relevance" (its own clusters) 0.0146, with 5
+coarse regions (trunk, two arms, two legs) 0.0151. These chose the defaults;
+``scripts/table1.py`` reports the held-out test set.
 
 Fitted state: ``region_`` [V] int32 (the vertex's region r in 0..R-1: ``regions``
 relabelled in sorted order); ``coef_`` [K,V,D+1] f32 and ``static_mask_`` [V] bool, every
