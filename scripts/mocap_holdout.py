@@ -5,7 +5,8 @@
 
 DS is the synthetic training library (``synth:4130:0``); DS_MOCAP a dataset of the same
 character baked from ``aomitsuba motion mocap`` (the 15 DeepMimic clips at 15 fps), none of
-whose frames any model sees in training. Every model is fitted on DS with ``groups`` =
+whose frames any model sees in training. Every model (the RegionalAO rows need a dataset that
+names its character) is fitted on DS with ``groups`` =
 sequence ids and scored by mean abs AO error over all DS_MOCAP frames and vertices, and per
 clip. The headline is all clips together, decided before any score was seen; clips far
 outside the library's repertoire (crawl, roll, cartwheel, backflip, get-ups) are in it.
@@ -27,17 +28,21 @@ import numpy as np
 
 from aomitsuba.atomic import write_json, write_text
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, StaticAO
+from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, RegionalAO, StaticAO
 from aomitsuba.model.data import load_training_data
 from aomitsuba.model.evaluate import predict
 from aomitsuba.model.io import model_bytes
+from aomitsuba.model.regions import dataset_regions
 
-MODELS = (("static", lambda: StaticAO()), ("global-linear", lambda: GlobalLinearAO()),
-          ("clustered(5,5)", lambda: ClusteredAO(5, 5)),
-          ("clustered(5,5) RRR", lambda: ClusteredAO(5, 5, reduction="rrr")),
-          ("nearest-cluster(5,5)", lambda: NearestClusterAO(5, 5)),
-          ("clustered(10,10)", lambda: ClusteredAO(10, 10)),
-          ("clustered(15,15)", lambda: ClusteredAO(15, 15)))
+# name -> estimator given the body regions of the character ([V], or None: model skipped)
+MODELS = (("static", lambda r: StaticAO()), ("global-linear", lambda r: GlobalLinearAO()),
+          ("clustered(5,5)", lambda r: ClusteredAO(5, 5)),
+          ("clustered(5,5) RRR", lambda r: ClusteredAO(5, 5, reduction="rrr")),
+          ("nearest-cluster(5,5)", lambda r: NearestClusterAO(5, 5)),
+          ("clustered(10,10)", lambda r: ClusteredAO(10, 10)),
+          ("clustered(15,15)", lambda r: ClusteredAO(15, 15)),
+          ("regional(5,5)", lambda r: None if r is None else RegionalAO(r, 5, 5)),
+          ("regional(15,10)", lambda r: None if r is None else RegionalAO(r, 15, 10)))
 
 
 def nearest_pose_distance(train: np.ndarray, test: np.ndarray, block: int = 256) -> np.ndarray:
@@ -74,9 +79,13 @@ def run(train_path, test_path) -> tuple[dict, dict]:
                          "nearest_pose_median": float(np.median(near[lte == c]))} for c in clips},
            "models": []}
     fitted = {}
+    regions = dataset_regions(mtr, train_path, atr.shape[1])
     for name, make in MODELS:
+        model = make(regions)
+        if model is None:
+            continue
         t0 = time.perf_counter()
-        model = make().fit(xtr, atr, groups=seq)
+        model.fit(xtr, atr, groups=seq)
         secs = time.perf_counter() - t0
         pred = predict(model, xte)
         fitted[name] = (model, pred)

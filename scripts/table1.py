@@ -31,11 +31,11 @@ import numpy as np
 
 from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.character import load_character
-from aomitsuba.model import ClusteredAO, GlobalLinearAO, RegionalAO, StaticAO, body_regions
+from aomitsuba.model import ClusteredAO, GlobalLinearAO, RegionalAO, StaticAO
 from aomitsuba.model.data import load_training_data
 from aomitsuba.model.evaluate import predict
 from aomitsuba.model.io import model_bytes
+from aomitsuba.model.regions import dataset_regions
 
 GRID = (5, 10, 15)
 #: Kirk & Arikan 2006, Table 1: (clusters, dims) -> (mean abs error, model MB)
@@ -68,7 +68,7 @@ def run(train_path, test_path, grid=GRID, min_test_spp: int = 4096, seed: int = 
         raise AomitsubaError(f"{test_path}: test set spp is {mte.get('spp')}, Table 1 needs >= "
                              f"{min_test_spp} (the test GT's own noise would dominate)")
     v = atr.shape[1]
-    regions = _regions(mtr, train_path, v)
+    regions = dataset_regions(mtr, train_path, v)
     gt_noise = float(np.nanmean(ste)) if np.isfinite(ste).any() else None
     rows = []
     for k in grid:
@@ -106,21 +106,6 @@ def run(train_path, test_path, grid=GRID, min_test_spp: int = 4096, seed: int = 
                      "gt_noise": gt_noise},
             "vertices": int(v), "features": int(xtr.shape[1]), "grid": rows, "baselines": baselines,
             "machine": platform.platform(), "command": " ".join(["python", "scripts/table1.py"] + sys.argv[1:])}
-
-
-def _regions(meta: dict, path, n_vertices: int):
-    """Body region [V] of each vertex of the dataset's character (for RegionalAO); None when
-    the dataset names no character (the regional column then stays empty)."""
-    name = meta.get("character")
-    if not name:
-        return None
-    ch = load_character(name)
-    if meta.get("character_hash") and meta["character_hash"] != ch.content_hash:
-        raise AomitsubaError(f"{path}: character {name!r} here (hash {ch.content_hash}) is not the "
-                             f"one baked (hash {meta['character_hash']})")
-    if len(ch.vertices) != n_vertices:
-        raise AomitsubaError(f"{path}: {n_vertices} vertices, character {name!r} has {len(ch.vertices)}")
-    return body_regions(ch.weights, ch.skeleton.names)
 
 
 def _f(x, fmt):

@@ -29,7 +29,8 @@ def test_scores_every_model_per_clip(tmp_path):
     out = tmp_path / "mocap"
     assert mocap_holdout.main(["--train", str(train), "--test", str(test), "--out", str(out)]) == 0
     res = json.loads(out.with_suffix(".json").read_text())
-    assert [m["model"] for m in res["models"]] == [n for n, _ in mocap_holdout.MODELS]
+    assert [m["model"] for m in res["models"]] == [n for n, _ in mocap_holdout.MODELS
+                                                   if not n.startswith("regional")]  # no character
     assert list(res["clips"]) == list(dict.fromkeys(clips))
     by = {m["model"]: m for m in res["models"]}
     for m in res["models"]:

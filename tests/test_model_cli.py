@@ -82,3 +82,26 @@ def test_sequences_are_inferred_without_the_key(tmp_path):
     *_, labels, sequence, meta = load_training_data(ds)
     # frame_index restarts every 100 frames and the label changes every 100: 6 sequences
     assert len(np.unique(sequence)) == 6 and meta["spp"] == 4096
+
+
+def test_fit_regional_on_the_datasets_character_and_export_refuses_it(tmp_path, capsys):
+    from aomitsuba.character import load_character
+    ch = load_character("procedural")
+    v = len(ch.vertices)
+    x, ao, seq = smooth(f=240, v=v)
+    ds = tmp_path / "ds.npz"
+    np.savez(ds, ao=ao, std_error=np.full_like(ao, 0.003), features=x, frame_index=np.arange(240),
+             labels=np.full(240, "walk"), sequence=seq,
+             attrs=json.dumps({"spp": 256, "character": "procedural", "character_hash": ch.content_hash}))
+    out = tmp_path / "r.npz"
+    assert main(["fit", str(ds), "--method", "regional", "--clusters", "2", "--dims", "2", "--out", str(out)]) == 0
+    model = load_model(out)
+    assert type(model).__name__ == "RegionalAO" and len(np.unique(model.region_)) > 5
+    capsys.readouterr()
+    assert main(["export", str(out), "--out", str(tmp_path / "r.aoz")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "ClusteredAO" in err and not (tmp_path / "r.aoz").exists()
+    bad = tmp_path / "nochar.npz"
+    np.savez(bad, ao=ao, features=x, frame_index=np.arange(240), labels=np.full(240, "walk"))
+    assert main(["fit", str(bad), "--method", "regional", "--out", str(tmp_path / "x.npz")]) == 1
+    assert "names its character" in capsys.readouterr().err

@@ -50,7 +50,7 @@ def test_table1_on_a_tiny_synthetic_dataset(tmp_path, sets):
 def test_table1_regional_column(tmp_path, sets, monkeypatch):
     train, test, _ = sets
     monkeypatch.setattr(table1, "GRID", (5,))
-    monkeypatch.setattr(table1, "_regions", lambda meta, path, v: np.arange(v) % 3)
+    monkeypatch.setattr(table1, "dataset_regions", lambda meta, path, v: np.arange(v) % 3)
     res = table1.run(train, test, grid=(5,))
     r = res["grid"][0]
     assert 0 < r["regional_mean_abs_error"] < res["baselines"][0]["mean_abs_error"]

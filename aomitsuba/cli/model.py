@@ -10,7 +10,7 @@ import typer
 
 from ..errors import AomitsubaError
 
-METHODS = ("clustered", "global-linear", "static", "nearest-cluster")
+METHODS = ("clustered", "global-linear", "static", "nearest-cluster", "regional")
 
 
 def _ints(text: str, what: str) -> tuple[int, ...]:
@@ -20,8 +20,11 @@ def _ints(text: str, what: str) -> tuple[int, ...]:
         raise AomitsubaError(f"{what} must be comma-separated integers, got {text!r}") from None
 
 
-def _estimator(method: str, clusters: int, dims: int, blend: int, seed: int, reduction: str = "pca"):
+def _estimator(method: str, clusters: int, dims: int, blend: int, seed: int, reduction: str = "pca",
+               regions=None):
     from .. import model as m
+    if method == "regional":  # its own defaults: RRR per region (see aomitsuba.model.regional)
+        return m.RegionalAO(regions, n_clusters=clusters, n_dims=dims, n_blend=blend, random_state=seed)
     if method == "clustered":
         return m.ClusteredAO(n_clusters=clusters, n_dims=dims, n_blend=blend, random_state=seed,
                              reduction=reduction)
@@ -50,7 +53,9 @@ def _print_table(rows: list[dict]) -> None:
 
 def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `dataset export`)"),
         out: Path = typer.Option(..., "--out", help="model file to write (.npz)"),
-        method: str = typer.Option("clustered", help="clustered|global-linear|static|nearest-cluster"),
+        method: str = typer.Option("clustered", help="clustered|global-linear|static|nearest-cluster|"
+                                                    "regional (one clustered model per body region; "
+                                                    "not exportable)"),
         clusters: int = typer.Option(5, help="k-means clusters K"),
         dims: int = typer.Option(5, help="PCA dims per cluster D"),
         blend: int = typer.Option(3, help="clusters blended per pose (clustered only)"),
@@ -83,8 +88,15 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
                                  + (f" within --max-bytes {max_bytes}" if max_bytes else ""))
         model = sel.model
     else:
+        regions = None
+        if method == "regional":
+            from ..model.regions import dataset_regions
+            regions = dataset_regions(meta, ds, ao.shape[1])
+            if regions is None:
+                raise AomitsubaError(f"{ds}: --method regional needs a dataset that names its character")
         # sequence ids: ridge lambdas cross-validated over whole sequences
-        model = _estimator(method, clusters, dims, blend, seed, reduction).fit(features, ao, groups=sequence)
+        model = _estimator(method, clusters, dims, blend, seed, reduction, regions).fit(
+            features, ao, groups=sequence)
     model.meta_ = training_meta(ds, meta, ao.shape[1], len(ao), time.perf_counter() - t0)
     save_model(model, out)
     print(f"{out}: {type(model).__name__} K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1} "
