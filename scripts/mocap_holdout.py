@@ -32,7 +32,7 @@ from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, Regio
 from aomitsuba.model.data import load_training_data
 from aomitsuba.model.evaluate import predict
 from aomitsuba.model.io import model_bytes
-from aomitsuba.model.regions import dataset_regions
+from aomitsuba.model.regions import BODY_REGIONS, dataset_regions
 
 # name -> estimator given the body regions of the character ([V], or None: model skipped)
 MODELS = (("static", lambda r: StaticAO()), ("global-linear", lambda r: GlobalLinearAO()),
@@ -58,6 +58,10 @@ def nearest_pose_distance(train: np.ndarray, test: np.ndarray, block: int = 256)
 
 
 FIGURE_CLIPS = ("walk", "kick", "dance_a", "crawl")
+#: breakdown rows (not the headline): the library's own kinds of motion, and the hands, whose
+#: fingers DeepMimic leaves straight (it has no finger data)
+LOCOMOTION = ("walk", "run", "jump")
+HANDS = ("left hand", "right hand")
 FIGURE_MODELS = ("clustered(15,15)", "global-linear", "static")
 
 
@@ -80,6 +84,8 @@ def run(train_path, test_path) -> tuple[dict, dict]:
            "models": []}
     fitted = {}
     regions = dataset_regions(mtr, train_path, atr.shape[1])
+    hands = None if regions is None else np.isin(regions, [list(BODY_REGIONS).index(h) for h in HANDS])
+    loco = np.isin(lte, LOCOMOTION)
     for name, make in MODELS:
         model = make(regions)
         if model is None:
@@ -94,6 +100,10 @@ def run(train_path, test_path) -> tuple[dict, dict]:
                "p99_abs_error": float(np.percentile(err, 99)), "bytes": model_bytes(model),
                "fit_seconds": secs,
                "per_clip": {c: float(err[lte == c].mean()) for c in clips}}
+        if hands is not None and hands.any():
+            row["hands"] = float(err[:, hands].mean())
+            row["no_hands"] = float(err[:, ~hands].mean())
+            row["locomotion_no_hands"] = float(err[loco][:, ~hands].mean()) if loco.any() else None
         res["models"].append(row)
         print(f"{name:22s} {row['mean_abs_error']:.4f}  ({secs:.0f} s)", flush=True)
     return res, fitted
@@ -163,6 +173,16 @@ def markdown(res: dict) -> str:
                      f"| {m['p99_abs_error']:.3f} | {m['bytes'] / res['vertices']:.0f} "
                      f"| {m['fit_seconds']:.1f} |")
     names = [m["model"] for m in res["models"]]
+    if "hands" in res["models"][0]:
+        lines += ["", f"Breakdown (not the headline): the hands' vertices (DeepMimic has no finger data, "
+                  f"so its fingers stay straight), the rest of the body, and the rest on the "
+                  f"library's own kinds of motion ({', '.join(LOCOMOTION)}):", "",
+                  "| model | hands | without hands | " + "/".join(LOCOMOTION) + ", without hands |",
+                  "|---|---:|---:|---:|"]
+        for m in res["models"]:
+            loco = m["locomotion_no_hands"]
+            lines.append(f"| {m['model']} | {m['hands']:.4f} | {m['no_hands']:.4f} | "
+                         f"{'-' if loco is None else format(loco, '.4f')} |")
     if res.get("figure"):
         lines += ["", f"![AO on one frame per clip, ground truth against the models]({res['figure']})"]
     lines += ["", "Per clip (mean abs error; nearest pose: median distance of the clip's frames to "

@@ -67,6 +67,10 @@ def test_figure_draws_gt_and_models_on_a_baked_set(tmp_path):
     bake(character, [synthesize(frames=64, seed=3, classes=("walk", "crouch")).subset(slice(0, 64, 2))],
          ds, spp=4, replicates=2)
     res, fitted = mocap_holdout.run(ds, ds)
+    m = res["models"][0]
+    assert 0 < m["hands"] and 0 < m["no_hands"] and m["locomotion_no_hands"] == pytest.approx(
+        m["no_hands"], rel=0.5)  # the walk frames are a subset here
+    assert "without hands" in mocap_holdout.markdown(res)
     out = tmp_path / "fig.png"
     mocap_holdout.figure(ds, fitted, out, clips=("walk", "crouch"))
     from PIL import Image
