@@ -32,7 +32,7 @@ from ..cache import PinnedWheel
 from ..errors import AomitsubaError, file_error
 from . import Motion
 from .jointmap import CMU_JOINTS, CMU_PARENTS
-from .rotation import axis_rotation
+from .rotation import axis_rotation, quaternion_matrix
 
 CLIPS = ("walk", "run", "jump", "kick", "punch", "spin", "spinkick", "dance_a", "dance_b",
          "crawl", "roll", "cartwheel", "backflip", "getup_facedown", "getup_faceup")
@@ -68,29 +68,21 @@ LEG_LENGTH = 0.421546 + 0.409870
 STANDING_ROOT = LEG_LENGTH + 0.05
 
 
-def _zero_pose_offsets() -> np.ndarray:
-    """[31,3,3] ``Z``: each canonical joint's orientation in DeepMimic's zero pose relative to
-    the T-pose: the arm chains hang down (+X -> -Z on the left, -X -> -Z on the right)."""
+def _zero_pose_offsets() -> tuple[np.ndarray, np.ndarray]:
+    """``Z`` [31,3,3], each canonical joint's orientation in DeepMimic's zero pose relative to
+    the T-pose (the arm chains hang down: +X -> -Z on the left, -X -> -Z on the right), and
+    ``Z`` of each joint's parent (identity for the root)."""
     down = {"LeftArm": axis_rotation("Y", np.pi / 2), "RightArm": axis_rotation("Y", -np.pi / 2)}
-    out = np.tile(np.eye(3), (len(CMU_JOINTS), 1, 1))
+    z = np.tile(np.eye(3), (len(CMU_JOINTS), 1, 1))
+    z_parent = z.copy()
     for k, (name, p) in enumerate(zip(CMU_JOINTS, CMU_PARENTS)):
-        out[k] = down[name] if name in down else (out[p] if p >= 0 else out[k])
-    return out
+        if p >= 0:
+            z_parent[k] = z[p]
+        z[k] = down.get(name, z_parent[k])
+    return z, z_parent
 
 
-_ZERO_POSE = _zero_pose_offsets()
-
-
-def quaternion_matrix(q: np.ndarray) -> np.ndarray:
-    """[...,3,3] rotation matrices of quaternions [...,4] (w, x, y, z; normalized here)."""
-    q = np.asarray(q, np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
+_ZERO_POSE, _ZERO_POSE_PARENT = _zero_pose_offsets()
 
 
 def _split(q: np.ndarray, n: int) -> np.ndarray:
@@ -154,9 +146,7 @@ def read_deepmimic(path, label: str | None = None) -> Motion:
             local[joint] = c @ r @ c.T
     eye = np.broadcast_to(np.eye(3), (f, 3, 3))
     rotations = np.stack([local.get(n, eye) for n in CMU_JOINTS], axis=1)
-    parents = np.array(CMU_PARENTS)
-    z_parent = np.where((parents >= 0)[:, None, None], _ZERO_POSE[np.maximum(parents, 0)], np.eye(3))
-    rotations = np.swapaxes(z_parent, -1, -2) @ rotations @ _ZERO_POSE  # relative to the T-pose
+    rotations = np.swapaxes(_ZERO_POSE_PARENT, -1, -2) @ rotations @ _ZERO_POSE  # relative to the T-pose
     root = (a[:, 1:4] - np.array([0.0, STANDING_ROOT, 0.0])) @ c.T
     name = label or path.stem.removeprefix("humanoid3d_")
     # all 31 joints, so pose features line up with the synthetic library's

@@ -84,3 +84,15 @@ def minimal_rotation(a, b) -> np.ndarray:
         n /= np.linalg.norm(n, axis=-1, keepdims=True)
         out[opposite] = 2.0 * n[..., :, None] * n[..., None, :] - np.eye(3)
     return out
+
+
+def quaternion_matrix(q: np.ndarray) -> np.ndarray:
+    """[...,3,3] rotation matrices of quaternions [...,4] (w, x, y, z; normalized here)."""
+    q = np.asarray(q, np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
