@@ -45,7 +45,7 @@ def test_bake_reads_back(tmp_path, character, motions):
     assert ds.ao.shape == ds.std_error.shape == (10, character.n_vertices)
     assert ds.ao.dtype == np.float32 and np.all((ds.ao >= 0) & (ds.ao <= 1))
     assert np.all(ds.std_error >= 0) and ds.std_error.mean() > 0
-    assert ds.features.shape == (10, 6 * len(motions[0].joints))
+    assert ds.features.shape == (10, 6 * (len(motions[0].joints) - 1))  # root left out
     np.testing.assert_array_equal(ds.frame_index, motions[0].frame_index[0:20:2])
     np.testing.assert_array_equal(ds.labels, motions[0].labels[0:20:2])
     np.testing.assert_array_equal(ds.rotations, motions[0].rotations[0:20:2])
@@ -207,7 +207,7 @@ def test_ground_plane_occludes_below_and_adds_root_height(tmp_path, character, m
     bake(character, [motions[0]], tmp_path / "g", spp=32, frames="0:4", ground=True)
     bake(character, [motions[0]], tmp_path / "n", spp=32, frames="0:4")
     g, n = Dataset.open(tmp_path / "g"), Dataset.open(tmp_path / "n")
-    assert g.features.shape[1] == n.features.shape[1] + 1
+    assert g.features.shape[1] == n.features.shape[1] + 7  # root tilt (6D) and height
     assert g.attrs["ground"] is True
     se = np.sqrt(g.std_error ** 2 + n.std_error ** 2)
     assert np.mean(g.ao <= n.ao + 3 * se + 1e-3) > 0.999
@@ -219,3 +219,33 @@ def test_ground_plane_occludes_below_and_adds_root_height(tmp_path, character, m
     assert np.mean(drop - below) < 3 * np.sqrt(np.sum(se ** 2)) / se.size + 1e-3
     side = np.abs(nrm[..., 2]) < 0.1
     assert drop[side].mean() > 0.3
+
+
+def test_old_feature_version_is_recomputed_and_upgraded(tmp_path, character, motions):
+    """A dataset baked under feature version 1 (root tilt kept) reads with today's features,
+    refuses to grow until `dataset upgrade` rewrites them, then grows like a fresh bake."""
+    from aomitsuba.motion.features import remove_heading
+    out = tmp_path / "old"
+    bake(character, [motions[0]], out, spp=16, frames="0:6", chunk_frames=4)
+    current = Dataset.open(out).features
+    ds = Dataset.open(out, "r+")
+    r = ds.rotations.astype(np.float64)
+    r[:, 0] = remove_heading(r[:, 0])
+    v1 = np.swapaxes(r[..., :2], -1, -2).reshape(len(r), -1).astype(np.float32)
+    arr = ds._group["features"]
+    arr.resize((arr.shape[0], v1.shape[1]))
+    arr[:6] = v1
+    ds._group.attrs.update({"feature_version": 1, "feature_dim": v1.shape[1]})
+    np.testing.assert_array_equal(Dataset.open(out).features, current)
+    with pytest.raises(AomitsubaError, match="feature_version=1 here, 2 asked.*dataset upgrade"):
+        bake(character, [motions[0], motions[1]], out, spp=16, frames="0:6", chunk_frames=4)
+    r = subprocess.run(_cli("dataset", "upgrade", out), capture_output=True, text=True)
+    assert r.returncode == 0 and "from version 1 to 2" in r.stdout
+    d = Dataset.open(out)
+    assert d.attrs["feature_version"] == 2 and d.attrs["feature_dim"] == current.shape[1]
+    np.testing.assert_array_equal(d._read("features"), current)
+    bake(character, [motions[0], motions[1]], out, spp=16, frames="0:6", chunk_frames=4)
+    bake(character, [motions[0], motions[1]], tmp_path / "one", spp=16, frames="0:6", chunk_frames=4)
+    same(Dataset.open(out), Dataset.open(tmp_path / "one"))
+    r = subprocess.run(_cli("dataset", "upgrade", out), capture_output=True, text=True)
+    assert "already at version 2" in r.stdout

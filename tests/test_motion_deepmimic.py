@@ -157,7 +157,7 @@ def clips():
 def test_real_clips_load_with_plausible_joints(clips):
     assert set(clips.classes()) == set(CLIPS)
     assert len(np.unique(clips.sequence)) == len(CLIPS)
-    assert pose_features(clips).shape == (clips.n_frames, 6 * len(CMU_JOINTS))
+    assert pose_features(clips).shape == (clips.n_frames, 6 * (len(CMU_JOINTS) - 1))  # root left out
     walk = clips.subset(clips.labels == "walk")
     knee = rotation_angle(walk.rotations[:, walk.joints.index("LeftLeg")])
     assert 0.5 < knee.max() < 1.6  # a walking knee bends 30-90 deg

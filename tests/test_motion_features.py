@@ -27,12 +27,14 @@ def _moved(m, yaw, shift):
 
 def test_shape_and_layout(motion):
     f = pose_features(motion)
-    assert f.dtype == np.float32 and f.shape == (600, 6 * 31) and FEATURE_VERSION == 1
-    # Joint 3 (LeftLeg), 6D = first two columns of its canonical local rotation.
+    assert f.dtype == np.float32 and f.shape == (600, 6 * 30) and FEATURE_VERSION == 2
+    # Without a ground the root (joint 0) is left out: joint 3 (LeftLeg) is the third block,
+    # 6D = first two columns of its canonical local rotation.
     r = motion.rotations[:, 3]
-    assert np.allclose(f[:, 18:24], np.concatenate([r[:, :, 0], r[:, :, 1]], 1), atol=1e-7)
+    assert np.allclose(f[:, 12:18], np.concatenate([r[:, :, 0], r[:, :, 1]], 1), atol=1e-7)
     g = pose_features(motion, with_root=True)
     assert g.shape == (600, 6 * 31 + 1)
+    assert np.allclose(g[:, 18:24], f[:, 12:18])
     assert np.allclose(g[:, -1], motion.root_translation[:, 2] / motion.leg_length)
 
 
@@ -43,13 +45,37 @@ def test_heading_and_translation_invariant(motion, yaw):
     assert np.abs(a - b).max() < 1e-5
 
 
-def test_tilt_is_kept(motion):
-    """Pitching the whole body is not a heading change: the features see it."""
-    m = motion.subset(slice(0, 10))
+def _tilted(m, angle):
     r = m.rotations.astype(np.float64).copy()
-    r[:, 0] = axis_rotation("X", 0.3) @ r[:, 0]
-    tilted = Motion(m.joints, r, m.root_translation, m.fps, m.labels, m.sequence, m.frame_index, m.source)
-    assert np.abs(pose_features(tilted) - pose_features(m)).max() > 0.1
+    r[:, 0] = axis_rotation("X", angle) @ r[:, 0]
+    return Motion(m.joints, r, m.root_translation, m.fps, m.labels, m.sequence, m.frame_index, m.source)
+
+
+def test_whole_body_rotation_is_left_out_without_ground(motion):
+    """No ground: pitching the whole body (a character lying down) changes no feature; with
+    a ground it is no heading change, and the features see it."""
+    m = motion.subset(slice(0, 10))
+    assert np.abs(pose_features(_tilted(m, 1.4)) - pose_features(m)).max() < 1e-6
+    assert np.abs(pose_features(_tilted(m, 0.3), with_root=True)
+                  - pose_features(m, with_root=True)).max() > 0.1
+
+
+def test_whole_body_rotation_does_not_change_the_ao(motion):
+    """Why the root is left out: without a ground the skin's AO is invariant to a rigid turn
+    of the whole character. Tilting it by 80 degrees leaves every vertex's AO within noise."""
+    from aomitsuba.bake.ao import mesh_epsilon, vertex_ao
+    from aomitsuba.character import load_character
+    from aomitsuba.character.skinning import skin
+    ch = load_character("procedural")
+    m = motion.subset(slice(100, 101))
+    out = []
+    for pose in (m, _tilted(m, 1.4)):
+        v, n = skin(ch, pose)
+        out.append(vertex_ao(v[0], n[0], ch.faces, 256, seed=0, epsilon=mesh_epsilon(ch.vertices)))
+    (a, sa), (b, sb) = out
+    se = np.sqrt(sa ** 2 + sb ** 2)
+    assert abs(float((a - b).mean())) < 3 * np.sqrt((se ** 2).sum()) / se.size + 1e-4
+    assert np.mean(np.abs(a - b) <= 4 * se + 1e-3) > 0.99
 
 
 def test_continuous_through_heading_wraparound():

@@ -121,3 +121,26 @@ def test_feet_stay_near_the_ground(motion):
     z = motion.root_translation[:, 2]
     assert z[motion.labels == "crouch"].min() < -0.25
     assert -0.1 < z[motion.labels == "walk"].min() and z[motion.labels == "walk"].max() < 0.02
+
+
+def test_range_of_motion_class_sweeps_every_dof_within_limits():
+    """`rom` (on request, not in the default library): each DOF of both sides covers most of
+    its interval, stays inside it, rests at its T-pose value part of the time, and is smooth."""
+    from aomitsuba.motion.synth import EXTRA_CLASSES
+    assert "rom" in EXTRA_CLASSES and "rom" not in CLASSES
+    m = synthesize(frames=826, seed=0, classes=("rom",))
+    r = m.rotations.astype(np.float64)
+    rows = [row for row in limits_table() if row[0] != "Hips"]
+    for joint in {row[0] for row in rows}:
+        angles, residual = joint_angles(r[:, CMU_JOINTS.index(joint)], joint)
+        assert residual.max() < 1e-3, joint
+        for _, dof, _, _, lo, hi in (row for row in rows if row[0] == joint):
+            q = angles[dof]
+            assert lo - 1e-3 <= q.min() and q.max() <= hi + 1e-3, (joint, dof)
+            assert np.ptp(q) > 0.5 * (hi - lo), (joint, dof)
+            assert np.mean(np.abs(q - np.clip(0.0, lo, hi)) < 1.0) > 0.05, (joint, dof)
+    same = m.sequence[1:] == m.sequence[:-1]
+    step = rotation_angle(np.swapaxes(r[1:], -1, -2) @ r[:-1])[same]
+    assert np.degrees(step).max() < 15.0
+    assert np.array_equal(synthesize(frames=100, seed=3, classes=("rom",)).rotations,
+                          synthesize(frames=100, seed=3, classes=("rom",)).rotations)

@@ -74,7 +74,7 @@ def bake_settings(character, spp: int, seed: int = 0, sampler: str = ao_mod.DEFA
 
 
 def features_of(motion, settings: dict) -> np.ndarray:
-    """[F,P] pose features; with a ground plane they carry the root height (tilt is always in)."""
+    """[F,P] pose features; with a ground plane they carry the root tilt and height."""
     from ..motion.features import pose_features
     return pose_features(motion, with_root=bool(settings["ground"]))
 

@@ -212,8 +212,12 @@ class Dataset:
         diff = [f"{k}={a.get(k)!r} here, {settings[k]!r} asked" for k in SETTINGS
                 if a.get(k) != settings[k]]
         if diff:
+            hint = " (bake into a new --out)"
+            if any(k == "feature_version" and a.get(k) != settings[k] for k in SETTINGS):
+                hint = (" (run `aomitsuba dataset upgrade` on it to rewrite its features, or bake "
+                        "into a new --out)")
             raise file_error(self.path, "dataset was baked with other settings: " + "; ".join(diff)
-                             + " (bake into a new --out)")
+                             + hint)
 
     # -- planning ----------------------------------------------------------------------------
 
@@ -344,7 +348,15 @@ class Dataset:
 
     @property
     def features(self) -> np.ndarray:
-        return self._read("features")
+        """[F,P] pose features. Features are a pure function of the stored pose, so those of
+        a dataset baked under an older ``feature_version`` are recomputed from its rotations
+        (no rays): old datasets fit and score with the current features."""
+        from ..motion.features import FEATURE_VERSION, pose_features
+        if self.attrs.get("feature_version") == FEATURE_VERSION:
+            return self._read("features")
+        ground = bool(self.attrs.get("ground"))
+        parts = [pose_features(m, with_root=ground) for m in self.motions()]
+        return np.concatenate(parts) if parts else self._read("features")
 
     @property
     def rotations(self) -> np.ndarray:
@@ -413,6 +425,38 @@ class Dataset:
                 "motions": [{k: e[k] for k in ("source", "frames", "count", "offset")} for e in a["motions"]],
                 "ao_dtype": a["ao_dtype"], "versions": a["versions"]}
 
+    def upgrade_features(self) -> bool:
+        """Rewrite the stored features in the current ``feature_version`` (from the stored
+        rotations; no rays), so the dataset can grow again. False if already current.
+
+        Crash-safe: the array is resized and rewritten chunk file by chunk file, and the
+        version attribute changes last; until it does, :attr:`features` recomputes, so a
+        reader never sees a mix of versions."""
+        from ..motion.features import FEATURE_VERSION
+        self._need_writable()
+        if self.attrs.get("feature_version") == FEATURE_VERSION:
+            return False
+        done = self.done_mask()
+        new = self.features  # recomputed: [finished frames, P']
+        p = new.shape[1] if done.any() else None
+        if p is None:  # nothing baked yet: the bake plans the width from its first frame
+            raise file_error(self.path, "dataset has no finished frames; bake into a new --out")
+        arr = self._group["features"]
+        full = np.full((arr.shape[0], p), np.nan, np.float32)
+        full[:self.n_frames][done] = new
+        arr.resize((arr.shape[0], p))
+        arr[...] = full
+        self._group.attrs.update({"feature_version": FEATURE_VERSION, "feature_dim": int(p)})
+        return True
+
+    def _current_feature_attrs(self) -> dict:
+        """attrs with feature_version/feature_dim of the features :attr:`features` returns."""
+        from ..motion.features import FEATURE_VERSION
+        a = self.attrs
+        if a.get("feature_version") != FEATURE_VERSION and self.done_mask().any():
+            a.update(feature_version=FEATURE_VERSION, feature_dim=int(self.features.shape[1]))
+        return a
+
     def export_npz(self, out) -> Path:
         """Plain npz of the finished frames: ao, std_error [F,V] f32, features [F,P] f32,
         frame_index [F] int32, labels [F] str, sequence [F] int32, source [F] str, attrs (JSON)."""
@@ -423,5 +467,5 @@ class Dataset:
             np.savez_compressed(tmp, ao=self.ao, std_error=self.std_error, features=self.features,
                                 frame_index=self.frame_index, labels=self.labels,
                                 sequence=self.sequence, source=self.source,
-                                attrs=json.dumps(self.attrs))
+                                attrs=json.dumps(self._current_feature_attrs()))
         return out

@@ -126,6 +126,20 @@ def dataset_export(ds: Path = typer.Argument(..., help="dataset directory"),
     typer.echo(f"wrote {out}: {int(d.done_mask().sum())} frames x {d.attrs['n_vertices']} vertices")
 
 
+@dataset_app.command("upgrade")
+def dataset_upgrade(ds: Path = typer.Argument(..., help="dataset directory")) -> None:
+    """Rewrite a dataset's pose features in the current feature version (no rays traced)."""
+    from ..bake.dataset import Dataset
+    from ..motion.features import FEATURE_VERSION
+    d = Dataset.open(ds, "r+")
+    was = d.attrs.get("feature_version")
+    if d.upgrade_features():
+        typer.echo(f"{ds}: features rewritten from version {was} to {FEATURE_VERSION} "
+                   f"({d.attrs['feature_dim']} per frame)")
+    else:
+        typer.echo(f"{ds}: features already at version {FEATURE_VERSION}")
+
+
 def render_command(
         character: str = typer.Option(..., help=CHARACTER_HELP),
         motion: str = typer.Option(..., help=MOTION_HELP),

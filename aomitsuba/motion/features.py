@@ -3,17 +3,19 @@
 Choice: the 6D rotation representation of Zhou et al. (CVPR 2019), i.e. the first two
 columns of each joint's canonical local rotation (:mod:`aomitsuba.motion`), concatenated in
 the motion's joint order (``motion.joints``; for synthetic and CMU motions that is
-:data:`~aomitsuba.motion.jointmap.CMU_JOINTS`): ``P = 6 * J``, per joint
-``[R00, R10, R20, R01, R11, R21]``. Rotation matrices are continuous in the pose (no Euler
+:data:`~aomitsuba.motion.jointmap.CMU_JOINTS`), per joint ``[R00, R10, R20, R01, R11, R21]``. Rotation matrices are continuous in the pose (no Euler
 wrap-around, no quaternion sign flips) and every entry lies in [-1, 1].
 
-Invariance: the root translation is not used, and the root joint's heading (its twist
-about +Z, from the swing-twist decomposition ``G_hips = R_z(yaw) @ swing``) is removed, so
-the root contributes only its tilt. The heading is undefined only when the hips are
-exactly upside down.
-
-``with_root=True`` appends the root height over the T-pose, in leg lengths (P = 6 J + 1),
-for scenes where the ground plane occludes the character.
+Invariance: the features carry exactly the invariances of the AO. Without a ground plane
+the skin is the only occluder, and a rigid motion of the whole character (the root joint's
+rotation and translation) moves every vertex and its hemisphere together, so AO cannot
+depend on it: the root joint is left out, ``P = 6 (J - 1)``. Keeping it (version 1) made a
+body lying down (crawl, roll, get-up) look unlike any upright training pose although its
+joints were familiar. With a ground (``with_root=True``) the character's placement over it
+matters: the root's tilt stays (its heading, the twist about +Z from the swing-twist
+decomposition ``G_hips = R_z(yaw) @ swing``, is removed; it is undefined only when the hips
+are exactly upside down) and the root height over the T-pose, in leg lengths, is appended:
+``P = 6 J + 1``. The root is the joint "Hips"; a motion without it keeps all its joints.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 from . import Motion
 from .rotation import axis_rotation, yaw_about_z
 
-FEATURE_VERSION = 1
+FEATURE_VERSION = 2  # 2: root rotation left out without a ground (1 kept its tilt)
 
 
 def remove_heading(root_rotations: np.ndarray) -> np.ndarray:
@@ -33,19 +35,23 @@ def remove_heading(root_rotations: np.ndarray) -> np.ndarray:
 
 
 def pose_features(motion: Motion, with_root: bool = False) -> np.ndarray:
-    """Heading- and translation-invariant pose vectors.
+    """Pose vectors invariant to what the AO is invariant to (see the module docstring).
 
     Args:
-        motion: F frames over J joints; the heading is removed from "Hips", the canonical
-            root (a motion without Hips has no root rotation to remove it from).
-        with_root: append the root height ``root_translation[:, 2] / leg_length``.
+        motion: F frames over J joints; "Hips" is the canonical root.
+        with_root: the scene has a ground: keep the root's tilt (heading removed) and append
+            its height ``root_translation[:, 2] / leg_length``.
     Returns:
-        [F,P] float32, P = 6 J (+1 with ``with_root``).
+        [F,P] float32: P = 6 (J - 1) without ``with_root``, 6 J + 1 with it (6 J for a
+        motion without Hips).
     """
     r = np.asarray(motion.rotations, np.float64).copy()
     if "Hips" in motion.joints:
         h = motion.joints.index("Hips")
-        r[:, h] = remove_heading(r[:, h])
+        if with_root:
+            r[:, h] = remove_heading(r[:, h])
+        else:
+            r = np.delete(r, h, axis=1)
     f = len(r)
     feats = np.swapaxes(r[..., :2], -1, -2).reshape(f, -1)  # per joint: column 0, column 1
     if with_root:

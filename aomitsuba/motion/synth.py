@@ -1,4 +1,5 @@
-"""Synthetic motion library: seeded, parametric walking, running, skipping, reaching, crouching.
+"""Synthetic motion library: seeded, parametric walking, running, skipping, reaching, crouching,
+and on request a range-of-motion class (``rom``) that sweeps every DOF over its limits.
 
 Poses are authored as joint angles (degrees) on the degrees of freedom of :data:`JOINT_LIMITS`
 and turned into canonical local deltas in world T-pose axes (Z up, facing -Y, left at +X):
@@ -24,7 +25,8 @@ from . import Motion
 from .jointmap import CMU_JOINTS, CMU_PARENTS
 from .rotation import axis_rotation
 
-CLASSES = ("walk", "run", "skip", "reach", "crouch")
+CLASSES = ("walk", "run", "skip", "reach", "crouch")  # the default library (the paper's kinds)
+EXTRA_CLASSES = ("rom",)  # range of motion: on request, to widen the library's coverage
 FPS = 30.0
 THIGH, SHIN = 0.43, 0.42  # nominal segment lengths (m); leg_length = THIGH + SHIN
 SEQUENCE_SECONDS = (2.0, 4.0)
@@ -328,7 +330,26 @@ def _crouch(rng, n):
     return a, np.zeros(n), np.zeros(n)
 
 
-_GENERATORS = {"walk": _walk, "run": _run, "skip": _skip, "reach": _reach, "crouch": _crouch}
+def _rom(rng, n):
+    """Range of motion, as captured to train a rig: every DOF of both sides ranges over its
+    whole table interval. At each cycle boundary each DOF draws, with probability 1/2, a
+    uniform angle within its limits and otherwise returns to its T-pose value (0, or the
+    nearest limit), so poses mix exercised and resting joints; smoothstep in between."""
+    cyc = _Cycles(rng, 8, {"freq": (0.4, 0.8)})
+    ph = _phase(cyc, n, 0.0)
+    k = np.clip(np.floor(ph).astype(int), 0, 7)
+    u = _smoothstep(np.clip(ph - k, 0.0, 1.0))
+    a = {}
+    for joint, dof, _, _, lo, hi in limits_table():
+        if joint == "Hips":  # a rigid turn of the whole body; the AO does not see it
+            continue
+        v = np.where(rng.uniform(size=9) < 0.5, rng.uniform(lo, hi, 9), np.clip(0.0, lo, hi))
+        a[(joint, dof)] = v[k] + (v[k + 1] - v[k]) * u
+    return a, np.zeros(n), np.zeros(n)
+
+
+_GENERATORS = {"walk": _walk, "run": _run, "skip": _skip, "reach": _reach, "crouch": _crouch,
+               "rom": _rom}
 
 
 # ---------------------------------------------------------------------------------- assembly
@@ -366,7 +387,8 @@ def synthesize(frames: int = 4130, seed: int = 0, classes=CLASSES) -> Motion:
     Args:
         frames: total frames, split as evenly as possible over ``classes``.
         seed: the same seed gives the same motion.
-        classes: any of :data:`CLASSES`, in the order they appear in the output.
+        classes: any of :data:`CLASSES` and :data:`EXTRA_CLASSES`, in the order they appear
+            in the output.
     Returns:
         A Motion at 30 fps over all 31 canonical joints; each class comes as several
         sequences of about 2-4 s, labelled with the class and a sequence id.
@@ -375,7 +397,7 @@ def synthesize(frames: int = 4130, seed: int = 0, classes=CLASSES) -> Motion:
     unknown = [c for c in classes if c not in _GENERATORS]
     if unknown or not classes:
         raise AomitsubaError(f"unknown motion class(es) {', '.join(unknown) or '(none given)'}; "
-                             f"choose from {', '.join(CLASSES)}")
+                             f"choose from {', '.join(CLASSES + EXTRA_CLASSES)}")
     if len(set(classes)) != len(classes):
         raise AomitsubaError(f"motion classes listed twice: {', '.join(classes)}")
     if frames < len(classes):
