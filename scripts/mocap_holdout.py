@@ -62,12 +62,12 @@ FIGURE_CLIPS = ("walk", "kick", "dance_a", "crawl")
 #: fingers DeepMimic leaves straight (it has no finger data)
 LOCOMOTION = ("walk", "run", "jump")
 HANDS = ("left hand", "right hand")
-FIGURE_MODELS = ("clustered(15,15)", "global-linear", "static")
+FIGURE_MODELS = ("regional(5,5)", "clustered(5,5)", "global-linear", "static")
 
 
 def run(train_path, test_path) -> tuple[dict, dict]:
     """Fit and score every model; returns (the JSON-able result, {name: (model, [F,V] prediction)})."""
-    xtr, atr, _, _, seq, mtr = load_training_data(train_path)
+    xtr, atr, _, ltr, seq, mtr = load_training_data(train_path)
     xte, ate, ste, lte, _, mte = load_training_data(test_path)
     if (atr.shape[1], xtr.shape[1]) != (ate.shape[1], xte.shape[1]):
         raise AomitsubaError(f"{test_path}: {ate.shape[1]} vertices / {xte.shape[1]} features, "
@@ -77,6 +77,7 @@ def run(train_path, test_path) -> tuple[dict, dict]:
     clips = list(dict.fromkeys(lte))  # first-seen order
     near = nearest_pose_distance(xtr - xtr.mean(0), xte - xtr.mean(0))
     res = {"train": str(train_path), "test": str(test_path), "train_frames": int(len(atr)),
+           "train_classes": {str(c): int(n) for c, n in zip(*np.unique(ltr, return_counts=True))},
            "train_spp": mtr.get("spp"), "test_frames": int(len(ate)), "test_spp": mte.get("spp"),
            "vertices": int(ate.shape[1]), "gt_noise": float(np.nanmean(ste)),
            "clips": {c: {"frames": int((lte == c).sum()),
@@ -126,7 +127,8 @@ def figure(test_path, fitted: dict, out_png, clips=FIGURE_CLIPS) -> None:
 
     ds = Dataset.open(test_path)
     character, motions, labels, gt = load_character(ds.attrs["character"]), ds.motions(), ds.labels, ds.ao
-    cols = ["ground truth"] + [c for n in FIGURE_MODELS for c in (n, f"|error| {n}")]
+    shown_models = [n for n in FIGURE_MODELS if n in fitted]
+    cols = ["ground truth"] + [c for n in shown_models for c in (n, f"|error| {n}")]
     fig, axes = plt.subplots(len(clips), len(cols), figsize=(1.6 * len(cols), 2.4 * len(clips)), squeeze=False)
     with Rasterizer(200, 300) as r:
         for i, clip in enumerate(clips):
@@ -139,7 +141,7 @@ def figure(test_path, fitted: dict, out_png, clips=FIGURE_CLIPS) -> None:
             cam = Camera("front", tuple(c + np.array([0.35, -1.0, 0.25]) * 1.7 * size), tuple(c),
                          fov_deg=30.0, width=200, height=300)
             shown = [(gt[row], "gray")]
-            for n in FIGURE_MODELS:
+            for n in shown_models:
                 pred = fitted[n][1][row]
                 shown += [(pred, "gray"), (np.abs(pred.astype(np.float64) - gt[row]), "magma")]
             for j, (values, cmap) in enumerate(shown):
@@ -156,16 +158,26 @@ def figure(test_path, fitted: dict, out_png, clips=FIGURE_CLIPS) -> None:
     save_figure(fig, out_png)
 
 
+def _wins(m: dict, by: dict) -> int:
+    """Clips where model row ``m`` has a lower error than both static and global linear."""
+    base = [by[b]["per_clip"] for b in ("static", "global-linear")]
+    return sum(e < min(b[c] for b in base) for c, e in m["per_clip"].items())
+
+
 def markdown(res: dict) -> str:
     by = {m["model"]: m for m in res["models"]}
     gl = by["global-linear"]["mean_abs_error"]
     lines = ["# Real mocap held out (DeepMimic clips)", "",
              f"Train: `{res['train']}`, {res['train_frames']} synthetic frames at "
-             f"{res['train_spp']} spp. Test: `{res['test']}`, {res['test_frames']} frames of "
+             f"{res['train_spp']} spp ("
+             + ", ".join(f"{c} {n}" for c, n in res.get("train_classes", {}).items()) + "). Test: `{res['test']}`, {res['test_frames']} frames of "
              f"{len(res['clips'])} mocap clips at {res['test_spp']} spp; test GT noise (mean standard "
              f"error) {res['gt_noise']:.4f}. {res['vertices']} vertices. No test frame is seen "
              "in training; every model's hyper-parameters are fixed in advance (ridge by "
-             "sequence CV on the training set).", "",
+             "sequence CV on the training set).", ""] + ([res["note"], ""] if res.get("note") else []) + [
+             f"Clips on which a model beats both baselines (global linear and static): "
+             + ", ".join(f"{m['model']} {_wins(m, by)}/{len(res['clips'])}" for m in res["models"]
+                         if m["model"] not in ("static", "global-linear")) + ".", "",
              "| model | mean abs error | vs global linear | p99 | bytes/vertex | fit s |",
              "|---|---:|---:|---:|---:|---:|"]
     for m in res["models"]:
@@ -193,7 +205,7 @@ def markdown(res: dict) -> str:
         errs = " | ".join(f"{by[n]['per_clip'][c]:.4f}" for n in names)
         lines.append(f"| {c} | {info['frames']} | {info['nearest_pose_median']:.3f} | {errs} |")
     lines += ["", f"Regenerate: `python scripts/mocap_holdout.py --train {res['train']} --test "
-              f"{res['test']} --out reports/mocap_holdout --figure` ({platform.platform()})", ""]
+              f"{res['test']} --out {res.get('out', 'OUT')} --figure` ({platform.platform()})", ""]
     return "\n".join(lines)
 
 
@@ -203,9 +215,11 @@ def main(argv=None) -> int:
     ap.add_argument("--test", required=True)
     ap.add_argument("--out", default="reports/mocap_holdout")
     ap.add_argument("--figure", action="store_true", help="also draw OUT.png (zarr test set)")
+    ap.add_argument("--note", default="", help="a paragraph for the report (how the training set came to be)")
     args = ap.parse_args(argv)
     try:
         res, fitted = run(args.train, args.test)
+        res["out"], res["note"] = str(args.out), args.note
         if args.figure:
             figure(args.test, fitted, f"{args.out}.png")
             res["figure"] = f"{Path(args.out).name}.png"

@@ -75,4 +75,4 @@ def test_figure_draws_gt_and_models_on_a_baked_set(tmp_path):
     mocap_holdout.figure(ds, fitted, out, clips=("walk", "crouch"))
     from PIL import Image
     w, h = Image.open(out).size
-    assert w > 4 * h / 2 and h > 200  # 2 rows of 7 panels
+    assert w > 4 * h / 2 and h > 200  # 2 rows of 9 panels
