@@ -28,3 +28,28 @@ def fitted(n_clusters=4, n_dims=3, n_blend=3, seed=0, n_vertices=400):
     x, ao = synthetic(seed=seed, n_vertices=n_vertices, n_static=n_vertices // 7)
     model = ClusteredAO(n_clusters=n_clusters, n_dims=n_dims, n_blend=n_blend, n_init=2).fit(x, ao)
     return model, x, ao
+
+
+@lru_cache(maxsize=None)
+def fitted_regional(n_regions=3, n_clusters=4, n_dims=3, n_blend=3, seed=0, n_vertices=400):
+    """(model, features, ao) for a fitted RegionalAO on :func:`synthetic` data, vertex v in
+    region 7 v mod n_regions (interleaved regions, each with some static vertices)."""
+    from aomitsuba.model import RegionalAO
+    x, ao = synthetic(seed=seed, n_vertices=n_vertices, n_static=n_vertices // 7)
+    regions = (np.arange(n_vertices) * 7) % n_regions
+    model = RegionalAO(regions=regions, n_clusters=n_clusters, n_dims=n_dims, n_blend=n_blend,
+                       n_init=2).fit(x, ao)
+    return model, x, ao
+
+
+@lru_cache(maxsize=None)
+def fitted_body_regions(character="procedural", n_clusters=5, n_dims=5):
+    """(model, features, ao): a RegionalAO over the character's 14 body regions
+    (:func:`aomitsuba.model.body_regions`), fitted on :func:`synthetic` data of its size."""
+    from aomitsuba.character import load_character
+    from aomitsuba.model import RegionalAO, body_regions
+    ch = load_character(character)
+    x, ao = synthetic(n_vertices=ch.n_vertices, n_static=ch.n_vertices // 7)
+    model = RegionalAO(regions=body_regions(ch.weights, ch.skeleton.names), n_clusters=n_clusters,
+                       n_dims=n_dims, n_init=2).fit(x, ao)
+    return model, x, ao

@@ -4,7 +4,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from _export_data import fitted
+from _export_data import fitted, fitted_regional
 
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.export import quantize as qz
@@ -32,7 +32,7 @@ def test_round_trip(tmp_path, fmt, scheme):
     assert np.array_equal(loaded.predict(x), expect.predict(x))
     m = loaded.export_manifest_
     assert m["quantization"]["format"] == fmt and m["character"]["hash"] == "0" * 16
-    assert m["sizes"] == {"K": 4, "V": 400, "D": 3, "P": 12}
+    assert m["sizes"] == {"R": 1, "K": 4, "V": 400, "D": 3, "P": 12}
 
 
 def test_baseline_and_model_io(tmp_path):
@@ -187,3 +187,113 @@ def test_any_damage_is_a_clean_error(good, tmp_path):
         else:  # the zip format has a few bytes no reader checks (e.g. timestamps, comments)
             with zipfile.ZipFile(bad) as z:
                 assert all(z.read(n) == zipfile.ZipFile(good).read(n) for n in z.namelist())
+
+
+# ----- regional models (R regions; a ClusteredAO is R = 1) -----
+
+def _same_params(a, b):
+    pa, pb = a.get_params(), b.get_params()
+    return np.array_equal(pa.pop("regions"), pb.pop("regions")) and pa == pb
+
+
+@pytest.mark.parametrize("fmt,scheme", [("f32", "column"), ("f16", "column"), ("u8", "column"),
+                                        ("u8", "vertex_cluster")])
+def test_regional_round_trip(tmp_path, fmt, scheme):
+    from aomitsuba.model import RegionalAO
+    from aomitsuba.model.regional import PER_REGION
+    model, x, _ = fitted_regional()
+    path = tmp_path / f"r.{fmt}.aoz"
+    save_aoz(model, path, fmt, scheme)
+    loaded = load_aoz(path)
+    assert isinstance(loaded, RegionalAO) and _same_params(loaded, model)
+    assert np.array_equal(loaded.region_, model.region_) and loaded.region_.dtype == np.int32
+    for n in PER_REGION:
+        assert np.array_equal(getattr(loaded, "region_" + n), getattr(model, "region_" + n)), n
+    assert np.array_equal(loaded.static_mask_, model.static_mask_)
+    expect = qz.quantized_model(model, qz.quantize(model.coef_, model.static_mask_, fmt, scheme))
+    assert np.array_equal(loaded.coef_, expect.coef_)
+    assert np.array_equal(loaded.predict(x), expect.predict(x))
+    if fmt == "f32":
+        assert np.array_equal(loaded.predict(x), model.predict(x))
+    m = loaded.export_manifest_
+    assert m["schema_version"] == 3 and m["model"]["class"] == "RegionalAO"
+    assert m["sizes"] == {"R": 3, "K": 4, "V": 400, "D": 3, "P": 12}
+    assert m["arrays"]["region"]["dtype"] == "uint8" and m["arrays"]["centers_"]["shape"] == [3, 4, 12]
+
+
+def test_one_region_stores_no_region_index(tmp_path):
+    """A ClusteredAO (and a RegionalAO of one region) is R = 1: no region array in the file."""
+    from aomitsuba.model import RegionalAO
+    model, x, ao = fitted()
+    one = RegionalAO(n_clusters=4, n_dims=3, n_init=2).fit(x, ao)
+    for m, name in ((model, "c.aoz"), (one, "r1.aoz")):
+        save_aoz(m, tmp_path / name, "u8")
+        aoz = read_aoz(tmp_path / name)
+        assert "region" not in aoz.manifest["arrays"] and aoz.manifest["sizes"]["R"] == 1
+        loaded = aoz.model()
+        assert type(loaded) is type(m)
+        assert np.array_equal(loaded.predict(x), qz.quantized_model(m, aoz.coef).predict(x))
+    assert np.array_equal(load_aoz(tmp_path / "r1.aoz").region_, np.zeros(400, np.int32))
+
+
+def test_schema_2_file_still_loads():
+    """A file written before regions (schema 2, by the previous aomitsuba) loads as a ClusteredAO
+    predicting what it did then."""
+    from pathlib import Path
+    data = Path(__file__).parent / "fixtures"
+    model = load_aoz(data / "schema2_u8.aoz")
+    expect = np.load(data / "schema2_u8_expect.npz")
+    assert type(model) is ClusteredAO and model.export_manifest_["schema_version"] == 2
+    assert model.centers_.shape == (3, 12) and model.pca_components_.shape == (3, 2, 12)
+    assert np.array_equal(model.predict(expect["features"]), expect["ao"])
+
+
+@pytest.fixture
+def regional_file(tmp_path):
+    model, _, _ = fitted_regional()
+    path = tmp_path / "reg.aoz"
+    save_aoz(model, path, "u8")
+    return path
+
+
+def _replace_array(src, dst, name, a):
+    """Copy the .aoz src to dst with array ``name`` replaced by ``a`` (manifest updated)."""
+    import hashlib
+    import io
+    buf = io.BytesIO()
+    np.save(buf, a)
+    raw = buf.getvalue()
+
+    def edit(m):
+        m["arrays"][name].update(dtype=str(a.dtype), shape=list(a.shape),
+                                 sha256=hashlib.sha256(raw).hexdigest())
+    tmp = _edit_manifest(src, dst.with_suffix(".tmp"), edit)
+    return _rewrite(tmp, dst, lambda n, b: raw if n == f"{name}.npy" else b)
+
+
+def test_corrupt_regional_file_rejected(regional_file, tmp_path):
+    with zipfile.ZipFile(regional_file) as z:
+        region = np.load(__import__("io").BytesIO(z.read("region.npy")))
+    bad = region.copy()
+    bad[5] = 3  # R = 3: regions 0..2
+    with pytest.raises(AomitsubaError, match=r"r3\.aoz: region index out of range 0\.\.2"):
+        read_aoz(_replace_array(regional_file, tmp_path / "r3.aoz", "region", bad))
+    with pytest.raises(AomitsubaError, match=r"ri\.aoz: array 'region' must be uint8 \[V=400\]"):
+        read_aoz(_replace_array(regional_file, tmp_path / "ri.aoz", "region", region.astype(np.int32)))
+    with pytest.raises(AomitsubaError, match=r"rc\.aoz: array \w+ has shape \(\d, .*expected"):
+        read_aoz(_replace_array(regional_file, tmp_path / "rc.aoz", "centers_",
+                                np.zeros((2, 4, 12), np.float32)))
+
+    def drop_region(m):
+        del m["arrays"]["region"]
+    with pytest.raises(AomitsubaError, match=r"nr\.aoz: missing array 'region'"):
+        read_aoz(_edit_manifest(regional_file, tmp_path / "nr.aoz", drop_region))
+    with pytest.raises(AomitsubaError, match=r"cl\.aoz: 3 regions, but ClusteredAO has one"):
+        read_aoz(_edit_manifest(regional_file, tmp_path / "cl.aoz",
+                                lambda m: m["model"].update({"class": "ClusteredAO", "params": {}})))
+    data = regional_file.read_bytes()
+    for n in (len(data) // 3, len(data) - 10):
+        cut = tmp_path / f"cut{n}.aoz"
+        cut.write_bytes(data[:n])
+        with pytest.raises(AomitsubaError, match=rf"cut{n}\.aoz: .*(truncated|corrupted)"):
+            read_aoz(cut)

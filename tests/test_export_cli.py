@@ -3,7 +3,7 @@ import shutil
 
 import numpy as np
 import pytest
-from _export_data import fitted
+from _export_data import fitted, fitted_regional
 
 from aomitsuba.cli import main
 from aomitsuba.model.io import save_model
@@ -78,3 +78,36 @@ def test_export_gltf_validates(tmp_path, capsys):
     assert main(["export", str(tmp_path / "p.npz"), "--out", str(out), "--format", "gltf",
                  "--quantize", "u8", "--validate"]) == 0
     assert "glTF validator: 0 errors, 0 warnings" in capsys.readouterr().out
+
+
+def test_export_regional_model(tmp_path, capsys):
+    """A RegionalAO exports like a ClusteredAO: error increase, trimming, shader, evaluate."""
+    model, x, ao = fitted_regional()
+    model = copy.copy(model)
+    model.meta_ = {"character": "synthetic"}
+    save_model(model, tmp_path / "r.npz")
+    np.savez(tmp_path / "ds.npz", ao=ao, features=x, labels=np.array(["walk"] * len(x)),
+             frame_index=np.arange(len(x)))
+    out = tmp_path / "r.aoz"
+    assert main(["export", str(tmp_path / "r.npz"), "--out", str(out), "--quantize", "u8",
+                 "--dataset", str(tmp_path / "ds.npz")]) == 0
+    text = capsys.readouterr().out
+    assert f"{out}: {out.stat().st_size:,} bytes" in text and "increase +0.00" in text
+    assert main(["evaluate", str(out), str(tmp_path / "ds.npz"), "--backend", "numpy"]) == 0
+    capsys.readouterr()
+    small = tmp_path / "t.aoz"
+    budget = out.stat().st_size * 3 // 4
+    assert main(["export", str(tmp_path / "r.npz"), "--out", str(small), "--quantize", "u8",
+                 "--max-bytes", str(budget)]) == 0
+    assert "trimmed: dims 3 -> 2" in capsys.readouterr().out and small.stat().st_size <= budget
+    assert main(["export", str(tmp_path / "r.npz"), "--out", str(tmp_path / "r.glsl"), "--format", "glsl"]) == 0
+    assert "#define AO_R 3" in (tmp_path / "r.glsl").read_text() and (tmp_path / "r.aoz").is_file()
+
+
+def test_exporter_error_increase_of_a_regional_model(tmp_path):
+    from aomitsuba.export.exporter import error_increase, export
+    model, x, ao = fitted_regional()
+    res = export(model, tmp_path / "r.aoz", "aoz", "f16")
+    r = error_increase(model, res.model, x, ao)
+    assert r["frames"] == len(x) and 0 < r["max_abs_diff_vs_f32"] < 1e-2
+    assert abs(r["increase"]) < 1e-3 and res.n_vertices == 400

@@ -2,7 +2,7 @@ import shutil
 
 import numpy as np
 import pytest
-from _export_data import fitted
+from _export_data import fitted, fitted_body_regions
 
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.export import gltf, validator
@@ -117,3 +117,43 @@ def test_errors(tmp_path, character, model):
     bad.write_bytes(b"glTF" + b"\0" * 40)
     with pytest.raises(AomitsubaError, match=r"bad\.glb: not an aomitsuba glTF"):
         gltf.read_glb(bad)
+
+
+@pytest.mark.parametrize("fmt", ["f32", "u8"])
+def test_regional_round_trip_and_validator(tmp_path, character, gltf_validator, fmt):
+    """14 body regions: the region index as _AO_REGION, every region's cluster arrays."""
+    import pygltflib
+
+    from aomitsuba.model import RegionalAO
+    from aomitsuba.model.regional import PER_REGION
+    m, x, _ = fitted_body_regions()
+    path = tmp_path / f"r.{fmt}.glb"
+    gltf.save_glb(m, character, path, fmt)
+    report = gltf_validator(path)
+    assert report["issues"]["numErrors"] == 0, validator.summary(report)
+    assert report["issues"]["numWarnings"] == 0, validator.summary(report)
+    loaded = gltf.read_glb(path)
+    assert isinstance(loaded, RegionalAO) and np.array_equal(loaded.region_, m.region_)
+    for n in PER_REGION:
+        assert np.array_equal(getattr(loaded, "region_" + n), getattr(m, "region_" + n)), n
+    expect = qz.quantized_model(m, qz.quantize(m.coef_, m.static_mask_, fmt, prune=False))
+    assert np.array_equal(loaded.coef_, expect.coef_)
+    assert np.array_equal(loaded.predict(x[:10]), expect.predict(x[:10]))
+    g = pygltflib.GLTF2().load_binary(str(path))
+    extras = g.meshes[0].extras["aomitsuba"]
+    assert extras["sizes"]["R"] == 14 and extras["regions"]["attribute"] == "_AO_REGION"
+    assert extras["arrays"]["centers_"]["shape"] == [14, 5, x.shape[1]]
+    acc = g.accessors[g.meshes[0].primitives[0].attributes._AO_REGION]
+    assert (acc.componentType, acc.type, acc.count, acc.max) == (gltf.UBYTE, "SCALAR", len(m.region_), [13])
+
+
+def test_one_region_has_no_region_attribute(tmp_path, character, model):
+    import pygltflib
+    m, _, _ = model
+    gltf.save_glb(m, character, tmp_path / "c.glb", "u8")
+    g = pygltflib.GLTF2().load_binary(str(tmp_path / "c.glb"))
+    assert not hasattr(g.meshes[0].primitives[0].attributes, "_AO_REGION")
+    assert "attribute" not in g.meshes[0].extras["aomitsuba"]["regions"]
+    assert np.array_equal(gltf.read_glb(tmp_path / "c.glb").predict(model[1][:5]),
+                          qz.quantized_model(m, qz.quantize(m.coef_, m.static_mask_, "u8", prune=False))
+                          .predict(model[1][:5]))

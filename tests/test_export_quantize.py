@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from _export_data import fitted
+from _export_data import fitted, fitted_regional
 
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.export import quantize as qz
@@ -84,3 +84,39 @@ def test_trim_to_budget_shrinks_dims_then_clusters():
     assert model.coef_.shape[2] == 4  # the original is untouched
     with pytest.raises(AomitsubaError, match="cannot fit"):
         qz.trim_to_budget(model, 10, size)
+
+
+@pytest.mark.parametrize("fmt,scheme", CASES)
+def test_regional_ao_error_within_bound_of_each_vertexs_region(fmt, scheme):
+    from aomitsuba.export import state as st
+    model, x, _ = fitted_regional()
+    q = qz.quantize(model.coef_, model.static_mask_, fmt, scheme)
+    err = np.abs(qz.quantized_model(model, q).predict(x) - model.predict(x))
+    bound = qz.ao_error_bound(qz.coef_error_bound(q), *st.blend_weights(model, x), region=model.region_)
+    assert np.all(err <= bound + 1e-6)
+    for r in range(3):  # = the one-region bound of region r's own model on its vertices
+        sub = model.region_model(r)
+        cols = model.region_ == r
+        one = qz.ao_error_bound(qz.coef_error_bound(q)[:, cols], *blend_weights(sub, x))
+        np.testing.assert_allclose(bound[:, cols], one, rtol=1e-6)
+    if fmt != "f32":
+        assert 0 < err.max() and bound.max() < 20 * err.max()
+
+
+def test_regional_trimming_is_per_region():
+    """Each step drops, in every region, what that region's own model would drop."""
+    model, x, ao = fitted_regional()
+    for step in (qz.drop_last_dim, qz.drop_redundant_cluster):
+        trimmed = step(model)
+        for r in range(3):
+            alone = step(model.region_model(r))
+            part = trimmed.region_model(r)
+            for n in ("centers_", "pca_components_", "n_dims_", "y_lo_", "coef_", "static_mask_"):
+                assert np.array_equal(getattr(part, n), getattr(alone, n)), (step.__name__, r, n)
+            assert np.array_equal(part.predict(x), alone.predict(x))
+    size = lambda m: qz.quantize(m.coef_, m.static_mask_, "f32").nbytes
+    trimmed, steps = qz.trim_to_budget(model, int(size(model) * 0.6), size)
+    assert size(trimmed) <= size(model) * 0.6 and steps
+    assert trimmed.region_centers_.shape[0] == 3 and np.array_equal(trimmed.region_, model.region_)
+    from aomitsuba.model import StaticAO  # still uses the pose: better than the mean AO
+    assert np.abs(trimmed.predict(x) - ao).mean() < np.abs(StaticAO().fit(x, ao).predict(x) - ao).mean() / 2

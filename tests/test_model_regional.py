@@ -93,13 +93,13 @@ def test_bad_regions_are_clear_errors(regions):
         RegionalAO(regions=regions).fit(x, ao)
 
 
-def test_the_exporter_refuses_a_regional_model(tmp_path):
+def test_a_regional_model_exports_and_loads_back(tmp_path):
     from aomitsuba.export.exporter import export
     x, ao, regions = two_region_data()
     m = RegionalAO(regions=regions, n_clusters=2, n_dims=1).fit(x, ao)
-    with pytest.raises(AomitsubaError):
-        export(m, tmp_path / "m.aoz", "aoz")
-    assert not (tmp_path / "m.aoz").exists()
+    res = export(m, tmp_path / "m.aoz", "aoz")
+    assert isinstance(res.model, RegionalAO) and res.model.region_.tolist() == m.region_.tolist()
+    np.testing.assert_array_equal(load_model(tmp_path / "m.aoz").predict(x), m.predict(x))
 
 
 def test_body_regions_of_the_procedural_character():

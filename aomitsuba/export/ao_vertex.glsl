@@ -1,10 +1,13 @@
 #version 330 core
 // Precomputed ambient occlusion of a skinned character (aomitsuba; Kirk & Arikan 2006).
 // Per vertex:  AO = clamp(sum_i w_i (c[k_i,v,0] + sum_j c[k_i,v,j+1] y_ij), 0, 1)
-// over the AO_M active pose clusters k_i of this frame, with blend weights w_i and reduced
-// pose coordinates y_i from the CPU (aomitsuba.export.glsl.frame_uniforms).
+// over the AO_M active pose clusters k_i of this frame in the vertex's region r, with blend
+// weights w_i and reduced pose coordinates y_i from the CPU (aomitsuba.export.glsl.frame_uniforms).
+// Each of the AO_R regions has its own clusters, weights and coordinates: its AO_M slots are
+// r * AO_M ... r * AO_M + AO_M - 1 of the uniform arrays (AO_R = 1: a ClusteredAO).
 //
 // Per-vertex data lives in texture buffers indexed by gl_VertexID:
+//   ao_region (R8UI, only if AO_R > 1)  the vertex's region r
 //   ao_slot   (R32I)  slot of the vertex's coefficients, or -1 for a static vertex
 //   ao_static (R32F)  a static vertex's value
 //   ao_coef   (R32F | R16F | R8UI)  coefficients, texel ((slot * AO_K + k) * (AO_D + 1) + j)
@@ -14,6 +17,9 @@
 // AO_FORMAT: 0 float32, 1 float16, 2 8-bit.  AO_U8_SCHEME: 0 per column, 1 per vertex-cluster.
 // @DEFINES@
 
+#if AO_R > 1
+uniform usamplerBuffer ao_region;
+#endif
 uniform isamplerBuffer ao_slot;
 uniform samplerBuffer ao_static;
 #if AO_FORMAT == 2
@@ -24,10 +30,10 @@ uniform samplerBuffer ao_offset;
 uniform samplerBuffer ao_coef;
 #endif
 
-uniform int ao_cluster[AO_M];        // active clusters of this frame
-uniform float ao_weight[AO_M];       // their blend weights (sum 1)
+uniform int ao_cluster[AO_R * AO_M];         // active clusters of this frame, per region
+uniform float ao_weight[AO_R * AO_M];        // their blend weights (sum 1 per region)
 #if AO_D > 0
-uniform float ao_y[AO_M * AO_D];     // reduced coordinates, AO_D per active cluster
+uniform float ao_y[AO_R * AO_M * AO_D];      // reduced coordinates, AO_D per active cluster
 #endif
 
 uniform mat4 ao_mvp;
@@ -53,8 +59,13 @@ float ao_value(int vertex) {
     int slot = texelFetch(ao_slot, vertex).r;
     if (slot < 0)
         return clamp(texelFetch(ao_static, vertex).r, 0.0, 1.0);
+#if AO_R > 1
+    int s0 = int(texelFetch(ao_region, vertex).r) * AO_M;  // the region's first slot
+#else
+    int s0 = 0;
+#endif
     float ao = 0.0;
-    for (int i = 0; i < AO_M; ++i) {
+    for (int i = s0; i < s0 + AO_M; ++i) {
         int k = ao_cluster[i];
         float a = ao_coefficient(slot, k, 0);
 #if AO_D > 0

@@ -2,19 +2,25 @@
 
 A zip (deflate) of ``.npy`` arrays (read with ``allow_pickle=False``) and ``manifest.json``::
 
-    {"format": "aomitsuba-aoz", "schema_version": 1,
-     "model": {"class": "ClusteredAO", "params": {...}, "meta": {...}},
+    {"format": "aomitsuba-aoz", "schema_version": 3,
+     "model": {"class": "ClusteredAO" | "RegionalAO" | ..., "params": {...}, "meta": {...}},
      "character": {"name": ..., "hash": ...} (from the model's meta_),
-     "sizes": {"K", "V", "D", "P"},
+     "sizes": {"R", "K", "V", "D", "P"},
      "quantization": {"format": "f32|f16|u8", "scheme": "column|vertex_cluster|",
                       "n_static": ..., "error_bound": "<text>"},
      "arrays": {"<name>": {"file", "dtype", "shape", "sha256"}}}
 
-Arrays: the per-cluster state (``centers_``, ``pca_components_``, ... float32), the model's
-``static_mask_`` bit-packed (``static_mask_bits``), and the quantized coefficients
-(``coef.data`` [Vd,K,D+1], ``coef.static_bits``, ``coef.static_values`` and, for u8,
+Arrays (:mod:`.state`): the per-cluster state of each of the R regions (``centers_``
+[R,K,P], ``pca_components_`` [R,K,D,P], ... float32), the vertex's region ``region`` [V]
+uint8 (only when R > 1; one region: all zero), the model's ``static_mask_`` bit-packed
+(``static_mask_bits``), and the quantized coefficients (``coef.data`` [Vd,K,D+1],
+``coef.static_bits``, ``coef.static_values`` and, for u8,
 ``coef.scale``/``coef.offset``/``coef.static_scale``/``coef.static_offset``; see
-:mod:`.quantize`). ``load_aoz`` checks every piece and returns a fitted ``ClusteredAO``.
+:mod:`.quantize`). ``load_aoz`` checks every piece and returns the fitted estimator
+(``RegionalAO``, ``ClusteredAO`` or a baseline).
+
+Schema 2 files (before regions: cluster arrays without the [R] axis, no ``sizes.R``) load
+as R = 1.
 """
 
 from __future__ import annotations
@@ -36,7 +42,8 @@ from . import quantize as qz
 from . import state as st
 
 FORMAT = "aomitsuba-aoz"
-SCHEMA_VERSION = 2  # 2: clamp ranges y_lo_, y_hi_ (version 1 files lack them)
+SCHEMA_VERSION = 3  # 2: clamp ranges y_lo_, y_hi_; 3: R regions (2 reads as R = 1)
+READS = (2, 3)
 MANIFEST = "manifest.json"
 _BOUND_TEXT = {
     "f32": "exact",
@@ -82,13 +89,15 @@ def aoz_bytes(model, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) ->
     meta = st.model_meta(model)
     q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme)
     arrays = {n: state[n] for n in st.CLUSTER_ARRAYS}
+    if sizes["R"] > 1:
+        arrays["region"] = state["region_"].astype(np.uint8)
     arrays["static_mask_bits"] = np.packbits(state["static_mask_"])
     arrays.update({f"coef.{n}": a for n, a in q.arrays().items()})
     manifest = {
         "format": FORMAT, "schema_version": SCHEMA_VERSION,
         "model": {"class": type(model).__name__, "params": st.model_params(model), "meta": meta},
         "character": {"name": meta.get("character"), "hash": meta.get("character_hash")},
-        "sizes": {k: sizes[k] for k in ("K", "V", "D", "P")},
+        "sizes": {k: sizes[k] for k in ("R", "K", "V", "D", "P")},
         "quantization": {"format": q.format, "scheme": q.scheme,
                          "n_static": int(q.static_mask.sum()), "error_bound": _BOUND_TEXT[q.format]},
         "arrays": {},
@@ -128,9 +137,9 @@ def _manifest(z: zipfile.ZipFile, path) -> dict:
         raise file_error(path, f"{MANIFEST} is not valid JSON ({e})") from None
     if not isinstance(m, dict) or m.get("format") != FORMAT:
         raise file_error(path, f"not an .aoz file ({MANIFEST} format is not {FORMAT!r})")
-    if m.get("schema_version") != SCHEMA_VERSION:
+    if m.get("schema_version") not in READS:
         raise file_error(path, f"unsupported .aoz schema version {m.get('schema_version')!r} "
-                               f"(this aomitsuba reads version {SCHEMA_VERSION})")
+                               f"(this aomitsuba reads versions {', '.join(map(str, READS))})")
     for key in ("model", "sizes", "quantization", "arrays"):
         if not isinstance(m.get(key), dict):
             raise file_error(path, f"{MANIFEST} lacks {key!r}")
@@ -176,10 +185,22 @@ def read_aoz(path) -> Aoz:
     if missing:
         raise file_error(path, f"missing arrays {', '.join(missing)}")
     sizes = m["sizes"]
+    if m["schema_version"] == 2:  # before regions: one, without the [R] axis
+        sizes = {**sizes, "R": 1}
+        arr.update({n: arr[n][None] for n in st.CLUSTER_ARRAYS})
     try:
-        K, V, D, P = (int(sizes[k]) for k in ("K", "V", "D", "P"))
+        R, K, V, D, P = (int(sizes[k]) for k in ("R", "K", "V", "D", "P"))
     except (KeyError, TypeError, ValueError):
-        raise file_error(path, "manifest sizes must give integers K, V, D, P") from None
+        raise file_error(path, "manifest sizes must give integers R, K, V, D, P") from None
+    if R > 1:
+        if "region" not in arr:
+            raise file_error(path, f"missing array 'region' (the vertex region index; {R} regions)")
+        if arr["region"].dtype != np.uint8 or arr["region"].shape != (V,):
+            raise file_error(path, f"array 'region' must be uint8 [V={V}], got "
+                                   f"{arr['region'].dtype}{list(arr['region'].shape)}")
+        region = arr["region"].astype(np.int32)
+    else:
+        region = np.zeros(max(V, 0), np.int32)
     for n in ("coef.static_bits", "static_mask_bits"):
         if arr[n].dtype != np.uint8 or arr[n].ndim != 1:
             raise file_error(path, f"array {n!r} must be uint8 [ceil(V/8)] bits")
@@ -217,8 +238,9 @@ def read_aoz(path) -> Aoz:
     state = {n: arr[n] for n in st.CLUSTER_ARRAYS}
     state["coef_"] = qz.dequantize(q)
     state["static_mask_"] = model_static
+    state["region_"] = region
     got = st.check_state(state, path)
-    if (got["K"], got["V"], got["D"], got["P"]) != (K, V, D, P):
+    if (got["R"], got["K"], got["V"], got["D"], got["P"]) != (R, K, V, D, P):
         raise file_error(path, "array shapes disagree with the manifest sizes")
     if not isinstance(m["model"].get("params"), dict) or not isinstance(m["model"].get("class"), str):
         raise file_error(path, "manifest model needs a class name and a params object")
@@ -228,6 +250,6 @@ def read_aoz(path) -> Aoz:
 
 
 def load_aoz(path):
-    """Load an ``.aoz`` as a fitted model (``ClusteredAO`` or a baseline; coefficients
-    dequantized), with ``export_manifest_`` holding the file's manifest."""
+    """Load an ``.aoz`` as a fitted model (``RegionalAO``, ``ClusteredAO`` or a baseline;
+    coefficients dequantized), with ``export_manifest_`` holding the file's manifest."""
     return read_aoz(path).model()

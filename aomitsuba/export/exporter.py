@@ -2,7 +2,10 @@
 
 ``--format glsl`` writes the specialized shader ``PATH`` (``.glsl``) and, next to it, the
 ``.aoz`` its texture buffers and per-frame uniforms come from (the ``coef.data`` array is
-the ``ao_coef`` buffer texel for texel).
+the ``ao_coef`` buffer texel for texel, ``region`` the ``ao_region`` buffer).
+
+Every step takes a ``ClusteredAO`` (or baseline) and a ``RegionalAO`` alike (:mod:`.state`:
+a ClusteredAO is one region); ``max_bytes`` trims every region at once.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import numpy as np
 
 from ..errors import AomitsubaError
 from . import quantize as qz
+from . import state as st
 
 FORMATS = {"aoz": ".aoz", "gltf": ".glb", "glsl": ".glsl"}
 
@@ -57,7 +61,7 @@ def _encode(model, fmt: str, quant: str, scheme: str, character) -> dict[str, by
     if fmt == "gltf":
         return {".glb": gltf.glb_bytes(model, character, quant, scheme)}
     q = qz.quantize(model.coef_, model.static_mask_, quant, scheme)
-    src = glsl.shader_source(q, glsl.n_active(model))
+    src = glsl.shader_source(q, glsl.n_active(model), st.n_regions(model))
     return {".glsl": src.encode(), ".aoz": aoz.aoz_bytes(model, quant, scheme)}
 
 

@@ -1,9 +1,10 @@
 """A GLSL 330 core vertex shader that evaluates the blended AO model per vertex.
 
 ``ao_vertex.glsl`` is the template; :func:`shader_source` specializes it to one quantized
-model (K, D, m, format). The renderer uploads :func:`shader_buffers` once as texture buffers
-and, each frame, the uniforms of :func:`frame_uniforms` (a wrapper of the model's
-``blend_weights``: cost O(K P D) per frame on the CPU, then O(m D) per vertex on the GPU).
+model (R regions, K, D, m, format). The renderer uploads :func:`shader_buffers` once as
+texture buffers (with the vertex's region when R > 1) and, each frame, the uniforms of
+:func:`frame_uniforms` (every region's ``blend_weights``: cost O(R K P D) per frame on the
+CPU, then O(m D) per vertex on the GPU, from its region's m slots).
 :func:`run_shader` runs it headless (moderngl, EGL) with transform feedback of ``v_ao``;
 :func:`shader_agreement` compares that with the Python model.
 """
@@ -20,6 +21,9 @@ from . import state as st
 
 _FORMAT_CODE = {"f32": 0, "f16": 1, "u8": 2}
 _SCHEME_CODE = {"column": 0, "vertex_cluster": 1, "": 0}
+#: GL_MAX_VERTEX_UNIFORM_COMPONENTS that OpenGL 3.3 guarantees (the shader's per-frame
+#: uniforms must fit in it on any GL 3.3 driver)
+MIN_VERTEX_UNIFORM_COMPONENTS = 1024
 
 
 def template() -> str:
@@ -32,10 +36,24 @@ def n_active(model) -> int:
     return min(int(getattr(model, "n_blend", 1)), np.shape(model.coef_)[0])
 
 
-def shader_source(q: qz.QuantizedCoef, n_blend: int) -> str:
-    """The shader for coefficients ``q`` blended over ``n_blend`` (= m) clusters per frame."""
+def uniform_components(n_regions: int, n_blend: int, n_dims: int) -> int:
+    """Default-block uniform components the shader declares: R m clusters, R m weights,
+    R m D coordinates and the mat4."""
+    return n_regions * n_blend * (2 + n_dims) + 16
+
+
+def shader_source(q: qz.QuantizedCoef, n_blend: int, n_regions: int = 1) -> str:
+    """The shader for coefficients ``q`` blended over ``n_blend`` (= m) clusters per frame
+    in each of ``n_regions`` (= R) regions."""
     K, _, D1 = q.shape
-    defines = "\n".join([f"#define AO_K {K}", f"#define AO_D {D1 - 1}", f"#define AO_M {n_blend}",
+    need = uniform_components(n_regions, n_blend, D1 - 1)
+    if need > MIN_VERTEX_UNIFORM_COMPONENTS:
+        raise AomitsubaError(f"the AO shader needs {need} vertex uniform components (R={n_regions} "
+                             f"regions x m={n_blend} blended x (D+2)={D1 + 1}, + 16), more than the "
+                             f"{MIN_VERTEX_UNIFORM_COMPONENTS} OpenGL 3.3 guarantees; export fewer "
+                             f"regions, blended clusters or dims")
+    defines = "\n".join([f"#define AO_R {n_regions}", f"#define AO_K {K}", f"#define AO_D {D1 - 1}",
+                         f"#define AO_M {n_blend}",
                          f"#define AO_FORMAT {_FORMAT_CODE[q.format]}",
                          f"#define AO_U8_SCHEME {_SCHEME_CODE[q.scheme]}"])
     src = template()
@@ -44,8 +62,13 @@ def shader_source(q: qz.QuantizedCoef, n_blend: int) -> str:
     return src.replace("// @DEFINES@", defines)
 
 
-def shader_buffers(q: qz.QuantizedCoef) -> dict[str, tuple[np.ndarray, str]]:
-    """Texture buffer contents: name -> (flat array, GL internal format)."""
+def shader_buffers(q: qz.QuantizedCoef, region: np.ndarray | None = None) -> dict[str, tuple[np.ndarray, str]]:
+    """Texture buffer contents: name -> (flat array, GL internal format).
+
+    Args:
+        q: the quantized coefficients.
+        region: [V] the vertex's region, for a shader with R > 1 regions (None: R = 1).
+    """
     static_values, _ = qz._dequantized_parts(q)
     V = len(q.static_mask)
     slot = np.full(V, -1, np.int32)
@@ -55,6 +78,8 @@ def shader_buffers(q: qz.QuantizedCoef) -> dict[str, tuple[np.ndarray, str]]:
     fmt = {"f32": "R32F", "f16": "R16F", "u8": "R8UI"}[q.format]
     out = {"ao_slot": (slot, "R32I"), "ao_static": (static, "R32F"),
            "ao_coef": (np.ascontiguousarray(q.data).ravel(), fmt)}
+    if region is not None:
+        out["ao_region"] = (np.asarray(region).astype(np.uint8), "R8UI")
     if q.format == "u8":
         pf = "R32F" if q.scheme == "column" else "R16F"
         out["ao_scale"] = (np.ascontiguousarray(q.scale).ravel(), pf)
@@ -64,19 +89,26 @@ def shader_buffers(q: qz.QuantizedCoef) -> dict[str, tuple[np.ndarray, str]]:
     return out
 
 
+def region_buffer(model) -> np.ndarray | None:
+    """The ``region`` argument of :func:`shader_buffers` for ``model``: its [V] region
+    index when it has several regions, else None."""
+    return np.asarray(model.region_) if st.n_regions(model) > 1 else None
+
+
 def frame_uniforms(model, features) -> dict[str, np.ndarray]:
-    """Per-frame uniforms for F poses.
+    """Per-frame uniforms for F poses, region-major (region r's m slots are r*m .. r*m+m-1).
 
     Args:
-        model: a fitted ClusteredAO.
+        model: a fitted ClusteredAO (R = 1) or RegionalAO.
         features: [F,P] pose features.
 
     Returns:
-        ``ao_cluster`` [F,m] int32, ``ao_weight`` [F,m] float32, ``ao_y`` [F,m*D] float32.
+        ``ao_cluster`` [F,R*m] int32, ``ao_weight`` [F,R*m] float32, ``ao_y`` [F,R*m*D] float32.
     """
     idx, w, y = st.blend_weights(model, features)
-    return {"ao_cluster": idx.astype(np.int32), "ao_weight": w.astype(np.float32),
-            "ao_y": y.reshape(len(y), -1).astype(np.float32)}
+    F = len(idx)
+    return {"ao_cluster": idx.reshape(F, -1).astype(np.int32), "ao_weight": w.reshape(F, -1).astype(np.float32),
+            "ao_y": y.reshape(F, -1).astype(np.float32)}
 
 
 def run_shader(source: str, buffers: dict, uniforms: dict[str, np.ndarray], n_vertices: int) -> np.ndarray:
@@ -154,15 +186,18 @@ def shader_agreement(model, q: qz.QuantizedCoef, features) -> dict:
     Returns:
         ``max_abs_vs_python`` (against the same quantized model in Python),
         ``max_abs_vs_f32`` (against the float32 ``model``), ``bound_max`` (the largest
-        quantization bound, :func:`~.quantize.ao_error_bound`), and ``excess``: the largest
+        quantization bound, :func:`~.quantize.ao_error_bound` with each vertex's region's
+        blending), and ``excess``: the largest
         ``|gpu - f32| - bound`` (<= 1e-4 means within the bound up to float32 rounding).
     """
     V = np.shape(model.coef_)[1]
     uniforms = frame_uniforms(model, features)
-    gpu = run_shader(shader_source(q, uniforms["ao_cluster"].shape[1]), shader_buffers(q), uniforms, V)
+    src = shader_source(q, n_active(model), st.n_regions(model))
+    gpu = run_shader(src, shader_buffers(q, region_buffer(model)), uniforms, V)
     f32 = model.predict(features)
     py = qz.quantized_model(model, q).predict(features)
-    bound = qz.ao_error_bound(qz.coef_error_bound(q), *st.blend_weights(model, features))
+    region = np.asarray(getattr(model, "region_", np.zeros(V, np.int32)))
+    bound = qz.ao_error_bound(qz.coef_error_bound(q), *st.blend_weights(model, features), region=region)
     d32 = np.abs(gpu.astype(np.float64) - f32)
     return {"frames": int(len(gpu)), "vertices": int(V),
             "max_abs_vs_python": float(np.abs(gpu.astype(np.float64) - py).max()),

@@ -15,12 +15,16 @@ AO model, under ``meshes[0].extras["aomitsuba"]``:
   ``c = q * scale[k,j] + offset[k,j]``, per-column parameters) or ``float16`` (UNSIGNED_SHORT
   holding IEEE half bits: glTF has no half-float accessors). Static vertices are not pruned
   here (attributes cover every vertex).
-- the per-cluster arrays (``centers_``, ``pca_components_``, ``cluster_scale_``,
-  ``feature_mean_``, ...; the model's ``static_mask_`` bit-packed; u8 ``scale``/``offset``)
-  as raw little-endian buffer views, each described as ``{"bufferView", "dtype", "shape"}``;
-  the estimator parameters (``n_blend``, ``blend_width``, ...) and the blending formula.
+- R > 1 regions (a ``RegionalAO``): the vertex's region as the custom attribute
+  ``_AO_REGION`` (SCALAR UNSIGNED_BYTE, byteStride 4 as glTF aligns vertex attributes);
+  absent for one region (every vertex in region 0).
+- the per-cluster arrays of every region (``centers_`` [R,K,P], ``pca_components_``
+  [R,K,D,P], ``cluster_scale_``, ``feature_mean_``, ...: :mod:`.state`; the model's
+  ``static_mask_`` bit-packed; u8 ``scale``/``offset``) as raw little-endian buffer views,
+  each described as ``{"bufferView", "dtype", "shape"}``; the estimator parameters
+  (``n_blend``, ``blend_width``, ...) and the blending formula.
 
-:func:`read_glb` rebuilds the fitted model from such a file.
+:func:`read_glb` rebuilds the fitted model from such a file (schema 2, before regions, as R = 1).
 """
 
 from __future__ import annotations
@@ -32,11 +36,14 @@ from . import quantize as qz
 from . import state as st
 from .aoz import write_atomic
 
-SCHEMA_VERSION = 2  # 2: clamp ranges y_lo_, y_hi_ (version 1 files lack them)
+SCHEMA_VERSION = 3  # 2: clamp ranges y_lo_, y_hi_; 3: R regions (2 reads as R = 1)
+READS = (2, 3)
 _ENC = {"f32": "float32", "f16": "float16", "u8": "unorm8"}
-_FORMULA = ("AO = clamp(sum_i w_i (c[k_i,v,0] + c[k_i,v,1:] . y_i), 0, 1); idx, w, y from the pose "
+_FORMULA = ("AO = clamp(sum_i w_i (c[k_i,v,0] + c[k_i,v,1:] . y_i), 0, 1); idx, w, y of the vertex's "
+            "region r (_AO_REGION, 0 if absent) from the pose and row r of the cluster arrays, "
             "as in aomitsuba.model.clustered.blend_weights")
 FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
+REGION_ATTRIBUTE = "_AO_REGION"
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 _Z_UP_TO_Y_UP = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], np.float64)  # (x,y,z) -> (x,z,-y)
 
@@ -65,12 +72,13 @@ class _Blob:
     def __init__(self, gltf):
         self.gltf, self.data = gltf, bytearray()
 
-    def view(self, a: np.ndarray, target: int | None = None) -> int:
+    def view(self, a: np.ndarray, target: int | None = None, stride: int | None = None) -> int:
         import pygltflib as g
         raw = np.ascontiguousarray(a).astype(a.dtype.newbyteorder("<"), copy=False).tobytes()
         self.data += b"\0" * (-len(self.data) % 4)
         self.gltf.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(self.data),
-                                                  byteLength=len(raw), target=target))
+                                                  byteLength=len(raw), target=target,
+                                                  byteStride=stride))
         self.data += raw
         return len(self.gltf.bufferViews) - 1
 
@@ -124,6 +132,14 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     jtype, jdtype = (UBYTE, np.uint8) if J <= 256 else (USHORT, np.uint16)
     attrs["JOINTS_0"] = blob.accessor(joints.astype(jdtype), jtype, "VEC4", ARRAY_BUFFER)
     attrs["WEIGHTS_0"] = blob.accessor(weights, FLOAT, "VEC4", ARRAY_BUFFER)
+    if size["R"] > 1:  # one byte per vertex, padded to the 4-byte attribute alignment
+        padded = np.zeros((V, 4), np.uint8)
+        padded[:, 0] = state["region_"]
+        gl.accessors.append(g.Accessor(bufferView=blob.view(padded, ARRAY_BUFFER, stride=4),
+                                       componentType=UBYTE, count=V, type="SCALAR",
+                                       min=[int(state["region_"].min())],
+                                       max=[int(state["region_"].max())]))
+        attrs[REGION_ATTRIBUTE] = len(gl.accessors) - 1
 
     # AO coefficients as custom attributes
     K, _, D1 = q.shape
@@ -151,8 +167,10 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
         "schema_version": SCHEMA_VERSION, "model": {"class": type(model).__name__, "params": st.model_params(model),
                                                  "meta": st.model_meta(model)},
         "character": {"name": character.name, "hash": character.content_hash},
-        "sizes": {k: size[k] for k in ("K", "V", "D", "P")}, "n_blend": min(int(getattr(model, "n_blend", 1)), K),
+        "sizes": {k: size[k] for k in ("R", "K", "V", "D", "P")}, "n_blend": min(int(getattr(model, "n_blend", 1)), K),
         "formula": _FORMULA,
+        "regions": {"layout": "cluster arrays [R, ...]: row r is region r's",
+                    **({"attribute": REGION_ATTRIBUTE} if size["R"] > 1 else {})},
         "coefficients": {"attributes": names, "encoding": _ENC[format],
                          "layout": "per vertex [K, D+1] cluster-major, zero-padded to a multiple of 4",
                          "dequantize": {"f32": "c = value", "f16": "c = half(bits)",
@@ -204,16 +222,22 @@ def _view(gl, blob: bytes, i: int) -> bytes:
 
 
 def read_glb(path):
-    """Rebuild the fitted ``ClusteredAO`` stored in a ``.glb`` written by :func:`save_glb`."""
+    """Rebuild the fitted model (``RegionalAO``, ``ClusteredAO`` or a baseline) stored in a
+    ``.glb`` written by :func:`save_glb`."""
     import pygltflib as g
     try:
         gl = g.GLTF2().load_binary(str(path))
         blob = gl.binary_blob()
         info = gl.meshes[0].extras["aomitsuba"]
-        if info["schema_version"] != SCHEMA_VERSION:
-            raise file_error(path, f"unsupported aomitsuba glTF schema version {info['schema_version']!r}")
+        version = info["schema_version"]
+        if version not in READS:
+            raise file_error(path, f"unsupported aomitsuba glTF schema version {version!r} "
+                                   f"(this aomitsuba reads versions {', '.join(map(str, READS))})")
         arrays = {n: np.frombuffer(_view(gl, blob, d["bufferView"]), np.dtype(d["dtype"]).newbyteorder("<"))
                   .astype(d["dtype"]).reshape(d["shape"]) for n, d in info["arrays"].items()}
+        if version == 2:  # before regions: one, without the [R] axis
+            arrays.update({n: arrays[n][None] for n in st.CLUSTER_ARRAYS})
+        R = int(info["sizes"].get("R", 1))
         K, V, D = (int(info["sizes"][k]) for k in ("K", "V", "D"))
         prim = gl.meshes[0].primitives[0]
         cols = []
@@ -222,6 +246,17 @@ def read_glb(path):
             dtype = {FLOAT: np.float32, UBYTE: np.uint8, USHORT: np.uint16}[acc.componentType]
             cols.append(np.frombuffer(_view(gl, blob, acc.bufferView), dtype).reshape(acc.count, 4))
         enc = info["coefficients"]["encoding"]
+        region = np.zeros(V, np.int32)
+        if R > 1:
+            acc = gl.accessors[getattr(prim.attributes, info["regions"]["attribute"])]
+            bv = gl.bufferViews[acc.bufferView]
+            if acc.componentType != UBYTE or acc.type != "SCALAR" or acc.count != V:
+                raise file_error(path, f"{info['regions']['attribute']} must be {V} UNSIGNED_BYTE scalars")
+            stride = bv.byteStride or 1
+            raw = np.frombuffer(_view(gl, blob, acc.bufferView), np.uint8)
+            region = raw[(acc.byteOffset or 0)::stride][:V].astype(np.int32)
+        state = {n: arrays[n] for n in st.CLUSTER_ARRAYS}
+        static_bits = arrays["static_mask_bits"]
     except AomitsubaError:
         raise
     except Exception as e:  # malformed glb/JSON/extras: one line naming the file
@@ -233,10 +268,10 @@ def read_glb(path):
                          np.zeros(0, data.dtype), np.ascontiguousarray(data),
                          arrays.get("scale"), arrays.get("offset"),
                          np.float32(1) if fmt == "u8" else None, np.float32(0) if fmt == "u8" else None)
-    state = {n: arrays[n] for n in st.CLUSTER_ARRAYS}
     state["coef_"] = qz.dequantize(q)
-    state["static_mask_"] = np.unpackbits(arrays["static_mask_bits"], count=V).astype(bool)
-    st.check_state(state, path)
+    state["static_mask_"] = np.unpackbits(static_bits, count=V).astype(bool)
+    state["region_"] = region
+    if st.check_state(state, path)["R"] != R:
+        raise file_error(path, f"the cluster arrays hold {len(state['centers_'])} regions, the sizes say {R}")
     return st.build_model(info["model"]["class"], info["model"]["params"], state,
                           info["model"].get("meta"), path)
-

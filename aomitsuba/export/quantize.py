@@ -21,7 +21,9 @@ Per-coefficient error bound ``delta`` (:func:`coef_error_bound`), with ``c'`` th
 AO bound (:func:`ao_error_bound`): blend weights are non-negative and sum to 1 and the final
 clamp is 1-Lipschitz, so per frame and vertex
 ``|AO' - AO| <= sum_i w_i (delta[k_i,v,0] + sum_j delta[k_i,v,j+1] |y_ij|)``
-(plus float32 rounding of the evaluation itself, ~1e-7).
+with the blending (``k_i``, ``w_i``, ``y_i``) of the vertex's region (plus float32 rounding
+of the evaluation itself, ~1e-7). Quantization itself does not see regions: a column is
+(cluster k, coefficient j) over every vertex, whatever its region.
 """
 
 from __future__ import annotations
@@ -209,22 +211,33 @@ def coef_error_bound(q: QuantizedCoef) -> np.ndarray:
 
 
 def ao_error_bound(delta: np.ndarray, idx: np.ndarray, w: np.ndarray, y: np.ndarray,
-                   chunk: int = 64) -> np.ndarray:
+                   region: np.ndarray | None = None, chunk: int = 64) -> np.ndarray:
     """Bound [F,V] on the AO change caused by coefficient errors ``delta``.
 
     Args:
         delta: [K,V,D+1] per-coefficient bound (:func:`coef_error_bound`).
-        idx, w, y: the blending of F frames, [F,m], [F,m], [F,m,D] (``blend_weights``).
+        idx, w, y: the blending of F frames per region, [F,R,m], [F,R,m], [F,R,m,D]
+            (:func:`aomitsuba.export.state.blend_weights`), or of one region, [F,m],
+            [F,m], [F,m,D] (:func:`aomitsuba.model.blend_weights`) when ``region`` is None.
+        region: [V] the vertex's region (None: one region).
     """
-    F, m = idx.shape
+    if region is None:
+        idx, w, y = idx[:, None], w[:, None], y[:, None]
+        region = np.zeros(delta.shape[1], np.int32)
+    F, R, m = idx.shape
     out = np.zeros((F, delta.shape[1]), np.float64)
     ay = np.abs(np.asarray(y, np.float64))
-    for s in range(0, F, chunk):
-        f = slice(s, s + chunk)
-        for i in range(m):
-            d = delta[idx[f, i]]  # [f,V,D+1]
-            term = d[:, :, 0] + np.einsum("fvd,fd->fv", d[:, :, 1:], ay[f, i])
-            out[f] += w[f, i, None] * term
+    for r in range(R):
+        cols = np.flatnonzero(region == r)
+        dr = delta[:, cols]
+        for s in range(0, F, chunk):
+            f = slice(s, s + chunk)
+            acc = np.zeros((len(idx[f]), len(cols)))
+            for i in range(m):
+                d = dr[idx[f, r, i]]  # [f,Vr,D+1]
+                term = d[:, :, 0] + np.einsum("fvd,fd->fv", d[:, :, 1:], ay[f, r, i])
+                acc += w[f, r, i, None] * term
+            out[f, cols] = acc
     return out.astype(np.float32)
 
 
@@ -236,38 +249,52 @@ def quantized_model(model, q: QuantizedCoef):
 # ----- trimming to a size budget -----
 
 def drop_last_dim(model):
-    """The model without each cluster's weakest PCA dimension (the last: components are
-    ordered by variance). A truncation, not a refit: the remaining slopes are kept."""
-    D = np.shape(model.coef_)[2] - 1
+    """The model without each cluster's weakest reduced dimension (the last: components are
+    ordered by variance or by AO predicted), in every region. A truncation, not a refit: the
+    remaining slopes are kept."""
+    s = st.model_state(model)
+    D = st.dims(s)["D"]
     if D <= 1:
         raise AomitsubaError("cannot drop a dimension: the model has one")
-    return st.with_state(model, coef_=np.ascontiguousarray(model.coef_[:, :, :D]),
-                         pca_components_=np.ascontiguousarray(model.pca_components_[:, :D - 1]),
-                         n_dims_=np.minimum(model.n_dims_, D - 1).astype(np.int32),
-                         y_lo_=np.ascontiguousarray(model.y_lo_[:, :D - 1]),
-                         y_hi_=np.ascontiguousarray(model.y_hi_[:, :D - 1]))
+    return st.with_state(model, coef_=np.ascontiguousarray(s["coef_"][:, :, :D]),
+                         pca_components_=np.ascontiguousarray(s["pca_components_"][:, :, :D - 1]),
+                         n_dims_=np.minimum(s["n_dims_"], D - 1).astype(np.int32),
+                         y_lo_=np.ascontiguousarray(s["y_lo_"][:, :, :D - 1]),
+                         y_hi_=np.ascontiguousarray(s["y_hi_"][:, :, :D - 1]))
+
+
+#: the state arrays with one row per cluster ([R,K,...]; coef_ is [K,V,D+1])
+_PER_CLUSTER = ("centers_", "cluster_scale_", "pca_mean_", "pca_components_", "n_dims_", "ridge_",
+                "y_lo_", "y_hi_")
 
 
 def drop_redundant_cluster(model):
-    """The model without the cluster whose centre lies nearest another centre (the most
-    redundant one); the others keep their local models and blend over the gap."""
-    c = np.asarray(model.centers_, np.float64)
-    if len(c) <= 1:
+    """The model without, in each region, the cluster whose centre lies nearest another
+    centre (the most redundant one); the others keep their local models and blend over the
+    gap. A vertex loses its region's dropped cluster."""
+    s = st.model_state(model)
+    R, K = s["cluster_scale_"].shape
+    if K <= 1:
         raise AomitsubaError("cannot drop a cluster: the model has one")
-    d = np.linalg.norm(c[:, None] - c[None], axis=-1) / np.asarray(model.cluster_scale_)[:, None]
-    np.fill_diagonal(d, np.inf)
-    keep = np.arange(len(c)) != int(np.argmin(d.min(axis=1)))
-    return st.with_state(model, **{n: np.ascontiguousarray(np.asarray(getattr(model, n))[keep])
-                                   for n in ("centers_", "cluster_scale_", "pca_mean_",
-                                             "pca_components_", "n_dims_", "coef_", "ridge_",
-                                             "y_lo_", "y_hi_")})
+    keep = np.ones((R, K), bool)
+    for r in range(R):
+        c = s["centers_"][r].astype(np.float64)
+        d = np.linalg.norm(c[:, None] - c[None], axis=-1) / s["cluster_scale_"][r].astype(np.float64)[:, None]
+        np.fill_diagonal(d, np.inf)
+        keep[r, int(np.argmin(d.min(axis=1)))] = False
+    out = {n: np.ascontiguousarray(s[n][keep].reshape(R, K - 1, *s[n].shape[2:])) for n in _PER_CLUSTER}
+    coef = s["coef_"].transpose(1, 0, 2)  # [V,K,D+1]
+    V, _, D1 = coef.shape
+    out["coef_"] = np.ascontiguousarray(coef[keep[s["region_"]]].reshape(V, K - 1, D1).transpose(1, 0, 2))
+    return st.with_state(model, **out)
 
 
 def trim_to_budget(model, max_bytes: int, size_of) -> tuple[object, list[str]]:
     """Shrink ``model`` until ``size_of(model) <= max_bytes``.
 
     Each step shrinks the larger of K and D+1 (dimensions first on a tie) so the model stays
-    balanced: :func:`drop_last_dim` or :func:`drop_redundant_cluster`.
+    balanced: :func:`drop_last_dim` or :func:`drop_redundant_cluster` (in every region of a
+    RegionalAO at once: K and D are shared by its regions).
 
     Returns:
         (the trimmed model, the steps taken as text).

@@ -1,7 +1,19 @@
-"""The fitted state of a ``ClusteredAO`` as plain arrays (see ARCHITECTURE.md, "Fitted state").
+"""The fitted state of a ``ClusteredAO`` or ``RegionalAO`` as plain arrays (ARCHITECTURE.md,
+"Fitted state" and "export").
 
-Export formats store exactly these arrays plus the estimator's parameters, and rebuild a
-``ClusteredAO`` from them, so a loaded file predicts through the model's own code.
+One schema for both: R vertex regions, each with its own clusters, reduced coordinates and
+blend weights; a plain ``ClusteredAO`` (or baseline) is R = 1.
+
+- ``region_`` [V] int32: the vertex's region r in 0..R-1 (all zero for R = 1).
+- every cluster array (:data:`CLUSTER_ARRAYS`) with a leading [R] axis: ``centers_``
+  [R,K,P], ``pca_components_`` [R,K,D,P], ... (a ``RegionalAO``'s ``region_<name>``; a
+  ``ClusteredAO``'s ``<name>[None]``). Region r predicts as ``ClusteredAO`` with row r.
+- ``coef_`` [K,V,D+1] and ``static_mask_`` [V] as the model has them (vertex v's K
+  clusters are those of its region).
+
+Export formats store exactly these arrays plus the estimator's parameters, and rebuild the
+estimator from them (:func:`build_model`), so a loaded file predicts through the model's
+own code.
 """
 
 from __future__ import annotations
@@ -13,43 +25,70 @@ import numpy as np
 
 from ..errors import AomitsubaError
 
-#: name -> (dtype, shape in terms of K clusters, V vertices, D dims, P features)
+#: name -> (dtype, shape in terms of R regions, K clusters, V vertices, D dims, P features)
 FITTED = {
-    "feature_mean_": ("float32", ("P",)),
-    "feature_scale_": ("float32", ("P",)),
-    "centers_": ("float32", ("K", "P")),
-    "cluster_scale_": ("float32", ("K",)),
-    "pca_mean_": ("float32", ("K", "P")),
-    "pca_components_": ("float32", ("K", "D", "P")),
-    "n_dims_": ("int32", ("K",)),
+    "feature_mean_": ("float32", ("R", "P")),
+    "feature_scale_": ("float32", ("R", "P")),
+    "centers_": ("float32", ("R", "K", "P")),
+    "cluster_scale_": ("float32", ("R", "K")),
+    "pca_mean_": ("float32", ("R", "K", "P")),
+    "pca_components_": ("float32", ("R", "K", "D", "P")),
+    "n_dims_": ("int32", ("R", "K")),
     "coef_": ("float32", ("K", "V", "D+1")),
     "static_mask_": ("bool", ("V",)),
-    "ridge_": ("float64", ("K",)),
-    "y_lo_": ("float32", ("K", "D")),
-    "y_hi_": ("float32", ("K", "D")),
+    "ridge_": ("float64", ("R", "K")),
+    "y_lo_": ("float32", ("R", "K", "D")),
+    "y_hi_": ("float32", ("R", "K", "D")),
+    "region_": ("int32", ("V",)),
 }
-#: arrays that describe clusters (kept float32 in every format: they are small and quantizing
-#: them would move the reduced coordinates y, which the error bounds take as exact)
-CLUSTER_ARRAYS = tuple(n for n in FITTED if n not in ("coef_", "static_mask_"))
+#: arrays that describe clusters, one row per region (kept float32 in every format: they are
+#: small and quantizing them would move the reduced coordinates y, which the error bounds
+#: take as exact)
+CLUSTER_ARRAYS = tuple(n for n in FITTED if n not in ("coef_", "static_mask_", "region_"))
+#: files store the region index as uint8 (and only when R > 1)
+MAX_REGIONS = 256
 
 
-def dims(model) -> dict[str, int]:
-    """The sizes K, V, D, P of a fitted model."""
-    K, V, D1 = np.shape(model.coef_)
-    return {"K": K, "V": V, "D": D1 - 1, "D+1": D1, "P": np.shape(model.centers_)[1]}
+def is_regional(model_or_class) -> bool:
+    """Whether the estimator (class or instance) keeps one ClusteredAO per region."""
+    from ..model.regional import RegionalAO
+    cls = model_or_class if isinstance(model_or_class, type) else type(model_or_class)
+    return issubclass(cls, RegionalAO)
 
 
 def model_state(model) -> dict[str, np.ndarray]:
-    """The fitted arrays, in their contract dtypes."""
-    missing = [n for n in FITTED if not hasattr(model, n)]
+    """The fitted arrays of the module docstring, in their contract dtypes."""
+    regional = is_regional(model)
+    src = {n: ("region_" + n if regional else n) for n in CLUSTER_ARRAYS}
+    src.update(coef_="coef_", static_mask_="static_mask_")
+    if regional:
+        src["region_"] = "region_"
+    missing = [a for a in src.values() if not hasattr(model, a)]
     if missing:
-        raise AomitsubaError(f"model is not a fitted ClusteredAO (missing {', '.join(missing)})")
-    return {n: np.ascontiguousarray(getattr(model, n), dtype=FITTED[n][0]) for n in FITTED}
+        kind = "RegionalAO" if regional else "ClusteredAO"
+        raise AomitsubaError(f"model is not a fitted {kind} (missing {', '.join(missing)})")
+    state = {n: np.ascontiguousarray(getattr(model, a), dtype=FITTED[n][0]) for n, a in src.items()}
+    if not regional:
+        for n in CLUSTER_ARRAYS:
+            state[n] = state[n][None]
+        state["region_"] = np.zeros(state["coef_"].shape[1], np.int32)
+    return state
+
+
+def dims(state: dict[str, np.ndarray]) -> dict[str, int]:
+    """The sizes R, K, V, D, D+1, P of a state."""
+    R, K, P = np.shape(state["centers_"])
+    _, V, D1 = np.shape(state["coef_"])
+    return {"R": R, "K": K, "V": V, "D": D1 - 1, "D+1": D1, "P": P}
 
 
 def model_params(model) -> dict:
-    """The estimator's constructor parameters (JSON-able)."""
-    return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in model.get_params().items()}
+    """The estimator's constructor parameters (JSON-able; a RegionalAO's ``regions`` is
+    None: files store the fitted region index instead)."""
+    params = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in model.get_params().items()}
+    if "regions" in params:
+        params["regions"] = None
+    return params
 
 
 def model_meta(model) -> dict:
@@ -59,41 +98,82 @@ def model_meta(model) -> dict:
 
 
 def check_state(state: dict[str, np.ndarray], where) -> dict[str, int]:
-    """Validate the arrays' dtypes and mutually consistent shapes; returns K, V, D, P."""
+    """Validate the arrays' dtypes and mutually consistent shapes; returns R, K, V, D, P."""
     for n, (dtype, _) in FITTED.items():
         if n not in state:
             raise AomitsubaError(f"{where}: missing array {n}")
         if state[n].dtype != np.dtype(dtype):
             raise AomitsubaError(f"{where}: array {n} has dtype {state[n].dtype}, expected {dtype}")
-    if state["coef_"].ndim != 3 or state["centers_"].ndim != 2:
-        raise AomitsubaError(f"{where}: coef_ must be [K,V,D+1] and centers_ [K,P]")
-    K, V, D1 = state["coef_"].shape
-    size = {"K": K, "V": V, "D": D1 - 1, "D+1": D1, "P": state["centers_"].shape[1]}
+    if state["coef_"].ndim != 3 or state["centers_"].ndim != 3:
+        raise AomitsubaError(f"{where}: coef_ must be [K,V,D+1] and centers_ [R,K,P]")
+    size = dims(state)
     for n, (_, shape) in FITTED.items():
         want = tuple(size[s] for s in shape)
         if state[n].shape != want:
             raise AomitsubaError(f"{where}: array {n} has shape {state[n].shape}, expected {want}")
+    if size["R"] < 1 or size["R"] > MAX_REGIONS:
+        raise AomitsubaError(f"{where}: {size['R']} regions (1..{MAX_REGIONS} supported)")
     for n in ("feature_mean_", "feature_scale_", "centers_", "cluster_scale_", "pca_mean_",
               "pca_components_", "coef_"):
         if not np.all(np.isfinite(state[n])):
             raise AomitsubaError(f"{where}: array {n} holds non-finite values")
     if np.any(state["n_dims_"] < 0) or np.any(state["n_dims_"] > size["D"]):
         raise AomitsubaError(f"{where}: n_dims_ out of range 0..{size['D']}")
+    if np.any(state["region_"] < 0) or np.any(state["region_"] >= size["R"]):
+        raise AomitsubaError(f"{where}: region index out of range 0..{size['R'] - 1}")
     return size
 
 
 def model_class(name: str, where="model"):
-    """The estimator class called ``name`` (ClusteredAO or a baseline on its API)."""
+    """The estimator class called ``name`` (ClusteredAO, RegionalAO or a baseline)."""
     from ..model import ESTIMATORS
     if name not in ESTIMATORS:
         raise AomitsubaError(f"{where}: unknown estimator {name!r}")
     return ESTIMATORS[name]
 
 
+def n_regions(model) -> int:
+    """R: the fitted model's regions (1 for a ClusteredAO or baseline)."""
+    return len(model.region_centers_) if is_regional(model) else 1
+
+
+def region_models(model) -> list:
+    """The model of each region r (ClusteredAO over the vertices with ``region_ == r``);
+    ``[model]`` for a one-region estimator."""
+    if is_regional(model):
+        return [model.region_model(r) for r in range(n_regions(model))]
+    return [model]
+
+
 def blend_weights(model, features):
-    """The model's per-frame blending: ``(idx [F,m], w [F,m], y [F,m,D])``."""
+    """The per-frame blending of every region: ``(idx [F,R,m], w [F,R,m], y [F,R,m,D])``
+    (region r's is its model's :func:`aomitsuba.model.blend_weights`)."""
     from ..model import blend_weights as bw
-    return bw(model, features)
+    parts = [bw(m, features) for m in region_models(model)]
+    return tuple(np.stack(p, axis=1) for p in zip(*parts))
+
+
+def _assign(model, arrays: dict[str, np.ndarray], where="model"):
+    """Set state arrays (names and shapes of :data:`FITTED`) on ``model``, in its own form."""
+    regional = is_regional(model)
+    for n, a in arrays.items():
+        if n == "region_":
+            if regional:
+                model.region_ = a
+                model.regions = a
+            elif np.any(a != 0):
+                raise AomitsubaError(f"{where}: {type(model).__name__} has one region")
+        elif n in CLUSTER_ARRAYS:
+            if regional:
+                setattr(model, "region_" + n, a)
+            elif len(a) != 1:
+                raise AomitsubaError(f"{where}: {len(a)} regions, but {type(model).__name__} "
+                                     f"has one (only RegionalAO has several)")
+            else:
+                setattr(model, n, a[0])
+        else:
+            setattr(model, n, a)
+    return model
 
 
 def build_model(name: str, params: dict, state: dict[str, np.ndarray], meta: dict | None = None,
@@ -104,17 +184,15 @@ def build_model(name: str, params: dict, state: dict[str, np.ndarray], meta: dic
         model = cls(**params)
     except TypeError as e:
         raise AomitsubaError(f"{where}: bad estimator parameters ({e})") from None
-    for n, a in state.items():
-        setattr(model, n, a)
+    _assign(model, state, where)
     model.meta_ = dict(meta or {})
     return model
 
 
 def with_state(model, **arrays):
-    """A shallow copy of ``model`` with some fitted arrays (and matching size params) replaced."""
-    out = copy.copy(model)
-    for n, a in arrays.items():
-        setattr(out, n, a)
+    """A shallow copy of ``model`` with some state arrays (names and shapes of
+    :data:`FITTED`, cluster arrays [R,...]) and the matching size params replaced."""
+    out = _assign(copy.copy(model), arrays)
     K, _, D1 = np.shape(out.coef_)
     for name, value in (("n_clusters", K), ("n_dims", D1 - 1)):
         if hasattr(out, name):
