@@ -157,3 +157,23 @@ def test_one_region_has_no_region_attribute(tmp_path, character, model):
     assert np.array_equal(gltf.read_glb(tmp_path / "c.glb").predict(model[1][:5]),
                           qz.quantized_model(m, qz.quantize(m.coef_, m.static_mask_, "u8", prune=False))
                           .predict(model[1][:5]))
+
+
+def test_schema_2_file_still_loads(tmp_path, character, model):
+    """A .glb as the previous writer made it (schema 2: cluster arrays without the [R] axis,
+    no sizes.R, no regions entry) reads as the ClusteredAO it holds."""
+    import pygltflib
+    m, x, _ = model
+    gltf.save_glb(m, character, tmp_path / "c.glb", "u8")
+    g = pygltflib.GLTF2().load_binary(str(tmp_path / "c.glb"))
+    info = g.meshes[0].extras["aomitsuba"]
+    info["schema_version"] = 2
+    del info["sizes"]["R"], info["regions"]
+    from aomitsuba.export.state import CLUSTER_ARRAYS
+    for n in CLUSTER_ARRAYS:
+        assert info["arrays"][n]["shape"][0] == 1
+        info["arrays"][n]["shape"] = info["arrays"][n]["shape"][1:]  # same bytes, no [R] axis
+    g.save_binary(str(tmp_path / "v2.glb"))
+    old = gltf.read_glb(tmp_path / "v2.glb")
+    assert old.centers_.shape == m.centers_.shape
+    assert np.array_equal(old.predict(x[:5]), gltf.read_glb(tmp_path / "c.glb").predict(x[:5]))

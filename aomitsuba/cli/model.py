@@ -54,8 +54,7 @@ def _print_table(rows: list[dict]) -> None:
 def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `dataset export`)"),
         out: Path = typer.Option(..., "--out", help="model file to write (.npz)"),
         method: str = typer.Option("clustered", help="clustered|global-linear|static|nearest-cluster|"
-                                                    "regional (one clustered model per body region; "
-                                                    "not exportable)"),
+                                                    "regional (one clustered model per body region)"),
         clusters: int = typer.Option(5, help="k-means clusters K"),
         dims: int = typer.Option(5, help="PCA dims per cluster D"),
         blend: int = typer.Option(3, help="clusters blended per pose (clustered only)"),

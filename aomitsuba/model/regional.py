@@ -31,9 +31,11 @@ ClusteredAO's fitted state stacked over regions as ``region_X`` with a leading [
 (:meth:`RegionalAO.region_model`): its own blending weights over its own clusters and its
 own reduced coordinates, on its vertices.
 
-Not exportable: the ``.aoz``/``.glb``/GLSL schema has one set of blending weights and
-reduced coordinates per frame, not one per region (the exporter refuses the model, which
-lacks ClusteredAO's arrays; each ``region_model(r)`` would export on its own).
+Exportable like ClusteredAO (:mod:`aomitsuba.export.state`: the export schema has R
+regions and a ClusteredAO is R = 1): ``.aoz``/``.glb`` store the ``region_X`` arrays [R,...]
+as they are and the region index as uint8 (``region`` / ``_AO_REGION``), and load back as a
+RegionalAO; the GLSL shader takes each region's blending weights, clusters and reduced
+coordinates per frame (R m slots) and each vertex reads its region's m.
 """
 
 from __future__ import annotations
