@@ -84,7 +84,7 @@ def test_sequences_are_inferred_without_the_key(tmp_path):
     assert len(np.unique(sequence)) == 6 and meta["spp"] == 4096
 
 
-def test_fit_regional_on_the_datasets_character_and_export_refuses_it(tmp_path, capsys):
+def test_fit_regional_on_the_datasets_character_and_export_it(tmp_path, capsys):
     from aomitsuba.character import load_character
     ch = load_character("procedural")
     v = len(ch.vertices)
@@ -98,9 +98,10 @@ def test_fit_regional_on_the_datasets_character_and_export_refuses_it(tmp_path, 
     model = load_model(out)
     assert type(model).__name__ == "RegionalAO" and len(np.unique(model.region_)) > 5
     capsys.readouterr()
-    assert main(["export", str(out), "--out", str(tmp_path / "r.aoz")]) == 1
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "ClusteredAO" in err and not (tmp_path / "r.aoz").exists()
+    assert main(["export", str(out), "--out", str(tmp_path / "r.aoz")]) == 0
+    exported = load_model(tmp_path / "r.aoz")
+    assert type(exported).__name__ == "RegionalAO"
+    np.testing.assert_array_equal(exported.predict(x[:10]), model.predict(x[:10]))  # f32: exact
     bad = tmp_path / "nochar.npz"
     np.savez(bad, ao=ao, features=x, frame_index=np.arange(240), labels=np.full(240, "walk"))
     assert main(["fit", str(bad), "--method", "regional", "--out", str(tmp_path / "x.npz")]) == 1
