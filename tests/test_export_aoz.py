@@ -210,7 +210,8 @@ def test_regional_round_trip(tmp_path, fmt, scheme):
     for n in PER_REGION:
         assert np.array_equal(getattr(loaded, "region_" + n), getattr(model, "region_" + n)), n
     assert np.array_equal(loaded.static_mask_, model.static_mask_)
-    expect = qz.quantized_model(model, qz.quantize(model.coef_, model.static_mask_, fmt, scheme))
+    q = qz.quantize(model.coef_, model.static_mask_, fmt, scheme, region=model.region_)
+    expect = qz.quantized_model(model, q)
     assert np.array_equal(loaded.coef_, expect.coef_)
     assert np.array_equal(loaded.predict(x), expect.predict(x))
     if fmt == "f32":

@@ -13,7 +13,7 @@ CASES = [("f32", "column"), ("f16", "column"), ("u8", "column"), ("u8", "vertex_
 
 
 def _check(model, x, fmt, scheme):
-    q = qz.quantize(model.coef_, model.static_mask_, fmt, scheme)
+    q = qz.quantize(model.coef_, model.static_mask_, fmt, scheme, region=getattr(model, "region_", None))
     r = glsl.shader_agreement(model, q, x)
     assert r["max_abs_vs_python"] <= 1e-4, r   # same quantized model, float32 arithmetic
     if fmt == "f32":

@@ -136,7 +136,7 @@ def test_regional_round_trip_and_validator(tmp_path, character, gltf_validator, 
     assert isinstance(loaded, RegionalAO) and np.array_equal(loaded.region_, m.region_)
     for n in PER_REGION:
         assert np.array_equal(getattr(loaded, "region_" + n), getattr(m, "region_" + n)), n
-    expect = qz.quantized_model(m, qz.quantize(m.coef_, m.static_mask_, fmt, prune=False))
+    expect = qz.quantized_model(m, qz.quantize(m.coef_, m.static_mask_, fmt, prune=False, region=m.region_))
     assert np.array_equal(loaded.coef_, expect.coef_)
     assert np.array_equal(loaded.predict(x[:10]), expect.predict(x[:10]))
     g = pygltflib.GLTF2().load_binary(str(path))

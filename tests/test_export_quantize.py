@@ -90,7 +90,7 @@ def test_trim_to_budget_shrinks_dims_then_clusters():
 def test_regional_ao_error_within_bound_of_each_vertexs_region(fmt, scheme):
     from aomitsuba.export import state as st
     model, x, _ = fitted_regional()
-    q = qz.quantize(model.coef_, model.static_mask_, fmt, scheme)
+    q = qz.quantize(model.coef_, model.static_mask_, fmt, scheme, region=model.region_)
     err = np.abs(qz.quantized_model(model, q).predict(x) - model.predict(x))
     bound = qz.ao_error_bound(qz.coef_error_bound(q), *st.blend_weights(model, x), region=model.region_)
     assert np.all(err <= bound + 1e-6)
@@ -120,3 +120,25 @@ def test_regional_trimming_is_per_region():
     assert trimmed.region_centers_.shape[0] == 3 and np.array_equal(trimmed.region_, model.region_)
     from aomitsuba.model import StaticAO  # still uses the pose: better than the mean AO
     assert np.abs(trimmed.predict(x) - ao).mean() < np.abs(StaticAO().fit(x, ao).predict(x) - ao).mean() / 2
+
+
+def test_u8_columns_are_per_region():
+    """Region r's 8-bit coefficients are what quantizing its vertices alone gives, so a region
+    with large slopes does not coarsen another's grid."""
+    model, x, _ = fitted_regional()
+    coef = model.coef_.copy()
+    coef[:, model.region_ == 2, 1:] *= 100  # one region's slopes far larger
+    q = qz.quantize(coef, model.static_mask_, "u8", region=model.region_)
+    assert q.scale.shape == (3 * 4, 4) and q.column_regions == 3
+    deq, delta = qz.dequantize(q), qz.coef_error_bound(q)
+    for r in range(3):  # (static vertices share one grid of their own)
+        cols = np.flatnonzero(model.region_ == r)
+        alone = qz.quantize(coef[:, cols], model.static_mask_[cols], "u8")
+        dyn = cols[~alone.static_mask]
+        assert np.array_equal(deq[:, dyn], qz.dequantize(alone)[:, ~alone.static_mask])
+        assert np.array_equal(delta[:, dyn], qz.coef_error_bound(alone)[:, ~alone.static_mask])
+    shared = qz.quantize(coef, model.static_mask_, "u8")
+    small = model.region_ != 2
+    assert qz.coef_error_bound(shared)[:, small].max() > 50 * delta[:, small].max()
+    one = qz.quantize(model.coef_, model.static_mask_, "u8", region=np.zeros(400, int))
+    assert one.region is None and np.array_equal(one.data, qz.quantize(model.coef_, model.static_mask_, "u8").data)

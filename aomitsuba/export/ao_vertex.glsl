@@ -12,7 +12,8 @@
 //   ao_static (R32F)  a static vertex's value
 //   ao_coef   (R32F | R16F | R8UI)  coefficients, texel ((slot * AO_K + k) * (AO_D + 1) + j)
 //   ao_scale, ao_offset  (8-bit only) dequantization c = q * scale + offset, one pair per
-//     coefficient column (k * (AO_D + 1) + j), or per vertex slot and cluster (slot * AO_K + k)
+//     coefficient column of a region ((r * AO_K + k) * (AO_D + 1) + j; r = 0 when
+//     AO_COLUMN_R = 1: columns shared), or per vertex slot and cluster (slot * AO_K + k)
 //
 // AO_FORMAT: 0 float32, 1 float16, 2 8-bit.  AO_U8_SCHEME: 0 per column, 1 per vertex-cluster.
 // @DEFINES@
@@ -40,11 +41,13 @@ uniform mat4 ao_mvp;
 in vec3 in_position;
 out float v_ao;
 
-float ao_coefficient(int slot, int k, int j) {
+float ao_coefficient(int region, int slot, int k, int j) {
     int t = (slot * AO_K + k) * (AO_D + 1) + j;
 #if AO_FORMAT == 2
     float q = float(texelFetch(ao_coef, t).r);
-#if AO_U8_SCHEME == 0
+#if AO_U8_SCHEME == 0 && AO_COLUMN_R > 1
+    int p = (region * AO_K + k) * (AO_D + 1) + j;
+#elif AO_U8_SCHEME == 0
     int p = k * (AO_D + 1) + j;
 #else
     int p = slot * AO_K + k;
@@ -60,17 +63,18 @@ float ao_value(int vertex) {
     if (slot < 0)
         return clamp(texelFetch(ao_static, vertex).r, 0.0, 1.0);
 #if AO_R > 1
-    int s0 = int(texelFetch(ao_region, vertex).r) * AO_M;  // the region's first slot
+    int r = int(texelFetch(ao_region, vertex).r);
 #else
-    int s0 = 0;
+    int r = 0;
 #endif
+    int s0 = r * AO_M;  // the region's first uniform slot
     float ao = 0.0;
     for (int i = s0; i < s0 + AO_M; ++i) {
         int k = ao_cluster[i];
-        float a = ao_coefficient(slot, k, 0);
+        float a = ao_coefficient(r, slot, k, 0);
 #if AO_D > 0
         for (int j = 0; j < AO_D; ++j)
-            a += ao_coefficient(slot, k, j + 1) * ao_y[i * AO_D + j];
+            a += ao_coefficient(r, slot, k, j + 1) * ao_y[i * AO_D + j];
 #endif
         ao += ao_weight[i] * a;
     }

@@ -14,9 +14,9 @@ Arrays (:mod:`.state`): the per-cluster state of each of the R regions (``center
 [R,K,P], ``pca_components_`` [R,K,D,P], ... float32), the vertex's region ``region`` [V]
 uint8 (only when R > 1; one region: all zero), the model's ``static_mask_`` bit-packed
 (``static_mask_bits``), and the quantized coefficients (``coef.data`` [Vd,K,D+1],
-``coef.static_bits``, ``coef.static_values`` and, for u8,
-``coef.scale``/``coef.offset``/``coef.static_scale``/``coef.static_offset``; see
-:mod:`.quantize`). ``load_aoz`` checks every piece and returns the fitted estimator
+``coef.static_bits``, ``coef.static_values`` and, for u8, ``coef.scale``/``coef.offset``
+([R*K,D+1]: per region and column; or [Vd,K]), ``coef.static_scale``/``coef.static_offset``;
+see :mod:`.quantize`). ``load_aoz`` checks every piece and returns the fitted estimator
 (``RegionalAO``, ``ClusteredAO`` or a baseline).
 
 Schema 2 files (before regions: cluster arrays without the [R] axis, no ``sizes.R``) load
@@ -87,7 +87,7 @@ def aoz_bytes(model, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) ->
     state = st.model_state(model)
     sizes = st.check_state(state, "model")
     meta = st.model_meta(model)
-    q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme)
+    q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme, region=state["region_"])
     arrays = {n: state[n] for n in st.CLUSTER_ARRAYS}
     if sizes["R"] > 1:
         arrays["region"] = state["region_"].astype(np.uint8)
@@ -216,7 +216,7 @@ def read_aoz(path) -> Aoz:
     if fmt == "u8":
         if scheme not in qz.U8_SCHEMES:
             raise file_error(path, f"unknown 8-bit scheme {scheme!r}")
-        want.update({"coef.scale": (K, D + 1) if scheme == "column" else (V - Vs, K),
+        want.update({"coef.scale": (R * K, D + 1) if scheme == "column" else (V - Vs, K),
                      "coef.static_scale": (), "coef.static_offset": ()})
         want["coef.offset"] = want["coef.scale"]
     for n, shape in want.items():
@@ -232,9 +232,11 @@ def read_aoz(path) -> Aoz:
     for n, dt in dtypes.items():
         if arr[n].dtype != dt:
             raise file_error(path, f"array {n!r} is {arr[n].dtype}; the {fmt} format stores {dt}")
+    per_region = fmt == "u8" and scheme == "column" and R > 1  # column parameters per region
     q = qz.QuantizedCoef(fmt, scheme if fmt == "u8" else "", static, arr["coef.static_values"],
                          arr["coef.data"], *(arr.get(f"coef.{n}") for n in
-                                             ("scale", "offset", "static_scale", "static_offset")))
+                                             ("scale", "offset", "static_scale", "static_offset")),
+                         region=region if per_region else None)
     state = {n: arr[n] for n in st.CLUSTER_ARRAYS}
     state["coef_"] = qz.dequantize(q)
     state["static_mask_"] = model_static

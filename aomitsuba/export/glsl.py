@@ -46,6 +46,8 @@ def shader_source(q: qz.QuantizedCoef, n_blend: int, n_regions: int = 1) -> str:
     """The shader for coefficients ``q`` blended over ``n_blend`` (= m) clusters per frame
     in each of ``n_regions`` (= R) regions."""
     K, _, D1 = q.shape
+    if q.column_regions not in (1, n_regions):
+        raise AomitsubaError(f"the 8-bit columns are per {q.column_regions} regions, the shader has {n_regions}")
     need = uniform_components(n_regions, n_blend, D1 - 1)
     if need > MIN_VERTEX_UNIFORM_COMPONENTS:
         raise AomitsubaError(f"the AO shader needs {need} vertex uniform components (R={n_regions} "
@@ -55,7 +57,8 @@ def shader_source(q: qz.QuantizedCoef, n_blend: int, n_regions: int = 1) -> str:
     defines = "\n".join([f"#define AO_R {n_regions}", f"#define AO_K {K}", f"#define AO_D {D1 - 1}",
                          f"#define AO_M {n_blend}",
                          f"#define AO_FORMAT {_FORMAT_CODE[q.format]}",
-                         f"#define AO_U8_SCHEME {_SCHEME_CODE[q.scheme]}"])
+                         f"#define AO_U8_SCHEME {_SCHEME_CODE[q.scheme]}",
+                         f"#define AO_COLUMN_R {q.column_regions}"])
     src = template()
     if "// @DEFINES@" not in src:
         raise AomitsubaError("ao_vertex.glsl: template lacks the '// @DEFINES@' marker")

@@ -12,9 +12,9 @@ AO model, under ``meshes[0].extras["aomitsuba"]``:
 - per-vertex coefficients as custom attributes ``_AO_COEF0``, ``_AO_COEF1``, ... (VEC4):
   each vertex's [K, D+1] coefficients flattened cluster-major and zero-padded to a multiple
   of 4. Encoding ``float32`` (FLOAT), ``unorm8`` (normalized UNSIGNED_BYTE ``n = q/255``,
-  ``c = q * scale[k,j] + offset[k,j]``, per-column parameters) or ``float16`` (UNSIGNED_SHORT
-  holding IEEE half bits: glTF has no half-float accessors). Static vertices are not pruned
-  here (attributes cover every vertex).
+  ``c = q * scale[r*K+k,j] + offset[r*K+k,j]``, per-column parameters of the vertex's
+  region r) or ``float16`` (UNSIGNED_SHORT holding IEEE half bits: glTF has no half-float
+  accessors). Static vertices are not pruned here (attributes cover every vertex).
 - R > 1 regions (a ``RegionalAO``): the vertex's region as the custom attribute
   ``_AO_REGION`` (SCALAR UNSIGNED_BYTE, byteStride 4 as glTF aligns vertex attributes);
   absent for one region (every vertex in region 0).
@@ -109,7 +109,7 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     if size["V"] != V:
         raise AomitsubaError(f"the model has {size['V']} vertices, character {character.name!r} "
                              f"has {V}")
-    q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme, prune=False)
+    q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme, prune=False, region=state["region_"])
     gl = g.GLTF2(asset=g.Asset(version="2.0", generator="aomitsuba"))
     blob = _Blob(gl)
 
@@ -174,7 +174,8 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
         "coefficients": {"attributes": names, "encoding": _ENC[format],
                          "layout": "per vertex [K, D+1] cluster-major, zero-padded to a multiple of 4",
                          "dequantize": {"f32": "c = value", "f16": "c = half(bits)",
-                                        "u8": "c = round(n * 255) * scale[k,j] + offset[k,j]"}[format]},
+                                        "u8": "c = round(n * 255) * scale[r*K+k,j] + offset[r*K+k,j], "
+                                              "r the vertex's region"}[format]},
         "arrays": described}}
 
     prim = g.Primitive(attributes=g.Attributes(**{k: v for k, v in attrs.items() if not k.startswith("_")}),
@@ -267,7 +268,10 @@ def read_glb(path):
     q = qz.QuantizedCoef(fmt, "column" if fmt == "u8" else "", np.zeros(V, bool),
                          np.zeros(0, data.dtype), np.ascontiguousarray(data),
                          arrays.get("scale"), arrays.get("offset"),
-                         np.float32(1) if fmt == "u8" else None, np.float32(0) if fmt == "u8" else None)
+                         np.float32(1) if fmt == "u8" else None, np.float32(0) if fmt == "u8" else None,
+                         region if fmt == "u8" and R > 1 else None)
+    if fmt == "u8" and q.scale.shape != (R * K, D + 1):
+        raise file_error(path, f"u8 scale is {list(q.scale.shape)}, expected [{R * K}, {D + 1}] (R*K, D+1)")
     state["coef_"] = qz.dequantize(q)
     state["static_mask_"] = np.unpackbits(static_bits, count=V).astype(bool)
     state["region_"] = region

@@ -14,7 +14,12 @@ Per-coefficient error bound ``delta`` (:func:`coef_error_bound`), with ``c'`` th
   normal numbers, ``2^-25`` below ``2^-14``).
 - ``u8``: ``c' = offset + q * scale`` with ``q`` in 0..255 and the range covered, so
   ``|c - c'| <= scale / 2``. ``scheme="column"``: one (scale, offset) per coefficient column
-  (cluster k, coefficient j), float32, on a grid that holds 0 exactly (zero slopes stay zero);
+  (cluster k, coefficient j) of each region r, float32, rows ``r K + k`` of [R K, D+1], on a
+  grid that holds 0 exactly (zero slopes stay zero). Per region because a region's cluster k
+  has nothing to do with another's, and their slopes differ by orders of magnitude (MakeHuman
+  RegionalAO (5,5), ``aomitsuba fit data/mh_train128.zarr --method regional``: largest |slope|
+  0.78 in one region, 8391 in a hand's; on ``data/mh_test4096.zarr`` one shared column range
+  per (k, j) raised the mean abs error by 0.0123, per-region columns by 0.0003);
   ``scheme="vertex_cluster"``: one float16 (scale, offset) per vertex and cluster.
   Static vertices' values: one float32 (scale, offset) for all of them.
 
@@ -22,8 +27,7 @@ AO bound (:func:`ao_error_bound`): blend weights are non-negative and sum to 1 a
 clamp is 1-Lipschitz, so per frame and vertex
 ``|AO' - AO| <= sum_i w_i (delta[k_i,v,0] + sum_j delta[k_i,v,j+1] |y_ij|)``
 with the blending (``k_i``, ``w_i``, ``y_i``) of the vertex's region (plus float32 rounding
-of the evaluation itself, ~1e-7). Quantization itself does not see regions: a column is
-(cluster k, coefficient j) over every vertex, whatever its region.
+of the evaluation itself, ~1e-7).
 """
 
 from __future__ import annotations
@@ -53,8 +57,11 @@ class QuantizedCoef:
         static_mask: [V] bool, vertices stored as one number.
         static_values: [Vs] stored dtype, their values (bias).
         data: [Vd,K,D+1] stored dtype, the other vertices' coefficients.
-        scale, offset: u8 only: [K,D+1] float32 (column) or [Vd,K] float16 (vertex_cluster).
+        scale, offset: u8 only: [R*K,D+1] float32 (column; row r*K+k: region r's cluster k)
+            or [Vd,K] float16 (vertex_cluster).
         static_scale, static_offset: u8 only: [] float32, for ``static_values``.
+        region: [V] the vertex's region when the column parameters are per region (u8
+            column, R > 1), else None.
     """
 
     format: str
@@ -66,6 +73,7 @@ class QuantizedCoef:
     offset: np.ndarray | None = None
     static_scale: np.ndarray | None = None
     static_offset: np.ndarray | None = None
+    region: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -84,6 +92,21 @@ class QuantizedCoef:
     @property
     def nbytes(self) -> int:
         return sum(a.nbytes for a in self.arrays().values())
+
+    @property
+    def column_regions(self) -> int:
+        """R of the u8 column parameters (1: shared by every vertex)."""
+        return len(self.scale) // self.shape[0] if self.region is not None else 1
+
+    def column_params(self) -> tuple[np.ndarray, np.ndarray]:
+        """u8 column scheme: (scale, offset) of every stored coefficient, broadcastable to
+        ``data`` [Vd,K,D+1]."""
+        if self.region is None:
+            return self.scale, self.offset
+        K, _, D1 = self.shape
+        r = np.asarray(self.region)[~self.static_mask]
+        R = self.column_regions
+        return self.scale.reshape(R, K, D1)[r], self.offset.reshape(R, K, D1)[r]
 
 
 def constant_vertices(coef: np.ndarray) -> np.ndarray:
@@ -123,7 +146,8 @@ def _f16(a: np.ndarray, what: str) -> np.ndarray:
 
 
 def quantize(coef: np.ndarray, static_mask: np.ndarray | None, format: str,
-             scheme: str = DEFAULT_U8_SCHEME, prune: bool = True) -> QuantizedCoef:
+             scheme: str = DEFAULT_U8_SCHEME, prune: bool = True,
+             region: np.ndarray | None = None) -> QuantizedCoef:
     """Compress coefficients.
 
     Args:
@@ -133,6 +157,8 @@ def quantize(coef: np.ndarray, static_mask: np.ndarray | None, format: str,
         format: "f32", "f16" or "u8".
         scheme: u8 parameter layout, see the module docstring.
         prune: store static vertices as one number each.
+        region: [V] the vertex's region (a RegionalAO's ``region_``; None: one region):
+            u8 column parameters are per region.
     """
     if format not in FORMATS:
         raise AomitsubaError(f"unknown quantization {format!r} (choose from {', '.join(FORMATS)})")
@@ -155,8 +181,17 @@ def quantize(coef: np.ndarray, static_mask: np.ndarray | None, format: str,
         s_scale, s_offset = np.float32(1), np.float32(0)
     s_q = _to_u8(values, s_scale, s_offset)
     if scheme == "column":
-        scale, offset = _u8_grid(dyn.min(axis=0, initial=0), dyn.max(axis=0, initial=0), zero_exact=True)
-        q = _to_u8(dyn, scale, offset)
+        if region is not None and np.max(region, initial=0) == 0:
+            region = None  # one region: the shared columns
+        r = np.zeros(len(dyn), np.int64) if region is None else np.asarray(region)[~static]
+        R = 1 if region is None else int(np.max(region)) + 1
+        lo = np.stack([dyn[r == i].min(axis=0, initial=0) for i in range(R)])  # [R,K,D+1]
+        hi = np.stack([dyn[r == i].max(axis=0, initial=0) for i in range(R)])
+        scale, offset = _u8_grid(lo, hi, zero_exact=True)
+        q = _to_u8(dyn, scale[r], offset[r])
+        scale, offset = scale.reshape(R * K, D1), offset.reshape(R * K, D1)
+        return QuantizedCoef("u8", scheme, static, s_q, q, scale, offset, np.asarray(s_scale, np.float32),
+                             np.asarray(s_offset, np.float32), None if region is None else np.asarray(region))
     else:  # float16 parameters, rounded outwards so the range stays covered
         lo, hi = dyn.min(axis=2), dyn.max(axis=2)
         offset = _f16(lo, "coefficients")
@@ -175,7 +210,8 @@ def _dequantized_parts(q: QuantizedCoef) -> tuple[np.ndarray, np.ndarray]:
         return q.static_values.astype(np.float32), q.data.astype(np.float32)
     values = q.static_values.astype(np.float32) * q.static_scale + q.static_offset
     if q.scheme == "column":
-        dyn = q.data.astype(np.float32) * q.scale + q.offset
+        scale, offset = q.column_params()
+        dyn = q.data.astype(np.float32) * scale + offset
     else:
         dyn = q.data.astype(np.float32) * q.scale[..., None].astype(np.float32) \
             + q.offset[..., None].astype(np.float32)
@@ -202,8 +238,8 @@ def coef_error_bound(q: QuantizedCoef) -> np.ndarray:
         d_delta = np.spacing(np.abs(q.data)).astype(np.float32) / 2
     else:
         s_delta = np.full(len(q.static_values), q.static_scale / 2, np.float32)
-        scale = q.scale.astype(np.float32)
-        d_delta = np.broadcast_to(scale / 2 if q.scheme == "column" else scale[..., None] / 2, q.data.shape)
+        scale = (q.column_params()[0] if q.scheme == "column" else q.scale[..., None]).astype(np.float32)
+        d_delta = np.broadcast_to(scale / 2, q.data.shape)
     delta = np.zeros((K, V, D1), np.float32)
     delta[:, ~q.static_mask] = np.asarray(d_delta).transpose(1, 0, 2)
     delta[:, q.static_mask, 0] = s_delta
