@@ -3,7 +3,8 @@
 
     python scripts/bench_export.py --model-dataset TRAIN --test TEST [--out reports/export]
 
-For every (K, D) it fits a ClusteredAO on TRAIN, writes it as .aoz in f32, f16 and u8
+For every (K, D) it fits a ClusteredAO (``--method regional``: a RegionalAO, one per body
+region of the dataset's character) on TRAIN, writes it as .aoz in f32, f16 and u8
 (both 8-bit parameter schemes), loads each file back and scores it on TEST: file bytes,
 bytes/vertex, ratio to the f32 file, mean abs error, its increase over float32, the
 largest |exported - f32| and the stated quantization bound. At the smallest grid point
@@ -27,8 +28,9 @@ import numpy as np
 
 from aomitsuba.export import glsl
 from aomitsuba.export import quantize as qz
+from aomitsuba.export import state as st
 from aomitsuba.export.aoz import load_aoz, read_aoz, save_aoz
-from aomitsuba.model import ClusteredAO, blend_weights
+from aomitsuba.model import ClusteredAO, RegionalAO
 from aomitsuba.model.data import load_training_data
 from aomitsuba.model.io import model_bytes
 
@@ -62,20 +64,30 @@ def synthetic_datasets(folder: Path, n_vertices: int, seed: int = 0) -> tuple[Pa
     return paths[0], paths[1]
 
 
-def run(train: Path, test: Path, clusters, dims, work: Path, shader_frames: int) -> dict:
+def run(train: Path, test: Path, clusters, dims, work: Path, shader_frames: int,
+        method: str = "clustered") -> dict:
     xtr, atr, _, _, seq, mtr = load_training_data(train)
     xte, ate, ste, _, _, mte = load_training_data(test)
     V = atr.shape[1]
+    regions = None
+    if method == "regional":
+        from aomitsuba.model.regions import dataset_regions
+        regions = dataset_regions(mtr, train, V)
+        if regions is None:
+            raise SystemExit(f"bench_export: error: {train}: --method regional needs a dataset "
+                             "that names its character")
     noise = float(np.nanmean(ste)) if np.isfinite(ste).any() else None
     rows, shader = [], None
     for K in clusters:
         for D in dims:
             t0 = time.perf_counter()
-            model = ClusteredAO(n_clusters=K, n_dims=D).fit(xtr, atr, groups=seq)  # ridge by sequence CV
+            est = ClusteredAO(n_clusters=K, n_dims=D) if regions is None else RegionalAO(regions, K, D)
+            model = est.fit(xtr, atr, groups=seq)  # ridge by sequence CV
             fit_s = time.perf_counter() - t0
             ref = model.predict(xte)
             e32 = float(np.abs(ref.astype(np.float64) - ate).mean())
-            bw = blend_weights(model, xte)
+            bw = st.blend_weights(model, xte)  # [F,R,m] per region (R = 1: ClusteredAO)
+            region = st.model_state(model)["region_"]
             f32_bytes = model_bytes(model)  # the model stage's float32 count (uncompressed)
             base_bytes = base_coef = None
             for fmt, scheme in CASES:
@@ -87,7 +99,7 @@ def run(train: Path, test: Path, clusters, dims, work: Path, shader_frames: int)
                 q = read_aoz(path).coef
                 if fmt == "f32":
                     base_bytes, base_coef = size, q.nbytes
-                bound = qz.ao_error_bound(qz.coef_error_bound(q), *bw)
+                bound = qz.ao_error_bound(qz.coef_error_bound(q), *bw, region=region)
                 diff = np.abs(pred.astype(np.float64) - ref)
                 rows.append({"clusters": K, "dims": D, "format": fmt, "scheme": scheme,
                              "bytes": size, "bytes_per_vertex": size / V, "ratio_to_f32": size / base_bytes,
@@ -102,14 +114,15 @@ def run(train: Path, test: Path, clusters, dims, work: Path, shader_frames: int)
             if shader is None and shader_frames > 0:
                 shader = {}
                 for fmt, scheme in CASES:
-                    q = qz.quantize(model.coef_, model.static_mask_, fmt, scheme or qz.DEFAULT_U8_SCHEME)
+                    q = qz.quantize(model.coef_, model.static_mask_, fmt, scheme or qz.DEFAULT_U8_SCHEME,
+                                    region=region)
                     r = glsl.shader_agreement(model, q, xte[:shader_frames])
                     shader[f"{fmt}{'/' + scheme if scheme else ''}"] = dict(r, clusters=K, dims=D)
                     print(f"shader {fmt} {scheme}: {r}", flush=True)
     return {"train": {"path": str(train), "frames": int(len(atr)), **{k: mtr.get(k) for k in ("character", "spp")}},
             "test": {"path": str(test), "frames": int(len(ate)), "gt_noise": noise,
                      **{k: mte.get(k) for k in ("character", "spp")}},
-            "n_vertices": int(V), "rows": rows, "shader": shader}
+            "n_vertices": int(V), "method": method, "rows": rows, "shader": shader}
 
 
 def _targets(rows, smallest) -> list[str]:
@@ -131,7 +144,8 @@ def report(res: dict, command: str, synthetic: bool, note: str = "") -> str:
     K0, D0 = rows[0]["clusters"], rows[0]["dims"]
     L = ["# Export: size and held-out error", "",
          "Command:", "", "```", command, "```", "",
-         f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}. "
+         f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}. Model: "
+         f"{'RegionalAO (one clustered model per body region)' if res.get('method') == 'regional' else 'ClusteredAO'}. "
          f"Train: `{res['train']['path']}` ({res['train']['frames']} frames), test: `{res['test']['path']}` "
          f"({res['test']['frames']} frames), {res['n_vertices']:,} vertices; character "
          f"{res['train'].get('character')}, {res['train'].get('spp')} spp train / "
@@ -195,6 +209,7 @@ def main(argv=None) -> int:
     ap.add_argument("--model-dataset", type=Path, help="training dataset (zarr or .npz)")
     ap.add_argument("--test", type=Path, help="held-out dataset")
     ap.add_argument("--synthetic", type=int, metavar="V", help="use stand-in datasets of V vertices")
+    ap.add_argument("--method", choices=("clustered", "regional"), default="clustered")
     ap.add_argument("--clusters", default="5,10,15")
     ap.add_argument("--dims", default="5,10,15")
     ap.add_argument("--shader-frames", type=int, default=16)
@@ -211,7 +226,7 @@ def main(argv=None) -> int:
             train, test = a.model_dataset, a.test
         else:
             ap.error("give --model-dataset and --test (or --synthetic V)")
-        res = run(train, test, clusters, dims, tmp, a.shader_frames)
+        res = run(train, test, clusters, dims, tmp, a.shader_frames, a.method)
     if a.synthetic:
         res["train"]["path"] = res["test"]["path"] = f"synthetic (V={a.synthetic})"
     command = "python scripts/bench_export.py " + " ".join(shlex.quote(s) for s in (argv or sys.argv[1:]))

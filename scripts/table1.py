@@ -11,8 +11,8 @@ the nearest-cluster baseline; static and global-linear baselines are fitted once
 (clusters, dims) is also fitted with ``reduction="rrr"`` (reduced-rank regression instead of
 the paper's PCA; same state and bytes): the "error (MLS, RRR)" column; and as a RegionalAO
 (one ClusteredAO per body region of the dataset's character, ``aomitsuba.model.body_regions``,
-RRR and relevance-weighted features; more bytes, counted in its own MB column; not
-exportable): the "error (regional)" column. Features of the ClusteredAO columns are centred
+RRR and relevance-weighted features; more bytes, counted in its own MB column): the
+"error (regional)" column. Features of the ClusteredAO columns are centred
 only (its default ``feature_scaling="none"``). Writes OUT.md and OUT.json (OUT defaults to
 reports/table1).
 """
@@ -32,6 +32,7 @@ import numpy as np
 from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.model import ClusteredAO, GlobalLinearAO, RegionalAO, StaticAO
+from aomitsuba.motion.features import FEATURE_VERSION
 from aomitsuba.model.data import load_training_data
 from aomitsuba.model.evaluate import predict
 from aomitsuba.model.io import model_bytes
@@ -104,7 +105,8 @@ def run(train_path, test_path, grid=GRID, min_test_spp: int = 4096, seed: int = 
     return {"train": {"path": str(train_path), "frames": int(len(atr)), "spp": mtr.get("spp")},
             "test": {"path": str(test_path), "frames": int(len(ate)), "spp": mte.get("spp"),
                      "gt_noise": gt_noise},
-            "vertices": int(v), "features": int(xtr.shape[1]), "grid": rows, "baselines": baselines,
+            "vertices": int(v), "features": int(xtr.shape[1]), "feature_version": FEATURE_VERSION,
+            "grid": rows, "baselines": baselines,
             "machine": platform.platform(), "command": " ".join(["python", "scripts/table1.py"] + sys.argv[1:])}
 
 
@@ -128,8 +130,10 @@ def markdown(res: dict) -> str:
            "AO; same size; `reduction=\"rrr\"`, see `aomitsuba/model/clustered.py`). \"Regional\" is "
            "`RegionalAO`: one such RRR model per body region (14 groups of skin bones), its "
            "features weighed by how much they move that region's AO, so each region has its own "
-           "clusters and dims; it stores every region's bases (its own MB column) and is not "
-           "exportable (`aomitsuba/model/regional.py`); \"-\" where the training set names no character.", "",
+           "clusters and dims; it stores every region's bases (its own MB column) and exports like "
+           "the others, with one set of blend weights per region (`aomitsuba/model/regional.py`); "
+           "\"-\" where the training set names no character. Pose features: version "
+           f"{res.get('feature_version', 1)} (`aomitsuba.motion.features`).", "",
            "| clusters | dims | error (MLS) | error (nearest cluster) | error (MLS, RRR) | MB "
            "| bytes/vertex | fit s | fit s (RRR) | error (regional) | MB (regional) "
            "| fit s (regional) | paper error | paper MB |",
