@@ -9,9 +9,9 @@ wrap-around, no quaternion sign flips) and every entry lies in [-1, 1].
 Invariance: the features carry exactly the invariances of the AO. Without a ground plane
 the skin is the only occluder, and a rigid motion of the whole character (the root joint's
 rotation and translation) moves every vertex and its hemisphere together, so AO cannot
-depend on it: the root joint is left out, ``P = 6 (J - 1)``. Keeping it (version 1) made a
-body lying down (crawl, roll, get-up) look unlike any upright training pose although its
-joints were familiar. With a ground (``with_root=True``) the character's placement over it
+depend on it: the root joint is left out, ``P = 6 (J - 1)``. Version 1 kept the root's tilt,
+so a body lying down (crawl, roll, get-up) sat further from the upright training poses than
+its joints do. With a ground (``with_root=True``) the character's placement over it
 matters: the root's tilt stays (its heading, the twist about +Z from the swing-twist
 decomposition ``G_hips = R_z(yaw) @ swing``, is removed; it is undefined only when the hips
 are exactly upside down) and the root height over the T-pose, in leg lengths, is appended:
