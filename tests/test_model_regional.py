@@ -122,3 +122,26 @@ def test_evaluate_reports_a_regional_model():
     m = RegionalAO(regions=regions, n_clusters=2, n_dims=1).fit(x, ao)
     rep = evaluate_model(m, x, ao, backend="numpy")
     assert rep["model_bytes"] == model_bytes(m) and rep["mean_abs_error"] < 0.01
+
+
+def test_blending_is_continuous_in_every_region():
+    """Each region blends its own clusters: along a pose path on which every region's nearest
+    cluster changes, the largest step shrinks with the step length (no jump)."""
+    rng = np.random.default_rng(0)
+    centers = np.array([[-1.0, 0, 0], [1.0, 0, 0], [0, 1.5, 0], [0, -1.5, 0.5]])
+    blob = rng.integers(0, 4, 800)
+    x = (centers[blob] + 0.35 * rng.normal(size=(800, 3))).astype(np.float32)
+    slopes = rng.normal(size=(4, 3, 20)) * 0.05
+    ao = 0.2 + 0.15 * blob[:, None] + np.einsum("fp,fpv->fv", x, slopes[blob])
+    ao[:, 10:] = 0.6 + 0.1 * np.tanh(x[:, 1:2] * 2)  # region 1 depends on another direction
+    model = RegionalAO(np.repeat([0, 1], 10), n_clusters=4, n_dims=2, n_blend=2).fit(x, ao.astype(np.float32))
+    start, end = np.array([-2.0, -1.0, 0.2]), np.array([2.0, 2.0, -0.1])
+    from aomitsuba.model import blend_weights
+    path = start + np.linspace(0, 1, 2001)[:, None] * (end - start)
+    for r in range(2):
+        assert len(np.unique(blend_weights(model.region_model(r), path)[0][:, 0])) >= 2, r
+    jumps = []
+    for n in (201, 2001, 20001):
+        p = start + np.linspace(0, 1, n)[:, None] * (end - start)
+        jumps.append(np.abs(np.diff(model.predict(p), axis=0)).max())
+    assert jumps[2] < 2e-3 and jumps[1] / jumps[2] > 5 and jumps[0] / jumps[1] > 5, jumps
