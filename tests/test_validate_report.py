@@ -85,6 +85,22 @@ def test_good_model_report(data, tmp_path):
     assert m["command"].startswith("aomitsuba validate") and "--thresholds" in m["command"]
 
 
+def test_regional_model_report(data, tmp_path):
+    """A RegionalAO validates like any model: its switches are those of any region's nearest
+    cluster, and its held-out refit is regional too."""
+    assert main(["fit", str(data / "ds.zarr"), "--out", str(data / "regional.npz"), "--method", "regional",
+                 "--clusters", "5", "--dims", "5"]) == 0
+    limits = tmp_path / "limits.toml"
+    limits.write_text("vertex_mae = 0.05\nheldout_vertex_mae = 0.05\nimage_mae = 0.05\nstatic_ratio = 0.75\n")
+    out = data / "rep_regional"
+    rc = main(["validate", str(data / "regional.npz"), str(data / "ds.zarr"), "--out", str(out),
+               "--thresholds", str(limits), *SMALL])
+    m = _check_folder(out)
+    assert rc == 0, {k: v for k, v in m["thresholds"].items() if v["passed"] is False}
+    assert m["model"]["estimator"] == "RegionalAO"
+    assert m["thresholds"]["pop"]["passed"] is True and m["thresholds"]["pop"]["value"] > 0
+
+
 def _check_refit_got_groups(model_path, ds_path, m):
     """The refit's ridge lambdas are those of a fit given the training sequences as groups
     (group CV), not GCV's."""

@@ -315,6 +315,11 @@ class ClusteredAO(BaseEstimator):
 
     # -- prediction --------------------------------------------------------------------------
 
+    @property
+    def n_features_in_(self) -> int:
+        """P: the pose features the fitted model takes."""
+        return int(np.shape(self.feature_mean_)[0])
+
     def predict(self, features, backend: str = "numpy") -> np.ndarray:
         """AO [F,V] float32 in [0,1] for features [F,P] (backend "numpy" or "drjit")."""
         from .evaluate import predict

@@ -107,6 +107,10 @@ class RegionalAO(ClusteredAO):
                                  f"vertex), got {r.shape} {r.dtype}")
         return np.unique(r, return_inverse=True)[1].astype(np.int32).reshape(-1)
 
+    @property
+    def n_features_in_(self) -> int:
+        return int(np.shape(self.region_feature_mean_)[1])
+
     def region_model(self, r: int) -> ClusteredAO:
         """Region r as a fitted ClusteredAO over its vertices ``np.flatnonzero(region_ == r)``."""
         m = self._local()

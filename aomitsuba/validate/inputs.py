@@ -93,8 +93,8 @@ class Inputs:
         v = self.model.coef_.shape[1]
         if v != self.ao.shape[1]:
             raise AomitsubaError(f"{self.model_path}: model has {v} vertices, dataset {self.ao.shape[1]}")
-        if self.model.feature_mean_.shape[0] != self.features.shape[1]:
-            raise AomitsubaError(f"{self.model_path}: model expects {self.model.feature_mean_.shape[0]} "
+        if self.model.n_features_in_ != self.features.shape[1]:
+            raise AomitsubaError(f"{self.model_path}: model expects {self.model.n_features_in_} "
                                  f"features, the dataset has {self.features.shape[1]}")
 
     @property

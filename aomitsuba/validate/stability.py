@@ -58,9 +58,19 @@ def fit_predict(template, features_train, ao_train, features_test, groups=None,
 
 
 def nearest_cluster(model, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(nearest cluster [F] int, its distance d_(1) [F]) in the model's own metric."""
+    """(nearest cluster [F] int, its distance d_(1) [F]) in the model's own metric.
+
+    A RegionalAO has a nearest cluster per region: the id then numbers the combinations of
+    the regions' nearest clusters (it changes when any region's does) and the distance is
+    the mean over regions of each region's d_(1)."""
+    from ..model import RegionalAO
     from ..model.clustered import cluster_distances, standardize
 
+    if isinstance(model, RegionalAO):
+        parts = [nearest_cluster(model.region_model(r), features) for r in range(len(model.region_centers_))]
+        ids = np.stack([k for k, _ in parts], axis=1)
+        return (np.unique(ids, axis=0, return_inverse=True)[1].reshape(-1),
+                np.mean([d for _, d in parts], axis=0))
     d = cluster_distances(model, standardize(model, features))
     k = d.argmin(axis=1)
     return k, d[np.arange(len(d)), k]
