@@ -57,12 +57,14 @@ def test_files_shrink(tmp_path):
     assert size["f32"] - size["f16"] > 0.4 * coef32 and size["f16"] - size["u8"] > 0.15 * coef32
 
 
+def _saved_u8(fit, path):
+    save_aoz(fit()[0], path, "u8")
+    return path
+
+
 @pytest.fixture
 def good(tmp_path):
-    model, _, _ = fitted()
-    path = tmp_path / "good.aoz"
-    save_aoz(model, path, "u8")
-    return path
+    return _saved_u8(fitted, tmp_path / "good.aoz")
 
 
 def _rewrite(src, dst, change):
@@ -251,10 +253,7 @@ def test_schema_2_file_still_loads():
 
 @pytest.fixture
 def regional_file(tmp_path):
-    model, _, _ = fitted_regional()
-    path = tmp_path / "reg.aoz"
-    save_aoz(model, path, "u8")
-    return path
+    return _saved_u8(fitted_regional, tmp_path / "reg.aoz")
 
 
 def _replace_array(src, dst, name, a):

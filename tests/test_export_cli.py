@@ -9,15 +9,20 @@ from aomitsuba.cli import main
 from aomitsuba.model.io import save_model
 
 
-@pytest.fixture
-def files(tmp_path):
-    model, x, ao = fitted()
+def _write_model_and_data(folder, fit, name):
+    """``fit()``'s model as ``folder/name`` (character "synthetic") and its data as ds.npz."""
+    model, x, ao = fit()
     model = copy.copy(model)
     model.meta_ = {"character": "synthetic"}
-    save_model(model, tmp_path / "m.npz")
-    np.savez(tmp_path / "ds.npz", ao=ao, features=x, labels=np.array(["walk"] * len(x)),
+    save_model(model, folder / name)
+    np.savez(folder / "ds.npz", ao=ao, features=x, labels=np.array(["walk"] * len(x)),
              frame_index=np.arange(len(x)))
-    return tmp_path
+    return folder
+
+
+@pytest.fixture
+def files(tmp_path):
+    return _write_model_and_data(tmp_path, fitted, "m.npz")
 
 
 @pytest.mark.parametrize("q", ["f32", "f16", "u8"])
@@ -82,12 +87,7 @@ def test_export_gltf_validates(tmp_path, capsys):
 
 def test_export_regional_model(tmp_path, capsys):
     """A RegionalAO exports like a ClusteredAO: error increase, trimming, shader, evaluate."""
-    model, x, ao = fitted_regional()
-    model = copy.copy(model)
-    model.meta_ = {"character": "synthetic"}
-    save_model(model, tmp_path / "r.npz")
-    np.savez(tmp_path / "ds.npz", ao=ao, features=x, labels=np.array(["walk"] * len(x)),
-             frame_index=np.arange(len(x)))
+    _write_model_and_data(tmp_path, fitted_regional, "r.npz")
     out = tmp_path / "r.aoz"
     assert main(["export", str(tmp_path / "r.npz"), "--out", str(out), "--quantize", "u8",
                  "--dataset", str(tmp_path / "ds.npz")]) == 0

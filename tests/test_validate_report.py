@@ -60,16 +60,21 @@ def test_static_model_fails_default_thresholds(data, capsys):
     assert "static_ratio" in m["command"] or m["command"].startswith("aomitsuba validate")
 
 
-def test_good_model_report(data, tmp_path):
+def _validate_relaxed(data, tmp_path, model: str, out: str) -> dict:
+    """Validate ``data/model`` on the tiny dataset with relaxed accuracy limits: the 64-spp
+    GT's noise alone is ~0.015, a floor under every error, which also compresses the model's
+    gain over the static baseline (static stays at ratio 1 regardless). Asserts it passes."""
     limits = tmp_path / "limits.toml"
-    # tiny 64-spp data: the GT's noise alone is ~0.015, a floor under every error, which also
-    # compresses the model's gain over the static baseline (static stays at ratio 1 regardless)
     limits.write_text("vertex_mae = 0.05\nheldout_vertex_mae = 0.05\nimage_mae = 0.05\nstatic_ratio = 0.75\n")
-    out = data / "rep_good"
-    rc = main(["validate", str(data / "good.npz"), str(data / "ds.zarr"), "--out", str(out),
+    rc = main(["validate", str(data / model), str(data / "ds.zarr"), "--out", str(data / out),
                "--thresholds", str(limits), *SMALL])
-    m = _check_folder(out)
+    m = _check_folder(data / out)
     assert rc == 0, {k: v for k, v in m["thresholds"].items() if v["passed"] is False}
+    return m
+
+
+def test_good_model_report(data, tmp_path):
+    m = _validate_relaxed(data, tmp_path, "good.npz", "rep_good")
     assert m["passed"] is True
     assert m["model"]["fitted_on_test_frames"] is True  # `aomitsuba fit` used every frame
     assert m["views"]["mean"]["model_vs_gt"]["mae"] > 0
@@ -90,13 +95,7 @@ def test_regional_model_report(data, tmp_path):
     cluster, and its held-out refit is regional too."""
     assert main(["fit", str(data / "ds.zarr"), "--out", str(data / "regional.npz"), "--method", "regional",
                  "--clusters", "5", "--dims", "5"]) == 0
-    limits = tmp_path / "limits.toml"
-    limits.write_text("vertex_mae = 0.05\nheldout_vertex_mae = 0.05\nimage_mae = 0.05\nstatic_ratio = 0.75\n")
-    out = data / "rep_regional"
-    rc = main(["validate", str(data / "regional.npz"), str(data / "ds.zarr"), "--out", str(out),
-               "--thresholds", str(limits), *SMALL])
-    m = _check_folder(out)
-    assert rc == 0, {k: v for k, v in m["thresholds"].items() if v["passed"] is False}
+    m = _validate_relaxed(data, tmp_path, "regional.npz", "rep_regional")
     assert m["model"]["estimator"] == "RegionalAO"
     assert m["thresholds"]["pop"]["passed"] is True and m["thresholds"]["pop"]["value"] > 0
 

@@ -351,11 +351,12 @@ class Dataset:
         """[F,P] pose features. Features are a pure function of the stored pose, so those of
         a dataset baked under an older ``feature_version`` are recomputed from its rotations
         (no rays): old datasets fit and score with the current features."""
-        from ..motion.features import FEATURE_VERSION, pose_features
-        if self.attrs.get("feature_version") == FEATURE_VERSION:
+        from ..motion.features import FEATURE_VERSION
+        from .bake import features_of
+        a = self.attrs
+        if a.get("feature_version") == FEATURE_VERSION:
             return self._read("features")
-        ground = bool(self.attrs.get("ground"))
-        parts = [pose_features(m, with_root=ground) for m in self.motions()]
+        parts = [features_of(m, a) for m in self.motions()]
         return np.concatenate(parts) if parts else self._read("features")
 
     @property
@@ -437,10 +438,10 @@ class Dataset:
         if self.attrs.get("feature_version") == FEATURE_VERSION:
             return False
         done = self.done_mask()
-        new = self.features  # recomputed: [finished frames, P']
-        p = new.shape[1] if done.any() else None
-        if p is None:  # nothing baked yet: the bake plans the width from its first frame
+        if not done.any():  # nothing baked yet: the bake plans the width from its first frame
             raise file_error(self.path, "dataset has no finished frames; bake into a new --out")
+        new = self.features  # recomputed: [finished frames, P']
+        p = new.shape[1]
         arr = self._group["features"]
         full = np.full((arr.shape[0], p), np.nan, np.float32)
         full[:self.n_frames][done] = new
@@ -449,23 +450,17 @@ class Dataset:
         self._group.attrs.update({"feature_version": FEATURE_VERSION, "feature_dim": int(p)})
         return True
 
-    def _current_feature_attrs(self) -> dict:
-        """attrs with feature_version/feature_dim of the features :attr:`features` returns."""
-        from ..motion.features import FEATURE_VERSION
-        a = self.attrs
-        if a.get("feature_version") != FEATURE_VERSION and self.done_mask().any():
-            a.update(feature_version=FEATURE_VERSION, feature_dim=int(self.features.shape[1]))
-        return a
-
     def export_npz(self, out) -> Path:
         """Plain npz of the finished frames: ao, std_error [F,V] f32, features [F,P] f32,
         frame_index [F] int32, labels [F] str, sequence [F] int32, source [F] str, attrs (JSON)."""
         out = Path(out)
         if self.done_mask().sum() == 0:
             raise file_error(self.path, "dataset has no finished frames to export")
+        from ..motion.features import FEATURE_VERSION
+        features = self.features  # current version (recomputed for an older dataset)
+        attrs = {**self.attrs, "feature_version": FEATURE_VERSION, "feature_dim": int(features.shape[1])}
         with atomic_path(out) as tmp:
-            np.savez_compressed(tmp, ao=self.ao, std_error=self.std_error, features=self.features,
+            np.savez_compressed(tmp, ao=self.ao, std_error=self.std_error, features=features,
                                 frame_index=self.frame_index, labels=self.labels,
-                                sequence=self.sequence, source=self.source,
-                                attrs=json.dumps(self._current_feature_attrs()))
+                                sequence=self.sequence, source=self.source, attrs=json.dumps(attrs))
         return out

@@ -24,6 +24,7 @@ import json
 import numpy as np
 
 from ..errors import AomitsubaError
+from ..model.regional import n_regions, region_models  # noqa: F401  (part of this module's API)
 
 #: name -> (dtype, shape in terms of R regions, K clusters, V vertices, D dims, P features)
 FITTED = {
@@ -130,19 +131,6 @@ def model_class(name: str, where="model"):
     if name not in ESTIMATORS:
         raise AomitsubaError(f"{where}: unknown estimator {name!r}")
     return ESTIMATORS[name]
-
-
-def n_regions(model) -> int:
-    """R: the fitted model's regions (1 for a ClusteredAO or baseline)."""
-    return len(model.region_centers_) if is_regional(model) else 1
-
-
-def region_models(model) -> list:
-    """The model of each region r (ClusteredAO over the vertices with ``region_ == r``);
-    ``[model]`` for a one-region estimator."""
-    if is_regional(model):
-        return [model.region_model(r) for r in range(n_regions(model))]
-    return [model]
 
 
 def blend_weights(model, features):

@@ -139,3 +139,16 @@ def regional_bytes(model: RegionalAO) -> int:
     from .io import model_bytes
     return sum(model_bytes(model.region_model(r)) for r in range(len(model.region_centers_))) \
         + 4 * model.coef_.shape[1]
+
+
+def n_regions(model) -> int:
+    """R: the fitted model's regions (1 for a ClusteredAO or baseline)."""
+    return len(model.region_centers_) if isinstance(model, RegionalAO) else 1
+
+
+def region_models(model) -> list:
+    """The model of each region r (ClusteredAO over the vertices with ``region_ == r``);
+    ``[model]`` for a one-region estimator."""
+    if isinstance(model, RegionalAO):
+        return [model.region_model(r) for r in range(n_regions(model))]
+    return [model]

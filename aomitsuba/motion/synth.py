@@ -335,15 +335,17 @@ def _rom(rng, n):
     whole table interval. At each cycle boundary each DOF draws, with probability 1/2, a
     uniform angle within its limits and otherwise returns to its T-pose value (0, or the
     nearest limit), so poses mix exercised and resting joints; smoothstep in between."""
-    cyc = _Cycles(rng, 8, {"freq": (0.4, 0.8)})
+    cycles = 8  # at most 0.8 Hz x 4 s of them are used
+    cyc = _Cycles(rng, cycles, {"freq": (0.4, 0.8)})
     ph = _phase(cyc, n, 0.0)
-    k = np.clip(np.floor(ph).astype(int), 0, 7)
+    k = np.clip(np.floor(ph).astype(int), 0, cycles - 1)
     u = _smoothstep(np.clip(ph - k, 0.0, 1.0))
     a = {}
     for joint, dof, _, _, lo, hi in limits_table():
         if joint == "Hips":  # a rigid turn of the whole body; the AO does not see it
             continue
-        v = np.where(rng.uniform(size=9) < 0.5, rng.uniform(lo, hi, 9), np.clip(0.0, lo, hi))
+        drawn = rng.uniform(size=cycles + 1) < 0.5
+        v = np.where(drawn, rng.uniform(lo, hi, cycles + 1), np.clip(0.0, lo, hi))
         a[(joint, dof)] = v[k] + (v[k + 1] - v[k]) * u
     return a, np.zeros(n), np.zeros(n)
 

@@ -63,11 +63,12 @@ def nearest_cluster(model, features: np.ndarray) -> tuple[np.ndarray, np.ndarray
     A RegionalAO has a nearest cluster per region: the id then numbers the combinations of
     the regions' nearest clusters (it changes when any region's does) and the distance is
     the mean over regions of each region's d_(1)."""
-    from ..model import RegionalAO
     from ..model.clustered import cluster_distances, standardize
+    from ..model.regional import region_models
 
-    if isinstance(model, RegionalAO):
-        parts = [nearest_cluster(model.region_model(r), features) for r in range(len(model.region_centers_))]
+    models = region_models(model)
+    if len(models) > 1:
+        parts = [nearest_cluster(m, features) for m in models]
         ids = np.stack([k for k, _ in parts], axis=1)
         return (np.unique(ids, axis=0, return_inverse=True)[1].reshape(-1),
                 np.mean([d for _, d in parts], axis=0))
