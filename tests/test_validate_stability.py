@@ -56,6 +56,21 @@ def test_holdout_split_keeps_sequences_whole(data):
         st.holdout_split(lab, seq, 1.5)
 
 
+def test_label_holdout_selects_exactly_the_matching_labels():
+    labels = np.array(["walk:s1", "walk:s3", "dance:s3", "dance:s5", "walk:s13", "run:s3"])
+    np.testing.assert_array_equal(st.label_holdout(labels, ("*:s3",)), [0, 1, 1, 0, 0, 1])  # not walk:s13
+    np.testing.assert_array_equal(st.label_holdout(labels, ["walk:*", "dance:s5"]), [1, 1, 0, 1, 1, 0])
+    np.testing.assert_array_equal(st.label_holdout(labels, ("run:s[0-4]",)), [0, 0, 0, 0, 0, 1])
+    with pytest.raises(AomitsubaError, match=r"pattern '\*:s9' matches no frame label"):
+        st.label_holdout(labels, ("*:s3", "*:s9"))
+    with pytest.raises(AomitsubaError, match="Walk:s1"):  # case-sensitive
+        st.label_holdout(labels, ("Walk:s1",))
+    with pytest.raises(AomitsubaError, match="nothing is left to train on"):
+        st.label_holdout(labels, ("*:s*",))
+    with pytest.raises(AomitsubaError, match="no label pattern"):
+        st.label_holdout(labels, ())
+
+
 def test_transition_pop_metric_known_cases():
     rng = np.random.default_rng(0)
     f, v = 60, 50

@@ -11,11 +11,14 @@ Errors are per-vertex absolute AO errors, averaged as stated in each function.
 
 The hold-out split is by sequence (a clip or cycle): frames of one sequence are strongly
 correlated, so testing on frames of a training sequence would measure interpolation
-between neighbouring frames, not generalization to a new motion.
+between neighbouring frames, not generalization to a new motion. :func:`label_holdout` is
+the explicit alternative: the test frames are those whose label matches given glob patterns
+(e.g. ``"*:s3"``, one subject of motion capture labelled ``<class>:s<subject>``).
 """
 
 from __future__ import annotations
 
+import fnmatch
 import math
 import warnings
 
@@ -40,6 +43,31 @@ def holdout_split(labels: np.ndarray, sequence: np.ndarray, test_fraction: float
             continue
         n = min(len(seqs) - 1, max(1, math.ceil(test_fraction * len(seqs))))
         test |= (labels == c) & np.isin(sequence, seqs[-n:])
+    return test
+
+
+def label_holdout(labels: np.ndarray, patterns) -> np.ndarray:
+    """[F] bool test mask: the frames whose label matches any of the fnmatch-style glob
+    ``patterns`` (case-sensitive, e.g. ``("*:s3",)``, ``("walk:*", "run:s5")``).
+
+    Raises AomitsubaError when there is no pattern, when a pattern matches no label, or when
+    the patterns match every frame (nothing left to train on).
+    """
+    labels = np.asarray(labels).astype(str)
+    patterns = tuple(patterns)
+    if not patterns:
+        raise AomitsubaError("hold-out: no label pattern given")
+    names = np.unique(labels)
+    test = np.zeros(len(labels), bool)
+    for pat in patterns:
+        hit = [n for n in names if fnmatch.fnmatchcase(n, pat)]
+        if not hit:
+            shown = ", ".join(names[:8]) + (f", ... ({len(names)} labels)" if len(names) > 8 else "")
+            raise AomitsubaError(f"hold-out pattern {pat!r} matches no frame label (labels: {shown})")
+        test |= np.isin(labels, hit)
+    if test.all():
+        raise AomitsubaError(f"hold-out patterns {', '.join(patterns)} match all {len(labels)} frames: "
+                             "nothing is left to train on")
     return test
 
 
