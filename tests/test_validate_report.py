@@ -121,6 +121,95 @@ def _check_refit_got_groups(model_path, ds_path, m):
     assert not np.allclose(got, gcv, rtol=1e-3)
 
 
+def test_hold_out_by_label_pattern(data, tmp_path):
+    """Settings.hold_out: exactly the frames whose label matches are the test set (not the
+    default split); the refit and the reference bake use it; the report states the protocol."""
+    import numpy as np
+
+    from aomitsuba.model import ClusteredAO
+    from aomitsuba.validate.inputs import load_inputs
+    from aomitsuba.validate.report import Settings, run_validation
+    from aomitsuba.validate.stability import holdout_split
+
+    inp = load_inputs(data / "good.npz", data / "ds.zarr", "procedural")
+    subject = (inp.sequence % 4).astype(str)  # mocap-like labels <class>:s<subject>
+    inp.labels = np.char.add(np.char.add(inp.labels.astype(str), ":s"), subject)
+    expect = subject == "0"
+    assert not np.array_equal(expect, holdout_split(inp.labels, inp.sequence, 0.25))
+    s = Settings(hold_out=("*:s0",), image_frames=1, image_spp=64, image_scale=0.5, cameras=("front",),
+                 ref_spp=512, ref_frames=6, bake_spps=(16, 64), noise_spps=(16, 64), noise_frames=40,
+                 grid_clusters=(5,), grid_dims=(5,), tiny_multiples=(1,), timing_repeats=1, browser=False)
+    m = run_validation(inp, tmp_path / "rep", s)
+    p = m["protocol"]
+    assert p["kind"] == "hold_out" and p["hold_out"] == ["*:s0"] and m["skipped"] == {}
+    assert p["test_frames"] == m["data"]["test_frames"] == expect.sum()
+    assert p["train_frames"] == m["data"]["train_frames"] == (~expect).sum()
+    assert (p["test_sequences"], p["train_sequences"], p["sequences_in_both"]) == (5, 15, 0)
+    assert p["test_labels"] == sorted(np.unique(inp.labels[expect]))
+    assert set(m["reference"]["frames"]) <= set(np.flatnonzero(expect).tolist())
+    assert set(m["accuracy"]["per_class"]) == set(p["test_labels"])
+    assert set(m["stability"]["held_out_class"]["classes"]) == set(p["test_labels"])
+    # the refit is that of the other frames, their sequences as groups
+    x, a, g = inp.features[~expect], inp.ao[~expect], inp.sequence[~expect]
+    ridge = ClusteredAO(**inp.model.get_params()).fit(x, a, groups=g).ridge_
+    np.testing.assert_allclose(m["accuracy"]["refit_on_train"]["ridge"], ridge, rtol=1e-9)
+    assert all(v["passed"] is not None or "skipped" not in v for v in m["thresholds"].values())
+    html = (tmp_path / "rep" / "report.html").read_text()
+    assert "hold_out: test frames: those labelled *:s0" in html
+    assert f"Test {expect.sum()} frames in 5 sequences, train {(~expect).sum()} frames in 15 sequences" in html
+
+
+def test_hold_out_pattern_errors_are_one_line(data, tmp_path, capsys):
+    for patterns, msg in (("walk,*:s9", "hold-out pattern '*:s9' matches no frame label"),
+                          ("*", "nothing is left to train on"), (" , ", "--hold-out: no label pattern")):
+        rc = main(["validate", str(data / "good.npz"), str(data / "ds.zarr"), "--out", str(tmp_path / "r"),
+                   "--hold-out", patterns, *SMALL])
+        err = capsys.readouterr().err
+        assert rc == 1 and msg in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "r").exists()  # refused before doing any work
+
+
+def test_one_sequence_dataset_validates_the_model_as_given(data, tmp_path, capsys):
+    """No class has two sequences: the model as given is validated on every frame, the sections
+    that refit on training frames are skipped (said in metrics.json and on the page), and the
+    exit code is that of the measured thresholds."""
+    one = tmp_path / "one.zarr"
+    assert main(["bake", "--character", "procedural", "--motion", "synth:1800:0", "--out", str(one),
+                 "--spp", "64", "--frames", "0:100:4"]) == 0
+    refits = {"accuracy.refit_on_train", "accuracy.static_on_test", "speed_accuracy.refitted_methods",
+              "stability.held_out_class", "stability.noisy_gt", "stability.grid", "stability.tiny_clusters"}
+    unmeasured = {"heldout_vertex_mae", "static_ratio", "held_out_class", "noise_degradation",
+                  "grid_best_ratio", "tiny_clusters"}
+    runs = {}
+    for name, limits in (("strict", "vertex_mae = 1e-6\nimage_mae = 0.05\n"),
+                         ("relaxed", "vertex_mae = 0.05\nimage_mae = 0.05\n")):
+        (tmp_path / f"{name}.toml").write_text(limits)
+        capsys.readouterr()
+        rc = main(["validate", str(data / "good.npz"), str(one), "--out", str(tmp_path / name),
+                   "--thresholds", str(tmp_path / f"{name}.toml"), "--work", str(tmp_path / "work"),
+                   *SMALL, "--no-browser"])
+        out, err = capsys.readouterr()
+        assert "Traceback" not in err and "error" not in err, err
+        m = json.loads((tmp_path / name / "metrics.json").read_text())
+        assert m["protocol"]["kind"] == "none" and m["protocol"]["train_frames"] == 0
+        assert m["protocol"]["test_frames"] == m["data"]["frames"] == 25
+        assert set(m["skipped"]) == refits
+        t = m["thresholds"]
+        assert {n for n, v in t.items() if "skipped" in v} == unmeasured
+        assert all(t[n]["passed"] is None and t[n]["value"] is None for n in unmeasured)
+        assert all(t[n]["passed"] is not None for n in ("vertex_mae", "image_mae", "camera_iou", "extrapolation"))
+        assert m["accuracy"]["refit_on_train"] is None and m["accuracy"]["vs_reference"]["model"] > 0
+        assert {p["method"] for p in m["speed_accuracy"]["points"]} == {"model", "GT bake"}
+        assert set(m["stability"]) == {"transitions", "extrapolation"}
+        html = (tmp_path / name / "report.html").read_text()
+        assert all(s in html for s in refits) and "measured thresholds failed, 6 skipped" in html
+        runs[name] = rc, out, m
+    rc, out, m = runs["strict"]
+    assert rc == 1 and m["passed"] is False and "FAIL (vertex_mae);" in out  # only the measured failure
+    rc, out, m = runs["relaxed"]
+    assert rc == 0 and m["passed"] is True and "PASS; skipped, no training split: heldout_vertex_mae" in out
+
+
 def test_bad_thresholds_file_is_a_one_line_error(data, tmp_path, capsys):
     bad = tmp_path / "t.toml"
     bad.write_text("vertex_mea = 0.1\n")

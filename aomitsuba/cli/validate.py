@@ -21,6 +21,16 @@ def _ints(text: str, what: str) -> tuple[int, ...]:
     return vals
 
 
+def _patterns(text: str | None) -> tuple[str, ...]:
+    """``--hold-out`` PATTERNS: comma-separated label globs (None: no explicit hold-out)."""
+    if text is None:
+        return ()
+    pats = tuple(p.strip() for p in text.split(",") if p.strip())
+    if not pats:
+        raise AomitsubaError(f"--hold-out: no label pattern in {text!r}")
+    return pats
+
+
 def _command_line(params: dict) -> str:
     """The command that regenerates the report: positional arguments and non-default options."""
     import inspect
@@ -47,6 +57,10 @@ def validate(
         scene: Optional[str] = typer.Option(None, help="scene for the cameras (default: the dataset's character)"),
         thresholds: Optional[Path] = typer.Option(None, help="TOML/JSON {name = limit} overriding the defaults"),
         test_fraction: float = typer.Option(0.25, help="share of each class's sequences held out for testing"),
+        hold_out: Optional[str] = typer.Option(None, "--hold-out", metavar="PATTERNS",
+                                               help="comma-separated label globs (e.g. '*:s3'): exactly the "
+                                                    "frames whose label matches are the test set, all others "
+                                                    "train (instead of --test-fraction)"),
         image_frames: int = typer.Option(3, help="test frames rendered for image comparisons"),
         image_spp: int = typer.Option(256, help="Mitsuba per-pixel reference samples"),
         image_scale: float = typer.Option(1.0, help="scale of the scene cameras' resolution"),
@@ -77,13 +91,17 @@ def validate(
                         grid_dims=_ints(grid_dims, "--grid-dims"),
                         tiny_multiples=_ints(tiny_multiples, "--tiny-multiples"),
                         timing_repeats=timing_repeats, browser=browser,
-                        cameras=tuple(c.strip() for c in cameras.split(",") if c.strip()) if cameras else ())
+                        cameras=tuple(c.strip() for c in cameras.split(",") if c.strip()) if cameras else (),
+                        hold_out=_patterns(hold_out))
     settings.check()
     inputs = load_inputs(model, ds, scene, work=work or out / "_work")
     command = _command_line(locals())
     metrics = run_validation(inputs, out, settings, limits, command=command)
     failed = [n for n, v in metrics["thresholds"].items() if v["passed"] is False]
     status = "PASS" if metrics["passed"] else f"FAIL ({', '.join(failed)})"
+    skipped = [n for n, v in metrics["thresholds"].items() if "skipped" in v]
+    if skipped:
+        status += f"; skipped, no training split: {', '.join(skipped)}"
     print(f"{out / 'report.html'}: {status}")
     if not metrics["passed"]:
         raise typer.Exit(1)

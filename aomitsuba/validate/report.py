@@ -7,7 +7,11 @@
 - ``screenshot.png``: the page as headless Chromium shows it (when Chromium is installed).
 
 Protocol. The dataset's sequences are split (:func:`~aomitsuba.validate.stability.holdout_split`,
-by default the last quarter of each class's sequences is the test set). The model *as given* is
+by default the last quarter of each class's sequences is the test set), or, with
+``Settings.hold_out`` (CLI ``--hold-out``), the test set is exactly the frames whose label matches
+one of its glob patterns (:func:`~aomitsuba.validate.stability.label_holdout`, e.g. ``*:s3``: one
+subject of motion capture labelled ``<class>:s<subject>``) and every other frame trains; a pattern
+that matches no label, or patterns that match every frame, are an error. The model *as given* is
 scored on the test frames; since it may have been fitted on all of the dataset, its
 configuration is also *refitted* on the training sequences alone and scored on the same test
 frames (both must pass). Every method of the speed-accuracy chart and the stability suite is
@@ -15,6 +19,16 @@ refitted the same way, each fit given the training frames' sequence ids as ``gro
 lambdas cross-validated over whole sequences, as ``aomitsuba fit`` does). The chart's errors are measured against a reference bake of a subset
 of the test frames at ``ref_spp`` (>= 4096 by default), with its own seed, so the models'
 errors are not flattered by the training data's own noise pattern.
+
+A dataset that cannot be split (no class has two or more sequences, e.g. a test set of a single
+clip; only without ``hold_out``) validates the model as given on all of its frames: its accuracy,
+the reference bake, the image views, the transitions, the extrapolation study and the timings
+(the model and the GT bake on the chart) still run; every section that refits on training frames
+(the refitted configuration, the static baseline, the chart's other methods, the held-out class,
+noisy GT, clusters x dims and tiny-cluster studies) is skipped. ``metrics["skipped"]`` and the page
+say which and why; their thresholds are reported as skipped (``passed`` None, with ``skipped``:
+the reason), and ``metrics["passed"]`` is decided by the measured ones. ``metrics["protocol"]``
+states the protocol used (kind, patterns, test/train frames and sequences).
 """
 
 from __future__ import annotations
@@ -64,6 +78,7 @@ class Settings:
     timing_repeats: int = 3
     browser: bool = True
     cameras: tuple = ()                      # scene camera names for the image comparisons (all if empty)
+    hold_out: tuple = ()                     # label globs of the test frames (default: holdout_split)
 
     def check(self) -> None:
         if not 0 < self.test_fraction < 1:
@@ -81,6 +96,8 @@ class Settings:
                 raise AomitsubaError(f"--{name.replace('_', '-')}: positive integers expected, got {vals}")
         if max(self.bake_spps) >= self.ref_spp or max(self.noise_spps) >= self.ref_spp:
             raise AomitsubaError(f"--ref-spp {self.ref_spp} must exceed every --bake-spps/--noise-spps")
+        if isinstance(self.hold_out, str) or any(not isinstance(p, str) or not p.strip() for p in self.hold_out):
+            raise AomitsubaError(f"--hold-out: non-empty label patterns expected, got {self.hold_out!r}")
 
 
 # -- helpers ---------------------------------------------------------------------------------
@@ -154,9 +171,58 @@ class _Ctx:
     metrics: dict = field(default_factory=dict)
     page: Html = None
     timings: dict = field(default_factory=dict)
+    skipped: dict = field(default_factory=dict)            # section -> reason
+    skipped_thresholds: dict = field(default_factory=dict)  # threshold -> reason
 
     def rel(self, name: str) -> tuple[Path, str]:
         return self.img / name, f"img/{name}"
+
+    @property
+    def split(self) -> bool:
+        """True when there are training frames (False: the model is validated as given)."""
+        return bool(self.train.any())
+
+    def skip(self, section: str, what: str, thresholds=()) -> str:
+        """Record that ``section`` (which refits ``what`` on the training frames) is skipped for
+        want of a training split, and the thresholds it would have measured; returns the reason."""
+        reason = f"refits {what} on training frames: there are none ({NO_SPLIT_WHY})"
+        self.skipped[section] = reason
+        for name in thresholds:
+            self.skipped_thresholds[name] = reason
+        return reason
+
+
+NO_SPLIT_WHY = "no class has two or more sequences, so none can be held out"
+NO_SPLIT = f"no training split ({NO_SPLIT_WHY})"
+
+
+def _split(inp, s: Settings) -> tuple[np.ndarray, dict]:
+    """[F] bool test mask and the protocol that chose it (see the module docstring)."""
+    labels, seq = inp.labels, inp.sequence
+    if s.hold_out:
+        test = stability.label_holdout(labels, s.hold_out)
+        kind = "hold_out"
+        how = (f"test frames: those labelled {', '.join(s.hold_out)} (label globs); "
+               "training frames: all others")
+    else:
+        test = stability.holdout_split(labels, seq, s.test_fraction)
+        kind = "sequence_split"
+        how = (f"test frames: per class, the last {100 * s.test_fraction:g} % of its sequences (rounded up, "
+               "at least one, never all); training frames: the other sequences")
+        if not test.any():
+            test = np.ones(len(labels), bool)
+            kind = "none"
+            how = (f"{NO_SPLIT}: the model is validated as given on all frames, and the sections "
+                   "that refit on training frames are skipped")
+    train = ~test
+    protocol = {"kind": kind, "description": how, "hold_out": list(s.hold_out),
+                "test_fraction": s.test_fraction if kind == "sequence_split" else None,
+                "test_frames": int(test.sum()), "train_frames": int(train.sum()),
+                "test_sequences": int(len(np.unique(seq[test]))),
+                "train_sequences": int(len(np.unique(seq[train]))),
+                "sequences_in_both": int(len(np.intersect1d(seq[test], seq[train]))),
+                "test_labels": [str(c) for c in np.unique(labels[test])]}
+    return test, protocol
 
 
 def run_validation(inputs, out, settings: Settings | None = None, thresholds: dict | None = None,
@@ -165,6 +231,7 @@ def run_validation(inputs, out, settings: Settings | None = None, thresholds: di
     s = settings or Settings()
     s.check()
     limits = thresholds or load_thresholds(None)
+    test, protocol = _split(inputs, s)  # before any work: a bad pattern is a one-line error
     out = Path(out)
     img = out / "img"
     img.mkdir(parents=True, exist_ok=True)
@@ -172,11 +239,8 @@ def run_validation(inputs, out, settings: Settings | None = None, thresholds: di
         old.unlink()
     if inputs.work is None:
         inputs.work = out / "_work"
-    test = stability.holdout_split(inputs.labels, inputs.sequence, s.test_fraction)
-    if not test.any():
-        raise AomitsubaError(f"{inputs.dataset}: no class has two or more sequences, so none can be "
-                             "held out for testing (bake more frames)")
     ctx = _Ctx(inputs, s, out, img, test, ~test)
+    ctx.metrics["protocol"] = protocol
     ctx.page = Html(f"AO model validation: {Path(str(inputs.model_path)).name} on {Path(str(inputs.dataset)).name}")
     t_all = time.perf_counter()
 
@@ -188,7 +252,11 @@ def run_validation(inputs, out, settings: Settings | None = None, thresholds: di
         ctx.timings[step.__name__.strip("_")] = time.perf_counter() - t0
 
     verdict = judge(values, limits)
-    passed = all(v["passed"] is not False for v in verdict.values())
+    for name, reason in ctx.skipped_thresholds.items():  # not measured: no pass claimed
+        assert verdict[name]["passed"] is None, name
+        verdict[name]["skipped"] = reason
+    passed = all(v["passed"] is not False for v in verdict.values())  # over the measured ones
+    ctx.metrics["skipped"] = ctx.skipped
     ctx.metrics["thresholds"] = verdict
     ctx.metrics["passed"] = passed
     ctx.metrics["settings"] = asdict(s)
@@ -242,18 +310,24 @@ def _accuracy(ctx, values, sections):
     noise = float(np.nanmean(inp.std_error[test])) if np.isfinite(inp.std_error[test]).any() else None
 
     # the configuration refitted on the training sequences, and the static baseline alike
-    t0 = time.perf_counter()
-    refit = clone(model).fit(inp.features[train], inp.ao[train], groups=inp.sequence[train])
-    fit_s = time.perf_counter() - t0
-    static = StaticAO().fit(inp.features[train], inp.ao[train], groups=inp.sequence[train])
-    static_pred = static.predict(xt)
-    held, static_err = _mae(refit.predict(xt), at), _mae(static_pred, at)
-    static_per_class = {c: _mae(static_pred[inp.labels[test] == c], at[inp.labels[test] == c])
-                        for c in per_class}
-    # against the reference bake (its noise is far below the dataset GT's): the thresholds
     xr, ref = inp.features[ctx.ref["rows"]], ctx.ref["ao"]
-    vs_ref = {"model": _mae(model.predict(xr), ref), "refit": _mae(refit.predict(xr), ref),
-              "static": _mae(static.predict(xr), ref), "dataset_gt": _mae(inp.ao[ctx.ref["rows"]], ref)}
+    if ctx.split:
+        t0 = time.perf_counter()
+        refit = clone(model).fit(inp.features[train], inp.ao[train], groups=inp.sequence[train])
+        fit_s = time.perf_counter() - t0
+        static = StaticAO().fit(inp.features[train], inp.ao[train], groups=inp.sequence[train])
+        static_pred = static.predict(xt)
+        held, static_err = _mae(refit.predict(xt), at), _mae(static_pred, at)
+        static_per_class = {c: _mae(static_pred[inp.labels[test] == c], at[inp.labels[test] == c])
+                            for c in per_class}
+        refit_ref, static_ref = _mae(refit.predict(xr), ref), _mae(static.predict(xr), ref)
+    else:
+        refit = static = held = static_err = refit_ref = static_ref = None
+        ctx.skip("accuracy.refit_on_train", "the model's configuration", ("heldout_vertex_mae",))
+        ctx.skip("accuracy.static_on_test", "the static baseline", ("static_ratio",))
+    # against the reference bake (its noise is far below the dataset GT's): the thresholds
+    vs_ref = {"model": _mae(model.predict(xr), ref), "refit": refit_ref,
+              "static": static_ref, "dataset_gt": _mae(inp.ao[ctx.ref["rows"]], ref)}
 
     meta = dict(getattr(model, "meta_", {}) or {})
     in_sample = _saw_test_frames(meta, inp, test)
@@ -264,7 +338,7 @@ def _accuracy(ctx, values, sections):
         "classes": {c: int((inp.labels == c).sum()) for c in np.unique(inp.labels)},
         "sequences": int(len(np.unique(inp.sequence))), "train_frames": int(train.sum()),
         "test_frames": int(test.sum()), "test_sequences": int(len(np.unique(inp.sequence[test]))),
-        "gt_noise_test": noise}
+        "train_sequences": int(len(np.unique(inp.sequence[train]))), "gt_noise_test": noise}
     ctx.metrics["model"] = {"file": str(inp.model_path), "estimator": type(model).__name__,
                             "params": _json_safe(model.get_params()), "clusters": k, "dims": d,
                             "bytes": int(model_bytes(model)), "meta": _json_safe(meta),
@@ -274,14 +348,17 @@ def _accuracy(ctx, values, sections):
     seq_t = inp.sequence[test]
     switches = np.r_[False, (nearest[1:] != nearest[:-1]) & (seq_t[1:] == seq_t[:-1])]
     ctx.metrics["accuracy"] = {"model_on_test": vm, "per_class": per_class,
-                               "refit_on_train": {"mae": held, "fit_seconds": fit_s,
-                                                  "ridge": [float(r) for r in getattr(refit, "ridge_", [])]},
-                               "static_on_test": {"mae": static_err, "per_class": static_per_class},
+                               "refit_on_train": None if refit is None else
+                               {"mae": held, "fit_seconds": fit_s,
+                                "ridge": [float(r) for r in getattr(refit, "ridge_", [])]},
+                               "static_on_test": None if static is None else
+                               {"mae": static_err, "per_class": static_per_class},
                                "vs_reference": vs_ref,
                                "worst_frames": [int(i) for i in np.flatnonzero(test)[np.argsort(frame_err)[-5:][::-1]]]}
     values["vertex_mae"] = vs_ref["model"]
-    values["heldout_vertex_mae"] = vs_ref["refit"]
-    values["static_ratio"] = vs_ref["refit"] / max(vs_ref["static"], 1e-12)
+    if refit is not None:
+        values["heldout_vertex_mae"] = vs_ref["refit"]
+        values["static_ratio"] = vs_ref["refit"] / max(vs_ref["static"], 1e-12)
 
     p_frames, r_frames = ctx.rel("frame_errors.png")
     plots.frame_errors_plot(p_frames, frame_err, seq_t, switches if k > 1 else None,
@@ -297,19 +374,26 @@ def _accuracy(ctx, values, sections):
         page.h2("Accuracy per vertex", "accuracy")
         if in_sample:
             page.p("<b>Note:</b> the model's metadata says it was fitted on this dataset, so the test frames "
-                   "were in its training set and the 'as given' numbers are in-sample. The refitted row "
-                   "(same configuration, training sequences only) is the honest held-out error.")
+                   "were in its training set and the 'as given' numbers are in-sample. "
+                   + ("The refitted row (same configuration, training sequences only) is the honest held-out "
+                      "error." if refit is not None else "Without a training split there is no held-out "
+                      "refit to compare with."))
         nref = len(ctx.ref["rows"])
-        page.p(f"Mean |error| per vertex on the held-out test sequences: against the reference bake of {nref} "
+        where = "the held-out test sequences" if ctx.split else "all frames (nothing is held out)"
+        page.p(f"Mean |error| per vertex on {where}: against the reference bake of {nref} "
                f"test frames ({ctx.s.ref_spp} spp; the thresholds use these) and against the dataset's own GT on "
                f"all {int(test.sum())} test frames ({inp.spp} spp, which includes that GT's noise).")
+        rows = [["model as given", vs_ref["model"], vm["mae"], vm["rmse"], vm["psnr"], vm["p99"], vm["max"]]]
+        if refit is not None:
+            rows += [["same configuration refitted on training sequences", vs_ref["refit"], held, None, None, None, None],
+                     ["static baseline (refitted alike)", vs_ref["static"], static_err, None, None, None, None]]
+        rows += [["the dataset GT itself", vs_ref["dataset_gt"], None, None, None, None, None],
+                 ["GT noise (mean std error, test frames)", None, noise, None, None, None, None]]
         page.table(["", f"vs reference ({nref} frames)", "vs dataset GT", "RMSE vs GT", "PSNR vs GT (dB)",
-                    "p99 vs GT", "max vs GT"],
-                   [["model as given", vs_ref["model"], vm["mae"], vm["rmse"], vm["psnr"], vm["p99"], vm["max"]],
-                    ["same configuration refitted on training sequences", vs_ref["refit"], held, None, None, None, None],
-                    ["static baseline (refitted alike)", vs_ref["static"], static_err, None, None, None, None],
-                    ["the dataset GT itself", vs_ref["dataset_gt"], None, None, None, None, None],
-                    ["GT noise (mean std error, test frames)", None, noise, None, None, None, None]])
+                    "p99 vs GT", "max vs GT"], rows)
+        if refit is None:
+            page.p(f"<b>Skipped</b>: the same configuration refitted on training sequences, and the static "
+                   f"baseline refitted alike ({NO_SPLIT}).")
         page.table(["class", "mean |error|"], [[c, e] for c, e in per_class.items()])
         page.figure(r_frames, "Mean |AO error| per test frame against the dataset's GT; grey lines separate "
                     "sequences, red ticks mark frames where the nearest cluster changes; the dashed line is "
@@ -516,19 +600,27 @@ def _speed_accuracy(ctx, values, sections):
         points.append(pt)
         return pt
 
-    for name, est in (("static", StaticAO()), ("global-linear", GlobalLinearAO())):
-        t0 = time.perf_counter()
-        m = est.fit(xtr, atr, groups=gtr)
-        add(name, name, m, time.perf_counter() - t0)
-    grid = stability.grid_sensitivity(_clustered_template(inp.model), xtr, atr, xr, ref,
-                                      s.grid_clusters, s.grid_dims, groups=gtr)
-    for (k, d), m in grid["models"].items():
-        add("clustered+MLS", f"K{k} D{d}", m, grid["fit_seconds"][(k, d)])
-        nearest = copy.copy(m)
-        nearest.n_blend = 1  # the same clusters and fits, no blending
-        add("nearest-cluster", f"K{k} D{d}", nearest, float("nan"))
-    refit = ctx.accuracy["refit"]
-    add("model", f"model K{_shape(refit)[0]} D{_shape(refit)[1]}", refit, ctx.metrics["accuracy"]["refit_on_train"]["fit_seconds"])
+    grid, skipped = None, None
+    if ctx.split:
+        for name, est in (("static", StaticAO()), ("global-linear", GlobalLinearAO())):
+            t0 = time.perf_counter()
+            m = est.fit(xtr, atr, groups=gtr)
+            add(name, name, m, time.perf_counter() - t0)
+        grid = stability.grid_sensitivity(_clustered_template(inp.model), xtr, atr, xr, ref,
+                                          s.grid_clusters, s.grid_dims, groups=gtr)
+        for (k, d), m in grid["models"].items():
+            add("clustered+MLS", f"K{k} D{d}", m, grid["fit_seconds"][(k, d)])
+            nearest = copy.copy(m)
+            nearest.n_blend = 1  # the same clusters and fits, no blending
+            add("nearest-cluster", f"K{k} D{d}", nearest, float("nan"))
+        refit = ctx.accuracy["refit"]
+        add("model", f"model K{_shape(refit)[0]} D{_shape(refit)[1]}", refit,
+            ctx.metrics["accuracy"]["refit_on_train"]["fit_seconds"])
+    else:  # the model as given is timed and scored; nothing is refitted
+        skipped = ctx.skip("speed_accuracy.refitted_methods",
+                           "static, global-linear and the clusters x dims grid")
+        k, d = _shape(inp.model)
+        add("model", f"model K{k} D{d} (as given)", inp.model, None)
     # the GT bake itself: ray tracing at spp, bytes = a float32 table of the test frames
     n_test = int(ctx.test.sum())
     bake_rows = []
@@ -546,7 +638,8 @@ def _speed_accuracy(ctx, values, sections):
     for p, a, b in zip(points, front_t, front_b):
         p["pareto_time"], p["pareto_bytes"] = bool(a), bool(b)
     ctx.metrics["speed_accuracy"] = {"points": points, "reference_spp": s.ref_spp,
-                                     "reference_frames": int(len(rows)), "grid_failures": grid["failures"]}
+                                     "reference_frames": int(len(rows)),
+                                     "grid_failures": grid["failures"] if grid else None}
     ctx.grid = grid
     p_chart, r_chart = ctx.rel("speed_accuracy.png")
     plots.speed_accuracy_plot(p_chart, points, title=f"Speed vs accuracy ({inp.character.name}; error vs "
@@ -555,7 +648,10 @@ def _speed_accuracy(ctx, values, sections):
 
     def write(page):
         page.h2("Speed vs accuracy", "speed")
-        page.p("Every method refitted on the training sequences, scored against the reference bake of test "
+        page.p(("Every method refitted on the training sequences" if skipped is None else
+                "Only the model as given and the GT bake (<b>skipped</b>: static, global-linear and the clusters x "
+                f"dims grid, refitted on training frames; {NO_SPLIT})")
+               + ", scored against the reference bake of test "
                f"frames ({s.ref_spp} spp). Evaluation time: Dr.Jit (LLVM, this machine's CPU) per frame, "
                "blending included, best of repeats; the GT bake's time is Mitsuba ray tracing per frame and "
                "its bytes a float32 table of the test animation's per-vertex AO. Circled: the Pareto front "
@@ -606,16 +702,21 @@ def _stability(ctx, values, sections):
     test, train = ctx.test, ctx.train
     out = {}
     figs = {}
+    skipped = {}  # study -> reason (no training split)
 
     # held-out class
-    ho = stability.held_out_class(template, inp.features, inp.ao, inp.labels, test, groups=inp.sequence)
-    out["held_out_class"] = ho
-    values["held_out_class"] = ho["max_ratio"]
-    names = list(ho["classes"])
-    p, figs["held_out"] = ctx.rel("held_out_class.png")
-    plots.bars_plot(p, names, {"in-class": [ho["classes"][c]["in_class"] for c in names],
-                               "class held out": [ho["classes"][c]["held_out"] for c in names]},
-                    "mean |error|", "Held-out motion class")
+    if ctx.split:
+        ho = stability.held_out_class(template, inp.features, inp.ao, inp.labels, test, groups=inp.sequence)
+        out["held_out_class"] = ho
+        values["held_out_class"] = ho["max_ratio"]
+        names = list(ho["classes"])
+        p, figs["held_out"] = ctx.rel("held_out_class.png")
+        plots.bars_plot(p, names, {"in-class": [ho["classes"][c]["in_class"] for c in names],
+                                   "class held out": [ho["classes"][c]["held_out"] for c in names]},
+                        "mean |error|", "Held-out motion class")
+    else:
+        skipped["held_out_class"] = ctx.skip("stability.held_out_class", "the configuration without each class",
+                                             ("held_out_class",))
 
     # cluster transitions (the model as given on the test frames)
     acc = ctx.accuracy
@@ -638,22 +739,26 @@ def _stability(ctx, values, sections):
         out["transitions"] = {"pop": None, "reason": "the model has one cluster: no switches"}
 
     # noisy GT: training frames re-baked at low spp, tested against the reference frames
-    tr_rows = np.flatnonzero(train)
-    tr_rows = tr_rows[_spread(len(tr_rows), s.noise_frames)]
-    by_spp, t_by_spp = {}, {}
-    for spp in s.noise_spps:
-        by_spp[int(spp)] = inp.bake(tr_rows, int(spp), "noisy-train")[0]
-        t_by_spp[int(spp)] = ctx.bakes.get(int(spp))
-        if t_by_spp[int(spp)] is None:
-            t_by_spp[int(spp)] = inp.bake(ctx.ref["rows"], int(spp), "test")[0]
-    nr = stability.noise_robustness(template, inp.features[tr_rows], by_spp, inp.features[ctx.ref["rows"]],
-                                    ctx.ref["ao"], t_by_spp, groups=inp.sequence[tr_rows])
-    nr["train_frames"] = int(len(tr_rows))
-    out["noisy_gt"] = nr
-    values["noise_degradation"] = nr["degradation"]
-    p, figs["noise"] = ctx.rel("noisy_gt.png")
-    plots.noise_plot(p, nr["spp"], nr["model_error"], nr["gt_noise"],
-                     f"Fitted on noisy GT ({len(tr_rows)} frames), tested vs {s.ref_spp} spp")
+    if ctx.split:
+        tr_rows = np.flatnonzero(train)
+        tr_rows = tr_rows[_spread(len(tr_rows), s.noise_frames)]
+        by_spp, t_by_spp = {}, {}
+        for spp in s.noise_spps:
+            by_spp[int(spp)] = inp.bake(tr_rows, int(spp), "noisy-train")[0]
+            t_by_spp[int(spp)] = ctx.bakes.get(int(spp))
+            if t_by_spp[int(spp)] is None:
+                t_by_spp[int(spp)] = inp.bake(ctx.ref["rows"], int(spp), "test")[0]
+        nr = stability.noise_robustness(template, inp.features[tr_rows], by_spp, inp.features[ctx.ref["rows"]],
+                                        ctx.ref["ao"], t_by_spp, groups=inp.sequence[tr_rows])
+        nr["train_frames"] = int(len(tr_rows))
+        out["noisy_gt"] = nr
+        values["noise_degradation"] = nr["degradation"]
+        p, figs["noise"] = ctx.rel("noisy_gt.png")
+        plots.noise_plot(p, nr["spp"], nr["model_error"], nr["gt_noise"],
+                         f"Fitted on noisy GT ({len(tr_rows)} frames), tested vs {s.ref_spp} spp")
+    else:
+        skipped["noisy_gt"] = ctx.skip("stability.noisy_gt", "the configuration on low-spp GT",
+                                       ("noise_degradation",))
 
     # extrapolation: error against distance to the nearest cluster
     fe = acc["err"].mean(axis=1)
@@ -664,38 +769,46 @@ def _stability(ctx, values, sections):
     plots.extrapolation_plot(p, ex["distance"], ex["error"], ex["bin_edges"], ex["bin_error"],
                              f"Error vs distance to nearest cluster (Spearman {fmt(ex['spearman'], 2)})")
 
-    # clusters x dims (from the speed-accuracy grid, errors vs reference)
-    grid = ctx.grid
-    best = float(np.nanmin(grid["error"])) if np.isfinite(grid["error"]).any() else math.nan
-    refit_err_ref = _mae(ctx.accuracy["refit"].predict(inp.features[ctx.ref["rows"]]), ctx.ref["ao"])
-    out["grid"] = {"clusters": grid["clusters"], "dims": grid["dims"], "error": grid["error"],
-                   "best": best, "model_error": refit_err_ref, "failures": grid["failures"]}
-    values["grid_best_ratio"] = refit_err_ref / best if math.isfinite(best) else None
-    p, figs["grid"] = ctx.rel("grid.png")
-    plots.grid_plot(p, grid["clusters"], grid["dims"], grid["error"],
-                    f"Clusters x dims: error vs {s.ref_spp}-spp reference", mark=_shape(ctx.accuracy["refit"]))
+    if ctx.split:
+        # clusters x dims (from the speed-accuracy grid, errors vs reference)
+        grid = ctx.grid
+        best = float(np.nanmin(grid["error"])) if np.isfinite(grid["error"]).any() else math.nan
+        refit_err_ref = _mae(ctx.accuracy["refit"].predict(inp.features[ctx.ref["rows"]]), ctx.ref["ao"])
+        out["grid"] = {"clusters": grid["clusters"], "dims": grid["dims"], "error": grid["error"],
+                       "best": best, "model_error": refit_err_ref, "failures": grid["failures"]}
+        values["grid_best_ratio"] = refit_err_ref / best if math.isfinite(best) else None
+        p, figs["grid"] = ctx.rel("grid.png")
+        plots.grid_plot(p, grid["clusters"], grid["dims"], grid["error"],
+                        f"Clusters x dims: error vs {s.ref_spp}-spp reference", mark=_shape(ctx.accuracy["refit"]))
 
-    # tiny clusters: more clusters than distinct motions
-    tc = stability.tiny_clusters(_clustered_template(model), inp.features[train], inp.ao[train],
-                                 inp.labels[train], inp.features[ctx.ref["rows"]], ctx.ref["ao"],
-                                 s.tiny_multiples, groups=inp.sequence[train])
-    out["tiny_clusters"] = tc
-    values["tiny_clusters"] = tc["ratio"]
-    ok = [r for r in tc["rows"] if r["failure"] is None]
-    p, figs["tiny"] = ctx.rel("tiny_clusters.png")
-    plots.curve_plot(p, [r["k"] for r in ok], {"error vs reference": [r["error"] for r in ok]},
-                     "clusters K", "mean |error|", f"More clusters than the {tc['n_classes']} motion classes",
-                     logx=True)
+        # tiny clusters: more clusters than distinct motions
+        tc = stability.tiny_clusters(_clustered_template(model), inp.features[train], inp.ao[train],
+                                     inp.labels[train], inp.features[ctx.ref["rows"]], ctx.ref["ao"],
+                                     s.tiny_multiples, groups=inp.sequence[train])
+        out["tiny_clusters"] = tc
+        values["tiny_clusters"] = tc["ratio"]
+        ok = [r for r in tc["rows"] if r["failure"] is None]
+        p, figs["tiny"] = ctx.rel("tiny_clusters.png")
+        plots.curve_plot(p, [r["k"] for r in ok], {"error vs reference": [r["error"] for r in ok]},
+                         "clusters K", "mean |error|", f"More clusters than the {tc['n_classes']} motion classes",
+                         logx=True)
+    else:
+        skipped["grid"] = ctx.skip("stability.grid", "the clusters x dims grid", ("grid_best_ratio",))
+        skipped["tiny_clusters"] = ctx.skip("stability.tiny_clusters", "the configuration with more clusters",
+                                            ("tiny_clusters",))
     ctx.metrics["stability"] = out
 
     def write(page):
         page.h2("Stability", "stability")
         page.h3("Held-out motion class")
-        page.p("Each class in turn is left out of training; its test sequences are scored by that model and by "
-               "the model trained on every class. The ratio shows how far the model extrapolates to unseen motion.")
-        page.table(["class", "in-class", "held out", "ratio", "frames"],
-                   [[c, v["in_class"], v["held_out"], v["ratio"], v["frames"]] for c, v in ho["classes"].items()])
-        page.figure(figs["held_out"], "Error with and without the class in training.")
+        if "held_out_class" in skipped:
+            page.p(f"<b>Skipped</b>: {skipped['held_out_class']}.")
+        else:
+            page.p("Each class in turn is left out of training; its test sequences are scored by that model and by "
+                   "the model trained on every class. The ratio shows how far the model extrapolates to unseen motion.")
+            page.table(["class", "in-class", "held out", "ratio", "frames"],
+                       [[c, v["in_class"], v["held_out"], v["ratio"], v["frames"]] for c, v in ho["classes"].items()])
+            page.figure(figs["held_out"], "Error with and without the class in training.")
         page.h3("Cluster transitions")
         if "transitions" in figs:
             t = out["transitions"]
@@ -706,21 +819,30 @@ def _stability(ctx, values, sections):
         else:
             page.p(out["transitions"]["reason"])
         page.h3("Noisy ground truth")
-        page.p(f"The configuration refitted on {nr['train_frames']} training frames re-baked at each spp, scored "
-               f"against the {s.ref_spp}-spp reference; dashed: the error of the spp data itself.")
-        page.table(["spp", "model error", "GT noise at spp"],
-                   [[sp, e, (nr["gt_noise"] or [None] * len(nr["spp"]))[i]] for i, (sp, e) in enumerate(zip(nr["spp"], nr["model_error"]))])
-        page.figure(figs["noise"], "Model error vs training spp.")
+        if "noisy_gt" in skipped:
+            page.p(f"<b>Skipped</b>: {skipped['noisy_gt']}.")
+        else:
+            page.p(f"The configuration refitted on {nr['train_frames']} training frames re-baked at each spp, scored "
+                   f"against the {s.ref_spp}-spp reference; dashed: the error of the spp data itself.")
+            page.table(["spp", "model error", "GT noise at spp"],
+                       [[sp, e, (nr["gt_noise"] or [None] * len(nr["spp"]))[i]] for i, (sp, e) in enumerate(zip(nr["spp"], nr["model_error"]))])
+            page.figure(figs["noise"], "Model error vs training spp.")
         page.h3("Extrapolation")
         page.p(f"Error of the 10 % farthest test poses over the nearest 50 %: {fmt(ex['far_near_ratio'], 3)}.")
         page.figure(figs["extrapolation"], "Per test frame: distance to the nearest cluster (the model's metric) vs error.")
         page.h3("Clusters x dims sensitivity")
-        page.p(f"Best grid error {fmt(best)}; the model's configuration {fmt(refit_err_ref)} (red box).")
-        page.figure(figs["grid"], "Mean |error| vs reference for each (clusters, dims).")
+        if "grid" in skipped:
+            page.p(f"<b>Skipped</b>: {skipped['grid']}.")
+        else:
+            page.p(f"Best grid error {fmt(best)}; the model's configuration {fmt(refit_err_ref)} (red box).")
+            page.figure(figs["grid"], "Mean |error| vs reference for each (clusters, dims).")
         page.h3("Tiny clusters")
-        page.table(["clusters", "error", "smallest cluster (train frames)", "failure"],
-                   [[r["k"], r["error"], r["min_size"], r["failure"] or ""] for r in tc["rows"]])
-        page.figure(figs["tiny"], "Error as clusters outnumber the motion classes.")
+        if "tiny_clusters" in skipped:
+            page.p(f"<b>Skipped</b>: {skipped['tiny_clusters']}.")
+        else:
+            page.table(["clusters", "error", "smallest cluster (train frames)", "failure"],
+                       [[r["k"], r["error"], r["min_size"], r["failure"] or ""] for r in tc["rows"]])
+            page.figure(figs["tiny"], "Error as clusters outnumber the motion classes.")
     sections.append(write)
 
 
@@ -747,16 +869,25 @@ def _findings(ctx) -> list[str]:
     """A few sentences that say where and why the model errs, from the measurements."""
     acc, st, inp = ctx.metrics["accuracy"], ctx.metrics.get("stability", {}), ctx.inp
     vr = acc["vs_reference"]
-    out = [f"Held-out error {fmt(vr['refit'])} per vertex against the {ctx.s.ref_spp}-spp reference (model as "
-           f"given {fmt(vr['model'])}); the static baseline {fmt(vr['static'])}; the dataset's own "
-           f"{inp.spp}-spp GT is {fmt(vr['dataset_gt'])} from the reference, a floor no model fitted to it can "
-           "be expected to beat by much."]
+    floor = (f"the dataset's own {inp.spp}-spp GT is {fmt(vr['dataset_gt'])} from the reference, a floor no "
+             "model fitted to it can be expected to beat by much.")
+    if vr["refit"] is not None:
+        out = [f"Held-out error {fmt(vr['refit'])} per vertex against the {ctx.s.ref_spp}-spp reference (model as "
+               f"given {fmt(vr['model'])}); the static baseline {fmt(vr['static'])}; " + floor]
+    else:
+        out = [f"Error of the model as given {fmt(vr['model'])} per vertex against the {ctx.s.ref_spp}-spp "
+               f"reference, on all frames: {NO_SPLIT}, so there is no held-out refit, no static baseline and "
+               f"no study that refits ({len(ctx.skipped)} sections skipped); " + floor]
     pc = acc["per_class"]
     worst_c = max(pc, key=pc.get)
     w = ctx.worst["row"]
-    out.append(f"Against the dataset GT, the worst motion class is {worst_c} ({fmt(pc[worst_c])}; best "
-               f"{min(pc, key=pc.get)} {fmt(min(pc.values()))}); the worst test frame {w} ({inp.labels[w]}) is "
-               "shown under Image comparisons.")
+    if len(pc) > 1:
+        out.append(f"Against the dataset GT, the worst motion class is {worst_c} ({fmt(pc[worst_c])}; best "
+                   f"{min(pc, key=pc.get)} {fmt(min(pc.values()))}); the worst test frame {w} ({inp.labels[w]}) is "
+                   "shown under Image comparisons.")
+    else:
+        out.append(f"Against the dataset GT, the error on {worst_c} (the only class tested) is {fmt(pc[worst_c])}; "
+                   f"the worst test frame {w} is shown under Image comparisons.")
     regions = error_regions(ctx.accuracy["err"].mean(axis=0), inp.character.weights, inp.character.skeleton.names)
     out.append("The largest per-vertex errors (top 2 % of vertices) are skinned mostly to "
                + ", ".join(f"{b} ({100 * sh:.0f} %, mean {fmt(e)})" for b, sh, e in regions)
@@ -788,25 +919,37 @@ def _findings(ctx) -> list[str]:
 
 def _write_page(ctx, verdict, passed, sections, command):
     page = ctx.page
-    d, m = ctx.metrics["data"], ctx.metrics["model"]
+    d, m, pr = ctx.metrics["data"], ctx.metrics["model"], ctx.metrics["protocol"]
+    n_skip = sum("skipped" in v for v in verdict.values())
     page.banner(passed, ("PASS" if passed else "FAIL") + f": {sum(v['passed'] is False for v in verdict.values())} "
-                f"of {len(verdict)} thresholds failed")
+                + (f"of {len(verdict) - n_skip} measured thresholds failed, {n_skip} skipped (no training frames)"
+                   if n_skip else f"of {len(verdict)} thresholds failed"))
     page.h2("Findings", "findings")
     page.raw("<ul>" + "".join(f"<li>{_esc(x)}</li>" for x in _findings(ctx)) + "</ul>")
     page.h2("Thresholds", "thresholds")
     rows, cls = [], []
     for name, v in verdict.items():
         status = {True: "pass", False: "FAIL", None: "not measured"}[v["passed"]]
+        if "skipped" in v:
+            status = f"skipped: {v['skipped']}"
         rows.append([name, v["what"], v["value"], ("<= " if v["direction"] == "max" else ">= ") + fmt(v["limit"]), status])
         cls.append({4: "pass" if v["passed"] else ("fail" if v["passed"] is False else "")})
     page.table(["threshold", "measures", "value", "limit", "result"], rows, left_cols=2, classes=cls)
     page.p("Defaults and their justification: <code>aomitsuba/validate/thresholds.py</code>; override with "
            "<code>--thresholds FILE</code>.")
+    if ctx.skipped:
+        page.p("<b>Skipped sections</b> (not measured; no pass is claimed for their thresholds; the verdict is "
+               "that of the measured thresholds):")
+        page.table(["section", "reason"], [[k, r] for k, r in ctx.skipped.items()], left_cols=2)
     page.h2("Data and model", "data")
     page.table(["", ""], [
         ["dataset", d["dataset"]], ["character", f"{d['character']} ({d['vertices']:,} vertices, hash {d['character_hash']})"],
         ["frames", f"{d['frames']:,} in {d['sequences']} sequences; test: {d['test_frames']:,} frames in "
                    f"{d['test_sequences']} sequences"],
+        ["protocol", f"{pr['kind']}: {pr['description']}. Test {pr['test_frames']:,} frames in "
+                     f"{pr['test_sequences']} sequences, train {pr['train_frames']:,} frames in "
+                     f"{pr['train_sequences']} sequences"
+                     + (f"; {pr['sequences_in_both']} sequences have frames in both" if pr["sequences_in_both"] else "")],
         ["classes", ", ".join(f"{c} {n}" for c, n in d["classes"].items())],
         ["GT", f"{d['gt_spp']} spp per vertex, mean std error on test frames {fmt(d['gt_noise_test'])}"],
         ["reference", f"{ctx.metrics['reference']['spp']} spp on {len(ctx.metrics['reference']['frames'])} test frames, "
