@@ -255,11 +255,18 @@ def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
     """A Motion from a scene table ({synth|file|bvh: ...}) or a command-line string.
 
     Strings: ``synth`` (the default 4130-frame library), ``synth:FRAMES`` or
-    ``synth:FRAMES:SEED``, or a path to a ``.npz`` motion or a ``.bvh`` clip.
+    ``synth:FRAMES:SEED``, ``cmu`` or ``cmu:FPS`` (the shipped CMU library), or a path to a
+    ``.npz`` motion or a ``.bvh`` clip. Tables: ``{synth = {frames, seed, classes}}``,
+    ``{cmu = {subjects, clips, fps}}``, ``{file = PATH}``, ``{bvh = PATH, joint_map, label, tpose}``.
     """
     from .motion import Motion
     if isinstance(spec, str):
-        if spec == "synth" or spec.startswith("synth:"):
+        if spec == "cmu" or spec.startswith("cmu:"):
+            try:
+                spec = {"cmu": {} if spec == "cmu" else {"fps": float(spec.split(":", 1)[1])}}
+            except ValueError:
+                raise AomitsubaError(f"{where}: {spec!r} is not cmu[:FPS]") from None
+        elif spec == "synth" or spec.startswith("synth:"):
             parts = spec.split(":")[1:]
             try:
                 vals = [int(p) for p in parts]
@@ -280,19 +287,26 @@ def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
         if not isinstance(kw["frames"], int) or kw["frames"] <= 0:
             raise AomitsubaError(f"{where}: synth frames must be a positive integer, got {kw['frames']!r}")
         return synthesize(**kw)
+    if "cmu" in spec:
+        from .motion.cmu import cmu_library
+        c = spec["cmu"] if isinstance(spec["cmu"], dict) else {}
+        return cmu_library(c.get("subjects"), c.get("clips"), float(c.get("fps", 30.0)))
     if "file" in spec:
         p = _resolve(spec["file"], base)
         if not p.exists():
             raise file_error(p, "no such motion file (expected a .npz motion, a .bvh clip, or synth[:FRAMES[:SEED]])")
         return Motion.load(p)
     if "bvh" in spec:
-        from .motion.bvh import bvh_to_motion, read_bvh
+        from .motion.bvh import read_bvh
+        from .motion.transfer import bvh_to_motion
         p = _resolve(spec["bvh"], base)
         if not p.exists():
             raise file_error(p, "no such BVH file")
         jm = spec.get("joint_map")
+        tp = spec.get("tpose")
         return bvh_to_motion(read_bvh(p), _resolve(jm, base) if jm else None,
-                             label=spec.get("label", "mocap"), source=str(p))
+                             label=spec.get("label", "mocap"), source=str(p),
+                             tpose="auto" if tp is None else str(_resolve(tp, base)))
     raise AomitsubaError(f"{where}: unknown motion {spec!r}")
 
 

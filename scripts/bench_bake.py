@@ -162,7 +162,8 @@ def main(argv=None) -> int:
     print(f"time: {frames['seconds_per_frame']:.3f} s/frame -> {frames['extrapolated_full_bake_minutes']:.1f} "
           f"min for {LIBRARY_FRAMES} frames (extrapolated)", flush=True)
     if args.bvh:
-        from aomitsuba.motion.bvh import bvh_to_motion, read_bvh
+        from aomitsuba.motion.bvh import read_bvh
+        from aomitsuba.motion.transfer import bvh_to_motion
         cmotion = bvh_to_motion(read_bvh(args.bvh))
         cframes = np.linspace(0, cmotion.n_frames - 1, 4).round().astype(int)
     else:

@@ -42,7 +42,8 @@ def test_agrees_with_independent_embree_on_synthetic_poses():
 @pytest.mark.skipif(not os.environ.get("AOMITSUBA_MOCAP_BVH"),
                     reason="set AOMITSUBA_MOCAP_BVH to a real mocap BVH (e.g. a CMU clip)")
 def test_agrees_with_independent_embree_on_real_mocap():
-    from aomitsuba.motion.bvh import bvh_to_motion, read_bvh
+    from aomitsuba.motion.bvh import read_bvh
+    from aomitsuba.motion.transfer import bvh_to_motion
     m = bvh_to_motion(read_bvh(os.environ["AOMITSUBA_MOCAP_BVH"]))
     name = os.environ.get("AOMITSUBA_MOCAP_CHARACTER", "procedural")
     frames = np.linspace(0, m.n_frames - 1, 4).round().astype(int)

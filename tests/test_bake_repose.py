@@ -9,7 +9,8 @@ from aomitsuba.bake.dataset import Dataset
 from aomitsuba.character import load_character
 from aomitsuba.character.skinning import skin
 from aomitsuba.motion import Motion
-from aomitsuba.motion.bvh import Bvh, bvh_to_motion
+from aomitsuba.motion.bvh import Bvh
+from aomitsuba.motion.transfer import bvh_to_motion
 from aomitsuba.motion.synth import synthesize
 from motion_cmu import cmu_bvh
 

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.motion.bvh import Bvh, bvh_to_motion, read_bvh, write_bvh
+from aomitsuba.motion.bvh import Bvh, read_bvh, write_bvh
+from aomitsuba.motion.transfer import bvh_to_motion
 from aomitsuba.motion.jointmap import CMU_JOINTS
 from motion_cmu import cmu_bvh, rig_name
 
@@ -165,7 +166,10 @@ def test_joint_map_files(tmp_path, fmt):
         m = bvh_to_motion(b, p)
     assert len(rec) == 1  # one warning lists every unmapped joint
     assert "j_lthumb" in str(rec[0].message) and "j_rthumb" in str(rec[0].message)
-    assert m.joints == tuple(n for n in CMU_JOINTS if "Thumb" not in n)
+    assert m.joints == CMU_JOINTS  # unmapped thumbs: identity deltas, they turn with the hand
+    thumbs = [CMU_JOINTS.index(n) for n in ("LThumb", "RThumb")]
+    assert np.allclose(m.rotations[:, thumbs], np.eye(3))
+    assert np.isnan(m.rest_directions[thumbs]).all()
     ref = bvh_to_motion(cmu_bvh())
     assert m.leg_length == ref.leg_length
 

@@ -129,7 +129,8 @@ def test_cli_synth_info_import(tmp_path):
     assert p.returncode == 0, p.stderr
     info = json.loads(p.stdout)
     assert info == {"frames": 200, "fps": 30.0, "classes": {"reach": 100, "walk": 100},
-                    "joints": list(synthesize(frames=5).joints)}
+                    "joints": list(synthesize(frames=5).joints),
+                    "source": "synth seed=3 classes=walk,reach"}
     p = _cli("info", str(out))
     assert p.returncode == 0 and "walk" in p.stdout
     # import: a BVH written by the library, with a label; bad input -> one line, exit 1.

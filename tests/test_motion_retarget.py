@@ -4,7 +4,8 @@ import pytest
 from aomitsuba.character.kinematics import forward_kinematics
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.motion import Motion
-from aomitsuba.motion.bvh import Y_UP_TO_Z_UP, Bvh, bvh_to_motion
+from aomitsuba.motion.bvh import Y_UP_TO_Z_UP, Bvh
+from aomitsuba.motion.transfer import bvh_to_motion
 from aomitsuba.motion.jointmap import LIMB_BONES
 from aomitsuba.motion.retarget import leg_length, local_rotations, root_translation, tpose_rotations
 from aomitsuba.motion.rotation import axis_rotation, minimal_rotation
@@ -70,6 +71,9 @@ def test_rest_directions_of_a_tpose_bvh_are_the_rig_bone_directions(character):
     m = bvh_to_motion(_true_tpose_bvh(character))
     tpose = tpose_rotations(character)
     for name, d in zip(m.joints, m.rest_directions):
+        if name not in character.skeleton.names:  # not in the BVH either: padded, undefined
+            assert np.isnan(d).all(), name
+            continue
         if name == "Hips" or (character.name == "test-cmu" and name in ("Spine1", "LeftHand",
                                                                      "RightHand")):
             assert np.isnan(d).all(), name  # root; zero-length bones in the CMU offsets

@@ -14,7 +14,8 @@ from ..errors import AomitsubaError
 dataset_app = typer.Typer(no_args_is_help=True, help="Inspect and export baked AO datasets.")
 
 CHARACTER_HELP = "makehuman (needs `aomitsuba assets fetch`) or procedural (built in)"
-MOTION_HELP = "a .npz motion, a .bvh clip, or synth[:FRAMES[:SEED]] (the synthetic library)"
+MOTION_HELP = ("a .npz motion, a .bvh clip, synth[:FRAMES[:SEED]] (the synthetic library) or "
+               "cmu[:FPS] (the shipped CMU real-motion library)")
 
 
 def bake_command(

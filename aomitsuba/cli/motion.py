@@ -1,4 +1,4 @@
-"""CLI commands of the motion stage: `aomitsuba motion synth|import|info`."""
+"""CLI commands of the motion stage: `aomitsuba motion synth|mocap|cmu|import|info`."""
 
 from __future__ import annotations
 
@@ -37,27 +37,53 @@ def mocap(out: Path = typer.Option(..., "--out", help="motion file to write (.np
     _summary(motion, out)
 
 
+@motion_app.command("cmu")
+def cmu(out: Path = typer.Option(..., "--out", help="motion file to write (.npz)"),
+        subjects: str = typer.Option(None, help="comma-separated CMU subjects (1,3,5,6,7); default all"),
+        clips: str = typer.Option(None, help="comma-separated clips, e.g. 005_02,007_03; default all"),
+        fps: float = typer.Option(30.0, help="resample each clip to about this rate (<= 30)")):
+    """Write the shipped CMU real-motion library (50 clips), one sequence per clip, labelled class:sSUBJECT."""
+    from ..motion.cmu import CREDIT, cmu_library
+    motion = cmu_library(subjects, clips, fps)
+    motion.save(out)
+    _summary(motion, out)
+    typer.echo(CREDIT)
+
+
 @motion_app.command("import")
 def import_bvh(bvh: Path = typer.Argument(..., help="BVH file, or a DeepMimic clip (JSON)"),
                out: Path = typer.Option(..., "--out", help="motion file to write (.npz)"),
                character: str = typer.Option(None, help="check the motion drives this character "
                                                         "(makehuman or procedural)"),
                joint_map: Path = typer.Option(None, "--joint-map",
-                                              help="JSON/TOML {bvh_name: rig_name} for non-CMU names"),
+                                              help="JSON/TOML {bvh_name: rig_name} for names the "
+                                                   "built-in maps (CMU, Character Creator) lack"),
+               tpose: str = typer.Option(None, "--tpose", metavar="FILE.bvh[:FRAME]",
+                                         help="T-pose reference frame of this skeleton (default: "
+                                              "built-in for Character Creator, else the zero pose)"),
+               keep_tpose: bool = typer.Option(False, "--keep-tpose",
+                                               help="keep leading frames that are the T-pose itself"),
                label: str = typer.Option("mocap", help="motion class of every frame")):
     """Convert a BVH file (or a DeepMimic clip, told apart by its leading "{") to a motion."""
     import numpy as np
 
-    from ..motion.bvh import bvh_to_motion, read_bvh
+    from ..motion.bvh import read_bvh
     from ..motion.deepmimic import read_deepmimic
+    from ..motion.transfer import bvh_to_motion, leading_tpose_frames
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         if _is_json(bvh):
-            if joint_map is not None:
-                raise AomitsubaError(f"{bvh}: a DeepMimic clip has fixed joints; drop --joint-map")
+            if joint_map is not None or tpose is not None:
+                raise AomitsubaError(f"{bvh}: a DeepMimic clip has fixed joints and T-pose; "
+                                     "drop --joint-map/--tpose")
             motion = read_deepmimic(bvh, label)
         else:
-            motion = bvh_to_motion(read_bvh(bvh), joint_map, label=label)
+            motion = bvh_to_motion(read_bvh(bvh), joint_map, label=label,
+                                   tpose="auto" if tpose is None else tpose)
+            skip = 0 if keep_tpose else leading_tpose_frames(motion)
+            if 0 < skip < motion.n_frames:  # a clip that is all T-pose stays as it is
+                typer.echo(f"dropped {skip} leading T-pose frame(s) (--keep-tpose keeps them)", err=True)
+                motion = motion.subset(slice(skip, None))
     for w in caught:
         typer.echo(f"aomitsuba: warning: {w.message}", err=True)
     if character is not None:
@@ -75,14 +101,17 @@ def import_bvh(bvh: Path = typer.Argument(..., help="BVH file, or a DeepMimic cl
 
 
 @motion_app.command("info")
-def info(motion_file: Path = typer.Argument(..., help="motion file (.npz)"),
+def info(motion_file: Path = typer.Argument(..., help="motion file (.npz) or BVH file"),
          as_json: bool = typer.Option(False, "--json", help="print JSON")):
-    """Describe a motion file."""
+    """Describe a motion file, or how a BVH file imports (naming, joint map, T-pose reference)."""
+    if motion_file.suffix.lower() == ".bvh":
+        return _bvh_info(motion_file, as_json)
     from ..motion import Motion
     motion = Motion.load(motion_file)
     if as_json:
         typer.echo(json.dumps({"frames": motion.n_frames, "fps": float(motion.fps),
-                               "classes": motion.classes(), "joints": list(motion.joints)}))
+                               "classes": motion.classes(), "joints": list(motion.joints),
+                               "source": motion.source}))
         return
     from rich.console import Console
     from rich.table import Table
@@ -96,6 +125,36 @@ def info(motion_file: Path = typer.Argument(..., help="motion file (.npz)"),
     console.print(table)
     console.print(f"{motion.n_frames} frames at {motion.fps:g} fps, {len(motion.joints)} joints, "
                   f"leg length {motion.leg_length:g}, source: {motion.source}")
+
+
+def _bvh_info(path: Path, as_json: bool) -> None:
+    from ..motion.bvh import read_bvh
+    from ..motion.jointmap import naming_of
+    from ..motion.transfer import BUILTIN_TPOSES, resolve_mapping
+    bvh = read_bvh(path)
+    mapping, what = resolve_mapping(bvh)
+    naming = naming_of(bvh.names)
+    ignored = [n for n in bvh.names if n not in mapping]
+    tpose = BUILTIN_TPOSES[naming][1] if naming in BUILTIN_TPOSES else "the zero pose (all channels 0)"
+    data = {"frames": bvh.n_frames, "fps": 1.0 / bvh.frame_time, "joints": len(bvh.names),
+            "root": bvh.names[0], "naming": naming, "joint_map": what, "mapped": mapping,
+            "ignored": ignored, "tpose": tpose}
+    if as_json:
+        typer.echo(json.dumps(data))
+        return
+    from rich.console import Console
+    from rich.table import Table
+    table = Table(title=f"{path}: {what}")
+    table.add_column("BVH joint")
+    table.add_column("canonical joint")
+    for src, dst in mapping.items():
+        table.add_row(src, dst)
+    console = Console()
+    console.print(table)
+    console.print(f"{bvh.n_frames} frames at {1.0 / bvh.frame_time:g} fps, {len(bvh.names)} joints "
+                  f"(root {bvh.names[0]}); {len(mapping)} mapped, {len(ignored)} ignored "
+                  f"(helpers and joints without a canonical bone: {', '.join(ignored)}); "
+                  f"T-pose reference: {tpose}")
 
 
 def _is_json(path: Path) -> bool:

@@ -1,4 +1,4 @@
-"""BVH motion capture files: reader, writer, and conversion to a canonical :class:`Motion`.
+"""BVH motion capture files: reader and writer (conversion to a Motion: :mod:`.transfer`).
 
 A BVH holds a joint hierarchy (``ROOT``/``JOINT``/``End Site`` with ``OFFSET`` and
 ``CHANNELS``) and a ``MOTION`` block (``Frames:``, ``Frame Time:``, one line of channel
@@ -11,7 +11,6 @@ transform is ``T(offset + position channels) @ R``; its global rotation is
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,9 +18,6 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
-from . import Motion
-from .jointmap import BONE_CHILD, CMU_JOINTS, CMU_PARENTS, ancestor_in, check_joint_map, \
-    default_joint_map, load_joint_map
 from .rotation import axis_rotation
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
@@ -332,139 +328,3 @@ def write_bvh(bvh: Bvh, path) -> None:
     out += [" ".join(map(repr, row)) for row in bvh.frames.tolist()]
     with atomic_path(path) as tmp, open(tmp, "w") as fh:
         fh.write("\n".join(out) + "\n")
-
-
-# ---------------------------------------------------------------------------------- conversion
-
-def bvh_leg_length(bvh: Bvh, joint_map: dict[str, str]) -> float:
-    """Hip-to-ankle length in file units: the offsets along the chain from the joint mapped to
-    LeftUpLeg down to the one mapped to LeftFoot (or the right side when the left is absent)."""
-    inverse = {dst: src for src, dst in joint_map.items()}
-    for side in ("Left", "Right"):
-        top, foot = inverse.get(f"{side}UpLeg"), inverse.get(f"{side}Foot")
-        if top is None or foot is None:
-            continue
-        j, t, length = bvh.names.index(foot), bvh.names.index(top), 0.0
-        while j != t:
-            if j < 0:
-                raise file_error(bvh.path, f"{foot!r} is not below {top!r} in the hierarchy")
-            length += float(np.linalg.norm(bvh.offsets[j]))
-            j = int(bvh.parents[j])
-        if length > 0:
-            return length
-    raise file_error(bvh.path, "cannot measure the leg (no LeftUpLeg/LeftFoot or RightUpLeg/"
-                               "RightFoot joints); pass leg_length")
-
-
-def bvh_rest_directions(bvh: Bvh, joint_map: dict[str, str]) -> dict[str, np.ndarray]:
-    """{canonical name: [3] unit direction, Z up} of each mapped joint's bone in the zero pose.
-
-    A joint's bone runs from it to one child, whose ``OFFSET`` (turned by the joint's own
-    rotation only) gives the direction: the BVH child on the way to the joint mapped to the
-    canonical :data:`~aomitsuba.motion.jointmap.BONE_CHILD` (Spine1 -> Neck, a hand -> its
-    finger base, else the only canonical child); failing that, the joint's only child or
-    End Site. Undefined (left out), so retargeting keeps the rig's T-pose direction: the
-    root (its children diverge), joints with several children and no mapped chain child,
-    and zero-length bones (CMU's Spine1 -> Neck, Hand -> FingerBase).
-    """
-    bvh_of = {dst: bvh.names.index(src) for src, dst in joint_map.items()}
-    children = {j: [k for k, p in enumerate(bvh.parents) if p == j] for j in range(len(bvh.names))}
-    scale = max(float(np.abs(bvh.offsets).max(initial=0.0)), 1e-300)
-    out = {}
-    for name, j in bvh_of.items():
-        if bvh.parents[j] < 0 or CMU_PARENTS[CMU_JOINTS.index(name)] < 0:
-            continue
-        offset = None
-        target = bvh_of.get(BONE_CHILD[name])
-        while target is not None and target >= 0 and bvh.parents[target] != j:
-            target = int(bvh.parents[target])
-        if target is not None and target >= 0:
-            offset = bvh.offsets[target]
-        else:
-            ends = [bvh.offsets[k] for k in children[j]] + (
-                [bvh.end_sites[j]] if j in bvh.end_sites else [])
-            if len(ends) == 1:
-                offset = ends[0]
-        if offset is None or np.linalg.norm(offset) <= 1e-6 * scale:
-            continue
-        out[name] = Y_UP_TO_Z_UP @ (offset / np.linalg.norm(offset))
-    return out
-
-
-def bvh_to_motion(bvh: Bvh, joint_map=None, label: str = "mocap", source: str | None = None,
-                  leg_length: float | None = None) -> Motion:
-    """Convert a BVH to a canonical :class:`Motion`.
-
-    Per frame, each mapped joint's global rotation relative to the all-zero pose,
-    ``B_j = B_parent @ R_j``, is taken to Z up, ``G_j = C @ B_j @ C.T`` with
-    ``C: (x, y, z) -> (x, -z, y)``, and stored as the delta from its nearest canonical
-    ancestor present in the motion, ``G_anc^-1 @ G_j``, so composing down the canonical
-    hierarchy reproduces every mapped joint's global rotation exactly, even when the
-    BVH has extra joints in between. Each joint's bone direction in the zero pose goes to
-    ``rest_directions`` (see :func:`bvh_rest_directions`; NaN where undefined), so
-    retargeting poses the rig's bones along the mocap's even where the zero pose is not
-    the rig's T-pose.
-
-    Root translation: the Hips position relative to the standing zero pose, i.e. the zero
-    pose lifted so its lowest joint or end site is at height 0 (a CMU file's zero pose has
-    the Hips at the origin, in the floor), in file units and Z up; ``leg_length`` is the
-    file's own hip-to-ankle length in the same units, so retargeting scales it right.
-
-    Args:
-        bvh: the file content.
-        joint_map: None (CMU MotionBuilder names, ``LeftHandIndex1 -> LeftHandFinger1``),
-            a {bvh_name: canonical_name} dict, or the path of a JSON/TOML joint map file.
-        label: the class of every frame.
-        source: recorded in the motion (default: the BVH's path).
-        leg_length: override the measured hip-to-ankle length (file units).
-    Returns:
-        A Motion with the mapped joints in canonical order; warns once listing BVH joints
-        that the map leaves out.
-    """
-    if joint_map is None:
-        mapping, where = default_joint_map(bvh.names), None
-    elif isinstance(joint_map, dict):
-        where = "joint map"
-        mapping = check_joint_map(joint_map, where)
-    else:
-        where = joint_map
-        mapping = load_joint_map(joint_map)
-    if where is not None:
-        missing = [s for s in mapping if s not in bvh.names]
-        if missing:
-            raise file_error(where, f"joint{'s' if len(missing) > 1 else ''} "
-                                    f"{', '.join(map(repr, missing))} not in {bvh.path}")
-    unmapped = [n for n in bvh.names if n not in mapping]
-    if unmapped:
-        warnings.warn(f"{bvh.path}: {len(unmapped)} BVH joint(s) not mapped to the rig, their "
-                      f"rotations pass to the mapped joints below them: {', '.join(unmapped)}",
-                      stacklevel=2)
-    if not mapping:
-        raise file_error(bvh.path, "no joint maps onto the rig (wrong naming scheme? "
-                                   "use a joint map)")
-
-    g_rot, g_pos = bvh.global_transforms()
-    c = Y_UP_TO_Z_UP
-    bvh_of = {dst: bvh.names.index(src) for src, dst in mapping.items()}
-    present = [k for k, name in enumerate(CMU_JOINTS) if name in bvh_of]
-    glob = {k: c @ g_rot[:, bvh_of[CMU_JOINTS[k]]] @ c.T for k in present}
-    rotations = np.empty((bvh.n_frames, len(present), 3, 3))
-    for i, k in enumerate(present):
-        anc = ancestor_in(CMU_PARENTS, k, lambda a: a in glob)
-        rotations[:, i] = glob[k] if anc < 0 else np.swapaxes(glob[anc], -1, -2) @ glob[k]
-
-    if "Hips" in bvh_of:
-        h = bvh_of["Hips"]
-        rest = bvh.rest_points()
-        standing = rest[h] - np.array([0.0, rest[:, 1].min(), 0.0])
-        root_translation = (g_pos[:, h] - standing) @ c.T
-    else:
-        root_translation = np.zeros((bvh.n_frames, 3))
-    if leg_length is None:
-        leg_length = bvh_leg_length(bvh, mapping)
-    directions = bvh_rest_directions(bvh, mapping)
-    rest = np.array([directions.get(CMU_JOINTS[k], np.full(3, np.nan)) for k in present])
-    f = bvh.n_frames
-    return Motion(tuple(CMU_JOINTS[k] for k in present), rotations, root_translation,
-                  1.0 / bvh.frame_time, np.full(f, label), np.zeros(f, np.int32),
-                  np.arange(f, dtype=np.int32), source or bvh.path, float(leg_length), rest)

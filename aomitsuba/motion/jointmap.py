@@ -59,9 +59,36 @@ LIMB_BONES = tuple(f"{side}{bone}" for side in ("Left", "Right")
 # BVH names that differ from the canonical (rig) names.
 BVH_RENAMES = {"LeftHandIndex1": "LeftHandFinger1", "RightHandIndex1": "RightHandFinger1"}
 
+# Character Creator / iClone names (``CC_Base_*``, e.g. the CMU clips of ``motion cmu``) of the
+# main chain. Everything else is left out on purpose: the twist and share bones are leaf
+# helpers (no main-chain joint below them), and face, toes and fingers 2-3 have no canonical
+# joint; CC_Base_Pelvis (between the hip and the thighs) does not rotate in these files. The
+# middle finger stands for the canonical finger bone (the rigs have one bone per hand).
+_CC_SIDED = {"Thigh": "UpLeg", "Calf": "Leg", "Foot": "Foot", "ToeBase": "ToeBase",
+             "Clavicle": "Shoulder", "Upperarm": "Arm", "Forearm": "ForeArm", "Hand": "Hand",
+             "Mid1": "HandFinger1"}
+CHARACTER_CREATOR_MAP = {
+    "CC_Base_Hip": "Hips", "CC_Base_Waist": "LowerBack", "CC_Base_Spine01": "Spine",
+    "CC_Base_Spine02": "Spine1", "CC_Base_NeckTwist01": "Neck", "CC_Base_NeckTwist02": "Neck1",
+    "CC_Base_Head": "Head", "CC_Base_L_Thumb1": "LThumb", "CC_Base_R_Thumb1": "RThumb",
+    **{f"CC_Base_{s}_{cc}": f"{side}{canon}" for s, side in (("L", "Left"), ("R", "Right"))
+       for cc, canon in _CC_SIDED.items()},
+}
+NAMINGS = ("cmu-motionbuilder", "character-creator")
+
+
+def naming_of(bvh_names) -> str:
+    """The built-in naming scheme of a BVH's joints: "character-creator" when it has
+    ``CC_Base_Hip``, else "cmu-motionbuilder" (see :data:`NAMINGS`)."""
+    return "character-creator" if "CC_Base_Hip" in bvh_names else "cmu-motionbuilder"
+
 
 def default_joint_map(bvh_names) -> dict[str, str]:
-    """{bvh_name: canonical_name} for the BVH joints that have CMU MotionBuilder names."""
+    """{bvh_name: canonical_name} for the BVH joints that the built-in map of their naming
+    scheme (:func:`naming_of`) knows: CMU MotionBuilder or Character Creator names."""
+    bvh_names = tuple(bvh_names)
+    if naming_of(bvh_names) == "character-creator":
+        return {n: CHARACTER_CREATOR_MAP[n] for n in bvh_names if n in CHARACTER_CREATOR_MAP}
     out = {}
     for name in bvh_names:
         target = BVH_RENAMES.get(name, name)
