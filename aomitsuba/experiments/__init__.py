@@ -1,0 +1,1 @@
+"""Experiments behind the committed reports: library code that ``scripts/`` wrap with argparse."""
