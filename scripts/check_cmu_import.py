@@ -9,7 +9,8 @@ and the BVH joint's turn from the T-pose reference, both relative to the head. P
 (skin and mocap turn from the same one), so hands and feet, which have no limb correction,
 are also checked for *direction* against the mocap bone: bound 20 degrees (MakeHuman's and
 the CC skeleton's T-poses differ there by ~10 degrees by design; the zero pose as reference
-gives ~100). Writes OUT.json and OUT.md.
+gives ~100). Writes OUT.json, OUT.md and OUT.png (previews of frames of four clips, posed as
+`aomitsuba preview` does, for a person to look at).
 """
 
 import argparse
@@ -28,6 +29,7 @@ ap.add_argument("--out", type=Path, default=Path("reports/cmu_import"))
 ap.add_argument("--frames", type=int, default=24)
 ap.add_argument("--character", default="makehuman")
 args = ap.parse_args()
+PREVIEW = ("001_08.bvh", "007_05.bvh", "005_04.bvh", "006_02.bvh")
 
 t0 = time.perf_counter()
 character = load_character(args.character)
@@ -64,5 +66,24 @@ lines = ["# CMU import: the limb check on the raw clips", "",
          "|---|---:|---:|---|---:|"]
 lines += [f"| {n} | {r['median']:.2f} | {r['max']:.2f} | {r['worst_limb']} | {r['direction']['max']:.1f} |"
           for n, r in clips.items()]
+lines += ["", f"![MakeHuman posed by frames of {', '.join(PREVIEW)}]({args.out.name}.png)", ""]
 args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+
+# Previews: four frames from each of four clips (climb, walk, dance, dribble) in one picture.
+from aomitsuba.character.preview import framing_camera, render_preview  # noqa: E402
+from aomitsuba.character.skinning import skin  # noqa: E402
+from aomitsuba.motion.bvh import read_bvh  # noqa: E402
+from aomitsuba.motion.transfer import bvh_to_motion  # noqa: E402
+from aomitsuba.validate.raster import Rasterizer  # noqa: E402
+from aomitsuba.validate.srgb import write_png  # noqa: E402
+
+tiles = []
+with Rasterizer(192, 256, backend="pyrender") as r:
+    for name in PREVIEW:
+        frames = clips[name]["frames"][2::6][:4]
+        verts, normals = skin(character, bvh_to_motion(read_bvh(args.src / name)), frames)
+        row = [render_preview(r, v, n, character.faces, framing_camera(v, 192, 256))
+               for v, n in zip(verts, normals)]
+        tiles.append(np.concatenate(row, axis=1))
+write_png(args.out.with_suffix(".png"), np.concatenate(tiles, axis=0))
 print(f"{'PASS' if summary['passed'] else 'FAIL'}: wrote {args.out}.json/.md")
