@@ -222,3 +222,16 @@ def test_rrr_ignores_directions_along_which_the_poses_barely_vary():
     m = ClusteredAO(n_clusters=1, n_dims=1, ridge=0.0, reduction="rrr", y_margin=None).fit(x, ao)
     np.testing.assert_allclose(np.abs(m.pca_components_[0, 0]), [1, 0, 0], atol=0.05)
     assert np.abs(m.coef_).max() < 10
+
+
+def test_nearest_cluster_of_a_fitted_model_is_the_unblended_refit():
+    """NearestClusterAO.of(fitted) predicts what NearestClusterAO fitted alike predicts."""
+    from aomitsuba.model import ClusteredAO, NearestClusterAO
+    from model_data import smooth
+    x, ao, seq = smooth(f=300, v=30)
+    m = ClusteredAO(n_clusters=3, n_dims=2).fit(x, ao, groups=seq)
+    near = NearestClusterAO.of(m)
+    assert near.n_blend == 1 and m.n_blend != 1
+    ref = NearestClusterAO(n_clusters=3, n_dims=2).fit(x, ao, groups=seq)
+    assert np.allclose(near.predict(x), ref.predict(x), atol=1e-6)
+    assert not np.allclose(near.predict(x), m.predict(x), atol=1e-4)

@@ -39,14 +39,14 @@ PAPER = {(5, 5): (0.011, 4.5), (5, 10): (0.008, 8.1), (5, 15): (0.007, 11.6),
          (15, 5): (0.008, 13.1), (15, 10): (0.006, 23.9), (15, 15): (0.005, 34.7)}
 
 
-def methods(regions, grid=GRID, regional_grid=((5, 5), (10, 10), (15, 10))):
-    """[(name, clusters, dims, estimator)] of one fold: the paper's grid (MLS) and its nearest-
-    cluster twins, the regional model at ``regional_grid`` (needs ``regions`` [V]), baselines."""
+def methods(regions, grid=GRID, regional_grid=((5, 5),)):
+    """[(name, clusters, dims, estimator)] of one fold: the paper's grid (MLS), the regional
+    model at ``regional_grid`` (needs ``regions`` [V]), baselines. Each fitted clustered model
+    is also scored without blending ("nearest-cluster", :meth:`NearestClusterAO.of`)."""
     out = [("static", None, None, StaticAO()), ("global-linear", None, None, GlobalLinearAO())]
     for k in grid:
         for d in grid:
             out.append(("clustered", k, d, ClusteredAO(n_clusters=k, n_dims=d)))
-            out.append(("nearest-cluster", k, d, NearestClusterAO(n_clusters=k, n_dims=d)))
     if regions is not None:
         out += [("regional", k, d, RegionalAO(regions, n_clusters=k, n_dims=d)) for k, d in regional_grid]
     return out
@@ -79,6 +79,7 @@ def run(train_path, test_path, mocap_path=None, grid=GRID, min_test_spp: int = 4
     subjects = sorted(int(s) for s in set(ste_))
     regions = dataset_regions(mtr, train_path, atr.shape[1])
     names = [(n, k, d) for n, k, d, _ in methods(regions, grid)]
+    names += [("nearest-cluster", k, d) for n, k, d in names if n == "clustered"]
     errors = {key: np.full(len(ate), np.nan) for key in names}  # [test frames] per method
     info = {key: {"bytes": None, "fit_seconds": []} for key in names}
     for s in subjects:
@@ -91,6 +92,11 @@ def run(train_path, test_path, mocap_path=None, grid=GRID, min_test_spp: int = 4
             info[(name, k, d)]["bytes"] = model_bytes(est)
             errors[(name, k, d)][te] = _frame_errors(est, xte[te], ate[te])
             log(f"  {name}({k},{d}): {errors[(name, k, d)][te].mean():.4f}")
+            if name == "clustered":
+                near = NearestClusterAO.of(est)
+                info[("nearest-cluster", k, d)]["fit_seconds"].append(0.0)  # the same fit
+                info[("nearest-cluster", k, d)]["bytes"] = model_bytes(near)
+                errors[("nearest-cluster", k, d)][te] = _frame_errors(near, xte[te], ate[te])
     classes = sorted({label_class(c) for c in lte})
     cls = np.array([label_class(c) for c in lte])
     rows = []
@@ -124,8 +130,11 @@ def _score_mocap(xtr, atr, seq, mtr, mocap_path, regions, grid, min_spp, log) ->
            "gt_noise": float(np.sqrt(2 / np.pi) * np.nanmean(sm)), "rows": []}
     for name, k, d, est in methods(regions, grid):
         est.fit(xtr, atr, groups=seq)
-        e = _frame_errors(est, xm, am)
-        out["rows"].append({"method": name, "clusters": k, "dims": d, "mean_abs_error": float(e.mean()),
-                            "per_clip": {c: float(e[lm == c].mean()) for c in dict.fromkeys(lm)}})
-        log(f"  mocap {name}({k},{d}): {e.mean():.4f}")
+        for label, model in ((name, est),) + ((("nearest-cluster", NearestClusterAO.of(est)),)
+                                              if name == "clustered" else ()):
+            e = _frame_errors(model, xm, am)
+            out["rows"].append({"method": label, "clusters": k, "dims": d,
+                                "mean_abs_error": float(e.mean()),
+                                "per_clip": {c: float(e[lm == c].mean()) for c in dict.fromkeys(lm)}})
+            log(f"  mocap {label}({k},{d}): {e.mean():.4f}")
     return out

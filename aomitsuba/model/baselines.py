@@ -62,6 +62,15 @@ class NearestClusterAO(ClusteredAO):
         self.feature_scaling = feature_scaling
         self.reduction = reduction
 
+    @classmethod
+    def of(cls, model: ClusteredAO) -> "NearestClusterAO":
+        """The fitted ``model``'s clusters, PCA and fits without blending (no refit): its
+        parameters but ``n_blend``, and a copy of its fitted state."""
+        names = cls._get_param_names()
+        out = cls(**{k: v for k, v in model.get_params().items() if k in names and k != "n_blend"})
+        out.__dict__.update({k: v for k, v in vars(model).items() if k.endswith("_")})
+        return out
+
     def _check_params(self, n_frames: int) -> None:
         if self.n_blend != 1:
             raise AomitsubaError(f"NearestClusterAO blends nothing: n_blend must be 1, got {self.n_blend!r}")
