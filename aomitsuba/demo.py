@@ -1,9 +1,15 @@
-"""The main job: the whole pipeline on the embedded default, in minutes.
+"""The main job: the whole pipeline on the embedded default and real motion, in minutes.
 
-synthesize -> bake -> fit (automatic selection) -> export (.aoz, .glb, .glsl) -> validate.
-MakeHuman when its CC0 assets can be fetched, the procedural character otherwise. Sizes are
-chosen so the run takes a few minutes on 2 cores; the numbers it prints are real but come from
-a small library (for the committed figures see ``reports/``).
+real motion (the shipped CMU library) -> bake -> fit (automatic selection) -> export (.aoz,
+.glb, .glsl) -> validate on a subject the model never saw. MakeHuman when its CC0 assets can
+be fetched, the procedural character otherwise. The subset (the walking clips of subjects 3, 5,
+6 and 7 at 10 fps; subject 3, walking on uneven terrain, held out) keeps the run within a few
+minutes on 2 cores; its numbers are real but come from a small library (for the committed
+figures see ``reports/``).
+
+The ``--auto`` budget is relative, so it means the same whatever the data: the model's own
+cross-validated error at most half of the static baseline's on the same folds (the
+``static_ratio`` threshold of validation), the training GT's noise added in quadrature to both.
 """
 
 from __future__ import annotations
@@ -22,10 +28,12 @@ from .errors import AomitsubaError
 class DemoPlan:
     """Sizes of a demo run."""
 
-    frames: int = 1200          # synthetic library frames (five classes, ~8 sequences each)
+    cls: str = "walk"           # the CMU clips of this motion class
+    subjects: tuple = (3, 5, 6, 7)
+    hold_out: str = "*:s3"      # labels of the test subject (validation, never trained on)
+    fps: float = 10.0
     spp: int = 128              # training bake
-    test_fraction: float = 0.25  # sequences held out (per class) for validation
-    model_error: float = 0.02   # --auto budget for the model's own mean abs error (see run_demo)
+    static_share: float = 0.5   # --auto budget: model CV error <= this x static's (see above)
     grid_clusters: tuple = (2, 5, 10)
     grid_dims: tuple = (2, 5, 10)
 
@@ -48,6 +56,18 @@ def gt_noise_mae(std_error: np.ndarray) -> float:
     return float(np.sqrt(2 / np.pi) * np.mean(std_error, dtype=np.float64))
 
 
+def static_cv_error(x, ao, sequence, labels, n_folds: int = 3) -> float:
+    """Static AO's mean abs error over :func:`~aomitsuba.model.select.cv_folds` (the folds
+    ``select_model`` scores its candidates on)."""
+    from .model import StaticAO
+    from .model.select import cv_folds
+    total = 0.0
+    for tr, te in cv_folds(sequence, labels, n_folds):
+        m = StaticAO().fit(x[tr], ao[tr])
+        total += float(np.abs(m.predict(x[te]).astype(np.float64) - ao[te]).sum())
+    return total / ao.size
+
+
 def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(),
              data: Path = Path("data/demo"), browser: bool = True) -> Path:
     """Run every stage; returns the path of report.html."""
@@ -59,10 +79,11 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     from .model.data import training_meta
     from .model.io import model_bytes, save_model
     from .model.select import select_model
-    from .motion.synth import synthesize
+    from .motion.cmu import CREDIT, cmu_library, library_clips
     from .validate.inputs import load_inputs
     from .validate.report import Settings, run_validation
-    from .validate.stability import holdout_split
+    from .validate.stability import label_holdout
+    from .validate.thresholds import REAL_MOTION_THRESHOLDS, load_thresholds
 
     console = Console(stderr=True)
     t_start = time.perf_counter()
@@ -76,12 +97,16 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     step(1, "character and motion")
     name = pick_character(console, character)
     char = load_character(name)
-    motion = synthesize(frames=plan.frames, seed=0)
+    clips = [c["file"] for c in library_clips()
+             if c["class"] == plan.cls and c["subject"] in plan.subjects]
+    motion = cmu_library(plan.subjects, clips, plan.fps)
     console.print(f"{name}: {char.n_vertices:,} vertices, {len(char.faces):,} triangles; "
-                  f"synthetic library {motion.n_frames} frames {motion.classes()}")
+                  f"real motion: {len(clips)} CMU clips ({plan.cls}), {motion.n_frames} frames at "
+                  f"{motion.fps:g} fps {motion.classes()}; test subject {plan.hold_out}")
+    console.print(f"[dim]{CREDIT}[/]")
 
     step(2, f"bake ground truth ({plan.spp} spp, Mitsuba)")
-    ds_path = data / f"{name}-{plan.frames}f-{plan.spp}spp.zarr"
+    ds_path = data / f"{name}-cmu-{plan.cls}-{plan.fps:g}fps-{plan.spp}spp.zarr"
     with console.status("baking") as status:
         def progress(p):
             s = max(p.seconds, 1e-9)
@@ -94,16 +119,19 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     step(3, "fit: smallest model within the error budget")
     ds = Dataset.open(ds_path)
     labels, sequence = ds.labels, ds.sequence  # each property reads the store: read once
-    test = holdout_split(labels, sequence, plan.test_fraction)
+    test = label_holdout(labels, (plan.hold_out,))
     train = ~test
-    # CV scores against the noisy training GT: independent errors add in quadrature, so a model
-    # error e shows up as about sqrt(e^2 + noise^2).
-    noise = gt_noise_mae(ds.std_error[train])
-    budget = float(np.hypot(plan.model_error, noise))
-    console.print(f"training GT noise {noise:.4f} (mean abs, from the bake's standard errors); "
-                  f"budget: model error {plan.model_error} -> {budget:.4f} cross-validated mean abs error")
-    t0 = time.perf_counter()
     x, ao = ds.features[train], ds.ao[train]
+    # CV scores against the noisy training GT: independent errors add in quadrature, so a model
+    # error e shows up as about sqrt(e^2 + noise^2); the budget is static's share on the same folds.
+    noise = gt_noise_mae(ds.std_error[train])
+    static_cv = static_cv_error(x, ao, sequence[train], labels[train])
+    model_error = plan.static_share * float(np.sqrt(max(static_cv ** 2 - noise ** 2, 0.0)))
+    budget = float(np.hypot(model_error, noise))
+    console.print(f"training GT noise {noise:.4f} (mean abs, from the bake's standard errors); static "
+                  f"AO cross-validated {static_cv:.4f}; budget: model error {plan.static_share:g} x "
+                  f"static = {model_error:.4f} -> {budget:.4f} cross-validated mean abs error")
+    t0 = time.perf_counter()
     sel = select_model(x, ao, sequence[train], budget, labels=labels[train],
                        clusters=plan.grid_clusters, dims=plan.grid_dims)
     for row in sel.table:
@@ -118,9 +146,12 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
                       f"the most accurate, K={best['clusters']} D={best['dims']}[/]")
         model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"])
         model.fit(x, ao, groups=sequence[train])
+    else:
+        console.print(f"budget met by K={sel.best['clusters']} D={sel.best['dims']} "
+                      f"(CV {sel.best['cv_mean_abs_error']:.4f} <= {budget:.4f})")
     model.meta_ = training_meta(ds_path, ds.attrs, ds.attrs["n_vertices"], train.sum(),
                                 time.perf_counter() - t0,
-                                f"holdout_split(test_fraction={plan.test_fraction}): training sequences")
+                                f"label_holdout({plan.hold_out!r}): the other subjects' sequences")
     model_path = out / "model.npz"
     save_model(model, model_path)
     console.print(f"{model_path}: K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1}, "
@@ -133,13 +164,16 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
             console.print(f"  {path}: {size:,} bytes ({size / res.n_vertices:.1f} B/vertex)")
 
     step(5, "validate: images, metrics, stability")
-    settings = Settings(test_fraction=plan.test_fraction, image_frames=2, ref_frames=8,
+    settings = Settings(hold_out=(plan.hold_out,), image_frames=2, ref_frames=8,
                         image_scale=0.75, cameras=("front", "armpit", "knee"),
                         bake_spps=(16, 64, 256), noise_spps=(64, 256, 1024), noise_frames=60,
                         grid_clusters=plan.grid_clusters, grid_dims=plan.grid_dims,
                         tiny_multiples=(1, 2, 4), timing_repeats=2, browser=browser)
     inputs = load_inputs(model_path, ds_path, name, work=out / "_work")
-    metrics = run_validation(inputs, out, settings, command="aomitsuba demo")
+    limits = load_thresholds(REAL_MOTION_THRESHOLDS)
+    console.print(f"thresholds: {REAL_MOTION_THRESHOLDS.name} (absolute limits from the real-motion "
+                  "protocol's own figures, relative ones unchanged)")
+    metrics = run_validation(inputs, out, settings, limits, command="aomitsuba demo")
 
     step(6, "done")
     report = out / "report.html"

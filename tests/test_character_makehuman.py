@@ -14,15 +14,6 @@ from aomitsuba.character.skinning import skin_local
 from aomitsuba.errors import AomitsubaError
 
 
-@pytest.fixture(scope="session")
-def makehuman():
-    try:
-        assets.fetch_assets()
-    except AomitsubaError as e:  # no cache and no network
-        pytest.skip(f"MakeHuman assets unavailable: {e}")
-    return load_makehuman()
-
-
 def test_counts_and_weights(makehuman):
     c = makehuman
     assert c.vertices.shape == (13380, 3) and c.faces.shape == (26756, 3)

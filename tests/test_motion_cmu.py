@@ -9,8 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aomitsuba.character import assets
-from aomitsuba.character.makehuman import load_makehuman
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.motion.bvh import Bvh, read_bvh, write_bvh
 from aomitsuba.motion.cmu import CREDIT, LIBRARY, cmu_library, convert_folder, label_class, \
@@ -22,15 +20,6 @@ from aomitsuba.validate.limbs import check_bvh, motion_turns, skin_turns, summar
 RAW = Path(__file__).resolve().parents[2] / "shared" / "mocap" / "cmu"
 TPOSE_BVH = BUILTIN_TPOSES["character-creator"][0]
 needs_raw = pytest.mark.skipif(not (RAW / "clips.csv").exists(), reason="no ../shared/mocap/cmu")
-
-
-@pytest.fixture(scope="module")
-def makehuman():
-    try:
-        assets.fetch_assets()
-    except AomitsubaError as e:  # no cache and no network
-        pytest.skip(f"MakeHuman assets unavailable: {e}")
-    return load_makehuman()
 
 
 def test_library_ships_small_with_credit_and_one_sequence_per_clip():

@@ -46,3 +46,13 @@ def test_judge_directions_and_unmeasured():
     assert v["pop"]["passed"] is None and v["static_ratio"]["passed"] is None
     assert v["camera_iou"]["direction"] == "min" and v["vertex_mae"]["direction"] == "max"
     assert judge({"vertex_mae": limits["vertex_mae"]}, limits)["vertex_mae"]["passed"] is True  # limit inclusive
+
+
+def test_real_motion_profile_overrides_only_absolute_limits():
+    """The real-motion thresholds file changes the three absolute error limits and keeps every
+    relative one at its default (docs/real_motion_protocol.md)."""
+    from aomitsuba.validate.thresholds import REAL_MOTION_THRESHOLDS, THRESHOLDS, load_thresholds
+    limits, defaults = load_thresholds(REAL_MOTION_THRESHOLDS), load_thresholds(None)
+    changed = {k for k in THRESHOLDS if limits[k] != defaults[k]}
+    assert changed == {"vertex_mae", "heldout_vertex_mae", "image_mae"}
+    assert all(limits[k] > defaults[k] for k in changed)

@@ -57,6 +57,10 @@ def _frame_errors(model, x, ao) -> np.ndarray:
 
 
 def _check(train_meta, test_meta, train_shape, test_shape, test_path, min_spp):
+    planned = test_meta.get("n_frames")
+    if isinstance(planned, int) and test_meta.get("frames", planned) < planned:
+        raise AomitsubaError(f"{test_path}: unfinished bake ({test_meta['frames']} of {planned} "
+                             "frames); rerun its bake")
     if train_shape != test_shape:
         raise AomitsubaError(f"{test_path}: {test_shape[0]} vertices / {test_shape[1]} features, "
                              f"the train set has {train_shape[0]} / {train_shape[1]}")

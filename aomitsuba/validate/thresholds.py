@@ -53,6 +53,10 @@ from pathlib import Path
 
 from ..errors import file_error
 
+#: The real-motion profile (a thresholds file): absolute limits by the same rule as the
+#: defaults, applied to the held-out-subject figures of reports/table1_cmu (see the file).
+REAL_MOTION_THRESHOLDS = Path(__file__).with_name("real_motion.toml")
+
 #: name -> (direction, default limit, what is measured)
 THRESHOLDS: dict[str, tuple[str, float, str]] = {
     "vertex_mae": ("max", 0.02, "model mean |AO error| per vertex, held-out test sequences"),
