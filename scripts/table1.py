@@ -20,7 +20,6 @@ reports/table1).
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import platform
 import sys
@@ -31,7 +30,7 @@ import numpy as np
 
 from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.model import ClusteredAO, GlobalLinearAO, RegionalAO, StaticAO
+from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, RegionalAO, StaticAO
 from aomitsuba.motion.features import FEATURE_VERSION
 from aomitsuba.model.data import load_training_data
 from aomitsuba.model.evaluate import predict
@@ -75,8 +74,7 @@ def run(train_path, test_path, grid=GRID, min_test_spp: int = 4096, seed: int = 
     for k in grid:
         for d in grid:
             model, secs = _fit(ClusteredAO(n_clusters=k, n_dims=d, random_state=seed), xtr, atr, seq)
-            nearest = copy.copy(model)
-            nearest.n_blend = 1        # the same clusters and fits, no blending
+            nearest = NearestClusterAO.of(model)   # the same clusters and fits, no blending
             nbytes = model_bytes(model)
             rrr, rrr_secs = _fit(ClusteredAO(n_clusters=k, n_dims=d, random_state=seed,
                                              reduction="rrr"), xtr, atr, seq)

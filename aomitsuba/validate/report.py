@@ -578,7 +578,7 @@ def _view_images(ctx, vc) -> tuple[dict, list]:
 # -- 4. speed vs accuracy ---------------------------------------------------------------------
 
 def _speed_accuracy(ctx, values, sections):
-    from ..model import GlobalLinearAO, StaticAO
+    from ..model import GlobalLinearAO, NearestClusterAO, StaticAO
     from ..model.io import model_bytes
 
     inp, s = ctx.inp, ctx.s
@@ -610,9 +610,7 @@ def _speed_accuracy(ctx, values, sections):
                                           s.grid_clusters, s.grid_dims, groups=gtr)
         for (k, d), m in grid["models"].items():
             add("clustered+MLS", f"K{k} D{d}", m, grid["fit_seconds"][(k, d)])
-            nearest = copy.copy(m)
-            nearest.n_blend = 1  # the same clusters and fits, no blending
-            add("nearest-cluster", f"K{k} D{d}", nearest, float("nan"))
+            add("nearest-cluster", f"K{k} D{d}", NearestClusterAO.of(m), float("nan"))
         refit = ctx.accuracy["refit"]
         add("model", f"model K{_shape(refit)[0]} D{_shape(refit)[1]}", refit,
             ctx.metrics["accuracy"]["refit_on_train"]["fit_seconds"])
