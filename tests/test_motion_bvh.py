@@ -114,6 +114,9 @@ def test_euler_channels_compose_in_listed_order(tmp_path):
     (lambda t: t.replace("    JOINT Shin_L", "    BONE Shin_L"), "unknown keyword 'BONE'", "BONE"),
     (lambda t: t.replace("Frames: 2", "Frames: two"), "frame count 'two' is not an integer", "Frames:"),
     (lambda t: t.replace("Frames: 2", "Frames: 1"), "more frame lines than 'Frames: 1'", "1 8.5"),
+    (lambda t: t.replace("1 8.5 0 0 0 0 15", "1e300 8.5 0 0 0 0 15"), "value beyond +-1e+06 '1e300'", "1e300"),
+    (lambda t: t.replace("OFFSET 0.0 -4.0 0.0\n      CHANNELS", "OFFSET 0.0 -4e9 0.0\n      CHANNELS"),
+     "OFFSET of Shin_L: '-4e9' is beyond", "-4e9"),
 ])
 def test_malformed_bvh_names_file_and_line(tmp_path, edit, problem, marker):
     text = edit(SMALL)
@@ -263,3 +266,22 @@ def test_rest_directions_save_load(tmp_path):
     with pytest.raises(AomitsubaError, match="rest_directions has shape"):
         Motion(m.joints, m.rotations, m.root_translation, m.fps, m.labels, m.sequence,
                m.frame_index, m.source, m.leg_length, np.zeros((2, 3)))
+
+
+def test_deep_nesting_zero_frames_and_bom(tmp_path):
+    """Issue 15's BVH cases: 5000 nested joints, 'Frames: 0', a UTF-8 byte order mark."""
+    from aomitsuba.motion.bvh import MAX_DEPTH
+    deep = ["HIERARCHY", "ROOT j0", "{", "OFFSET 0 0 0", "CHANNELS 3 Xrotation Yrotation Zrotation"]
+    for i in range(1, 5000):
+        deep += [f"JOINT j{i}", "{", "OFFSET 0 1 0", "CHANNELS 3 Xrotation Yrotation Zrotation"]
+    deep += ["}"] * 5000 + ["MOTION", "Frames: 0", "Frame Time: 0.1"]
+    p = _write(tmp_path, "\n".join(deep) + "\n")
+    with pytest.raises(AomitsubaError, match=f"nested more than {MAX_DEPTH} deep"):
+        read_bvh(p)
+    empty = _write(tmp_path, SMALL[: SMALL.index("Frames: 2")] + "Frames: 0\nFrame Time: 0.1\n")
+    assert read_bvh(empty).n_frames == 0          # a hierarchy alone reads, but imports nothing
+    with pytest.raises(AomitsubaError, match="no frames"):
+        bvh_to_motion(read_bvh(empty))
+    bom = tmp_path / "bom.bvh"
+    bom.write_bytes(b"\xef\xbb\xbf" + SMALL.encode())
+    assert read_bvh(bom).n_frames == read_bvh(_write(tmp_path, SMALL)).n_frames

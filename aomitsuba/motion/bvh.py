@@ -148,10 +148,19 @@ class _Tokens:
             raise file_error(self.path, f"{what}: {tok!r} is not a number", line) from None
         if not np.isfinite(value):
             raise file_error(self.path, f"{what}: {tok!r} is not finite", line)
+        if abs(value) > MAX_VALUE:
+            raise file_error(self.path, f"{what}: {tok!r} is beyond +-{MAX_VALUE:g}", line)
         return value
 
 
-def _parse_joint(tk: _Tokens, name: str, parent: int, out: dict) -> None:
+MAX_DEPTH = 256        # joints nested deeper than any skeleton (CMU files: ~12)
+MAX_VALUE = 1e6        # |channel value| beyond this is no pose (degrees, or file units)
+
+
+def _parse_joint(tk: _Tokens, name: str, parent: int, out: dict, depth: int = 0) -> None:
+    if depth > MAX_DEPTH:
+        _, line = tk.peek()
+        raise file_error(tk.path, f"joints nested more than {MAX_DEPTH} deep (at {name!r})", line)
     index = len(out["names"])
     out["names"].append(name)
     out["parents"].append(parent)
@@ -182,7 +191,7 @@ def _parse_joint(tk: _Tokens, name: str, parent: int, out: dict) -> None:
             return
         if tok == "JOINT":
             child, _ = tk.next("joint name")
-            _parse_joint(tk, child, index, out)
+            _parse_joint(tk, child, index, out, depth + 1)
         elif tok == "End":
             tk.expect("Site")
             tk.expect("{")
@@ -202,7 +211,7 @@ def read_bvh(path) -> Bvh:
     if not path.exists():
         raise file_error(path, "no such BVH file")
     try:
-        lines = path.read_text().splitlines()
+        lines = path.read_text(encoding="utf-8-sig").splitlines()  # a leading BOM is fine
     except UnicodeDecodeError:
         raise file_error(path, "not a text file") from None
     motion_at = next((n for n, line in enumerate(lines) if line.strip() == "MOTION"), None)
@@ -287,10 +296,11 @@ def _parse_frames(path, lines, first, n_frames, n_channels) -> np.ndarray:
                 except ValueError:
                     raise file_error(path, f"{tok!r} is not a number", n) from None
         raise
-    bad = ~np.isfinite(frames)
+    bad = ~(np.abs(frames) <= MAX_VALUE)   # also NaN
     if bad.any():
         r, c = np.argwhere(bad)[0]
-        raise file_error(path, f"non-finite value {rows[r][c]!r}", numbers[r])
+        what = "non-finite value" if not np.isfinite(frames[r, c]) else f"value beyond +-{MAX_VALUE:g}"
+        raise file_error(path, f"{what} {rows[r][c]!r}", numbers[r])
     return frames
 
 

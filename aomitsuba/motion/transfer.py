@@ -220,6 +220,8 @@ def bvh_to_motion(bvh: Bvh, joint_map=None, label: str = "mocap", source: str | 
         user's joint map or CMU names, warns once listing the BVH joints it leaves out
         (Character Creator helpers are left out silently; ``motion info FILE.bvh`` lists them).
     """
+    if bvh.n_frames == 0:
+        raise file_error(bvh.path, "no frames ('Frames: 0'): nothing to import")
     mapping, what = resolve_mapping(bvh, joint_map)
     unmapped = [n for n in bvh.names if n not in mapping]
     if unmapped and (joint_map is not None or naming_of(bvh.names) != "character-creator"):
