@@ -2,14 +2,18 @@
 
 real motion (the shipped CMU library) -> bake -> fit (automatic selection) -> export (.aoz,
 .glb, .glsl) -> validate on a subject the model never saw. MakeHuman when its CC0 assets can
-be fetched, the procedural character otherwise. The subset (the walking clips of subjects 3, 5,
-6 and 7 at 10 fps; subject 3, walking on uneven terrain, held out) keeps the run within a few
-minutes on 2 cores; its numbers are real but come from a small library (for the committed
-figures see ``reports/``).
+be fetched, the procedural character otherwise. Training: every clip of subjects 1, 5, 6 and 7
+at 3 fps (climbing, dance, basketball, walks); test: subject 3 (walking on uneven terrain) at
+10 fps, held out by label (``*:s3``). Sizes keep the run within about 7 minutes on 2 cores; its
+numbers are real but come from a small library (for the committed figures see ``reports/``).
 
 The ``--auto`` budget is relative, so it means the same whatever the data: the model's own
 cross-validated error at most half of the static baseline's on the same folds (the
 ``static_ratio`` threshold of validation), the training GT's noise added in quadrature to both.
+The family searched is the regional one (:class:`~aomitsuba.model.RegionalAO`), the best on
+real motion held out by subject in ``reports/table1_cmu``; ``DemoPlan(method="clustered")``
+searches the paper's single clustering instead. Validation uses the real-motion thresholds
+(``aomitsuba/validate/real_motion.toml``).
 """
 
 from __future__ import annotations
@@ -28,14 +32,19 @@ from .errors import AomitsubaError
 class DemoPlan:
     """Sizes of a demo run."""
 
-    cls: str = "walk"           # the CMU clips of this motion class
-    subjects: tuple = (3, 5, 6, 7)
-    hold_out: str = "*:s3"      # labels of the test subject (validation, never trained on)
-    fps: float = 10.0
-    spp: int = 128              # training bake
+    train_subjects: tuple = (1, 5, 6, 7)   # every clip of these, at train_fps
+    train_fps: float = 3.0
+    test_subject: int = 3       # validation, never trained on (walking on uneven terrain)
+    test_fps: float = 10.0
+    spp: int = 128              # bake
     static_share: float = 0.5   # --auto budget: model CV error <= this x static's (see above)
-    grid_clusters: tuple = (2, 5, 10)
-    grid_dims: tuple = (2, 5, 10)
+    method: str = "regional"    # the family --auto searches (clustered: the paper's single clustering)
+    grid_clusters: tuple = (2, 5)
+    grid_dims: tuple = (2, 5)
+
+    @property
+    def hold_out(self) -> str:
+        return f"*:s{self.test_subject}"
 
 
 def pick_character(console: Console, requested: str | None) -> str:
@@ -75,7 +84,7 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     from .bake.dataset import Dataset
     from .character import load_character
     from .export.exporter import export
-    from .model import ClusteredAO
+    from .model import ClusteredAO, RegionalAO
     from .model.data import training_meta
     from .model.io import model_bytes, save_model
     from .model.select import select_model
@@ -97,22 +106,26 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     step(1, "character and motion")
     name = pick_character(console, character)
     char = load_character(name)
-    clips = [c["file"] for c in library_clips()
-             if c["class"] == plan.cls and c["subject"] in plan.subjects]
-    motion = cmu_library(plan.subjects, clips, plan.fps)
-    console.print(f"{name}: {char.n_vertices:,} vertices, {len(char.faces):,} triangles; "
-                  f"real motion: {len(clips)} CMU clips ({plan.cls}), {motion.n_frames} frames at "
-                  f"{motion.fps:g} fps {motion.classes()}; test subject {plan.hold_out}")
+    train_motion = cmu_library(plan.train_subjects, fps=plan.train_fps)
+    test_motion = cmu_library((plan.test_subject,), fps=plan.test_fps)
+    n_clips = len({c["file"] for c in library_clips()
+                   if c["subject"] in plan.train_subjects + (plan.test_subject,)})
+    console.print(f"{name}: {char.n_vertices:,} vertices, {len(char.faces):,} triangles; real motion: "
+                  f"{n_clips} CMU clips, training subjects {plan.train_subjects} at {plan.train_fps:g} fps "
+                  f"({train_motion.n_frames} frames {train_motion.classes()}), test subject "
+                  f"{plan.test_subject} at {plan.test_fps:g} fps ({test_motion.n_frames} frames "
+                  f"{test_motion.classes()})")
     console.print(f"[dim]{CREDIT}[/]")
 
     step(2, f"bake ground truth ({plan.spp} spp, Mitsuba)")
-    ds_path = data / f"{name}-cmu-{plan.cls}-{plan.fps:g}fps-{plan.spp}spp.zarr"
+    ds_path = data / (f"{name}-cmu-s{''.join(map(str, plan.train_subjects))}-{plan.train_fps:g}fps-"
+                      f"s{plan.test_subject}-{plan.test_fps:g}fps-{plan.spp}spp.zarr")
     with console.status("baking") as status:
         def progress(p):
             s = max(p.seconds, 1e-9)
             status.update(f"baking {p.frames_done}/{p.frames_total} frames, "
                           f"{p.rays_this_run / s / 1e6:.1f} M rays/s")
-        summary = bake(char, [motion], ds_path, plan.spp, progress=progress)
+        summary = bake(char, [train_motion, test_motion], ds_path, plan.spp, progress=progress)
     console.print(f"{ds_path}: {summary.frames_total} frames ({summary.frames_baked} baked now, "
                   f"{summary.rays_per_second / 1e6:.1f} M rays/s)")
 
@@ -132,8 +145,12 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
                   f"AO cross-validated {static_cv:.4f}; budget: model error {plan.static_share:g} x "
                   f"static = {model_error:.4f} -> {budget:.4f} cross-validated mean abs error")
     t0 = time.perf_counter()
+    regions = None
+    if plan.method == "regional":
+        from .model.regions import body_regions
+        regions = body_regions(char.weights, char.skeleton.names)
     sel = select_model(x, ao, sequence[train], budget, labels=labels[train],
-                       clusters=plan.grid_clusters, dims=plan.grid_dims)
+                       clusters=plan.grid_clusters, dims=plan.grid_dims, regions=regions)
     for row in sel.table:
         e = row["cv_mean_abs_error"]
         console.print(f"  K={row['clusters']:>2} D={row['dims']:>2} {row['bytes']:>10,} B  "
@@ -144,7 +161,8 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
                    key=lambda r: r["cv_mean_abs_error"])
         console.print(f"[yellow]no model in the grid meets the budget {budget:.4f}; continuing with "
                       f"the most accurate, K={best['clusters']} D={best['dims']}[/]")
-        model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"])
+        model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"]) if regions is None \
+            else RegionalAO(regions, n_clusters=best["clusters"], n_dims=best["dims"])
         model.fit(x, ao, groups=sequence[train])
     else:
         console.print(f"budget met by K={sel.best['clusters']} D={sel.best['dims']} "
@@ -154,8 +172,8 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
                                 f"label_holdout({plan.hold_out!r}): the other subjects' sequences")
     model_path = out / "model.npz"
     save_model(model, model_path)
-    console.print(f"{model_path}: K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1}, "
-                  f"{model_bytes(model):,} bytes")
+    console.print(f"{model_path}: {type(model).__name__} K={sel.best['clusters'] if sel.best else best['clusters']}"
+                  f" D={sel.best['dims'] if sel.best else best['dims']}, {model_bytes(model):,} bytes")
 
     step(4, "export .aoz, .glb, .glsl")
     for fmt, quant, suffix in (("aoz", "u8", ".aoz"), ("gltf", "f16", ".glb"), ("glsl", "f16", ".glsl")):

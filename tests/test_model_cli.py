@@ -106,3 +106,11 @@ def test_fit_regional_on_the_datasets_character_and_export_it(tmp_path, capsys):
     np.savez(bad, ao=ao, features=x, frame_index=np.arange(240), labels=np.full(240, "walk"))
     assert main(["fit", str(bad), "--method", "regional", "--out", str(tmp_path / "x.npz")]) == 1
     assert "names its character" in capsys.readouterr().err
+    # --auto searches the regional family when asked
+    auto = tmp_path / "auto.npz"
+    assert main(["fit", str(ds), "--method", "regional", "--auto", "--max-error", "1.0",
+                 "--grid-clusters", "2", "--grid-dims", "2", "--out", str(auto)]) == 0
+    assert type(load_model(auto)).__name__ == "RegionalAO"
+    assert main(["fit", str(ds), "--method", "static", "--auto", "--max-error", "1.0",
+                 "--out", str(tmp_path / "s.npz")]) == 1
+    assert "clustered or regional family" in capsys.readouterr().err

@@ -51,3 +51,21 @@ def test_folds_by_class_never_hold_out_a_whole_class():
         assert set(labels[tr]) == set(labels)                     # every class still trained
     plain = cv_folds(sequence, None, n_folds=3)
     assert len(plain) == 3 and sorted(np.concatenate([te for _, te in plain])) == list(range(300))
+
+
+def test_regional_family_is_searched_and_scored_like_its_refits(data):
+    """With regions the candidates are RegionalAO fits: the chosen one is a RegionalAO with the
+    winning shape, and its table entry's CV error is what a RegionalAO of that shape scores on
+    the same folds."""
+    from aomitsuba.model import RegionalAO
+    from aomitsuba.model.select import cv_folds
+    x, ao, seq = data
+    regions = np.arange(ao.shape[1]) % 2
+    sel = select_model(x, ao, seq, max_error=1.0, clusters=(2,), dims=(2,), regions=regions)
+    assert isinstance(sel.model, RegionalAO) and np.array_equal(sel.model.regions, regions)
+    assert (sel.model.n_clusters, sel.model.n_dims) == (2, 2)
+    total = 0.0
+    for tr, te in cv_folds(seq, None, 3):
+        m = RegionalAO(regions, n_clusters=2, n_dims=2).fit(x[tr], ao[tr], groups=seq[tr])
+        total += np.abs(m.predict(x[te]).astype(np.float64) - ao[te]).sum()
+    assert sel.best["cv_mean_abs_error"] == pytest.approx(total / ao.size, rel=1e-6)

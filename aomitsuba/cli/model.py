@@ -60,7 +60,8 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         blend: int = typer.Option(3, help="clusters blended per pose (clustered only)"),
         reduction: str = typer.Option("pca", help="per-cluster reduction: pca (the paper's) | rrr "
                                                   "(reduced-rank regression)"),
-        auto: bool = typer.Option(False, "--auto", help="search clusters x dims for the smallest model"),
+        auto: bool = typer.Option(False, "--auto", help="search clusters x dims for the smallest model "
+                                                         "of --method clustered or regional"),
         max_error: float = typer.Option(None, help="--auto: budget on CV mean abs error"),
         max_bytes: int = typer.Option(None, help="--auto: budget on model bytes"),
         grid_clusters: str = typer.Option("2,5,10,15", help="--auto: clusters to try"),
@@ -74,25 +75,29 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
 
     features, ao, _, labels, sequence, meta = load_training_data(ds)
     t0 = time.perf_counter()
+    regions = None
+    if method == "regional":
+        from ..model.regions import dataset_regions
+        regions = dataset_regions(meta, ds, ao.shape[1])
+        if regions is None:
+            raise AomitsubaError(f"{ds}: --method regional needs a dataset that names its character")
     if auto:
         if max_error is None:
             raise AomitsubaError("--auto needs --max-error")
+        if method not in ("clustered", "regional"):
+            raise AomitsubaError(f"--auto searches the clustered or regional family, not {method!r}")
+        # the regional family keeps its own defaults (RRR, relevance-weighted features)
+        family = {} if regions is not None else {"reduction": reduction}
         sel = select_model(features, ao, sequence, max_error, max_bytes,
                            clusters=_ints(grid_clusters, "--grid-clusters"),
                            dims=_ints(grid_dims, "--grid-dims"), n_folds=folds, labels=labels,
-                           n_blend=blend, random_state=seed, reduction=reduction)
+                           regions=regions, n_blend=blend, random_state=seed, **family)
         _print_table(sel.table)
         if sel.model is None:
             raise AomitsubaError(f"{ds}: no model in the grid meets --max-error {max_error}"
                                  + (f" within --max-bytes {max_bytes}" if max_bytes else ""))
         model = sel.model
     else:
-        regions = None
-        if method == "regional":
-            from ..model.regions import dataset_regions
-            regions = dataset_regions(meta, ds, ao.shape[1])
-            if regions is None:
-                raise AomitsubaError(f"{ds}: --method regional needs a dataset that names its character")
         # sequence ids: ridge lambdas cross-validated over whole sequences
         model = _estimator(method, clusters, dims, blend, seed, reduction, regions).fit(
             features, ao, groups=sequence)

@@ -42,7 +42,7 @@ class Selection:
 
 def select_model(features, ao, sequence, max_error: float, max_bytes: int | None = None,
                  clusters=(2, 5, 10, 15), dims=(2, 5, 10, 15), n_folds: int = 3,
-                 sample_weight=None, labels=None, **params) -> Selection:
+                 sample_weight=None, labels=None, regions=None, **params) -> Selection:
     """Cross-validated search over clusters x dims (see the module docstring).
 
     Args:
@@ -50,7 +50,10 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
         max_error: budget on the cross-validated mean abs error.
         max_bytes: optional budget on :func:`~aomitsuba.model.io.model_bytes`.
         labels: optional [F] class label per frame: folds stratified by class (see above).
-        params: further ClusteredAO parameters (n_blend, ridge, random_state, ...).
+        regions: optional [V] body region per vertex: search the regional family
+            (:class:`~aomitsuba.model.RegionalAO` with these regions) instead of the single
+            clustering; candidates are still tried in order of the single clustering's size.
+        params: further ClusteredAO / RegionalAO parameters (n_blend, ridge, random_state, ...).
     """
     x = np.asarray(features, np.float32)
     a = np.asarray(ao, np.float32)
@@ -70,6 +73,14 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
     p, v = x.shape[1], a.shape[1]
     cands = sorted(((state_bytes(k, d, p, v, n_static), k, d) for k in clusters for d in dims))
     folds = cv_folds(groups, labels, n_folds)
+    if regions is None:
+        def make(k, d):
+            return ClusteredAO(n_clusters=k, n_dims=d, **params)
+    else:
+        from .regional import RegionalAO
+
+        def make(k, d):
+            return RegionalAO(regions, n_clusters=k, n_dims=d, **params)
     min_train = min(len(tr) for tr, _ in folds)
 
     table, best = [], None
@@ -84,7 +95,7 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
             continue
         total = 0.0
         for tr, te in folds:
-            m = ClusteredAO(n_clusters=k, n_dims=d, **params).fit(x[tr], a[tr], w[tr], groups[tr])
+            m = make(k, d).fit(x[tr], a[tr], w[tr], groups[tr])
             total += float(np.abs(m.predict(x[te]).astype(np.float64) - a[te]).sum())
         row["cv_mean_abs_error"] = err = total / a.size
         row["status"] = "meets" if err <= max_error else "over max_error"
@@ -93,7 +104,7 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
             break
     if best is None:
         return Selection(None, None, table)
-    model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"], **params).fit(x, a, w, groups)
+    model = make(best["clusters"], best["dims"]).fit(x, a, w, groups)
     return Selection(model, best, table)
 
 
