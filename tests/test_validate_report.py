@@ -148,7 +148,11 @@ def test_hold_out_by_label_pattern(data, tmp_path):
     assert p["test_labels"] == sorted(np.unique(inp.labels[expect]))
     assert set(m["reference"]["frames"]) <= set(np.flatnonzero(expect).tolist())
     assert set(m["accuracy"]["per_class"]) == set(p["test_labels"])
-    assert set(m["stability"]["held_out_class"]["classes"]) == set(p["test_labels"])
+    # the held-out-class study holds out motion classes, not the subject-tagged labels (whose
+    # test frames never train anyway: that ratio would be 1 by construction)
+    ho = m["stability"]["held_out_class"]["classes"]
+    assert set(ho) == {c.split(":s")[0] for c in p["test_labels"]}
+    assert all(r["ratio"] != 1.0 for r in ho.values())
     # the refit is that of the other frames, their sequences as groups
     x, a, g = inp.features[~expect], inp.ao[~expect], inp.sequence[~expect]
     ridge = ClusteredAO(**inp.model.get_params()).fit(x, a, groups=g).ridge_

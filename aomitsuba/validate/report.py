@@ -45,6 +45,7 @@ import numpy as np
 from sklearn.base import clone
 
 from .. import atomic
+from ..motion.cmu import label_class
 from ..errors import AomitsubaError
 from . import plots, stability
 from .compare import PAIRS, compare_view
@@ -702,9 +703,11 @@ def _stability(ctx, values, sections):
     figs = {}
     skipped = {}  # study -> reason (no training split)
 
-    # held-out class
+    # held-out class: by motion class ("walk" of "walk:s3"), so that a hold-out by subject
+    # (whose test labels never train anyway) still measures a motion never trained on
     if ctx.split:
-        ho = stability.held_out_class(template, inp.features, inp.ao, inp.labels, test, groups=inp.sequence)
+        classes = np.array([label_class(c) for c in inp.labels])
+        ho = stability.held_out_class(template, inp.features, inp.ao, classes, test, groups=inp.sequence)
         out["held_out_class"] = ho
         values["held_out_class"] = ho["max_ratio"]
         names = list(ho["classes"])
