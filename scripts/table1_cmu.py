@@ -77,8 +77,18 @@ def markdown(res: dict, command: str) -> str:
                 "| method | error | x static |", "|---|---:|---:|"]
         for r in sorted(m["rows"], key=lambda r: r["mean_abs_error"]):
             out.append(f"| {_name(r)} | {r['mean_abs_error']:.4f} | {r['mean_abs_error'] / ms:.2f} |")
+    out += ["", "![error against bytes per vertex, Pareto front marked](table1_cmu.png)"]
     out += ["", f"Regenerate: `{command}` ({res['machine']}); data: `bash scripts/bake_cmu_data.sh`.", ""]
     return "\n".join(out)
+
+
+def figure(res: dict, path: Path) -> None:
+    """Error against bytes per vertex of every method, the Pareto front marked."""
+    from aomitsuba.validate.plots import bytes_accuracy_plot
+    points = [{"method": r["method"], "label": _name(r), "bytes": r["bytes_per_vertex"],
+               "error": r["mean_abs_error"]} for r in res["rows"]]
+    bytes_accuracy_plot(path, points, "Real motion held out by subject (CMU, leave one subject out)",
+                        label_methods=("static", "global-linear", "clustered", "regional"))
 
 
 def main(argv=None) -> int:
@@ -88,7 +98,16 @@ def main(argv=None) -> int:
     ap.add_argument("--mocap", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=Path("reports/table1_cmu"))
     ap.add_argument("--min-test-spp", type=int, default=4096)
+    ap.add_argument("--replot", action="store_true",
+                    help="redraw OUT.md and OUT.png from OUT.json (no fitting)")
     args = ap.parse_args(argv)
+    json_path = args.out.with_name(args.out.name + ".json")
+    if args.replot:
+        res = json.loads(json_path.read_text())
+        write_text(args.out.with_name(args.out.name + ".md"), markdown(res, res["command"]))
+        figure(res, args.out.with_name(args.out.name + ".png"))
+        print(f"redrew {args.out}.md and {args.out}.png")
+        return 0
     command = " ".join(["python", "scripts/table1_cmu.py"] + (sys.argv[1:] if argv is None else argv))
     try:
         res = sh.run(args.train, args.test, args.mocap, min_test_spp=args.min_test_spp)
@@ -97,8 +116,9 @@ def main(argv=None) -> int:
         return 1
     res["command"] = command
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_text(args.out.with_name(args.out.name + ".json"), json.dumps(res, indent=2))
+    write_text(json_path, json.dumps(res, indent=2))
     write_text(args.out.with_name(args.out.name + ".md"), markdown(res, command))
+    figure(res, args.out.with_name(args.out.name + ".png"))
     print(f"wrote {args.out}.md and {args.out}.json")
     return 0
 

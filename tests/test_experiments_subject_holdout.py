@@ -77,3 +77,10 @@ def test_script_writes_the_report_with_its_protocol(sets, tmp_path):
     assert "| clustered(5,5) |" in md and "What the paper's (5,5) reaches" in md
     res = json.loads(out.with_suffix(".json").read_text())
     assert len([r for r in res["rows"] if r["method"] == "clustered"]) == 9
+    assert out.with_suffix(".png").stat().st_size > 10_000       # the error-bytes chart
+    png = out.with_suffix(".png").read_bytes()
+    out.with_suffix(".png").unlink()
+    p = subprocess.run([sys.executable, str(Path(__file__).parents[1] / "scripts" / "table1_cmu.py"),
+                        "--train", "-", "--test", "-", "--out", str(out), "--replot"],
+                       capture_output=True, text=True)
+    assert p.returncode == 0 and out.with_suffix(".png").read_bytes()[:8] == png[:8]

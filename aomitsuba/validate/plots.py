@@ -92,7 +92,32 @@ def histogram_plot(path, abs_errors: np.ndarray, noise_level: float | None = Non
 
 
 METHOD_STYLE = {"static": ("C7", "s"), "global-linear": ("C1", "D"), "nearest-cluster": ("C2", "v"),
-                "clustered+MLS": ("C0", "o"), "GT bake": ("C3", "*"), "model": ("k", "P")}
+                "clustered+MLS": ("C0", "o"), "GT bake": ("C3", "*"), "model": ("k", "P"),
+                "clustered": ("C0", "o"), "regional": ("C4", "^")}
+
+
+def _pareto_panel(ax, points: list[dict], key: str, xlabel: str, label_methods) -> None:
+    """One log-log panel of ``points`` (``key`` against ``error``) with its Pareto front."""
+    err = np.array([p["error"] for p in points], float)
+    x = np.array([p[key] for p in points], float)
+    seen = set()
+    for p, xi, yi in zip(points, x, err):
+        c, mk = METHOD_STYLE.get(p["method"], ("k", "x"))
+        ax.scatter(xi, yi, color=c, marker=mk, s=70 if p["method"] in ("model", "GT bake") else 30,
+                   label=None if p["method"] in seen else p["method"], zorder=3,
+                   edgecolor="k" if p["method"] == "model" else None)
+        seen.add(p["method"])
+        if p["method"] in label_methods:
+            ax.annotate(p["label"], (xi, yi), fontsize=6, xytext=(3, 3), textcoords="offset points")
+    front = pareto_front(x, err)
+    if front.any():
+        o = np.argsort(x[front])
+        ax.step(x[front][o], err[front][o], where="post", color="k", lw=1.0, alpha=0.6, zorder=2,
+                label="Pareto front")
+        ax.scatter(x[front], err[front], facecolor="none", edgecolor="k", s=140, lw=0.8, zorder=4)
+    ax.set_xscale("log"), ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.grid(True, which="both", alpha=0.25)
 
 
 def speed_accuracy_plot(path, points: list[dict], title: str = "Speed vs accuracy") -> str:
@@ -105,30 +130,25 @@ def speed_accuracy_plot(path, points: list[dict], title: str = "Speed vs accurac
     """
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), dpi=100, sharey=True)
-    err = np.array([p["error"] for p in points], float)
-    for ax, key, xlabel in ((axes[0], "time_s", "evaluation time per frame (s)"),
-                            (axes[1], "bytes", "bytes (model; GT bake: table of the test frames)")):
-        x = np.array([p[key] for p in points], float)
-        seen = set()
-        for p, xi, yi in zip(points, x, err):
-            c, mk = METHOD_STYLE.get(p["method"], ("k", "x"))
-            ax.scatter(xi, yi, color=c, marker=mk, s=70 if p["method"] in ("model", "GT bake") else 30,
-                       label=None if p["method"] in seen else p["method"], zorder=3,
-                       edgecolor="k" if p["method"] == "model" else None)
-            seen.add(p["method"])
-            if p["method"] in ("GT bake", "static", "global-linear", "model"):
-                ax.annotate(p["label"], (xi, yi), fontsize=6, xytext=(3, 3), textcoords="offset points")
-        front = pareto_front(x, err)
-        if front.any():
-            o = np.argsort(x[front])
-            ax.step(x[front][o], err[front][o], where="post", color="k", lw=1.0, alpha=0.6, zorder=2,
-                    label="Pareto front")
-            ax.scatter(x[front], err[front], facecolor="none", edgecolor="k", s=140, lw=0.8, zorder=4)
-        ax.set_xscale("log"), ax.set_yscale("log")
-        ax.set_xlabel(xlabel)
-        ax.grid(True, which="both", alpha=0.25)
+    named = ("GT bake", "static", "global-linear", "model")
+    _pareto_panel(axes[0], points, "time_s", "evaluation time per frame (s)", named)
+    _pareto_panel(axes[1], points, "bytes", "bytes (model; GT bake: table of the test frames)", named)
     axes[0].set_ylabel("mean |AO error| vs reference")
     axes[1].legend(fontsize=7, loc="lower left")
+    fig.suptitle(title, fontsize=10)
+    return save_figure(fig, path)
+
+
+def bytes_accuracy_plot(path, points: list[dict], title: str, label_methods=None) -> str:
+    """One panel: bytes per vertex (log x) against mean error (log y), the points of
+    ``label_methods`` (default all) labelled, the Pareto front marked. ``points``: dicts with
+    ``method``, ``label``, ``bytes``, ``error``."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.6), dpi=100)
+    _pareto_panel(ax, points, "bytes", "bytes per vertex (float32 model)",
+                  {p["method"] for p in points} if label_methods is None else set(label_methods))
+    ax.set_ylabel("mean |AO error|, held-out subjects")
+    ax.legend(fontsize=7, loc="lower left")
     fig.suptitle(title, fontsize=10)
     return save_figure(fig, path)
 
