@@ -48,3 +48,15 @@ def write_json(path: str | os.PathLike, obj, **dumps_kwargs) -> None:
     """Write ``json.dumps(obj, **dumps_kwargs)`` (no trailing newline) to ``path`` atomically."""
     text = json.dumps(obj, **dumps_kwargs)
     write_text(path, text)
+
+
+def refuse_overwrite(outputs, inputs) -> None:
+    """Raise AomitsubaError naming the output when an output path is one of the inputs (the
+    same file, or a path inside an input folder such as a zarr dataset)."""
+    from .errors import file_error
+    ins = [Path(p).resolve() for p in inputs if p is not None]
+    for out in outputs:
+        o = Path(out).resolve()
+        for i in ins:
+            if o == i or i in o.parents:
+                raise file_error(out, f"would overwrite the input {i}; choose another output path")

@@ -114,3 +114,16 @@ def test_fit_regional_on_the_datasets_character_and_export_it(tmp_path, capsys):
     assert main(["fit", str(ds), "--method", "static", "--auto", "--max-error", "1.0",
                  "--out", str(tmp_path / "s.npz")]) == 1
     assert "clustered or regional family" in capsys.readouterr().err
+
+
+def test_impossible_fit_parameters_are_one_line_errors(tmp_path, capsys):
+    """Issue 15, item 9: more dims than pose features, no CV folds, an unbounded library."""
+    ds = _dataset(tmp_path / "ds.npz")          # 8 pose features
+    assert main(["fit", str(ds), "--dims", "1000", "--out", str(tmp_path / "m.npz")]) == 1
+    assert "--dims 1000 exceeds its 8 pose features" in capsys.readouterr().err
+    assert main(["fit", str(ds), "--auto", "--max-error", "0.05", "--folds", "0",
+                 "--grid-clusters", "2", "--grid-dims", "2", "--out", str(tmp_path / "m.npz")]) == 1
+    assert "at least 2 folds" in capsys.readouterr().err
+    assert main(["motion", "synth", "--frames", "999999999999", "--out", str(tmp_path / "s.npz")]) == 1
+    assert "more than a motion library needs" in capsys.readouterr().err
+    assert not any(tmp_path.glob("*.npz")) or [p.name for p in tmp_path.glob("*.npz")] == ["ds.npz"]

@@ -22,7 +22,19 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
     from ..export.exporter import export as run_export
     from ..model.io import load_model
 
+    from ..atomic import refuse_overwrite
+    from ..export.exporter import FORMATS
+    if validate and fmt != "gltf":
+        raise AomitsubaError("--validate checks glTF files; use it with --format gltf")
+    if fmt in FORMATS:  # a glsl export also writes its .aoz beside it
+        refuse_overwrite([out.with_suffix(FORMATS[fmt])] + ([out.with_suffix(".aoz")] if fmt == "glsl" else []),
+                         [model_path, dataset])
     model = load_model(model_path)
+    data = None
+    if dataset is not None:  # read (and check) before anything is written
+        from ..model.data import check_character, load_training_data
+        data = load_training_data(dataset)
+        check_character(model, data[-1], dataset)
     res = run_export(model, out, fmt, quantize, scheme, max_bytes, character)
     for step in res.trim_steps:
         print(f"trimmed: {step}")
@@ -31,17 +43,13 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
     print(f"total {res.size:,} bytes, {res.bytes_per_vertex:.2f} bytes/vertex ({res.n_vertices:,} vertices, "
           f"{quantize})")
     if validate:
-        if fmt != "gltf":
-            raise AomitsubaError("--validate checks glTF files; use it with --format gltf")
         from ..export.validator import summary, validate_glb
         report = validate_glb(out)
         print(f"glTF validator: {summary(report)}")
         if report["issues"]["numErrors"]:
             raise AomitsubaError(f"{out}: the glTF validator reports errors")
-    if dataset is not None:
-        from ..model.data import check_character, load_training_data
-        features, ao, *_, meta = load_training_data(dataset)
-        check_character(model, meta, dataset)
+    if data is not None:
+        features, ao = data[0], data[1]
         r = error_increase(model, res.model, features, ao)
         print(f"{dataset}: mean abs error {r['mean_abs_error']:.5f} vs {r['mean_abs_error_f32']:.5f} "
               f"float32 (increase {r['increase']:+.5f}; max |diff| {r['max_abs_diff_vs_f32']:.4f}, "

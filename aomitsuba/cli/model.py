@@ -73,7 +73,14 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
     from ..model.io import model_bytes, save_model
     from ..model.select import select_model
 
+    from ..atomic import refuse_overwrite
+    refuse_overwrite([out], [ds])
     features, ao, _, labels, sequence, meta = load_training_data(ds)
+    p = features.shape[1]
+    grid = tuple(d for d in _ints(grid_dims, "--grid-dims") if d <= p)  # --auto: beyond P is moot
+    if (not auto and dims > p) or (auto and not grid):
+        raise AomitsubaError(f"{ds}: {'--grid-dims' if auto else '--dims'} "
+                             f"{grid_dims if auto else dims} exceeds its {p} pose features")
     t0 = time.perf_counter()
     regions = None
     if method == "regional":
@@ -90,7 +97,7 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         family = {} if regions is not None else {"reduction": reduction}
         sel = select_model(features, ao, sequence, max_error, max_bytes,
                            clusters=_ints(grid_clusters, "--grid-clusters"),
-                           dims=_ints(grid_dims, "--grid-dims"), n_folds=folds, labels=labels,
+                           dims=grid, n_folds=folds, labels=labels,
                            regions=regions, n_blend=blend, random_state=seed, **family)
         _print_table(sel.table)
         if sel.model is None:

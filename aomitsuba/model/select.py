@@ -116,6 +116,8 @@ def cv_folds(sequence, labels=None, n_folds: int = 3) -> list[tuple]:
             (capped by the number of sequences).
     """
     groups = np.asarray(sequence)
+    if isinstance(n_folds, bool) or not isinstance(n_folds, (int, np.integer)) or n_folds < 2:
+        raise AomitsubaError(f"cross-validation needs at least 2 folds, got {n_folds!r}")
     n = min(n_folds, len(np.unique(groups)))
     if labels is None:
         return list(GroupKFold(n_splits=n).split(groups, groups=groups))

@@ -383,6 +383,9 @@ def _root(rotations, heading, speed, lift):
     return np.concatenate([xy, z[:, None]], -1)
 
 
+MAX_FRAMES = 1_000_000
+
+
 def synthesize(frames: int = 4130, seed: int = 0, classes=CLASSES) -> Motion:
     """A seeded synthetic motion library.
 
@@ -404,6 +407,9 @@ def synthesize(frames: int = 4130, seed: int = 0, classes=CLASSES) -> Motion:
         raise AomitsubaError(f"motion classes listed twice: {', '.join(classes)}")
     if frames < len(classes):
         raise AomitsubaError(f"{frames} frames cannot cover {len(classes)} classes")
+    if frames > MAX_FRAMES:   # rotations alone are 1.1 kB a frame
+        raise AomitsubaError(f"{frames} frames is more than a motion library needs (at most "
+                             f"{MAX_FRAMES:,}, about {MAX_FRAMES * 1116 / 1e9:.0f} GB of rotations)")
     rng = np.random.default_rng(seed)
     per_class = [frames // len(classes) + (i < frames % len(classes)) for i in range(len(classes))]
     rots, roots, labels, seqs, index = [], [], [], [], []
