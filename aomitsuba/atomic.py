@@ -19,14 +19,23 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 
     The temp name keeps ``path``'s suffix, so writers that pick the format by suffix (numpy's
     savez, OpenImageIO, PIL) still work. It is not created beforehand: the writer creates it,
-    with the usual permissions. The folder must exist.
+    with the usual permissions. A missing folder is created; a folder or file that cannot be
+    written is an AomitsubaError naming ``path`` (never the temp name).
     """
+    from .errors import file_error
     path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise file_error(path, f"cannot create its folder ({e.strerror or e})") from None
     # Same folder, so os.replace is a rename on one file system; random part for concurrent writers.
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp{path.suffix}")
     try:
         yield tmp
         os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise file_error(path, f"cannot write ({e.strerror or e})") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -44,7 +44,11 @@ def test_write_helpers(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bin", "b.txt", "c.json"]
 
 
-def test_missing_folder_raises_and_writes_nothing(tmp_path):
-    with pytest.raises(FileNotFoundError):
-        atomic.write_bytes(tmp_path / "nope" / "x.bin", b"x")
-    assert list(tmp_path.iterdir()) == []
+def test_missing_folder_is_made_and_an_unwritable_path_is_one_error(tmp_path):
+    atomic.write_bytes(tmp_path / "new" / "x.bin", b"x")
+    assert (tmp_path / "new" / "x.bin").read_bytes() == b"x"
+    (tmp_path / "file").write_text("not a folder")
+    from aomitsuba.errors import AomitsubaError
+    with pytest.raises(AomitsubaError, match=f"{tmp_path / 'file' / 'x.bin'}: cannot create its folder"):
+        atomic.write_bytes(tmp_path / "file" / "x.bin", b"x")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "new"]

@@ -38,3 +38,18 @@ def test_outputs_never_overwrite_inputs_and_failures_write_nothing(tmp_path, cap
         out = tmp_path / "e.aoz"
         assert main(["export", str(model), "--out", str(out), *args]) == 1
         assert msg in capsys.readouterr().err and not out.exists()
+
+
+def test_outputs_leave_no_temp_files_and_errors_name_the_users_path(tmp_path, capsys):
+    """Issue 15, item 5: any --out name, missing folders made, unwritable paths one line."""
+    out = tmp_path / "w.txt"
+    assert main(["motion", "synth", "--frames", "10", "--out", str(out)]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["w.txt"]   # no hidden .tmp orphan
+    nested = tmp_path / "new" / "dir" / "m.npz"
+    assert main(["motion", "synth", "--frames", "10", "--out", str(nested)]) == 0 and nested.exists()
+    capsys.readouterr()
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["motion", "synth", "--frames", "10", "--out", str(blocker / "m.npz")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"aomitsuba: error: {blocker / 'm.npz'}: cannot") and ".tmp" not in err

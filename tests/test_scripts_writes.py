@@ -80,7 +80,8 @@ def test_failed_write_keeps_the_old_file_and_no_temp(name, tmp_path, monkeypatch
     for f in files:
         (tmp_path / f).write_text("old")
     _fail_renames(monkeypatch)
-    with pytest.raises(OSError, match="disk full"):
+    from aomitsuba.errors import AomitsubaError
+    with pytest.raises(AomitsubaError, match="cannot write \\(disk full"):  # names the user's file
         run(mod, out)
     monkeypatch.undo()
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(files)

@@ -459,8 +459,8 @@ class Dataset:
         from ..motion.features import FEATURE_VERSION
         features = self.features  # current version (recomputed for an older dataset)
         attrs = {**self.attrs, "feature_version": FEATURE_VERSION, "feature_dim": int(features.shape[1])}
-        with atomic_path(out) as tmp:
-            np.savez_compressed(tmp, ao=self.ao, std_error=self.std_error, features=features,
+        with atomic_path(out) as tmp, open(tmp, "wb") as fh:  # a handle: numpy adds no .npz
+            np.savez_compressed(fh, ao=self.ao, std_error=self.std_error, features=features,
                                 frame_index=self.frame_index, labels=self.labels,
                                 sequence=self.sequence, source=self.source, attrs=json.dumps(attrs))
         return out

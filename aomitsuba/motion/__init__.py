@@ -110,8 +110,8 @@ class Motion:
         """Write atomically (temp file, then rename), so a crash never leaves half a file."""
         path = Path(path)
         optional = {} if self.rest_directions is None else {"rest_directions": self.rest_directions}
-        with atomic_path(path) as tmp:
-            np.savez_compressed(tmp, format=FORMAT, version=VERSION, joints=np.array(self.joints),
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:  # a handle: numpy adds no .npz
+            np.savez_compressed(fh, format=FORMAT, version=VERSION, joints=np.array(self.joints),
                                 rotations=self.rotations, root_translation=self.root_translation,
                                 leg_length=self.leg_length, fps=self.fps, labels=self.labels,
                                 sequence=self.sequence, frame_index=self.frame_index,

@@ -202,5 +202,5 @@ def convert_folder(folder, fps: float = 30.0) -> dict:
 def write_library(arrays: dict, path=LIBRARY) -> None:
     """Write :func:`convert_folder`'s arrays atomically as a library file."""
     from ..atomic import atomic_path
-    with atomic_path(Path(path)) as tmp:
-        np.savez_compressed(tmp, format=FORMAT, version=VERSION, **arrays)
+    with atomic_path(Path(path)) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, format=FORMAT, version=VERSION, **arrays)
