@@ -43,3 +43,17 @@ def test_custom_character_errors_name_the_file(tmp_path):
     path.write_text('obj = "c.obj"\nrig = [\n')
     with pytest.raises(AomitsubaError, match=r"me\.toml:\d*:? ?invalid TOML"):
         load_character(str(path))
+
+
+def test_bad_values_in_character_files_are_one_line_errors(tmp_path):
+    """Issue 15, item 8: a number where a path belongs; a zero-length bone (was a NaN mesh)."""
+    path = _write_character(tmp_path)
+    path.write_text('obj = 5\nrig = "rig.json"\nweights = "w.json"\n')
+    with pytest.raises(AomitsubaError, match=r"me\.toml: obj must be a string"):
+        load_character(str(path))
+    path.write_text('obj = "c.obj"\nrig = "rig.json"\nweights = "w.json"\n')
+    rig = json.loads((tmp_path / "rig.json").read_text())
+    rig["Spine"]["tail"]["default_position"] = rig["Spine"]["head"]["default_position"]
+    (tmp_path / "rig.json").write_text(json.dumps(rig))
+    with pytest.raises(AomitsubaError, match=r"rig\.json: bone 'Spine' has zero length"):
+        load_character(str(path))

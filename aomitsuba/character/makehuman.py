@@ -235,6 +235,9 @@ def load_character_file(path) -> Character:
     missing = [k for k in ("obj", "rig", "weights") if k not in spec]
     if missing:
         raise file_error(path, f"character file lacks {', '.join(missing)}")
+    for key in ("obj", "rig", "weights", "tpose", "group"):
+        if key in spec and not isinstance(spec[key], str):
+            raise file_error(path, f"{key} must be a string (a path or a name), got {spec[key]!r}")
     paths = {OBJ: path.parent / spec["obj"], RIG: path.parent / spec["rig"],
              WEIGHTS: path.parent / spec["weights"]}
     if "tpose" in spec:

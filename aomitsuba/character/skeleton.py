@@ -56,6 +56,10 @@ class Skeleton:
     @classmethod
     def from_head_tail_roll(cls, names, parents, heads, tails, rolls) -> "Skeleton":
         heads, tails = np.asarray(heads, float), np.asarray(tails, float)
+        length = np.linalg.norm(tails - heads, axis=-1)
+        if not (length > 1e-9).all():   # no direction: the rest frame would be NaN
+            j = int(np.argmin(np.where(np.isfinite(length), length, -1.0)))
+            raise ValueError(f"bone {names[j]!r} has zero length (head = tail), so no rest frame")
         rot = np.stack([bone_rest_rotation(h, t, r) for h, t, r in zip(heads, tails, rolls)])
         return cls(tuple(names), np.asarray(parents, np.int64), heads, tails, rot)
 
