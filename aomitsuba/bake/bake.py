@@ -23,6 +23,7 @@ import numpy as np
 from ..errors import AomitsubaError
 from . import ao as ao_mod
 from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
+from .lock import store_lock
 
 
 
@@ -222,10 +223,16 @@ def bake(character, motions: Sequence, out, spp: int, seed: int = 0, frames: str
     Rerunning the same call resumes at the first unfinished chunk; adding motions appends
     them; another character or other settings are refused. A motion is identified by its
     content over the selected frames, so other ``frames`` of a motion already in the dataset
-    are appended as another motion. One process at a time may plan a dataset (chunks may then
-    be baked by many, see ``bake.distributed``).
+    are appended as another motion. One process at a time may write a dataset: the bake holds
+    its :func:`~aomitsuba.bake.lock.store_lock`, and a second one refuses (chunks may be baked
+    by many processes of one distributed bake, see ``bake.distributed``).
     """
     settings = bake_settings(character, spp, seed, sampler, replicates, variant, max_distance, ground)
+    with store_lock(out):
+        return _bake_locked(character, motions, out, settings, frames, chunk_frames, progress)
+
+
+def _bake_locked(character, motions, out, settings, frames, chunk_frames, progress) -> Summary:
     p = plan(character, motions, out, settings, frames, chunk_frames)
     ds = p.dataset
     pending = ds.pending_chunks()

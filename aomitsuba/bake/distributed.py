@@ -41,6 +41,7 @@ from ..errors import AomitsubaError
 from . import ao as ao_mod
 from .bake import Progress, Summary, bake, bake_chunk, bake_settings, make_scene, plan
 from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
+from .lock import store_lock
 
 DEFAULT_RETRIES = 2
 
@@ -171,10 +172,17 @@ def distributed_bake(character, motions: Sequence, out, spp: int, seed: int = 0,
     chunk in completion order. If ``progress`` raises (or on Ctrl-C) the unstarted tasks are
     cancelled and the exception propagates; finished chunks stay and a rerun resumes.
     """
-    from distributed import as_completed
     if retries < 0:
         raise AomitsubaError(f"retries must be >= 0, got {retries}")
     settings = bake_settings(character, spp, seed, sampler, replicates, variant, max_distance, ground)
+    with store_lock(out):   # the driver plans and owns the store; its workers write chunks
+        return _bake_locked(character, motions, out, settings, frames, chunk_frames, client,
+                            retries, progress)
+
+
+def _bake_locked(character, motions, out, settings, frames, chunk_frames, client, retries,
+                 progress) -> DistributedSummary:
+    from distributed import as_completed
     p = plan(character, motions, Path(out).resolve(), settings, frames, chunk_frames)
     ds = p.dataset
     pending = ds.pending_chunks()
