@@ -32,25 +32,22 @@ def test_custom_character_loads_in_metres_z_up(tmp_path):
     np.testing.assert_allclose(ch.tpose, np.tile(np.eye(3), (2, 1, 1)))
 
 
-def test_custom_character_errors_name_the_file(tmp_path):
+@pytest.mark.parametrize("toml, problem", [
+    ('obj = "c.obj"\n', r"me\.toml: character file lacks rig, weights"),
+    ('obj = "nope.obj"\nrig = "rig.json"\nweights = "w.json"\n', "nope.obj: no such file"),
+    ('obj = "c.obj"\nrig = [\n', r"me\.toml:\d*:? ?invalid TOML"),
+    ('obj = 5\nrig = "rig.json"\nweights = "w.json"\n', r"me\.toml: obj must be a string"),  # issue 15
+])
+def test_custom_character_errors_name_the_file(tmp_path, toml, problem):
     path = _write_character(tmp_path)
-    path.write_text('obj = "c.obj"\n')
-    with pytest.raises(AomitsubaError, match=r"me\.toml: character file lacks rig, weights"):
-        load_character(str(path))
-    path.write_text('obj = "nope.obj"\nrig = "rig.json"\nweights = "w.json"\n')
-    with pytest.raises(AomitsubaError, match="nope.obj: no such file"):
-        load_character(str(path))
-    path.write_text('obj = "c.obj"\nrig = [\n')
-    with pytest.raises(AomitsubaError, match=r"me\.toml:\d*:? ?invalid TOML"):
+    path.write_text(toml)
+    with pytest.raises(AomitsubaError, match=problem):
         load_character(str(path))
 
 
-def test_bad_values_in_character_files_are_one_line_errors(tmp_path):
-    """Issue 15, item 8: a number where a path belongs; a zero-length bone (was a NaN mesh)."""
+def test_a_zero_length_bone_is_a_one_line_error(tmp_path):
+    """Issue 15, item 8: a bone with head = tail has no rest frame (it made a NaN mesh)."""
     path = _write_character(tmp_path)
-    path.write_text('obj = 5\nrig = "rig.json"\nweights = "w.json"\n')
-    with pytest.raises(AomitsubaError, match=r"me\.toml: obj must be a string"):
-        load_character(str(path))
     path.write_text('obj = "c.obj"\nrig = "rig.json"\nweights = "w.json"\n')
     rig = json.loads((tmp_path / "rig.json").read_text())
     rig["Spine"]["tail"]["default_position"] = rig["Spine"]["head"]["default_position"]
