@@ -53,3 +53,19 @@ def test_outputs_leave_no_temp_files_and_errors_name_the_users_path(tmp_path, ca
     assert main(["motion", "synth", "--frames", "10", "--out", str(blocker / "m.npz")]) == 1
     err = capsys.readouterr().err
     assert err.startswith(f"aomitsuba: error: {blocker / 'm.npz'}: cannot") and ".tmp" not in err
+
+
+def test_a_bake_the_character_cannot_play_writes_nothing(tmp_path):
+    """Issue 15, item 6: a character without leg bones cannot take a motion's root translation;
+    the bake says so before it creates the dataset."""
+    import pytest
+
+    from aomitsuba.bake.bake import bake
+    from aomitsuba.character import load_character
+    from aomitsuba.errors import AomitsubaError
+    from aomitsuba.motion.synth import synthesize
+    from test_character_custom import _write_character   # two bones, no legs
+    out = tmp_path / "ds.zarr"
+    with pytest.raises(AomitsubaError, match="no UpLeg/Leg/Foot bones"):
+        bake(load_character(str(_write_character(tmp_path))), [synthesize(frames=5, seed=0)], out, spp=8)
+    assert not out.exists()

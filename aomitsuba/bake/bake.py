@@ -96,10 +96,13 @@ def plan(character, motions: Sequence, out, settings: dict, frames: str | None =
     """
     if not motions:
         raise AomitsubaError("no motion to bake")
+    from ..character.skinning import skin
     selected = []
     for m in motions:
         idx = parse_frames(frames, m.n_frames, f"motion {m.source!r}")
         selected.append(m.subset(idx))
+        if len(idx):  # pose one frame first: a character the motion cannot drive writes nothing
+            skin(character, selected[-1].subset(slice(0, 1)), backend="numpy")
     out = Path(out)
     if (out / "zarr.json").exists():
         ds = Dataset.open(out, "r+")
