@@ -88,7 +88,7 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     from .model.data import training_meta
     from .model.io import model_bytes, save_model
     from .model.select import select_model
-    from .motion.cmu import CREDIT, cmu_library, library_clips
+    from .motion.cmu import CREDIT, cmu_library
     from .validate.inputs import load_inputs
     from .validate.report import Settings, run_validation
     from .validate.stability import label_holdout
@@ -108,8 +108,7 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     char = load_character(name)
     train_motion = cmu_library(plan.train_subjects, fps=plan.train_fps)
     test_motion = cmu_library((plan.test_subject,), fps=plan.test_fps)
-    n_clips = len({c["file"] for c in library_clips()
-                   if c["subject"] in plan.train_subjects + (plan.test_subject,)})
+    n_clips = len(np.unique(train_motion.sequence)) + len(np.unique(test_motion.sequence))
     console.print(f"{name}: {char.n_vertices:,} vertices, {len(char.faces):,} triangles; real motion: "
                   f"{n_clips} CMU clips, training subjects {plan.train_subjects} at {plan.train_fps:g} fps "
                   f"({train_motion.n_frames} frames {train_motion.classes()}), test subject "
@@ -172,8 +171,8 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
                                 f"label_holdout({plan.hold_out!r}): the other subjects' sequences")
     model_path = out / "model.npz"
     save_model(model, model_path)
-    console.print(f"{model_path}: {type(model).__name__} K={sel.best['clusters'] if sel.best else best['clusters']}"
-                  f" D={sel.best['dims'] if sel.best else best['dims']}, {model_bytes(model):,} bytes")
+    console.print(f"{model_path}: {type(model).__name__} K={model.n_clusters} D={model.n_dims}, "
+                  f"{model_bytes(model):,} bytes")
 
     step(4, "export .aoz, .glb, .glsl")
     for fmt, quant, suffix in (("aoz", "u8", ".aoz"), ("gltf", "f16", ".glb"), ("glsl", "f16", ".glsl")):

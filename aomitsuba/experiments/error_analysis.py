@@ -24,7 +24,6 @@ from ..character.skinning import skin
 from ..model import GlobalLinearAO, RegionalAO, StaticAO
 from ..model.data import load_training_data
 from ..model.regions import BODY_REGIONS, body_regions
-from ..motion import Motion
 from ..motion.cmu import label_class, label_subject
 
 DISTANCE_BINS = (0.0, 0.01, 0.03, 0.10, np.inf)   # metres
@@ -64,24 +63,19 @@ def inside_skin(vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray) ->
 
 
 def _posed(ds_path):
-    """The dataset's finished frames as one Motion (they share the CMU library's joints and rest
-    directions), and its character's name."""
+    """Posed vertices and normals [F,V,3] of every finished frame of a dataset (each motion
+    skinned with its own retargeting, as ``Dataset.motions`` gives them) and its character."""
     ds = Dataset.open(ds_path)
-    motions = ds.motions()
-    cat = Motion(motions[0].joints, np.concatenate([m.rotations for m in motions]),
-                 np.concatenate([m.root_translation for m in motions]), motions[0].fps,
-                 np.concatenate([m.labels for m in motions]), np.concatenate([m.sequence for m in motions]),
-                 np.concatenate([m.frame_index for m in motions]), motions[0].source,
-                 motions[0].leg_length, motions[0].rest_directions)
-    return cat, ds.attrs["character"]
+    character = load_character(ds.attrs["character"])
+    posed = [skin(character, m) for m in ds.motions()]
+    return (np.concatenate([v for v, _ in posed]), np.concatenate([n for _, n in posed]), character)
 
 
 def run(train_path, test_path, log=print) -> dict:
     """Every breakdown above; returns the JSON-able result."""
     xtr, atr, _, ltr, seq, mtr = load_training_data(train_path)
     xte, ate, _, lte, seq_te, _ = load_training_data(test_path)
-    motion, char_name = _posed(test_path)
-    character = load_character(char_name)
+    verts, normals, character = _posed(test_path)
     regions = body_regions(character.weights, character.skeleton.names)
     names = list(BODY_REGIONS)
     s_tr = np.array([label_subject(c) for c in ltr])
@@ -102,7 +96,6 @@ def run(train_path, test_path, log=print) -> dict:
             m = GlobalLinearAO().fit(xtr[keep], atr[keep], groups=seq[keep])
             curve[f][te] = np.abs(m.predict(xte[te]) - ate[te]).mean(axis=1)
     # geometry of every test frame
-    verts, normals = skin(character, motion)
     adjacency = region_adjacency(regions, character.faces)
     dist = np.stack([contact_distance(v, regions, adjacency) for v in verts])
     inside = np.stack([inside_skin(v, n, character.faces) for v, n in zip(verts, normals)])

@@ -79,6 +79,16 @@ def builtin_tpose(naming: str) -> Tpose | None:
     return Tpose(read_bvh(path), 0, label)
 
 
+def resolve_tpose(bvh: Bvh, tpose="auto") -> Tpose | None:
+    """The reference of ``bvh`` from ``tpose``: "auto" (the built-in one of its naming scheme,
+    else None), None (the zero pose), a :class:`Tpose`, or ``"FILE.bvh[:FRAME]"``."""
+    if isinstance(tpose, str) and tpose == "auto":
+        return builtin_tpose(naming_of(bvh.names))
+    if tpose is None or isinstance(tpose, Tpose):
+        return tpose
+    return parse_tpose(tpose)
+
+
 def check_same_skeleton(bvh: Bvh, tpose: Tpose, mapping: dict[str, str]) -> None:
     """Raise (naming the BVH) unless the reference has every mapped joint and the joints the
     two files share below the mapped root have the same OFFSETs (1e-3 of the largest)."""
@@ -228,10 +238,7 @@ def bvh_to_motion(bvh: Bvh, joint_map=None, label: str = "mocap", source: str | 
         warnings.warn(f"{bvh.path}: {len(unmapped)} BVH joint(s) not mapped to the rig, their "
                       f"rotations pass to the mapped joints below them: {', '.join(unmapped)}",
                       stacklevel=2)
-    if isinstance(tpose, str) and tpose == "auto":
-        tpose = builtin_tpose(naming_of(bvh.names))
-    elif tpose is not None and not isinstance(tpose, Tpose):
-        tpose = parse_tpose(tpose)
+    tpose = resolve_tpose(bvh, tpose)
     if tpose is not None:
         check_same_skeleton(bvh, tpose, mapping)
 

@@ -15,11 +15,11 @@ import numpy as np
 from ..character.skinning import skin
 from ..motion import Motion
 from ..motion.bvh import Y_UP_TO_Z_UP, Bvh, read_bvh
-from ..motion.jointmap import CMU_JOINTS, naming_of
+from ..motion.jointmap import CMU_JOINTS
 from ..motion.retarget import global_deltas, rest_corrections, tpose_rotations
 from ..motion.rotation import rotation_angle
-from ..motion.transfer import Tpose, builtin_tpose, bvh_to_motion, leading_tpose_frames, \
-    parse_tpose, reference_pose, resolve_mapping
+from ..motion.transfer import bvh_to_motion, leading_tpose_frames, reference_pose, resolve_mapping, \
+    resolve_tpose
 
 LIMBS = tuple(f"{side}{bone}" for side in ("Left", "Right")
               for bone in ("UpLeg", "Leg", "Foot", "Arm", "ForeArm", "Hand"))
@@ -144,17 +144,16 @@ def check_bvh(character, path, n_frames: int = 24, tpose="auto") -> dict:
     frame numbers) and ``direction`` (:func:`summarize` of :func:`direction_errors`)."""
     bvh = read_bvh(path)
     mapping, _ = resolve_mapping(bvh)
-    if isinstance(tpose, str) and tpose == "auto":
-        tpose = builtin_tpose(naming_of(bvh.names))
-    elif tpose is not None and not isinstance(tpose, Tpose):
-        tpose = parse_tpose(tpose)
+    tpose = resolve_tpose(bvh, tpose)
     motion = bvh_to_motion(bvh, tpose=tpose)
     skip = leading_tpose_frames(motion)
     frames = np.unique(np.linspace(skip, motion.n_frames - 1, n_frames).round().astype(int))
     ref = np.tile(np.eye(3), (len(bvh.names), 1, 1)) if tpose is None else reference_pose(bvh, tpose)[0]
     posed = motion.subset(frames)
-    skin_t, mocap_t = skin_turns(character, posed), bvh_turns(bvh, ref, mapping, frames)
-    directions = direction_errors(character, posed, skin_t, bvh, mapping, frames, mocap_t)
+    checked = Bvh(bvh.names, bvh.parents, bvh.offsets, bvh.channels, bvh.frames[frames],
+                  bvh.frame_time, bvh.end_sites, bvh.path)   # forward kinematics of these frames only
+    skin_t, mocap_t = skin_turns(character, posed), bvh_turns(checked, ref, mapping)
+    directions = direction_errors(character, posed, skin_t, checked, mapping, slice(None), mocap_t)
     return {**summarize(turn_errors(skin_t, mocap_t)), "frames": frames.tolist(),
             "direction": summarize(directions)}
 
