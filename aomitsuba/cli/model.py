@@ -10,7 +10,7 @@ import typer
 
 from ..errors import AomitsubaError
 
-METHODS = ("clustered", "global-linear", "static", "nearest-cluster", "regional")
+METHODS = ("clustered", "global-linear", "static", "nearest-cluster", "regional", "proxy")
 
 
 def _ints(text: str, what: str) -> tuple[int, ...]:
@@ -42,11 +42,11 @@ def _print_table(rows: list[dict]) -> None:
     from rich.console import Console
     from rich.table import Table
     t = Table(title="model search (cross-validated by sequence, smallest first)")
-    for col in ("clusters", "dims", "bytes", "CV mean abs error", "status"):
-        t.add_column(col, justify="right" if col != "status" else "left")
+    for col in ("method", "clusters", "dims", "bytes", "CV mean abs error", "status"):
+        t.add_column(col, justify="right" if col not in ("status", "method") else "left")
     for r in rows:
         e = r["cv_mean_abs_error"]
-        t.add_row(str(r["clusters"]), str(r["dims"]), f"{r['bytes']:,}",
+        t.add_row(r["method"], str(r["clusters"] or "-"), str(r["dims"] or "-"), f"{r['bytes']:,}",
                   "-" if e is None else f"{e:.5f}", r["status"])
     Console().print(t)
 
@@ -54,14 +54,16 @@ def _print_table(rows: list[dict]) -> None:
 def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `dataset export`)"),
         out: Path = typer.Option(..., "--out", help="model file to write (.npz)"),
         method: str = typer.Option("clustered", help="clustered|global-linear|static|nearest-cluster|"
-                                                    "regional (one clustered model per body region)"),
+                                                    "regional (one clustered model per body region)|proxy "
+                                                    "(proxy-sphere occlusion; needs the zarr dataset)"),
         clusters: int = typer.Option(5, help="k-means clusters K"),
         dims: int = typer.Option(5, help="PCA dims per cluster D"),
         blend: int = typer.Option(3, help="clusters blended per pose (clustered only)"),
         reduction: str = typer.Option("pca", help="per-cluster reduction: pca (the paper's) | rrr "
                                                   "(reduced-rank regression)"),
-        auto: bool = typer.Option(False, "--auto", help="search clusters x dims for the smallest model "
-                                                         "of --method clustered or regional"),
+        auto: bool = typer.Option(False, "--auto", help="search clusters x dims of --method clustered "
+                                                         "or regional, and the proxy model (zarr datasets), "
+                                                         "for the smallest that meets --max-error"),
         max_error: float = typer.Option(None, help="--auto: budget on CV mean abs error"),
         max_bytes: int = typer.Option(None, help="--auto: budget on model bytes"),
         grid_clusters: str = typer.Option("2,5,10,15", help="--auto: clusters to try"),
@@ -92,27 +94,48 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         if max_error is None:
             raise AomitsubaError("--auto needs --max-error")
         if method not in ("clustered", "regional"):
-            raise AomitsubaError(f"--auto searches the clustered or regional family, not {method!r}")
+            raise AomitsubaError(f"--auto searches the clustered or regional family (and the proxy "
+                                 f"model), not {method!r}")
         # the regional family keeps its own defaults (RRR, relevance-weighted features)
         family = {} if regions is not None else {"reduction": reduction}
+        proxy = _proxy_candidate(ds, meta)
         sel = select_model(features, ao, sequence, max_error, max_bytes,
                            clusters=_ints(grid_clusters, "--grid-clusters"),
                            dims=grid, n_folds=folds, labels=labels,
-                           regions=regions, n_blend=blend, random_state=seed, **family)
+                           regions=regions, proxy=proxy, n_blend=blend, random_state=seed, **family)
         _print_table(sel.table)
         if sel.model is None:
             raise AomitsubaError(f"{ds}: no model in the grid meets --max-error {max_error}"
                                  + (f" within --max-bytes {max_bytes}" if max_bytes else ""))
         model = sel.model
+    elif method == "proxy":
+        from ..model.data import skin_inputs_of
+        from ..model.proxy import ProxyAO
+        from ..model.spheres import ProxyRig
+        x, character = skin_inputs_of(ds, meta)
+        model = ProxyAO(ProxyRig.of(character)).fit(x, ao, groups=sequence)
     else:
         # sequence ids: ridge lambdas cross-validated over whole sequences
         model = _estimator(method, clusters, dims, blend, seed, reduction, regions).fit(
             features, ao, groups=sequence)
     model.meta_ = training_meta(ds, meta, ao.shape[1], len(ao), time.perf_counter() - t0)
     save_model(model, out)
-    print(f"{out}: {type(model).__name__} K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1} "
+    shape = (f"{len(model.rig.sphere_bone)} spheres" if hasattr(model, "rig")
+             else f"K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1}")
+    print(f"{out}: {type(model).__name__} {shape} "
           f"{model_bytes(model):,} bytes, fitted on {len(ao)} frames x {ao.shape[1]} vertices "
           f"in {model.meta_['fit_seconds']:.1f} s")
+
+
+def _proxy_candidate(ds, meta):
+    """(rig, skin inputs) of the dataset for --auto, or None (said) when it has no motions."""
+    from ..model.data import skin_inputs_of
+    from ..model.spheres import ProxyRig
+    if Path(ds).suffix == ".npz":
+        print(f"{ds}: an .npz export has no motions; the proxy model is not searched")
+        return None
+    x, character = skin_inputs_of(ds, meta)
+    return ProxyRig.of(character), x
 
 
 def evaluate(model_path: Path = typer.Argument(..., metavar="MODEL", help="model file"),
@@ -127,6 +150,9 @@ def evaluate(model_path: Path = typer.Argument(..., metavar="MODEL", help="model
     model = load_model(model_path)
     features, ao, std_error, labels, _, meta = load_training_data(ds)
     check_character(model, meta, ds)
+    if getattr(model, "input_kind", "pose") == "skin":
+        from ..model.data import skin_inputs_of
+        features = skin_inputs_of(ds, meta)[0]
     rep = evaluate_model(model, features, ao, std_error, labels, meta.get("spp"), backend)
     if as_json:
         print(json.dumps(rep, indent=2))

@@ -5,11 +5,12 @@ See :mod:`aomitsuba.model.clustered` for the method and the exact blending formu
 
 from .baselines import GlobalLinearAO, NearestClusterAO, StaticAO
 from .clustered import ClusteredAO, blend_weights
+from .proxy import ProxyAO
 from .regional import RegionalAO
 from .regions import body_regions
 
 ESTIMATORS = {c.__name__: c for c in (ClusteredAO, StaticAO, GlobalLinearAO, NearestClusterAO,
-                                      RegionalAO)}
+                                      RegionalAO, ProxyAO)}
 
-__all__ = ["ClusteredAO", "StaticAO", "GlobalLinearAO", "NearestClusterAO", "RegionalAO",
+__all__ = ["ClusteredAO", "StaticAO", "GlobalLinearAO", "NearestClusterAO", "RegionalAO", "ProxyAO",
            "blend_weights", "body_regions", "ESTIMATORS"]

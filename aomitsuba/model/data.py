@@ -95,7 +95,7 @@ def _infer_sequences(frame_index: np.ndarray, labels: np.ndarray) -> np.ndarray:
 def check_character(model, meta: dict, where) -> None:
     """Refuse to score/fit-compare a model on another character's data (hash or vertex count)."""
     mm = getattr(model, "meta_", {}) or {}
-    v = model.coef_.shape[1]
+    v = model.coef_.shape[-2]   # [K,V,D+1] (clustered family) or [V,9] (ProxyAO)
     if meta.get("n_vertices", v) != v:
         raise AomitsubaError(f"{where}: dataset has {meta['n_vertices']} vertices, the model {v}")
     a, b = mm.get("character_hash"), meta.get("character_hash")
@@ -114,3 +114,27 @@ def training_meta(dataset, attrs: dict, n_vertices: int, train_frames: int, fit_
     if split:
         meta["train_split"] = split
     return meta
+
+
+def skin_inputs_of(path, meta: dict | None = None):
+    """:func:`~aomitsuba.model.spheres.skin_inputs` [F,12J] of a bake dataset's finished frames
+    (its motions re-posed on its character) and the character. A ``.npz`` export carries no
+    motions: AomitsubaError naming ``path``, as for a dataset whose character is not the one here."""
+    from ..character import load_character
+    from .spheres import skin_inputs
+    path = Path(path)
+    if path.suffix == ".npz":
+        raise file_error(path, "proxy models need the bake's zarr dataset (its motions), not an .npz export")
+    from ..bake.dataset import Dataset
+    ds = Dataset.open(path)
+    name = ds.attrs.get("character")
+    if not name:
+        raise file_error(path, "the dataset names no character")
+    ch = load_character(name)
+    want = (meta or ds.attrs).get("character_hash")
+    if want and want != ch.content_hash:
+        raise file_error(path, f"baked on another {name!r} than the one here (character hash differs)")
+    x = skin_inputs(ch, ds.motions())
+    if len(x) != len(ds.ao):
+        raise file_error(path, f"{len(x)} posed frames for {len(ds.ao)} AO rows")
+    return x, ch

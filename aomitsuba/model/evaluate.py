@@ -21,9 +21,10 @@ _VERTS_PER_LANE = 8     # vertices per kernel lane (frame-level values gathered 
 
 
 def predict(model, features, backend: str = "numpy") -> np.ndarray:
-    """AO [F,V] float32 in [0,1] for features [F,P]; backend "numpy" or "drjit"."""
+    """AO [F,V] float32 in [0,1] for features [F,P] (a ProxyAO: skin inputs [F,12J], see
+    :func:`model_inputs`); backend "numpy" or "drjit"."""
     check_backend(backend)
-    if hasattr(model, "region_"):   # RegionalAO: one ClusteredAO view per region
+    if hasattr(model, "region_") or hasattr(model, "rig"):   # RegionalAO, ProxyAO: their own
         return model.predict(features, backend=backend)
     if backend == "numpy":
         return predict_numpy(model, features)

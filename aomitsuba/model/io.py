@@ -32,6 +32,10 @@ A ``RegionalAO`` file (estimator "RegionalAO") stores
 :mod:`aomitsuba.model.regional`); its ``params`` hold ``regions: null`` (the fitted
 ``region_`` is the region list; loading sets ``regions`` from it).
 
+A ``ProxyAO`` file (estimator "ProxyAO", :mod:`aomitsuba.model.proxy`) stores ``coef_`` [V,9]
+f32, ``ridge_`` [V] f32 and its rig as ``rig_<field>`` (:class:`~aomitsuba.model.spheres.ProxyRig`
+fields); ``params`` hold ``rig: null`` (loading rebuilds the rig from those arrays).
+
 ``.aoz`` files (the export stage's compressed format) load through
 ``aomitsuba.export.aoz.load_aoz``.
 """
@@ -82,11 +86,15 @@ def save_model(model, path) -> Path:
     params = model.get_params()
     if "regions" in params:
         params["regions"] = None   # stored once, as the fitted region_
+    if "rig" in params:
+        params["rig"] = None       # stored as the rig_* arrays
     arrays = {"format": np.array(FORMAT), "version": np.array(VERSION, np.int64),
               "estimator": np.array(name),
               "params": np.array(json.dumps(params, default=_plain)),
               "meta": np.array(json.dumps(getattr(model, "meta_", {}), default=_plain))}
     arrays.update({k: np.asarray(getattr(model, k), dt) for k, dt in _state_keys(name).items()})
+    if name == "ProxyAO":
+        arrays.update({"rig_" + k: v for k, v in model.rig.arrays().items()})
     arrays["checksum"] = np.array(_checksum(arrays))
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
@@ -141,6 +149,8 @@ def _from_arrays(path, arrays: dict):
         model.meta_ = json.loads(str(need("meta")))
     except (TypeError, ValueError) as e:
         raise file_error(path, f"bad estimator parameters ({e})") from None
+    if name == "ProxyAO":
+        return _proxy_from_arrays(path, model, arrays)
     for key, dt in _state_keys(name).items():
         if version == 1 and key in _V1_MISSING:
             k, d = need("pca_components_").shape[:2] if need("pca_components_").ndim == 3 else (0, 0)
@@ -158,7 +168,25 @@ def _from_arrays(path, arrays: dict):
     return model
 
 
+def _proxy_from_arrays(path, model, arrays):
+    from .spheres import N_COEF, ProxyRig
+    missing = [k for k in ("coef_", "ridge_") + tuple("rig_" + f for f in ProxyRig.FIELDS)
+               if k not in arrays]
+    if missing:
+        raise file_error(path, f"model file lacks {missing[0]!r}")
+    model.rig = ProxyRig.from_arrays({f: arrays["rig_" + f] for f in ProxyRig.FIELDS}, path)
+    v = len(model.rig.vertices)
+    for key, shape in (("coef_", (v, N_COEF)), ("ridge_", (v,))):
+        a = arrays[key]
+        if a.dtype != np.float32 or a.shape != shape or not np.isfinite(a).all():
+            raise file_error(path, f"{key} must be finite float32 of shape {shape}, got {a.dtype} {a.shape}")
+        setattr(model, key, a)
+    return model
+
+
 def _state_keys(name: str) -> dict:
+    if name == "ProxyAO":
+        return {"coef_": np.float32, "ridge_": np.float32}
     if name == "RegionalAO":
         from .regional import REGIONAL_STATE
         return REGIONAL_STATE
@@ -202,6 +230,9 @@ def model_bytes(model) -> int:
     """Bytes a renderer needs (float32): standardizer, centres, scales, PCA bases, clamp
     ranges, the coefficients of varying vertices (padded to D+1 per cluster), one number per static
     vertex and a 1-bit static mask (a RegionalAO: :func:`~aomitsuba.model.regional.regional_bytes`)."""
+    if hasattr(model, "rig"):
+        from .proxy import proxy_bytes
+        return proxy_bytes(model)
     if hasattr(model, "region_"):
         from .regional import regional_bytes
         return regional_bytes(model)

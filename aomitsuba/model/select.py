@@ -13,6 +13,10 @@ are cross-validated inside the fold (nested; the held-out sequences never choose
 The first candidate whose mean abs error
 over the held-out frames is <= ``max_error`` is the smallest that meets the budget; it is
 refitted on all frames (with ``groups``). The table lists every candidate tried.
+
+Given ``proxy=(rig, inputs)`` (a :class:`~aomitsuba.model.spheres.ProxyRig` and the frames'
+skin inputs [F,12J]), the proxy-sphere model :class:`~aomitsuba.model.proxy.ProxyAO` joins
+the candidates at its own size (it is scored on the same folds, with its own inputs).
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ class Selection:
 
 def select_model(features, ao, sequence, max_error: float, max_bytes: int | None = None,
                  clusters=(2, 5, 10, 15), dims=(2, 5, 10, 15), n_folds: int = 3,
-                 sample_weight=None, labels=None, regions=None, **params) -> Selection:
+                 sample_weight=None, labels=None, regions=None, proxy=None, **params) -> Selection:
     """Cross-validated search over clusters x dims (see the module docstring).
 
     Args:
@@ -53,6 +57,7 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
         regions: optional [V] body region per vertex: search the regional family
             (:class:`~aomitsuba.model.RegionalAO` with these regions) instead of the single
             clustering; candidates are still tried in order of the single clustering's size.
+        proxy: optional (rig, skin inputs [F,12J]): ProxyAO is a candidate too (see above).
         params: further ClusteredAO / RegionalAO parameters (n_blend, ridge, random_state, ...).
     """
     x = np.asarray(features, np.float32)
@@ -71,7 +76,14 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
     tol = params.get("static_tol", ClusteredAO().static_tol)
     n_static = int((_weighted_mean_std(a, w)[1] < tol).sum())
     p, v = x.shape[1], a.shape[1]
-    cands = sorted(((state_bytes(k, d, p, v, n_static), k, d) for k in clusters for d in dims))
+    cands = [(state_bytes(k, d, p, v, n_static), k, d) for k in clusters for d in dims]
+    if proxy is not None:
+        from .proxy import ProxyAO, proxy_bytes
+        rig, px = proxy[0], np.asarray(proxy[1], np.float32)
+        if len(px) != len(x):
+            raise AomitsubaError(f"select_model: {len(px)} skin inputs for {len(x)} frames")
+        cands.append((proxy_bytes(ProxyAO(rig)), None, None))
+    cands.sort(key=lambda c: (c[0], c[1] or 0, c[2] or 0))
     folds = cv_folds(groups, labels, n_folds)
     if regions is None:
         def make(k, d):
@@ -84,19 +96,26 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
     min_train = min(len(tr) for tr, _ in folds)
 
     table, best = [], None
+    def make_any(k, d):
+        return ProxyAO(rig) if k is None else make(k, d)
+
+    def inputs(k):
+        return px if k is None else x
+
     for nbytes, k, d in cands:
-        row = {"clusters": k, "dims": d, "bytes": nbytes, "cv_mean_abs_error": None}
+        row = {"method": "proxy" if k is None else ("regional" if regions is not None else "clustered"),
+               "clusters": k, "dims": d, "bytes": nbytes, "cv_mean_abs_error": None}
         table.append(row)
         if max_bytes is not None and nbytes > max_bytes:
             row["status"] = "over max_bytes"
             continue
-        if k > min_train:
+        if k is not None and k > min_train:
             row["status"] = f"more clusters than the {min_train} frames of a fold"
             continue
         total = 0.0
         for tr, te in folds:
-            m = make(k, d).fit(x[tr], a[tr], w[tr], groups[tr])
-            total += float(np.abs(m.predict(x[te]).astype(np.float64) - a[te]).sum())
+            m = make_any(k, d).fit(inputs(k)[tr], a[tr], w[tr], groups[tr])
+            total += float(np.abs(m.predict(inputs(k)[te]).astype(np.float64) - a[te]).sum())
         row["cv_mean_abs_error"] = err = total / a.size
         row["status"] = "meets" if err <= max_error else "over max_error"
         if err <= max_error:
@@ -104,7 +123,7 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
             break
     if best is None:
         return Selection(None, None, table)
-    model = make(best["clusters"], best["dims"]).fit(x, a, w, groups)
+    model = make_any(best["clusters"], best["dims"]).fit(inputs(best["clusters"]), a, w, groups)
     return Selection(model, best, table)
 
 

@@ -1,0 +1,145 @@
+"""ProxyAO: per-vertex AO as a linear function of the analytic occlusion of proxy spheres.
+
+Method (geometry, not pose space; :mod:`.spheres` defines the spheres and their occlusion):
+per vertex v and frame, ``x = [1, g_0..g_6, (g_0+..+g_5)^2]`` (:func:`~.spheres.design` of
+the group sums :func:`~.spheres.group_occlusion`) and
+
+    AO(v) = clamp(coef_[v] . x, 0, 1)            coef_ [V,9] f32
+
+fitted per vertex by ridge least squares (the constant unpenalized; penalty
+``lambda * sum of weights`` on the other 8). ``ridge="auto"``: lambda per vertex from
+:data:`RIDGE_GRID` by cross-validation over whole sequences when ``fit`` gets ``groups``
+(up to 5 folds, from per-fold sufficient statistics, so one pass over the frames), else the
+grid's second value; a number fixes it.
+
+Inputs are :func:`~.spheres.skin_inputs` rows [F,12J] (``input_kind = "skin"``), not pose
+features: the model carries its character's rest skin and spheres (``rig``, a
+:class:`~.spheres.ProxyRig`), as a renderer has the mesh and its skin weights.
+
+At run time (vertex shader): the skinned position and normal, a loop over the S spheres
+(centres and radii as per-frame uniforms, each sphere's group from a [J,S] table by the
+vertex's dominant bone), 9 multiply-adds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from sklearn.base import BaseEstimator
+
+from ..errors import AomitsubaError
+from .spheres import N_COEF, ProxyRig, _kernel, design, group_occlusion
+
+RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3)
+FOLDS = 5
+FRAMES_PER_PASS = 64
+
+
+class ProxyAO(BaseEstimator):
+    """AO from proxy-sphere occlusion (see the module docstring).
+
+    Parameters: ``rig`` (a :class:`ProxyRig`, e.g. ``ProxyRig.of(character)``), ``ridge``
+    ("auto" or a lambda). Fitted: ``coef_`` [V,9] f32, ``ridge_`` [V] f32 (chosen lambdas).
+    """
+
+    input_kind = "skin"
+
+    def __init__(self, rig: ProxyRig | None = None, ridge: str | float = "auto"):
+        self.rig = rig
+        self.ridge = ridge
+
+    @property
+    def n_features_in_(self) -> int:
+        return 12 * self.rig.n_joints
+
+    def fit(self, inputs, ao, sample_weight=None, groups=None) -> "ProxyAO":
+        """Fit on skin inputs [F,12J] and AO [F,V]; ``groups`` [F] sequence ids for the CV."""
+        if self.rig is None:
+            raise AomitsubaError("ProxyAO needs a rig (ProxyRig.of(character))")
+        x = np.asarray(inputs, np.float32)
+        a = np.asarray(ao, np.float32)
+        f = len(a)
+        if a.ndim != 2 or a.shape[1] != len(self.rig.vertices) or len(x) != f or f < 2:
+            raise AomitsubaError(f"ProxyAO.fit: AO {a.shape} and inputs {x.shape} do not match "
+                                 f"{len(self.rig.vertices)} vertices (need >= 2 frames)")
+        w = np.ones(f) if sample_weight is None else np.asarray(sample_weight, np.float64)
+        if w.shape != (f,) or not (np.isfinite(w).all() and (w >= 0).all() and w.sum() > 0):
+            raise AomitsubaError("ProxyAO.fit: sample_weight must be [F], finite, >= 0, not all 0")
+        lams = self._lambdas()
+        fold = _folds(groups, f) if (groups is not None and len(lams) > 1) else np.zeros(f, int)
+        n_fold = int(fold.max()) + 1
+        v = a.shape[1]
+        xtx = np.zeros((n_fold, v, N_COEF, N_COEF))
+        xty = np.zeros((n_fold, v, N_COEF))
+        yty = np.zeros((n_fold, v))
+        wsum = np.zeros(n_fold)
+        for s in range(0, f, FRAMES_PER_PASS):
+            d = design(group_occlusion(self.rig, x[s:s + FRAMES_PER_PASS])).astype(np.float64)
+            aa = a[s:s + FRAMES_PER_PASS].astype(np.float64)
+            ww = w[s:s + FRAMES_PER_PASS]
+            for k in np.unique(fold[s:s + FRAMES_PER_PASS]):
+                sel = fold[s:s + FRAMES_PER_PASS] == k
+                dw = d[sel] * ww[sel, None, None]
+                xtx[k] += np.einsum("fvi,fvj->vij", dw, d[sel], optimize=True)
+                xty[k] += np.einsum("fvi,fv->vi", dw, aa[sel], optimize=True)
+                yty[k] += np.einsum("f,fv->v", ww[sel], aa[sel] ** 2)
+                wsum[k] += ww[sel].sum()
+        pen = np.eye(N_COEF)
+        pen[0, 0] = 0.0
+        if n_fold > 1:
+            sse = np.zeros((len(lams), v))
+            for i, lam in enumerate(lams):
+                for k in range(n_fold):
+                    c = _solve(xtx.sum(0) - xtx[k], xty.sum(0) - xty[k], lam * (wsum.sum() - wsum[k]) * pen)
+                    sse[i] += yty[k] - 2 * np.einsum("vi,vi->v", c, xty[k]) \
+                        + np.einsum("vi,vij,vj->v", c, xtx[k], c)
+            lam_v = np.asarray(lams)[sse.argmin(0)]
+        else:
+            lam_v = np.full(v, lams[0] if len(lams) == 1 else RIDGE_GRID[1])
+        self.coef_ = _solve(xtx.sum(0), xty.sum(0), lam_v[:, None, None] * wsum.sum() * pen).astype(np.float32)
+        self.ridge_ = lam_v.astype(np.float32)
+        return self
+
+    def _lambdas(self) -> tuple:
+        if isinstance(self.ridge, str):
+            if self.ridge != "auto":
+                raise AomitsubaError(f"ProxyAO: ridge must be 'auto' or a number, got {self.ridge!r}")
+            return RIDGE_GRID
+        lam = float(self.ridge)
+        if not (np.isfinite(lam) and lam >= 0):
+            raise AomitsubaError(f"ProxyAO: ridge must be >= 0, got {self.ridge!r}")
+        return (lam,)
+
+    def predict(self, inputs, backend: str = "drjit") -> np.ndarray:
+        """[F,V] f32 AO in [0,1] from skin inputs [F,12J] ("drjit": fused kernel; "numpy")."""
+        if not hasattr(self, "coef_"):
+            raise AomitsubaError("ProxyAO is not fitted")
+        if backend == "numpy":
+            d = design(group_occlusion(self.rig, inputs, "numpy"))
+            return np.clip(np.einsum("fvi,vi->fv", d, self.coef_), 0.0, 1.0).astype(np.float32)
+        if backend != "drjit":
+            raise AomitsubaError(f"unknown backend {backend!r} (choose numpy or drjit)")
+        from .spheres import _matrices
+        return _kernel(self.rig, _matrices(inputs, self.rig.n_joints), self.coef_)
+
+
+def _folds(groups, f: int) -> np.ndarray:
+    g = np.asarray(groups)
+    if g.shape != (f,):
+        raise AomitsubaError(f"ProxyAO.fit: groups has shape {g.shape}, expected ({f},)")
+    _, inv = np.unique(g, return_inverse=True)
+    n = int(inv.max()) + 1
+    return inv % min(FOLDS, n) if n >= 2 else np.zeros(f, int)
+
+
+def _solve(xtx, xty, pen) -> np.ndarray:
+    """Batched ridge solve [V,9,9] x [V,9] (-> [V,9]); a tiny jitter keeps unused regressors
+    (a group no sphere of a vertex belongs to) from making the system singular."""
+    m = xtx + pen + 1e-12 * np.eye(xtx.shape[-1])
+    return np.linalg.solve(m, xty[..., None])[..., 0]
+
+
+def proxy_bytes(model: ProxyAO) -> int:
+    """Bytes a renderer needs beyond the mesh and its skin (float32): 9 coefficients per
+    vertex, per sphere its bone, centre and radius, and the [J,S] u8 group table."""
+    v, s, j = len(model.rig.vertices), len(model.rig.sphere_bone), model.rig.n_joints
+    return 4 * N_COEF * v + 20 * s + j * s

@@ -1,0 +1,315 @@
+"""Proxy spheres of a character and their analytic occlusion: the inputs of :mod:`.proxy`.
+
+Where the pose-space models (:mod:`.clustered`) regress AO on joint rotations, this model
+regresses it on geometry: how much of each vertex's hemisphere the other body parts cover,
+measured with spheres that follow the bones. That is what carries over to unseen subjects
+and motions (``reports/table1_cmu.md``), and it is what engines evaluate in a vertex shader
+(capsule/sphere occlusion with the proxies' centres as per-frame uniforms).
+
+Proxies (:class:`ProxyRig`, from a character): the rest-pose vertices of each bone (by
+dominant weight) split by k-means into spheres of about ``vertices_per_sphere`` vertices;
+a sphere's centre is its vertices' mean, rigid to that bone; its radius ``radius_scale``
+times their RMS distance to the centre.
+
+Per vertex v and frame, with the vertex skinned by its 4 largest weights (position ``p``,
+normal ``n`` = the skinned rest normal, normalized), the cosine-weighted share of the
+hemisphere a sphere (centre ``c``, radius ``r``) covers is :func:`sphere_occlusion` of
+``cos = n . (c - p)/|c - p|`` and ``s = r^2/|c - p|^2`` (clamped below 1): ``s cos`` when the
+sphere is wholly above the horizon (exact), the horizon-clipped closed form of a spherical
+cap's form factor (Snyder 1996) when it straddles it, 0 below. The spheres are summed in
+groups by body part (:data:`GROUPS`: torso, head, each arm, each leg; the spheres of the
+vertex's own bone are left out, and those of the bones joined to it (parent and children,
+through bones with no vertices) go to the extra group "adjacent").
+
+:func:`design` turns the group sums into the 9 regressors of :class:`~aomitsuba.model.proxy.ProxyAO`.
+
+Inputs: the per-frame skinning matrices relative to the root bone,
+:func:`skin_inputs` [F, 12 J] (the uniforms an engine's skinning shader already has), not the
+pose features of the clustered models.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from sklearn.base import BaseEstimator
+
+from ..errors import AomitsubaError
+
+GROUPS = ("torso", "head", "left arm", "right arm", "left leg", "right leg", "adjacent")
+IGNORED = len(GROUPS)            # group id of a sphere a vertex does not see (its own bone's)
+N_COEF = len(GROUPS) + 2         # 1, the 7 group sums, the squared sum of the 6 part groups
+CHUNK_LANES = 1 << 21            # (frame, vertex) lanes per Dr.Jit launch
+
+
+def _part_of_bone(name: str) -> int:
+    from .regions import BODY_REGIONS
+    for region, bones in BODY_REGIONS.items():
+        if name in bones:
+            if region in ("torso", "head"):
+                return GROUPS.index(region)
+            side = region.split()[0]
+            limb = "arm" if ("arm" in region or "hand" in region) else "leg"
+            return GROUPS.index(f"{side} {limb}")
+    raise AomitsubaError(f"proxy spheres: bone {name!r} is in no body region")
+
+
+@dataclass(frozen=True, eq=False)
+class ProxyRig:
+    """A character's skin and proxy spheres, everything :class:`ProxyAO` evaluates with.
+
+    vertices [V,3], normals [V,3] f32 rest pose; joints [V,4] i32, weights [V,4] f32 (the 4
+    largest skin weights, rows summing to 1); sphere_bone [S] i32; sphere_center [S,3] f32
+    (rest pose); sphere_radius [S] f32; sphere_group [J,S] u8 (group of sphere s for a vertex
+    whose dominant bone is j; :data:`IGNORED` = left out); vertex_bone [V] i32 (dominant bone).
+    """
+
+    vertices: np.ndarray
+    normals: np.ndarray
+    joints: np.ndarray
+    weights: np.ndarray
+    vertex_bone: np.ndarray
+    sphere_bone: np.ndarray
+    sphere_center: np.ndarray
+    sphere_radius: np.ndarray
+    sphere_group: np.ndarray
+
+    FIELDS = ("vertices", "normals", "joints", "weights", "vertex_bone", "sphere_bone",
+              "sphere_center", "sphere_radius", "sphere_group")
+    DTYPES = (np.float32, np.float32, np.int32, np.float32, np.int32, np.int32, np.float32,
+              np.float32, np.uint8)
+
+    @classmethod
+    def of(cls, character, vertices_per_sphere: int = 150, radius_scale: float = 0.9,
+           random_state: int = 0) -> "ProxyRig":
+        """Spheres fitted to ``character``'s rest-pose skin (see the module docstring)."""
+        from sklearn.cluster import KMeans
+
+        from ..character.skinning import top_influences, vertex_normals
+        v = np.asarray(character.vertices, np.float64)
+        w = np.asarray(character.weights, np.float64)
+        names, parents = list(character.skeleton.names), list(character.skeleton.parents)
+        dom = w.argmax(1)
+        bone, centre, radius = [], [], []
+        for b in np.unique(dom):
+            pts = v[dom == b]
+            n = max(1, int(round(len(pts) / vertices_per_sphere)))
+            lab = KMeans(n, n_init=4, random_state=random_state).fit(pts).labels_ if n > 1 \
+                else np.zeros(len(pts), int)
+            for k in range(n):
+                q = pts[lab == k]
+                c = q.mean(0)
+                bone.append(b)
+                centre.append(c)
+                radius.append(radius_scale * np.sqrt(((q - c) ** 2).sum(1).mean()))
+        bone = np.array(bone)
+        part = np.array([_part_of_bone(names[b]) for b in bone])
+        has_skin = np.isin(np.arange(len(names)), dom)
+
+        def skinned_parent(j):
+            p = parents[j]
+            while p >= 0 and not has_skin[p]:
+                p = parents[p]
+            return p
+        adjacent = np.eye(len(names), dtype=bool)
+        for j in range(len(names)):
+            if (p := skinned_parent(j)) >= 0:
+                adjacent[j, p] = adjacent[p, j] = True
+        group = np.tile(part[None], (len(names), 1)).astype(np.uint8)
+        group[adjacent[:, bone]] = GROUPS.index("adjacent")
+        group[np.arange(len(names))[:, None] == bone[None]] = IGNORED
+        joints, top = top_influences(w, 4)
+        pad = 4 - joints.shape[1]
+        joints = np.pad(joints, ((0, 0), (0, pad)))
+        top = np.pad(top / top.sum(1, keepdims=True), ((0, 0), (0, pad)))
+        normals = vertex_normals(v[None].astype(np.float32), character.faces)[0]
+        return cls(v.astype(np.float32), normals.astype(np.float32), joints.astype(np.int32),
+                   top.astype(np.float32), dom.astype(np.int32), bone.astype(np.int32),
+                   np.array(centre, np.float32), np.array(radius, np.float32), group)
+
+    def arrays(self) -> dict:
+        """{field: array} for model files."""
+        return {f: getattr(self, f) for f in self.FIELDS}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict, where="model") -> "ProxyRig":
+        """Inverse of :meth:`arrays`; AomitsubaError naming ``where`` on a wrong dtype or shape."""
+        a = {}
+        for f, dt in zip(cls.FIELDS, cls.DTYPES):
+            x = np.asarray(arrays[f])
+            if x.dtype != dt:
+                raise AomitsubaError(f"{where}: proxy {f} has dtype {x.dtype}, expected {np.dtype(dt)}")
+            a[f] = x
+        v, s, j = len(a["vertices"]), len(a["sphere_bone"]), len(a["sphere_group"])
+        want = {"vertices": (v, 3), "normals": (v, 3), "joints": (v, 4), "weights": (v, 4),
+                "vertex_bone": (v,), "sphere_center": (s, 3), "sphere_radius": (s,),
+                "sphere_group": (j, s)}
+        for f, shape in want.items():
+            if a[f].shape != shape:
+                raise AomitsubaError(f"{where}: proxy {f} has shape {a[f].shape}, expected {shape}")
+        if s == 0 or j == 0 or (a["sphere_group"] > IGNORED).any() \
+                or not (0 <= a["joints"]).all() or (a["joints"] >= j).any() \
+                or not ((0 <= a["vertex_bone"]) & (a["vertex_bone"] < j)).all() \
+                or not ((0 <= a["sphere_bone"]) & (a["sphere_bone"] < j)).all() \
+                or not all(np.isfinite(a[f]).all() for f in ("vertices", "normals", "weights",
+                                                              "sphere_center", "sphere_radius")) \
+                or not (a["sphere_radius"] > 0).all():
+            raise AomitsubaError(f"{where}: inconsistent proxy spheres (indices, radii or NaN)")
+        return cls(**a)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.sphere_group)
+
+    def sphere_centres(self, inputs: np.ndarray) -> np.ndarray:
+        """[F,S,3] posed sphere centres from :func:`skin_inputs` rows [F,12J]."""
+        m = _matrices(inputs, self.n_joints)[:, self.sphere_bone]      # [F,S,3,4]
+        return np.einsum("fsrc,sc->fsr", m[..., :3], self.sphere_center) + m[..., 3]
+
+
+def _matrices(inputs, n_joints: int) -> np.ndarray:
+    x = np.asarray(inputs, np.float32)
+    if x.ndim != 2 or x.shape[1] != 12 * n_joints:
+        raise AomitsubaError(f"proxy model inputs have shape {x.shape}, expected [F,{12 * n_joints}] "
+                             "(skinning matrices: aomitsuba.model.proxy.skin_inputs)")
+    return x.reshape(len(x), n_joints, 3, 4)
+
+
+def skin_inputs(character, motions) -> np.ndarray:
+    """[F,12J] f32: each frame's skinning matrices ``A_root^-1 A_j`` (rows 0-2 of each 4x4,
+    row-major), concatenated over ``motions`` (a Motion or a list, each retargeted with its own
+    rest directions). Relative to the root bone, so a rigid move of the whole body changes
+    nothing (as it changes no AO)."""
+    from ..character.kinematics import forward_kinematics, skinning_matrices
+    from ..motion import Motion, retarget
+    skel = character.skeleton
+    root = int(np.flatnonzero(np.asarray(skel.parents) < 0)[0])
+    out = []
+    for m in [motions] if isinstance(motions, Motion) else motions:
+        a = skinning_matrices(skel, forward_kinematics(skel, retarget.local_rotations(character, m)))
+        a = np.linalg.inv(a[:, root:root + 1]) @ a
+        out.append(a[:, :, :3, :].reshape(len(a), -1).astype(np.float32))
+    return np.concatenate(out) if out else np.zeros((0, 12 * len(skel)), np.float32)
+
+
+def sphere_occlusion(cos: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Cosine-weighted hemisphere share covered by a sphere (numpy reference).
+
+    Args:
+        cos: cosine between the normal and the direction to the centre; s: ``sin^2`` of the
+            sphere's angular radius (``r^2/d^2``, clamped to 0.999). Same shapes.
+    """
+    s = np.minimum(s, 0.999)
+    sin_t = np.sqrt(np.maximum(1.0 - cos * cos, 1e-12))
+    x = np.sqrt(1.0 / s - 1.0)
+    y = np.clip(-x * cos / sin_t, -1.0, 1.0)
+    st = sin_t * np.sqrt(1.0 - y * y)
+    straddling = ((cos * np.arccos(y) - x * st) * s + np.arctan(st / x)) / np.pi
+    return np.where(cos * cos > s, s * np.maximum(cos, 0.0), np.maximum(straddling, 0.0))
+
+
+def group_occlusion(rig: ProxyRig, inputs, backend: str = "drjit") -> np.ndarray:
+    """[F,V,7] f32: per vertex the summed sphere occlusion of each of :data:`GROUPS`."""
+    a = _matrices(inputs, rig.n_joints)
+    if backend == "numpy":
+        return np.concatenate([_groups_numpy(rig, a[i:i + 8]) for i in range(0, len(a), 8)]) \
+            if len(a) else np.zeros((0, len(rig.vertices), len(GROUPS)), np.float32)
+    if backend != "drjit":
+        raise AomitsubaError(f"unknown backend {backend!r} (choose numpy or drjit)")
+    return _kernel(rig, a, None)
+
+
+def design(groups: np.ndarray) -> np.ndarray:
+    """[...,7] group sums -> [...,9] regressors ``[1, g_0..g_6, (g_0+..+g_5)^2]``."""
+    g = np.asarray(groups, np.float32)
+    total = g[..., :6].sum(-1, keepdims=True)
+    return np.concatenate([np.ones_like(total), g, total * total], -1)
+
+
+def _groups_numpy(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
+    a = a.astype(np.float64)
+    m = np.einsum("vk,fvkrc->fvrc", rig.weights.astype(np.float64), a[:, rig.joints])
+    p = np.einsum("fvrc,vc->fvr", m[..., :3], rig.vertices) + m[..., 3]
+    n = np.einsum("fvrc,vc->fvr", m[..., :3], rig.normals)
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    ab = a[:, rig.sphere_bone]
+    c = np.einsum("fsrc,sc->fsr", ab[..., :3], rig.sphere_center) + ab[..., 3]
+    d = c[:, None] - p[:, :, None]                                       # [F,V,S,3]
+    dd = np.maximum((d * d).sum(-1), 1e-12)
+    o = sphere_occlusion((d * n[:, :, None]).sum(-1) / np.sqrt(dd), rig.sphere_radius ** 2 / dd)
+    g = rig.sphere_group[rig.vertex_bone]                                # [V,S]
+    out = np.zeros(a.shape[:1] + (len(rig.vertices), len(GROUPS)), np.float32)
+    for k in range(len(GROUPS)):
+        out[..., k] = np.where(g == k, o, 0.0).sum(-1)
+    return out
+
+
+def _kernel(rig: ProxyRig, a: np.ndarray, coef: np.ndarray | None) -> np.ndarray:
+    """Dr.Jit LLVM: the group sums [F,V,7] (``coef`` None) or the clamped AO [F,V] (``coef``
+    [V,9]), one lane per (frame, vertex), the sphere loop unrolled."""
+    import drjit as dr
+    from drjit.llvm import Array3f, Float, UInt32
+    f_all, v_n, s_n, j_n = len(a), len(rig.vertices), len(rig.sphere_bone), rig.n_joints
+    out = np.zeros((f_all, v_n) + (() if coef is not None else (len(GROUPS),)), np.float32)
+    if f_all == 0:
+        return out
+    step = max(1, CHUNK_LANES // v_n)
+    rest, nrm = Array3f(rig.vertices.T), Array3f(rig.normals.T)
+    joints = [UInt32(rig.joints[:, k].astype(np.uint32)) for k in range(4)]
+    weights = [Float(rig.weights[:, k]) for k in range(4)]
+    table = UInt32(rig.sphere_group[rig.vertex_bone].astype(np.uint32).ravel())   # [V*S]
+    r2 = (rig.sphere_radius.astype(np.float64) ** 2).tolist()
+    cf = Float(np.asarray(coef, np.float32).ravel()) if coef is not None else None
+    for f0 in range(0, f_all, step):
+        blk = a[f0:f0 + step]
+        nf = len(blk)
+        mats = Float(np.ascontiguousarray(blk, np.float32).ravel())
+        cs = rig.sphere_centres(blk.reshape(nf, -1))                      # [nf,S,3]
+        cbuf = Float(np.ascontiguousarray(cs, np.float32).ravel())
+        lane = dr.arange(UInt32, nf * v_n)
+        fr = lane // v_n
+        v = lane - fr * v_n
+        m = [Float(0.0) for _ in range(12)]
+        for k in range(4):
+            wk = dr.gather(Float, weights[k], v)
+            base = (fr * j_n + dr.gather(UInt32, joints[k], v)) * 12
+            for e in range(12):
+                m[e] = dr.fma(wk, dr.gather(Float, mats, base + e), m[e])
+        x0, n0 = dr.gather(Array3f, rest, v), dr.gather(Array3f, nrm, v)
+        p = Array3f(*[m[4 * r] * x0.x + m[4 * r + 1] * x0.y + m[4 * r + 2] * x0.z + m[4 * r + 3]
+                      for r in range(3)])
+        n = dr.normalize(Array3f(*[m[4 * r] * n0.x + m[4 * r + 1] * n0.y + m[4 * r + 2] * n0.z
+                                   for r in range(3)]))
+        acc = [Float(0.0) for _ in GROUPS]
+        for s in range(s_n):
+            c = Array3f(*[dr.gather(Float, cbuf, (fr * s_n + s) * 3 + e) for e in range(3)])
+            d = c - p
+            inv2 = dr.rcp(dr.maximum(dr.squared_norm(d), 1e-12))
+            cos = dr.dot(d, n) * dr.sqrt(inv2)
+            o = _occlusion_dr(dr, cos, dr.minimum(r2[s] * inv2, 0.999))
+            g = dr.gather(UInt32, table, v * s_n + s)
+            for k in range(len(GROUPS)):
+                acc[k] += dr.select(g == k, o, 0.0)
+        if coef is None:
+            dr.eval(acc)
+            out[f0:f0 + nf] = np.stack([np.asarray(x) for x in acc], -1).reshape(nf, v_n, len(GROUPS))
+        else:
+            total = acc[0] + acc[1] + acc[2] + acc[3] + acc[4] + acc[5]
+            regs = [Float(1.0)] + acc + [total * total]
+            ao = Float(0.0)
+            for k, x in enumerate(regs):
+                ao = dr.fma(dr.gather(Float, cf, v * N_COEF + k), x, ao)
+            ao = dr.clip(ao, 0.0, 1.0)
+            out[f0:f0 + nf] = np.asarray(ao).reshape(nf, v_n)
+    return out
+
+
+def _occlusion_dr(dr, cos, s):
+    """:func:`sphere_occlusion` in Dr.Jit (``s`` already clamped)."""
+    sin_t = dr.sqrt(dr.maximum(1.0 - cos * cos, 1e-12))
+    x = dr.sqrt(dr.rcp(s) - 1.0)
+    y = dr.clip(-x * cos / sin_t, -1.0, 1.0)
+    st = sin_t * dr.safe_sqrt(1.0 - y * y)
+    straddling = ((cos * dr.acos(y) - x * st) * s + dr.atan(st / x)) * (1.0 / np.pi)
+    return dr.select(cos * cos > s, s * dr.maximum(cos, 0.0), dr.maximum(straddling, 0.0))

@@ -1,0 +1,137 @@
+"""Proxy-sphere AO (aomitsuba.model.spheres, aomitsuba.model.proxy)."""
+
+import numpy as np
+import pytest
+from sklearn.base import clone
+
+from aomitsuba.character.procedural import build_procedural
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.model import ProxyAO
+from aomitsuba.model.io import load_model, model_bytes, save_model
+from aomitsuba.model.select import select_model
+from aomitsuba.model.spheres import (GROUPS, IGNORED, ProxyRig, design, group_occlusion, skin_inputs,
+                                     sphere_occlusion)
+from aomitsuba.motion.synth import synthesize
+
+
+@pytest.fixture(scope="module")
+def rig_and_inputs():
+    ch = build_procedural()
+    motion = synthesize(frames=60, seed=3)
+    return ch, ProxyRig.of(ch, vertices_per_sphere=60), skin_inputs(ch, motion), motion
+
+
+def _mc_occlusion(cos, s, n=400_000, seed=0):
+    """Monte Carlo: cosine-weighted directions hitting a sphere at angle acos(cos), sin^2 = s."""
+    rng = np.random.default_rng(seed)
+    u1, u2 = rng.random(n), rng.random(n)
+    r, phi = np.sqrt(u1), 2 * np.pi * u2
+    d = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1 - u1)], 1)   # around +z
+    axis = np.array([np.sqrt(1 - cos * cos), 0.0, cos])
+    return float((d @ axis >= np.sqrt(1 - s)).mean())
+
+
+@pytest.mark.parametrize("cos,s", [(0.9, 0.1), (0.2, 0.3), (0.0, 0.2), (-0.3, 0.25), (0.5, 0.6),
+                                   (-0.8, 0.1)])
+def test_sphere_occlusion_is_the_cosine_weighted_covered_share(cos, s):
+    exact = sphere_occlusion(np.array(cos), np.array(s))
+    assert exact == pytest.approx(_mc_occlusion(cos, s), abs=3e-3)
+
+
+def test_sphere_occlusion_is_continuous_across_the_horizon():
+    s = 0.2
+    edge = np.sqrt(s)
+    for c in (edge, -edge):
+        lo, hi = sphere_occlusion(np.array([c - 1e-6, c + 1e-6]), np.array([s, s]))
+        assert abs(lo - hi) < 1e-4
+
+
+def test_rig_groups_leave_out_the_own_bone(rig_and_inputs):
+    ch, rig, _, _ = rig_and_inputs
+    g = rig.sphere_group[rig.vertex_bone]                       # [V,S]
+    own = rig.vertex_bone[:, None] == rig.sphere_bone[None]
+    assert (g[own] == IGNORED).all() and (g[~own] < len(GROUPS)).all()
+    assert (rig.vertex_bone == np.asarray(ch.weights).argmax(1)).all()
+    np.testing.assert_allclose(rig.weights.sum(1), 1, atol=1e-6)
+
+
+def test_skin_inputs_ignore_a_rigid_move_of_the_whole_body(rig_and_inputs):
+    ch, _, x, motion = rig_and_inputs
+    moved = motion.subset(slice(0, 10))
+    moved.root_translation = moved.root_translation + np.array([0.3, -1.0, 0.2], np.float32)
+    np.testing.assert_allclose(skin_inputs(ch, moved), x[:10], atol=1e-5)
+
+
+def test_drjit_and_numpy_agree(rig_and_inputs):
+    _, rig, x, _ = rig_and_inputs
+    a, b = group_occlusion(rig, x[:6], "numpy"), group_occlusion(rig, x[:6], "drjit")
+    assert a.shape == (6, len(rig.vertices), len(GROUPS)) and a.max() > 0.01
+    np.testing.assert_allclose(a, b, atol=2e-5)
+
+
+def test_fit_recovers_a_planted_linear_model_and_round_trips(rig_and_inputs, tmp_path):
+    _, rig, x, _ = rig_and_inputs
+    d = design(group_occlusion(rig, x)).astype(np.float64)
+    rng = np.random.default_rng(0)
+    coef = np.zeros((len(rig.vertices), d.shape[-1]))
+    coef[:, 0] = rng.uniform(0.7, 0.9, len(coef))
+    coef[:, 1:] = rng.uniform(-0.5, 0.0, (len(coef), d.shape[-1] - 1))
+    ao = np.clip(np.einsum("fvi,vi->fv", d, coef), 0, 1).astype(np.float32)
+    m = ProxyAO(rig, ridge=0.0).fit(x, ao)
+    pred = m.predict(x)
+    assert np.abs(pred - ao).mean() < 1e-3
+    tame = ProxyAO(rig, ridge=1e-4).fit(x, ao)     # moderate coefficients: backends to 1e-5
+    np.testing.assert_allclose(tame.predict(x[:5], backend="numpy"), tame.predict(x[:5]), atol=2e-5)
+    path = save_model(m, tmp_path / "p.npz")
+    back = load_model(path)
+    np.testing.assert_array_equal(back.predict(x[:5]), pred[:5])
+    assert model_bytes(back) == 36 * len(rig.vertices) + 20 * len(rig.sphere_bone) + rig.sphere_group.size
+    again = clone(back).fit(x, ao)
+    np.testing.assert_allclose(again.coef_, m.coef_, atol=1e-6)
+
+
+def test_auto_ridge_cross_validates_over_sequences(rig_and_inputs):
+    _, rig, x, _ = rig_and_inputs
+    rng = np.random.default_rng(1)
+    g = design(group_occlusion(rig, x))
+    ao = np.clip(0.8 - 0.4 * g[..., 1:8].sum(-1) + 0.05 * rng.normal(size=g.shape[:2]), 0, 1)
+    m = ProxyAO(rig).fit(x, ao.astype(np.float32), groups=np.arange(len(x)) // 10)
+    from aomitsuba.model.proxy import RIDGE_GRID
+    assert np.isin(m.ridge_, np.float32(RIDGE_GRID)).all() and len(np.unique(m.ridge_)) > 1
+
+
+def test_bad_input_is_refused(rig_and_inputs, tmp_path):
+    _, rig, x, _ = rig_and_inputs
+    ao = np.full((len(x), len(rig.vertices)), 0.5, np.float32)
+    with pytest.raises(AomitsubaError, match="needs a rig"):
+        ProxyAO().fit(x, ao)
+    with pytest.raises(AomitsubaError, match="do not match"):
+        ProxyAO(rig).fit(x, ao[:, :-1])
+    with pytest.raises(AomitsubaError, match="inputs have shape"):
+        ProxyAO(rig).fit(x[:, :-1], ao)
+    with pytest.raises(AomitsubaError, match="ridge"):
+        ProxyAO(rig, ridge=-1).fit(x, ao)
+    m = ProxyAO(rig).fit(x, ao)
+    path = save_model(m, tmp_path / "p.npz")
+    with np.load(path) as z:
+        arrays = dict(z)
+    from aomitsuba.model.io import _checksum
+    arrays["rig_sphere_radius"] = -arrays["rig_sphere_radius"]
+    arrays["checksum"] = np.array(_checksum({k: v for k, v in arrays.items() if k != "checksum"}))
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **arrays)
+    with pytest.raises(AomitsubaError, match="inconsistent proxy spheres"):
+        load_model(bad)
+
+
+def test_select_model_can_choose_the_proxy_model(rig_and_inputs):
+    _, rig, x, motion = rig_and_inputs
+    from aomitsuba.motion.features import pose_features
+    feats = pose_features(motion)
+    g = design(group_occlusion(rig, x))
+    ao = np.clip(0.9 - 0.6 * g[..., 1:8].sum(-1), 0, 1).astype(np.float32)
+    seq = np.arange(len(x)) // 10
+    sel = select_model(feats, ao, seq, max_error=0.01, clusters=(2,), dims=(2,), proxy=(rig, x))
+    assert sel.best["method"] == "proxy" and isinstance(sel.model, ProxyAO)
+    assert [(r["method"], r["status"]) for r in sel.table] == [("clustered", "over max_error"),
+                                                               ("proxy", "meets")]
