@@ -50,6 +50,9 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
             raise AomitsubaError(f"{out}: the glTF validator reports errors")
     if data is not None:
         features, ao = data[0], data[1]
+        if getattr(model, "input_kind", "pose") == "skin":
+            from ..model.data import skin_inputs_of
+            features = skin_inputs_of(dataset, data[-1])[0]
         r = error_increase(model, res.model, features, ao)
         print(f"{dataset}: mean abs error {r['mean_abs_error']:.5f} vs {r['mean_abs_error_f32']:.5f} "
               f"float32 (increase {r['increase']:+.5f}; max |diff| {r['max_abs_diff_vs_f32']:.4f}, "

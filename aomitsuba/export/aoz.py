@@ -19,6 +19,9 @@ uint8 (only when R > 1; one region: all zero), the model's ``static_mask_`` bit-
 see :mod:`.quantize`). ``load_aoz`` checks every piece and returns the fitted estimator
 (``RegionalAO``, ``ClusteredAO`` or a baseline).
 
+A proxy-sphere model (:class:`~aomitsuba.model.proxy.ProxyAO`) is the same container with
+``"kind": "proxy"``, its own ``sizes`` {V, S, J} and arrays (:mod:`.proxy`).
+
 Schema 2 files (before regions: cluster arrays without the [R] axis, no ``sizes.R``) load
 as R = 1.
 """
@@ -64,12 +67,15 @@ class Aoz:
 
     path: str
     state: dict[str, np.ndarray]
-    coef: qz.QuantizedCoef
+    coef: qz.QuantizedCoef | None
     manifest: dict
+    fitted: object = None      # a proxy model, read whole by :mod:`.proxy`
 
     def model(self):
         """The fitted estimator, predicting with the dequantized coefficients; its
         ``export_manifest_`` holds the manifest."""
+        if self.fitted is not None:
+            return self.fitted
         m = self.manifest["model"]
         model = st.build_model(m["class"], m["params"], self.state, m.get("meta"), self.path)
         model.export_manifest_ = self.manifest
@@ -84,6 +90,15 @@ def _npy(a: np.ndarray) -> bytes:
 
 def aoz_bytes(model, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) -> bytes:
     """Encode ``model`` as ``.aoz`` bytes (see the module docstring)."""
+    if hasattr(model, "rig"):
+        from . import proxy
+        arrays, fields = proxy.aoz_arrays(model, format)
+        meta = dict(getattr(model, "meta_", {}) or {})
+        manifest = {"format": FORMAT, "schema_version": SCHEMA_VERSION, **fields,
+                    "model": {"class": type(model).__name__, "params": {"ridge": model.ridge}, "meta": meta},
+                    "character": {"name": meta.get("character"), "hash": meta.get("character_hash")},
+                    "arrays": {}}
+        return _zip(arrays, manifest)
     state = st.model_state(model)
     sizes = st.check_state(state, "model")
     meta = st.model_meta(model)
@@ -102,6 +117,10 @@ def aoz_bytes(model, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) ->
                          "n_static": int(q.static_mask.sum()), "error_bound": _BOUND_TEXT[q.format]},
         "arrays": {},
     }
+    return _zip(arrays, manifest)
+
+
+def _zip(arrays: dict, manifest: dict) -> bytes:
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
         for name, a in arrays.items():
@@ -177,6 +196,9 @@ def read_aoz(path) -> Aoz:
         raise file_error(path, "no such file") from None
     except (zipfile.BadZipFile, zlib.error, EOFError) as e:
         raise file_error(path, f"not a readable .aoz (truncated or corrupted: {e})") from None
+    if m.get("kind") == "proxy":
+        from . import proxy
+        return Aoz(str(path), {}, None, m, proxy.read_arrays(path, m, arr))
     fmt = m["quantization"].get("format")
     if fmt not in qz.FORMATS:
         raise file_error(path, f"unknown quantization format {fmt!r}")

@@ -56,6 +56,12 @@ def _character(model, name: str | None):
 
 def _encode(model, fmt: str, quant: str, scheme: str, character) -> dict[str, bytes]:
     from . import aoz, glsl, gltf
+    if hasattr(model, "rig"):      # ProxyAO
+        from . import proxy
+        blobs = {".aoz": aoz.aoz_bytes(model, quant)}
+        if fmt == "glsl":
+            blobs = {".glsl": proxy.shader_source(proxy.quantize(model, quant), model.rig).encode(), **blobs}
+        return blobs
     if fmt == "aoz":
         return {".aoz": aoz.aoz_bytes(model, quant, scheme)}
     if fmt == "gltf":
@@ -78,8 +84,14 @@ def export(model, out, format: str, quantize: str = "f32", scheme: str = qz.DEFA
         raise AomitsubaError(f"{out}: --format {format} writes a {FORMATS[format]} file")
     if quantize not in qz.FORMATS:
         raise AomitsubaError(f"unknown quantization {quantize!r} (choose from {', '.join(qz.FORMATS)})")
+    if format == "gltf" and hasattr(model, "rig"):
+        raise AomitsubaError("glTF export of the proxy-sphere model is not implemented yet; "
+                             "use --format aoz or glsl")
     ch = _character(model, character) if format == "gltf" else None
     steps = []
+    if max_bytes is not None and hasattr(model, "rig"):
+        raise AomitsubaError("--max-bytes trims clusters and dims; the proxy model has neither "
+                             "(use --quantize u8 or f16 to make it smaller)")
     if max_bytes is not None:
         size = lambda m: sum(len(b) for b in _encode(m, format, quantize, scheme, ch).values())
         model, steps = qz.trim_to_budget(model, int(max_bytes), size)
@@ -90,7 +102,7 @@ def export(model, out, format: str, quantize: str = "f32", scheme: str = qz.DEFA
         aoz.write_atomic(path, data)
         files[str(path)] = len(data)
     loaded = gltf.read_glb(out) if format == "gltf" else aoz.load_aoz(out.with_suffix(".aoz"))
-    return ExportResult(files, loaded, int(np.shape(model.coef_)[1]), steps)
+    return ExportResult(files, loaded, int(np.shape(model.coef_)[-2]), steps)
 
 
 def error_increase(reference, exported, features, ao) -> dict:

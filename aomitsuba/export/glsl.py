@@ -166,7 +166,7 @@ def run_shader(source: str, buffers: dict, uniforms: dict[str, np.ndarray], n_ve
             prog["ao_mvp"].write(np.eye(4, dtype=np.float32).tobytes())
         out = ctx.buffer(reserve=4 * n_vertices)
         vao = ctx.vertex_array(prog, [])
-        F = len(uniforms["ao_cluster"])
+        F = len(next(iter(uniforms.values())))
         result = np.empty((F, n_vertices), np.float32)
         for f in range(F):
             for name, arr in uniforms.items():

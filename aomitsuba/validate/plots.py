@@ -93,7 +93,7 @@ def histogram_plot(path, abs_errors: np.ndarray, noise_level: float | None = Non
 
 METHOD_STYLE = {"static": ("C7", "s"), "global-linear": ("C1", "D"), "nearest-cluster": ("C2", "v"),
                 "clustered+MLS": ("C0", "o"), "GT bake": ("C3", "*"), "model": ("k", "P"),
-                "clustered": ("C0", "o"), "regional": ("C4", "^")}
+                "clustered": ("C0", "o"), "regional": ("C4", "^"), "proxy": ("C5", "P")}
 
 
 def _pareto_panel(ax, points: list[dict], key: str, xlabel: str, label_methods) -> None:

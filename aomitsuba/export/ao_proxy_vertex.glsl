@@ -1,0 +1,92 @@
+#version 330 core
+// Proxy-sphere ambient occlusion of a skinned character (aomitsuba.model.proxy).
+// Per vertex: skin the rest position and normal with 4 bone influences, sum the analytic
+// occlusion of the AO_S proxy spheres in 7 groups (the group of sphere s for a vertex whose
+// dominant bone is b: ao_group[b * AO_S + s]; 7 = not seen), then
+//   AO = clamp(c0 + c1..c7 . g + c8 (g0 + .. + g5)^2, 0, 1).
+// Per frame (uniforms): the AO_J skinning matrices (3 rows each, relative to the root bone,
+// as aomitsuba.model.spheres.skin_inputs) and the spheres (xyz centre in the same frame,
+// w radius^2; aomitsuba.export.proxy.frame_uniforms).
+// Per vertex (texture buffers by gl_VertexID): ao_rest, ao_normal (R32F, 3 per vertex),
+// ao_joint (R32I, 4), ao_weight (R32F, 4), ao_bone (R8UI), ao_coef (9 per vertex: R32F,
+// R16F or R8UI), ao_scale/ao_offset (8-bit: c = q * scale + offset, per dominant bone and
+// coefficient: texel bone * 9 + i).
+// AO_FORMAT: 0 float32, 1 float16, 2 8-bit.
+// @DEFINES@
+
+uniform samplerBuffer ao_rest;
+uniform samplerBuffer ao_normal;
+uniform isamplerBuffer ao_joint;
+uniform samplerBuffer ao_weight;
+uniform usamplerBuffer ao_bone;
+uniform usamplerBuffer ao_group;
+#if AO_FORMAT == 2
+uniform usamplerBuffer ao_coef;
+uniform samplerBuffer ao_scale;
+uniform samplerBuffer ao_offset;
+#else
+uniform samplerBuffer ao_coef;
+#endif
+
+uniform vec4 ao_bones[AO_J * 3];
+uniform vec4 ao_spheres[AO_S];
+uniform mat4 ao_mvp;
+
+out float v_ao;
+
+const float PI = 3.14159265358979;
+
+// Cosine-weighted share of the hemisphere (normal n) a sphere covers: c = cos of the angle
+// between n and the direction to its centre, s = sin^2 of its angular radius (< 1).
+float sphere_occlusion(float c, float s) {
+    if (c * c > s) return s * max(c, 0.0);
+    float sin_t = sqrt(max(1.0 - c * c, 1e-12));
+    float x = sqrt(1.0 / s - 1.0);
+    float y = clamp(-x * c / sin_t, -1.0, 1.0);
+    float st = sin_t * sqrt(max(1.0 - y * y, 0.0));
+    return max(((c * acos(y) - x * st) * s + atan(st / x)) / PI, 0.0);
+}
+
+vec3 fetch3(samplerBuffer b, int v) {
+    return vec3(texelFetch(b, 3 * v).r, texelFetch(b, 3 * v + 1).r, texelFetch(b, 3 * v + 2).r);
+}
+
+float coef(int v, int i, int bone) {
+#if AO_FORMAT == 2
+    return float(texelFetch(ao_coef, v * 9 + i).r) * texelFetch(ao_scale, bone * 9 + i).r
+        + texelFetch(ao_offset, bone * 9 + i).r;
+#else
+    return texelFetch(ao_coef, v * 9 + i).r;
+#endif
+}
+
+void main() {
+    int v = gl_VertexID;
+    vec4 p0 = vec4(fetch3(ao_rest, v), 1.0);
+    vec3 n0 = fetch3(ao_normal, v);
+    vec4 r0 = vec4(0.0), r1 = vec4(0.0), r2 = vec4(0.0);
+    for (int k = 0; k < 4; ++k) {
+        int j = texelFetch(ao_joint, 4 * v + k).r;
+        float w = texelFetch(ao_weight, 4 * v + k).r;
+        r0 += w * ao_bones[3 * j];
+        r1 += w * ao_bones[3 * j + 1];
+        r2 += w * ao_bones[3 * j + 2];
+    }
+    vec3 p = vec3(dot(r0, p0), dot(r1, p0), dot(r2, p0));
+    vec3 n = normalize(vec3(dot(r0.xyz, n0), dot(r1.xyz, n0), dot(r2.xyz, n0)));
+    int bone = int(texelFetch(ao_bone, v).r);
+    float g[7] = float[7](0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for (int s = 0; s < AO_S; ++s) {
+        uint grp = texelFetch(ao_group, bone * AO_S + s).r;
+        if (grp < 7u) {
+            vec3 d = ao_spheres[s].xyz - p;
+            float dd = max(dot(d, d), 1e-12);
+            g[grp] += sphere_occlusion(dot(d, n) * inversesqrt(dd), min(ao_spheres[s].w / dd, 0.999));
+        }
+    }
+    float t = g[0] + g[1] + g[2] + g[3] + g[4] + g[5];
+    float ao = coef(v, 0, bone) + coef(v, 8, bone) * t * t;
+    for (int i = 0; i < 7; ++i) ao += coef(v, i + 1, bone) * g[i];
+    v_ao = clamp(ao, 0.0, 1.0);
+    gl_Position = ao_mvp * vec4(p, 1.0);
+}

@@ -1,0 +1,152 @@
+"""Export of the proxy-sphere model (:class:`~aomitsuba.model.proxy.ProxyAO`): ``.aoz`` and GLSL.
+
+``.aoz`` (kind "proxy", the container of :mod:`.aoz`): manifest ``"kind": "proxy"``,
+``sizes`` {V, S, J}, the rig as ``rig.<field>`` (:class:`~aomitsuba.model.spheres.ProxyRig`;
+the vertex fields are the mesh and its 4-influence skin, the rest the spheres and their
+[J,S] group table) and the coefficients ``coef_`` [V,9] quantized by :func:`quantize`
+(``coef.*`` as in :mod:`.quantize`, K = 1, D = 8; u8: one scale/offset per dominant bone
+and coefficient, so a bone's vertices share a 256-level grid).
+
+GLSL: ``ao_proxy_vertex.glsl`` specialized by :func:`shader_source`; per frame the bone
+matrices and sphere centres (:func:`frame_uniforms`: 12 J + 4 S components, checked against
+the 1024 a GL 3.3 driver guarantees), per vertex its texture buffers (:func:`shader_buffers`).
+:func:`shader_agreement` runs it headless and compares with the Python model.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+
+import numpy as np
+
+from ..errors import AomitsubaError, file_error
+from . import quantize as qz
+
+KIND = "proxy"
+_FORMAT_CODE = {"f32": 0, "f16": 1, "u8": 2}
+MIN_VERTEX_UNIFORM_COMPONENTS = 1024
+
+
+def quantize(model, fmt: str) -> qz.QuantizedCoef:
+    """``coef_`` [V,9] as stored (K = 1, D = 8; u8 columns per dominant bone)."""
+    region = np.asarray(model.rig.vertex_bone) if fmt == "u8" else None
+    return qz.quantize(model.coef_[None], None, fmt, region=region, prune=False)
+
+
+def dequantized_model(model, q: qz.QuantizedCoef):
+    """A copy of ``model`` predicting with the coefficients ``q`` stands for."""
+    from ..model.proxy import ProxyAO
+    out = ProxyAO(model.rig, model.ridge)
+    out.coef_ = qz.dequantize(q)[0]
+    out.ridge_ = getattr(model, "ridge_", np.zeros(len(out.coef_), np.float32))
+    out.meta_ = dict(getattr(model, "meta_", {}))
+    return out
+
+
+def aoz_arrays(model, fmt: str) -> tuple[dict, dict]:
+    """(arrays, manifest fields) of a proxy ``.aoz``."""
+    q = quantize(model, fmt)
+    arrays = {f"rig.{k}": v for k, v in model.rig.arrays().items()}
+    arrays.update({f"coef.{n}": a for n, a in q.arrays().items()})
+    rig = model.rig
+    fields = {"kind": KIND, "sizes": {"V": len(rig.vertices), "S": len(rig.sphere_bone), "J": rig.n_joints},
+              "quantization": {"format": q.format, "scheme": q.scheme, "n_static": 0,
+                               "error_bound": "|c - c'| <= scale/2 per coefficient" if fmt == "u8" else
+                               ("exact" if fmt == "f32" else "|c - c'| <= spacing_f16(c')/2")}}
+    return arrays, fields
+
+
+def read_arrays(path, manifest: dict, arr: dict):
+    """The ProxyAO of a proxy ``.aoz`` (``arr``: its arrays by name); one-line errors naming ``path``."""
+    from ..model.proxy import ProxyAO
+    from ..model.spheres import N_COEF, ProxyRig
+    need = [f"rig.{f}" for f in ProxyRig.FIELDS] + ["coef.data", "coef.static_bits", "coef.static_values"]
+    fmt = manifest.get("quantization", {}).get("format")
+    if fmt not in qz.FORMATS:
+        raise file_error(path, f"unknown quantization format {fmt!r}")
+    if fmt == "u8":
+        need += ["coef.scale", "coef.offset", "coef.static_scale", "coef.static_offset"]
+    missing = [n for n in need if n not in arr]
+    if missing:
+        raise file_error(path, f"missing arrays {', '.join(missing)}")
+    rig = ProxyRig.from_arrays({f: arr[f"rig.{f}"] for f in ProxyRig.FIELDS}, path)
+    v = len(rig.vertices)
+    value = {"f32": np.float32, "f16": np.float16, "u8": np.uint8}[fmt]
+    if arr["coef.data"].shape != (v, 1, N_COEF) or arr["coef.data"].dtype != value:
+        raise file_error(path, f"array 'coef.data' must be {np.dtype(value)} [{v},1,{N_COEF}], got "
+                               f"{arr['coef.data'].dtype}{list(arr['coef.data'].shape)}")
+    static = np.zeros(v, bool)
+    scale = offset = s_scale = s_offset = None
+    if fmt == "u8":
+        scale, offset = arr["coef.scale"], arr["coef.offset"]
+        rows = int(rig.vertex_bone.max()) + 1
+        if scale.shape != (rows, N_COEF) or offset.shape != (rows, N_COEF) or scale.dtype != np.float32 \
+                or offset.dtype != np.float32:
+            raise file_error(path, f"coef.scale/offset must be float32 [{rows},{N_COEF}] (per bone and coefficient)")
+        s_scale, s_offset = arr["coef.static_scale"], arr["coef.static_offset"]
+    q = qz.QuantizedCoef(fmt, manifest["quantization"].get("scheme", "") if fmt == "u8" else "", static,
+                         arr["coef.static_values"], arr["coef.data"], scale, offset, s_scale, s_offset,
+                         np.asarray(rig.vertex_bone) if fmt == "u8" else None)
+    coef = qz.dequantize(q)[0]
+    if not np.isfinite(coef).all():
+        raise file_error(path, "coefficients hold NaN or inf")
+    params = manifest.get("model", {}).get("params", {})
+    model = ProxyAO(rig, params.get("ridge", "auto") if isinstance(params, dict) else "auto")
+    model.coef_, model.ridge_ = coef.astype(np.float32), np.zeros(v, np.float32)
+    model.meta_ = manifest.get("model", {}).get("meta") or {}
+    model.export_manifest_ = manifest
+    return model
+
+
+def uniform_components(n_joints: int, n_spheres: int) -> int:
+    """Default-block uniform components: 3 vec4 per bone, one per sphere, the mat4."""
+    return 12 * n_joints + 4 * n_spheres + 16
+
+
+def shader_source(q: qz.QuantizedCoef, rig) -> str:
+    """The shader for coefficients ``q`` of a model with proxy rig ``rig``."""
+    need = uniform_components(rig.n_joints, len(rig.sphere_bone))
+    if need > MIN_VERTEX_UNIFORM_COMPONENTS:
+        raise AomitsubaError(f"the proxy AO shader needs {need} vertex uniform components ({rig.n_joints} "
+                             f"bones, {len(rig.sphere_bone)} spheres), more than the "
+                             f"{MIN_VERTEX_UNIFORM_COMPONENTS} OpenGL 3.3 guarantees; fit with fewer spheres")
+    src = resources.files(__package__).joinpath("ao_proxy_vertex.glsl").read_text()
+    defines = "\n".join([f"#define AO_S {len(rig.sphere_bone)}", f"#define AO_J {rig.n_joints}",
+                         f"#define AO_FORMAT {_FORMAT_CODE[q.format]}"])
+    return src.replace("// @DEFINES@", defines)
+
+
+def shader_buffers(q: qz.QuantizedCoef, rig) -> dict[str, tuple[np.ndarray, str]]:
+    """Texture buffer contents: name -> (flat array, GL internal format)."""
+    fmt = {"f32": "R32F", "f16": "R16F", "u8": "R8UI"}[q.format]
+    out = {"ao_rest": (rig.vertices.ravel(), "R32F"), "ao_normal": (rig.normals.ravel(), "R32F"),
+           "ao_joint": (rig.joints.astype(np.int32).ravel(), "R32I"), "ao_weight": (rig.weights.ravel(), "R32F"),
+           "ao_bone": (rig.vertex_bone.astype(np.uint8), "R8UI"),
+           "ao_group": (np.ascontiguousarray(rig.sphere_group).ravel(), "R8UI"),
+           "ao_coef": (np.ascontiguousarray(q.data).ravel(), fmt)}
+    if q.format == "u8":
+        out["ao_scale"] = (np.ascontiguousarray(q.scale).ravel(), "R32F")
+        out["ao_offset"] = (np.ascontiguousarray(q.offset).ravel(), "R32F")
+    return out
+
+
+def frame_uniforms(rig, inputs) -> dict[str, np.ndarray]:
+    """Per-frame uniforms for skin inputs [F,12J]: ``ao_bones`` [F,3J,4] (the matrix rows)
+    and ``ao_spheres`` [F,S,4] (posed centre, radius^2)."""
+    x = np.asarray(inputs, np.float32)
+    c = rig.sphere_centres(x)
+    r2 = np.broadcast_to((rig.sphere_radius ** 2)[None, :, None], c.shape[:2] + (1,))
+    return {"ao_bones": x.reshape(len(x), -1, 4), "ao_spheres": np.concatenate([c, r2], -1).astype(np.float32)}
+
+
+def shader_agreement(model, q: qz.QuantizedCoef, inputs) -> dict:
+    """Run the shader on skin inputs [F,12J]; compare with the same quantized model in
+    Python and with the float32 ``model``."""
+    from .glsl import run_shader
+    gpu = run_shader(shader_source(q, model.rig), shader_buffers(q, model.rig),
+                     frame_uniforms(model.rig, inputs), len(model.rig.vertices))
+    py = dequantized_model(model, q).predict(inputs)
+    f32 = model.predict(inputs)
+    return {"frames": int(len(gpu)), "vertices": int(gpu.shape[1]),
+            "max_abs_vs_python": float(np.abs(gpu.astype(np.float64) - py).max()),
+            "max_abs_vs_f32": float(np.abs(gpu.astype(np.float64) - f32).max())}
