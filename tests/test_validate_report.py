@@ -100,6 +100,20 @@ def test_regional_model_report(data, tmp_path):
     assert m["thresholds"]["pop"]["passed"] is True and m["thresholds"]["pop"]["value"] > 0
 
 
+def test_proxy_model_report(data, tmp_path):
+    """The proxy-sphere model validates like any model, from the dataset's skinning matrices;
+    the cluster-only studies (switches, distance to the nearest cluster) say why they are not
+    measured, and its held-out refit is a proxy model."""
+    assert main(["fit", str(data / "ds.zarr"), "--out", str(data / "proxy.npz"), "--method", "proxy"]) == 0
+    m = _validate_relaxed(data, tmp_path, "proxy.npz", "rep_proxy")
+    assert m["model"]["estimator"] == "ProxyAO" and m["model"]["clusters"] is None
+    assert m["thresholds"]["pop"]["passed"] is None and "no pose clusters" in m["stability"]["transitions"]["reason"]
+    assert m["stability"]["extrapolation"]["far_near_ratio"] is None
+    assert m["accuracy"]["refit_on_train"]["mae"] < m["accuracy"]["static_on_test"]["mae"]
+    labels = [p["label"] for p in m["speed_accuracy"]["points"] if p["method"] == "model"]
+    assert labels and labels[0].startswith("model proxy (")
+
+
 def _check_refit_got_groups(model_path, ds_path, m):
     """The refit's ridge lambdas are those of a fit given the training sequences as groups
     (group CV), not GCV's."""

@@ -74,7 +74,18 @@ class Inputs:
     reference_images: bool = True
     work: Path | None = None
     scene_name: str = ""
+    skin_features: np.ndarray | None = None     # [F,12J] skinning matrices (ProxyAO inputs)
     _vertex_scene: object = field(default=None, repr=False)
+
+    def inputs_for(self, model) -> np.ndarray:
+        """[F,...] what ``model`` predicts from: the pose features, or for a model with
+        ``input_kind == "skin"`` (ProxyAO) the skinning matrices of every frame."""
+        if getattr(model, "input_kind", "pose") != "skin":
+            return self.features
+        if self.skin_features is None:
+            from ..model.spheres import skin_inputs
+            self.skin_features = skin_inputs(self.character, self.motions)
+        return self.skin_features
 
     def __post_init__(self):
         f = len(self.ao)
@@ -90,12 +101,12 @@ class Inputs:
         if self.ao.shape[1] != self.character.n_vertices:
             raise AomitsubaError(f"{self.dataset}: AO has {self.ao.shape[1]} vertices, character "
                                  f"{self.character.name!r} {self.character.n_vertices}")
-        v = self.model.coef_.shape[1]
+        v = self.model.coef_.shape[-2]
         if v != self.ao.shape[1]:
             raise AomitsubaError(f"{self.model_path}: model has {v} vertices, dataset {self.ao.shape[1]}")
-        if self.model.n_features_in_ != self.features.shape[1]:
+        if self.model.n_features_in_ != self.inputs_for(self.model).shape[1]:
             raise AomitsubaError(f"{self.model_path}: model expects {self.model.n_features_in_} "
-                                 f"features, the dataset has {self.features.shape[1]}")
+                                 f"features, the dataset has {self.inputs_for(self.model).shape[1]}")
 
     @property
     def faces(self) -> np.ndarray:

@@ -129,9 +129,16 @@ def _spread(n_total: int, n: int) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n_total - 1, n)).astype(np.int64))
 
 
-def _shape(model) -> tuple[int, int]:
-    """(K, D) of a fitted model's state."""
+def _shape(model) -> tuple[int | None, int | None]:
+    """(K, D) of a fitted model's state; (None, None) for the proxy model (no pose clusters)."""
+    if hasattr(model, "rig"):
+        return None, None
     return int(model.coef_.shape[0]), int(model.coef_.shape[2] - 1)
+
+
+def _label(model) -> str:
+    k, d = _shape(model)
+    return f"proxy ({len(model.rig.sphere_bone)} spheres)" if k is None else f"K{k} D{d}"
 
 
 def _eval_time(model, features, repeats: int) -> float:
@@ -303,7 +310,8 @@ def _accuracy(ctx, values, sections):
 
     inp, test, train = ctx.inp, ctx.test, ctx.train
     model = inp.model
-    xt, at = inp.features[test], inp.ao[test]
+    x = inp.inputs_for(model)      # the model's inputs (pose features, or skin matrices)
+    xt, at = x[test], inp.ao[test]
     pred = model.predict(xt)
     err = np.abs(pred.astype(np.float64) - at)
     vm = vertex_metrics(pred, at)
@@ -311,17 +319,18 @@ def _accuracy(ctx, values, sections):
     noise = float(np.nanmean(inp.std_error[test])) if np.isfinite(inp.std_error[test]).any() else None
 
     # the configuration refitted on the training sequences, and the static baseline alike
-    xr, ref = inp.features[ctx.ref["rows"]], ctx.ref["ao"]
+    xr, ref = x[ctx.ref["rows"]], ctx.ref["ao"]
     if ctx.split:
         t0 = time.perf_counter()
-        refit = clone(model).fit(inp.features[train], inp.ao[train], groups=inp.sequence[train])
+        refit = clone(model).fit(x[train], inp.ao[train], groups=inp.sequence[train])
         fit_s = time.perf_counter() - t0
         static = StaticAO().fit(inp.features[train], inp.ao[train], groups=inp.sequence[train])
-        static_pred = static.predict(xt)
+        static_pred = static.predict(inp.features[test])
         held, static_err = _mae(refit.predict(xt), at), _mae(static_pred, at)
         static_per_class = {c: _mae(static_pred[inp.labels[test] == c], at[inp.labels[test] == c])
                             for c in per_class}
-        refit_ref, static_ref = _mae(refit.predict(xr), ref), _mae(static.predict(xr), ref)
+        refit_ref = _mae(refit.predict(xr), ref)
+        static_ref = _mae(static.predict(inp.features[ctx.ref["rows"]]), ref)
     else:
         refit = static = held = static_err = refit_ref = static_ref = None
         ctx.skip("accuracy.refit_on_train", "the model's configuration", ("heldout_vertex_mae",))
@@ -341,11 +350,12 @@ def _accuracy(ctx, values, sections):
         "test_frames": int(test.sum()), "test_sequences": int(len(np.unique(inp.sequence[test]))),
         "train_sequences": int(len(np.unique(inp.sequence[train]))), "gt_noise_test": noise}
     ctx.metrics["model"] = {"file": str(inp.model_path), "estimator": type(model).__name__,
-                            "params": _json_safe(model.get_params()), "clusters": k, "dims": d,
+                            "params": _json_safe({**model.get_params(), **({"rig": _label(model)} if k is None else {})}),
+                            "clusters": k, "dims": d,
                             "bytes": int(model_bytes(model)), "meta": _json_safe(meta),
                             "fitted_on_test_frames": in_sample}
     frame_err = err.mean(axis=1)
-    nearest, _ = stability.nearest_cluster(model, xt)
+    nearest = np.zeros(len(xt), int) if k is None else stability.nearest_cluster(model, xt)[0]
     seq_t = inp.sequence[test]
     switches = np.r_[False, (nearest[1:] != nearest[:-1]) & (seq_t[1:] == seq_t[:-1])]
     ctx.metrics["accuracy"] = {"model_on_test": vm, "per_class": per_class,
@@ -362,7 +372,7 @@ def _accuracy(ctx, values, sections):
         values["static_ratio"] = vs_ref["refit"] / max(vs_ref["static"], 1e-12)
 
     p_frames, r_frames = ctx.rel("frame_errors.png")
-    plots.frame_errors_plot(p_frames, frame_err, seq_t, switches if k > 1 else None,
+    plots.frame_errors_plot(p_frames, frame_err, seq_t, switches if (k or 0) > 1 else None,
                             np.nanmean(inp.std_error[test], axis=1) if noise is not None else None,
                             inp.labels[test], title="Model error per test frame (vs dataset GT)")
     p_hist, r_hist = ctx.rel("histogram.png")
@@ -461,7 +471,7 @@ def _reference(ctx, values, sections):
     ref, ref_se, ref_t = inp.bake(rows, s.ref_spp, "reference")
     ctx.ref = {"rows": rows, "ao": ref, "std_error": ref_se, "seconds_per_frame": ref_t}
     # the model's worst test frame (against the dataset GT), for the pictures only
-    frame_err = np.abs(inp.model.predict(inp.features[test_rows]) - inp.ao[test_rows]).mean(axis=1)
+    frame_err = np.abs(inp.model.predict(inp.inputs_for(inp.model)[test_rows]) - inp.ao[test_rows]).mean(axis=1)
     worst = int(test_rows[np.argmax(frame_err)])
     ctx.worst = {"row": worst, "ao": inp.bake([worst], s.ref_spp, "reference", timed=False)[0][0]}
     ds_gt = inp.ao[rows]
@@ -484,7 +494,7 @@ def _views(ctx, values, sections):
         pick = _spread(len(ref_rows), 1)
         rows, gt_v = ref_rows[pick], ctx.ref["ao"][pick]
     verts, normals = inp.pose(rows)
-    model_v = inp.model.predict(inp.features[rows])
+    model_v = inp.model.predict(inp.inputs_for(inp.model)[rows])
     results, ious = [], []
     with Rasterizer() as r:
         for i, row in enumerate(rows):
@@ -586,14 +596,14 @@ def _speed_accuracy(ctx, values, sections):
     xtr, atr, gtr = inp.features[ctx.train], inp.ao[ctx.train], inp.sequence[ctx.train]
     rows, ref = ctx.ref["rows"], ctx.ref["ao"]
     xr = inp.features[rows]
-    xt = inp.features[ctx.test]
     points = []
 
     def add(method, label, model, fit_s, extra=None):
-        pred = model.predict(xr)
+        x = inp.inputs_for(model)
+        pred = model.predict(x[rows])
         e_ref = _mae(pred, ref)
-        e_gt = _mae(model.predict(xt), inp.ao[ctx.test])
-        t = _eval_time(model, xt, s.timing_repeats)
+        e_gt = _mae(model.predict(x[ctx.test]), inp.ao[ctx.test])
+        t = _eval_time(model, x[ctx.test], s.timing_repeats)
         k, d = _shape(model)
         pt = {"method": method, "label": label, "clusters": k, "dims": d, "bytes": int(model_bytes(model)),
               "time_s": t, "error": e_ref, "error_vs_dataset_gt": e_gt, "fit_seconds": fit_s}
@@ -613,13 +623,12 @@ def _speed_accuracy(ctx, values, sections):
             add("clustered+MLS", f"K{k} D{d}", m, grid["fit_seconds"][(k, d)])
             add("nearest-cluster", f"K{k} D{d}", NearestClusterAO.of(m), float("nan"))
         refit = ctx.accuracy["refit"]
-        add("model", f"model K{_shape(refit)[0]} D{_shape(refit)[1]}", refit,
+        add("model", f"model {_label(refit)}", refit,
             ctx.metrics["accuracy"]["refit_on_train"]["fit_seconds"])
     else:  # the model as given is timed and scored; nothing is refitted
         skipped = ctx.skip("speed_accuracy.refitted_methods",
                            "static, global-linear and the clusters x dims grid")
-        k, d = _shape(inp.model)
-        add("model", f"model K{k} D{d} (as given)", inp.model, None)
+        add("model", f"model {_label(inp.model)} (as given)", inp.model, None)
     # the GT bake itself: ray tracing at spp, bytes = a float32 table of the test frames
     n_test = int(ctx.test.sum())
     bake_rows = []
@@ -707,7 +716,7 @@ def _stability(ctx, values, sections):
     # (whose test labels never train anyway) still measures a motion never trained on
     if ctx.split:
         classes = np.array([label_class(c) for c in inp.labels])
-        ho = stability.held_out_class(template, inp.features, inp.ao, classes, test, groups=inp.sequence)
+        ho = stability.held_out_class(template, inp.inputs_for(model), inp.ao, classes, test, groups=inp.sequence)
         out["held_out_class"] = ho
         values["held_out_class"] = ho["max_ratio"]
         names = list(ho["classes"])
@@ -722,7 +731,7 @@ def _stability(ctx, values, sections):
     # cluster transitions (the model as given on the test frames)
     acc = ctx.accuracy
     k, _ = _shape(model)
-    if k > 1:
+    if k is not None and k > 1:
         tp = stability.transition_pops(acc["pred"], inp.ao[test], acc["nearest"], inp.sequence[test],
                                        inp.frame_index[test])
         nearest = copy.copy(model)
@@ -737,7 +746,8 @@ def _stability(ctx, values, sections):
                                f"Frame-to-frame AO change; pop = {fmt(tp['pop'], 3)} "
                                f"(same clusters without blending: {fmt(tpn['pop'], 3)})")
     else:
-        out["transitions"] = {"pop": None, "reason": "the model has one cluster: no switches"}
+        out["transitions"] = {"pop": None, "reason": "the model has one cluster: no switches" if k else
+                              "the proxy model has no pose clusters: no switches"}
 
     # noisy GT: training frames re-baked at low spp, tested against the reference frames
     if ctx.split:
@@ -749,7 +759,8 @@ def _stability(ctx, values, sections):
             t_by_spp[int(spp)] = ctx.bakes.get(int(spp))
             if t_by_spp[int(spp)] is None:
                 t_by_spp[int(spp)] = inp.bake(ctx.ref["rows"], int(spp), "test")[0]
-        nr = stability.noise_robustness(template, inp.features[tr_rows], by_spp, inp.features[ctx.ref["rows"]],
+        x = inp.inputs_for(model)
+        nr = stability.noise_robustness(template, x[tr_rows], by_spp, x[ctx.ref["rows"]],
                                         ctx.ref["ao"], t_by_spp, groups=inp.sequence[tr_rows])
         nr["train_frames"] = int(len(tr_rows))
         out["noisy_gt"] = nr
@@ -763,24 +774,30 @@ def _stability(ctx, values, sections):
 
     # extrapolation: error against distance to the nearest cluster
     fe = acc["err"].mean(axis=1)
-    ex = stability.extrapolation(model, inp.features[test], fe)
-    out["extrapolation"] = {k2: ex[k2] for k2 in ("bin_edges", "bin_error", "bin_count", "far_near_ratio", "spearman")}
-    values["extrapolation"] = ex["far_near_ratio"]
-    p, figs["extrapolation"] = ctx.rel("extrapolation.png")
-    plots.extrapolation_plot(p, ex["distance"], ex["error"], ex["bin_edges"], ex["bin_error"],
-                             f"Error vs distance to nearest cluster (Spearman {fmt(ex['spearman'], 2)})")
+    if k is None:
+        out["extrapolation"] = {"far_near_ratio": None,
+                                "reason": "the proxy model has no pose clusters to be far from"}
+    else:
+        ex = stability.extrapolation(model, inp.features[test], fe)
+        out["extrapolation"] = {k2: ex[k2] for k2 in ("bin_edges", "bin_error", "bin_count", "far_near_ratio",
+                                                      "spearman")}
+        values["extrapolation"] = ex["far_near_ratio"]
+        p, figs["extrapolation"] = ctx.rel("extrapolation.png")
+        plots.extrapolation_plot(p, ex["distance"], ex["error"], ex["bin_edges"], ex["bin_error"],
+                                 f"Error vs distance to nearest cluster (Spearman {fmt(ex['spearman'], 2)})")
 
     if ctx.split:
         # clusters x dims (from the speed-accuracy grid, errors vs reference)
         grid = ctx.grid
         best = float(np.nanmin(grid["error"])) if np.isfinite(grid["error"]).any() else math.nan
-        refit_err_ref = _mae(ctx.accuracy["refit"].predict(inp.features[ctx.ref["rows"]]), ctx.ref["ao"])
+        refit_err_ref = _mae(ctx.accuracy["refit"].predict(inp.inputs_for(model)[ctx.ref["rows"]]), ctx.ref["ao"])
         out["grid"] = {"clusters": grid["clusters"], "dims": grid["dims"], "error": grid["error"],
                        "best": best, "model_error": refit_err_ref, "failures": grid["failures"]}
         values["grid_best_ratio"] = refit_err_ref / best if math.isfinite(best) else None
         p, figs["grid"] = ctx.rel("grid.png")
         plots.grid_plot(p, grid["clusters"], grid["dims"], grid["error"],
-                        f"Clusters x dims: error vs {s.ref_spp}-spp reference", mark=_shape(ctx.accuracy["refit"]))
+                        f"Clusters x dims: error vs {s.ref_spp}-spp reference",
+                        mark=None if k is None else _shape(ctx.accuracy["refit"]))
 
         # tiny clusters: more clusters than distinct motions
         tc = stability.tiny_clusters(_clustered_template(model), inp.features[train], inp.ao[train],
@@ -829,8 +846,13 @@ def _stability(ctx, values, sections):
                        [[sp, e, (nr["gt_noise"] or [None] * len(nr["spp"]))[i]] for i, (sp, e) in enumerate(zip(nr["spp"], nr["model_error"]))])
             page.figure(figs["noise"], "Model error vs training spp.")
         page.h3("Extrapolation")
-        page.p(f"Error of the 10 % farthest test poses over the nearest 50 %: {fmt(ex['far_near_ratio'], 3)}.")
-        page.figure(figs["extrapolation"], "Per test frame: distance to the nearest cluster (the model's metric) vs error.")
+        if "extrapolation" not in figs:
+            page.p(f"Not measured: {out['extrapolation']['reason']}.")
+        else:
+            page.p(f"Error of the 10 % farthest test poses over the nearest 50 %: "
+                   f"{fmt(out['extrapolation']['far_near_ratio'], 3)}.")
+            page.figure(figs["extrapolation"], "Per test frame: distance to the nearest cluster (the model's "
+                                               "metric) vs error.")
         page.h3("Clusters x dims sensitivity")
         if "grid" in skipped:
             page.p(f"<b>Skipped</b>: {skipped['grid']}.")
@@ -912,7 +934,7 @@ def _findings(ctx) -> list[str]:
         out.append(f"Cluster switches: pop {fmt(tr['pop'], 3)} with blending, {fmt(tr['pop_without_blending'], 3)} "
                    f"without ({tr['switches']} switches in the test sequences).")
     ex = st.get("extrapolation")
-    if ex:
+    if ex and ex.get("far_near_ratio") is not None:
         out.append(f"Poses far from every cluster err more: the farthest 10 % have {fmt(ex['far_near_ratio'], 2)}x "
                    f"the error of the nearest half (rank correlation {fmt(ex['spearman'], 2)}).")
     return out
