@@ -51,16 +51,29 @@ def test_shader_matches_python(fitted, fmt):
     assert r["max_abs_vs_python"] < 2e-3, r
 
 
-def test_export_writes_glsl_and_aoz_and_refuses_gltf_and_trimming(fitted, tmp_path):
+def test_export_writes_glsl_and_aoz_and_refuses_trimming(fitted, tmp_path):
     m, _, _ = fitted
     res = export(m, tmp_path / "m.glsl", "glsl", "u8")
     assert sorted(p.rsplit(".", 1)[1] for p in res.files) == ["aoz", "glsl"]
     assert isinstance(res.model, ProxyAO)
-    with pytest.raises(AomitsubaError, match="glTF export of the proxy"):
-        export(m, tmp_path / "m.glb", "gltf")
     with pytest.raises(AomitsubaError, match="max-bytes"):
         export(m, tmp_path / "n.aoz", "aoz", max_bytes=1000)
-    assert not (tmp_path / "m.glb").exists() and not (tmp_path / "n.aoz").exists()
+    assert not (tmp_path / "n.aoz").exists()
+
+
+@pytest.mark.parametrize("fmt", ["f32", "f16", "u8"])
+def test_gltf_round_trip_and_validator(fitted, tmp_path, fmt):
+    m, x, _ = fitted
+    m.meta_ = {"character": "procedural"}
+    res = export(m, tmp_path / "m.glb", "gltf", fmt)
+    want = proxy.dequantized_model(m, proxy.quantize(m, fmt)).predict(x[:5])
+    np.testing.assert_allclose(res.model.predict(x[:5]), want, atol=1e-4)
+    from aomitsuba.export.validator import validate_glb
+    try:
+        report = validate_glb(tmp_path / "m.glb")
+    except AomitsubaError as e:
+        pytest.skip(f"glTF validator unavailable: {e}")
+    assert report["issues"]["numErrors"] == 0
 
 
 def test_a_corrupt_proxy_aoz_is_one_line(fitted, tmp_path):

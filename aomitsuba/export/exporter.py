@@ -56,7 +56,7 @@ def _character(model, name: str | None):
 
 def _encode(model, fmt: str, quant: str, scheme: str, character) -> dict[str, bytes]:
     from . import aoz, glsl, gltf
-    if hasattr(model, "rig"):      # ProxyAO
+    if hasattr(model, "rig") and fmt != "gltf":      # ProxyAO
         from . import proxy
         blobs = {".aoz": aoz.aoz_bytes(model, quant)}
         if fmt == "glsl":
@@ -84,9 +84,6 @@ def export(model, out, format: str, quantize: str = "f32", scheme: str = qz.DEFA
         raise AomitsubaError(f"{out}: --format {format} writes a {FORMATS[format]} file")
     if quantize not in qz.FORMATS:
         raise AomitsubaError(f"unknown quantization {quantize!r} (choose from {', '.join(qz.FORMATS)})")
-    if format == "gltf" and hasattr(model, "rig"):
-        raise AomitsubaError("glTF export of the proxy-sphere model is not implemented yet; "
-                             "use --format aoz or glsl")
     ch = _character(model, character) if format == "gltf" else None
     steps = []
     if max_bytes is not None and hasattr(model, "rig"):

@@ -103,13 +103,21 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     if format == "u8" and scheme != "column":
         raise AomitsubaError("glTF export stores 8-bit coefficients with per-column parameters "
                              "only (scheme 'column')")
-    state = st.model_state(model)
-    size = st.check_state(state, "model")
     V = character.n_vertices
+    proxy = hasattr(model, "rig")          # ProxyAO: its own extras (aomitsuba.export.proxy)
+    if proxy:
+        from . import proxy as px
+        size = {"V": int(np.shape(model.coef_)[0]), "R": 1}
+    else:
+        state = st.model_state(model)
+        size = st.check_state(state, "model")
     if size["V"] != V:
         raise AomitsubaError(f"the model has {size['V']} vertices, character {character.name!r} "
                              f"has {V}")
-    q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme, prune=False, region=state["region_"])
+    if proxy:
+        q = px.quantize(model, format)
+    else:
+        q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme, prune=False, region=state["region_"])
     gl = g.GLTF2(asset=g.Asset(version="2.0", generator="aomitsuba"))
     blob = _Blob(gl)
 
@@ -157,26 +165,10 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
         names.append(f"_AO_COEF{i}")
         attrs[names[-1]] = a
 
-    arrays = {n: state[n] for n in st.CLUSTER_ARRAYS}
-    arrays["static_mask_bits"] = np.packbits(state["static_mask_"])
-    if format == "u8":
-        arrays["scale"], arrays["offset"] = q.scale, q.offset
-    described = {n: {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
-                 for n, a in arrays.items()}
-    extras = {"aomitsuba": {
-        "schema_version": SCHEMA_VERSION, "model": {"class": type(model).__name__, "params": st.model_params(model),
-                                                 "meta": st.model_meta(model)},
-        "character": {"name": character.name, "hash": character.content_hash},
-        "sizes": {k: size[k] for k in ("R", "K", "V", "D", "P")}, "n_blend": min(int(getattr(model, "n_blend", 1)), K),
-        "formula": _FORMULA,
-        "regions": {"layout": "cluster arrays [R, ...]: row r is region r's",
-                    **({"attribute": REGION_ATTRIBUTE} if size["R"] > 1 else {})},
-        "coefficients": {"attributes": names, "encoding": _ENC[format],
-                         "layout": "per vertex [K, D+1] cluster-major, zero-padded to a multiple of 4",
-                         "dequantize": {"f32": "c = value", "f16": "c = half(bits)",
-                                        "u8": "c = round(n * 255) * scale[r*K+k,j] + offset[r*K+k,j], "
-                                              "r the vertex's region"}[format]},
-        "arrays": described}}
+    if proxy:
+        extras = px.gltf_extras(model, q, names, blob, character)
+    else:
+        extras = _clustered_extras(model, state, size, q, names, format, character, blob)
 
     prim = g.Primitive(attributes=g.Attributes(**{k: v for k, v in attrs.items() if not k.startswith("_")}),
                        indices=blob.accessor(faces.astype(idx_dtype).reshape(-1), idx_type, "SCALAR",
@@ -210,6 +202,31 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     return b"".join(gl.save_to_bytes())
 
 
+def _clustered_extras(model, state, size, q, names, format, character, blob) -> dict:
+    """``meshes[0].extras`` of a clustered-family model (schema in the module docstring)."""
+    K = q.shape[0]
+    arrays = {n: state[n] for n in st.CLUSTER_ARRAYS}
+    arrays["static_mask_bits"] = np.packbits(state["static_mask_"])
+    if format == "u8":
+        arrays["scale"], arrays["offset"] = q.scale, q.offset
+    described = {n: {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
+                 for n, a in arrays.items()}
+    return {"aomitsuba": {
+        "schema_version": SCHEMA_VERSION, "model": {"class": type(model).__name__, "params": st.model_params(model),
+                                                 "meta": st.model_meta(model)},
+        "character": {"name": character.name, "hash": character.content_hash},
+        "sizes": {k: size[k] for k in ("R", "K", "V", "D", "P")}, "n_blend": min(int(getattr(model, "n_blend", 1)), K),
+        "formula": _FORMULA,
+        "regions": {"layout": "cluster arrays [R, ...]: row r is region r's",
+                    **({"attribute": REGION_ATTRIBUTE} if size["R"] > 1 else {})},
+        "coefficients": {"attributes": names, "encoding": _ENC[format],
+                         "layout": "per vertex [K, D+1] cluster-major, zero-padded to a multiple of 4",
+                         "dequantize": {"f32": "c = value", "f16": "c = half(bits)",
+                                        "u8": "c = round(n * 255) * scale[r*K+k,j] + offset[r*K+k,j], "
+                                              "r the vertex's region"}[format]},
+        "arrays": described}}
+
+
 def save_glb(model, character, path, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) -> int:
     """Write the ``.glb`` atomically; returns its size in bytes."""
     data = glb_bytes(model, character, format, scheme)
@@ -220,6 +237,23 @@ def save_glb(model, character, path, format: str = "f32", scheme: str = qz.DEFAU
 def _view(gl, blob: bytes, i: int) -> bytes:
     bv = gl.bufferViews[i]
     return blob[(bv.byteOffset or 0):(bv.byteOffset or 0) + bv.byteLength]
+
+
+def _attribute(gl, blob: bytes, index: int) -> np.ndarray:
+    """An accessor's data [count, n] (tightly packed views, as :func:`glb_bytes` writes them)."""
+    acc = gl.accessors[index]
+    dtype = {FLOAT: np.float32, UBYTE: np.uint8, USHORT: np.uint16, UINT: np.uint32}[acc.componentType]
+    n = {"SCALAR": 1, "VEC3": 3, "VEC4": 4}[acc.type]
+    return np.frombuffer(_view(gl, blob, acc.bufferView), dtype).reshape(acc.count, n)
+
+
+def _read_proxy(path, gl, blob, info, arrays):
+    from . import proxy
+    prim = gl.meshes[0].primitives[0]
+    attributes = {n: _attribute(gl, blob, getattr(prim.attributes, n))
+                  for n in ("POSITION", "NORMAL", "JOINTS_0", "WEIGHTS_0")}
+    cols = [_attribute(gl, blob, getattr(prim.attributes, n)) for n in info["coefficients"]["attributes"]]
+    return proxy.read_gltf(path, info, arrays, attributes, cols)
 
 
 def read_glb(path):
@@ -236,6 +270,8 @@ def read_glb(path):
                                    f"(this aomitsuba reads versions {', '.join(map(str, READS))})")
         arrays = {n: np.frombuffer(_view(gl, blob, d["bufferView"]), np.dtype(d["dtype"]).newbyteorder("<"))
                   .astype(d["dtype"]).reshape(d["shape"]) for n, d in info["arrays"].items()}
+        if info.get("kind") == "proxy":
+            return _read_proxy(path, gl, blob, info, arrays)
         if version == 2:  # before regions: one, without the [R] axis
             arrays.update({n: arrays[n][None] for n in st.CLUSTER_ARRAYS})
         R = int(info["sizes"].get("R", 1))

@@ -150,3 +150,65 @@ def shader_agreement(model, q: qz.QuantizedCoef, inputs) -> dict:
     return {"frames": int(len(gpu)), "vertices": int(gpu.shape[1]),
             "max_abs_vs_python": float(np.abs(gpu.astype(np.float64) - py).max()),
             "max_abs_vs_f32": float(np.abs(gpu.astype(np.float64) - f32).max())}
+
+
+def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character) -> dict:
+    """``meshes[0].extras`` of a proxy ``.glb``: the spheres (centres in the glTF's Y-up rest
+    frame, as the engine's joint matrices move them), the group table, the dominant bone per
+    vertex and, for u8, the per-bone dequantization; the mesh, its normals and its 4-influence
+    skin are the primitive's own POSITION, NORMAL, JOINTS_0, WEIGHTS_0."""
+    from .gltf import _ENC, _Z_UP_TO_Y_UP, SCHEMA_VERSION
+    rig = model.rig
+    arrays = {"sphere_bone": rig.sphere_bone, "sphere_center": (rig.sphere_center @ _Z_UP_TO_Y_UP.T.astype(np.float32)),
+              "sphere_radius": rig.sphere_radius, "sphere_group": rig.sphere_group,
+              "vertex_bone": rig.vertex_bone.astype(np.uint8)}
+    if q.format == "u8":
+        arrays["scale"], arrays["offset"] = q.scale, q.offset
+    described = {n: {"bufferView": blob.view(np.ascontiguousarray(a)), "dtype": str(a.dtype), "shape": list(a.shape)}
+                 for n, a in arrays.items()}
+    meta = dict(getattr(model, "meta_", {}) or {})
+    return {"aomitsuba": {
+        "schema_version": SCHEMA_VERSION, "kind": KIND,
+        "model": {"class": type(model).__name__, "params": {"ridge": model.ridge}, "meta": meta},
+        "character": {"name": character.name, "hash": character.content_hash},
+        "sizes": {"V": len(rig.vertices), "S": len(rig.sphere_bone), "J": rig.n_joints},
+        "formula": "AO = clamp(c0 + c1..c7 . g + c8 (g0+..+g5)^2, 0, 1), g the grouped sphere occlusion "
+                   "(aomitsuba.model.spheres); see ao_proxy_vertex.glsl",
+        "coefficients": {"attributes": names, "encoding": _ENC[q.format],
+                         "layout": "per vertex the 9 coefficients, zero-padded to 12",
+                         "dequantize": {"f32": "c = value", "f16": "c = half(bits)",
+                                        "u8": "c = round(n * 255) * scale[b,i] + offset[b,i], b the "
+                                              "vertex's dominant bone (vertex_bone)"}[q.format]},
+        "arrays": described}}
+
+
+def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.ndarray]):
+    """The ProxyAO of a proxy ``.glb`` (``attributes``: POSITION, NORMAL, JOINTS_0, WEIGHTS_0
+    of its primitive as arrays; ``cols``: the coefficient attributes [V,4] each)."""
+    from ..model.proxy import ProxyAO
+    from ..model.spheres import N_COEF, ProxyRig
+    from .gltf import _ENC, _Z_UP_TO_Y_UP
+    fmt = {v: k for k, v in _ENC.items()}.get(info["coefficients"]["encoding"])
+    if fmt is None:
+        raise file_error(path, f"unknown coefficient encoding {info['coefficients']['encoding']!r}")
+    c = _Z_UP_TO_Y_UP.astype(np.float32)          # v_y = C v_z, so a row v_z = v_y @ C
+    rig = ProxyRig.from_arrays({
+        "vertices": (attributes["POSITION"] @ c).astype(np.float32),
+        "normals": (attributes["NORMAL"] @ c).astype(np.float32),
+        "joints": attributes["JOINTS_0"].astype(np.int32), "weights": attributes["WEIGHTS_0"].astype(np.float32),
+        "vertex_bone": arrays["vertex_bone"].astype(np.int32), "sphere_bone": arrays["sphere_bone"],
+        "sphere_center": (arrays["sphere_center"] @ c).astype(np.float32),
+        "sphere_radius": arrays["sphere_radius"], "sphere_group": arrays["sphere_group"]}, path)
+    v = len(rig.vertices)
+    flat = np.concatenate(cols, axis=1)[:, :N_COEF]
+    data = (flat.view(np.float16) if fmt == "f16" else flat).reshape(v, 1, N_COEF)
+    q = qz.QuantizedCoef(fmt, "column" if fmt == "u8" else "", np.zeros(v, bool), np.zeros(0, data.dtype),
+                         np.ascontiguousarray(data), arrays.get("scale"), arrays.get("offset"),
+                         np.float32(1) if fmt == "u8" else None, np.float32(0) if fmt == "u8" else None,
+                         np.asarray(rig.vertex_bone) if fmt == "u8" else None)
+    if fmt == "u8" and (q.scale is None or q.scale.shape != (int(rig.vertex_bone.max()) + 1, N_COEF)):
+        raise file_error(path, "u8 scale/offset must be [bones, 9] (per dominant bone and coefficient)")
+    model = ProxyAO(rig, info["model"].get("params", {}).get("ridge", "auto"))
+    model.coef_, model.ridge_ = qz.dequantize(q)[0].astype(np.float32), np.zeros(v, np.float32)
+    model.meta_ = info["model"].get("meta") or {}
+    return model

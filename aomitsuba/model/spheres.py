@@ -258,7 +258,9 @@ def _kernel(rig: ProxyRig, a: np.ndarray, coef: np.ndarray | None) -> np.ndarray
     rest, nrm = Array3f(rig.vertices.T), Array3f(rig.normals.T)
     joints = [UInt32(rig.joints[:, k].astype(np.uint32)) for k in range(4)]
     weights = [Float(rig.weights[:, k]) for k in range(4)]
-    table = UInt32(rig.sphere_group[rig.vertex_bone].astype(np.uint32).ravel())   # [V*S]
+    codes, values = _group_codes(rig)
+    words = [dr.gather(UInt32, UInt32(codes[:, w]), UInt32(rig.vertex_bone.astype(np.uint32)))
+             for w in range(codes.shape[1])]                                  # per vertex
     r2 = (rig.sphere_radius.astype(np.float64) ** 2).tolist()
     cf = Float(np.asarray(coef, np.float32).ravel()) if coef is not None else None
     for f0 in range(0, f_all, step):
@@ -282,15 +284,17 @@ def _kernel(rig: ProxyRig, a: np.ndarray, coef: np.ndarray | None) -> np.ndarray
         n = dr.normalize(Array3f(*[m[4 * r] * n0.x + m[4 * r + 1] * n0.y + m[4 * r + 2] * n0.z
                                    for r in range(3)]))
         acc = [Float(0.0) for _ in GROUPS]
+        lane_words = [dr.gather(UInt32, w, v) for w in words]
         for s in range(s_n):
             c = Array3f(*[dr.gather(Float, cbuf, (fr * s_n + s) * 3 + e) for e in range(3)])
             d = c - p
             inv2 = dr.rcp(dr.maximum(dr.squared_norm(d), 1e-12))
             cos = dr.dot(d, n) * dr.sqrt(inv2)
             o = _occlusion_dr(dr, cos, dr.minimum(r2[s] * inv2, 0.999))
-            g = dr.gather(UInt32, table, v * s_n + s)
-            for k in range(len(GROUPS)):
-                acc[k] += dr.select(g == k, o, 0.0)
+            code = (lane_words[s // 16] >> (2 * (s % 16))) & 3
+            for c, k in enumerate(values[s]):      # the few groups this sphere can be in
+                if k < len(GROUPS):
+                    acc[k] += dr.select(code == c, o, 0.0) if len(values[s]) > 1 else o
         if coef is None:
             dr.eval(acc)
             out[f0:f0 + nf] = np.stack([np.asarray(x) for x in acc], -1).reshape(nf, v_n, len(GROUPS))
@@ -303,6 +307,27 @@ def _kernel(rig: ProxyRig, a: np.ndarray, coef: np.ndarray | None) -> np.ndarray
             ao = dr.clip(ao, 0.0, 1.0)
             out[f0:f0 + nf] = np.asarray(ao).reshape(nf, v_n)
     return out
+
+
+def _group_codes(rig: ProxyRig) -> tuple[np.ndarray, list[list[int]]]:
+    """The [J,S] group table packed 2 bits per sphere: ``codes`` [J, ceil(S/16)] u32 (code c of
+    sphere s for bone j at bits 2(s%16).. of word s//16) and ``values[s]``: the groups code c
+    stands for (the distinct groups of column s; a sphere is in at most 4: its body part,
+    "adjacent", not seen, ...). More than 4 distinct groups in a column: AomitsubaError."""
+    t = np.asarray(rig.sphere_group)
+    bones = np.unique(rig.vertex_bone)
+    s_n = t.shape[1]
+    codes = np.zeros((t.shape[0], (s_n + 15) // 16), np.uint32)
+    values = []
+    for s in range(s_n):
+        vals = sorted(set(t[bones, s].tolist()))
+        if len(vals) > 4:
+            raise AomitsubaError(f"proxy sphere {s} is in {len(vals)} groups across bones (at most 4)")
+        values.append(vals)
+        code = np.searchsorted(vals, np.minimum(t[:, s], max(vals)))
+        code = np.where(np.isin(t[:, s], vals), code, 0).astype(np.uint32)
+        codes[:, s // 16] |= code << np.uint32(2 * (s % 16))
+    return codes, values
 
 
 def _occlusion_dr(dr, cos, s):
