@@ -10,9 +10,11 @@ numbers are real but come from a small library (for the committed figures see ``
 The ``--auto`` budget is relative, so it means the same whatever the data: the model's own
 cross-validated error at most half of the static baseline's on the same folds (the
 ``static_ratio`` threshold of validation), the training GT's noise added in quadrature to both.
-The family searched is the regional one (:class:`~aomitsuba.model.RegionalAO`), the best on
-real motion held out by subject in ``reports/table1_cmu``; ``DemoPlan(method="clustered")``
-searches the paper's single clustering instead. Validation uses the real-motion thresholds
+The candidates are the regional family (:class:`~aomitsuba.model.RegionalAO`, the best
+pose-space model on real motion held out by subject in ``reports/table1_cmu``) and the
+proxy-sphere model (:class:`~aomitsuba.model.ProxyAO`, the best of all in
+``reports/accuracy_cmu``), tried smallest first; ``DemoPlan(method="clustered")`` searches the
+paper's single clustering instead, ``DemoPlan(proxy=False)`` leaves the proxy model out. Validation uses the real-motion thresholds
 (``aomitsuba/validate/real_motion.toml``).
 """
 
@@ -38,7 +40,8 @@ class DemoPlan:
     test_fps: float = 10.0
     spp: int = 128              # bake
     static_share: float = 0.5   # --auto budget: model CV error <= this x static's (see above)
-    method: str = "regional"    # the family --auto searches (clustered: the paper's single clustering)
+    method: str = "regional"    # the pose family --auto searches (clustered: the paper's single clustering)
+    proxy: bool = True          # the proxy-sphere model is a candidate too (aomitsuba.model.proxy)
     grid_clusters: tuple = (2, 5)
     grid_dims: tuple = (2, 5)
 
@@ -148,11 +151,16 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     if plan.method == "regional":
         from .model.regions import body_regions
         regions = body_regions(char.weights, char.skeleton.names)
+    proxy = None
+    if plan.proxy:   # the proxy-sphere model joins the search, on the frames' skinning matrices
+        from .model.spheres import ProxyRig, skin_inputs
+        proxy = (ProxyRig.of(char), skin_inputs(char, ds.motions())[train])
     sel = select_model(x, ao, sequence[train], budget, labels=labels[train],
-                       clusters=plan.grid_clusters, dims=plan.grid_dims, regions=regions)
+                       clusters=plan.grid_clusters, dims=plan.grid_dims, regions=regions, proxy=proxy)
     for row in sel.table:
         e = row["cv_mean_abs_error"]
-        console.print(f"  K={row['clusters']:>2} D={row['dims']:>2} {row['bytes']:>10,} B  "
+        shape = "proxy spheres" if row["clusters"] is None else f"K={row['clusters']:>2} D={row['dims']:>2}"
+        console.print(f"  {row['method']:<9} {shape:<13} {row['bytes']:>10,} B  "
                       f"CV {'-' if e is None else f'{e:.4f}'}  {row['status']}")
     model = sel.model
     if model is None:  # say so, and go on with the most accurate candidate for the report
@@ -164,15 +172,17 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
             else RegionalAO(regions, n_clusters=best["clusters"], n_dims=best["dims"])
         model.fit(x, ao, groups=sequence[train])
     else:
-        console.print(f"budget met by K={sel.best['clusters']} D={sel.best['dims']} "
-                      f"(CV {sel.best['cv_mean_abs_error']:.4f} <= {budget:.4f})")
+        what = "the proxy-sphere model" if sel.best["clusters"] is None else \
+            f"{sel.best['method']} K={sel.best['clusters']} D={sel.best['dims']}"
+        console.print(f"budget met by {what} (CV {sel.best['cv_mean_abs_error']:.4f} <= {budget:.4f})")
     model.meta_ = training_meta(ds_path, ds.attrs, ds.attrs["n_vertices"], train.sum(),
                                 time.perf_counter() - t0,
                                 f"label_holdout({plan.hold_out!r}): the other subjects' sequences")
     model_path = out / "model.npz"
     save_model(model, model_path)
-    console.print(f"{model_path}: {type(model).__name__} K={model.n_clusters} D={model.n_dims}, "
-                  f"{model_bytes(model):,} bytes")
+    shape = (f"{len(model.rig.sphere_bone)} spheres" if hasattr(model, "rig")
+             else f"K={model.n_clusters} D={model.n_dims}")
+    console.print(f"{model_path}: {type(model).__name__} {shape}, {model_bytes(model):,} bytes")
 
     step(4, "export .aoz, .glb, .glsl")
     for fmt, quant, suffix in (("aoz", "u8", ".aoz"), ("gltf", "f16", ".glb"), ("glsl", "f16", ".glsl")):

@@ -127,3 +127,31 @@ def test_impossible_fit_parameters_are_one_line_errors(tmp_path, capsys):
     assert main(["motion", "synth", "--frames", "999999999999", "--out", str(tmp_path / "s.npz")]) == 1
     assert "more than a motion library needs" in capsys.readouterr().err
     assert not any(tmp_path.glob("*.npz")) or [p.name for p in tmp_path.glob("*.npz")] == ["ds.npz"]
+
+
+def test_fit_proxy_from_a_bake_then_evaluate_export_and_auto(tmp_path, capsys):
+    """The proxy model fits from the bake's motions (its skinning matrices), scores, exports
+    and joins --auto; an .npz export (no motions) is a one-line error for it."""
+    ds = tmp_path / "ds.zarr"
+    assert main(["bake", "--character", "procedural", "--motion", "synth:240:1", "--out", str(ds),
+                 "--spp", "16", "--frames", "::4"]) == 0
+    out = tmp_path / "p.npz"
+    assert main(["fit", str(ds), "--method", "proxy", "--out", str(out)]) == 0
+    assert "ProxyAO" in capsys.readouterr().out and type(load_model(out)).__name__ == "ProxyAO"
+    assert main(["evaluate", str(out), str(ds), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert 0 < rep["mean_abs_error"] < 0.2 and rep["frames"] == 60
+    for fmt, suffix in (("gltf", ".glb"), ("glsl", ".glsl"), ("aoz", ".aoz")):
+        assert main(["export", str(out), "--out", str(tmp_path / f"p{suffix}"), "--format", fmt,
+                     "--quantize", "u8", "--dataset", str(ds)]) == 0
+        assert "increase" in capsys.readouterr().out
+    assert main(["fit", str(ds), "--auto", "--max-error", "1.0", "--grid-clusters", "2", "--grid-dims", "2",
+                 "--out", str(tmp_path / "a.npz")]) == 0
+    assert "proxy" in capsys.readouterr().out
+    npz = tmp_path / "ds.npz"
+    assert main(["dataset", "export", str(ds), "--out", str(npz)]) == 0
+    capsys.readouterr()
+    assert main(["fit", str(npz), "--method", "proxy", "--out", str(tmp_path / "q.npz")]) == 1
+    err = capsys.readouterr().err
+    assert "zarr dataset" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "q.npz").exists()

@@ -1,0 +1,94 @@
+#!/usr/bin/env python
+"""Where the proxy model's evaluation time goes: frames/s against the number of spheres.
+
+    python scripts/bench_proxy.py --model MODEL.npz --dataset DS.zarr [--out reports/bench_proxy]
+
+Times the Dr.Jit kernel (best of 3 over the dataset's frames, after a warm-up that compiles
+it) with the model's first S spheres for several S (S = 0: skinning the vertex and the dot
+product only), and the paper's clustered (5,5) and static models fitted on the same frames in
+the same run (a peer: these machines are noisy, compare ratios). Writes OUT.md and OUT.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from aomitsuba.atomic import write_text
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.model import ClusteredAO, StaticAO
+from aomitsuba.model.data import load_training_data, skin_inputs_of
+from aomitsuba.model.evaluate import predict
+from aomitsuba.model.io import load_model
+
+
+def _fps(model, x, repeats=3) -> float:
+    predict(model, x[:2], backend="drjit")
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        predict(model, x, backend="drjit")
+        best = min(best, time.perf_counter() - t0)
+    return len(x) / best
+
+
+def with_spheres(model, n: int):
+    """The model evaluating only its first ``n`` spheres (same coefficients: a timing probe)."""
+    r = model.rig
+    rig = replace(r, sphere_bone=r.sphere_bone[:n], sphere_center=r.sphere_center[:n],
+                  sphere_radius=r.sphere_radius[:n], sphere_group=r.sphere_group[:, :n])
+    out = type(model)(rig, model.ridge)
+    out.coef_, out.ridge_ = model.coef_, model.ridge_
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    ap.add_argument("--model", required=True, type=Path)
+    ap.add_argument("--dataset", required=True, type=Path)
+    ap.add_argument("--out", type=Path, default=Path("reports/bench_proxy"))
+    args = ap.parse_args(argv)
+    try:
+        model = load_model(args.model)
+        x, ao = load_training_data(args.dataset)[:2]
+        skin, _ = skin_inputs_of(args.dataset)
+    except AomitsubaError as e:
+        print(f"bench_proxy: error: {e}", file=sys.stderr)
+        return 1
+    s_all = len(model.rig.sphere_bone)
+    rows = [{"spheres": n, "frames_per_s": _fps(with_spheres(model, n) if n < s_all else model, skin)}
+            for n in sorted({0, 1, 12, 24, 48, s_all})]
+    peers = {"clustered(5,5)": _fps(ClusteredAO(5, 5).fit(x, ao), x), "static": _fps(StaticAO().fit(x, ao), x)}
+    per = [(rows[-1]["spheres"] - rows[1]["spheres"]) /
+           (1 / rows[-1]["frames_per_s"] - 1 / rows[1]["frames_per_s"])]
+    v = int(ao.shape[1])
+    ns = 1e9 / (per[0] * v)
+    res = {"model": str(args.model), "dataset": str(args.dataset), "frames": int(len(x)), "vertices": v,
+           "rows": rows, "peers": peers, "ns_per_sphere_vertex": ns, "machine": platform.platform(),
+           "command": " ".join(["python", "scripts/bench_proxy.py"] + (sys.argv[1:] if argv is None else argv))}
+    md = ["# Proxy model: evaluation time against the number of spheres", "",
+          f"{res['frames']} frames x {v} vertices, Dr.Jit LLVM on this machine ({res['machine']}), best of 3.", "",
+          "| spheres | frames/s |", "|---:|---:|"]
+    md += [f"| {r['spheres']} | {r['frames_per_s']:.0f} |" for r in rows]
+    md += ["", "Peers in the same run: " + ", ".join(f"{k} {f:.0f} frames/s" for k, f in peers.items()) + ".", "",
+           f"Each sphere costs about {ns:.2f} ns per vertex (slope between 1 and {s_all} spheres): at "
+           f"{s_all} spheres the kernel is bounded near {1e9 / (ns * v * s_all):.0f} frames/s for {v} vertices "
+           "whatever else is trimmed; 1000 frames/s on this CPU needs about "
+           f"{1e9 / (1000 * ns * v):.0f} spheres or fewer per vertex.", "",
+           f"Regenerate: `{res['command']}`.", ""]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_text(args.out.with_name(args.out.name + ".json"), json.dumps(res, indent=2))
+    write_text(args.out.with_name(args.out.name + ".md"), "\n".join(md))
+    print(f"wrote {args.out}.md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
