@@ -4,8 +4,8 @@
     python scripts/bench_proxy.py --model MODEL.npz --dataset DS.zarr [--out reports/bench_proxy]
 
 Times the Dr.Jit kernel (best of 3 over the dataset's frames, after a warm-up that compiles
-it) with the model's first S spheres for several S (S = 0: skinning the vertex and the dot
-product only), and the paper's clustered (5,5) and static models fitted on the same frames in
+it) with the model's first S spheres for several S (S = 0: the constant term only; the
+compiler then drops the skinning too), and the paper's clustered (5,5) and static models fitted on the same frames in
 the same run (a peer: these machines are noisy, compare ratios). Writes OUT.md and OUT.json.
 """
 
@@ -77,6 +77,8 @@ def main(argv=None) -> int:
           f"{res['frames']} frames x {v} vertices, Dr.Jit LLVM on this machine ({res['machine']}), best of 3.", "",
           "| spheres | frames/s |", "|---:|---:|"]
     md += [f"| {r['spheres']} | {r['frames_per_s']:.0f} |" for r in rows]
+    md += ["", "(0 spheres: the constant term only; the compiler drops the skinning then. The model is "
+           "the demo's, `make demo` writes it.)"]
     md += ["", "Peers in the same run: " + ", ".join(f"{k} {f:.0f} frames/s" for k, f in peers.items()) + ".", "",
            f"Each sphere costs about {ns:.2f} ns per vertex (slope between 1 and {s_all} spheres): at "
            f"{s_all} spheres the kernel is bounded near {1e9 / (ns * v * s_all):.0f} frames/s for {v} vertices "
