@@ -20,7 +20,7 @@ from aomitsuba.experiments import proxy_select as ps
 
 
 def markdown(res: dict, command: str) -> str:
-    doc = ps.__doc__.split("Protocol", 1)[1].split("\n", 1)[1].strip()
+    doc = "The folds of " + ps.__doc__.split("the folds of", 1)[1].strip()
     subs = list(res["nested_per_subject"])
     out = ["# Choosing the proxy spheres by nested cross-validation (CMU, held out by subject)", "",
            f"Train {res['train_frames']} frames, test {res['test_frames']} frames.", "",

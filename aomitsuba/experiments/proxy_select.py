@@ -2,8 +2,8 @@
 
 Protocol (fixed before any score of these candidates was seen): the folds of
 :mod:`.subject_holdout` (leave one CMU subject out). Candidates: the rig's
-``vertices_per_sphere`` in (150, 300) (about 95 or 48 spheres on MakeHuman: the second is
-what 1000 frames/s on 2 cores needs, ``reports/bench_proxy.md``) x ``radius_scale`` in
+``vertices_per_sphere`` in (150, 300) (95 or 53 spheres on MakeHuman: about what 1000
+frames/s on 2 cores needs, ``reports/bench_proxy.md``) x ``radius_scale`` in
 (0.9, 1.2). For each outer fold (test subject s), each candidate is scored by leave one
 subject out over the other four subjects' *training* frames (fit on three, mean abs error
 on the fourth's frames, pooled), with ridge fixed at 1e-5 for speed; the best candidate is
