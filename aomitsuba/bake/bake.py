@@ -86,6 +86,7 @@ class Plan:
 
     dataset: Dataset
     motions: dict[int, object]  # entry index -> Motion (frames already selected)
+    corrupt: tuple = ()         # finished chunks that failed their checksums: baked again
 
 
 def plan(character, motions: Sequence, out, settings: dict, frames: str | None = None,
@@ -107,9 +108,12 @@ def plan(character, motions: Sequence, out, settings: dict, frames: str | None =
     if (out / "zarr.json").exists():
         ds = Dataset.open(out, "r+")
         ds.check_compatible(character, settings)
+        corrupt = tuple(ds.verify())   # damaged finished chunks are baked again, not trusted
+        ds.forget_chunks(corrupt)
     elif out.exists() and any(out.iterdir()):
         raise AomitsubaError(f"{out}: exists and is not an aomitsuba dataset")
     else:
+        corrupt = ()
         if out.exists():
             out.rmdir()
         feature_dim = features_of(selected[0].subset(slice(0, 1)), settings).shape[1]
@@ -125,7 +129,7 @@ def plan(character, motions: Sequence, out, settings: dict, frames: str | None =
         elif "rest_directions" not in entry:  # baked before entries kept them: record now
             ds.set_posing(entry["index"], m.rest_directions, m.leg_length, m.fps)
         by_entry[entry["index"]] = m
-    return Plan(ds, by_entry)
+    return Plan(ds, by_entry, corrupt)
 
 
 def bake_chunk(dataset: Dataset, chunk: int, character, motions: dict, scene=None) -> dict:
@@ -206,6 +210,7 @@ class Summary:
     chunks_baked: int
     rays: int
     seconds: float
+    corrupt_chunks: tuple = ()   # re-baked because they failed their checksums
 
     @property
     def rays_per_second(self) -> float:
@@ -251,4 +256,5 @@ def _bake_locked(character, motions, out, settings, frames, chunk_frames, progre
         rays += stats["rays"]
         if progress is not None:
             progress(Progress(done + frames_run, ds.n_frames, frames_run, rays, time.perf_counter() - t0))
-    return Summary(str(ds.path), ds.n_frames, frames_run, len(pending), rays, time.perf_counter() - t0)
+    return Summary(str(ds.path), ds.n_frames, frames_run, len(pending), rays, time.perf_counter() - t0,
+                   p.corrupt)

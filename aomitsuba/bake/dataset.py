@@ -170,10 +170,53 @@ class Dataset:
             raise file_error(path, f"not an aomitsuba bake dataset (format {fmt!r})")
         if ver != VERSION:
             raise file_error(path, f"dataset format version {ver} unsupported (expected {VERSION})")
-        missing = [a for a in _FRAME_ARRAYS if a not in g]
+        try:
+            missing = [a for a in _FRAME_ARRAYS if a not in g]
+        except Exception as e:  # an array's zarr.json is garbage
+            raise file_error(path, f"unreadable array metadata ({type(e).__name__}: {e})") from None
         if missing:
             raise file_error(path, f"dataset lacks arrays {', '.join(missing)}")
-        return cls(path, g, mode != "r")
+        ds = cls(path, g, mode != "r")
+        ds._check_structure()
+        return ds
+
+    def _check_structure(self) -> None:
+        """One-line errors for attributes and array shapes a reader would trip over."""
+        try:
+            a = self.attrs
+            shapes = {n: tuple(self._group[n].shape) for n in _FRAME_ARRAYS}
+        except Exception as e:  # a garbage array zarr.json
+            raise file_error(self.path, f"unreadable array metadata ({type(e).__name__}: {e})") from None
+
+        def is_int(x, lo):
+            return isinstance(x, int) and not isinstance(x, bool) and x >= lo
+        for key, lo in (("n_frames", 0), ("chunk_frames", 1), ("n_vertices", 1), ("feature_dim", 1)):
+            if not is_int(a.get(key), lo):
+                raise file_error(self.path, f"attribute {key!r} must be an integer >= {lo}, got {a.get(key)!r}")
+        if not isinstance(a.get("classes"), list) or not all(isinstance(c, str) for c in a["classes"]) \
+                or (a["n_frames"] > 0 and not a["classes"]):
+            raise file_error(self.path, f"attribute 'classes' must list the class names, got {a.get('classes')!r}")
+        if not isinstance(a.get("motions"), list) or not all(isinstance(m, dict) for m in a["motions"]) \
+                or (a["n_frames"] > 0 and not a["motions"]):
+            raise file_error(self.path, "attribute 'motions' must list the dataset's motions")
+        if not isinstance(a.get("joints"), list):
+            raise file_error(self.path, "attribute 'joints' must list the joint names")
+        want = {"ao": (a["n_vertices"],), "std_error": (a["n_vertices"],), "features": (a["feature_dim"],),
+                "rotations": (len(a["joints"]), 3, 3), "root_translation": (3,)}
+        for name, shape in shapes.items():
+            if shape[0] < a["n_frames"] or shape[1:] != want.get(name, ()):
+                raise file_error(self.path, f"array {name!r} has shape {list(shape)}, expected "
+                                            f"[>= {a['n_frames']}, {', '.join(map(str, want.get(name, ())))}]"
+                                            .replace(", ]", "]"))
+
+    def require_intact(self) -> None:
+        """AomitsubaError naming the dataset if any finished chunk fails its checksums
+        (:meth:`verify`): a reader never uses corrupt frames silently."""
+        bad = self.verify()
+        if bad:
+            shown = ", ".join(map(str, bad[:8])) + (" ..." if len(bad) > 8 else "")
+            raise file_error(self.path, f"{len(bad)} chunk(s) fail their checksums (corrupt or missing "
+                                        f"chunk files: {shown}); rerun the bake to re-bake them")
 
     # -- metadata ----------------------------------------------------------------------------
 
@@ -301,6 +344,7 @@ class Dataset:
         marker = self._marker(chunk)
         marker.unlink(missing_ok=True)  # rewriting a grown chunk: unfinished until the new marker
         digest = hashlib.sha256()
+        sums = {}
         for name in _FRAME_ARRAYS:
             arr = self._group[name]
             data = np.asarray(arrays[name]).astype(arr.dtype)
@@ -308,26 +352,44 @@ class Dataset:
                 raise AomitsubaError(f"chunk {chunk}: {name} has shape {data.shape}, expected "
                                      f"{(b - a, *arr.shape[1:])}")
             arr[a:b] = data
+            sums[name] = hashlib.sha256(np.ascontiguousarray(data).tobytes()).hexdigest()
             if name in ("ao", "std_error"):
                 digest.update(np.ascontiguousarray(data).tobytes())
         _write_json_atomic(marker, {"chunk": chunk, "start": a, "stop": b,
-                                    "sha256": digest.hexdigest(), **(stats or {})})
+                                    "sha256": digest.hexdigest(), "arrays": sums, **(stats or {})})
 
     def verify(self) -> list[int]:
-        """Chunks whose stored AO/std_error no longer match their marker's checksum."""
+        """Finished chunks whose stored arrays no longer match their marker's checksums (every
+        per-frame array; markers written before per-array sums: AO and std_error), or that
+        cannot be read at all (truncated or garbage chunk files)."""
         bad = []
         for c in range(self.n_chunks):
             if not self.chunk_done(c):
                 continue
             a, b = self.chunk_range(c)
-            with open(self._marker(c)) as f:
-                want = json.load(f).get("sha256")
-            d = hashlib.sha256()
-            for name in ("ao", "std_error"):
-                d.update(np.ascontiguousarray(self._group[name][a:b]).tobytes())
-            if d.hexdigest() != want:
+            try:
+                with open(self._marker(c)) as f:
+                    m = json.load(f)
+                sums = m.get("arrays")
+                if isinstance(sums, dict):
+                    ok = all(hashlib.sha256(np.ascontiguousarray(self._group[n][a:b]).tobytes()).hexdigest()
+                             == sums.get(n) for n in _FRAME_ARRAYS)
+                else:
+                    d = hashlib.sha256()
+                    for name in ("ao", "std_error"):
+                        d.update(np.ascontiguousarray(self._group[name][a:b]).tobytes())
+                    ok = d.hexdigest() == m.get("sha256")
+            except Exception:  # an undecodable chunk file is as bad as a wrong one
+                ok = False
+            if not ok:
                 bad.append(c)
         return bad
+
+    def forget_chunks(self, chunks) -> None:
+        """Mark ``chunks`` unfinished (their markers removed), so a bake re-bakes them."""
+        self._need_writable()
+        for c in chunks:
+            self._marker(c).unlink(missing_ok=True)
 
     def _need_writable(self):
         if not self.writable:

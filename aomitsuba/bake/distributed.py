@@ -194,7 +194,7 @@ def _bake_locked(character, motions, out, settings, frames, chunk_frames, client
     if progress is not None:
         progress(Progress(done, ds.n_frames, 0, 0, 0.0))
     if not pending:
-        return DistributedSummary(str(ds.path), ds.n_frames, 0, 0, 0, 0.0, n_workers, failed)
+        return DistributedSummary(str(ds.path), ds.n_frames, 0, 0, 0, 0.0, p.corrupt, n_workers, failed)
     # The motions enter the graph as a task's argument rather than by scatter: the scheduler
     # can then recompute them if every worker holding a copy dies.
     run = uuid.uuid4().hex[:8]
@@ -217,7 +217,8 @@ def _bake_locked(character, motions, out, settings, frames, chunk_frames, client
     finally:
         client.cancel(list(futures) + [motions_f])
     return DistributedSummary(str(ds.path), ds.n_frames, frames_run, len(pending) - len(failed),
-                              rays, time.perf_counter() - t0, n_workers, dict(sorted(failed.items())))
+                              rays, time.perf_counter() - t0, p.corrupt, n_workers,
+                              dict(sorted(failed.items())))
 
 
 # -- benchmark -----------------------------------------------------------------------------

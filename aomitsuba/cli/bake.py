@@ -77,6 +77,9 @@ def bake_command(
                 summary = distributed_bake(*args, client=client, retries=retries, progress=progress)
     finally:
         bar.stop()
+    if summary.corrupt_chunks:
+        typer.echo(f"{out}: {len(summary.corrupt_chunks)} finished chunk(s) failed their checksums "
+                   f"({', '.join(map(str, summary.corrupt_chunks[:8]))}); baked them again")
     if summary.frames_baked:
         typer.echo(f"baked {summary.frames_baked} frames ({summary.chunks_baked} chunks) in "
                    f"{summary.seconds:.1f} s: {summary.seconds_per_frame:.3f} s/frame, "
@@ -123,8 +126,19 @@ def dataset_export(ds: Path = typer.Argument(..., help="dataset directory"),
     """Write the finished frames as a plain .npz (ao, std_error, features, frame_index, labels, ...)."""
     from ..bake.dataset import Dataset
     d = Dataset.open(ds)
+    d.require_intact()
     d.export_npz(out)
     typer.echo(f"wrote {out}: {int(d.done_mask().sum())} frames x {d.attrs['n_vertices']} vertices")
+
+
+@dataset_app.command("verify")
+def dataset_verify(ds: Path = typer.Argument(..., help="dataset directory")) -> None:
+    """Check every finished chunk against its checksums (exit 1 naming the bad ones)."""
+    from ..bake.dataset import Dataset
+    d = Dataset.open(ds)
+    d.require_intact()
+    typer.echo(f"{ds}: {sum(d.chunk_done(c) for c in range(d.n_chunks))} finished chunks intact "
+               f"({int(d.done_mask().sum())} frames)")
 
 
 @dataset_app.command("upgrade")

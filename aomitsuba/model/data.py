@@ -81,6 +81,7 @@ def _read_zarr(path: Path):
         raise file_error(path, "zarr datasets need aomitsuba.bake.dataset (not available in "
                                "this build); pass the .npz from `aomitsuba dataset export`") from None
     ds = Dataset.open(path)
+    ds.require_intact()
     arrays = {k: np.asarray(getattr(ds, k)) for k in _KEYS if getattr(ds, k, None) is not None}
     return arrays, dict(getattr(ds, "attrs", {}))
 
@@ -127,6 +128,7 @@ def skin_inputs_of(path, meta: dict | None = None):
         raise file_error(path, "proxy models need the bake's zarr dataset (its motions), not an .npz export")
     from ..bake.dataset import Dataset
     ds = Dataset.open(path)
+    ds.require_intact()
     name = ds.attrs.get("character")
     if not name:
         raise file_error(path, "the dataset names no character")

@@ -260,6 +260,7 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
         raise file_error(dataset_path, "validation needs the zarr dataset from `aomitsuba bake` (the "
                                        ".npz export lacks the joint rotations that pose each frame)")
     ds = Dataset.open(dataset_path)
+    ds.require_intact()
     a = ds.attrs
     arrays = {k: getattr(ds, k) for k in ("ao", "std_error", "features", "labels", "sequence", "frame_index")}
     if len(arrays["ao"]) == 0:
