@@ -141,6 +141,8 @@ def read_toml(path: Path, text: str | None = None) -> dict:
         raise file_error(path, f"invalid TOML: {e}", int(line.group(1)) if line else None) from None
     except OSError as e:
         raise file_error(path, f"cannot read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise file_error(path, f"not UTF-8 text (byte {e.start})") from None
 
 
 def load_scene(name_or_path) -> Scene:

@@ -194,7 +194,7 @@ def read_aoz(path) -> Aoz:
             arr = {n: _array(z, m, n, path) for n in m["arrays"]}
     except FileNotFoundError:
         raise file_error(path, "no such file") from None
-    except (zipfile.BadZipFile, zlib.error, EOFError) as e:
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError) as e:
         raise file_error(path, f"not a readable .aoz (truncated or corrupted: {e})") from None
     if m.get("kind") == "proxy":
         from . import proxy
