@@ -49,7 +49,7 @@ def test_a_changed_value_that_still_decodes_is_caught_and_rebaked(base, tmp_path
                  ["dataset", "export", str(t), "--out", str(tmp_path / "d.npz")],
                  ["dataset", "verify", str(t)]):
         err = _one_line_error(capsys, *args)
-        assert "fail their checksums" in err and "chunk" in err
+        assert "fail their checksums" in err and "chunk 1 (ao)" in err
     assert not (tmp_path / "m.npz").exists() and not (tmp_path / "d.npz").exists()
     assert main(BAKE + ["--out", str(t)]) == 0
     assert "failed their checksums (1); baked them again" in capsys.readouterr().out
@@ -61,7 +61,9 @@ def test_a_changed_value_that_still_decodes_is_caught_and_rebaked(base, tmp_path
 def test_every_per_frame_array_is_checked(base, tmp_path, capsys, name):
     t = _copy(base, tmp_path)
     _silently_change(t, name)
-    assert "fail their checksums" in _one_line_error(capsys, "fit", str(t), "--out", str(tmp_path / "m.npz"))
+    err = _one_line_error(capsys, "fit", str(t), "--out", str(tmp_path / "m.npz"))
+    assert f"chunk 1 ({name})" in err
+    assert f"chunk 1 ({name})" in _one_line_error(capsys, "dataset", "info", str(t))
 
 
 def test_truncated_and_deleted_chunk_files(base, tmp_path, capsys):

@@ -212,9 +212,10 @@ class Dataset:
     def require_intact(self) -> None:
         """AomitsubaError naming the dataset if any finished chunk fails its checksums
         (:meth:`verify`): a reader never uses corrupt frames silently."""
-        bad = self.verify()
+        bad = self.verify_arrays()
         if bad:
-            shown = ", ".join(map(str, bad[:8])) + (" ..." if len(bad) > 8 else "")
+            shown = "; ".join(f"chunk {c} ({', '.join(v)})" for c, v in list(bad.items())[:6]) \
+                + ("; ..." if len(bad) > 6 else "")
             raise file_error(self.path, f"{len(bad)} chunk(s) fail their checksums (corrupt or missing "
                                         f"chunk files: {shown}); rerun the bake to re-bake them")
 
@@ -362,7 +363,11 @@ class Dataset:
         """Finished chunks whose stored arrays no longer match their marker's checksums (every
         per-frame array; markers written before per-array sums: AO and std_error), or that
         cannot be read at all (truncated or garbage chunk files)."""
-        bad = []
+        return sorted(self.verify_arrays())
+
+    def verify_arrays(self) -> dict[int, list[str]]:
+        """{chunk: the arrays of it that fail} for every bad finished chunk (see :meth:`verify`)."""
+        bad = {}
         for c in range(self.n_chunks):
             if not self.chunk_done(c):
                 continue
@@ -370,19 +375,27 @@ class Dataset:
             try:
                 with open(self._marker(c)) as f:
                     m = json.load(f)
-                sums = m.get("arrays")
-                if isinstance(sums, dict):
-                    ok = all(hashlib.sha256(np.ascontiguousarray(self._group[n][a:b]).tobytes()).hexdigest()
-                             == sums.get(n) for n in _FRAME_ARRAYS)
-                else:
-                    d = hashlib.sha256()
-                    for name in ("ao", "std_error"):
-                        d.update(np.ascontiguousarray(self._group[name][a:b]).tobytes())
-                    ok = d.hexdigest() == m.get("sha256")
-            except Exception:  # an undecodable chunk file is as bad as a wrong one
-                ok = False
-            if not ok:
-                bad.append(c)
+            except (OSError, ValueError):
+                bad[c] = ["marker"]
+                continue
+            sums = m.get("arrays")
+            names = _FRAME_ARRAYS if isinstance(sums, dict) else ("ao", "std_error")
+            data = {}
+            for n in names:
+                try:
+                    data[n] = np.ascontiguousarray(self._group[n][a:b]).tobytes()
+                except Exception:  # an undecodable chunk file is as bad as a wrong one
+                    data[n] = None
+            if isinstance(sums, dict):
+                wrong = [n for n in names if data[n] is None
+                         or hashlib.sha256(data[n]).hexdigest() != sums.get(n)]
+            elif any(v is None for v in data.values()):
+                wrong = [n for n, v in data.items() if v is None]
+            else:
+                ok = hashlib.sha256(data["ao"] + data["std_error"]).hexdigest() == m.get("sha256")
+                wrong = [] if ok else ["ao or std_error"]
+            if wrong:
+                bad[c] = wrong
         return bad
 
     def forget_chunks(self, chunks) -> None:

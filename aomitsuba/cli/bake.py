@@ -107,7 +107,9 @@ def dataset_info(ds: Path = typer.Argument(..., help="dataset directory"),
                  as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
     """Describe a baked dataset."""
     from ..bake.dataset import Dataset
-    info = Dataset.open(ds).info()
+    d = Dataset.open(ds)
+    d.require_intact()
+    info = d.info()
     if as_json:
         typer.echo(json.dumps(info))
         return
