@@ -69,3 +69,25 @@ def test_a_bake_the_character_cannot_play_writes_nothing(tmp_path):
     with pytest.raises(AomitsubaError, match="no UpLeg/Leg/Foot bones"):
         bake(load_character(str(_write_character(tmp_path))), [synthesize(frames=5, seed=0)], out, spp=8)
     assert not out.exists()
+
+
+def test_motion_import_and_dataset_export_refuse_to_overwrite_their_inputs(tmp_path, capsys):
+    """Found by scripts/reliability_sweep.py: `motion import t.bvh --out t.bvh` replaced the BVH."""
+    from importlib import resources
+    bvh = tmp_path / "t.bvh"
+    bvh.write_bytes(resources.files("aomitsuba.motion").joinpath("data/cc_base_tpose.bvh").read_bytes())
+    before = bvh.read_bytes()
+    jm = tmp_path / "map.json"
+    jm.write_text('{"CC_Base_Hip": "Hips"}')
+    for argv in (["motion", "import", str(bvh), "--out", str(bvh)],
+                 ["motion", "import", str(bvh), "--joint-map", str(jm), "--out", str(jm)],
+                 ["motion", "import", str(bvh), "--tpose", f"{bvh}:0", "--out", str(bvh)]):
+        capsys.readouterr()
+        assert main(argv) == 1
+        assert "would overwrite the input" in capsys.readouterr().err
+    assert bvh.read_bytes() == before and jm.read_text() == '{"CC_Base_Hip": "Hips"}'
+    ds = tmp_path / "d.zarr"
+    assert main(["bake", "--character", "procedural", "--motion", "synth:20:1", "--spp", "4", "--out", str(ds)]) == 0
+    capsys.readouterr()
+    assert main(["dataset", "export", str(ds), "--out", str(ds / "zarr.json")]) == 1
+    assert "would overwrite the input" in capsys.readouterr().err

@@ -126,7 +126,9 @@ def dataset_info(ds: Path = typer.Argument(..., help="dataset directory"),
 def dataset_export(ds: Path = typer.Argument(..., help="dataset directory"),
                    out: Path = typer.Option(..., help="output .npz")) -> None:
     """Write the finished frames as a plain .npz (ao, std_error, features, frame_index, labels, ...)."""
+    from ..atomic import refuse_overwrite
     from ..bake.dataset import Dataset
+    refuse_overwrite([out], [ds])
     d = Dataset.open(ds)
     d.require_intact()
     d.export_npz(out)

@@ -67,6 +67,10 @@ def import_bvh(bvh: Path = typer.Argument(..., help="BVH file, or a DeepMimic cl
     """Convert a BVH file (or a DeepMimic clip, told apart by its leading "{") to a motion."""
     import numpy as np
 
+    from ..atomic import refuse_overwrite
+    tpose_file = tpose.rsplit(":", 1)[0] if tpose and ":" in tpose else tpose
+    refuse_overwrite([out], [bvh, joint_map, tpose_file])
+
     from ..motion.bvh import read_bvh
     from ..motion.deepmimic import read_deepmimic
     from ..motion.transfer import bvh_to_motion, leading_tpose_frames
