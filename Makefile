@@ -10,6 +10,7 @@ demo: setup
 	$(VENV)/bin/aomitsuba demo
 
 test: setup
+	$(VENV)/bin/ruff check aomitsuba scripts tests
 	$(VENV)/bin/python -m pytest -q
 
 bench: setup

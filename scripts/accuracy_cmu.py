@@ -70,7 +70,7 @@ def markdown(res: dict, table1: dict, command: str) -> str:
                    f"- | {r['per_class']['walk']:.4f} | {mrows.get(key, float('nan')):.4f} | "
                    f"{r['bytes_per_vertex']:.0f} | {1e3 * ms.get(key, float('nan')):.2f} | {r['fit_seconds']:.1f} |")
     out += ["", "Per subject (fold): " + ", ".join(f"s{s} {e:.4f}" for s, e in p["per_subject"].items())
-            + f". Per class: " + ", ".join(f"{c} {e:.4f}" for c, e in p["per_class"].items()) + ".", "",
+            + ". Per class: " + ", ".join(f"{c} {e:.4f}" for c, e in p["per_class"].items()) + ".", "",
             "## Against the targets (issue 14)", "",
             "| target | measured | met |", "|---|---:|---|"]
     checks = [("held-out error <= 0.020", p["mean_abs_error"], p["mean_abs_error"] <= TARGETS["error"]),

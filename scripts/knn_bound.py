@@ -11,7 +11,6 @@ training set with the training poses' distance to *other* training sequences. Wr
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np

@@ -175,7 +175,7 @@ def markdown(res: dict) -> str:
              f"error) {res['gt_noise']:.4f}. {res['vertices']} vertices. No test frame is seen "
              "in training; every model's hyper-parameters are fixed in advance (ridge by "
              "sequence CV on the training set).", ""] + ([res["note"], ""] if res.get("note") else []) + [
-             f"Clips on which a model beats both baselines (global linear and static): "
+             "Clips on which a model beats both baselines (global linear and static): "
              + ", ".join(f"{m['model']} {_wins(m, by)}/{len(res['clips'])}" for m in res["models"]
                          if m["model"] not in ("static", "global-linear")) + ".", "",
              "| model | mean abs error | vs global linear | p99 | bytes/vertex | fit s |",

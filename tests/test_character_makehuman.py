@@ -8,7 +8,7 @@ import pytest
 
 from aomitsuba.character import assets
 from aomitsuba.cache import PinnedWheel
-from aomitsuba.character.makehuman import euler_xyz, load_makehuman, read_obj_group, read_pose, read_rig
+from aomitsuba.character.makehuman import euler_xyz, read_obj_group, read_pose, read_rig
 from aomitsuba.character.kinematics import forward_kinematics
 from aomitsuba.character.skinning import skin_local
 from aomitsuba.errors import AomitsubaError
