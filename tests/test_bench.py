@@ -43,7 +43,11 @@ def test_quick_bench_writes_all_figures(tmp_path):
     # the fit's frame count is what was baked (no replication)
     assert r["fit"]["frames"] == len(range(0, 4130, 4130 // r["plan"]["fit_frames"]))
     assert r["dask"]["identical"] is True and r["dask"]["workers"] == 2
-    assert "skipped" in r["cuda"] or r["cuda"]["bake_rays_per_s"] > 0
+    from aomitsuba.bench import has_cuda
+    if has_cuda():   # a CUDA machine measures the variant, any other says why it skipped
+        assert r["cuda"]["bake_rays_per_s"] > 0
+    else:
+        assert "skipped" in r["cuda"] and r["cuda"]["skipped"]
     m = r["machine"]
     assert m["cores"] >= 1 and len(m["load_before"]) == 3 and len(m["load_after"]) == 3 and m["mitsuba"]
     md = (out / "bench.md").read_text()

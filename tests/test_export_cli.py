@@ -1,4 +1,5 @@
 import copy
+import re
 import shutil
 
 import numpy as np
@@ -33,7 +34,8 @@ def test_export_aoz_reports_size_and_error(files, capsys, q):
     text = capsys.readouterr().out
     assert f"{out}: {out.stat().st_size:,} bytes" in text
     assert f"{out.stat().st_size / 400:.2f} bytes/vertex" in text
-    assert "increase +0.0000" in text or "increase +0.000" in text
+    inc = float(re.search(r"increase ([+-][0-9.]+)", text).group(1))
+    assert inc == 0.0 if q == "f32" else abs(inc) < 1e-3
     # the exported file is a model for `aomitsuba evaluate`
     assert main(["evaluate", str(out), str(files / "ds.npz"), "--backend", "numpy"]) == 0
 

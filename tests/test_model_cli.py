@@ -45,7 +45,16 @@ def test_fit_auto_prints_the_table(tmp_path, capsys):
                  "--grid-dims", "1,2", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "model search" in text and "meets" in text
-    assert load_model(out).n_clusters in (2, 3)
+    # the chosen model is the smallest candidate that meets the budget: every smaller one missed it
+    from aomitsuba.model.select import select_model
+    from aomitsuba.model.data import load_training_data
+    x, a, _, labels, seq, _ = load_training_data(tmp_path / "ds.npz")
+    sel = select_model(x, a, seq, 0.05, clusters=(2, 3), dims=(1, 2), labels=labels)
+    rows = sel.table
+    assert rows[-1]["status"] == "meets" and all(r["status"] == "over max_error" for r in rows[:-1])
+    assert [r["bytes"] for r in rows] == sorted(r["bytes"] for r in rows)
+    m = load_model(out)
+    assert (m.n_clusters, m.n_dims) == (rows[-1]["clusters"], rows[-1]["dims"])
     assert main(["fit", str(ds), "--auto", "--max-error", "1e-6", "--grid-clusters", "2",
                  "--grid-dims", "1", "--out", str(tmp_path / "n.npz")]) == 1
     assert "no model in the grid meets" in capsys.readouterr().err

@@ -57,7 +57,7 @@ def test_static_model_fails_default_thresholds(data, capsys):
     assert m["passed"] is False
     assert t["static_ratio"]["passed"] is False and t["vertex_mae"]["passed"] is False
     assert t["pop"]["passed"] is None  # one cluster: no switches to measure
-    assert "static_ratio" in m["command"] or m["command"].startswith("aomitsuba validate")
+    assert m["command"].startswith("aomitsuba validate") and str(data / "static.npz") in m["command"]
 
 
 def _validate_relaxed(data, tmp_path, model: str, out: str) -> dict:
@@ -79,10 +79,8 @@ def test_good_model_report(data, tmp_path):
     assert m["model"]["fitted_on_test_frames"] is True  # `aomitsuba fit` used every frame
     assert m["views"]["mean"]["model_vs_gt"]["mae"] > 0
     assert m["thresholds"]["camera_iou"]["value"] > 0.99
-    static = json.loads((data / "rep_static" / "metrics.json").read_text()) \
-        if (data / "rep_static" / "metrics.json").exists() else None
-    if static is not None:  # the clustered model beats the static one on the same frames
-        assert m["accuracy"]["vs_reference"]["refit"] < static["accuracy"]["vs_reference"]["refit"]
+    # the clustered model beats the static baseline refitted on the same training frames
+    assert m["accuracy"]["refit_on_train"]["mae"] < m["accuracy"]["static_on_test"]["mae"]
     _check_refit_got_groups(data / "good.npz", data / "ds.zarr", m)
     methods = {p["method"] for p in m["speed_accuracy"]["points"]}
     assert methods == {"static", "global-linear", "nearest-cluster", "clustered+MLS", "model", "GT bake"}
