@@ -1,4 +1,4 @@
-"""Scene files (``scenes/*.toml``): character, motions, bake settings and cameras.
+"""Scene files (``aomitsuba/scenes/*.toml``): character, motions, bake settings and cameras.
 
 ::
 
@@ -40,7 +40,7 @@ import numpy as np
 from .camera import Camera
 from .errors import AomitsubaError, file_error
 
-SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
+SCENES_DIR = Path(__file__).resolve().parent / "scenes"   # package data: works installed
 DEFAULT_BAKE = {"spp": 1024, "seed": 0, "sampler": "sobol", "replicates": 4, "chunk_frames": 16,
                 "max_distance": math.inf, "ground": False, "frames": None, "variant": None}
 _TOP_KEYS = {"name", "character", "out", "motions", "bake", "cameras", "description"}
@@ -121,7 +121,7 @@ class Scene:
 
 
 def scene_path(name_or_path) -> Path:
-    """``scenes/<name>.toml`` for a bare name, else the path itself."""
+    """``aomitsuba/scenes/<name>.toml`` for a bare name, else the path itself."""
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists() or len(p.parts) > 1:
         return p

@@ -246,7 +246,7 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
 
     Args:
         scene: scene name or path for the cameras (default: the scene named like the dataset's
-            character, e.g. ``scenes/makehuman.toml``).
+            character, e.g. ``aomitsuba/scenes/makehuman.toml``).
     """
     from ..bake.dataset import Dataset
     from ..character import load_character
