@@ -15,28 +15,20 @@ import argparse
 import json
 import platform
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 
 from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.model import ClusteredAO, StaticAO
 from aomitsuba.model.data import load_training_data, skin_inputs_of
-from aomitsuba.model.evaluate import predict
+from aomitsuba.model.evaluate import seconds_per_frame
 from aomitsuba.model.io import load_model
 
 
-def _fps(model, x, repeats=3) -> float:
-    predict(model, x[:2], backend="drjit")
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        predict(model, x, backend="drjit")
-        best = min(best, time.perf_counter() - t0)
-    return len(x) / best
+def _fps(model, x) -> float:
+    return 1.0 / seconds_per_frame(model, x)
 
 
 def with_spheres(model, n: int):

@@ -9,8 +9,8 @@ whole-body pose PCA coordinates: 0.0296, 0.0254, 0.0256, 0.0258): the chosen des
 figure is therefore not a clean held-out number to the third digit. Nothing else is chosen
 on test scores: the ridge lambda is cross-validated per vertex inside each training fold.
 
-Measured per fold: the f32 model and its u8 export (per body region and coefficient, 256
-levels: :func:`aomitsuba.export.quantize.quantize`); errors per body part and on the hands,
+Measured per fold: the f32 model and its u8 export (per dominant bone and coefficient, 256
+levels: :func:`aomitsuba.export.proxy.quantize`, what the exporters write); errors per body part and on the hands,
 on the walking clips (the locomotion the paper's library is made of); the frames with the
 largest error. Evaluation time: every method, fitted on all train frames, timed on the test
 frames in this run (Dr.Jit, best of 3; the proxy model's skinning is the renderer's and not
@@ -26,7 +26,7 @@ import numpy as np
 
 from ..model import ClusteredAO, GlobalLinearAO, NearestClusterAO, RegionalAO, StaticAO
 from ..model.data import load_training_data, skin_inputs_of
-from ..model.evaluate import predict
+from ..model.evaluate import seconds_per_frame
 from ..model.proxy import ProxyAO, proxy_bytes
 from ..model.regions import BODY_REGIONS, body_regions
 from ..model.spheres import ProxyRig
@@ -35,24 +35,13 @@ from ..motion.cmu import label_class, label_subject
 HANDS = ("left hand", "right hand")
 
 
-def quantized(model: ProxyAO, regions: np.ndarray, fmt: str = "u8") -> tuple[ProxyAO, int]:
-    """The model with its coefficients as the export stores them, and the bytes of the stored
-    coefficients and parameters (the spheres' table as :func:`proxy_bytes`)."""
-    from ..export.quantize import dequantize, quantize
-    q = quantize(model.coef_[None], None, fmt, region=regions if fmt == "u8" else None)
-    out = ProxyAO(model.rig, model.ridge)
-    out.coef_, out.ridge_ = dequantize(q)[0], model.ridge_
-    return out, q.nbytes + proxy_bytes(model) - 4 * model.coef_.size
-
-
-def _time_predict(model, x, repeats: int = 3) -> float:
-    predict(model, x[:2], backend="drjit")           # compile
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        predict(model, x, backend="drjit")
-        best = min(best, time.perf_counter() - t0)
-    return best / len(x)
+def quantized(model: ProxyAO, fmt: str = "u8") -> tuple[ProxyAO, int]:
+    """The model with its coefficients as the export stores them
+    (:func:`aomitsuba.export.proxy.quantize`: u8 per dominant bone and coefficient), and the
+    bytes of the stored coefficients and parameters plus the spheres' table."""
+    from ..export.proxy import dequantized_model, quantize
+    q = quantize(model, fmt)
+    return dequantized_model(model, q), q.nbytes + proxy_bytes(model) - 4 * model.coef_.size
 
 
 def _pose_model(row: dict, regions):
@@ -87,7 +76,7 @@ def run(train_path, test_path, mocap_path=None, table1=None, log=print) -> dict:
         fit_s.append(time.perf_counter() - t0)
         pred_all[te] = m.predict(ste_skin[te])
         err["proxy"][te] = np.abs(pred_all[te] - ate[te])
-        mq, u8_bytes = quantized(m, regions)
+        mq, u8_bytes = quantized(m)
         err["proxy-u8"][te] = np.abs(mq.predict(ste_skin[te]) - ate[te])
         err["static"][te] = np.abs(StaticAO().fit(xtr[tr], atr[tr]).predict(xte[te]) - ate[te])
         log(f"subject {s}: proxy {err['proxy'][te].mean():.4f}, u8 {err['proxy-u8'][te].mean():.4f}, "
@@ -112,20 +101,20 @@ def run(train_path, test_path, mocap_path=None, table1=None, log=print) -> dict:
     res["worst_frames"] = [{"row": int(i), "label": str(lte[i]), "error": float(frame[i])} for i in worst]
     # evaluation time of every method, fitted on all train frames, in this run
     full = ProxyAO(rig).fit(str_skin, atr, groups=seq)
-    timing = {"proxy": _time_predict(full, ste_skin), "proxy-u8": _time_predict(quantized(full, regions)[0], ste_skin)}
+    timing = {"proxy": seconds_per_frame(full, ste_skin), "proxy-u8": seconds_per_frame(quantized(full)[0], ste_skin)}
     for row in (table1 or {}).get("rows", []):
         key = row["method"] if row["clusters"] is None else f"{row['method']}({row['clusters']},{row['dims']})"
         model = _pose_model(row, regions).fit(xtr, atr, groups=seq)
         if row["method"] == "nearest-cluster":
             model = NearestClusterAO.of(model)
-        timing[key] = _time_predict(model, xte)
+        timing[key] = seconds_per_frame(model, xte)
         log(f"timing {key}: {1e3 * timing[key]:.2f} ms/frame")
     res["eval_seconds_per_frame"] = timing
     if mocap_path is not None:
         _, am, sm, lm, _, mm = load_training_data(mocap_path)
         xm, _ = skin_inputs_of(mocap_path, mm)
         e = np.abs(full.predict(xm) - am)
-        eq = np.abs(quantized(full, regions)[0].predict(xm) - am)
+        eq = np.abs(quantized(full)[0].predict(xm) - am)
         res["mocap"] = {"path": str(mocap_path), "frames": int(len(am)),
                         "gt_noise": float(np.sqrt(2 / np.pi) * np.nanmean(sm)),
                         "proxy": float(e.mean()), "proxy-u8": float(eq.mean()),

@@ -11,6 +11,8 @@ so the cost per frame is O(m V D): it does not depend on the number of training 
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..errors import AomitsubaError
@@ -29,6 +31,18 @@ def predict(model, features, backend: str = "numpy") -> np.ndarray:
     if backend == "numpy":
         return predict_numpy(model, features)
     return predict_drjit(model, features)
+
+
+def seconds_per_frame(model, x, repeats: int = 3) -> float:
+    """Dr.Jit evaluation time per frame of ``model`` on inputs ``x`` [F,...]: best of ``repeats``
+    after a warm-up call that compiles the kernel (the one timing every report uses)."""
+    predict(model, x, backend="drjit")
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        predict(model, x, backend="drjit")
+        best = min(best, time.perf_counter() - t0)
+    return best / len(x)
 
 
 def check_backend(backend: str) -> None:

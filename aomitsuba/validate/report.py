@@ -142,16 +142,9 @@ def _label(model) -> str:
 
 
 def _eval_time(model, features, repeats: int) -> float:
-    """Seconds per frame of Dr.Jit evaluation (blending weights included), best of ``repeats``
-    after a warm-up that compiles the kernel."""
-    from ..model.evaluate import predict
-    predict(model, features, backend="drjit")
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        predict(model, features, backend="drjit")
-        best = min(best, time.perf_counter() - t0)
-    return best / len(features)
+    """Seconds per frame of Dr.Jit evaluation (blending weights included)."""
+    from ..model.evaluate import seconds_per_frame
+    return seconds_per_frame(model, features, repeats)
 
 
 def _mae(pred, ref) -> float:
