@@ -39,6 +39,7 @@ import numpy as np
 
 from .camera import Camera
 from .errors import AomitsubaError, file_error
+from .tomlfile import read_toml
 
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"   # package data: works installed
 DEFAULT_BAKE = {"spp": 1024, "seed": 0, "sampler": "sobol", "replicates": 4, "chunk_frames": 16,
@@ -78,7 +79,7 @@ class CameraSpec:
         heading = np.asarray(axis_rotation("Z", np.array([yaw])))[0]
         if self.target == ("bbox",):
             if vertices is None:
-                from .character.skinning import skin
+                from .motion.retarget import skin
                 vertices = skin(character, m)[0][0]
             target = 0.5 * (np.min(vertices, 0) + np.max(vertices, 0))
         else:
@@ -126,23 +127,6 @@ def scene_path(name_or_path) -> Path:
     if p.suffix == ".toml" or p.exists() or len(p.parts) > 1:
         return p
     return SCENES_DIR / f"{name_or_path}.toml"
-
-
-def read_toml(path: Path, text: str | None = None) -> dict:
-    """Parse a TOML file; syntax errors name the file and line."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib
-    try:
-        return tomllib.loads(Path(path).read_text() if text is None else text)
-    except tomllib.TOMLDecodeError as e:
-        line = re.search(r"line (\d+)", str(e))
-        raise file_error(path, f"invalid TOML: {e}", int(line.group(1)) if line else None) from None
-    except OSError as e:
-        raise file_error(path, f"cannot read ({e.strerror})") from None
-    except UnicodeDecodeError as e:
-        raise file_error(path, f"not UTF-8 text (byte {e.start})") from None
 
 
 def load_scene(name_or_path) -> Scene:

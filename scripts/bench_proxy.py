@@ -24,7 +24,7 @@ from aomitsuba.errors import AomitsubaError
 from aomitsuba.model import ClusteredAO, StaticAO
 from aomitsuba.model.data import load_training_data, skin_inputs_of
 from aomitsuba.model.evaluate import seconds_per_frame
-from aomitsuba.model.io import load_model
+from aomitsuba.export import load_model_file as load_model
 
 
 def _fps(model, x) -> float:

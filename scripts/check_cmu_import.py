@@ -71,7 +71,7 @@ args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
 
 # Previews: four frames from each of four clips (climb, walk, dance, dribble) in one picture.
 from aomitsuba.character.preview import framing_camera, render_preview  # noqa: E402
-from aomitsuba.character.skinning import skin  # noqa: E402
+from aomitsuba.motion.retarget import skin  # noqa: E402
 from aomitsuba.motion.bvh import read_bvh  # noqa: E402
 from aomitsuba.motion.transfer import bvh_to_motion  # noqa: E402
 from aomitsuba.validate.raster import Rasterizer  # noqa: E402

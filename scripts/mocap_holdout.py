@@ -120,7 +120,7 @@ def figure(test_path, fitted: dict, out_png, clips=FIGURE_CLIPS) -> None:
     from aomitsuba.bake.dataset import Dataset
     from aomitsuba.camera import Camera
     from aomitsuba.character import load_character
-    from aomitsuba.character.skinning import skin
+    from aomitsuba.motion.retarget import skin
     from aomitsuba.validate.inputs import motion_at
     from aomitsuba.validate.metrics import save_figure
     from aomitsuba.validate.raster import Rasterizer

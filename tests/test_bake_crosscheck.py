@@ -8,7 +8,7 @@ import pytest
 from aomitsuba.bake import ao
 from aomitsuba.bake.crosscheck import compare, embree_ao
 from aomitsuba.character import load_character
-from aomitsuba.character.skinning import skin
+from aomitsuba.motion.retarget import skin
 
 pytest.importorskip("embreex")
 

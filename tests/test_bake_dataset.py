@@ -57,7 +57,7 @@ def test_bake_reads_back(tmp_path, character, motions):
 def test_frames_agree_with_direct_estimate(tmp_path, character, motions):
     """A stored frame is vertex_ao of the skinned pose, keyed by its dataset frame number."""
     from aomitsuba.bake.ao import mesh_epsilon, vertex_ao
-    from aomitsuba.character.skinning import skin
+    from aomitsuba.motion.retarget import skin
     bake(character, [motions[0]], tmp_path / "ds", spp=16, frames="5:9", chunk_frames=4)
     ds = Dataset.open(tmp_path / "ds")
     v, n = skin(character, motions[0], frames=[7])
@@ -202,7 +202,7 @@ def test_open_rejects_non_datasets(tmp_path):
 def test_ground_plane_occludes_below_and_adds_root_height(tmp_path, character, motions):
     """An infinite floor hides every downward direction, at any distance: AO only drops, and
     upward-facing vertices above the floor keep theirs."""
-    from aomitsuba.character.skinning import skin
+    from aomitsuba.motion.retarget import skin
     bake(character, [motions[0]], tmp_path / "g", spp=32, frames="0:4", ground=True)
     bake(character, [motions[0]], tmp_path / "n", spp=32, frames="0:4")
     g, n = Dataset.open(tmp_path / "g"), Dataset.open(tmp_path / "n")

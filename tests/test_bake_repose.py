@@ -7,7 +7,7 @@ import pytest
 from aomitsuba.bake.bake import bake
 from aomitsuba.bake.dataset import Dataset
 from aomitsuba.character import load_character
-from aomitsuba.character.skinning import skin
+from aomitsuba.motion.retarget import skin
 from aomitsuba.motion import Motion
 from aomitsuba.motion.bvh import Bvh
 from aomitsuba.motion.transfer import bvh_to_motion

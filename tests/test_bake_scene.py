@@ -107,7 +107,7 @@ def test_pixel_ao_is_point_ao_at_the_pixel():
     import mitsuba as mi
     from aomitsuba.bake import ao
     from aomitsuba.bake.image import mesh_scene, render_mesh_ao
-    from aomitsuba.character.skinning import skin
+    from aomitsuba.motion.retarget import skin
     c, s, m = load_character("procedural"), load_scene("procedural"), load_motion("synth:60")
     v, n = skin(c, m, frames=[30])
     cam = s.camera("armpit").resolve(c, m, 30, v[0])

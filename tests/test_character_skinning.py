@@ -5,7 +5,8 @@ import pytest
 
 from aomitsuba.character.kinematics import forward_kinematics, skinning_matrices
 from aomitsuba.character.procedural import build_procedural
-from aomitsuba.character.skinning import (lbs_drjit, lbs_numpy, skin, skin_local, top_influences,
+from aomitsuba.motion.retarget import skin
+from aomitsuba.character.skinning import (lbs_drjit, lbs_numpy, skin_local, top_influences,
                                           vertex_normals)
 from aomitsuba.errors import AomitsubaError
 

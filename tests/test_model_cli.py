@@ -5,7 +5,7 @@ import pytest
 
 from aomitsuba.cli import main
 from aomitsuba.model.data import load_training_data
-from aomitsuba.model.io import load_model
+from aomitsuba.export import load_model_file as load_model
 
 from model_data import smooth
 

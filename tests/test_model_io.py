@@ -107,12 +107,22 @@ def test_version_1_files_load_without_clamp(tmp_path, data):
 
 
 def test_clamp_ranges_survive_aoz_export(tmp_path, data):
+    from aomitsuba.export import load_model_file
     from aomitsuba.export.aoz import save_aoz
     x, ao, _ = data
     model = ClusteredAO(3, 2).fit(x, ao)
     save_aoz(model, tmp_path / "m.aoz")
-    back = load_model(tmp_path / "m.aoz")
+    back = load_model_file(tmp_path / "m.aoz")
     np.testing.assert_array_equal(back.y_lo_, model.y_lo_)
     np.testing.assert_array_equal(back.y_hi_, model.y_hi_)
     far = x[:4] * 30
     np.testing.assert_array_equal(back.predict(far), model.predict(far))
+
+
+def test_model_stage_does_not_open_aoz_files(tmp_path):
+    """An .aoz is the export stage's format: model.io refuses it in one line, the export stage's
+    load_model_file opens both kinds."""
+    path = tmp_path / "m.aoz"
+    path.write_bytes(b"x")
+    with pytest.raises(AomitsubaError, match="opens with aomitsuba.export.load_model_file"):
+        load_model(path)

@@ -5,7 +5,8 @@ import pytest
 
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.model import ClusteredAO, RegionalAO, body_regions
-from aomitsuba.model.io import load_model, model_bytes, save_model
+from aomitsuba.export import load_model_file as load_model
+from aomitsuba.model.io import model_bytes, save_model
 from model_data import piecewise_linear
 
 

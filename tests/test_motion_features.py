@@ -65,7 +65,7 @@ def test_whole_body_rotation_does_not_change_the_ao(motion):
     of the whole character. Tilting it by 80 degrees leaves every vertex's AO within noise."""
     from aomitsuba.bake.ao import mesh_epsilon, vertex_ao
     from aomitsuba.character import load_character
-    from aomitsuba.character.skinning import skin
+    from aomitsuba.motion.retarget import skin
     ch = load_character("procedural")
     m = motion.subset(slice(100, 101))
     out = []

@@ -155,7 +155,7 @@ def test_standing_cmu_frame_poses_the_character_standing(name):
     """A CMU frame with the legs hanging straight down gives vertical legs, knees on their own
     side of the midline, and (MakeHuman) a 1.4-2.0 m tall skin without NaN."""
     from aomitsuba.character import load_character
-    from aomitsuba.character.skinning import skin
+    from aomitsuba.motion.retarget import skin
     try:
         ch = load_character(name)
     except (AomitsubaError, ImportError) as e:

@@ -84,7 +84,7 @@ def test_raster_matches_the_bake_stage_reference_renderer():
     the bake stage's Mitsuba AO image (NaN = background) cover the same pixels."""
     from aomitsuba.bake.image import render_mesh_ao
     from aomitsuba.character import load_character
-    from aomitsuba.character.skinning import skin
+    from aomitsuba.motion.retarget import skin
     from aomitsuba.motion.synth import synthesize
     from aomitsuba.scene import load_scene
 

@@ -119,7 +119,7 @@ def _check_refit_got_groups(model_path, ds_path, m):
 
     from aomitsuba.bake.dataset import Dataset
     from aomitsuba.model import ClusteredAO
-    from aomitsuba.model.io import load_model
+    from aomitsuba.export import load_model_file as load_model
     from aomitsuba.validate.stability import holdout_split
 
     ds = Dataset.open(ds_path)

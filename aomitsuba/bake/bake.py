@@ -97,7 +97,7 @@ def plan(character, motions: Sequence, out, settings: dict, frames: str | None =
     """
     if not motions:
         raise AomitsubaError("no motion to bake")
-    from ..character.skinning import skin
+    from ..motion.retarget import skin
     selected = []
     for m in motions:
         idx = parse_frames(frames, m.n_frames, f"motion {m.source!r}")
@@ -140,7 +140,7 @@ def bake_chunk(dataset: Dataset, chunk: int, character, motions: dict, scene=Non
         motions: entry index -> selected Motion, for every entry the chunk touches.
         scene: an :class:`~aomitsuba.bake.ao.VertexScene` of the character to reuse.
     """
-    from ..character.skinning import skin
+    from ..motion.retarget import skin
     a = dataset.attrs
     start, stop = dataset.chunk_range(chunk)
     if scene is None:

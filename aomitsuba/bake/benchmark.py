@@ -47,7 +47,7 @@ def bench_rays(character, motion, frames, spp, repeats):
     import mitsuba as mi
 
     from . import ao
-    from ..character.skinning import skin
+    from ..motion.retarget import skin
     eps = ao.mesh_epsilon(character.vertices)
     verts, normals = skin(character, motion, frames=frames)
     vs = ao.VertexScene(character.faces, character.n_vertices)
@@ -104,7 +104,7 @@ def bench_noise(character, motion, frames, n_vertices, spps, ref_spp, seeds,
     of ``frames``, for each sampler x spp (K = 4 replicates) and, when ``"sobol"`` is among the
     samplers, at 1024 spp for each K in ``replicate_study``."""
     from . import ao
-    from ..character.skinning import skin
+    from ..motion.retarget import skin
     eps = ao.mesh_epsilon(character.vertices)
     verts, normals = skin(character, motion, frames=frames)
     rng = np.random.default_rng(0)
@@ -186,7 +186,7 @@ def bench_crosscheck(character, motion, frames, n_points, spp):
     vertices of each of ``frames``."""
     from . import ao
     from .crosscheck import compare, embree_ao
-    from ..character.skinning import skin
+    from ..motion.retarget import skin
     eps = ao.mesh_epsilon(character.vertices)
     verts, normals = skin(character, motion, frames=frames)
     rng = np.random.default_rng(0)

@@ -80,7 +80,7 @@ def render_ao_image(character, motion, frame: int, camera, spp: int, seed: int =
                     max_distance: float = math.inf, variant: str | None = None):
     """AO image of ``character`` posed at ``motion`` frame ``frame``: ([H,W] AO, [H,W] std_error),
     NaN on the background. ``camera``: a Camera, or a scene CameraSpec (resolved on the pose)."""
-    from ..character.skinning import skin
+    from ..motion.retarget import skin
     if not 0 <= frame < motion.n_frames:
         raise AomitsubaError(f"frame {frame} out of range (motion {motion.source!r} has "
                              f"{motion.n_frames} frames)")

@@ -229,7 +229,7 @@ def load_character_file(path) -> Character:
     (MakeHuman weights JSON), optional ``tpose`` (MakeHuman pose JSON; default: the bind pose is
     the T-pose). The character's name is the TOML path, so datasets and models find it again.
     """
-    from ..scene import read_toml
+    from ..tomlfile import read_toml
     path = Path(path)
     spec = read_toml(path)
     missing = [k for k in ("obj", "rig", "weights") if k not in spec]

@@ -213,21 +213,3 @@ def skin_local(character, local_rotations: np.ndarray, root_translation: np.ndar
     pos = _lbs_dr(character.vertices, character.weights, A, MAX_INFLUENCES)
     normals = _normals_dr(pos, character.faces, f, n)
     return _to_numpy(pos, f, n), _to_numpy(normals, f, n)
-
-
-def skin(character, motion, frames=None, backend: str = "drjit") -> tuple[np.ndarray, np.ndarray]:
-    """Pose a character with a canonical motion (retargeted by :mod:`aomitsuba.motion.retarget`).
-
-    Args:
-        character: the character.
-        motion: :class:`~aomitsuba.motion.Motion`.
-        frames: indices, slice or mask of the frames to pose (default all).
-        backend: "drjit" or "numpy".
-    Returns:
-        vertices [F,V,3] float32, unit normals [F,V,3] float32.
-    """
-    from ..motion import retarget
-    if frames is not None:
-        motion = motion.subset(frames)
-    rot = retarget.local_rotations(character, motion)
-    return skin_local(character, rot, retarget.root_translation(character, motion), backend)

@@ -29,7 +29,8 @@ def assets_fetch(force: bool = typer.Option(False, "--force", help="Download and
 def _posed(character: str, motion: Optional[Path], frames) -> tuple:
     """(character, vertices [F,V,3], normals [F,V,3]) for ``frames`` of a motion, or the T-pose."""
     from ..character import load_character
-    from ..character.skinning import skin, skin_local
+    from ..character.skinning import skin_local
+    from ..motion.retarget import skin
     char = load_character(character)
     if motion is None:
         return (char, *skin_local(char, char.tpose[None]))

@@ -20,7 +20,7 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
     from ..errors import AomitsubaError
     from ..export.exporter import error_increase
     from ..export.exporter import export as run_export
-    from ..model.io import load_model
+    from ..export import load_model_file as load_model
 
     from ..atomic import refuse_overwrite
     from ..export.exporter import FORMATS

@@ -145,7 +145,7 @@ def evaluate(model_path: Path = typer.Argument(..., metavar="MODEL", help="model
     """Score a model against a dataset's AO."""
     from ..model.data import check_character, load_training_data
     from ..model.evaluate import evaluate_model
-    from ..model.io import load_model
+    from ..export import load_model_file as load_model
 
     model = load_model(model_path)
     features, ao, std_error, labels, _, meta = load_training_data(ds)

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..bake.dataset import Dataset
 from ..character import load_character
-from ..character.skinning import skin
+from ..motion.retarget import skin
 from ..model import GlobalLinearAO, RegionalAO, StaticAO
 from ..model.data import load_training_data
 from ..model.regions import BODY_REGIONS, body_regions

@@ -7,3 +7,15 @@
 - :mod:`.glsl`: a GLSL 330 vertex shader evaluating the model, its per-frame uniforms and a
   headless moderngl run of it.
 """
+
+from pathlib import Path
+
+
+def load_model_file(path):
+    """Any model file: a fitted model ``.npz`` (:func:`aomitsuba.model.io.load_model`) or an
+    exported ``.aoz`` (:func:`.aoz.load_aoz`, coefficients dequantized), by suffix."""
+    if Path(path).suffix == ".aoz":
+        from .aoz import load_aoz
+        return load_aoz(path)
+    from ..model.io import load_model
+    return load_model(path)

@@ -37,7 +37,7 @@ f32, ``ridge_`` [V] f32 and its rig as ``rig_<field>`` (:class:`~aomitsuba.model
 fields); ``params`` hold ``rig: null`` (loading rebuilds the rig from those arrays).
 
 ``.aoz`` files (the export stage's compressed format) load through
-``aomitsuba.export.aoz.load_aoz``.
+``aomitsuba.export.load_model_file`` (either kind of file) or ``aomitsuba.export.aoz.load_aoz``.
 """
 
 from __future__ import annotations
@@ -103,14 +103,11 @@ def save_model(model, path) -> Path:
 
 
 def load_model(path):
-    """Load a model file (``.npz``; ``.aoz`` through the export stage); validates everything."""
+    """Load a model file (``.npz``); validates everything. ``.aoz`` files (the export stage's)
+    open with :func:`aomitsuba.export.load_model_file`, which takes either."""
     path = Path(path)
-    if path.suffix == ".aoz":
-        try:
-            from ..export.aoz import load_aoz
-        except ImportError:
-            raise file_error(path, ".aoz models need aomitsuba.export.aoz, not available") from None
-        return load_aoz(path)
+    if path.suffix == ".aoz":   # the export stage's format: aomitsuba.export.load_model_file opens both
+        raise file_error(path, "an .aoz model opens with aomitsuba.export.load_model_file")
     if not path.is_file():
         raise file_error(path, "no such model file")
     try:

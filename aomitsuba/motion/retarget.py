@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..character.kinematics import forward_kinematics
+from ..character.skinning import skin_local
 from ..errors import AomitsubaError
 from . import Motion
 from .jointmap import CMU_JOINTS, CMU_PARENTS, LIMB_BONES
@@ -125,3 +126,20 @@ def root_translation(character, motion: Motion) -> np.ndarray:
                              f"got {motion.leg_length}")
     scale = leg_length(character) / motion.leg_length
     return np.asarray(motion.root_translation, np.float64) * scale
+
+
+def skin(character, motion, frames=None, backend: str = "drjit") -> tuple[np.ndarray, np.ndarray]:
+    """Pose a character with a canonical motion (retargeted by :mod:`aomitsuba.motion.retarget`).
+
+    Args:
+        character: the character.
+        motion: :class:`~aomitsuba.motion.Motion`.
+        frames: indices, slice or mask of the frames to pose (default all).
+        backend: "drjit" or "numpy".
+    Returns:
+        vertices [F,V,3] float32, unit normals [F,V,3] float32.
+    """
+    if frames is not None:
+        motion = motion.subset(frames)
+    rot = local_rotations(character, motion)
+    return skin_local(character, rot, root_translation(character, motion), backend)

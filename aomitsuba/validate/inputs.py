@@ -128,7 +128,7 @@ class Inputs:
 
     def pose(self, rows) -> tuple[np.ndarray, np.ndarray]:
         """Posed vertices and normals [n,V,3] of dataset rows."""
-        from ..character.skinning import skin
+        from ..motion.retarget import skin
         rows = np.asarray(rows, np.int64)
         part = np.searchsorted(self._starts, rows, side="right") - 1
         verts = np.empty((len(rows), self.character.n_vertices, 3), np.float32)
@@ -251,7 +251,7 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
     from ..bake.dataset import Dataset
     from ..character import load_character
     from ..model.data import check_character
-    from ..model.io import load_model
+    from ..export import load_model_file as load_model
     from ..scene import load_scene
 
     model = load_model(model_path)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..character.skinning import skin
+from ..motion.retarget import skin
 from ..motion import Motion
 from ..motion.bvh import Y_UP_TO_Z_UP, Bvh, read_bvh
 from ..motion.jointmap import CMU_JOINTS
