@@ -101,14 +101,10 @@ def machine_info() -> dict:
 
 def has_cuda() -> bool:
     """A CUDA device that Dr.Jit can use and Mitsuba's cuda_ad_rgb variant."""
-    import drjit as dr
     import mitsuba as mi
-    if "cuda_ad_rgb" not in mi.variants():
-        return False
-    try:
-        return bool(dr.has_backend(dr.JitBackend.CUDA))
-    except Exception:  # Dr.Jit raises when the CUDA driver is missing or broken
-        return False
+
+    from .bake.ao import has_cuda_backend
+    return "cuda_ad_rgb" in mi.variants() and has_cuda_backend()
 
 
 def time_eval(model, features: np.ndarray, repeats: int) -> dict:

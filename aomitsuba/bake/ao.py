@@ -47,7 +47,7 @@ def resolve_variant(variant: str | None = None) -> str:
         current = mi.variant()
         if current in ("cuda_ad_rgb", "llvm_ad_rgb"):
             return current
-        variant = "cuda_ad_rgb" if _has_cuda() else "llvm_ad_rgb"
+        variant = "cuda_ad_rgb" if has_cuda_backend() else "llvm_ad_rgb"
     if variant not in mi.variants():
         raise AomitsubaError(f"unknown Mitsuba variant {variant!r} (available: {', '.join(mi.variants())})")
     if not variant.startswith(("llvm_", "cuda_")):
@@ -60,7 +60,8 @@ def resolve_variant(variant: str | None = None) -> str:
     return variant
 
 
-def _has_cuda() -> bool:
+def has_cuda_backend() -> bool:
+    """Dr.Jit has a working CUDA backend (False when the driver is missing or broken)."""
     import drjit as dr
     try:
         return bool(dr.has_backend(dr.JitBackend.CUDA))

@@ -56,6 +56,8 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
+from ..motion import DEFAULT_LEG_LENGTH
+from ..plain import versions
 
 FORMAT, VERSION = "aomitsuba-bake", 1
 DEFAULT_CHUNK_FRAMES = 16
@@ -64,16 +66,6 @@ SETTINGS = ("spp", "sampler", "replicates", "seed", "variant", "epsilon", "max_d
             "feature_version")
 _FRAME_ARRAYS = ("ao", "std_error", "features", "rotations", "root_translation", "labels",
                  "sequence", "frame_index", "source")
-
-
-def _versions() -> dict[str, str]:
-    import drjit
-    import mitsuba
-    import zarr
-
-    from .. import __version__
-    return {"aomitsuba": __version__, "mitsuba": mitsuba.__version__, "drjit": drjit.__version__,
-            "numpy": np.__version__, "zarr": zarr.__version__}
 
 
 def _write_json_atomic(path: Path, data) -> None:
@@ -145,7 +137,7 @@ class Dataset:
                  "character_hash": character.content_hash, "n_vertices": int(v),
                  **{k: settings[k] for k in SETTINGS}, "joints": list(joints),
                  "feature_dim": int(feature_dim), "classes": [], "motions": [], "n_frames": 0,
-                 "chunk_frames": int(c), "ao_dtype": AO_DTYPE, "versions": _versions()}
+                 "chunk_frames": int(c), "ao_dtype": AO_DTYPE, "versions": versions()}
         g.attrs.update(attrs)
         try:
             os.rename(tmp, path)
@@ -272,7 +264,7 @@ class Dataset:
         return None
 
     def add_motion(self, source: str, frames: str, content_hash: str, count: int,
-                   joints, labels, rest_directions=None, leg_length: float = 0.85,
+                   joints, labels, rest_directions=None, leg_length: float = DEFAULT_LEG_LENGTH,
                    fps: float = 30.0) -> dict:
         """Append a motion of ``count`` frames to the plan; returns its entry (with ``offset``).
 
@@ -480,7 +472,7 @@ class Dataset:
             e = entries[int(src[a])]
             out.append(Motion(joints, arrays["rotations"][a:b], arrays["root_translation"][a:b],
                               float(e.get("fps", 30.0)), arrays["labels"][a:b], arrays["sequence"][a:b],
-                              arrays["frame_index"][a:b], e["source"], float(e.get("leg_length", 0.85)),
+                              arrays["frame_index"][a:b], e["source"], float(e.get("leg_length", DEFAULT_LEG_LENGTH)),
                               _rest_from_json(e.get("rest_directions"))))
         return out
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import AomitsubaError
 from ..model.regional import n_regions, region_models  # noqa: F401  (part of this module's API)
+from ..plain import json_safe
 
 #: name -> (dtype, shape in terms of R regions, K clusters, V vertices, D dims, P features)
 FITTED = {
@@ -86,7 +87,7 @@ def dims(state: dict[str, np.ndarray]) -> dict[str, int]:
 def model_params(model) -> dict:
     """The estimator's constructor parameters (JSON-able; a RegionalAO's ``regions`` is
     None: files store the fitted region index instead)."""
-    params = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in model.get_params().items()}
+    params = json_safe(model.get_params())
     if "regions" in params:
         params["regions"] = None
     return params

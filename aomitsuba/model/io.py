@@ -51,6 +51,7 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
+from ..plain import json_safe
 
 FORMAT, VERSION = "aomitsuba-model", 2
 _V1_MISSING = ("y_lo_", "y_hi_")  # added in version 2
@@ -69,13 +70,6 @@ def _checksum(arrays: dict) -> str:
     return h.hexdigest()
 
 
-def _plain(o):
-    """JSON fallback for numpy scalars and arrays in params/meta."""
-    if isinstance(o, (np.generic, np.ndarray)):
-        return o.tolist()
-    raise TypeError(f"{type(o).__name__} is not JSON serializable")
-
-
 def save_model(model, path) -> Path:
     """Write a fitted model atomically (temp file in the same folder, then rename)."""
     from . import ESTIMATORS
@@ -90,8 +84,8 @@ def save_model(model, path) -> Path:
         params["rig"] = None       # stored as the rig_* arrays
     arrays = {"format": np.array(FORMAT), "version": np.array(VERSION, np.int64),
               "estimator": np.array(name),
-              "params": np.array(json.dumps(params, default=_plain)),
-              "meta": np.array(json.dumps(getattr(model, "meta_", {}), default=_plain))}
+              "params": np.array(json.dumps(json_safe(params))),
+              "meta": np.array(json.dumps(json_safe(getattr(model, "meta_", {}))))}
     arrays.update({k: np.asarray(getattr(model, k), dt) for k, dt in _state_keys(name).items()})
     if name == "ProxyAO":
         arrays.update({"rig_" + k: v for k, v in model.rig.arrays().items()})

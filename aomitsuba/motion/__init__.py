@@ -48,6 +48,10 @@ from ..errors import AomitsubaError, file_error
 FORMAT, VERSION = "aomitsuba-motion", 1
 
 
+#: leg length (m) of a motion that does not say (the synthetic library's skeleton)
+DEFAULT_LEG_LENGTH = 0.85
+
+
 @dataclass(eq=False)
 class Motion:
     """A motion in canonical form (see the module docstring for every field)."""
@@ -60,7 +64,7 @@ class Motion:
     sequence: np.ndarray
     frame_index: np.ndarray
     source: str
-    leg_length: float = 0.85
+    leg_length: float = DEFAULT_LEG_LENGTH
     rest_directions: np.ndarray | None = None
 
     def __post_init__(self):
