@@ -166,11 +166,16 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     if model is None:  # say so, and go on with the most accurate candidate for the report
         best = min((r for r in sel.table if r["cv_mean_abs_error"] is not None),
                    key=lambda r: r["cv_mean_abs_error"])
+        what = "the proxy-sphere model" if best["clusters"] is None else f"K={best['clusters']} D={best['dims']}"
         console.print(f"[yellow]no model in the grid meets the budget {budget:.4f}; continuing with "
-                      f"the most accurate, K={best['clusters']} D={best['dims']}[/]")
-        model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"]) if regions is None \
-            else RegionalAO(regions, n_clusters=best["clusters"], n_dims=best["dims"])
-        model.fit(x, ao, groups=sequence[train])
+                      f"the most accurate, {what}[/]")
+        if best["clusters"] is None:
+            from .model import ProxyAO
+            model = ProxyAO(proxy[0]).fit(proxy[1], ao, groups=sequence[train])
+        else:
+            model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"]) if regions is None \
+                else RegionalAO(regions, n_clusters=best["clusters"], n_dims=best["dims"])
+            model.fit(x, ao, groups=sequence[train])
     else:
         what = "the proxy-sphere model" if sel.best["clusters"] is None else \
             f"{sel.best['method']} K={sel.best['clusters']} D={sel.best['dims']}"
