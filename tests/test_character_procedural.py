@@ -114,3 +114,16 @@ def test_limbs_fold_onto_the_body(char):
     rest_gap = _min_distance(char.vertices[calf], char.vertices[thigh])
     v = _turn(char, "LeftLeg", [1, 0, 0], 140)  # knee bend: shin swings back (+Y)
     assert _min_distance(v[calf], v[thigh]) < 0.03 < rest_gap
+
+
+def test_a_recorded_character_with_another_hash_is_refused():
+    """Datasets and models record their character's content hash; loading it back checks it."""
+    import pytest
+
+    from aomitsuba.character import load_character, load_recorded_character
+    from aomitsuba.errors import AomitsubaError
+    ch = load_character("procedural")
+    assert load_recorded_character("procedural", ch.content_hash, "ds.zarr").content_hash == ch.content_hash
+    assert load_recorded_character("procedural", None, "old.zarr").n_vertices == ch.n_vertices
+    with pytest.raises(AomitsubaError, match=r"ds\.zarr: character 'procedural' here .* not the one baked"):
+        load_recorded_character("procedural", "beef", "ds.zarr")

@@ -72,3 +72,14 @@ def load_character(name: str) -> Character:
         return load_character_file(name)
     raise AomitsubaError(f"unknown character {name!r} (choose from {', '.join(CHARACTERS)}, "
                          "or a character .toml file)")
+
+
+def load_recorded_character(name: str, content_hash: str | None, where, what: str = "baked") -> Character:
+    """:func:`load_character` of a character a dataset or model recorded (by name and content
+    hash): AomitsubaError naming ``where`` when the character here is another one (a changed
+    file or asset version). ``content_hash`` None or empty: not checked (older files)."""
+    ch = load_character(name)
+    if content_hash and content_hash != ch.content_hash:
+        raise AomitsubaError(f"{where}: character {name!r} here (hash {ch.content_hash}) is not the one "
+                             f"{what} (hash {content_hash})")
+    return ch

@@ -42,16 +42,12 @@ class ExportResult:
 
 
 def _character(model, name: str | None):
-    from ..character import load_character
+    from ..character import load_recorded_character
     meta = getattr(model, "meta_", {}) or {}
     name = name or meta.get("character")
     if not name:
         raise AomitsubaError("the model does not record its character; pass --character")
-    ch = load_character(name)
-    if meta.get("character_hash") and meta["character_hash"] != ch.content_hash:
-        raise AomitsubaError(f"character {name!r} (hash {ch.content_hash}) is not the one the model "
-                             f"was fitted on (hash {meta['character_hash']})")
-    return ch
+    return load_recorded_character(name, meta.get("character_hash"), "export", "the model was fitted on")
 
 
 def _encode(model, fmt: str, quant: str, scheme: str, character) -> dict[str, bytes]:

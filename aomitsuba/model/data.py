@@ -121,7 +121,7 @@ def skin_inputs_of(path, meta: dict | None = None):
     """:func:`~aomitsuba.model.spheres.skin_inputs` [F,12J] of a bake dataset's finished frames
     (its motions re-posed on its character) and the character. A ``.npz`` export carries no
     motions: AomitsubaError naming ``path``, as for a dataset whose character is not the one here."""
-    from ..character import load_character
+    from ..character import load_recorded_character
     from .spheres import skin_inputs
     path = Path(path)
     if path.suffix == ".npz":
@@ -132,10 +132,7 @@ def skin_inputs_of(path, meta: dict | None = None):
     name = ds.attrs.get("character")
     if not name:
         raise file_error(path, "the dataset names no character")
-    ch = load_character(name)
-    want = (meta or ds.attrs).get("character_hash")
-    if want and want != ch.content_hash:
-        raise file_error(path, f"baked on another {name!r} than the one here (character hash differs)")
+    ch = load_recorded_character(name, (meta or ds.attrs).get("character_hash"), path)
     x = skin_inputs(ch, ds.motions())
     if len(x) != len(ds.ao):
         raise file_error(path, f"{len(x)} posed frames for {len(ds.ao)} AO rows")

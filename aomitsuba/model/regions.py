@@ -52,14 +52,11 @@ def dataset_regions(meta: dict, path, n_vertices: int) -> np.ndarray | None:
     """:func:`body_regions` of a dataset's character (``meta`` from
     :func:`~aomitsuba.model.data.load_training_data`); None when the dataset names no
     character. AomitsubaError naming ``path`` when the character here is not the one baked."""
-    from ..character import load_character
+    from ..character import load_recorded_character
     name = meta.get("character")
     if not name:
         return None
-    ch = load_character(name)
-    if meta.get("character_hash") and meta["character_hash"] != ch.content_hash:
-        raise AomitsubaError(f"{path}: character {name!r} here (hash {ch.content_hash}) is not the "
-                             f"one baked (hash {meta['character_hash']})")
+    ch = load_recorded_character(name, meta.get("character_hash"), path)
     if len(ch.vertices) != n_vertices:
         raise AomitsubaError(f"{path}: {n_vertices} vertices, character {name!r} has {len(ch.vertices)}")
     return body_regions(ch.weights, ch.skeleton.names)

@@ -249,7 +249,7 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
             character, e.g. ``aomitsuba/scenes/makehuman.toml``).
     """
     from ..bake.dataset import Dataset
-    from ..character import load_character
+    from ..character import load_recorded_character
     from ..model.data import check_character
     from ..export import load_model_file as load_model
     from ..scene import load_scene
@@ -267,10 +267,7 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
         raise file_error(dataset_path, "dataset has no finished frames (bake it first)")
     if not (np.isfinite(arrays["ao"]).all() and np.isfinite(arrays["features"]).all()):
         raise file_error(dataset_path, "ao or features hold NaN/inf")
-    character = load_character(a["character"])
-    if character.content_hash != a["character_hash"]:
-        raise file_error(dataset_path, f"baked for character hash {a['character_hash']}, but "
-                                       f"{a['character']!r} now has {character.content_hash}")
+    character = load_recorded_character(a["character"], a["character_hash"], dataset_path)
     check_character(model, {"n_vertices": a["n_vertices"], "character_hash": a["character_hash"]}, dataset_path)
     motions = ds.motions()
     sc = load_scene(scene or a["character"])
