@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.data import load_training_data, skin_inputs_of
-from ..model.proxy import ProxyAO, _solve
+from ..model.proxy import ProxyAO, normal_equations, ridge_coef
 from ..model.spheres import N_COEF, ProxyRig, design, group_occlusion
 from ..motion.cmu import label_subject
 
@@ -35,8 +35,9 @@ def _subject_stats(g_all, a, subjects):
         xty = np.zeros((a.shape[1], N_COEF))
         for i in range(0, len(rows), CHUNK):
             d = design(g_all[rows[i:i + CHUNK]]).astype(np.float64)
-            xtx += np.einsum("fvi,fvj->vij", d, d, optimize=True)
-            xty += np.einsum("fvi,fv->vi", d, a[rows[i:i + CHUNK]].astype(np.float64), optimize=True)
+            part = normal_equations(d, a[rows[i:i + CHUNK]].astype(np.float64))
+            xtx += part[0]
+            xty += part[1]
         out[int(s)] = (xtx, xty, len(rows))
     return out
 
@@ -58,8 +59,6 @@ def run(train_path, test_path, log=print) -> dict:
     s_tr = np.array([label_subject(c) for c in ltr])
     s_te = np.array([label_subject(c) for c in lte])
     subjects = sorted(set(s_te))
-    pen = np.eye(N_COEF)
-    pen[0, 0] = 0
     inner = {}       # (candidate, outer) -> inner mean abs error
     spheres = {}
     for cand in CANDIDATES:
@@ -74,7 +73,7 @@ def run(train_path, test_path, log=print) -> dict:
                     continue
                 fit = [stats[k] for k in subjects if k not in (o, i)]
                 xtx, xty, f = sum(x[0] for x in fit), sum(x[1] for x in fit), sum(x[2] for x in fit)
-                coef = _solve(xtx, xty, INNER_RIDGE * f * pen)
+                coef = ridge_coef(xtx, xty, INNER_RIDGE, f)
                 rows = s_tr == i
                 err += _mae(coef, g[rows], atr[rows]) * rows.sum()
                 n += rows.sum()

@@ -194,7 +194,8 @@ def read_aoz(path) -> Aoz:
             arr = {n: _array(z, m, n, path) for n in m["arrays"]}
     except FileNotFoundError:
         raise file_error(path, "no such file") from None
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError) as e:
+    # RuntimeError: zipfile's unsupported compression method or an encrypted member
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, RuntimeError) as e:
         raise file_error(path, f"not a readable .aoz (truncated or corrupted: {e})") from None
     if m.get("kind") == "proxy":
         from . import proxy

@@ -277,11 +277,7 @@ def read_glb(path):
         R = int(info["sizes"].get("R", 1))
         K, V, D = (int(info["sizes"][k]) for k in ("K", "V", "D"))
         prim = gl.meshes[0].primitives[0]
-        cols = []
-        for name in info["coefficients"]["attributes"]:
-            acc = gl.accessors[getattr(prim.attributes, name)]
-            dtype = {FLOAT: np.float32, UBYTE: np.uint8, USHORT: np.uint16}[acc.componentType]
-            cols.append(np.frombuffer(_view(gl, blob, acc.bufferView), dtype).reshape(acc.count, 4))
+        cols = [_attribute(gl, blob, getattr(prim.attributes, n)) for n in info["coefficients"]["attributes"]]
         enc = info["coefficients"]["encoding"]
         region = np.zeros(V, np.int32)
         if R > 1:

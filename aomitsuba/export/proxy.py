@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import AomitsubaError, file_error
 from . import quantize as qz
+from .aoz import _BOUND_TEXT
 
 KIND = "proxy"
 _FORMAT_CODE = {"f32": 0, "f16": 1, "u8": 2}
@@ -33,14 +34,36 @@ def quantize(model, fmt: str) -> qz.QuantizedCoef:
     return qz.quantize(model.coef_[None], None, fmt, region=region, prune=False)
 
 
+def _fitted(rig, ridge, q: qz.QuantizedCoef, meta: dict, ridge_=None):
+    """A ProxyAO on ``rig`` predicting with the coefficients ``q`` stands for."""
+    from ..model.proxy import ProxyAO
+    out = ProxyAO(rig, ridge)
+    out.coef_ = qz.dequantize(q)[0].astype(np.float32)
+    out.ridge_ = np.zeros(len(out.coef_), np.float32) if ridge_ is None else ridge_
+    out.meta_ = dict(meta or {})
+    return out
+
+
+def _stored(path, fmt: str, rig, data, scale=None, offset=None, s_scale=None, s_offset=None) -> qz.QuantizedCoef:
+    """The stored coefficients of a file as a QuantizedCoef (u8: scale/offset per dominant bone
+    and coefficient, checked); one-line errors naming ``path``."""
+    from ..model.spheres import N_COEF
+    if fmt == "u8":
+        rows = int(rig.vertex_bone.max()) + 1
+        if any(a is None or a.shape != (rows, N_COEF) or a.dtype != np.float32 for a in (scale, offset)):
+            raise file_error(path, f"coef.scale/offset must be float32 [{rows},{N_COEF}] "
+                                   "(per dominant bone and coefficient)")
+    v = len(rig.vertices)
+    return qz.QuantizedCoef(fmt, "column" if fmt == "u8" else "", np.zeros(v, bool), np.zeros(0, data.dtype),
+                            np.ascontiguousarray(data), scale, offset,
+                            (np.float32(1) if s_scale is None else s_scale) if fmt == "u8" else None,
+                            (np.float32(0) if s_offset is None else s_offset) if fmt == "u8" else None,
+                            np.asarray(rig.vertex_bone) if fmt == "u8" else None)
+
+
 def dequantized_model(model, q: qz.QuantizedCoef):
     """A copy of ``model`` predicting with the coefficients ``q`` stands for."""
-    from ..model.proxy import ProxyAO
-    out = ProxyAO(model.rig, model.ridge)
-    out.coef_ = qz.dequantize(q)[0]
-    out.ridge_ = getattr(model, "ridge_", np.zeros(len(out.coef_), np.float32))
-    out.meta_ = dict(getattr(model, "meta_", {}))
-    return out
+    return _fitted(model.rig, model.ridge, q, getattr(model, "meta_", {}), getattr(model, "ridge_", None))
 
 
 def aoz_arrays(model, fmt: str) -> tuple[dict, dict]:
@@ -51,14 +74,12 @@ def aoz_arrays(model, fmt: str) -> tuple[dict, dict]:
     rig = model.rig
     fields = {"kind": KIND, "sizes": {"V": len(rig.vertices), "S": len(rig.sphere_bone), "J": rig.n_joints},
               "quantization": {"format": q.format, "scheme": q.scheme, "n_static": 0,
-                               "error_bound": "|c - c'| <= scale/2 per coefficient" if fmt == "u8" else
-                               ("exact" if fmt == "f32" else "|c - c'| <= spacing_f16(c')/2")}}
+                               "error_bound": _BOUND_TEXT[q.format]}}
     return arrays, fields
 
 
 def read_arrays(path, manifest: dict, arr: dict):
     """The ProxyAO of a proxy ``.aoz`` (``arr``: its arrays by name); one-line errors naming ``path``."""
-    from ..model.proxy import ProxyAO
     from ..model.spheres import N_COEF, ProxyRig
     need = [f"rig.{f}" for f in ProxyRig.FIELDS] + ["coef.data", "coef.static_bits", "coef.static_values"]
     fmt = manifest.get("quantization", {}).get("format")
@@ -75,25 +96,14 @@ def read_arrays(path, manifest: dict, arr: dict):
     if arr["coef.data"].shape != (v, 1, N_COEF) or arr["coef.data"].dtype != value:
         raise file_error(path, f"array 'coef.data' must be {np.dtype(value)} [{v},1,{N_COEF}], got "
                                f"{arr['coef.data'].dtype}{list(arr['coef.data'].shape)}")
-    static = np.zeros(v, bool)
-    scale = offset = s_scale = s_offset = None
-    if fmt == "u8":
-        scale, offset = arr["coef.scale"], arr["coef.offset"]
-        rows = int(rig.vertex_bone.max()) + 1
-        if scale.shape != (rows, N_COEF) or offset.shape != (rows, N_COEF) or scale.dtype != np.float32 \
-                or offset.dtype != np.float32:
-            raise file_error(path, f"coef.scale/offset must be float32 [{rows},{N_COEF}] (per bone and coefficient)")
-        s_scale, s_offset = arr["coef.static_scale"], arr["coef.static_offset"]
-    q = qz.QuantizedCoef(fmt, manifest["quantization"].get("scheme", "") if fmt == "u8" else "", static,
-                         arr["coef.static_values"], arr["coef.data"], scale, offset, s_scale, s_offset,
-                         np.asarray(rig.vertex_bone) if fmt == "u8" else None)
-    coef = qz.dequantize(q)[0]
-    if not np.isfinite(coef).all():
-        raise file_error(path, "coefficients hold NaN or inf")
+    u8 = {n: arr[f"coef.{n}"] for n in ("scale", "offset", "static_scale", "static_offset")} if fmt == "u8" else {}
+    q = _stored(path, fmt, rig, arr["coef.data"], u8.get("scale"), u8.get("offset"),
+                u8.get("static_scale"), u8.get("static_offset"))
     params = manifest.get("model", {}).get("params", {})
-    model = ProxyAO(rig, params.get("ridge", "auto") if isinstance(params, dict) else "auto")
-    model.coef_, model.ridge_ = coef.astype(np.float32), np.zeros(v, np.float32)
-    model.meta_ = manifest.get("model", {}).get("meta") or {}
+    model = _fitted(rig, params.get("ridge", "auto") if isinstance(params, dict) else "auto", q,
+                    manifest.get("model", {}).get("meta"))
+    if not np.isfinite(model.coef_).all():
+        raise file_error(path, "coefficients hold NaN or inf")
     model.export_manifest_ = manifest
     return model
 
@@ -185,7 +195,6 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character) -
 def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.ndarray]):
     """The ProxyAO of a proxy ``.glb`` (``attributes``: POSITION, NORMAL, JOINTS_0, WEIGHTS_0
     of its primitive as arrays; ``cols``: the coefficient attributes [V,4] each)."""
-    from ..model.proxy import ProxyAO
     from ..model.spheres import N_COEF, ProxyRig
     from .gltf import _ENC, _Z_UP_TO_Y_UP
     fmt = {v: k for k, v in _ENC.items()}.get(info["coefficients"]["encoding"])
@@ -199,16 +208,7 @@ def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.nd
         "vertex_bone": arrays["vertex_bone"].astype(np.int32), "sphere_bone": arrays["sphere_bone"],
         "sphere_center": (arrays["sphere_center"] @ c).astype(np.float32),
         "sphere_radius": arrays["sphere_radius"], "sphere_group": arrays["sphere_group"]}, path)
-    v = len(rig.vertices)
     flat = np.concatenate(cols, axis=1)[:, :N_COEF]
-    data = (flat.view(np.float16) if fmt == "f16" else flat).reshape(v, 1, N_COEF)
-    q = qz.QuantizedCoef(fmt, "column" if fmt == "u8" else "", np.zeros(v, bool), np.zeros(0, data.dtype),
-                         np.ascontiguousarray(data), arrays.get("scale"), arrays.get("offset"),
-                         np.float32(1) if fmt == "u8" else None, np.float32(0) if fmt == "u8" else None,
-                         np.asarray(rig.vertex_bone) if fmt == "u8" else None)
-    if fmt == "u8" and (q.scale is None or q.scale.shape != (int(rig.vertex_bone.max()) + 1, N_COEF)):
-        raise file_error(path, "u8 scale/offset must be [bones, 9] (per dominant bone and coefficient)")
-    model = ProxyAO(rig, info["model"].get("params", {}).get("ridge", "auto"))
-    model.coef_, model.ridge_ = qz.dequantize(q)[0].astype(np.float32), np.zeros(v, np.float32)
-    model.meta_ = info["model"].get("meta") or {}
-    return model
+    data = (flat.view(np.float16) if fmt == "f16" else flat).reshape(len(rig.vertices), 1, N_COEF)
+    q = _stored(path, fmt, rig, data, arrays.get("scale"), arrays.get("offset"))
+    return _fitted(rig, info["model"].get("params", {}).get("ridge", "auto"), q, info["model"].get("meta"))

@@ -78,24 +78,19 @@ class ProxyAO(BaseEstimator):
             ww = w[s:s + FRAMES_PER_PASS]
             for k in np.unique(fold[s:s + FRAMES_PER_PASS]):
                 sel = fold[s:s + FRAMES_PER_PASS] == k
-                dw = d[sel] * ww[sel, None, None]
-                xtx[k] += np.einsum("fvi,fvj->vij", dw, d[sel], optimize=True)
-                xty[k] += np.einsum("fvi,fv->vi", dw, aa[sel], optimize=True)
-                yty[k] += np.einsum("f,fv->v", ww[sel], aa[sel] ** 2)
-                wsum[k] += ww[sel].sum()
-        pen = np.eye(N_COEF)
-        pen[0, 0] = 0.0
+                for acc, part in zip((xtx, xty, yty, wsum), normal_equations(d[sel], aa[sel], ww[sel])):
+                    acc[k] += part
         if n_fold > 1:
             sse = np.zeros((len(lams), v))
             for i, lam in enumerate(lams):
                 for k in range(n_fold):
-                    c = _solve(xtx.sum(0) - xtx[k], xty.sum(0) - xty[k], lam * (wsum.sum() - wsum[k]) * pen)
+                    c = ridge_coef(xtx.sum(0) - xtx[k], xty.sum(0) - xty[k], lam, wsum.sum() - wsum[k])
                     sse[i] += yty[k] - 2 * np.einsum("vi,vi->v", c, xty[k]) \
                         + np.einsum("vi,vij,vj->v", c, xtx[k], c)
             lam_v = np.asarray(lams)[sse.argmin(0)]
         else:
             lam_v = np.full(v, lams[0] if len(lams) == 1 else RIDGE_GRID[1])
-        self.coef_ = _solve(xtx.sum(0), xty.sum(0), lam_v[:, None, None] * wsum.sum() * pen).astype(np.float32)
+        self.coef_ = ridge_coef(xtx.sum(0), xty.sum(0), lam_v[:, None, None], wsum.sum()).astype(np.float32)
         self.ridge_ = lam_v.astype(np.float32)
         return self
 
@@ -129,6 +124,24 @@ def _folds(groups, f: int) -> np.ndarray:
     _, inv = np.unique(g, return_inverse=True)
     n = int(inv.max()) + 1
     return inv % min(FOLDS, n) if n >= 2 else np.zeros(f, int)
+
+
+def normal_equations(d: np.ndarray, a: np.ndarray, w: np.ndarray | None = None) -> tuple:
+    """Weighted sufficient statistics of per-vertex least squares: for regressors d [F,V,9]
+    (float64), AO a [F,V] and frame weights w [F] (default 1): X^T W X [V,9,9], X^T W a [V,9],
+    a^T W a [V] and the weights' sum."""
+    dw = d if w is None else d * w[:, None, None]
+    ww = np.ones(len(d)) if w is None else w
+    return (np.einsum("fvi,fvj->vij", dw, d, optimize=True), np.einsum("fvi,fv->vi", dw, a, optimize=True),
+            np.einsum("f,fv->v", ww, a ** 2), float(ww.sum()))
+
+
+def ridge_coef(xtx, xty, lam, wsum: float) -> np.ndarray:
+    """[V,9] coefficients of the ridge problem with penalty ``lam * wsum`` on all but the
+    constant (``lam`` a number or [V,1,1] per vertex)."""
+    pen = np.eye(N_COEF)
+    pen[0, 0] = 0.0
+    return _solve(xtx, xty, lam * wsum * pen)
 
 
 def _solve(xtx, xty, pen) -> np.ndarray:

@@ -291,9 +291,9 @@ def _kernel(rig: ProxyRig, a: np.ndarray, coef: np.ndarray | None) -> np.ndarray
             cos = dr.dot(d, n) * dr.sqrt(inv2)
             o = _occlusion_dr(dr, cos, dr.minimum(r2[s] * inv2, 0.999))
             code = (lane_words[s // 16] >> (2 * (s % 16))) & 3
-            for c, k in enumerate(values[s]):      # the few groups this sphere can be in
+            for i, k in enumerate(values[s]):      # the few groups this sphere can be in
                 if k < len(GROUPS):
-                    acc[k] += dr.select(code == c, o, 0.0) if len(values[s]) > 1 else o
+                    acc[k] += dr.select(code == i, o, 0.0) if len(values[s]) > 1 else o
         if coef is None:
             dr.eval(acc)
             out[f0:f0 + nf] = np.stack([np.asarray(x) for x in acc], -1).reshape(nf, v_n, len(GROUPS))
