@@ -12,7 +12,7 @@
     # bvh = "walk.bvh"                  #   a BVH clip (motion.bvh), optional label, joint_map
 
     [bake]                              # all optional; defaults in DEFAULT_BAKE
-    spp = 64
+    spp = 64                            # or target_error = 0.004 (adaptive; min_spp, max_spp)
     frames = "0:300:1"                  # A:B:S applied to every motion
 
     [cameras.armpit]                    # relative to the posed character, per frame:
@@ -43,7 +43,8 @@ from .tomlfile import read_toml
 
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"   # package data: works installed
 DEFAULT_BAKE = {"spp": 1024, "seed": 0, "sampler": "sobol", "replicates": 4, "chunk_frames": 16,
-                "max_distance": math.inf, "ground": False, "frames": None, "variant": None}
+                "max_distance": math.inf, "ground": False, "frames": None, "variant": None,
+                "target_error": None, "min_spp": 64, "max_spp": 8192}  # target_error: adaptive
 _TOP_KEYS = {"name", "character", "out", "motions", "bake", "cameras", "description"}
 _CAMERA_KEYS = {"target", "offset", "direction", "distance", "fov", "width", "height", "up"}
 
@@ -172,10 +173,21 @@ def load_scene(name_or_path) -> Scene:
         raise fail(f"bake: unknown key {sorted(unknown)[0]!r} (allowed: {', '.join(DEFAULT_BAKE)})",
                    sorted(unknown)[0])
     bake.update(given)
-    for key in ("spp", "seed", "replicates", "chunk_frames"):
+    if "target_error" in given:
+        if "spp" in given:
+            raise fail("bake: give spp (fixed) or target_error (adaptive), not both", "target_error")
+        if not isinstance(given["target_error"], (int, float)) or isinstance(given["target_error"], bool) \
+                or not 0 < given["target_error"] < 0.5:
+            raise fail(f"bake.target_error must be a number in (0, 0.5), got {given['target_error']!r}",
+                       "target_error")
+        bake["spp"] = None
+    for key in ("min_spp", "max_spp"):
+        if not isinstance(bake[key], int) or isinstance(bake[key], bool) or bake[key] <= 0:
+            raise fail(f"bake.{key} must be a positive integer, got {bake[key]!r}", key)
+    for key in ("seed", "replicates", "chunk_frames") + (("spp",) if bake["spp"] is not None else ()):
         if not isinstance(bake[key], int) or isinstance(bake[key], bool):
             raise fail(f"bake.{key} must be an integer, got {bake[key]!r}", key)
-    if bake["spp"] <= 0:
+    if bake["spp"] is not None and bake["spp"] <= 0:
         raise fail(f"bake.spp must be positive, got {bake['spp']}", "spp")
     if not isinstance(bake["max_distance"], (int, float)) or not bake["max_distance"] > 0:
         raise fail(f"bake.max_distance must be a positive number, got {bake['max_distance']!r}", "max_distance")

@@ -26,6 +26,7 @@ def main(argv=None) -> int:
     ap.add_argument("--variant", help="Mitsuba variant (default: the scene's, else automatic)")
     args = ap.parse_args(argv)
 
+    from aomitsuba.bake.adaptive import sampling
     from aomitsuba.bake.bake import bake
     from aomitsuba.bake.dataset import Dataset
     from aomitsuba.character import load_character
@@ -51,7 +52,9 @@ def main(argv=None) -> int:
                       f"{p.rays_this_run / p.seconds / 1e6:.1f} M rays/s, ETA {eta / 60:.1f} min",
                       flush=True)
 
-        s = bake(character, motions, out, args.spp or b["spp"], b["seed"], args.frames or b["frames"],
+        samples = sampling(args.spp, None, b["min_spp"], b["max_spp"]) if args.spp else \
+            sampling(b["spp"], b["target_error"], b["min_spp"], b["max_spp"])
+        s = bake(character, motions, out, samples, b["seed"], args.frames or b["frames"],
                  b["sampler"], b["replicates"], args.variant or b["variant"], b["max_distance"],
                  b["ground"], b["chunk_frames"], progress)
         info = Dataset.open(out).info()
@@ -62,7 +65,7 @@ def main(argv=None) -> int:
                       "frames_baked": s.frames_baked, "bake_seconds": round(s.seconds, 1),
                       "seconds_per_frame": round(s.seconds_per_frame, 4),
                       "rays_per_second": round(s.rays_per_second),
-                      **{k: info[k] for k in ("frames", "planned_frames", "vertices", "spp", "sampler",
+                      **{k: info[k] for k in ("frames", "planned_frames", "vertices", "spp", "target_error", "sampler",
                                               "character", "character_hash", "classes")}}, indent=1))
     return 0
 

@@ -324,15 +324,17 @@ class VertexScene:
 
 def point_ao(scene, points, normals, spp: int, seed: int = 0, frame_key: int = 0,
              max_distance: float = math.inf, sampler: str = DEFAULT_SAMPLER,
-             replicates: int = DEFAULT_REPLICATES, epsilon: float = 0.0):
+             replicates: int = DEFAULT_REPLICATES, epsilon: float = 0.0, ids=None):
     """AO at arbitrary points of a Mitsuba scene (current variant).
 
     Args:
         scene: mi.Scene.
         points: [N,3] positions.  normals: [N,3] unit normals.
         spp: samples per point (a multiple of ``replicates``).
-        seed, frame_key: randomization; point i's key is hash(seed, frame_key, i).
+        seed, frame_key: randomization; point i's key is hash(seed, frame_key, ids[i]).
         epsilon: ray origins are ``points + epsilon * normals``.
+        ids: [N] integer ids of the points (default 0..N-1): a subset of a mesh's vertices
+            passed with their vertex numbers gets the same samples as in the whole mesh.
     Returns:
         (ao [N] float32, std_error [N] float32).
     """
@@ -343,6 +345,10 @@ def point_ao(scene, points, normals, spp: int, seed: int = 0, frame_key: int = 0
     nrm = np.asarray(normals, np.float32)
     if pts.ndim != 2 or pts.shape[1] != 3 or nrm.shape != pts.shape:
         raise AomitsubaError(f"points and normals must both be [N,3], got {pts.shape} and {nrm.shape}")
+    if ids is not None:
+        ids = np.asarray(ids, np.uint32)
+        if ids.shape != (len(pts),):
+            raise AomitsubaError(f"ids must be [N] with N = {len(pts)}, got shape {ids.shape}")
     ao = np.empty(len(pts), np.float32)
     se = np.empty(len(pts), np.float32)
     seed_u = dr.opaque(mi.UInt32, seed & 0xFFFFFFFF)  # opaque: one compiled kernel for all seeds
@@ -352,7 +358,8 @@ def point_ao(scene, points, normals, spp: int, seed: int = 0, frame_key: int = 0
         b = min(len(pts), a + step)
         p = mi.Point3f(*(mi.Float(c) for c in pts[a:b].T))
         nn = mi.Vector3f(*(mi.Float(c) for c in nrm[a:b].T))
-        key = hash_u32(seed_u, frame_u, dr.arange(mi.UInt32, a, b))
+        idx = dr.arange(mi.UInt32, a, b) if ids is None else mi.UInt32(ids[a:b])
+        key = hash_u32(seed_u, frame_u, idx)
         m, s = estimate(scene, p + nn * epsilon, nn, key, spp, sampler, replicates, max_distance)
         ao[a:b], se[a:b] = m.numpy(), s.numpy()
     return ao, se

@@ -21,6 +21,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..errors import AomitsubaError
+from . import adaptive as ad
 from . import ao as ao_mod
 from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
 from .lock import store_lock
@@ -59,11 +60,20 @@ def motion_hash(motion) -> str:
     return h.hexdigest()[:16]
 
 
-def bake_settings(character, spp: int, seed: int = 0, sampler: str = ao_mod.DEFAULT_SAMPLER,
+def bake_settings(character, spp: "int | ad.Adaptive", seed: int = 0, sampler: str = ao_mod.DEFAULT_SAMPLER,
                   replicates: int = ao_mod.DEFAULT_REPLICATES, variant: str | None = None,
                   max_distance: float = math.inf, ground: bool = False) -> dict:
-    """The settings a dataset records and checks on resume (see ``dataset.SETTINGS``)."""
+    """The settings a dataset records and checks on resume (see ``dataset.SETTINGS``).
+
+    ``spp``: samples per vertex, or an :class:`~aomitsuba.bake.adaptive.Adaptive` for an
+    adaptive bake (recorded as its target_error, min_spp, max_spp, with ``spp`` = min_spp).
+    """
     from ..motion.features import FEATURE_VERSION
+    adaptive = None
+    if isinstance(spp, ad.Adaptive):
+        adaptive, spp = spp.check(replicates), spp.min_spp
+    elif not isinstance(spp, int) or isinstance(spp, bool):
+        raise AomitsubaError(f"spp must be an integer or adaptive settings, got {spp!r}")
     ao_mod.check_settings(spp, sampler, replicates)
     if not max_distance > 0:
         raise AomitsubaError(f"max_distance must be positive, got {max_distance}")
@@ -71,7 +81,17 @@ def bake_settings(character, spp: int, seed: int = 0, sampler: str = ao_mod.DEFA
             "variant": ao_mod.resolve_variant(variant),
             "epsilon": ao_mod.mesh_epsilon(character.vertices),  # rest pose: one value per character
             "max_distance": None if math.isinf(max_distance) else float(max_distance),
-            "ground": bool(ground), "feature_version": FEATURE_VERSION}
+            "ground": bool(ground), "feature_version": FEATURE_VERSION,
+            "target_error": None if adaptive is None else float(adaptive.target_error),
+            "min_spp": None if adaptive is None else adaptive.min_spp,
+            "max_spp": None if adaptive is None else adaptive.max_spp}
+
+
+def adaptive_of(attrs) -> "ad.Adaptive | None":
+    """The dataset's adaptive sampling settings (None for a fixed-spp bake)."""
+    if attrs.get("target_error") is None:
+        return None
+    return ad.Adaptive(float(attrs["target_error"]), int(attrs["min_spp"]), int(attrs["max_spp"]))
 
 
 def features_of(motion, settings: dict) -> np.ndarray:
@@ -147,8 +167,10 @@ def bake_chunk(dataset: Dataset, chunk: int, character, motions: dict, scene=Non
         scene = make_scene(character, a)
     classes = {c: i for i, c in enumerate(a["classes"])}
     t0 = time.perf_counter()
-    parts = {k: [] for k in ("ao", "std_error", "features", "rotations", "root_translation",
-                             "labels", "sequence", "frame_index", "source")}
+    adaptive = adaptive_of(a)
+    average = ad.ring_average(character.faces, character.n_vertices) if adaptive else None
+    parts = {k: [] for k in dataset.arrays}
+    rays = 0
     for entry in a["motions"]:
         lo, hi = max(start, entry["offset"]), min(stop, entry["offset"] + entry["count"])
         if lo >= hi:
@@ -157,11 +179,18 @@ def bake_chunk(dataset: Dataset, chunk: int, character, motions: dict, scene=Non
             raise AomitsubaError(f"chunk {chunk} needs motion {entry['source']!r}, which was not given")
         m = motions[entry["index"]].subset(np.arange(lo, hi) - entry["offset"])
         verts, normals = skin(character, m)
+        common = dict(seed=a["seed"], max_distance=_max_distance(a), sampler=a["sampler"],
+                      replicates=a["replicates"], epsilon=a["epsilon"], scene=scene)
         for i in range(len(verts)):
-            v, n = ao_mod.vertex_ao(verts[i], normals[i], character.faces, a["spp"], seed=a["seed"],
-                                    frame_key=lo + i, max_distance=_max_distance(a),
-                                    sampler=a["sampler"], replicates=a["replicates"],
-                                    epsilon=a["epsilon"], scene=scene)
+            if adaptive is None:
+                v, n = ao_mod.vertex_ao(verts[i], normals[i], character.faces, a["spp"],
+                                        frame_key=lo + i, **common)
+                rays += character.n_vertices * a["spp"]
+            else:
+                v, n, spp, r = ad.adaptive_vertex_ao(verts[i], normals[i], character.faces, adaptive,
+                                                     frame_key=lo + i, average=average, **common)
+                parts["sample_count"].append(spp)
+                rays += r
             parts["ao"].append(v)
             parts["std_error"].append(n)
         seq_ids = {s: k for k, s in enumerate(np.unique(motions[entry["index"]].sequence))}
@@ -172,10 +201,10 @@ def bake_chunk(dataset: Dataset, chunk: int, character, motions: dict, scene=Non
         parts["sequence"].append(np.array([entry["sequence_offset"] + seq_ids[s] for s in m.sequence]))
         parts["frame_index"].append(m.frame_index)
         parts["source"].append(np.full(hi - lo, entry["index"], np.int16))
-    arrays = {k: (np.stack(v) if k in ("ao", "std_error") else np.concatenate(v)) for k, v in parts.items()}
+    arrays = {k: (np.stack(v) if k in ("ao", "std_error", "sample_count") else np.concatenate(v))
+              for k, v in parts.items()}
     seconds = time.perf_counter() - t0
-    stats = {"frames": stop - start, "rays": (stop - start) * character.n_vertices * a["spp"],
-             "seconds": round(seconds, 3)}
+    stats = {"frames": stop - start, "rays": int(rays), "seconds": round(seconds, 3)}
     dataset.write_chunk(chunk, arrays, stats)
     return stats
 
@@ -221,7 +250,7 @@ class Summary:
         return self.seconds / self.frames_baked if self.frames_baked else 0.0
 
 
-def bake(character, motions: Sequence, out, spp: int, seed: int = 0, frames: str | None = None,
+def bake(character, motions: Sequence, out, spp: "int | ad.Adaptive", seed: int = 0, frames: str | None = None,
          sampler: str = ao_mod.DEFAULT_SAMPLER, replicates: int = ao_mod.DEFAULT_REPLICATES,
          variant: str | None = None, max_distance: float = math.inf, ground: bool = False,
          chunk_frames: int = DEFAULT_CHUNK_FRAMES,
@@ -231,7 +260,9 @@ def bake(character, motions: Sequence, out, spp: int, seed: int = 0, frames: str
     Rerunning the same call resumes at the first unfinished chunk; adding motions appends
     them; another character or other settings are refused. A motion is identified by its
     content over the selected frames, so other ``frames`` of a motion already in the dataset
-    are appended as another motion. One process at a time may write a dataset: the bake holds
+    are appended as another motion. ``spp``: samples per vertex, or an
+    :class:`~aomitsuba.bake.adaptive.Adaptive` (per-vertex counts to a target standard error,
+    stored as the dataset's ``sample_count``). One process at a time may write a dataset: the bake holds
     its :func:`~aomitsuba.bake.lock.store_lock`, and a second one refuses (chunks may be baked
     by many processes of one distributed bake, see ``bake.distributed``).
     """

@@ -198,3 +198,120 @@ def bench_crosscheck(character, motion, frames, n_points, spp):
         parts.append((a[sel], sa[sel], b, sb))
     out = compare(*(np.concatenate([p[k] for p in parts]) for k in range(4)))
     return {"source": motion.source, "frames": [int(k) for k in frames], "spp": spp, **out}
+
+
+BANDS = (("open (AO >= 0.9)", 0.9, 1.01), ("mid (0.5 <= AO < 0.9)", 0.5, 0.9), ("deep (AO < 0.5)", -0.01, 0.5))
+
+
+def _error_stats(err: np.ndarray, se: np.ndarray, ref: np.ndarray) -> dict:
+    """Error summary of [N] estimate - reference ``err``, reported std errors ``se``, by band."""
+    a = np.abs(err)
+    bands = []
+    for name, lo, hi in BANDS:
+        m = (ref >= lo) & (ref < hi)
+        e = err[m]
+        n = int(m.sum())
+        bands.append({"band": name, "vertices": n, "mean_signed_error": float(e.mean()) if n else None,
+                      "standard_error_of_mean": float(e.std(ddof=1) / math.sqrt(n)) if n > 1 else None,
+                      "rms_error": float(np.sqrt(np.mean(e ** 2))) if n else None,
+                      "rms_reported_std_error": float(np.sqrt(np.mean(se[m].astype(np.float64) ** 2))) if n else None})
+    return {"mean_abs_error": float(a.mean()), "p95_abs_error": float(np.quantile(a, 0.95)),
+            "p99_abs_error": float(np.quantile(a, 0.99)), "rms_error": float(np.sqrt(np.mean(err ** 2))),
+            "rms_reported_std_error": float(np.sqrt(np.mean(se.astype(np.float64) ** 2))), "bands": bands}
+
+
+def bench_adaptive(character, sets: dict, n_vertices: int, fixed_spps, targets, ref_spp: int = 16384,
+                   min_spp: int = 64, max_spp: int = 8192) -> dict:
+    """Fixed-spp against adaptive bakes (``bake.adaptive``) of the same frames, in one run.
+
+    ``sets``: name -> (motion, frame numbers). Per frame: the whole mesh is baked at each fixed
+    spp and each adaptive target (rays counted, wall time; each configuration compiled on the
+    set's first frame before anything is timed), and compared on ``n_vertices`` random vertices
+    against a ``ref_spp`` reference with its own seed stream (seed 1000). Also, per set, the
+    bound no per-vertex allocation can beat: the mean standard error of the fixed 1024-spp bake
+    if its rays were split between vertices optimally (n_v ~ sigma_v^(1/(1+r)), sigma_v from the
+    fixed bake's own per-vertex standard error, r the sampler's rate), as rays for equal error.
+    """
+    import drjit as dr
+
+    from . import adaptive as ad
+    from . import ao
+    from ..motion.retarget import skin
+    eps = ao.mesh_epsilon(character.vertices)
+    V = character.n_vertices
+    rng = np.random.default_rng(0)
+    sel = np.sort(rng.choice(V, min(n_vertices, V), replace=False))
+    vs = ao.VertexScene(character.faces, V)
+    avg = ad.ring_average(character.faces, V)
+    configs = [("fixed", s) for s in fixed_spps] + [("adaptive", e) for e in targets]
+    rate = ad.RATE[ao.DEFAULT_SAMPLER]
+
+    def run(kind, x, v, n, key):
+        if kind == "fixed":
+            a, se = ao.vertex_ao(v, n, character.faces, int(x), frame_key=key, epsilon=eps, scene=vs)
+            return a, se, np.full(V, int(x)), V * int(x)
+        return ad.adaptive_vertex_ao(v, n, character.faces, ad.Adaptive(float(x), min_spp, max_spp),
+                                     frame_key=key, epsilon=eps, scene=vs, average=avg)
+
+    out = {"vertices_compared": int(len(sel)), "reference_spp": ref_spp, "min_spp": min_spp,
+           "max_spp": max_spp, "rate": rate, "threads": int(dr.thread_count()), "sets": {}}
+    for name, (motion, frames) in sets.items():
+        verts, normals = skin(character, motion, frames=frames)
+        acc = {c: {"err": [], "se": [], "ref": [], "rays": [], "t": [], "spp": [], "over": []} for c in configs}
+        bound = []
+        for f, key in enumerate(frames):
+            key = int(key)
+            vs.set_vertices(verts[f])
+            ref, _ = ao.point_ao(vs.scene, verts[f][sel], normals[f][sel], ref_spp, seed=1000,
+                                 frame_key=key, epsilon=eps)
+            if f == 0:
+                for kind, x in configs:   # compile every configuration's kernels first
+                    run(kind, x, verts[f], normals[f], key)
+            for kind, x in configs:
+                t = time.perf_counter()
+                a, se, spp, rays = run(kind, x, verts[f], normals[f], key)
+                dt = time.perf_counter() - t
+                r = acc[(kind, x)]
+                r["err"].append(a[sel].astype(np.float64) - ref)
+                r["se"].append(se[sel])
+                r["ref"].append(ref)
+                r["rays"].append(rays)
+                r["t"].append(dt)
+                r["spp"].append(spp)
+                if kind == "adaptive":
+                    r["over"].append(float(np.mean(se > x)))
+                if (kind, x) == ("fixed", 1024):
+                    sig = np.maximum(se.astype(np.float64), 1e-6)   # per-vertex sigma at 1024 spp
+                    w = sig ** (1 / (1 + rate))
+                    share = w / w.mean()                           # optimal n_v / 1024
+                    bound.append((float(np.mean(sig * share ** -rate)), float(sig.mean())))
+        rows = []
+        for (kind, x), r in acc.items():
+            spp = np.concatenate(r["spp"])
+            row = {"kind": kind, "spp" if kind == "fixed" else "target_error": x,
+                   "rays_per_frame": float(np.mean(r["rays"])), "seconds_per_frame": statistics.median(r["t"]),
+                   "mean_spp": float(spp.mean()),
+                   **_error_stats(np.concatenate(r["err"]), np.concatenate(r["se"]), np.concatenate(r["ref"]))}
+            if kind == "adaptive":
+                levels, counts = np.unique(spp, return_counts=True)
+                row["share_by_spp"] = {str(int(k)): round(float(c) / spp.size, 4) for k, c in zip(levels, counts)}
+                row["share_std_error_above_target"] = float(np.mean(r["over"]))
+            rows.append(row)
+        opt, uni = np.mean([b[0] for b in bound]), np.mean([b[1] for b in bound])
+        out["sets"][name] = {"source": motion.source, "frames": [int(k) for k in frames], "rows": rows,
+                             "optimal_allocation_bound": {
+                                 "mean_std_error_fixed_1024": float(uni), "mean_std_error_optimal": float(opt),
+                                 "rays_for_equal_error": float((opt / uni) ** (1 / rate))}}
+    return out
+
+
+def equivalent_fixed(rows: list, metric: str, value: float) -> float:
+    """Rays per frame a fixed-spp bake needs for ``metric`` = ``value``, interpolated log-log
+    between the fixed rows (NaN outside their range)."""
+    fx = sorted((r for r in rows if r["kind"] == "fixed"), key=lambda r: r["rays_per_frame"])
+    x = np.log([r["rays_per_frame"] for r in fx])
+    y = np.log([r[metric] for r in fx])
+    v = math.log(value)
+    if not (y.min() <= v <= y.max()):
+        return float("nan")
+    return float(np.exp(np.interp(v, y[::-1], x[::-1])))

@@ -15,6 +15,8 @@ labels             [F] int16         index into attrs ``classes`` (walk, run, ..
 sequence           [F] int32         sequence id, unique across the dataset's motions
 frame_index        [F] int32         the frame's number in its source motion
 source             [F] int16         index into attrs ``motions`` (which motion it came from)
+sample_count       [F,V] uint16      adaptive bakes only: the samples behind each AO value
+                                     (``bake.adaptive``; a fixed bake's are all ``spp``)
 =================  ================  =====================================================
 
 Precision: float16 for AO and its error. Its step is 2^-11 ~ 0.00049 on [0.5, 1) (finer below),
@@ -28,7 +30,9 @@ or whose marker covers other frames (the dataset grew into it), is baked again. 
 only frames of marked chunks, so a ``kill -9`` never exposes or corrupts a finished frame.
 
 Attributes (``zarr.json``): format, version, character, character_hash, n_vertices, the bake
-settings (spp, sampler, replicates, seed, variant, epsilon, max_distance, ground), joints,
+settings (spp, sampler, replicates, seed, variant, epsilon, max_distance, ground; for an
+adaptive bake target_error, min_spp, max_spp, and spp is min_spp, the fewest samples a vertex
+has; all three null for a fixed bake), joints,
 feature_version, feature_dim, classes, motions (one entry per added motion: source, frames,
 content hash, offset, count, sequence offset, and what re-posing its frames needs besides the
 arrays: ``leg_length``, ``fps`` and ``rest_directions``), n_frames, chunk_frames, versions.
@@ -63,9 +67,14 @@ FORMAT, VERSION = "aomitsuba-bake", 1
 DEFAULT_CHUNK_FRAMES = 16
 AO_DTYPE = "float16"
 SETTINGS = ("spp", "sampler", "replicates", "seed", "variant", "epsilon", "max_distance", "ground",
-            "feature_version")
+            "feature_version", "target_error", "min_spp", "max_spp")
+ADAPTIVE_SETTINGS = ("target_error", "min_spp", "max_spp")  # null (absent in old datasets): fixed spp
 _FRAME_ARRAYS = ("ao", "std_error", "features", "rotations", "root_translation", "labels",
                  "sequence", "frame_index", "source")
+
+
+def _frame_arrays(attrs) -> tuple[str, ...]:
+    return _FRAME_ARRAYS + (("sample_count",) if attrs.get("target_error") is not None else ())
 
 
 def _write_json_atomic(path: Path, data) -> None:
@@ -114,6 +123,7 @@ class Dataset:
             raise file_error(path, "already exists")
         if chunk_frames <= 0:
             raise AomitsubaError(f"chunk_frames must be positive, got {chunk_frames}")
+        settings = {k: None for k in ADAPTIVE_SETTINGS} | dict(settings)
         missing = [k for k in SETTINGS if k not in settings]
         if missing:
             raise AomitsubaError(f"bake settings lack {', '.join(missing)}")
@@ -130,6 +140,8 @@ class Dataset:
                 "root_translation": ((3,), "float32", np.nan), "labels": ((), "int16", -1),
                 "sequence": ((), "int32", -1), "frame_index": ((), "int32", -1),
                 "source": ((), "int16", -1)}
+        if settings["target_error"] is not None:
+            spec["sample_count"] = ((v,), "uint16", 0)
         for name, (tail, dtype, fill) in spec.items():
             g.create_array(name, shape=(0, *tail), chunks=(c, *tail), dtype=dtype, fill_value=fill)
         (tmp / "done").mkdir()
@@ -163,7 +175,7 @@ class Dataset:
         if ver != VERSION:
             raise file_error(path, f"dataset format version {ver} unsupported (expected {VERSION})")
         try:
-            missing = [a for a in _FRAME_ARRAYS if a not in g]
+            missing = [a for a in _frame_arrays(g.attrs) if a not in g]
         except Exception as e:  # an array's zarr.json is garbage
             raise file_error(path, f"unreadable array metadata ({type(e).__name__}: {e})") from None
         if missing:
@@ -176,7 +188,7 @@ class Dataset:
         """One-line errors for attributes and array shapes a reader would trip over."""
         try:
             a = self.attrs
-            shapes = {n: tuple(self._group[n].shape) for n in _FRAME_ARRAYS}
+            shapes = {n: tuple(self._group[n].shape) for n in self.arrays}
         except Exception as e:  # a garbage array zarr.json
             raise file_error(self.path, f"unreadable array metadata ({type(e).__name__}: {e})") from None
 
@@ -194,6 +206,7 @@ class Dataset:
         if not isinstance(a.get("joints"), list):
             raise file_error(self.path, "attribute 'joints' must list the joint names")
         want = {"ao": (a["n_vertices"],), "std_error": (a["n_vertices"],), "features": (a["feature_dim"],),
+                "sample_count": (a["n_vertices"],),
                 "rotations": (len(a["joints"]), 3, 3), "root_translation": (3,)}
         for name, shape in shapes.items():
             if shape[0] < a["n_frames"] or shape[1:] != want.get(name, ()):
@@ -216,6 +229,15 @@ class Dataset:
     @property
     def attrs(self) -> dict:
         return dict(self._group.attrs)
+
+    @property
+    def arrays(self) -> tuple[str, ...]:
+        """The per-frame arrays of this dataset (``sample_count`` only in an adaptive bake)."""
+        return _frame_arrays(self._group.attrs)
+
+    @property
+    def adaptive(self) -> bool:
+        return self._group.attrs.get("target_error") is not None
 
     @property
     def n_frames(self) -> int:
@@ -245,11 +267,11 @@ class Dataset:
                                         f"{a['character_hash']}, {a['n_vertices']} vertices), not "
                                         f"{character.name!r} (hash {character.content_hash}, "
                                         f"{character.n_vertices} vertices)")
-        diff = [f"{k}={a.get(k)!r} here, {settings[k]!r} asked" for k in SETTINGS
-                if a.get(k) != settings[k]]
+        diff = [f"{k}={a.get(k)!r} here, {settings.get(k)!r} asked" for k in SETTINGS
+                if a.get(k) != settings.get(k)]
         if diff:
             hint = " (bake into a new --out)"
-            if any(k == "feature_version" and a.get(k) != settings[k] for k in SETTINGS):
+            if a.get("feature_version") != settings.get("feature_version"):
                 hint = (" (run `aomitsuba dataset upgrade` on it to rewrite its features, or bake "
                         "into a new --out)")
             raise file_error(self.path, "dataset was baked with other settings: " + "; ".join(diff)
@@ -283,7 +305,7 @@ class Dataset:
         classes = list(a["classes"]) + sorted(set(map(str, labels)) - set(a["classes"]))
         # Arrays first, then the plan: arrays longer than the plan are harmless.
         n = a["n_frames"] + int(count)
-        for name in _FRAME_ARRAYS:
+        for name in self.arrays:
             arr = self._group[name]
             arr.resize((n, *arr.shape[1:]))
         self._group.attrs.update({"motions": entries + [entry], "classes": classes, "n_frames": n})
@@ -315,6 +337,15 @@ class Dataset:
             return False
         return [m.get("start"), m.get("stop")] == list(self.chunk_range(chunk))
 
+    def chunk_stats(self, chunk: int) -> dict:
+        """The stats a finished chunk's marker records (frames, rays, seconds; {} if none)."""
+        try:
+            with open(self._marker(chunk)) as f:
+                m = json.load(f)
+        except (FileNotFoundError, ValueError):
+            return {}
+        return {k: m[k] for k in ("frames", "rays", "seconds") if k in m}
+
     def pending_chunks(self) -> list[int]:
         return [c for c in range(self.n_chunks) if not self.chunk_done(c)]
 
@@ -331,14 +362,14 @@ class Dataset:
         """Write every per-frame array of ``chunk``, then its marker (last, atomically)."""
         self._need_writable()
         a, b = self.chunk_range(chunk)
-        missing = [k for k in _FRAME_ARRAYS if k not in arrays]
+        missing = [k for k in self.arrays if k not in arrays]
         if missing:
             raise AomitsubaError(f"chunk {chunk}: missing arrays {', '.join(missing)}")
         marker = self._marker(chunk)
         marker.unlink(missing_ok=True)  # rewriting a grown chunk: unfinished until the new marker
         digest = hashlib.sha256()
         sums = {}
-        for name in _FRAME_ARRAYS:
+        for name in self.arrays:
             arr = self._group[name]
             data = np.asarray(arrays[name]).astype(arr.dtype)
             if data.shape != (b - a, *arr.shape[1:]):
@@ -371,7 +402,7 @@ class Dataset:
                 bad[c] = ["marker"]
                 continue
             sums = m.get("arrays")
-            names = _FRAME_ARRAYS if isinstance(sums, dict) else ("ao", "std_error")
+            names = self.arrays if isinstance(sums, dict) else ("ao", "std_error")
             data = {}
             for n in names:
                 try:
@@ -412,6 +443,13 @@ class Dataset:
     @property
     def std_error(self) -> np.ndarray:
         return self._read("std_error").astype(np.float32)
+
+    @property
+    def sample_count(self) -> np.ndarray:
+        """[F,V] int32: the samples behind each stored AO value (all ``spp`` in a fixed bake)."""
+        if not self.adaptive:
+            return np.full((int(self.done_mask().sum()), self.attrs["n_vertices"]), self.attrs["spp"], np.int32)
+        return self._read("sample_count").astype(np.int32)
 
     @property
     def features(self) -> np.ndarray:
@@ -486,12 +524,22 @@ class Dataset:
         return {"path": str(self.path), "frames": int(mask.sum()), "planned_frames": self.n_frames,
                 "complete": bool(mask.all()), "vertices": a["n_vertices"],
                 "character": a["character"], "character_hash": a["character_hash"],
-                **{k: a[k] for k in SETTINGS}, "chunk_frames": a["chunk_frames"],
+                **{k: a.get(k) for k in SETTINGS}, "chunk_frames": a["chunk_frames"],
+                **({"samples": self._sample_summary(mask)} if self.adaptive else {}),
                 "chunks_done": int(sum(self.chunk_done(c) for c in range(self.n_chunks))),
                 "chunks": self.n_chunks, "feature_dim": a["feature_dim"],
                 "classes": {str(n): int(c) for n, c in zip(names, counts)},
                 "motions": [{k: e[k] for k in ("source", "frames", "count", "offset")} for e in a["motions"]],
                 "ao_dtype": a["ao_dtype"], "versions": a["versions"]}
+
+    def _sample_summary(self, mask) -> dict:
+        """Per-vertex sample counts of the finished frames of an adaptive bake."""
+        if not mask.any():
+            return {}
+        n = self._group["sample_count"][:self.n_frames][mask].astype(np.int64)
+        levels, counts = np.unique(n, return_counts=True)
+        return {"mean_spp": float(n.mean()), "min_spp": int(n.min()), "max_spp": int(n.max()),
+                "share_by_spp": {str(int(k)): round(float(c) / n.size, 4) for k, c in zip(levels, counts)}}
 
     def upgrade_features(self) -> bool:
         """Rewrite the stored features in the current ``feature_version`` (from the stored

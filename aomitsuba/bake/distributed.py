@@ -39,6 +39,7 @@ from distributed import WorkerPlugin
 
 from ..errors import AomitsubaError
 from . import ao as ao_mod
+from .adaptive import Adaptive
 from .bake import Progress, Summary, bake, bake_chunk, bake_settings, make_scene, plan
 from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
 from .lock import store_lock
@@ -96,8 +97,8 @@ def bake_chunk_task(path: str, chunk: int, character: str, motions: dict) -> dic
     attrs = ds.attrs
     if ds.chunk_done(chunk):
         start, stop = ds.chunk_range(chunk)
-        return {"chunk": chunk, "frames": stop - start,
-                "rays": (stop - start) * attrs["n_vertices"] * attrs["spp"], "seconds": 0.0,
+        return {"chunk": chunk, "frames": stop - start, "rays": ds.chunk_stats(chunk).get(
+                    "rays", (stop - start) * attrs["n_vertices"] * attrs["spp"]), "seconds": 0.0,
                 "resumed": True}
     ao_mod.resolve_variant(attrs["variant"])  # this process's own Mitsuba variant
     char, scene = _character_and_scene(character, attrs)
@@ -158,7 +159,7 @@ def _error_text(future) -> str:
     return f"task {future.status}"
 
 
-def distributed_bake(character, motions: Sequence, out, spp: int, seed: int = 0,
+def distributed_bake(character, motions: Sequence, out, spp: "int | Adaptive", seed: int = 0,
                      frames: str | None = None, sampler: str = ao_mod.DEFAULT_SAMPLER,
                      replicates: int = ao_mod.DEFAULT_REPLICATES, variant: str | None = None,
                      max_distance: float = math.inf, ground: bool = False,
@@ -223,14 +224,12 @@ def _bake_locked(character, motions, out, settings, frames, chunk_frames, client
 
 # -- benchmark -----------------------------------------------------------------------------
 
-_ARRAYS = ("ao", "std_error", "features", "rotations", "root_translation", "labels", "sequence",
-           "frame_index", "source")
-
-
 def identical(a, b) -> bool:
     """Two datasets hold exactly the same finished frames in every per-frame array."""
     da, db = Dataset.open(a), Dataset.open(b)
-    for name in _ARRAYS:
+    if da.arrays != db.arrays:
+        return False
+    for name in da.arrays:
         x, y = getattr(da, name), getattr(db, name)
         if x.shape != y.shape or not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
             return False

@@ -23,7 +23,11 @@ def bake_command(
         motion: List[str] = typer.Option(..., help=MOTION_HELP + "; repeat for more"),
         out: Path = typer.Option(..., help="dataset directory (zarr v3); rerun to resume, add "
                                            "--motion to extend"),
-        spp: int = typer.Option(..., help="AO samples per vertex (a multiple of --replicates)"),
+        spp: Optional[int] = typer.Option(None, help="AO samples per vertex (a multiple of --replicates)"),
+        target_error: Optional[float] = typer.Option(None, help="instead of --spp: adaptive sampling "
+                                                     "to this per-vertex standard error (bake.adaptive)"),
+        min_spp: int = typer.Option(64, help="with --target-error: the pilot's and the fewest samples"),
+        max_spp: int = typer.Option(8192, help="with --target-error: the most samples a vertex gets"),
         frames: Optional[str] = typer.Option(None, help="A:B:S frames of every motion (default all)"),
         seed: int = typer.Option(0, help="random seed"),
         sampler: str = typer.Option("sobol", help="sobol (Owen-scrambled) or independent"),
@@ -45,9 +49,11 @@ def bake_command(
     from rich.progress import (BarColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
 
+    from ..bake.adaptive import sampling
     from ..bake.bake import bake
     from ..character import load_character
     from ..scene import load_motion
+    samples = sampling(spp, target_error, min_spp, max_spp)
     char = load_character(character)
     motions = [load_motion(m, where=f"--motion {m}") for m in motion]
     console = Console(stderr=True)
@@ -66,7 +72,7 @@ def bake_command(
         bar.update(task, completed=p.frames_done, fps=p.frames_this_run / s,
                    rps=p.rays_this_run / s / 1e6)
 
-    args = (char, motions, out, spp, seed, frames, sampler, replicates, variant, max_distance,
+    args = (char, motions, out, samples, seed, frames, sampler, replicates, variant, max_distance,
             ground, chunk_frames)
     try:
         if workers is None and scheduler is None:
@@ -90,7 +96,9 @@ def bake_command(
     from ..bake.dataset import Dataset
     info = Dataset.open(out).info()
     typer.echo(f"{out}: {info['frames']}/{info['planned_frames']} frames, {info['vertices']} vertices, "
-               f"{info['spp']} spp ({info['sampler']}), character {info['character']} "
+               + (f"{info['spp']} spp" if info.get("target_error") is None else
+                  f"adaptive to {info['target_error']} (mean {info['samples'].get('mean_spp', 0):.0f} spp)")
+               + f" ({info['sampler']}), character {info['character']} "
                f"({info['character_hash']}), classes " +
                ", ".join(f"{k} {v}" for k, v in info["classes"].items()))
     failed = getattr(summary, "failed", {})
@@ -117,6 +125,12 @@ def dataset_info(ds: Path = typer.Argument(..., help="dataset directory"),
                 "sampler", "replicates", "seed", "variant", "epsilon", "max_distance", "ground",
                 "chunks_done", "chunks", "feature_dim", "ao_dtype"):
         typer.echo(f"{key:>15}: {info[key]}")
+    if info.get("target_error") is not None:
+        smp = info.get("samples") or {}
+        typer.echo(f"{'adaptive':>15}: target std error {info['target_error']}, {info['min_spp']}.."
+                   f"{info['max_spp']} spp per vertex" + (
+                       f"; mean {smp['mean_spp']:.0f} spp, by spp " + ", ".join(
+                           f"{k} {v:.1%}" for k, v in smp["share_by_spp"].items()) if smp else ""))
     typer.echo(f"{'classes':>15}: " + ", ".join(f"{k} {v}" for k, v in info["classes"].items()))
     for m in info["motions"]:
         typer.echo(f"{'motion':>15}: {m['source']} frames {m['frames']} ({m['count']} at {m['offset']})")
