@@ -7,6 +7,8 @@ same run (interleaved where both are timed repeatedly), because the machine may 
   (:func:`aomitsuba.bake.benchmark.bench_rays`);
 - GT noise against spp: mean abs error against a high-spp reference with its own seeds
   (:func:`aomitsuba.bake.benchmark.bench_noise`);
+- adaptive sampling against fixed spp on the same frames: rays at equal mean abs error
+  (:func:`aomitsuba.bake.benchmark.bench_adaptive`; the full study is ``scripts/bench_adaptive.py``);
 - fit time of ``ClusteredAO(5, 5)``: on the dataset given (e.g. the 4130-frame training bake),
   else on a small bake made here (frames spread over the synthetic library, low spp; the frame
   count is reported, nothing is replicated to look bigger);
@@ -55,6 +57,10 @@ class BenchPlan:
     noise_ref_spp: int = 16384
     noise_samplers: tuple = (GT_SAMPLER, "independent")
     noise_seeds: tuple = (0, 1)
+    adaptive_frames: int = 1       # frames of the adaptive-vs-fixed comparison
+    adaptive_spps: tuple = (512, 1024, 2048)
+    adaptive_targets: tuple = (0.0035,)  # scripts/bench_adaptive.py's headline target
+    adaptive_spp_range: tuple = (64, 8192)
     fit_frames: int = 516          # frames of the on-the-fly bake when no dataset is given
     fit_spp: int = 16
     eval_frames: int = 2048
@@ -67,7 +73,8 @@ class BenchPlan:
 
 FULL = BenchPlan()
 QUICK = BenchPlan(ray_frames=1, ray_repeats=1, gt_spp=64, noise_frames=1, noise_vertices=200,
-                  noise_spps=(16, 64, 256), noise_ref_spp=4096, noise_seeds=(0,), fit_frames=40, fit_spp=8,
+                  noise_spps=(16, 64, 256), noise_ref_spp=4096, noise_seeds=(0,),
+                  adaptive_spps=(32, 64, 128), adaptive_targets=(0.02,), adaptive_spp_range=(16, 256), fit_frames=40, fit_spp=8,
                   eval_frames=64, eval_repeats=2, dask_frames=8, dask_spp=16, dask_chunk_frames=2)
 
 
@@ -183,7 +190,7 @@ def run_bench(out, character: str = "makehuman", dataset=None, quick: bool = Fal
     """Measure everything (sizes: :data:`QUICK` or :data:`FULL`), write ``out/bench.json`` and
     ``out/bench.md`` atomically, return the report dict."""
     from .bake import ao
-    from .bake.benchmark import LIBRARY_FRAMES, bench_noise, bench_rays
+    from .bake.benchmark import LIBRARY_FRAMES, bench_adaptive, bench_noise, bench_rays, equivalent_fixed
     from .bake.distributed import distributed_throughput
     from .character import load_character
     from .export.aoz import aoz_bytes, write_atomic
@@ -240,6 +247,18 @@ def run_bench(out, character: str = "makehuman", dataset=None, quick: bool = Fal
     console.print(f"{GT_SAMPLER}: " + ", ".join(f"{k} spp {v:.5f}" for k, v in gt_mae[GT_SAMPLER].items()))
     done(tag)
 
+    tag = section("adaptive", "adaptive sampling against fixed spp")
+    adaptive = bench_adaptive(char, {"synthetic": (motion, spread(plan.adaptive_frames))}, plan.noise_vertices,
+                              plan.adaptive_spps, plan.adaptive_targets, plan.noise_ref_spp,
+                              *plan.adaptive_spp_range)["sets"]["synthetic"]
+    for row in adaptive["rows"]:
+        if row["kind"] == "adaptive":
+            row["fixed_rays_at_equal_mae"] = equivalent_fixed(adaptive["rows"], "mean_abs_error", row["mean_abs_error"])
+            eq = row["fixed_rays_at_equal_mae"]
+            console.print(f"adaptive E={row['target_error']}: {row['rays_per_frame'] / 1e6:.1f} M rays/frame; "
+                          "fixed for its mean abs error: " + ("out of range" if eq is None else f"{eq / 1e6:.1f} M"))
+    done(tag)
+
     tag = section("fit", "fit ClusteredAO(5, 5)")
     with tempfile.TemporaryDirectory(prefix="aomitsuba-bench-") as work:
         x, a, seq, data = fit_data(char, motion, dataset, plan, Path(work))
@@ -287,6 +306,7 @@ def run_bench(out, character: str = "makehuman", dataset=None, quick: bool = Fal
         "gt_mae_by_spp": gt_mae,
         "gt_noise": {k: noise[k] for k in ("frames", "vertices", "reference_spp", "reference_mean_std_error",
                                            "reference_rms_std_error", "seeds", "rows")},
+        "adaptive": adaptive,
         "fit_seconds": fit_s, "fit_cpu_seconds": fit_cpu,
         "fit": {"model": "ClusteredAO(n_clusters=5, n_dims=5)", "frames": data["frames"], "vertices": V,
                 "data": data["source"], "data_spp": data["spp"], "data_bake_seconds": data["bake_seconds"],
@@ -361,6 +381,17 @@ def markdown(r: dict) -> str:
     spps = sorted({int(s) for v in r["gt_mae_by_spp"].values() for s in v})
     for s in spps:
         L.append(f"| {s} | " + " | ".join(f"{v[str(s)]:.5f}" for v in r["gt_mae_by_spp"].values()) + " |")
+    ad = r["adaptive"]
+    L += ["", "## Adaptive sampling against fixed spp", "",
+          f"Frame(s) {ad['frames']}, whole mesh baked, errors on the noise vertices against the same reference; "
+          "rays count the adaptive pilot. Full study: `python scripts/bench_adaptive.py` "
+          "(reports/bench_adaptive.md).", "",
+          "| bake | rays/frame | s/frame | mean abs error | fixed rays for that error |", "|---|---:|---:|---:|---:|"]
+    for row in ad["rows"]:
+        name = f"fixed {row['spp']}" if row["kind"] == "fixed" else f"adaptive E={row['target_error']}"
+        eq = row.get("fixed_rays_at_equal_mae")
+        L.append(f"| {name} | {_m(row['rays_per_frame'])} | {row['seconds_per_frame']:.3f} | "
+                 f"{row['mean_abs_error']:.5f} | {'' if row['kind'] == 'fixed' else ('out of range' if eq is None else _m(eq))} |")
     L += ["", "## Details", "",
           f"- Rays: {len(ry['frames'])} frame(s) {ry['frames']} of the synthetic library, "
           f"{ry['rays_per_frame']:,} rays per frame, median of {ry['repeats_per_frame']} interleaved "

@@ -19,7 +19,6 @@ Protocol (fixed before any score was seen; written into the report):
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import time
 from pathlib import Path
@@ -43,13 +42,14 @@ def savings(rows: list) -> list[dict]:
             continue
         fx_mae = equivalent_fixed(rows, "mean_abs_error", r["mean_abs_error"])
         fx_p99 = equivalent_fixed(rows, "p99_abs_error", r["p99_abs_error"])
-        out.append({"target_error": r["target_error"], "mae_saving": fx_mae / r["rays_per_frame"],
-                    "p99_saving": fx_p99 / r["rays_per_frame"]})
+        out.append({"target_error": r["target_error"],
+                    "mae_saving": None if fx_mae is None else fx_mae / r["rays_per_frame"],
+                    "p99_saving": None if fx_p99 is None else fx_p99 / r["rays_per_frame"]})
     return out
 
 
 def fmt(x, f="{:.2f}"):
-    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f.format(x)
+    return "n/a" if x is None else f.format(x)
 
 
 def write_md(r: dict, path: Path) -> None:
@@ -79,8 +79,8 @@ def write_md(r: dict, path: Path) -> None:
         L += [f"| {x['target_error']} | {fmt(x['mae_saving'])}x | {fmt(x['p99_saving'])}x |"
               for x in r["savings"][name]]
         b = s["optimal_allocation_bound"]
-        L += ["", f"Bound: splitting the fixed 1024-spp bake's rays between vertices optimally (knowing each "
-              f"vertex's standard error) lowers the mean standard error from {b['mean_std_error_fixed_1024']:.5f} "
+        L += ["", f"Bound: splitting the fixed {r['bench']['bound_spp']}-spp bake's rays between vertices optimally "
+              f"(knowing each vertex's standard error) lowers the mean standard error from {b['mean_std_error_fixed']:.5f} "
               f"to {b['mean_std_error_optimal']:.5f}: equal error with {b['rays_for_equal_error']:.2f}x the "
               f"rays, a saving of at most {1 / b['rays_for_equal_error']:.2f}x before the pilot's cost.", ""]
         ad = next(x for x in s["rows"] if x["kind"] == "adaptive" and x["target_error"] == head)
@@ -132,7 +132,7 @@ def main(argv=None) -> int:
     bench = bench_adaptive(character, sets, args.vertices, FIXED, TARGETS, args.ref_spp)
     sav = {name: savings(s["rows"]) for name, s in bench["sets"].items()}
     dev = sav["synthetic-dev"]
-    best = max(dev, key=lambda x: (np.nan_to_num(x["mae_saving"], nan=-1.0), x["target_error"]))
+    best = max(dev, key=lambda x: (-1.0 if x["mae_saving"] is None else x["mae_saving"], x["target_error"]))
     head = best["target_error"]
     extra = []
     for lib, name, frames in (("synthetic (4130 frames)", "synthetic-test", LIBRARY_FRAMES),
@@ -146,9 +146,10 @@ def main(argv=None) -> int:
     for name in ("synthetic-test", "cmu-test"):
         x = next(v for v in sav[name] if v["target_error"] == head)
         b = bench["sets"][name]["optimal_allocation_bound"]["rays_for_equal_error"]
-        verdict.append(f"- {name}: adaptive E={head} takes {fmt(1 / x['mae_saving'])}x the rays of a fixed bake of "
+        inv = lambda v: None if v is None else 1 / v  # noqa: E731
+        verdict.append(f"- {name}: adaptive E={head} takes {fmt(inv(x['mae_saving']))}x the rays of a fixed bake of "
                        f"equal mean abs error (target: {GOALS['rays_saving_at_equal_mae']}x fewer) and "
-                       f"{fmt(1 / x['p99_saving'])}x the rays of one with equal p99 error; no per-vertex "
+                       f"{fmt(inv(x['p99_saving']))}x the rays of one with equal p99 error; no per-vertex "
                        f"allocation can do better than {b:.2f}x at equal mean error on these frames.")
     cmd = "python scripts/bench_adaptive.py" + ("" if args.character == "makehuman" else f" --character {args.character}")
     protocol = [

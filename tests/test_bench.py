@@ -48,11 +48,19 @@ def test_quick_bench_writes_all_figures(tmp_path):
         assert r["cuda"]["bake_rays_per_s"] > 0
     else:
         assert "skipped" in r["cuda"] and r["cuda"]["skipped"]
+    # adaptive against fixed on the same frames: rays counted per vertex (pilot included)
+    ad = r["adaptive"]
+    kinds = [row["kind"] for row in ad["rows"]]
+    assert kinds.count("fixed") == len(r["plan"]["adaptive_spps"]) and "adaptive" in kinds
+    for row in ad["rows"]:
+        assert row["rays_per_frame"] == pytest.approx(r["character"]["vertices"] * (
+            row["mean_spp"] + (r["plan"]["adaptive_spp_range"][0] if row["kind"] == "adaptive" else 0)))
+    assert ad["optimal_allocation_bound"]["rays_for_equal_error"] <= 1.0 + 1e-9
     m = r["machine"]
     assert m["cores"] >= 1 and len(m["load_before"]) == 3 and len(m["load_after"]) == 3 and m["mitsuba"]
     md = (out / "bench.md").read_text()
     assert f"`aomitsuba bench --out {out} --character procedural --quick`" in md
-    assert "Load average" in md and "shared" in md
+    assert "Load average" in md and "shared" in md and "Adaptive sampling against fixed spp" in md
 
 
 def test_missing_dataset_is_one_line_error(tmp_path, capsys):

@@ -228,8 +228,9 @@ def bench_adaptive(character, sets: dict, n_vertices: int, fixed_spps, targets, 
     spp and each adaptive target (rays counted, wall time; each configuration compiled on the
     set's first frame before anything is timed), and compared on ``n_vertices`` random vertices
     against a ``ref_spp`` reference with its own seed stream (seed 1000). Also, per set, the
-    bound no per-vertex allocation can beat: the mean standard error of the fixed 1024-spp bake
-    if its rays were split between vertices optimally (n_v ~ sigma_v^(1/(1+r)), sigma_v from the
+    bound no per-vertex allocation can beat: the mean standard error of the fixed bake at
+    ``bound_spp`` (1024 if among ``fixed_spps``, else their median) if its rays were split
+    between vertices optimally (n_v ~ sigma_v^(1/(1+r)), sigma_v from the
     fixed bake's own per-vertex standard error, r the sampler's rate), as rays for equal error.
     """
     import drjit as dr
@@ -245,6 +246,7 @@ def bench_adaptive(character, sets: dict, n_vertices: int, fixed_spps, targets, 
     avg = ad.ring_average(character.faces, V)
     configs = [("fixed", s) for s in fixed_spps] + [("adaptive", e) for e in targets]
     rate = ad.RATE[ao.DEFAULT_SAMPLER]
+    bound_spp = 1024 if 1024 in fixed_spps else sorted(fixed_spps)[len(fixed_spps) // 2]
 
     def run(kind, x, v, n, key):
         if kind == "fixed":
@@ -253,7 +255,7 @@ def bench_adaptive(character, sets: dict, n_vertices: int, fixed_spps, targets, 
         return ad.adaptive_vertex_ao(v, n, character.faces, ad.Adaptive(float(x), min_spp, max_spp),
                                      frame_key=key, epsilon=eps, scene=vs, average=avg)
 
-    out = {"vertices_compared": int(len(sel)), "reference_spp": ref_spp, "min_spp": min_spp,
+    out = {"vertices_compared": int(len(sel)), "reference_spp": ref_spp, "bound_spp": bound_spp, "min_spp": min_spp,
            "max_spp": max_spp, "rate": rate, "threads": int(dr.thread_count()), "sets": {}}
     for name, (motion, frames) in sets.items():
         verts, normals = skin(character, motion, frames=frames)
@@ -280,10 +282,10 @@ def bench_adaptive(character, sets: dict, n_vertices: int, fixed_spps, targets, 
                 r["spp"].append(spp)
                 if kind == "adaptive":
                     r["over"].append(float(np.mean(se > x)))
-                if (kind, x) == ("fixed", 1024):
-                    sig = np.maximum(se.astype(np.float64), 1e-6)   # per-vertex sigma at 1024 spp
+                if (kind, x) == ("fixed", bound_spp):
+                    sig = np.maximum(se.astype(np.float64), 1e-6)   # per-vertex sigma at bound_spp
                     w = sig ** (1 / (1 + rate))
-                    share = w / w.mean()                           # optimal n_v / 1024
+                    share = w / w.mean()                           # optimal n_v / bound_spp
                     bound.append((float(np.mean(sig * share ** -rate)), float(sig.mean())))
         rows = []
         for (kind, x), r in acc.items():
@@ -300,18 +302,18 @@ def bench_adaptive(character, sets: dict, n_vertices: int, fixed_spps, targets, 
         opt, uni = np.mean([b[0] for b in bound]), np.mean([b[1] for b in bound])
         out["sets"][name] = {"source": motion.source, "frames": [int(k) for k in frames], "rows": rows,
                              "optimal_allocation_bound": {
-                                 "mean_std_error_fixed_1024": float(uni), "mean_std_error_optimal": float(opt),
+                                 "mean_std_error_fixed": float(uni), "mean_std_error_optimal": float(opt),
                                  "rays_for_equal_error": float((opt / uni) ** (1 / rate))}}
     return out
 
 
-def equivalent_fixed(rows: list, metric: str, value: float) -> float:
+def equivalent_fixed(rows: list, metric: str, value: float) -> float | None:
     """Rays per frame a fixed-spp bake needs for ``metric`` = ``value``, interpolated log-log
-    between the fixed rows (NaN outside their range)."""
+    between the fixed rows (None outside their range)."""
     fx = sorted((r for r in rows if r["kind"] == "fixed"), key=lambda r: r["rays_per_frame"])
     x = np.log([r["rays_per_frame"] for r in fx])
     y = np.log([r[metric] for r in fx])
     v = math.log(value)
     if not (y.min() <= v <= y.max()):
-        return float("nan")
+        return None
     return float(np.exp(np.interp(v, y[::-1], x[::-1])))
