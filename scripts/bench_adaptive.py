@@ -83,6 +83,11 @@ def write_md(r: dict, path: Path) -> None:
               f"(knowing each vertex's standard error) lowers the mean standard error from {b['mean_std_error_fixed']:.5f} "
               f"to {b['mean_std_error_optimal']:.5f}: equal error with {b['rays_for_equal_error']:.2f}x the "
               f"rays, a saving of at most {1 / b['rays_for_equal_error']:.2f}x before the pilot's cost.", ""]
+        fx = next((x for x in s["rows"] if x["kind"] == "fixed" and x["spp"] == r["bench"]["bound_spp"]), None)
+        if fx is not None:
+            L += [f"Fixed {fx['spp']} spp by band of the reference AO (RMS error): " + ", ".join(
+                f"{b['band']} {b['rms_error']:.5f} ({b['vertices']} vertices)" for b in fx["bands"] if b["vertices"])
+                + ".", ""]
         ad = next(x for x in s["rows"] if x["kind"] == "adaptive" and x["target_error"] == head)
         L += [f"Bias (adaptive E={head}, estimate minus reference, by the reference's AO):", "",
               "| band | vertices | mean signed error | its std error | within 2 SE | RMS error | RMS reported SE |",
@@ -103,6 +108,12 @@ def write_md(r: dict, path: Path) -> None:
                  f"{lib['adaptive_minutes']:.1f} min |")
     L += ["", "## Verdict", "", *r["verdict"], ""]
     write_text(path, "\n".join(L))
+
+
+def rerender(json_path: Path) -> None:
+    """Rewrite the .md beside a report's .json from it (no measurement)."""
+    import json
+    write_md(json.loads(json_path.read_text()), json_path.with_suffix(".md"))
 
 
 def main(argv=None) -> int:
