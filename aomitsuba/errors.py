@@ -7,6 +7,12 @@ class AomitsubaError(Exception):
     """A problem with the user's input or environment. The message names the file and the problem."""
 
 
+class ParameterError(AomitsubaError, ValueError):
+    """An estimator or setting given an impossible value: a ``ValueError`` (what scikit-learn
+    raises for bad parameters, so ``GridSearchCV`` and friends treat it as one) that the CLI
+    still prints as one line."""
+
+
 def file_error(path, problem: str, line: int | None = None) -> AomitsubaError:
     """Build an error that names the file (and line, where known): ``path:line: problem``."""
     where = f"{path}:{line}" if line is not None else f"{path}"

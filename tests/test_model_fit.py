@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from aomitsuba.errors import AomitsubaError
-from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, StaticAO, blend_weights
+from aomitsuba.errors import AomitsubaError, ParameterError
+from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, RegionalAO, StaticAO, blend_weights
 
 from model_data import piecewise_linear, smooth
 
@@ -235,3 +235,16 @@ def test_nearest_cluster_of_a_fitted_model_is_the_unblended_refit():
     ref = NearestClusterAO(n_clusters=3, n_dims=2).fit(x, ao, groups=seq)
     assert np.allclose(near.predict(x), ref.predict(x), atol=1e-6)
     assert not np.allclose(near.predict(x), m.predict(x), atol=1e-4)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: ClusteredAO(n_clusters=0), lambda: ClusteredAO(ridge="often"),
+    lambda: NearestClusterAO(n_blend=2), lambda: RegionalAO(regions=[0, 1])])
+def test_bad_parameters_are_value_errors(make):
+    """scikit-learn raises ValueError for impossible parameters; so do these (and the CLI,
+    catching AomitsubaError, still prints them as one line)."""
+    x = np.random.default_rng(0).normal(size=(12, 4)).astype(np.float32)
+    a = np.random.default_rng(1).uniform(size=(12, 5)).astype(np.float32)
+    with pytest.raises(ValueError) as e:
+        make().fit(x, a)
+    assert isinstance(e.value, ParameterError) and isinstance(e.value, AomitsubaError)

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import AomitsubaError
+from ..errors import AomitsubaError, ParameterError
 from . import ao as ao_mod
 
 RATE = {"sobol": 0.7, "independent": 0.5}  # standard error ~ spp ** -RATE (see module docstring)
@@ -55,21 +55,21 @@ class Adaptive:
         """Raise AomitsubaError for impossible settings; returns self."""
         e = self.target_error
         if not (isinstance(e, (int, float)) and math.isfinite(e) and 0 < e < 0.5):
-            raise AomitsubaError(f"target_error must be a number in (0, 0.5), got {e!r}")
+            raise ParameterError(f"target_error must be a number in (0, 0.5), got {e!r}")
         for name in ("min_spp", "max_spp"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
-                raise AomitsubaError(f"{name} must be a positive integer, got {v!r}")
+                raise ParameterError(f"{name} must be a positive integer, got {v!r}")
         n = self.min_spp // replicates
         if self.min_spp % replicates or n & (n - 1):
-            raise AomitsubaError(f"min_spp must be {replicates} (the replicates) times a power of two, "
+            raise ParameterError(f"min_spp must be {replicates} (the replicates) times a power of two, "
                                  f"got {self.min_spp}")
         ratio = self.max_spp // self.min_spp
         if self.max_spp % self.min_spp or ratio & (ratio - 1):
-            raise AomitsubaError(f"max_spp must be min_spp ({self.min_spp}) times a power of two, "
+            raise ParameterError(f"max_spp must be min_spp ({self.min_spp}) times a power of two, "
                                  f"got {self.max_spp}")
         if self.max_spp > MAX_SAMPLE_COUNT:
-            raise AomitsubaError(f"max_spp must be at most {MAX_SAMPLE_COUNT}, got {self.max_spp}")
+            raise ParameterError(f"max_spp must be at most {MAX_SAMPLE_COUNT}, got {self.max_spp}")
         return self
 
     @property

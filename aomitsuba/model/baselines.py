@@ -12,7 +12,7 @@
 
 from __future__ import annotations
 
-from ..errors import AomitsubaError
+from ..errors import ParameterError
 from .clustered import ClusteredAO
 
 
@@ -73,5 +73,5 @@ class NearestClusterAO(ClusteredAO):
 
     def _check_params(self, n_frames: int) -> None:
         if self.n_blend != 1:
-            raise AomitsubaError(f"NearestClusterAO blends nothing: n_blend must be 1, got {self.n_blend!r}")
+            raise ParameterError(f"NearestClusterAO blends nothing: n_blend must be 1, got {self.n_blend!r}")
         super()._check_params(n_frames)

@@ -10,18 +10,15 @@ Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
    below ``1e-6``, a joint that never moves, gets scale 1). Why centring: the features are
    6D rotation-matrix entries, all in one unit, so their raw spread already says how much a
    joint moves; z-scoring blows a joint that barely moves (std 2e-4) up to the weight of the
-   knee, and k-means and PCA then spend clusters and dims on it. Measured on MakeHuman
-   (train ``data/mh_train128.zarr``, 4130 frames at 128 spp; test ``data/mh_test4096.zarr``,
-   295 held-out frames at 4096 spp): mean abs error (5,5) 0.0183 -> 0.0138 and (10,10)
-   0.0100 -> 0.0092, "std" -> "none".
+   knee, and k-means and PCA then spend clusters and dims on it (the measurement behind the
+   default: ``docs/model_defaults.md``).
    ``feature_scaling="relevance"``: a metric in which distance is change of AO. A ridge
    regression of the centred AO (non-static vertices) on the centred x with all P features
    (lambda as in step 4) gives ``B`` [P,V]; feature i's relevance ``r_i = |B[i,:]|`` (how
    much AO moves per unit of it), and ``feature_scale_[i] = max_j r_j / max(r_i, 1e-3 max_j
    r_j)``, so z weighs each feature by its relevance (the most relevant has scale 1) and
-   k-means and PCA spend clusters and dims on what moves AO. Small on its own (MakeHuman
-   (5,5), cross-validated error on the training set, see
-   :mod:`aomitsuba.model.regional`: 0.0183 -> 0.0176); it is what lets each region of a
+   k-means and PCA spend clusters and dims on what moves AO. Small on its own
+   (``docs/model_defaults.md``); it is what lets each region of a
    :class:`~aomitsuba.model.regional.RegionalAO` cluster its own poses.
 2. k-means (scikit-learn, ``n_init`` seeded starts, ``sample_weight`` honoured) in z-space
    gives ``centers_`` [K,P]. ``cluster_scale_[k] = blend_width * rms_k`` where ``rms_k`` is the
@@ -45,10 +42,9 @@ Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
    Yhat V_d``, and a small lambda's huge, meaningless B along directions the poses barely
    span cannot pull W there), and the components are an orthonormal basis of W's column
    space (QR). Step 4 then refits the
-   per-vertex model on these y, so the state and its use are exactly as with PCA.
-   Measured on the MakeHuman sets of step 1 (``feature_scaling="none"``): (5,5) 0.0138 PCA
-   -> 0.0115 RRR, (10,10) 0.0092 -> 0.0085, for about twice the fit time (the extra ridge
-   fit with all P features); ``scripts/table1.py`` reports both over the whole grid.
+   per-vertex model on these y, so the state and its use are exactly as with PCA. It costs
+   about twice the fit time (the extra ridge fit with all P features); measured:
+   ``docs/model_defaults.md``, and ``scripts/table1.py`` reports both over the whole grid.
 4. Per cluster, one ridge regression of all V vertices' AO on ``[1, y_k]``
    (:func:`aomitsuba.model.ridge.ridge_fit`: one SVD, V right-hand sides, one lambda per
    cluster shared by its vertices); ``coef_[k,v] = (bias, slopes)`` [K,V,D+1], ``ridge_``
@@ -110,7 +106,7 @@ from sklearn.cluster import KMeans
 from sklearn.decomposition import PCA
 from sklearn.exceptions import ConvergenceWarning
 
-from ..errors import AomitsubaError
+from ..errors import AomitsubaError, ParameterError
 from .ridge import n_groups, ridge_fit
 
 FEATURE_STD_TOL = 1e-6   # below: a constant feature, scale 1
@@ -124,26 +120,55 @@ REDUCTIONS = ("pca", "rrr")
 class ClusteredAO(BaseEstimator):
     """k-means pose clusters, per-cluster PCA and per-vertex linear AO, MLS-blended.
 
-    Args:
-        n_clusters: K, number of pose clusters (<= training frames).
-        n_dims: D, PCA dims per cluster (>= 0, or None for all P; capped per cluster by its
-            size - 1 and rank).
-        n_blend: m, clusters blended per pose (1 = nearest cluster only).
-        blend_width: width of the blending band in cluster radii (see the module docstring).
-        ridge: "auto" (group CV when ``fit`` gets ``groups``, else GCV), "group-cv", "gcv",
-            or a fixed lambda >= 0 (see :mod:`aomitsuba.model.ridge`).
-        y_margin: the clamp range of each cluster's reduced coordinates is its training
-            range widened by this fraction of its width on each side (>= 0; None: no
-            clamp, unbounded ranges).
-        static_tol: vertices whose AO std over training frames is below this are constant.
-        random_state: seed of k-means.
-        n_init: k-means restarts.
-        feature_scaling: "none" (centre the features only; default), "std" (z-score them)
-            or "relevance" (weigh them by how much they move AO); module docstring, step 1.
-        reduction: per-cluster reduction to D dims: "pca" (the paper's; default) or "rrr"
-            (reduced-rank regression: the D pose directions that best predict AO; step 3).
+    Parameters
+    ----------
+    n_clusters : int, default 5
+        K, number of pose clusters (<= training frames).
+    n_dims : int or None, default 5
+        D, reduced dims per cluster (>= 0; None: all P; capped per cluster by its size - 1
+        and rank).
+    n_blend : int, default 3
+        m, clusters blended per pose (1 = nearest cluster only).
+    blend_width : float, default 0.5
+        width of the blending band in cluster radii (module docstring).
+    ridge : {"auto", "group-cv", "gcv"} or float >= 0, default "auto"
+        "auto": group CV when ``fit`` gets ``groups``, else GCV; a number fixes lambda
+        (:mod:`aomitsuba.model.ridge`).
+    static_tol : float, default 1e-3
+        vertices whose AO std over the training frames is below this are constant.
+    random_state : int, default 0
+        seed of k-means.
+    n_init : int, default 4
+        k-means restarts.
+    y_margin : float >= 0 or None, default 0.1
+        each cluster's reduced coordinates are clamped to their training range widened by
+        this fraction of its width on each side (None: no clamp).
+    feature_scaling : {"none", "std", "relevance"}, default "none"
+        centre the features only, z-score them, or weigh them by how much they move AO
+        (module docstring, step 1).
+    reduction : {"pca", "rrr"}, default "pca"
+        per-cluster reduction to D dims: PCA (the paper's) or reduced-rank regression
+        (module docstring, step 3).
 
-    Fitted state: see the module docstring and ARCHITECTURE.md ("Fitted state").
+    Attributes
+    ----------
+    feature_mean_, feature_scale_ : ndarray [P] float32
+        the feature standardization.
+    centers_ : ndarray [K,P] float32
+        cluster centres in standardized feature space; ``cluster_scale_`` [K] their radii.
+    pca_mean_ : ndarray [K,P] float32; pca_components_ : ndarray [K,D,P] float32
+        each cluster's reduction (rows past ``n_dims_[k]`` are zero); ``n_dims_`` [K] int32.
+    coef_ : ndarray [K,V,D+1] float32
+        per cluster and vertex: constant, then one coefficient per reduced dim.
+    static_mask_ : ndarray [V] bool
+        pose-independent vertices (their AO is ``coef_[0, v, 0]``).
+    y_lo_, y_hi_ : ndarray [K,D] float32
+        clamp range of each cluster's reduced coordinates.
+    ridge_ : ndarray [K] float64
+        the chosen lambdas (diagnostic).
+
+    The file layout of this state is :mod:`aomitsuba.model.io`'s; the blend is
+    :func:`blend_weights` (the one statement of the formula).
     """
 
     def __init__(self, n_clusters: int = 5, n_dims: int = 5, n_blend: int = 3,
@@ -190,29 +215,29 @@ class ClusteredAO(BaseEstimator):
     def _check_params(self, n_frames: int) -> None:
         k, d = self.n_clusters, self.n_dims
         if not isinstance(k, (int, np.integer)) or k < 1:
-            raise AomitsubaError(f"n_clusters must be a positive integer, got {k!r}")
+            raise ParameterError(f"n_clusters must be a positive integer, got {k!r}")
         if k > n_frames:
-            raise AomitsubaError(f"n_clusters={k} exceeds the {n_frames} training frames")
+            raise ParameterError(f"n_clusters={k} exceeds the {n_frames} training frames")
         if d is not None and (not isinstance(d, (int, np.integer)) or d < 0):
-            raise AomitsubaError(f"n_dims must be an integer >= 0, got {d!r}")
+            raise ParameterError(f"n_dims must be an integer >= 0, got {d!r}")
         if not isinstance(self.n_blend, (int, np.integer)) or self.n_blend < 1:
-            raise AomitsubaError(f"n_blend must be a positive integer, got {self.n_blend!r}")
+            raise ParameterError(f"n_blend must be a positive integer, got {self.n_blend!r}")
         if not self.blend_width > 0:
-            raise AomitsubaError(f"blend_width must be > 0, got {self.blend_width!r}")
+            raise ParameterError(f"blend_width must be > 0, got {self.blend_width!r}")
         if self.ridge not in RIDGE_MODES and not (isinstance(self.ridge, (int, float))
                                                   and not isinstance(self.ridge, bool) and self.ridge >= 0):
-            raise AomitsubaError(f"ridge must be one of {', '.join(RIDGE_MODES)} or a number >= 0, "
+            raise ParameterError(f"ridge must be one of {', '.join(RIDGE_MODES)} or a number >= 0, "
                                  f"got {self.ridge!r}")
         if self.y_margin is not None and not (isinstance(self.y_margin, (int, float))
                                               and np.isfinite(self.y_margin) and self.y_margin >= 0):
-            raise AomitsubaError(f"y_margin must be a finite number >= 0 or None, got {self.y_margin!r}")
+            raise ParameterError(f"y_margin must be a finite number >= 0 or None, got {self.y_margin!r}")
         if self.feature_scaling not in FEATURE_SCALINGS:
-            raise AomitsubaError(f"feature_scaling must be one of {', '.join(FEATURE_SCALINGS)}, "
+            raise ParameterError(f"feature_scaling must be one of {', '.join(FEATURE_SCALINGS)}, "
                                  f"got {self.feature_scaling!r}")
         if self.reduction not in REDUCTIONS:
-            raise AomitsubaError(f"reduction must be one of {', '.join(REDUCTIONS)}, got {self.reduction!r}")
+            raise ParameterError(f"reduction must be one of {', '.join(REDUCTIONS)}, got {self.reduction!r}")
         if not self.n_init >= 1:
-            raise AomitsubaError(f"n_init must be >= 1, got {self.n_init!r}")
+            raise ParameterError(f"n_init must be >= 1, got {self.n_init!r}")
 
     def _fit_standardizer(self, x: np.ndarray, a: np.ndarray, w: np.ndarray, mode, groups) -> None:
         mean, std = x.mean(axis=0), x.std(axis=0)

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from ..errors import AomitsubaError
+from ..errors import AomitsubaError, ParameterError
 from .spheres import N_COEF, ProxyRig, _kernel, design, group_occlusion
 
 RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3)
@@ -37,8 +37,20 @@ FRAMES_PER_PASS = 64
 class ProxyAO(BaseEstimator):
     """AO from proxy-sphere occlusion (see the module docstring).
 
-    Parameters: ``rig`` (a :class:`ProxyRig`, e.g. ``ProxyRig.of(character)``), ``ridge``
-    ("auto" or a lambda). Fitted: ``coef_`` [V,9] f32, ``ridge_`` [V] f32 (chosen lambdas).
+    Parameters
+    ----------
+    rig : ProxyRig
+        the character's rest skin and spheres, e.g. ``ProxyRig.of(character)``.
+    ridge : "auto" or float >= 0, default "auto"
+        "auto": lambda per vertex from :data:`RIDGE_GRID` by group CV (or the grid's second
+        value without ``groups``); a number fixes it.
+
+    Attributes
+    ----------
+    coef_ : ndarray [V,9] float32
+        per vertex: constant, the 7 group sums', the squared total's coefficients.
+    ridge_ : ndarray [V] float32
+        the chosen lambdas.
     """
 
     input_kind = "skin"
@@ -54,7 +66,7 @@ class ProxyAO(BaseEstimator):
     def fit(self, inputs, ao, sample_weight=None, groups=None) -> "ProxyAO":
         """Fit on skin inputs [F,12J] and AO [F,V]; ``groups`` [F] sequence ids for the CV."""
         if self.rig is None:
-            raise AomitsubaError("ProxyAO needs a rig (ProxyRig.of(character))")
+            raise ParameterError("ProxyAO needs a rig (ProxyRig.of(character))")
         x = np.asarray(inputs, np.float32)
         a = np.asarray(ao, np.float32)
         f = len(a)
@@ -97,11 +109,11 @@ class ProxyAO(BaseEstimator):
     def _lambdas(self) -> tuple:
         if isinstance(self.ridge, str):
             if self.ridge != "auto":
-                raise AomitsubaError(f"ProxyAO: ridge must be 'auto' or a number, got {self.ridge!r}")
+                raise ParameterError(f"ProxyAO: ridge must be 'auto' or a number, got {self.ridge!r}")
             return RIDGE_GRID
         lam = float(self.ridge)
         if not (np.isfinite(lam) and lam >= 0):
-            raise AomitsubaError(f"ProxyAO: ridge must be >= 0, got {self.ridge!r}")
+            raise ParameterError(f"ProxyAO: ridge must be >= 0, got {self.ridge!r}")
         return (lam,)
 
     def predict(self, inputs, backend: str = "drjit") -> np.ndarray:

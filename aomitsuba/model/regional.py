@@ -5,21 +5,10 @@ vertex region (``regions`` [V], e.g. :func:`aomitsuba.model.regions.body_regions
 region's vertices only, with the same parameters. By default ``reduction="rrr"`` and
 ``feature_scaling="relevance"``, so each region's d pose directions are the ones that
 predict *its* AO and its k-means clusters split the poses where *its* AO changes. Why: AO
-is far from linear in the pose -- least squares (ridge 0) fitted to the 295 frames of the
-4096-spp test set itself still leaves, in-sample, (5,5) mean abs error 0.0114 (ClusteredAO,
-PCA) or 0.0093 (RRR) -- and one model for the whole body spends its K clusters and d
-shared directions on the regions with the most AO variance (the hands hold half the
-held-out error); per region the same budget goes where that region needs it (the same
-in-sample fit: 0.0062).
-
-Measured on MakeHuman (train ``data/mh_train128.zarr``, 4130 frames at 128 spp, 45
-sequences; 3 sequence-group folds stratified by class, as
-:func:`aomitsuba.model.select.cv_folds`; errors are mean abs error against the noisy 128-spp
-held-out folds, whose own noise adds about 0.01), (5,5), the 14 regions of
-:data:`~aomitsuba.model.regions.BODY_REGIONS`: ClusteredAO PCA 0.0183, RRR 0.0168;
-RegionalAO with centred features (``feature_scaling="none"``: every region gets the same
-clusters, only its dims differ) 0.0152, with "relevance" (its own clusters) 0.0146, with 5
-coarse regions (trunk, two arms, two legs) 0.0151. These chose the defaults;
+is far from linear in the pose, and one model for the whole body spends its K clusters and
+d shared directions on the regions with the most AO variance (the hands hold half the
+held-out error); per region the same budget goes where that region needs it. The
+cross-validated measurements that chose these defaults: ``docs/model_defaults.md``;
 ``scripts/table1.py`` reports the held-out test set.
 
 Fitted state: ``region_`` [V] int32 (the vertex's region r in 0..R-1: ``regions``
@@ -42,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import AomitsubaError
+from ..errors import ParameterError
 from .clustered import ClusteredAO, _check_fit_input, _check_groups
 from .io import _STATE
 
@@ -57,12 +46,23 @@ REGIONAL_STATE = {"region_": np.int32, "coef_": np.float32, "static_mask_": np.b
 class RegionalAO(ClusteredAO):
     """One ClusteredAO per vertex region (see the module docstring).
 
-    Args:
-        regions: [V] region label per vertex (any integers; None: one region, which is
-            ClusteredAO with the same parameters exactly).
-        reduction, feature_scaling: as ClusteredAO, but by default "rrr" and "relevance"
-            (see the module docstring).
-        Others: as :class:`~aomitsuba.model.clustered.ClusteredAO`.
+    Parameters
+    ----------
+    regions : array-like [V] of int or None, default None
+        region label per vertex (any integers; None: one region, which is ClusteredAO with
+        the same parameters exactly).
+    reduction, feature_scaling : as ClusteredAO, but by default "rrr" and "relevance".
+    others : as :class:`~aomitsuba.model.clustered.ClusteredAO`.
+
+    Attributes
+    ----------
+    region_ : ndarray [V] int32
+        the vertex's region r in 0..R-1 (the labels of ``regions`` in sorted order).
+    region_X : ndarray [R, ...]
+        for every other array X of ClusteredAO's fitted state (``feature_mean_``,
+        ``centers_``, ``pca_components_``, ...), the R regions' arrays on a leading axis.
+    coef_ : ndarray [K,V,D+1] float32; static_mask_ : ndarray [V] bool
+        every vertex's coefficients and flag as its region's model has them.
     """
 
     def __init__(self, regions=None, n_clusters: int = 5, n_dims: int = 5, n_blend: int = 3,
@@ -103,7 +103,7 @@ class RegionalAO(ClusteredAO):
             return np.zeros(n_vertices, np.int32)
         r = np.asarray(self.regions)
         if r.shape != (n_vertices,) or not np.issubdtype(r.dtype, np.integer):
-            raise AomitsubaError(f"regions must be [V={n_vertices}] integers (one region per "
+            raise ParameterError(f"regions must be [V={n_vertices}] integers (one region per "
                                  f"vertex), got {r.shape} {r.dtype}")
         return np.unique(r, return_inverse=True)[1].astype(np.int32).reshape(-1)
 
