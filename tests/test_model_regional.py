@@ -146,3 +146,20 @@ def test_blending_is_continuous_in_every_region():
         p = start + np.linspace(0, 1, n)[:, None] * (end - start)
         jumps.append(np.abs(np.diff(model.predict(p), axis=0)).max())
     assert jumps[2] < 2e-3 and jumps[1] / jumps[2] > 5 and jumps[0] / jumps[1] > 5, jumps
+
+
+def test_regions_are_a_method_of_every_estimator():
+    """One polymorphic n_regions / region_models: a RegionalAO's regions, [self] otherwise."""
+    import numpy as np
+
+    from aomitsuba.model import ClusteredAO, RegionalAO
+    from aomitsuba.model.baselines import StaticAO
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(40, 6)).astype(np.float32)
+    a = rng.uniform(size=(40, 9)).astype(np.float32)
+    regional = RegionalAO(regions=np.arange(9) % 3, n_clusters=2, n_dims=2).fit(x, a)
+    assert regional.per_region_state and regional.n_regions == 3
+    parts = regional.region_models()
+    assert [m.coef_.shape[1] for m in parts] == [3, 3, 3]
+    for m in (ClusteredAO(n_clusters=2, n_dims=2).fit(x, a), StaticAO().fit(x, a)):
+        assert not m.per_region_state and m.n_regions == 1 and m.region_models() == [m]

@@ -63,7 +63,7 @@ def _encode(model, fmt: str, quant: str, scheme: str, character) -> dict[str, by
     if fmt == "gltf":
         return {".glb": gltf.glb_bytes(model, character, quant, scheme)}
     q = qz.quantize(model.coef_, model.static_mask_, quant, scheme, region=st.model_state(model)["region_"])
-    src = glsl.shader_source(q, glsl.n_active(model), st.n_regions(model))
+    src = glsl.shader_source(q, glsl.n_active(model), model.n_regions)
     return {".glsl": src.encode(), ".aoz": aoz.aoz_bytes(model, quant, scheme)}
 
 

@@ -95,7 +95,7 @@ def shader_buffers(q: qz.QuantizedCoef, region: np.ndarray | None = None) -> dic
 def region_buffer(model) -> np.ndarray | None:
     """The ``region`` argument of :func:`shader_buffers` for ``model``: its [V] region
     index when it has several regions, else None."""
-    return np.asarray(model.region_) if st.n_regions(model) > 1 else None
+    return np.asarray(model.region_) if model.n_regions > 1 else None
 
 
 def frame_uniforms(model, features) -> dict[str, np.ndarray]:
@@ -195,7 +195,7 @@ def shader_agreement(model, q: qz.QuantizedCoef, features) -> dict:
     """
     V = np.shape(model.coef_)[1]
     uniforms = frame_uniforms(model, features)
-    src = shader_source(q, n_active(model), st.n_regions(model))
+    src = shader_source(q, n_active(model), model.n_regions)
     gpu = run_shader(src, shader_buffers(q, region_buffer(model)), uniforms, V)
     f32 = model.predict(features)
     py = qz.quantized_model(model, q).predict(features)

@@ -24,7 +24,6 @@ import json
 import numpy as np
 
 from ..errors import AomitsubaError
-from ..model.regional import n_regions, region_models  # noqa: F401  (part of this module's API)
 from ..plain import json_safe
 
 #: name -> (dtype, shape in terms of R regions, K clusters, V vertices, D dims, P features)
@@ -51,16 +50,9 @@ CLUSTER_ARRAYS = tuple(n for n in FITTED if n not in ("coef_", "static_mask_", "
 MAX_REGIONS = 256
 
 
-def is_regional(model_or_class) -> bool:
-    """Whether the estimator (class or instance) keeps one ClusteredAO per region."""
-    from ..model.regional import RegionalAO
-    cls = model_or_class if isinstance(model_or_class, type) else type(model_or_class)
-    return issubclass(cls, RegionalAO)
-
-
 def model_state(model) -> dict[str, np.ndarray]:
     """The fitted arrays of the module docstring, in their contract dtypes."""
-    regional = is_regional(model)
+    regional = model.per_region_state
     src = {n: ("region_" + n if regional else n) for n in CLUSTER_ARRAYS}
     src.update(coef_="coef_", static_mask_="static_mask_")
     if regional:
@@ -138,13 +130,13 @@ def blend_weights(model, features):
     """The per-frame blending of every region: ``(idx [F,R,m], w [F,R,m], y [F,R,m,D])``
     (region r's is its model's :func:`aomitsuba.model.blend_weights`)."""
     from ..model import blend_weights as bw
-    parts = [bw(m, features) for m in region_models(model)]
+    parts = [bw(m, features) for m in model.region_models()]
     return tuple(np.stack(p, axis=1) for p in zip(*parts))
 
 
 def _assign(model, arrays: dict[str, np.ndarray], where="model"):
     """Set state arrays (names and shapes of :data:`FITTED`) on ``model``, in its own form."""
-    regional = is_regional(model)
+    regional = model.per_region_state
     for n, a in arrays.items():
         if n == "region_":
             if regional:

@@ -187,6 +187,18 @@ class ClusteredAO(BaseEstimator):
         self.feature_scaling = feature_scaling
         self.reduction = reduction
 
+    #: whether the fitted state holds one ClusteredAO per vertex region (``region_X`` arrays)
+    per_region_state = False
+
+    @property
+    def n_regions(self) -> int:
+        """R, the fitted model's vertex regions (1: one model for every vertex)."""
+        return 1
+
+    def region_models(self) -> list:
+        """The model of each region r, a ClusteredAO over its vertices: here ``[self]``."""
+        return [self]
+
     # -- fitting -----------------------------------------------------------------------------
 
     def fit(self, features, ao, sample_weight=None, groups=None) -> "ClusteredAO":

@@ -224,7 +224,7 @@ def model_bytes(model) -> int:
     if hasattr(model, "rig"):
         from .proxy import proxy_bytes
         return proxy_bytes(model)
-    if hasattr(model, "region_"):
+    if model.per_region_state:
         from .regional import regional_bytes
         return regional_bytes(model)
     k, v, d1 = model.coef_.shape

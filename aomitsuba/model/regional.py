@@ -107,9 +107,20 @@ class RegionalAO(ClusteredAO):
                                  f"vertex), got {r.shape} {r.dtype}")
         return np.unique(r, return_inverse=True)[1].astype(np.int32).reshape(-1)
 
+    per_region_state = True
+
     @property
     def n_features_in_(self) -> int:
         return int(np.shape(self.region_feature_mean_)[1])
+
+    @property
+    def n_regions(self) -> int:
+        """R, the fitted model's vertex regions."""
+        return len(self.region_centers_)
+
+    def region_models(self) -> list:
+        """Every region's :meth:`region_model`, r = 0..R-1."""
+        return [self.region_model(r) for r in range(self.n_regions)]
 
     def region_model(self, r: int) -> ClusteredAO:
         """Region r as a fitted ClusteredAO over its vertices ``np.flatnonzero(region_ == r)``."""
@@ -127,8 +138,8 @@ class RegionalAO(ClusteredAO):
         run = predict_numpy if backend == "numpy" else predict_drjit
         x = np.asarray(features)
         out = np.empty((len(x), self.coef_.shape[1]), np.float32)
-        for r in range(len(self.region_centers_)):
-            out[:, self.region_ == r] = run(self.region_model(r), x)
+        for r, m in enumerate(self.region_models()):
+            out[:, self.region_ == r] = run(m, x)
         return out
 
 
@@ -137,18 +148,5 @@ def regional_bytes(model: RegionalAO) -> int:
     standardizer, centres, scales, bases, clamp ranges, coefficients, static values and mask)
     plus the region index (int32) per vertex."""
     from .io import model_bytes
-    return sum(model_bytes(model.region_model(r)) for r in range(len(model.region_centers_))) \
+    return sum(model_bytes(m) for m in model.region_models()) \
         + 4 * model.coef_.shape[1]
-
-
-def n_regions(model) -> int:
-    """R: the fitted model's regions (1 for a ClusteredAO or baseline)."""
-    return len(model.region_centers_) if isinstance(model, RegionalAO) else 1
-
-
-def region_models(model) -> list:
-    """The model of each region r (ClusteredAO over the vertices with ``region_ == r``);
-    ``[model]`` for a one-region estimator."""
-    if isinstance(model, RegionalAO):
-        return [model.region_model(r) for r in range(n_regions(model))]
-    return [model]

@@ -92,9 +92,7 @@ def nearest_cluster(model, features: np.ndarray) -> tuple[np.ndarray, np.ndarray
     the regions' nearest clusters (it changes when any region's does) and the distance is
     the mean over regions of each region's d_(1)."""
     from ..model.clustered import cluster_distances, standardize
-    from ..model.regional import region_models
-
-    models = region_models(model)
+    models = model.region_models()
     if len(models) > 1:
         parts = [nearest_cluster(m, features) for m in models]
         ids = np.stack([k for k, _ in parts], axis=1)
