@@ -28,7 +28,7 @@ import numpy as np
 
 from aomitsuba.export import glsl
 from aomitsuba.export import quantize as qz
-from aomitsuba.export import state as st
+from aomitsuba.model import state as st
 from aomitsuba.export.aoz import load_aoz, read_aoz, save_aoz
 from aomitsuba.model import ClusteredAO, RegionalAO
 from aomitsuba.model.data import load_training_data

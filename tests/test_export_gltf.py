@@ -169,7 +169,7 @@ def test_schema_2_file_still_loads(tmp_path, character, model):
     info = g.meshes[0].extras["aomitsuba"]
     info["schema_version"] = 2
     del info["sizes"]["R"], info["regions"]
-    from aomitsuba.export.state import CLUSTER_ARRAYS
+    from aomitsuba.model.state import CLUSTER_ARRAYS
     for n in CLUSTER_ARRAYS:
         assert info["arrays"][n]["shape"][0] == 1
         info["arrays"][n]["shape"] = info["arrays"][n]["shape"][1:]  # same bytes, no [R] axis

@@ -88,7 +88,7 @@ def test_trim_to_budget_shrinks_dims_then_clusters():
 
 @pytest.mark.parametrize("fmt,scheme", CASES)
 def test_regional_ao_error_within_bound_of_each_vertexs_region(fmt, scheme):
-    from aomitsuba.export import state as st
+    from aomitsuba.model import state as st
     model, x, _ = fitted_regional()
     q = qz.quantize(model.coef_, model.static_mask_, fmt, scheme, region=model.region_)
     err = np.abs(qz.quantized_model(model, q).predict(x) - model.predict(x))

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import AomitsubaError
 from . import quantize as qz
-from . import state as st
+from ..model import state as st
 
 FORMATS = {"aoz": ".aoz", "gltf": ".glb", "glsl": ".glsl"}
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import AomitsubaError
 from . import quantize as qz
-from . import state as st
+from ..model import state as st
 
 _FORMAT_CODE = {"f32": 0, "f16": 1, "u8": 2}
 _SCHEME_CODE = {"column": 0, "vertex_cluster": 1, "": 0}

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..errors import AomitsubaError, file_error
 from . import quantize as qz
-from . import state as st
+from ..model import state as st
 from .aoz import write_atomic
 
 SCHEMA_VERSION = 3  # 2: clamp ranges y_lo_, y_hi_; 3: R regions (2 reads as R = 1)

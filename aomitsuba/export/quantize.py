@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import AomitsubaError
-from . import state as st
+from ..model import state as st
 
 FORMATS = ("f32", "f16", "u8")
 U8_SCHEMES = ("column", "vertex_cluster")
@@ -253,7 +253,7 @@ def ao_error_bound(delta: np.ndarray, idx: np.ndarray, w: np.ndarray, y: np.ndar
     Args:
         delta: [K,V,D+1] per-coefficient bound (:func:`coef_error_bound`).
         idx, w, y: the blending of F frames per region, [F,R,m], [F,R,m], [F,R,m,D]
-            (:func:`aomitsuba.export.state.blend_weights`), or of one region, [F,m],
+            (:func:`aomitsuba.model.state.blend_weights`), or of one region, [F,m],
             [F,m], [F,m,D] (:func:`aomitsuba.model.blend_weights`) when ``region`` is None.
         region: [V] the vertex's region (None: one region).
     """

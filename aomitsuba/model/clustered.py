@@ -84,16 +84,9 @@ alone and a piecewise-linear truth is reproduced exactly. ``n_blend = 1`` is
 nearest-cluster prediction (:class:`~aomitsuba.model.baselines.NearestClusterAO`).
 The only discontinuity is at exact ties of ``m + 1`` clusters (measure zero).
 
-Defaults, checked by held-out error on a real bake (procedural character, 1,200 frames in
-15 sequences of 5 classes, 128 spp, hold-out = the last sequence of each class; run
-``scripts/model_holdout.py``): ``y_margin = 0.1`` -- the error is flat (within 1%) for
-margins 0 to 1, so a small margin lets a linear model extrapolate a little without letting
-it run away. ``blend_width = 0.5``, ``n_blend = 3`` -- blending does not lower the held-out
-error there (nearest-cluster only is within 2%), a narrower band (0.25) is at most 4%
-better and wider ones are worse (1.0: +17% at (5,5)); blending is for continuity, and 0.5
-keeps the transition band (and so the largest AO change per unit of pose) moderate.
-``static_tol = 1e-3`` -- 3e-3 made 2% more vertices static at unchanged error, 1e-2 made
-13% static and cost 0.3%; kept, as the saving is small.
+The defaults of ``y_margin``, ``blend_width``, ``n_blend`` and ``static_tol`` were chosen by
+held-out error on a real bake (``scripts/model_holdout.py``; the figures:
+``docs/model_defaults.md``). Blending is for continuity, not accuracy.
 """
 
 from __future__ import annotations

@@ -52,13 +52,12 @@ import numpy as np
 from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
 from ..plain import json_safe
+from .state import FITTED, check_state, model_state
 
 FORMAT, VERSION = "aomitsuba-model", 2
 _V1_MISSING = ("y_lo_", "y_hi_")  # added in version 2
-_STATE = {"feature_mean_": np.float32, "feature_scale_": np.float32, "centers_": np.float32,
-          "cluster_scale_": np.float32, "pca_mean_": np.float32, "pca_components_": np.float32,
-          "n_dims_": np.int32, "coef_": np.float32, "static_mask_": np.bool_, "ridge_": np.float64,
-          "y_lo_": np.float32, "y_hi_": np.float32}
+#: a ClusteredAO's (and baseline's) file arrays: the contract's, without the region index
+_STATE = {n: np.dtype(dt) for n, (dt, _) in FITTED.items() if n != "region_"}
 
 
 def _checksum(arrays: dict) -> str:
@@ -152,10 +151,8 @@ def _from_arrays(path, arrays: dict):
             raise file_error(path, f"{key} has dtype {a.dtype}, expected {np.dtype(dt)}")
         setattr(model, key, a)
     if name == "RegionalAO":
-        _check_regional_shapes(path, model)
         model.regions = model.region_
-    else:
-        _check_shapes(path, model)
+    check_state(model_state(model), path)   # the contract's checks (aomitsuba.model.state)
     return model
 
 
@@ -182,39 +179,6 @@ def _state_keys(name: str) -> dict:
         from .regional import REGIONAL_STATE
         return REGIONAL_STATE
     return _STATE
-
-
-def _check_regional_shapes(path, m) -> None:
-    from .regional import PER_REGION
-    if m.coef_.ndim != 3 or m.region_.shape != (m.coef_.shape[1],) \
-            or m.static_mask_.shape != m.region_.shape:
-        raise file_error(path, f"coef_ {m.coef_.shape}, region_ {m.region_.shape} and static_mask_ "
-                               f"{m.static_mask_.shape} disagree")
-    n = {len(getattr(m, "region_" + k)) if getattr(m, "region_" + k).ndim else -1 for k in PER_REGION}
-    if len(n) != 1 or (r := n.pop()) < 1 or (m.region_.size and (m.region_.min() < 0 or m.region_.max() >= r)):
-        raise file_error(path, "inconsistent regions (region_ and the region_* arrays disagree)")
-    for j in range(r):
-        _check_shapes(path, m.region_model(j))
-
-
-def _check_shapes(path, m) -> None:
-    if m.coef_.ndim != 3 or m.centers_.ndim != 2:
-        raise file_error(path, f"coef_ {m.coef_.shape} / centers_ {m.centers_.shape} have the wrong rank")
-    k, v, d1 = m.coef_.shape
-    p = m.centers_.shape[1]
-    want = {"feature_mean_": (p,), "feature_scale_": (p,), "centers_": (k, p), "cluster_scale_": (k,),
-            "pca_mean_": (k, p), "pca_components_": (k, d1 - 1, p), "n_dims_": (k,),
-            "static_mask_": (v,), "ridge_": (k,), "y_lo_": (k, d1 - 1), "y_hi_": (k, d1 - 1)}
-    for key, shape in want.items():
-        if getattr(m, key).shape != shape:
-            raise file_error(path, f"{key} has shape {getattr(m, key).shape}, expected {shape}")
-    if k < 1 or ((m.n_dims_ < 0) | (m.n_dims_ > d1 - 1)).any() or not (m.cluster_scale_ > 0).all():
-        raise file_error(path, "inconsistent model state (cluster count, dims or scales)")
-    if not all(np.isfinite(getattr(m, key)).all() for key in _STATE
-               if key not in ("static_mask_",) + _V1_MISSING):
-        raise file_error(path, "model state contains NaN or infinite values")
-    if np.isnan(m.y_lo_).any() or np.isnan(m.y_hi_).any() or (m.y_lo_ > m.y_hi_).any():
-        raise file_error(path, "y_lo_/y_hi_ are NaN or not ordered (y_lo_ <= y_hi_)")
 
 
 def model_bytes(model) -> int:

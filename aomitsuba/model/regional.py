@@ -20,7 +20,7 @@ ClusteredAO's fitted state stacked over regions as ``region_X`` with a leading [
 (:meth:`RegionalAO.region_model`): its own blending weights over its own clusters and its
 own reduced coordinates, on its vertices.
 
-Exportable like ClusteredAO (:mod:`aomitsuba.export.state`: the export schema has R
+Exportable like ClusteredAO (:mod:`aomitsuba.model.state`: the state schema has R
 regions and a ClusteredAO is R = 1): ``.aoz``/``.glb`` store the ``region_X`` arrays [R,...]
 as they are and the region index as uint8 (``region`` / ``_AO_REGION``), and load back as a
 RegionalAO; the GLSL shader takes each region's blending weights, clusters and reduced
@@ -33,14 +33,14 @@ import numpy as np
 
 from ..errors import ParameterError
 from .clustered import ClusteredAO, _check_fit_input, _check_groups
-from .io import _STATE
+from .state import CLUSTER_ARRAYS, FITTED
 
 #: ClusteredAO arrays stored per region (as ``region_<name>``, leading [R] axis)
-PER_REGION = ("feature_mean_", "feature_scale_", "centers_", "cluster_scale_", "pca_mean_",
-              "pca_components_", "n_dims_", "y_lo_", "y_hi_", "ridge_")
+PER_REGION = CLUSTER_ARRAYS
 #: RegionalAO's fitted arrays and their dtypes (the model file stores exactly these)
-REGIONAL_STATE = {"region_": np.int32, "coef_": np.float32, "static_mask_": np.bool_,
-                  **{"region_" + n: dt for n, dt in _STATE.items() if n in PER_REGION}}
+REGIONAL_STATE = {"region_": np.dtype(FITTED["region_"][0]), "coef_": np.dtype(FITTED["coef_"][0]),
+                  "static_mask_": np.dtype(FITTED["static_mask_"][0]),
+                  **{"region_" + n: np.dtype(FITTED[n][0]) for n in CLUSTER_ARRAYS}}
 
 
 class RegionalAO(ClusteredAO):

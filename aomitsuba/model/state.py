@@ -1,5 +1,7 @@
-"""The fitted state of a ``ClusteredAO`` or ``RegionalAO`` as plain arrays (ARCHITECTURE.md,
-"Fitted state" and "export").
+"""The fitted-state contract of a ``ClusteredAO`` or ``RegionalAO``: names, dtypes and
+shapes of the arrays, their checks, and building a fitted estimator from them (ARCHITECTURE.md,
+"Fitted state"). Model files (:mod:`.io`) and every export format (``.aoz``, glTF, GLSL)
+store and check exactly this.
 
 One schema for both: R vertex regions, each with its own clusters, reduced coordinates and
 blend weights; a plain ``ClusteredAO`` (or baseline) is R = 1.
@@ -113,6 +115,13 @@ def check_state(state: dict[str, np.ndarray], where) -> dict[str, int]:
             raise AomitsubaError(f"{where}: array {n} holds non-finite values")
     if np.any(state["n_dims_"] < 0) or np.any(state["n_dims_"] > size["D"]):
         raise AomitsubaError(f"{where}: n_dims_ out of range 0..{size['D']}")
+    if size["K"] < 1 or not np.all(state["cluster_scale_"] > 0):
+        raise AomitsubaError(f"{where}: inconsistent model state (no clusters, or a cluster scale <= 0)")
+    if not np.all(np.isfinite(state["ridge_"])):
+        raise AomitsubaError(f"{where}: array ridge_ holds non-finite values")
+    lo, hi = state["y_lo_"], state["y_hi_"]   # +-inf allowed: no clamp (files of version 1)
+    if np.isnan(lo).any() or np.isnan(hi).any() or (lo > hi).any():
+        raise AomitsubaError(f"{where}: y_lo_/y_hi_ are NaN or not ordered (y_lo_ <= y_hi_)")
     if np.any(state["region_"] < 0) or np.any(state["region_"] >= size["R"]):
         raise AomitsubaError(f"{where}: region index out of range 0..{size['R'] - 1}")
     return size
@@ -120,7 +129,7 @@ def check_state(state: dict[str, np.ndarray], where) -> dict[str, int]:
 
 def model_class(name: str, where="model"):
     """The estimator class called ``name`` (ClusteredAO, RegionalAO or a baseline)."""
-    from ..model import ESTIMATORS
+    from . import ESTIMATORS
     if name not in ESTIMATORS:
         raise AomitsubaError(f"{where}: unknown estimator {name!r}")
     return ESTIMATORS[name]
@@ -129,7 +138,7 @@ def model_class(name: str, where="model"):
 def blend_weights(model, features):
     """The per-frame blending of every region: ``(idx [F,R,m], w [F,R,m], y [F,R,m,D])``
     (region r's is its model's :func:`aomitsuba.model.blend_weights`)."""
-    from ..model import blend_weights as bw
+    from .clustered import blend_weights as bw
     parts = [bw(m, features) for m in model.region_models()]
     return tuple(np.stack(p, axis=1) for p in zip(*parts))
 
