@@ -26,7 +26,7 @@ def main(argv=None) -> int:
     ap.add_argument("--variant", help="Mitsuba variant (default: the scene's, else automatic)")
     args = ap.parse_args(argv)
 
-    from aomitsuba.bake.adaptive import sampling
+    from aomitsuba.bake.adaptive import scene_sampling
     from aomitsuba.bake.bake import bake
     from aomitsuba.bake.dataset import Dataset
     from aomitsuba.character import load_character
@@ -52,9 +52,7 @@ def main(argv=None) -> int:
                       f"{p.rays_this_run / p.seconds / 1e6:.1f} M rays/s, ETA {eta / 60:.1f} min",
                       flush=True)
 
-        samples = sampling(args.spp, None, b["min_spp"], b["max_spp"]) if args.spp else \
-            sampling(b["spp"], b["target_error"], b["min_spp"], b["max_spp"])
-        s = bake(character, motions, out, samples, b["seed"], args.frames or b["frames"],
+        s = bake(character, motions, out, scene_sampling(b, args.spp), b["seed"], args.frames or b["frames"],
                  b["sampler"], b["replicates"], args.variant or b["variant"], b["max_distance"],
                  b["ground"], b["chunk_frames"], progress)
         info = Dataset.open(out).info()

@@ -49,6 +49,7 @@ def run(argv=None) -> int:
     from aomitsuba.model import ClusteredAO
     from aomitsuba.model.data import training_meta
     from aomitsuba.model.io import model_bytes, save_model
+    from aomitsuba.bake.adaptive import scene_sampling
     from aomitsuba.scene import load_motion, load_scene
     from aomitsuba.validate.stability import holdout_split
 
@@ -59,7 +60,7 @@ def run(argv=None) -> int:
     motions = ([load_motion(m, where=f"--motion {m}") for m in args.motion] if args.motion
                else scene.load_motions())
     b = scene.bake
-    spp = args.spp or b["spp"]
+    spp = scene_sampling(b, args.spp)
     t0 = time.perf_counter()
     ds_path.parent.mkdir(parents=True, exist_ok=True)
     summary = bake(character, motions, ds_path, spp, seed=b["seed"], frames=args.frames or b["frames"],

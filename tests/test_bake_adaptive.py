@@ -199,3 +199,11 @@ def test_cli_bake_and_info(tmp_path):
                          capture_output=True, text=True)
     assert bad.returncode == 1 and "exactly one" in bad.stderr and "Traceback" not in bad.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_scene_sampling():
+    b = {"spp": 1024, "target_error": None, "min_spp": 64, "max_spp": 8192}
+    assert ad.scene_sampling(b) == 1024 and ad.scene_sampling(b, 256) == 256
+    b = {**b, "spp": None, "target_error": 0.004}
+    assert ad.scene_sampling(b) == ad.Adaptive(0.004, 64, 8192)
+    assert ad.scene_sampling(b, 128) == 128   # --spp overrides the scene's adaptive sampling

@@ -92,6 +92,14 @@ def sampling(spp: int | None = None, target_error: float | None = None, min_spp:
     return int(spp) if target_error is None else Adaptive(float(target_error), int(min_spp), int(max_spp))
 
 
+def scene_sampling(bake: dict, spp: int | None = None) -> "int | Adaptive":
+    """A scene file's ``[bake]`` table (``scene.DEFAULT_BAKE`` keys) as :func:`sampling` takes
+    it; ``spp`` (a command-line override) replaces the scene's sampling with a fixed count."""
+    if spp:
+        return int(spp)
+    return sampling(bake["spp"], bake["target_error"], bake["min_spp"], bake["max_spp"])
+
+
 def ring_average(faces: np.ndarray, n_vertices: int):
     """The [V,V] sparse operator averaging a per-vertex value over the closed one-ring
     (the vertex and its edge neighbours in ``faces`` [T,3])."""
