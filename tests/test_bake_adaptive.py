@@ -207,3 +207,18 @@ def test_scene_sampling():
     b = {**b, "spp": None, "target_error": 0.004}
     assert ad.scene_sampling(b) == ad.Adaptive(0.004, 64, 8192)
     assert ad.scene_sampling(b, 128) == 128   # --spp overrides the scene's adaptive sampling
+
+
+def test_corrupt_sample_counts_are_caught_and_rebaked(tmp_path, reference, character, motion):
+    import shutil
+
+    import zarr
+    t = tmp_path / "ds"
+    shutil.copytree(reference, t)
+    g = zarr.open_group(str(t), mode="r+", zarr_format=3)
+    g["sample_count"][5:6] = g["sample_count"][5:6] * 2   # still decodes, wrong counts
+    ds = Dataset.open(t)
+    assert ds.verify_arrays() == {1: ["sample_count"]}
+    s = bake(character, [motion], t, SETTINGS, frames=FRAMES, chunk_frames=CHUNK)
+    assert s.corrupt_chunks == (1,) and s.frames_baked == CHUNK
+    assert identical(reference, t)
