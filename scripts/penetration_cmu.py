@@ -1,0 +1,33 @@
+#!/usr/bin/env python
+"""Which body part each inside vertex of the retargeted skin is in (issue 14, item 3's premise).
+
+    python scripts/penetration_cmu.py --dataset data/cmu_test4096.zarr [--out reports/penetration_cmu]
+
+See :mod:`aomitsuba.experiments.penetration`. Writes OUT.json and OUT.md.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from aomitsuba.atomic import write_json, write_text
+from aomitsuba.experiments import penetration
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dataset", required=True, type=Path)
+    ap.add_argument("--out", type=Path, default=Path("reports/penetration_cmu"))
+    args = ap.parse_args(argv)
+    res = penetration.run(args.dataset, log=lambda s: print(s, file=sys.stderr))
+    cmd = " ".join(["python", "scripts/penetration_cmu.py"] + (sys.argv[1:] if argv is None else list(argv)))
+    res["command"] = cmd
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_json(args.out.with_suffix(".json"), res, indent=1)
+    write_text(args.out.with_suffix(".md"), penetration.markdown(res, cmd))
+    print(f"wrote {args.out.with_suffix('.md')}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
