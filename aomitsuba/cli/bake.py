@@ -72,15 +72,16 @@ def bake_command(
         bar.update(task, completed=p.frames_done, fps=p.frames_this_run / s,
                    rps=p.rays_this_run / s / 1e6)
 
-    args = (char, motions, out, samples, seed, frames, sampler, replicates, variant, max_distance,
-            ground, chunk_frames)
+    options = dict(seed=seed, frames=frames, sampler=sampler, replicates=replicates, variant=variant,
+                   max_distance=max_distance, ground=ground, chunk_frames=chunk_frames, progress=progress)
     try:
         if workers is None and scheduler is None:
-            summary = bake(*args, progress)
+            summary = bake(char, motions, out, samples, **options)
         else:
             from ..bake.distributed import connect, distributed_bake
             with connect(workers, scheduler) as client:
-                summary = distributed_bake(*args, client=client, retries=retries, progress=progress)
+                summary = distributed_bake(char, motions, out, samples, client=client, retries=retries,
+                                           **options)
     finally:
         bar.stop()
     if summary.corrupt_chunks:
