@@ -10,32 +10,12 @@ import typer
 
 from ..errors import AomitsubaError
 
-METHODS = ("clustered", "global-linear", "static", "nearest-cluster", "regional", "proxy")
-
 
 def _ints(text: str, what: str) -> tuple[int, ...]:
     try:
         return tuple(int(t) for t in text.split(",") if t.strip())
     except ValueError:
         raise AomitsubaError(f"{what} must be comma-separated integers, got {text!r}") from None
-
-
-def _estimator(method: str, clusters: int, dims: int, blend: int, seed: int, reduction: str = "pca",
-               regions=None):
-    from .. import model as m
-    if method == "regional":  # its own defaults: RRR per region (see aomitsuba.model.regional)
-        return m.RegionalAO(regions, n_clusters=clusters, n_dims=dims, n_blend=blend, random_state=seed)
-    if method == "clustered":
-        return m.ClusteredAO(n_clusters=clusters, n_dims=dims, n_blend=blend, random_state=seed,
-                             reduction=reduction)
-    if method == "nearest-cluster":
-        return m.NearestClusterAO(n_clusters=clusters, n_dims=dims, random_state=seed,
-                                  reduction=reduction)
-    if method == "global-linear":
-        return m.GlobalLinearAO()
-    if method == "static":
-        return m.StaticAO()
-    raise AomitsubaError(f"unknown --method {method!r} (one of {', '.join(METHODS)})")
 
 
 def _print_table(rows: list[dict]) -> None:
@@ -116,8 +96,9 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         model = ProxyAO(ProxyRig.of(character)).fit(x, ao, groups=sequence)
     else:
         # sequence ids: ridge lambdas cross-validated over whole sequences
-        model = _estimator(method, clusters, dims, blend, seed, reduction, regions).fit(
-            features, ao, groups=sequence)
+        from ..model import make_estimator
+        model = make_estimator(method, clusters, dims, blend=blend, seed=seed, reduction=reduction,
+                               regions=regions).fit(features, ao, groups=sequence)
     model.meta_ = training_meta(ds, meta, ao.shape[1], len(ao), time.perf_counter() - t0)
     save_model(model, out)
     shape = (f"{len(model.rig.sphere_bone)} spheres" if hasattr(model, "rig")

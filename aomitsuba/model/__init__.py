@@ -5,6 +5,7 @@ See :mod:`aomitsuba.model.clustered` for the method and the exact blending formu
 
 from .baselines import GlobalLinearAO, NearestClusterAO, StaticAO
 from .clustered import ClusteredAO, blend_weights
+from .methods import METHODS, make_estimator
 from .proxy import ProxyAO
 from .regional import RegionalAO
 from .regions import body_regions
@@ -13,4 +14,4 @@ ESTIMATORS = {c.__name__: c for c in (ClusteredAO, StaticAO, GlobalLinearAO, Nea
                                       RegionalAO, ProxyAO)}
 
 __all__ = ["ClusteredAO", "StaticAO", "GlobalLinearAO", "NearestClusterAO", "RegionalAO", "ProxyAO",
-           "blend_weights", "body_regions", "ESTIMATORS"]
+           "blend_weights", "body_regions", "ESTIMATORS", "METHODS", "make_estimator"]
