@@ -3,151 +3,18 @@
 
     python scripts/table1.py --train DS --test DS_TEST [--out reports/table1]
 
-DS and DS_TEST are baked datasets (zarr, or the .npz of `aomitsuba dataset export`) of the
-same character; DS_TEST must hold sequences not in DS, baked at >= 4096 spp (--min-test-spp).
-For every (clusters, dims) in {5,10,15}^2 a ClusteredAO is fitted on DS and scored (mean abs
-error over all test frames and vertices) on DS_TEST; the same clusters without blending give
-the nearest-cluster baseline; static and global-linear baselines are fitted once. Every
-(clusters, dims) is also fitted with ``reduction="rrr"`` (reduced-rank regression instead of
-the paper's PCA; same state and bytes): the "error (MLS, RRR)" column; and as a RegionalAO
-(one ClusteredAO per body region of the dataset's character, ``aomitsuba.model.body_regions``,
-RRR and relevance-weighted features; more bytes, counted in its own MB column): the
-"error (regional)" column. Features of the ClusteredAO columns are centred
-only (its default ``feature_scaling="none"``). Writes OUT.md and OUT.json (OUT defaults to
-reports/table1).
+The measurement is :mod:`aomitsuba.experiments.table1` (protocol in its docstring). Writes
+OUT.md and OUT.json (OUT defaults to reports/table1).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import sys
-import time
 from pathlib import Path
 
-import numpy as np
-
-from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, RegionalAO, StaticAO
-from aomitsuba.motion.features import FEATURE_VERSION
-from aomitsuba.model.data import load_training_data
-from aomitsuba.model.evaluate import predict
-from aomitsuba.model.io import model_bytes
-from aomitsuba.model.regions import dataset_regions
-
-GRID = (5, 10, 15)
-#: Kirk & Arikan 2006, Table 1: (clusters, dims) -> (mean abs error, model MB)
-PAPER = {(5, 5): (0.011, 4.5), (5, 10): (0.008, 8.1), (5, 15): (0.007, 11.6),
-         (10, 5): (0.008, 8.8), (10, 10): (0.006, 16.0), (10, 15): (0.005, 23.2),
-         (15, 5): (0.008, 13.1), (15, 10): (0.006, 23.9), (15, 15): (0.005, 34.7)}
-
-
-def _score(model, features, ao) -> float:
-    return float(np.abs(predict(model, features).astype(np.float64) - ao).mean())
-
-
-def _fit(model, features, ao, groups):
-    t0 = time.perf_counter()
-    model.fit(features, ao, groups=groups)   # ridge by CV over whole sequences
-    return model, time.perf_counter() - t0
-
-
-def run(train_path, test_path, grid=GRID, min_test_spp: int = 4096, seed: int = 0) -> dict:
-    """Fit and score everything; returns the JSON-able result."""
-    xtr, atr, _, _, seq, mtr = load_training_data(train_path)
-    xte, ate, ste, _, _, mte = load_training_data(test_path)
-    if atr.shape[1] != ate.shape[1] or xtr.shape[1] != xte.shape[1]:
-        raise AomitsubaError(f"{test_path}: {ate.shape[1]} vertices / {xte.shape[1]} features, "
-                             f"but {train_path} has {atr.shape[1]} / {xtr.shape[1]}")
-    if mtr.get("character_hash") and mte.get("character_hash") \
-            and mtr["character_hash"] != mte["character_hash"]:
-        raise AomitsubaError(f"{test_path}: another character than {train_path}")
-    if not (isinstance(mte.get("spp"), (int, float)) and mte["spp"] >= min_test_spp):
-        raise AomitsubaError(f"{test_path}: test set spp is {mte.get('spp')}, Table 1 needs >= "
-                             f"{min_test_spp} (the test GT's own noise would dominate)")
-    v = atr.shape[1]
-    regions = dataset_regions(mtr, train_path, v)
-    gt_noise = float(np.nanmean(ste)) if np.isfinite(ste).any() else None
-    rows = []
-    for k in grid:
-        for d in grid:
-            model, secs = _fit(ClusteredAO(n_clusters=k, n_dims=d, random_state=seed), xtr, atr, seq)
-            nearest = NearestClusterAO.of(model)   # the same clusters and fits, no blending
-            nbytes = model_bytes(model)
-            rrr, rrr_secs = _fit(ClusteredAO(n_clusters=k, n_dims=d, random_state=seed,
-                                             reduction="rrr"), xtr, atr, seq)
-            reg, reg_secs = (None, None) if regions is None else _fit(
-                RegionalAO(regions, n_clusters=k, n_dims=d, random_state=seed), xtr, atr, seq)
-            pe, pmb = PAPER.get((k, d), (None, None))
-            rows.append({"clusters": k, "dims": d, "mean_abs_error": _score(model, xte, ate),
-                         "nearest_cluster_error": _score(nearest, xte, ate),
-                         "rrr_mean_abs_error": _score(rrr, xte, ate), "rrr_fit_seconds": rrr_secs,
-                         "regional_mean_abs_error": None if reg is None else _score(reg, xte, ate),
-                         "regional_mb": None if reg is None else model_bytes(reg) / 1e6,
-                         "regional_fit_seconds": reg_secs,
-                         "bytes": nbytes,
-                         "mb": nbytes / 1e6, "bytes_per_vertex": nbytes / v,
-                         "fit_seconds": secs, "paper_error": pe, "paper_mb": pmb})
-            print(f"  ({k},{d}): {rows[-1]['mean_abs_error']:.5f} (rrr "
-                  f"{rows[-1]['rrr_mean_abs_error']:.5f}, regional "
-                  f"{_f(rows[-1]['regional_mean_abs_error'], '.5f')}) {nbytes / 1e6:.2f} MB {secs:.1f} s",
-                  file=sys.stderr)
-    baselines = []
-    for name, est in (("static", StaticAO()), ("global-linear", GlobalLinearAO())):
-        model, secs = _fit(est, xtr, atr, seq)
-        nbytes = model_bytes(model)
-        baselines.append({"method": name, "mean_abs_error": _score(model, xte, ate), "bytes": nbytes,
-                          "mb": nbytes / 1e6, "bytes_per_vertex": nbytes / v, "fit_seconds": secs})
-    return {"train": {"path": str(train_path), "frames": int(len(atr)), "spp": mtr.get("spp")},
-            "test": {"path": str(test_path), "frames": int(len(ate)), "spp": mte.get("spp"),
-                     "gt_noise": gt_noise},
-            "vertices": int(v), "features": int(xtr.shape[1]), "feature_version": FEATURE_VERSION,
-            "grid": rows, "baselines": baselines,
-            "machine": platform.platform(), "command": " ".join(["python", "scripts/table1.py"] + sys.argv[1:])}
-
-
-def _f(x, fmt):
-    return "-" if x is None else format(x, fmt)
-
-
-def markdown(res: dict) -> str:
-    noise = res["test"]["gt_noise"]
-    out = ["# Table 1 reproduction (Kirk & Arikan 2006)", "",
-           f"Train: `{res['train']['path']}`, {res['train']['frames']} frames at "
-           f"{res['train']['spp']} spp. Test (held-out sequences): `{res['test']['path']}`, "
-           f"{res['test']['frames']} frames at {res['test']['spp']} spp; test GT noise (mean "
-           f"standard error) {_f(noise, '.4f')}. {res['vertices']} vertices, "
-           f"{res['features']} pose features.", "",
-           "Errors are mean abs AO error over all test frames and vertices against the test GT; "
-           "an error near the GT noise is limited by the GT, not the model. Sizes: float32 arrays "
-           "a renderer needs (`aomitsuba.model.io.model_bytes`). Pose features are centred, not "
-           "z-scored (`feature_scaling=\"none\"`). \"MLS\" is the paper's method (per-cluster PCA); "
-           "\"MLS, RRR\" replaces the PCA by reduced-rank regression (the dims that best predict "
-           "AO; same size; `reduction=\"rrr\"`, see `aomitsuba/model/clustered.py`). \"Regional\" is "
-           "`RegionalAO`: one such RRR model per body region (14 groups of skin bones), its "
-           "features weighed by how much they move that region's AO, so each region has its own "
-           "clusters and dims; it stores every region's bases (its own MB column) and exports like "
-           "the others, with one set of blend weights per region (`aomitsuba/model/regional.py`); "
-           "\"-\" where the training set names no character. Pose features: version "
-           f"{res.get('feature_version', 1)} (`aomitsuba.motion.features`).", "",
-           "| clusters | dims | error (MLS) | error (nearest cluster) | error (MLS, RRR) | MB "
-           "| bytes/vertex | fit s | fit s (RRR) | error (regional) | MB (regional) "
-           "| fit s (regional) | paper error | paper MB |",
-           "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for r in res["grid"]:
-        out.append(f"| {r['clusters']} | {r['dims']} | {r['mean_abs_error']:.4f} | "
-                   f"{r['nearest_cluster_error']:.4f} | {r['rrr_mean_abs_error']:.4f} | {r['mb']:.2f} | "
-                   f"{r['bytes_per_vertex']:.0f} | {r['fit_seconds']:.1f} | {r['rrr_fit_seconds']:.1f} | "
-                   f"{_f(r['regional_mean_abs_error'], '.4f')} | {_f(r['regional_mb'], '.2f')} | "
-                   f"{_f(r['regional_fit_seconds'], '.1f')} | {_f(r['paper_error'], '.3f')} | {_f(r['paper_mb'], '.1f')} |")
-    out += ["", "| baseline | error | MB | bytes/vertex | fit s |", "|---|---:|---:|---:|---:|"]
-    for b in res["baselines"]:
-        out.append(f"| {b['method']} | {b['mean_abs_error']:.4f} | {b['mb']:.2f} | "
-                   f"{b['bytes_per_vertex']:.0f} | {b['fit_seconds']:.1f} |")
-    out += ["", f"Regenerate: `{res['command']}` ({res['machine']})", ""]
-    return "\n".join(out)
+from aomitsuba.experiments.table1 import run, write_report
 
 
 def main(argv=None) -> int:
@@ -159,13 +26,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     try:
-        res = run(args.train, args.test, min_test_spp=args.min_test_spp, seed=args.seed)
+        res = run(args.train, args.test, min_test_spp=args.min_test_spp, seed=args.seed,
+                  command=" ".join(["python", "scripts/table1.py"] + sys.argv[1:]))
     except AomitsubaError as e:
         print(f"table1: error: {e}", file=sys.stderr)
         return 1
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    for suffix, text in ((".md", markdown(res)), (".json", json.dumps(res, indent=2))):
-        write_text(args.out.with_name(args.out.name + suffix), text)
+    write_report(res, args.out)
     print(f"wrote {args.out}.md and {args.out}.json")
     return 0
 

@@ -1,16 +1,21 @@
-import importlib.util
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from aomitsuba.experiments import mocap_holdout
 from model_data import smooth
 
-_SPEC = importlib.util.spec_from_file_location(
-    "mocap_holdout", Path(__file__).parents[1] / "scripts" / "mocap_holdout.py")
-mocap_holdout = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(mocap_holdout)
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "mocap_holdout.py"
+
+
+def _script(*args):
+    """scripts/mocap_holdout.py run as a user runs it (the argparse shim over
+    aomitsuba.experiments.mocap_holdout)."""
+    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True)
 
 
 def _write(path, x, ao, seq, labels, attrs):
@@ -27,7 +32,8 @@ def test_scores_every_model_per_clip(tmp_path):
     train = _write(tmp_path / "train.npz", x[tr], ao[tr], seq[tr], np.full(tr.sum(), "walk"), attrs)
     test = _write(tmp_path / "test.npz", x[te], ao[te], seq[te], clips, {**attrs, "spp": 4096})
     out = tmp_path / "mocap"
-    assert mocap_holdout.main(["--train", str(train), "--test", str(test), "--out", str(out)]) == 0
+    p = _script("--train", train, "--test", test, "--out", out)
+    assert p.returncode == 0, p.stderr
     res = json.loads(out.with_suffix(".json").read_text())
     assert [m["model"] for m in res["models"]] == [n for n, _ in mocap_holdout.MODELS
                                                    if not n.startswith("regional")]  # no character
@@ -49,12 +55,12 @@ def test_nearest_pose_distance_matches_brute_force():
     assert np.allclose(mocap_holdout.nearest_pose_distance(a, b, block=16), want)
 
 
-def test_other_character_is_refused(tmp_path, capsys):
+def test_other_character_is_refused(tmp_path):
     x, ao, seq = smooth(f=200, v=20)
     a = _write(tmp_path / "a.npz", x, ao, seq, np.full(len(x), "walk"), {"character_hash": "abc"})
     b = _write(tmp_path / "b.npz", x, ao, seq, np.full(len(x), "walk"), {"character_hash": "xyz"})
-    assert mocap_holdout.main(["--train", str(a), "--test", str(b), "--out", str(tmp_path / "o")]) == 1
-    assert "another character" in capsys.readouterr().err
+    p = _script("--train", a, "--test", b, "--out", tmp_path / "o")
+    assert p.returncode == 1 and "another character" in p.stderr and "Traceback" not in p.stderr
     assert not (tmp_path / "o.md").exists()
 
 

@@ -1,15 +1,20 @@
-import importlib.util
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from aomitsuba.experiments import table1
 from model_data import smooth
 
-_SPEC = importlib.util.spec_from_file_location("table1", Path(__file__).parents[1] / "scripts" / "table1.py")
-table1 = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(table1)
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "table1.py"
+
+
+def _script(*args):
+    """scripts/table1.py run as a user runs it (the argparse shim over aomitsuba.experiments.table1)."""
+    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True)
 
 
 def _write(path, x, ao, seq, spp):
@@ -31,7 +36,8 @@ def sets(tmp_path_factory):
 def test_table1_on_a_tiny_synthetic_dataset(tmp_path, sets):
     train, test, _ = sets
     out = tmp_path / "table1"
-    assert table1.main(["--train", str(train), "--test", str(test), "--out", str(out)]) == 0
+    p = _script("--train", train, "--test", test, "--out", out)
+    assert p.returncode == 0, p.stderr
     res = json.loads(out.with_suffix(".json").read_text())
     assert [(r["clusters"], r["dims"]) for r in res["grid"]] == [(k, d) for k in (5, 10, 15) for d in (5, 10, 15)]
     assert [b["method"] for b in res["baselines"]] == ["static", "global-linear"]
@@ -45,11 +51,11 @@ def test_table1_on_a_tiny_synthetic_dataset(tmp_path, sets):
     assert 0 < r55["rrr_mean_abs_error"] < res["baselines"][0]["mean_abs_error"]
     assert "| 15 | 15 |" in md and "global-linear" in md and "nearest cluster" in md and "MLS, RRR" in md
     assert r55["regional_mean_abs_error"] is None     # the synthetic set names no character
+    assert res["command"] == f"python scripts/table1.py --train {train} --test {test} --out {out}"
 
 
 def test_table1_regional_column(tmp_path, sets, monkeypatch):
     train, test, _ = sets
-    monkeypatch.setattr(table1, "GRID", (5,))
     monkeypatch.setattr(table1, "dataset_regions", lambda meta, path, v: np.arange(v) % 3)
     res = table1.run(train, test, grid=(5,))
     r = res["grid"][0]
@@ -58,8 +64,9 @@ def test_table1_regional_column(tmp_path, sets, monkeypatch):
     assert "| 5 | 5 |" in table1.markdown(res)
 
 
-def test_table1_refuses_a_noisy_test_set(tmp_path, sets, capsys):
+def test_table1_refuses_a_noisy_test_set(tmp_path, sets):
     train, _, low = sets
-    assert table1.main(["--train", str(train), "--test", str(low), "--out", str(tmp_path / "t")]) == 1
-    assert "needs >= 4096" in capsys.readouterr().err
+    p = _script("--train", train, "--test", low, "--out", tmp_path / "t")
+    assert p.returncode == 1 and "needs >= 4096" in p.stderr and "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "t.md").exists()

@@ -1,7 +1,9 @@
-"""scripts/table1.py, bench_bake.py and validate_pipeline.py write their outputs atomically
+"""The Table 1 experiment (aomitsuba.experiments.table1.write_report, what scripts/table1.py
+writes with), scripts/bench_bake.py and validate_pipeline.py write their outputs atomically
 (aomitsuba.atomic): a write that fails at the rename keeps the old file and leaves no temp file.
 
-The measurements are replaced by the committed reports' own results, so only the writing runs.
+Table 1's result is measured on a tiny synthetic set; bench_bake's measurements are replaced by
+the committed report's own results, so only its writing runs.
 """
 
 import importlib.util
@@ -28,8 +30,26 @@ def _fail_renames(monkeypatch):
     monkeypatch.setattr(os, "replace", fail)  # Path.replace goes through it too
 
 
-def _run_table1(mod, out):
-    return mod.main(["--train", "train.npz", "--test", "test.npz", "--out", str(out)])
+@pytest.fixture(scope="module")
+def table1_result(tmp_path_factory):
+    """The Table 1 experiment's result on a tiny synthetic set (one grid point)."""
+    import numpy as np
+
+    from aomitsuba.experiments import table1
+    from model_data import smooth
+    d = tmp_path_factory.mktemp("t1w")
+    x, ao, seq = smooth(f=300, v=30)
+    paths = []
+    for name, rows, spp in (("train", seq < 4, 256), ("test", seq >= 4, 4096)):
+        paths.append(d / f"{name}.npz")
+        np.savez(paths[-1], ao=ao[rows], std_error=np.full_like(ao[rows], 0.002), features=x[rows],
+                 frame_index=np.arange(rows.sum()), labels=np.full(rows.sum(), "walk"), sequence=seq[rows],
+                 attrs=json.dumps({"spp": spp}))
+    return table1.run(*paths, grid=(5,), command="python scripts/table1.py ...")
+
+
+def _run_table1(mod, out, res):
+    return mod.write_report(res, out)
 
 
 def _run_bench(mod, out):
@@ -41,13 +61,13 @@ def _run_readme(mod, out):
                       ["procedural", "--out", str(out)])
 
 
-def _patched(name, monkeypatch):
-    """The script with its measurement replaced by the committed report's result."""
-    mod = _script(name)
+def _patched(name, monkeypatch, table1_result):
+    """The writer and (for the scripts) the script with its measurement replaced by a result."""
     if name == "table1":
-        res = json.loads((ROOT / "reports" / "table1.json").read_text())
-        monkeypatch.setattr(mod, "run", lambda *a, **k: res)
-        return mod, _run_table1, ("table1.md", "table1.json"), res
+        from aomitsuba.experiments import table1
+        return (table1, lambda mod, out: _run_table1(mod, out, table1_result), ("table1.md", "table1.json"),
+                table1_result)
+    mod = _script(name)
     if name == "bench_bake":
         rep = json.loads((ROOT / "reports" / "bench_bake.json").read_text())
         for key, fn in (("rays", "bench_rays"), ("noise", "bench_noise"), ("time_per_frame", "bench_frames"),
@@ -58,8 +78,8 @@ def _patched(name, monkeypatch):
 
 
 @pytest.mark.parametrize("name", ["table1", "bench_bake", "validate_pipeline"])
-def test_outputs_are_written_whole(name, tmp_path, monkeypatch):
-    mod, run, files, res = _patched(name, monkeypatch)
+def test_outputs_are_written_whole(name, tmp_path, monkeypatch, table1_result):
+    mod, run, files, res = _patched(name, monkeypatch, table1_result)
     out = tmp_path / "table1" if name == "table1" else tmp_path
     assert run(mod, out) in (0, None)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(files)  # no temp files left
@@ -74,8 +94,8 @@ def test_outputs_are_written_whole(name, tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("name", ["table1", "bench_bake", "validate_pipeline"])
-def test_failed_write_keeps_the_old_file_and_no_temp(name, tmp_path, monkeypatch):
-    mod, run, files, _ = _patched(name, monkeypatch)
+def test_failed_write_keeps_the_old_file_and_no_temp(name, tmp_path, monkeypatch, table1_result):
+    mod, run, files, _ = _patched(name, monkeypatch, table1_result)
     out = tmp_path / "table1" if name == "table1" else tmp_path
     for f in files:
         (tmp_path / f).write_text("old")

@@ -21,7 +21,7 @@ import numpy as np
 from ..bake.dataset import Dataset
 from ..character import load_character
 from ..motion.retarget import skin
-from ..model import GlobalLinearAO, RegionalAO, StaticAO
+from ..model import GlobalLinearAO, make_estimator
 from ..model.data import load_training_data
 from ..model.regions import BODY_REGIONS, body_regions
 from ..motion.cmu import label_class, label_subject
@@ -80,8 +80,8 @@ def run(train_path, test_path, log=print) -> dict:
     names = list(BODY_REGIONS)
     s_tr = np.array([label_subject(c) for c in ltr])
     s_te = np.array([label_subject(c) for c in lte])
-    models = {"static": lambda: StaticAO(), "global-linear": lambda: GlobalLinearAO(),
-              "regional(5,5)": lambda: RegionalAO(regions, 5, 5)}
+    models = {"static": lambda: make_estimator("static"), "global-linear": lambda: make_estimator("global-linear"),
+              "regional(5,5)": lambda: make_estimator("regional", 5, 5, regions=regions)}
     err = {m: np.zeros(ate.shape, np.float32) for m in models}
     curve = {f: np.zeros(len(ate)) for f in FRACTIONS}
     rng = np.random.default_rng(0)

@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from ..model import ClusteredAO, GlobalLinearAO, NearestClusterAO, RegionalAO, StaticAO
+from ..model import NearestClusterAO, StaticAO, make_estimator
 from ..model.data import load_training_data, skin_inputs_of
 from ..model.evaluate import seconds_per_frame
 from ..model.proxy import ProxyAO, proxy_bytes
@@ -45,11 +45,10 @@ def quantized(model: ProxyAO, fmt: str = "u8") -> tuple[ProxyAO, int]:
 
 
 def _pose_model(row: dict, regions):
-    k, d = row["clusters"], row["dims"]
-    return {"static": lambda: StaticAO(), "global-linear": lambda: GlobalLinearAO(),
-            "clustered": lambda: ClusteredAO(n_clusters=k, n_dims=d),
-            "nearest-cluster": lambda: ClusteredAO(n_clusters=k, n_dims=d),
-            "regional": lambda: RegionalAO(regions, n_clusters=k, n_dims=d)}[row["method"]]()
+    """The unfitted estimator of a Table 1 row (a nearest-cluster row: the clustered model it is
+    made from, :meth:`NearestClusterAO.of` after the fit)."""
+    method = "clustered" if row["method"] == "nearest-cluster" else row["method"]
+    return make_estimator(method, row["clusters"], row["dims"], regions=regions)
 
 
 def run(train_path, test_path, mocap_path=None, table1=None, log=print) -> dict:

@@ -25,30 +25,27 @@ import time
 import numpy as np
 
 from ..errors import AomitsubaError
-from ..model import ClusteredAO, GlobalLinearAO, NearestClusterAO, RegionalAO, StaticAO
+from ..model import NearestClusterAO, make_estimator
 from ..model.data import load_training_data
 from ..model.evaluate import predict
 from ..model.io import model_bytes
 from ..model.regions import dataset_regions
 from ..motion.cmu import label_class, label_subject
-
-GRID = (5, 10, 15)
-#: Kirk & Arikan 2006, Table 1: (clusters, dims) -> (mean abs error, model MB), on their mocap
-PAPER = {(5, 5): (0.011, 4.5), (5, 10): (0.008, 8.1), (5, 15): (0.007, 11.6),
-         (10, 5): (0.008, 8.8), (10, 10): (0.006, 16.0), (10, 15): (0.005, 23.2),
-         (15, 5): (0.008, 13.1), (15, 10): (0.006, 23.9), (15, 15): (0.005, 34.7)}
+from ..paper import TABLE1 as PAPER
+from ..paper import TABLE1_GRID as GRID
 
 
 def methods(regions, grid=GRID, regional_grid=((5, 5),)):
     """[(name, clusters, dims, estimator)] of one fold: the paper's grid (MLS), the regional
     model at ``regional_grid`` (needs ``regions`` [V]), baselines. Each fitted clustered model
     is also scored without blending ("nearest-cluster", :meth:`NearestClusterAO.of`)."""
-    out = [("static", None, None, StaticAO()), ("global-linear", None, None, GlobalLinearAO())]
+    out = [("static", None, None, make_estimator("static")),
+           ("global-linear", None, None, make_estimator("global-linear"))]
     for k in grid:
         for d in grid:
-            out.append(("clustered", k, d, ClusteredAO(n_clusters=k, n_dims=d)))
+            out.append(("clustered", k, d, make_estimator("clustered", k, d)))
     if regions is not None:
-        out += [("regional", k, d, RegionalAO(regions, n_clusters=k, n_dims=d)) for k, d in regional_grid]
+        out += [("regional", k, d, make_estimator("regional", k, d, regions=regions)) for k, d in regional_grid]
     return out
 
 
