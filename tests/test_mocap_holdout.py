@@ -48,11 +48,13 @@ def test_scores_every_model_per_clip(tmp_path):
     assert "| kick |" in out.with_suffix(".md").read_text()
 
 
-def test_nearest_pose_distance_matches_brute_force():
+def test_pose_distances_match_brute_force():
+    from aomitsuba.experiments.poses import nearest_pose_distance, sq_distances
     rng = np.random.default_rng(0)
     a, b = rng.normal(size=(300, 7)), rng.normal(size=(40, 7))
-    want = np.linalg.norm(b[:, None] - a[None], axis=-1).min(1)
-    assert np.allclose(mocap_holdout.nearest_pose_distance(a, b, block=16), want)
+    d = np.linalg.norm(b[:, None] - a[None], axis=-1)
+    assert np.allclose(sq_distances(b, a), d ** 2) and sq_distances(a[:5], a[:5]).min() >= 0.0
+    assert np.allclose(nearest_pose_distance(a, b, block=16), d.min(1))
 
 
 def test_other_character_is_refused(tmp_path):

@@ -29,6 +29,7 @@ from ..model import make_estimator
 from ..model.data import load_training_data
 from ..model.io import model_bytes
 from ..model.regions import dataset_regions
+from ..validate.metrics import mean_abs_error
 
 CASES = [("f32", ""), ("f16", ""), ("u8", "column"), ("u8", "vertex_cluster")]
 TARGETS = {"f16": (0.5, 0.0005), "u8": (0.25, 0.002)}  # (bytes ratio to f32, mean error increase)
@@ -82,7 +83,7 @@ def run(train: Path, test: Path, clusters, dims, work: Path, shader_frames: int,
             model = est.fit(xtr, atr, groups=seq)  # ridge by sequence CV
             fit_s = time.perf_counter() - t0
             ref = model.predict(xte)
-            e32 = float(np.abs(ref.astype(np.float64) - ate).mean())
+            e32 = mean_abs_error(ref, ate)
             bw = st.blend_weights(model, xte)  # [F,R,m] per region (R = 1: ClusteredAO)
             region = st.model_state(model)["region_"]
             f32_bytes = model_bytes(model)  # the model stage's float32 count (uncompressed)
@@ -92,7 +93,7 @@ def run(train: Path, test: Path, clusters, dims, work: Path, shader_frames: int,
                 size = save_aoz(model, path, fmt, scheme or qz.DEFAULT_U8_SCHEME)
                 loaded = load_aoz(path)
                 pred = loaded.predict(xte)
-                err = float(np.abs(pred.astype(np.float64) - ate).mean())
+                err = mean_abs_error(pred, ate)
                 q = read_aoz(path).coef
                 if fmt == "f32":
                     base_bytes, base_coef = size, q.nbytes

@@ -13,14 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.data import load_training_data
+from .poses import sq_distances
 
 KS = (1, 4, 16)
-
-
-def sq_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """[A,B] squared Euclidean distances between the rows of a [A,P] and b [B,P]."""
-    a, b = a.astype(np.float64), b.astype(np.float64)
-    return np.maximum((a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2 * a @ b.T, 0.0)
 
 
 def run(train_path, test_path) -> dict:

@@ -29,6 +29,7 @@ from ..model.data import load_training_data
 from ..model.evaluate import predict
 from ..model.io import model_bytes
 from ..model.regions import BODY_REGIONS, dataset_regions
+from .poses import nearest_pose_distance
 
 # name -> estimator given the body regions of the character ([V], or None: model skipped)
 MODELS = (("static", lambda r: make_estimator("static")),
@@ -40,18 +41,6 @@ MODELS = (("static", lambda r: make_estimator("static")),
           ("clustered(15,15)", lambda r: make_estimator("clustered", 15, 15)),
           ("regional(5,5)", lambda r: None if r is None else make_estimator("regional", 5, 5, regions=r)),
           ("regional(15,10)", lambda r: None if r is None else make_estimator("regional", 15, 10, regions=r)))
-
-
-def nearest_pose_distance(train: np.ndarray, test: np.ndarray, block: int = 256) -> np.ndarray:
-    """[T] Euclidean distance of each test feature row to its nearest train row."""
-    tr = train.astype(np.float64)
-    sq = (tr * tr).sum(1)
-    out = []
-    for i in range(0, len(test), block):
-        q = test[i:i + block].astype(np.float64)
-        d2 = sq[None, :] - 2.0 * q @ tr.T + (q * q).sum(1)[:, None]
-        out.append(np.sqrt(np.maximum(d2.min(1), 0.0)))
-    return np.concatenate(out)
 
 
 FIGURE_CLIPS = ("walk", "kick", "dance_a", "crawl")

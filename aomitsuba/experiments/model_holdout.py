@@ -22,13 +22,14 @@ import numpy as np
 from ..model import make_estimator
 from ..model.data import load_training_data
 from ..model.select import select_model
+from ..validate.metrics import mean_abs_error
 from ..validate.stability import holdout_split
 
 GRID = ((5, 5), (10, 5), (5, 10), (10, 10), (15, 15))
 
 
 def _err(model, x, a) -> float:
-    return float(np.abs(model.predict(x).astype(np.float64) - a).mean())
+    return mean_abs_error(model.predict(x), a)
 
 
 def run(path, select: bool = False, ablate: bool = False) -> dict:

@@ -34,10 +34,11 @@ from ..model.regions import dataset_regions
 from ..motion.features import FEATURE_VERSION
 from ..paper import TABLE1 as PAPER_TABLE1
 from ..paper import TABLE1_GRID as GRID
+from ..validate.metrics import mean_abs_error
 
 
 def _score(model, features, ao) -> float:
-    return float(np.abs(predict(model, features).astype(np.float64) - ao).mean())
+    return mean_abs_error(predict(model, features), ao)
 
 
 def _fit(model, features, ao, groups):

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import AomitsubaError
+from ..validate.metrics import mean_abs_error
 from . import quantize as qz
 from . import state as st
 
@@ -103,8 +104,7 @@ def error_increase(reference, exported, features, ao) -> dict:
     model, their difference, and the largest |exported - reference| over the frames."""
     ref = reference.predict(features)
     exp = exported.predict(features)
-    e_ref = float(np.abs(ref.astype(np.float64) - ao).mean())
-    e_exp = float(np.abs(exp.astype(np.float64) - ao).mean())
+    e_ref, e_exp = mean_abs_error(ref, ao), mean_abs_error(exp, ao)
     return {"frames": int(len(ao)), "mean_abs_error_f32": e_ref, "mean_abs_error": e_exp,
             "increase": e_exp - e_ref, "max_abs_diff_vs_f32": float(np.abs(exp - ref).max()),
-            "mean_abs_diff_vs_f32": float(np.abs(exp.astype(np.float64) - ref).mean())}
+            "mean_abs_diff_vs_f32": mean_abs_error(exp, ref)}

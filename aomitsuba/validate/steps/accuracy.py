@@ -15,9 +15,9 @@ from sklearn.base import clone
 
 from ...plain import json_safe
 from .. import plots, stability
-from ..metrics import heatmap_png, vertex_metrics
+from ..metrics import heatmap_png, mean_abs_error, vertex_metrics
 from ..raster import Rasterizer
-from .context import Run, Step, label, mae, shape
+from .context import Run, Step, label, shape
 from .reference import Reference
 
 
@@ -75,18 +75,18 @@ def accuracy(run: Run, ref: Reference) -> Accuracy:
         fit_s = time.perf_counter() - t0
         static = StaticAO().fit(inp.features[train], inp.ao[train], groups=inp.sequence[train])
         static_pred = static.predict(inp.features[test])
-        held, static_err = mae(refit.predict(xt), at), mae(static_pred, at)
-        static_per_class = {c: mae(static_pred[inp.labels[test] == c], at[inp.labels[test] == c])
-                            for c in per_class}
-        refit_ref = mae(refit.predict(xr), ao_ref)
-        static_ref = mae(static.predict(inp.features[ref.rows]), ao_ref)
+        held, static_err = mean_abs_error(refit.predict(xt), at), mean_abs_error(static_pred, at)
+        static_per_class = {c: mean_abs_error(static_pred[inp.labels[test] == c],
+                                              at[inp.labels[test] == c]) for c in per_class}
+        refit_ref = mean_abs_error(refit.predict(xr), ao_ref)
+        static_ref = mean_abs_error(static.predict(inp.features[ref.rows]), ao_ref)
     else:
         refit = static = held = static_err = refit_ref = static_ref = None
         step.skip("accuracy.refit_on_train", "the model's configuration", ("heldout_vertex_mae",))
         step.skip("accuracy.static_on_test", "the static baseline", ("static_ratio",))
     # against the reference bake (its noise is far below the dataset GT's): the thresholds
-    vs_ref = {"model": mae(model.predict(xr), ao_ref), "refit": refit_ref,
-              "static": static_ref, "dataset_gt": mae(inp.ao[ref.rows], ao_ref)}
+    vs_ref = {"model": mean_abs_error(model.predict(xr), ao_ref), "refit": refit_ref,
+              "static": static_ref, "dataset_gt": mean_abs_error(inp.ao[ref.rows], ao_ref)}
 
     meta = dict(getattr(model, "meta_", {}) or {})
     in_sample = _saw_test_frames(meta, inp, test)

@@ -89,11 +89,6 @@ def label(model) -> str:
     return f"proxy ({len(model.rig.sphere_bone)} spheres)" if k is None else f"K{k} D{d}"
 
 
-def mae(pred, ref) -> float:
-    """Mean |pred - ref| in float64."""
-    return float(np.abs(np.asarray(pred, np.float64) - ref).mean())
-
-
 def clustered_template(model):
     """A ClusteredAO with the model's settings where it is one (the grid, tiny clusters)."""
     from ...model import ClusteredAO

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .context import Run, Step, mae, spread
+from ..metrics import mean_abs_error
+from .context import Run, Step, spread
 
 
 @dataclass(kw_only=True)
@@ -38,6 +39,6 @@ def reference(run: Run) -> Reference:
     ds_gt = inp.ao[rows]
     metrics = {"reference": {"frames": [int(r) for r in rows], "spp": s.ref_spp,
                              "seconds_per_frame": ref_t, "mean_std_error": float(ref_se.mean()),
-                             "dataset_gt_vs_reference": mae(ds_gt, ref), "worst_frame": worst}}
+                             "dataset_gt_vs_reference": mean_abs_error(ds_gt, ref), "worst_frame": worst}}
     return Reference(rows=rows, ao=ref, std_error=ref_se, seconds_per_frame=ref_t, worst_row=worst,
                      worst_ao=worst_ao, metrics=metrics)

@@ -18,7 +18,8 @@ from .. import plots
 from .. import stability as suite
 from ..html import fmt
 from .accuracy import Accuracy
-from .context import Run, Step, clustered_template, mae, shape, spread
+from ..metrics import mean_abs_error
+from .context import Run, Step, clustered_template, shape, spread
 from .reference import Reference
 from .speed import SpeedAccuracy
 
@@ -123,7 +124,7 @@ def stability(run: Run, ref: Reference, acc: Accuracy, speed: SpeedAccuracy) -> 
         # clusters x dims (from the speed-accuracy grid, errors vs reference)
         grid = speed.grid
         best = float(np.nanmin(grid["error"])) if np.isfinite(grid["error"]).any() else math.nan
-        refit_err_ref = mae(acc.refit.predict(inp.inputs_for(model)[ref.rows]), ref.ao)
+        refit_err_ref = mean_abs_error(acc.refit.predict(inp.inputs_for(model)[ref.rows]), ref.ao)
         out["grid"] = {"clusters": grid["clusters"], "dims": grid["dims"], "error": grid["error"],
                        "best": best, "model_error": refit_err_ref, "failures": grid["failures"]}
         step.values["grid_best_ratio"] = refit_err_ref / best if math.isfinite(best) else None

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 from ...paper import TABLE1 as PAPER_TABLE1
 from .. import plots, stability
 from .accuracy import Accuracy
-from .context import Run, Step, clustered_template, label, mae, shape
+from ..metrics import mean_abs_error
+from .context import Run, Step, clustered_template, label, shape
 from .reference import Reference
 
 
@@ -55,8 +56,8 @@ def speed_accuracy(run: Run, ref: Reference, acc: Accuracy) -> SpeedAccuracy:
     def add(method, label_, model, fit_s, extra=None):
         x = inp.inputs_for(model)
         pred = model.predict(x[rows])
-        e_ref = mae(pred, ao_ref)
-        e_gt = mae(model.predict(x[run.test]), inp.ao[run.test])
+        e_ref = mean_abs_error(pred, ao_ref)
+        e_gt = mean_abs_error(model.predict(x[run.test]), inp.ao[run.test])
         t = _eval_time(model, x[run.test], s.timing_repeats)
         k, d = shape(model)
         pt = {"method": method, "label": label_, "clusters": k, "dims": d, "bytes": int(model_bytes(model)),
@@ -88,7 +89,8 @@ def speed_accuracy(run: Run, ref: Reference, acc: Accuracy) -> SpeedAccuracy:
     for spp in s.bake_spps:
         ao_s, se_s, t_s = inp.bake(rows, int(spp), "test")
         pt = {"method": "GT bake", "label": f"{spp} spp", "clusters": None, "dims": None,
-              "bytes": int(n_test * inp.character.n_vertices * 4), "time_s": t_s, "error": mae(ao_s, ao_ref),
+              "bytes": int(n_test * inp.character.n_vertices * 4), "time_s": t_s,
+              "error": mean_abs_error(ao_s, ao_ref),
               "error_vs_dataset_gt": None, "fit_seconds": None, "spp": int(spp),
               "mean_std_error": float(se_s.mean())}
         points.append(pt)
