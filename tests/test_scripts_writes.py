@@ -3,7 +3,7 @@ writes with), scripts/bench_bake.py and validate_pipeline.py write their outputs
 (aomitsuba.atomic): a write that fails at the rename keeps the old file and leaves no temp file.
 
 Table 1's result is measured on a tiny synthetic set; bench_bake's measurements are replaced by
-the committed report's own results, so only its writing runs.
+stand-ins, so only its writing runs (no test reads a committed report).
 """
 
 import importlib.util
@@ -61,6 +61,21 @@ def _run_readme(mod, out):
                       ["procedural", "--out", str(out)])
 
 
+class _Measured(dict):
+    """A stand-in measurement: the keys given, and 0.5 for any number the report reads."""
+
+    def __missing__(self, key):
+        return 0.5
+
+
+def _bench_stand_in() -> dict:
+    """What bench_bake's four measurements return, with stand-in numbers (only the writing runs)."""
+    rows = [_Measured(sampler="sobol", spp=1024, replicates=k) for k in (2, 4)]
+    return {"rays": _Measured(frames=[1, 2], variant="llvm_ad_rgb"),
+            "noise": _Measured(frames=[1], seeds=[0, 1], rows=rows, float16_rounding=_Measured()),
+            "time_per_frame": _Measured(), "crosscheck": _Measured(frames=[1], source="synth:1")}
+
+
 def _patched(name, monkeypatch, table1_result):
     """The writer and (for the scripts) the script with its measurement replaced by a result."""
     if name == "table1":
@@ -69,7 +84,7 @@ def _patched(name, monkeypatch, table1_result):
                 table1_result)
     mod = _script(name)
     if name == "bench_bake":
-        rep = json.loads((ROOT / "reports" / "bench_bake.json").read_text())
+        rep = _bench_stand_in()
         for key, fn in (("rays", "bench_rays"), ("noise", "bench_noise"), ("time_per_frame", "bench_frames"),
                         ("crosscheck", "bench_crosscheck")):
             monkeypatch.setattr(mod, fn, lambda *a, _v=rep[key], **k: _v)
