@@ -94,8 +94,10 @@ class _Blob:
         return len(self.gltf.accessors) - 1
 
 
-def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) -> bytes:
-    """Encode the character's skinned rest mesh and ``model`` as a ``.glb``."""
+def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME,
+              animation=None) -> bytes:
+    """Encode the character's skinned rest mesh and ``model`` as a ``.glb``; ``animation``
+    (:class:`.animation.Animation`, optional) adds the motion and its per-frame AO data."""
     import pygltflib as g
 
     from ..character.skinning import top_influences, vertex_normals
@@ -197,6 +199,8 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     gl.nodes.append(g.Node(name=character.name, mesh=0, skin=0))
     gl.scenes.append(g.Scene(nodes=roots + [J]))
     gl.scene = 0
+    if animation is not None:
+        animation.write(gl, blob)
     gl.buffers.append(g.Buffer(byteLength=len(blob.data)))
     gl.set_binary_blob(bytes(blob.data))
     return b"".join(gl.save_to_bytes())
@@ -227,9 +231,10 @@ def _clustered_extras(model, state, size, q, names, format, character, blob) -> 
         "arrays": described}}
 
 
-def save_glb(model, character, path, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) -> int:
+def save_glb(model, character, path, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME,
+             animation=None) -> int:
     """Write the ``.glb`` atomically; returns its size in bytes."""
-    data = glb_bytes(model, character, format, scheme)
+    data = glb_bytes(model, character, format, scheme, animation)
     write_atomic(path, data)
     return len(data)
 
