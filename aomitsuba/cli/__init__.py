@@ -16,8 +16,8 @@ app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False, add_comp
 
 
 def _register() -> None:
-    from . import bake, character, demo, export, model, motion, validate
-    for module in (character, motion, bake, model, validate, export, demo):
+    from . import bake, character, demo, export, model, motion, validate, view
+    for module in (character, motion, bake, model, validate, export, view, demo):
         module.register(app)
 
 

@@ -159,6 +159,13 @@ class Browser:
                 raise AomitsubaError(f"page: {expression!r} not true within {timeout or self.timeout:.0f} s ({errs})")
             time.sleep(poll)
 
+    def screenshot(self, path) -> None:
+        """Write a PNG of the page as it is now (``Page.captureScreenshot``)."""
+        import base64
+
+        from ..atomic import write_bytes
+        write_bytes(path, base64.b64decode(self.call("Page.captureScreenshot", {"format": "png"}, session=True)["data"]))
+
     def errors(self) -> list[dict]:
         """The console errors (and uncaught exceptions) so far."""
         return [m for m in self.messages if m["level"] == "error"]

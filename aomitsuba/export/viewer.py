@@ -1,0 +1,266 @@
+"""``aomitsuba view``: a static web viewer (WebGL2, three.js) playing a motion with the model's AO.
+
+:func:`build_viewer` writes a folder that opens from ``file://`` or any static server:
+
+- ``index.html`` + ``viewer.js`` (``viewer/main.js`` and ``viewer/ao.js`` bundled with three.js
+  by esbuild, :mod:`.threejs`: one classic script, since browsers refuse ES-module imports of
+  local files) + ``data.js`` (``window.AOMITSUBA_VIEW``: the meta JSON, the ``.glb`` and the
+  ground truth as base64).
+- ``character.glb``: the skinned character with the AO model (:mod:`.gltf`) and the motion as
+  ``animations[0]`` (:mod:`.animation`), whose extras carry the per-frame AO inputs, so the same
+  file plays in any glTF viewer and, with ``aomitsuba-ao.js`` (the three.js shader chunk,
+  ``viewer/ao.js``), in a user's own three.js scene (``example.html``, served over HTTP, uses
+  the copy of three.js under ``three/``).
+
+Per-frame inputs are precomputed here, per keyframe, because they come from the motion in
+Python (pose features and the clustered model's blending, :func:`aomitsuba.model.blend_weights`;
+the proxy model's sphere centres from the posed bones); in the browser a frame is then a
+uniform upload and the vertex shader's dot products (or sphere sums). The clustered model's
+uniforms are ``R m (D+2)`` floats per frame packed in vec4s, the proxy's ``4 S``.
+
+Motions: a bake dataset (zarr; its rows re-posed by ``Dataset.motions()``, its features, and
+its ground-truth AO for the GT and error views) or a Motion ``.npz``. ``frames`` selects rows
+(``A:B:S``; default: the rows of the first sequence).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import AomitsubaError, file_error
+from . import animation as an
+
+ASSETS = ("index.html", "main.js", "ao.js", "example.html")
+THREE_FILES = ("build/three.module.js", "build/three.core.js", "examples/jsm/loaders/GLTFLoader.js",
+               "examples/jsm/utils/BufferGeometryUtils.js", "examples/jsm/controls/OrbitControls.js", "LICENSE")
+MARKER = ".aomitsuba-viewer"
+ENCODINGS = ("f32", "f16", "u8")
+
+
+@dataclass
+class ViewMotion:
+    """The frames a viewer plays: rig-local rotations [F,J,3,3], root translation [F,3] (Z up),
+    keyframe rate, pose features [F,P] (None for a motion file until computed), ground-truth AO
+    [F,V] (datasets only), frame labels [F] and the source rows [F]."""
+
+    local_rotations: np.ndarray
+    root_translation: np.ndarray
+    fps: float
+    features: np.ndarray | None
+    gt: np.ndarray | None
+    labels: np.ndarray
+    rows: np.ndarray
+    source: str
+
+
+def _rows(spec, sequence: np.ndarray, where) -> np.ndarray:
+    from ..bake.bake import parse_frames
+    if spec:
+        return parse_frames(spec, len(sequence), str(where))
+    return np.flatnonzero(sequence == sequence[0])
+
+
+def load_view_motion(path, character, frames: str | None = None) -> ViewMotion:
+    """The frames of a bake dataset (a folder) or a Motion ``.npz`` posed on ``character``;
+    one-line errors naming ``path``."""
+    from ..motion import retarget
+    path = Path(path)
+    if not path.exists():
+        raise file_error(path, "no such motion or dataset")
+    if path.is_dir():
+        from ..bake.dataset import Dataset
+        ds = Dataset.open(path)
+        ds.require_intact()
+        if ds.attrs.get("character_hash") not in (None, "", character.content_hash):
+            raise file_error(path, f"baked on character {ds.attrs.get('character')!r} (hash "
+                                   f"{ds.attrs.get('character_hash')}), not {character.name!r} here")
+        motions = ds.motions()
+        if not motions:
+            raise file_error(path, "the dataset has no finished frames")
+        sequence = np.asarray(ds.sequence)
+        rows = _rows(frames, sequence, path)
+        starts = np.cumsum([0] + [m.n_frames for m in motions])
+        which = np.searchsorted(starts, rows, side="right") - 1
+        fps = {motions[i].fps for i in np.unique(which)}
+        if len(fps) > 1:
+            raise file_error(path, f"the frames {frames!r} mix frame rates {sorted(fps)}; pick rows of one")
+        rot, root = [], []
+        for i in np.unique(which):
+            m = motions[i].subset(rows[which == i] - starts[i])
+            rot.append(retarget.local_rotations(character, m))
+            root.append(retarget.root_translation(character, m))
+        gt = np.asarray(ds.ao[rows], np.float32)
+        return ViewMotion(np.concatenate(rot), np.concatenate(root), fps.pop(), np.asarray(ds.features[rows]),
+                          gt, np.asarray(ds.labels[rows]).astype(str), rows, str(path))
+    from ..motion import Motion
+    try:
+        motion = Motion.load(path)
+    except AomitsubaError:
+        raise
+    except Exception as e:  # not a motion file
+        raise file_error(path, f"not a motion .npz or bake dataset ({type(e).__name__}: {e})") from None
+    rows = _rows(frames, np.asarray(motion.sequence), path)
+    m = motion.subset(rows)
+    return ViewMotion(retarget.local_rotations(character, m), retarget.root_translation(character, m), m.fps,
+                      None, None, np.asarray(m.labels).astype(str), rows, str(path))
+
+
+def _pose_features(model, motion_path, rows) -> np.ndarray:
+    from ..motion import Motion
+    from ..motion.features import pose_features
+    m = Motion.load(motion_path).subset(rows)
+    P, J = int(getattr(model, "n_features_in_", 0)), len(m.joints)
+    x = pose_features(m, with_root=P in (6 * J + 1, 6 * J))   # the model's P says whether it had a ground
+    if x.shape[1] != P:
+        raise file_error(motion_path, f"its pose features have {x.shape[1]} dims, the model takes {P}")
+    return x
+
+
+def model_inputs(model, character, vm: ViewMotion) -> np.ndarray:
+    """What ``model.predict`` takes for the frames: pose features [F,P] or, for the proxy
+    model, :func:`~aomitsuba.model.spheres.skin_inputs` rows [F,12J] (relative to the root)."""
+    if not hasattr(model, "rig"):
+        return vm.features
+    from ..character.kinematics import forward_kinematics, skinning_matrices
+    skel = character.skeleton
+    root = int(np.flatnonzero(np.asarray(skel.parents) < 0)[0])
+    a = skinning_matrices(skel, forward_kinematics(skel, vm.local_rotations))
+    a = np.linalg.inv(a[:, root:root + 1]) @ a
+    return a[:, :, :3, :].reshape(len(a), -1).astype(np.float32)
+
+
+def frame_data(model, character, vm: ViewMotion, anim: an.Animation) -> tuple[dict, dict]:
+    """(per-keyframe arrays, info) for the animation's extras (see :mod:`.animation`)."""
+    if hasattr(model, "rig"):
+        rig = model.rig
+        rest = an._c4() @ character.skeleton.rest_matrices
+        a = an.joint_matrices(character, anim) @ np.linalg.inv(rest)             # [F,J,4,4] Y up
+        c = np.asarray(rig.sphere_center, np.float64) @ an._C.T                    # rest centres, Y up
+        m = a[:, rig.sphere_bone]                                                  # [F,S,4,4]
+        centres = np.einsum("fsrc,sc->fsr", m[..., :3, :3], c) + m[..., :3, 3]
+        r2 = np.broadcast_to(np.asarray(rig.sphere_radius, np.float64)[None, :, None] ** 2, centres.shape[:2] + (1,))
+        spheres = np.concatenate([centres, r2], -1).astype(np.float32)
+        return {"ao_spheres": spheres}, {"kind": "proxy", "ao_spheres": "[F,S,4] posed centre (glTF mesh frame), radius^2"}
+    from .glsl import frame_uniforms
+    u = frame_uniforms(model, vm.features)
+    return u, {"kind": "clustered", "ao_cluster": "[F,R*m] clusters blended, per region",
+               "ao_weight": "[F,R*m] their weights", "ao_y": "[F,R*m*D] reduced coordinates"}
+
+
+def default_camera(vertices_zup: np.ndarray, width: int = 480, height: int = 640, fov: float = 30.0):
+    """A front-left camera (:class:`aomitsuba.camera.Camera`, Z up) on frame 0's skin [V,3] of
+    [F,V,3], far enough that any frame's skin fits when the camera follows the root
+    (:func:`camera_at`)."""
+    from ..camera import Camera
+    v = np.asarray(vertices_zup, np.float64)
+    lo, hi = v.min(1), v.max(1)                                   # [F,3] per frame
+    centre, half = (lo[0] + hi[0]) / 2, ((hi - lo) / 2).max(0)
+    t = np.tan(np.radians(fov) / 2)
+    d = max(half[2] * 1.12 / t, max(half[0], half[1]) * 1.12 * height / width / t) + float(np.linalg.norm(half[:2]))
+    eye = centre + d * np.array([0.35, -0.92, 0.17]) / np.linalg.norm([0.35, -0.92, 0.17])
+    return Camera("viewer", tuple(map(float, eye)), tuple(map(float, centre)), (0.0, 0.0, 1.0), fov, width, height)
+
+
+def follow_offsets(root_translation: np.ndarray) -> np.ndarray:
+    """[F,3] (Z up) the camera's shift at each frame when it follows the character: the root's
+    horizontal travel since frame 0."""
+    off = np.asarray(root_translation, np.float64) - np.asarray(root_translation, np.float64)[:1]
+    off[:, 2] = 0
+    return off
+
+
+def camera_at(camera, offset):
+    """``camera`` moved by ``offset`` [3] (eye and target)."""
+    import dataclasses
+    o = np.asarray(offset, np.float64)
+    return dataclasses.replace(camera, eye=tuple(map(float, np.asarray(camera.eye) + o)),
+                               target=tuple(map(float, np.asarray(camera.target) + o)))
+
+
+def camera_json(camera, near: float = 0.05, far: float = 100.0) -> dict:
+    """The camera in the glTF (Y up) frame, as ``main.js`` reads it."""
+    y = lambda p: [float(v) for v in an._C @ np.asarray(p, np.float64)]  # noqa: E731
+    return {"eye": y(camera.eye), "target": y(camera.target), "up": y(camera.up), "fov": camera.fov_deg,
+            "width": camera.width, "height": camera.height, "near": near, "far": far}
+
+
+def _asset(name: str) -> bytes:
+    return resources.files(__package__).joinpath("viewer", name).read_bytes()
+
+
+def _prepare_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise file_error(out, "exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / MARKER).exists():
+        raise file_error(out, "is a non-empty folder that aomitsuba view did not write; choose another --out")
+
+
+def build_viewer(model, character, motion_path, out, encoding: str = "f16", frames: str | None = None,
+                 title: str | None = None) -> dict:
+    """Write the viewer folder ``out`` (module docstring). Checks everything before writing;
+    the folder appears whole (built beside it, then renamed). Returns {"files": {name: bytes},
+    "frames": F, "kind": ..., "camera": Camera}."""
+    from . import gltf
+    from .threejs import bundle, ensure_threejs
+    out = Path(out)
+    if encoding not in ENCODINGS:
+        raise AomitsubaError(f"unknown encoding {encoding!r} (choose from {', '.join(ENCODINGS)})")
+    _prepare_out(out)
+    V = character.n_vertices
+    if np.shape(model.coef_)[-2] != V:
+        raise AomitsubaError(f"the model has {np.shape(model.coef_)[-2]} vertices, character {character.name!r} has {V}")
+    vm = load_view_motion(motion_path, character, frames)
+    if vm.features is None and not hasattr(model, "rig"):
+        vm.features = _pose_features(model, motion_path, vm.rows)
+    if vm.features is not None and not hasattr(model, "rig") and vm.features.shape[1] != model.n_features_in_:
+        raise file_error(motion_path, f"its features have {vm.features.shape[1]} dims, the model takes "
+                                      f"{model.n_features_in_}")
+    if vm.gt is not None and vm.gt.shape[1] != V:
+        raise file_error(motion_path, f"its AO has {vm.gt.shape[1]} vertices, the character {V}")
+    anim = an.character_animation(character, vm.local_rotations, vm.root_translation, vm.fps)
+    data, info = frame_data(model, character, vm, anim)
+    anim.frame_data, anim.info = data, {**info, "source": vm.source, "rows": [int(vm.rows[0]), int(vm.rows[-1])]}
+    glb = gltf.glb_bytes(model, character, encoding, "column", animation=anim)
+    verts = an.skin_keyframes(character, anim) @ an._C                       # back to Z up
+    cam = default_camera(verts)
+    meta = {"title": title or f"{character.name} · {Path(str(vm.source)).name}", "frames": int(anim.n_frames),
+            "fps": anim.fps, "encoding": encoding, "kind": info["kind"], "camera": camera_json(cam),
+            "follow": [[float(x) for x in an._C @ o] for o in follow_offsets(vm.root_translation)],
+            "labels": [str(s) for s in vm.labels], "rows": [int(r) for r in vm.rows], "has_gt": vm.gt is not None}
+    payload = {"meta": meta, "glb": base64.b64encode(glb).decode(),
+               "gt": base64.b64encode(vm.gt.astype("<f2").tobytes()).decode() if vm.gt is not None else None}
+    folder = ensure_threejs()
+    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        (tmp / "src").mkdir(parents=True)
+        for name in ASSETS:
+            (tmp / "src" / name).write_bytes(_asset(name))
+        bundle(tmp / "src" / "main.js", tmp / "viewer.js")
+        (tmp / "index.html").write_bytes(_asset("index.html"))
+        (tmp / "example.html").write_bytes(_asset("example.html"))
+        (tmp / "aomitsuba-ao.js").write_bytes(_asset("ao.js"))
+        shutil.rmtree(tmp / "src")
+        (tmp / "data.js").write_text("window.AOMITSUBA_VIEW = " + json.dumps(payload) + ";\n", encoding="utf-8")
+        (tmp / "character.glb").write_bytes(glb)
+        for rel in THREE_FILES:
+            dst = tmp / "three" / rel
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(folder / "node_modules" / "three" / rel, dst)
+        (tmp / MARKER).write_text(json.dumps({"three": folder.name}) + "\n")
+        files = {str(p.relative_to(tmp)): p.stat().st_size for p in sorted(tmp.rglob("*")) if p.is_file()}
+        if out.exists():
+            shutil.rmtree(out)
+        tmp.rename(out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return {"files": files, "frames": int(anim.n_frames), "kind": info["kind"], "camera": cam, "animation": anim,
+            "view_motion": vm}

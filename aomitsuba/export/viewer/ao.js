@@ -1,0 +1,293 @@
+// aomitsuba AO for three.js: play the precomputed ambient occlusion of an aomitsuba .glb.
+//
+//   import { AOModel } from './aomitsuba-ao.js';
+//   const gltf = await new GLTFLoader().loadAsync('character.glb');
+//   const ao = await AOModel.fromGLTF(gltf);          // the skinned mesh, coefficients, per-frame data
+//   ao.patch(ao.mesh.material);                        // AO darkens the material's ambient (indirect) light
+//   ... each frame: action.time = f / ao.fps; mixer.update(0); ao.setFrame(f);
+//
+// The .glb (aomitsuba view / aomitsuba.export.gltf + .animation) holds the skin, the motion as
+// animations[0], the per-vertex coefficients (_AO_COEF* attributes) and, in the animation's
+// extras, the per-frame inputs the shader needs (precomputed offline per keyframe):
+//   clustered / regional models: ao_cluster, ao_weight [F, R*m], ao_y [F, R*m*D] (the blend
+//     weights and reduced pose coordinates of aomitsuba.model.blend_weights), sent as vec4
+//     uniforms; per vertex AO = clamp(sum_i w_i (c[k_i,0] + c[k_i,1:] . y_i), 0, 1) over the m
+//     slots of the vertex's region (_AO_REGION).
+//   the proxy-sphere model: ao_spheres [F, S, 4] (posed centre in the glTF frame, radius^2);
+//     per vertex the grouped analytic occlusion of the spheres at the *skinned* position and
+//     normal, AO = clamp(c0 + c1..7 . g + c8 (g0+..+g5)^2, 0, 1) (aomitsuba.model.spheres).
+// WebGL2 guarantees 16 vertex attributes, so the coefficients go into a data texture fetched
+// by vertex index (gl_VertexID); the _AO_COEF* attributes are dropped from the geometry.
+// Encodings: float32, float16 (half bits) and unorm8 (c = round(n*255) * scale + offset).
+import * as THREE from 'three';
+
+const WIDTH = 2048;                          // data texture width (WebGL2 guarantees 2048)
+const ENC = { float32: 0, float16: 1, unorm8: 2 };
+
+function dataTexture(data, type, texels) {
+  const height = Math.max(1, Math.ceil(texels / WIDTH));
+  if (height > WIDTH) throw new Error(`aomitsuba: ${texels} texels do not fit a ${WIDTH}x${WIDTH} texture`);
+  const Ctor = data.constructor;
+  const full = new Ctor(WIDTH * height * 4);
+  full.set(data);
+  const t = new THREE.DataTexture(full, WIDTH, height, THREE.RGBAFormat, type);
+  t.minFilter = t.magFilter = THREE.NearestFilter;
+  t.generateMipmaps = false;
+  t.needsUpdate = true;
+  return t;
+}
+
+function typedArray(buffer, dtype, shape) {
+  const n = shape.reduce((a, b) => a * b, 1);
+  const Ctor = { float64: Float64Array, float32: Float32Array, int32: Int32Array, uint8: Uint8Array, uint16: Uint16Array,
+                 float16: Uint16Array }[dtype];
+  if (!Ctor) throw new Error(`aomitsuba: unsupported array dtype ${dtype}`);
+  return new Ctor(buffer.slice(0), 0, n);
+}
+
+async function readArrays(parser, described, names) {
+  const out = {};
+  for (const [name, d] of Object.entries(described || {})) {
+    if (names && !names.includes(name)) continue;
+    const buf = await parser.getDependency('bufferView', d.bufferView);
+    out[name] = { data: typedArray(buf, d.dtype, d.shape), shape: d.shape };
+  }
+  return out;
+}
+
+const vec4Count = (n) => Math.max(1, Math.ceil(n / 4));
+function asFloat32(a, length) {
+  const out = new Float32Array(4 * vec4Count(length));
+  for (let i = 0; i < length; i++) out[i] = a[i];
+  return out;
+}
+
+const GLSL_COMMON = /* glsl */`
+uniform highp sampler2D aoCoef;   // per vertex N texels of coefficients, texel v*N+i
+uniform highp sampler2D aoTable;  // floats: u8 scale/offset pairs; proxy: group table first
+varying float vAO;
+#ifdef AO_GT
+attribute float aoGT;
+varying float vAOGT;
+#endif
+vec4 aoTexel(highp sampler2D t, int i) { return texelFetch(t, ivec2(i % ${WIDTH}, i / ${WIDTH}), 0); }
+float aoTableAt(int i) { return aoTexel(aoTable, i / 4)[i % 4]; }
+// coefficient n (0-based within the vertex) of vertex v; p = its u8 parameter row
+float aoCoefAt(int v, int n, int p) {
+  float c = aoTexel(aoCoef, v * AO_N + n / 4)[n % 4];
+#if AO_ENC == 2
+  c = floor(c * 255.0 + 0.5) * aoTableAt(AO_TABLE0 + 2 * p) + aoTableAt(AO_TABLE0 + 2 * p + 1);
+#endif
+  return c;
+}
+`;
+
+const GLSL_CLUSTERED = /* glsl */`
+uniform vec4 aoCluster[AO_NC];
+uniform vec4 aoWeight[AO_NC];
+uniform vec4 aoY[AO_NY];
+#ifdef AO_REGIONS
+attribute float _ao_region;
+#endif
+float aoValue(int v, vec3 p, vec3 n) {
+#ifdef AO_REGIONS
+  int r = int(_ao_region + 0.5);
+#else
+  int r = 0;
+#endif
+  float ao = 0.0;
+  for (int s = 0; s < AO_M; ++s) {
+    int i = r * AO_M + s;
+    int k = int(aoCluster[i / 4][i % 4] + 0.5);
+    int c0 = k * (AO_D + 1);
+    int p0 = (r * AO_K + k) * (AO_D + 1);
+    float a = aoCoefAt(v, c0, p0);
+    for (int j = 0; j < AO_D; ++j) {
+      int y = i * AO_D + j;
+      a += aoCoefAt(v, c0 + j + 1, p0 + j + 1) * aoY[y / 4][y % 4];
+    }
+    ao += aoWeight[i / 4][i % 4] * a;
+  }
+  return clamp(ao, 0.0, 1.0);
+}
+`;
+
+const GLSL_PROXY = /* glsl */`
+uniform vec4 aoSpheres[AO_S];     // posed centre (mesh frame), radius^2
+attribute float aoBone;           // the vertex's dominant bone
+const float AO_PI = 3.14159265358979;
+float aoSphere(float c, float s) {
+  if (c * c > s) return s * max(c, 0.0);
+  float sin_t = sqrt(max(1.0 - c * c, 1e-12));
+  float x = sqrt(1.0 / s - 1.0);
+  float y = clamp(-x * c / sin_t, -1.0, 1.0);
+  float st = sin_t * sqrt(max(1.0 - y * y, 0.0));
+  return max(((c * acos(y) - x * st) * s + atan(st / x)) / AO_PI, 0.0);
+}
+float aoValue(int v, vec3 p, vec3 n) {
+  int bone = int(aoBone + 0.5);
+  float g[7] = float[7](0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+  for (int s = 0; s < AO_S; ++s) {
+    int grp = int(aoTableAt(bone * AO_S + s) + 0.5);
+    if (grp < 7) {
+      vec3 d = aoSpheres[s].xyz - p;
+      float dd = max(dot(d, d), 1e-12);
+      g[grp] += aoSphere(dot(d, n) * inversesqrt(dd), min(aoSpheres[s].w / dd, 0.999));
+    }
+  }
+  float t = g[0] + g[1] + g[2] + g[3] + g[4] + g[5];
+  float ao = aoCoefAt(v, 0, bone * 9) + aoCoefAt(v, 8, bone * 9 + 8) * t * t;
+  for (int i = 0; i < 7; ++i) ao += aoCoefAt(v, i + 1, bone * 9 + i + 1) * g[i];
+  return clamp(ao, 0.0, 1.0);
+}
+`;
+
+// error heat map: 0 black -> blue -> red -> yellow at |model - ground truth| = aoErrorScale
+const GLSL_HEAT = /* glsl */`
+uniform float aoErrorScale;
+vec3 aoHeat(float e) {
+  float t = clamp(e / aoErrorScale, 0.0, 1.0);
+  return clamp(vec3(3.0 * t - 1.0, 3.0 * t - 2.0, 1.0 - abs(3.0 * t - 1.0)), 0.0, 1.0);
+}
+`;
+
+export class AOModel {
+  /** Read the AO model of an aomitsuba .glb loaded by GLTFLoader (the promise resolves once
+   *  its data textures are built). */
+  static async fromGLTF(gltf) {
+    const json = gltf.parser.json;
+    const info = json.meshes?.[0]?.extras?.aomitsuba;
+    if (!info) throw new Error('aomitsuba: this glTF has no meshes[0].extras.aomitsuba (not an aomitsuba export)');
+    let mesh = null;
+    gltf.scene.traverse((o) => { if (o.isSkinnedMesh && !mesh) mesh = o; });
+    if (!mesh) throw new Error('aomitsuba: no skinned mesh in this glTF');
+    const arrays = await readArrays(gltf.parser, info.arrays, ['scale', 'offset', 'sphere_group', 'vertex_bone']);
+    const animInfo = json.animations?.[0]?.extras?.aomitsuba || {};
+    const frames = await readArrays(gltf.parser, animInfo.frames);
+    return new AOModel(gltf, mesh, info, arrays, animInfo, frames);
+  }
+
+  constructor(gltf, mesh, info, arrays, animInfo, frames) {
+    this.gltf = gltf;
+    this.mesh = mesh;
+    this.info = info;
+    this.kind = info.kind === 'proxy' ? 'proxy' : 'clustered';
+    this.fps = animInfo.fps || 30;
+    this.clip = gltf.animations[0] || null;
+    this.frame = 0;
+    mesh.frustumCulled = false;    // the bounding sphere is the rest pose's, the skin moves
+    const geom = mesh.geometry;
+    const enc = ENC[info.coefficients.encoding];
+    if (enc === undefined) throw new Error(`aomitsuba: unknown encoding ${info.coefficients.encoding}`);
+    const names = info.coefficients.attributes.map((n) => n.toLowerCase());
+    const V = geom.attributes.position.count;
+    const N = names.length;
+    const Ctor = [Float32Array, Uint16Array, Uint8Array][enc];
+    const packed = new Ctor(V * N * 4);
+    names.forEach((name, i) => {
+      const a = geom.getAttribute(name);
+      if (!a || a.itemSize !== 4) throw new Error(`aomitsuba: attribute ${name} missing or not VEC4`);
+      for (let v = 0; v < V; v++) for (let c = 0; c < 4; c++) packed[(v * N + i) * 4 + c] = a.array[v * 4 + c];
+      geom.deleteAttribute(name);   // in the texture now: keep vertex attributes under 16
+    });
+    const type = [THREE.FloatType, THREE.HalfFloatType, THREE.UnsignedByteType][enc];
+    const defines = { AO_N: N, AO_ENC: enc };
+    // aoTable: proxy group table [J,S] first, then u8 scale/offset pairs per parameter row
+    const table = [];
+    if (this.kind === 'proxy') {
+      const grp = arrays.sphere_group;
+      for (let i = 0; i < grp.data.length; i++) table.push(grp.data[i]);
+      defines.AO_S = info.sizes.S;
+      const bone = arrays.vertex_bone.data;
+      geom.setAttribute('aoBone', new THREE.BufferAttribute(Float32Array.from(bone), 1));
+    } else {
+      const s = info.sizes;
+      Object.assign(defines, { AO_K: s.K, AO_D: s.D, AO_M: info.n_blend });
+      defines.AO_NC = vec4Count(s.R * info.n_blend);
+      defines.AO_NY = vec4Count(s.R * info.n_blend * s.D);
+      if (s.R > 1) defines.AO_REGIONS = 1;
+    }
+    defines.AO_TABLE0 = table.length;
+    if (enc === 2) {
+      const sc = arrays.scale.data, off = arrays.offset.data;
+      for (let i = 0; i < sc.length; i++) table.push(sc[i], off[i]);
+    }
+    this.defines = defines;
+    this.frames = frames;
+    this.nFrames = Object.values(frames)[0]?.shape[0] || 0;
+    this.uniforms = {
+      aoCoef: { value: dataTexture(packed, type, V * N) },
+      aoTable: { value: dataTexture(Float32Array.from(table.length ? table : [0]), THREE.FloatType,
+                                    vec4Count(table.length)) },
+      aoErrorScale: { value: 0.2 },
+    };
+    if (this.kind === 'proxy') {
+      this.uniforms.aoSpheres = { value: new Float32Array(4 * info.sizes.S) };
+    } else {
+      this.uniforms.aoCluster = { value: new Float32Array(4 * defines.AO_NC) };
+      this.uniforms.aoWeight = { value: new Float32Array(4 * defines.AO_NC) };
+      this.uniforms.aoY = { value: new Float32Array(4 * defines.AO_NY) };
+    }
+    if (this.nFrames) this.setFrame(0);
+  }
+
+  /** Use keyframe f's per-frame data (pose the skeleton at f / fps too). */
+  setFrame(f) {
+    if (!(f >= 0 && f < this.nFrames)) throw new Error(`aomitsuba: frame ${f} outside 0..${this.nFrames - 1}`);
+    this.frame = f;
+    const row = (name) => {
+      const a = this.frames[name];
+      const n = a.shape.slice(1).reduce((x, y) => x * y, 1);
+      return a.data.subarray(f * n, (f + 1) * n);
+    };
+    if (this.kind === 'proxy') {
+      this.uniforms.aoSpheres.value.set(row('ao_spheres'));
+    } else {
+      const rm = this.info.sizes.R * this.info.n_blend;
+      this.uniforms.aoCluster.value.set(asFloat32(row('ao_cluster'), rm));
+      this.uniforms.aoWeight.value.set(asFloat32(row('ao_weight'), rm));
+      if (this.info.sizes.D > 0) this.uniforms.aoY.value.set(asFloat32(row('ao_y'), rm * this.info.sizes.D));
+    }
+  }
+
+  /** Patch a three.js material (MeshStandardMaterial, MeshLambertMaterial, MeshBasicMaterial, ...)
+   *  so the AO is evaluated per vertex on the skinned mesh. options.display: 'shade' (default:
+   *  AO multiplies the indirect diffuse light), 'value' (the AO as a grey level, unlit: use a
+   *  white MeshBasicMaterial), 'error' (heat map of |AO - ground truth|); options.source:
+   *  'model' (default) or 'gt' (a per-vertex float attribute aoGT the caller updates). */
+  patch(material, options = {}) {
+    const display = options.display || 'shade';
+    const source = options.source || 'model';
+    const gt = source === 'gt' || display === 'error';
+    const defines = { ...this.defines };
+    if (gt) defines.AO_GT = 1;
+    const head = Object.entries(defines).map(([k, v]) => `#define ${k} ${v}`).join('\n');
+    const body = GLSL_COMMON + (this.kind === 'proxy' ? GLSL_PROXY : GLSL_CLUSTERED);
+    const eval_ = /* glsl */`
+      vAO = aoValue(gl_VertexID, transformed, normalize(objectNormal));
+#ifdef AO_GT
+      vAOGT = aoGT;
+#endif
+`;
+    const frag = display === 'error' ? 'vec3(aoHeat(abs(vAO - vAOGT)))' : (source === 'gt' ? 'vAOGT' : 'vAO');
+    material.onBeforeCompile = (shader) => {
+      Object.assign(shader.uniforms, this.uniforms);
+      shader.vertexShader = shader.vertexShader
+        .replace('#include <common>', `#include <common>\n${head}\n${body}`)
+        .replace('#include <skinning_vertex>', `#include <skinning_vertex>\n${eval_}`);
+      let f = shader.fragmentShader.replace('#include <common>', `#include <common>\nvarying float vAO;\n` +
+        (gt ? 'varying float vAOGT;\n' : '') + (display === 'error' ? GLSL_HEAT : ''));
+      if (display === 'shade') {
+        f = f.replace('#include <aomap_fragment>', `#include <aomap_fragment>\n` +
+          `reflectedLight.indirectDiffuse *= ${frag};\nreflectedLight.indirectSpecular *= ${frag};`);
+      } else {
+        f = f.replace('vec4 diffuseColor = vec4( diffuse, opacity );',
+                      `vec4 diffuseColor = vec4( diffuse * ${frag}, opacity );`);
+      }
+      shader.fragmentShader = f;
+    };
+    material.customProgramCacheKey = () => `aomitsuba-${this.kind}-${display}-${source}-${head}`;
+    material.needsUpdate = true;
+    return material;
+  }
+}

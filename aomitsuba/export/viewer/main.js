@@ -1,0 +1,225 @@
+// The aomitsuba web viewer (written by `aomitsuba view`; bundled with three.js into viewer.js).
+// Data: window.AOMITSUBA_VIEW from data.js = { meta, glb (base64), gt (base64 float16 [F,V] or null) }.
+// URL parameters: frame=N (start frame), view=shaded|ao|gt|error, ao=0|1 (shaded view: AO on/off),
+//   paused=1, shot=1 (render the frame once at the meta camera's size, no UI, then expose
+//   window.aomitsuba.pixels: base64 RGBA rows bottom-up), bench=N (time N frames AO on vs off).
+// window.aomitsuba.ready / .error tell a driver (aomitsuba.export.cdp) where the page stands.
+import * as THREE from 'three';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { AOModel } from './ao.js';
+
+const state = window.aomitsuba = { ready: false, error: null };
+window.addEventListener('error', (e) => { state.error = String(e.message || e); });
+window.addEventListener('unhandledrejection', (e) => { state.error = String(e.reason && e.reason.stack || e.reason); });
+
+function decode(b64) {
+  const s = atob(b64);
+  const out = new Uint8Array(s.length);
+  for (let i = 0; i < s.length; i++) out[i] = s.charCodeAt(i);
+  return out;
+}
+
+function b64(bytes) {
+  let s = '';
+  for (let i = 0; i < bytes.length; i += 0x8000) s += String.fromCharCode.apply(null, bytes.subarray(i, i + 0x8000));
+  return btoa(s);
+}
+
+const params = new URLSearchParams(location.search);
+const data = window.AOMITSUBA_VIEW;
+const meta = data.meta;
+const shot = params.get('shot') === '1';
+const bench = parseInt(params.get('bench') || '0', 10);
+
+async function main() {
+  const gltf = await new GLTFLoader().parseAsync(decode(data.glb).buffer, '');
+  const ao = await AOModel.fromGLTF(gltf);
+  const mesh = ao.mesh;
+  const V = mesh.geometry.attributes.position.count;
+  const F = ao.nFrames;
+  let gt = null;
+  if (data.gt) {
+    const raw = decode(data.gt);
+    gt = new Uint16Array(raw.buffer, 0, F * V);
+    mesh.geometry.setAttribute('aoGT', new THREE.BufferAttribute(new Float32Array(V), 1));
+  }
+
+  const cam = meta.camera;
+  const width = shot ? cam.width : window.innerWidth, height = shot ? cam.height : window.innerHeight;
+  const renderer = new THREE.WebGLRenderer({ antialias: !shot && !bench, preserveDrawingBuffer: shot });
+  renderer.setPixelRatio(shot || bench ? 1 : window.devicePixelRatio);
+  renderer.setSize(width, height);
+  renderer.outputColorSpace = THREE.SRGBColorSpace;
+  document.body.appendChild(renderer.domElement);
+  const gl = renderer.getContext();
+
+  const scene = new THREE.Scene();
+  scene.background = new THREE.Color(shot ? 0x000000 : 0x30343a);
+  scene.add(gltf.scene);
+  scene.add(new THREE.HemisphereLight(0xffffff, 0x606060, 2.6));
+  const sun = new THREE.DirectionalLight(0xffffff, 0.8);
+  sun.position.set(2, 4, 3);
+  scene.add(sun);
+
+  const camera = new THREE.PerspectiveCamera(cam.fov, width / height, cam.near, cam.far);
+  camera.up.fromArray(cam.up);
+  camera.position.fromArray(cam.eye);
+  camera.lookAt(new THREE.Vector3().fromArray(cam.target));
+
+  const mixer = new THREE.AnimationMixer(gltf.scene);
+  const action = ao.clip ? mixer.clipAction(ao.clip) : null;
+  if (action) action.play();
+
+  // one material per (display, source): 'off' is plain shading without the AO shader
+  const base = mesh.material;
+  const materials = {};
+  function material(view, aoOn) {
+    const key = view === 'shaded' ? `shaded-${aoOn ? 'ao' : 'off'}` : view;
+    if (!materials[key]) {
+      if (key === 'shaded-off') {
+        materials[key] = new THREE.MeshStandardMaterial({ color: 0xd8c8b8, roughness: 0.85 });
+      } else if (key === 'shaded-ao') {
+        materials[key] = ao.patch(new THREE.MeshStandardMaterial({ color: 0xd8c8b8, roughness: 0.85 }));
+      } else {
+        const m = new THREE.MeshBasicMaterial({ color: 0xffffff });
+        materials[key] = ao.patch(m, { display: view === 'error' ? 'error' : 'value',
+                                       source: view === 'gt' ? 'gt' : 'model' });
+      }
+    }
+    return materials[key];
+  }
+  if (base && base.dispose) base.dispose();
+
+  let frame = Math.min(Math.max(parseInt(params.get('frame') || '0', 10), 0), F - 1);
+  let view = params.get('view') || 'shaded';
+  if ((view === 'gt' || view === 'error') && !gt) throw new Error(`view=${view} needs the ground truth (a baked dataset's motion)`);
+  let aoOn = params.get('ao') !== '0';
+  let playing = !shot && !bench && params.get('paused') !== '1';
+
+  // follow: the camera moves with the root's horizontal travel (meta.follow [F][3], glTF frame)
+  let follow = params.get('follow') !== '0';
+  let shift = new THREE.Vector3();
+  function moveCamera() {
+    const want = follow ? new THREE.Vector3().fromArray(meta.follow[frame]) : new THREE.Vector3();
+    const d = want.clone().sub(shift);
+    camera.position.add(d);
+    if (state.controls) state.controls.target.add(d);
+    shift = want;
+  }
+
+  function setFrame(f) {
+    frame = ((f % F) + F) % F;
+    moveCamera();
+    if (action) { action.time = frame / ao.fps; mixer.update(0); }
+    ao.setFrame(frame);
+    if (gt) {
+      const a = mesh.geometry.attributes.aoGT;
+      for (let v = 0; v < V; v++) a.array[v] = THREE.DataUtils.fromHalfFloat(gt[frame * V + v]);
+      a.needsUpdate = true;
+    }
+  }
+
+  const pixel = new Uint8Array(4);
+  function renderSynced() {   // render, then wait for the GPU (a 1-pixel read) so the time is real
+    const t0 = performance.now();
+    renderer.render(scene, camera);
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
+    return performance.now() - t0;
+  }
+
+  function timeModes(n, modes) {  // interleaved blocks of n frames per mode, median ms per frame
+    const times = Object.fromEntries(modes.map((m) => [m, []]));
+    for (const m of modes) { mesh.material = material(m.split(':')[0], m.endsWith(':on')); renderSynced(); }
+    for (let rep = 0; rep < 4; rep++) {
+      for (const m of modes) {
+        mesh.material = material(m.split(':')[0], m.endsWith(':on'));
+        for (let i = 0; i < Math.ceil(n / 4); i++) { setFrame(frame + 1); times[m].push(renderSynced()); }
+      }
+    }
+    const med = (a) => { const s = [...a].sort((x, y) => x - y); return s[Math.floor(s.length / 2)]; };
+    const mean = (a) => a.reduce((x, y) => x + y, 0) / a.length;
+    return Object.fromEntries(modes.map((m) => [m, { median_ms: med(times[m]), mean_ms: mean(times[m]), frames: times[m].length }]));
+  }
+
+  setFrame(frame);
+  mesh.material = material(view, aoOn);
+
+  const dbg = gl.getExtension('WEBGL_debug_renderer_info');
+  state.renderer = dbg ? gl.getParameter(dbg.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER);
+  state.vertices = V;
+  state.frames = F;
+  state.kind = ao.kind;
+
+  if (shot) {
+    renderer.render(scene, camera);
+    const px = new Uint8Array(width * height * 4);
+    gl.readPixels(0, 0, width, height, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    Object.assign(state, { width, height, frame, pixels: b64(px), ready: true });
+    return;
+  }
+  if (bench) {
+    state.bench = timeModes(bench, ['shaded:off', 'shaded:on']);
+    state.ready = true;
+    return;
+  }
+
+  // interactive viewer ---------------------------------------------------------------------
+  const controls = new OrbitControls(camera, renderer.domElement);
+  controls.target.fromArray(cam.target).add(shift);
+  state.controls = controls;
+  controls.update();
+  const ui = document.getElementById('ui');
+  const $ = (id) => document.getElementById(id);
+  ui.hidden = false;
+  $('title').textContent = `${meta.title} · ${ao.kind} model · ${meta.encoding} · ${V.toLocaleString()} vertices`;
+  const scrub = $('scrub');
+  scrub.max = String(F - 1);
+  for (const o of $('view').options) if (o.value === 'gt' || o.value === 'error') o.disabled = !gt;
+  $('view').value = view;
+  $('aoOn').checked = aoOn;
+  $('follow').checked = follow;
+  $('follow').onchange = (e) => { follow = e.target.checked; moveCamera(); };
+  const apply = () => { mesh.material = material(view, aoOn); };
+  $('view').onchange = (e) => { view = e.target.value; apply(); };
+  $('aoOn').onchange = (e) => { aoOn = e.target.checked; apply(); };
+  $('play').onclick = () => { playing = !playing; $('play').textContent = playing ? 'pause' : 'play'; };
+  $('play').textContent = playing ? 'pause' : 'play';
+  $('prev').onclick = () => { playing = false; $('play').textContent = 'play'; setFrame(frame - 1); };
+  $('next').onclick = () => { playing = false; $('play').textContent = 'play'; setFrame(frame + 1); };
+  scrub.oninput = () => { setFrame(parseInt(scrub.value, 10)); };
+  $('measure').onclick = () => {
+    const keep = mesh.material;
+    const r = timeModes(40, ['shaded:off', 'shaded:on']);
+    mesh.material = keep;
+    const off = r['shaded:off'].median_ms, on = r['shaded:on'].median_ms;
+    $('cost').textContent = `AO on ${on.toFixed(2)} ms vs off ${off.toFixed(2)} ms per frame: AO costs ` +
+      `${(on - off).toFixed(2)} ms (x${(on / off).toFixed(2)})`;
+  };
+  window.addEventListener('resize', () => {
+    camera.aspect = window.innerWidth / window.innerHeight;
+    camera.updateProjectionMatrix();
+    renderer.setSize(window.innerWidth, window.innerHeight);
+  });
+  let last = performance.now(), acc = 0, recent = [];
+  function tick(now) {
+    requestAnimationFrame(tick);
+    if (playing) {
+      acc += (now - last) / 1000;
+      const steps = Math.floor(acc * ao.fps);
+      if (steps > 0) { acc -= steps / ao.fps; setFrame(frame + steps); }
+    }
+    last = now;
+    controls.update();
+    recent.push(renderSynced());
+    if (recent.length > 30) recent.shift();
+    const ms = recent.reduce((a, b) => a + b, 0) / recent.length;
+    scrub.value = String(frame);
+    $('frame').textContent = `frame ${frame + 1}/${F}` + (meta.labels ? ` ${meta.labels[frame]}` : '');
+    $('ms').textContent = `${ms.toFixed(2)} ms/frame (render + GPU wait, ${view}${view === 'shaded' ? (aoOn ? ', AO on' : ', AO off') : ''})`;
+  }
+  state.ready = true;
+  requestAnimationFrame(tick);
+}
+
+main().catch((e) => { state.error = String(e && e.stack || e); console.error(e); });
