@@ -107,7 +107,8 @@ class Browser:
             self.messages.append({"level": "error", "text": text})
         elif m.get("method") == "Log.entryAdded":
             e = p.get("entry", {})
-            self.messages.append({"level": e.get("level", "info"), "text": e.get("text", "")})
+            text = e.get("text", "") + (f" ({e['url']})" if e.get("url") else "")
+            self.messages.append({"level": e.get("level", "info"), "text": text})
 
     def call(self, method: str, params: dict | None = None, session: bool = False, timeout: float | None = None):
         """Send one command; returns its ``result`` (raises AomitsubaError on a protocol error)."""

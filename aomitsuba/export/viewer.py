@@ -40,7 +40,8 @@ from . import animation as an
 
 ASSETS = ("index.html", "main.js", "ao.js", "example.html")
 THREE_FILES = ("build/three.module.js", "build/three.core.js", "examples/jsm/loaders/GLTFLoader.js",
-               "examples/jsm/utils/BufferGeometryUtils.js", "examples/jsm/controls/OrbitControls.js", "LICENSE")
+               "examples/jsm/utils/BufferGeometryUtils.js", "examples/jsm/utils/SkeletonUtils.js",
+               "examples/jsm/controls/OrbitControls.js", "LICENSE")
 MARKER = ".aomitsuba-viewer"
 ENCODINGS = ("f32", "f16", "u8")
 

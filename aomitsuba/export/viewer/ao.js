@@ -76,7 +76,8 @@ float aoTableAt(int i) { return aoTexel(aoTable, i / 4)[i % 4]; }
 float aoCoefAt(int v, int n, int p) {
   float c = aoTexel(aoCoef, v * AO_N + n / 4)[n % 4];
 #if AO_ENC == 2
-  c = floor(c * 255.0 + 0.5) * aoTableAt(AO_TABLE0 + 2 * p) + aoTableAt(AO_TABLE0 + 2 * p + 1);
+  vec4 so = aoTexel(aoTable, AO_TABLE0 / 4 + p / 2);   // (scale, offset) of rows 2q, 2q+1
+  c = (p % 2 == 0) ? floor(c * 255.0 + 0.5) * so.x + so.y : floor(c * 255.0 + 0.5) * so.z + so.w;
 #endif
   return c;
 }
@@ -207,6 +208,7 @@ export class AOModel {
       defines.AO_NY = vec4Count(s.R * info.n_blend * s.D);
       if (s.R > 1) defines.AO_REGIONS = 1;
     }
+    while (table.length % 4) table.push(0);     // u8 pairs start on a texel: one fetch per pair
     defines.AO_TABLE0 = table.length;
     if (enc === 2) {
       const sc = arrays.scale.data, off = arrays.offset.data;
