@@ -34,3 +34,5 @@ fi
 "$VENV/bin/python" -m aomitsuba.checks
 "$VENV/bin/python" -c "from aomitsuba.export.validator import ensure_validator; ensure_validator()" \
   || echo "setup: warning: could not install the glTF validator (npm); its test will skip" >&2
+"$VENV/bin/python" -c "from aomitsuba.export.threejs import ensure_threejs; ensure_threejs()" \
+  || echo "setup: warning: could not install three.js + esbuild (npm); aomitsuba view and its tests need them" >&2

@@ -128,18 +128,26 @@ async function main() {
     return performance.now() - t0;
   }
 
-  function timeModes(n, modes) {  // interleaved blocks of n frames per mode, median ms per frame
+  // interleaved blocks (10, or fewer for small n) of frames per mode; per mode the median ms per
+  // frame over all its frames and each block's median (a ratio per block pair tells the spread)
+  function timeModes(n, modes) {
+    const blocks = Math.min(10, n), per = Math.ceil(n / blocks);
     const times = Object.fromEntries(modes.map((m) => [m, []]));
-    for (const m of modes) { mesh.material = material(m.split(':')[0], m.endsWith(':on')); renderSynced(); }
-    for (let rep = 0; rep < 4; rep++) {
-      for (const m of modes) {
-        mesh.material = material(m.split(':')[0], m.endsWith(':on'));
-        for (let i = 0; i < Math.ceil(n / 4); i++) { setFrame(frame + 1); times[m].push(renderSynced()); }
-      }
-    }
+    const blockMed = Object.fromEntries(modes.map((m) => [m, []]));
     const med = (a) => { const s = [...a].sort((x, y) => x - y); return s[Math.floor(s.length / 2)]; };
     const mean = (a) => a.reduce((x, y) => x + y, 0) / a.length;
-    return Object.fromEntries(modes.map((m) => [m, { median_ms: med(times[m]), mean_ms: mean(times[m]), frames: times[m].length }]));
+    for (const m of modes) { mesh.material = material(m.split(':')[0], m.endsWith(':on')); renderSynced(); }
+    for (let rep = 0; rep < blocks; rep++) {
+      for (const m of modes) {
+        mesh.material = material(m.split(':')[0], m.endsWith(':on'));
+        const t = [];
+        for (let i = 0; i < per; i++) { setFrame(frame + 1); t.push(renderSynced()); }
+        times[m].push(...t);
+        blockMed[m].push(med(t));
+      }
+    }
+    return Object.fromEntries(modes.map((m) => [m, { median_ms: med(times[m]), mean_ms: mean(times[m]),
+                                                     frames: times[m].length, block_median_ms: blockMed[m] }]));
   }
 
   setFrame(frame);
