@@ -63,6 +63,7 @@ class Browser:
         self._replies: dict[int, dict] = {}
         self._events: queue.Queue = queue.Queue()
         self._lock = threading.Condition()
+        self._closed = False
         threading.Thread(target=self._read, daemon=True).start()
         target = self.call("Target.createTarget", {"url": "about:blank"})["targetId"]
         self._session = self.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
@@ -123,7 +124,7 @@ class Browser:
         with self._lock:
             while i not in self._replies:
                 left = end - time.monotonic()
-                if left <= 0 or getattr(self, "_closed", False):
+                if left <= 0 or self._closed:
                     raise AomitsubaError(f"chromium did not answer {method} within {timeout or self.timeout:.0f} s")
                 self._lock.wait(left)
             reply = self._replies.pop(i)
@@ -133,10 +134,12 @@ class Browser:
 
     # page ---------------------------------------------------------------------------------
     def open(self, url: str) -> None:
-        """Navigate the page to ``url`` (returns once navigation started)."""
+        """Navigate the page to ``url``; returns once the new document is the page's (so a
+        following :meth:`wait_for` cannot see the previous page)."""
         r = self.call("Page.navigate", {"url": url}, session=True)
         if r.get("errorText"):
             raise AomitsubaError(f"{url}: {r['errorText']}")
+        self.wait_for(f"location.href === {json.dumps(url)}")
 
     def evaluate(self, expression: str, timeout: float | None = None):
         """The value of a JavaScript expression (promises are awaited)."""
@@ -152,7 +155,12 @@ class Browser:
         timeout, naming the page's errors so far."""
         end = time.monotonic() + (timeout or self.timeout)
         while True:
-            v = self.evaluate(expression)
+            try:
+                v = self.evaluate(expression)
+            except AomitsubaError as e:  # the page is between documents: ask again
+                if "context" not in str(e).lower():
+                    raise
+                v = None
             if v:
                 return v
             if time.monotonic() > end:
