@@ -66,6 +66,18 @@ def model(kind: str):
     return out
 
 
+@lru_cache(maxsize=None)
+def makehuman_proxy(ch):
+    """A proxy-sphere model on MakeHuman (the family the demo's --auto picks; fewer spheres
+    than the demo's 95 to keep the fit short), on :func:`fake_ao` of the motion."""
+    from aomitsuba.model import ProxyAO
+    from aomitsuba.model.spheres import ProxyRig, skin_inputs
+    x = skin_inputs(ch, motion())
+    out = ProxyAO(ProxyRig.of(ch, vertices_per_sphere=400)).fit(x, fake_ao(x, ch.n_vertices))
+    out.meta_ = {"character": ch.name, "character_hash": ch.content_hash}
+    return out
+
+
 def bake_dataset(path):
     """A 6-frame bake of the motion's first frames (16 spp): ground truth for the GT views."""
     from aomitsuba.bake.bake import bake
@@ -84,9 +96,10 @@ def shot(browser, folder, frame: int, view: str = "ao") -> np.ndarray:
     return px.reshape(h, w, 4)[::-1]
 
 
-def reference(folder, motion_path, frames: str | None, frame: int, ch=None) -> dict:
+def reference(folder, motion_path, frames: str | None, frame: int, ch=None, values=None) -> dict:
     """The project's raster (validate.raster, float) of ``frame`` with the same camera, the
-    glb's skinning (4 influences) and the AO the glb's model predicts: sRGB [H,W] and mask."""
+    glb's skinning (4 influences) and the AO the glb's model predicts (or ``values`` [V]):
+    sRGB [H,W] and mask."""
     from aomitsuba.export import animation as an
     from aomitsuba.export import gltf, viewer
     from aomitsuba.validate.raster import Rasterizer
@@ -99,7 +112,7 @@ def reference(folder, motion_path, frames: str | None, frame: int, ch=None) -> d
     anim = an.character_animation(ch, vm.local_rotations, vm.root_translation, vm.fps)
     verts = an.skin_keyframes(ch, anim) @ an._C                                   # Z up
     cam = viewer.camera_at(viewer.default_camera(verts), viewer.follow_offsets(vm.root_translation)[frame])
-    ao = m.predict(viewer.model_inputs(m, ch, vm)[frame:frame + 1])[0]
+    ao = m.predict(viewer.model_inputs(m, ch, vm)[frame:frame + 1])[0] if values is None else values
     img = Rasterizer(cam.width, cam.height, "float").render(verts[frame], ch.faces, cam, values=ao)
     return {"srgb": to_srgb(img.rgb[..., 0]), "mask": img.mask, "ao": ao}
 

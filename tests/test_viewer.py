@@ -78,6 +78,30 @@ def test_ao_view_matches_the_raster(tmp_path, browser, dataset, kind, encoding):
     assert wrong["mae"] > 3 * vw.MAE_BOUND, wrong
 
 
+def test_ground_truth_view_matches_the_raster_of_the_baked_ao(tmp_path, browser, dataset):
+    from aomitsuba.bake.dataset import Dataset
+    out = tmp_path / "view"
+    build_viewer(vw.model("clustered"), vw.character(), dataset, out, "u8")
+    gt = np.asarray(Dataset.open(dataset).ao[2], np.float32)
+    c = vw.compare(vw.shot(browser, out, 2, "gt"), vw.reference(out, dataset, None, 2, values=gt))
+    assert c["mae"] <= vw.MAE_BOUND and c["silhouette"] > 0.999, c
+
+
+def test_plays_on_makehuman(tmp_path, browser, makehuman, motion_file):
+    """The demo's character and model family (proxy spheres): the AO-only frame matches the
+    raster and the page plays."""
+    out = tmp_path / "view"
+    build_viewer(vw.makehuman_proxy(makehuman), makehuman, motion_file, out, "f16", frames="0:6")
+    c = vw.compare(vw.shot(browser, out, 3), vw.reference(out, motion_file, "0:6", 3, makehuman))
+    assert c["mae"] <= vw.MAE_BOUND and c["silhouette"] > 0.999 and c["pixels"] > 20000, c
+    browser.open((out / "index.html").as_uri())
+    browser.wait_for(vw.READY, timeout=120)
+    assert browser.evaluate("window.aomitsuba.error") is None
+    assert browser.evaluate("window.aomitsuba.vertices") == makehuman.n_vertices
+    first = browser.evaluate("document.getElementById('frame').textContent")
+    browser.wait_for(f"document.getElementById('frame').textContent !== {json.dumps(first)}", timeout=60)
+
+
 def test_viewer_page_toggles_and_plays(tmp_path, browser, dataset):
     out = tmp_path / "view"
     build_viewer(vw.model("clustered"), vw.character(), dataset, out, "f16")
