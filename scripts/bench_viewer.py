@@ -115,7 +115,8 @@ def run(args) -> int:
                 pairs = np.array(r["shaded:on"]["block_median_ms"]) / np.array(r["shaded:off"]["block_median_ms"])
                 info = json.loads(json.dumps(res["animation"].info))
                 row = {"model": name, "encoding": enc, "on_ms": on, "off_ms": off, "ratio": on / off,
-                       "ao_ms": on - off, "block_ratio_p25": float(np.percentile(pairs, 25)),
+                       "ao_ms": on - off, "gpu_on_ms": r["shaded:on"]["gpu_median_ms"],
+                       "gpu_off_ms": r["shaded:off"]["gpu_median_ms"], "block_ratio_p25": float(np.percentile(pairs, 25)),
                        "block_ratio_p75": float(np.percentile(pairs, 75)), "blocks": len(pairs), "on_mean_ms": r["shaded:on"]["mean_ms"],
                        "off_mean_ms": r["shaded:off"]["mean_ms"], "frames_timed": r["shaded:on"]["frames"],
                        "glb_bytes": res["files"]["character.glb"], "kind": info["kind"]}
@@ -181,11 +182,13 @@ def _markdown(doc: dict) -> str:
              f"{m['load_average_1min'][0]:.1f} at the start, {m['load_average_1min'][1]:.1f} at the end; "
              f"{m['platform']}), so absolute ms say little about a graphics card; "
              "compare the ratios, AO on against AO off in the same run.", "",
-             "| model | coefficients | .glb bytes | AO off ms | AO on ms | AO ms | on / off | per-block ratio, p25-p75 |",
-             "|---|---|---:|---:|---:|---:|---:|---:|"]
+             "| model | coefficients | .glb bytes | AO off ms | AO on ms | AO ms | on / off | per-block ratio, p25-p75 "
+             "| GPU timer off / on ms |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in doc["results"]:
+        gpu = "n/a" if r.get("gpu_on_ms") is None else f"{r['gpu_off_ms']:.1f} / {r['gpu_on_ms']:.1f}"
         lines.append(f"| {r['model']} | {r['encoding']} | {r['glb_bytes']:,} | {r['off_ms']:.1f} | {r['on_ms']:.1f} | "
-                     f"{r['ao_ms']:.1f} | {r['ratio']:.2f} | {r['block_ratio_p25']:.2f}-{r['block_ratio_p75']:.2f} |")
+                     f"{r['ao_ms']:.1f} | {r['ratio']:.2f} | {r['block_ratio_p25']:.2f}-{r['block_ratio_p75']:.2f} | {gpu} |")
     lines += ["", f"(on / off: the medians over all {doc['n']} frames per mode; per-block: the ratio of each "
               "AO-on block's median to the AO-off block right before it, which shows how much the shared "
               "machine's load moved the figures.)"]
@@ -212,8 +215,16 @@ def _markdown(doc: dict) -> str:
               "(SwiftShader's texture fetches are the expensive part on a CPU).",
               "- The proxy model evaluates the analytic occlusion of every sphere per vertex on the GPU-skinned "
               "position and normal (three.js's skinning), as `ao_proxy_vertex.glsl` does: its cost grows with S.",
-              "- Times are render + a 1-pixel `readPixels` per frame (WebGL2 timer queries are not exposed by "
-              "Chromium/SwiftShader), so they include three.js's CPU work, the same in both modes.", ""]
+              "- The ms columns are wall time per frame: render + a 1-pixel `readPixels`, so they include three.js's "
+              "CPU work (the same in both modes); the GPU-timer column is `EXT_disjoint_timer_query_webgl2` around "
+              "the render call (on SwiftShader that \"GPU\" is the same CPU).", ""]
+    lines += ["What plays (each checked by `tests/test_viewer.py` against the raster): `ClusteredAO` and its "
+              "baselines (e.g. `NearestClusterAO`, m = 1), `RegionalAO` (the vertex's region from `_AO_REGION`) "
+              "and `ProxyAO`; coefficients f32, f16 and u8 (u8 with per-column parameters, the only scheme the "
+              "`.glb` stores). Limits: the viewer plays keyframes (the AO inputs are per keyframe; a glTF viewer "
+              "interpolating between keyframes has no AO anyway); rows of several sequences play back to back "
+              "(the pose jumps between them); `data.js` embeds the `.glb` and the ground truth (2 bytes per "
+              "vertex and frame), so long motions make large pages.", ""]
     lines += [f"Regenerate: `{doc['command']}`.", ""]
     return "\n".join(lines)
 

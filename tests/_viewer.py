@@ -44,7 +44,7 @@ def fake_ao(x: np.ndarray, n_vertices: int) -> np.ndarray:
 
 @lru_cache(maxsize=None)
 def model(kind: str):
-    """A small fitted model of ``kind`` ("clustered", "regional", "proxy") for the character."""
+    """A small fitted model of ``kind`` ("clustered", "nearest", "regional", "proxy") for the character."""
     from aomitsuba.motion.features import pose_features
     ch, m = character(), motion()
     meta = {"character": ch.name, "character_hash": ch.content_hash}
@@ -54,9 +54,11 @@ def model(kind: str):
         x = skin_inputs(ch, m)
         out = ProxyAO(ProxyRig.of(ch, vertices_per_sphere=300)).fit(x, fake_ao(x, ch.n_vertices))
     else:
-        from aomitsuba.model import ClusteredAO, RegionalAO, body_regions
+        from aomitsuba.model import ClusteredAO, NearestClusterAO, RegionalAO, body_regions
         x = pose_features(m)
-        if kind == "regional":
+        if kind == "nearest":                  # a baseline: one cluster blended (m = 1)
+            out = NearestClusterAO(n_clusters=3)
+        elif kind == "regional":
             out = RegionalAO(regions=body_regions(ch.weights, ch.skeleton.names), n_clusters=3, n_dims=2,
                              n_init=1)
         else:

@@ -60,7 +60,7 @@ def _no_console_errors(request):
     assert not errors, errors
 
 
-@pytest.mark.parametrize("kind,encoding", [("clustered", "f16"), ("clustered", "u8"), ("regional", "u8"),
+@pytest.mark.parametrize("kind,encoding", [("clustered", "f16"), ("clustered", "u8"), ("nearest", "f32"), ("regional", "u8"),
                                            ("proxy", "f16"), ("proxy", "u8")])
 def test_ao_view_matches_the_raster(tmp_path, browser, dataset, kind, encoding):
     out = tmp_path / "view"
@@ -122,8 +122,9 @@ def test_viewer_page_toggles_and_plays(tmp_path, browser, dataset):
                      "s.dispatchEvent(new Event('input')); })()")
     browser.wait_for("document.getElementById('frame').textContent.startsWith('frame 4/6')", timeout=30)
     browser.evaluate("document.getElementById('measure').click()")
-    cost = browser.wait_for("document.getElementById('cost').textContent", timeout=60)
-    assert "AO on" in cost and "AO costs" in cost
+    cost = browser.wait_for("document.getElementById('cost').textContent.includes('AO costs') && "
+                            "document.getElementById('cost').textContent", timeout=60)
+    assert "AO on" in cost
 
 
 def test_bench_mode_times_ao_on_and_off(tmp_path, browser, motion_file):
@@ -134,6 +135,7 @@ def test_bench_mode_times_ao_on_and_off(tmp_path, browser, motion_file):
     r = browser.evaluate("window.aomitsuba.bench")
     assert set(r) == {"shaded:off", "shaded:on"}
     assert all(v["frames"] == 8 and v["median_ms"] > 0 for v in r.values()), r
+    assert all(v["gpu_median_ms"] is None or v["gpu_median_ms"] > 0 for v in r.values()), r
     assert "SwiftShader" in browser.evaluate("window.aomitsuba.renderer")   # the machine the tests run on
 
 

@@ -121,33 +121,56 @@ async function main() {
   }
 
   const pixel = new Uint8Array(4);
-  function renderSynced() {   // render, then wait for the GPU (a 1-pixel read) so the time is real
+  const timer = gl.getExtension('EXT_disjoint_timer_query_webgl2');
+  function renderSynced(queries) {   // render, then wait for the GPU (a 1-pixel read): wall ms
     const t0 = performance.now();
+    const q = queries && timer ? gl.createQuery() : null;
+    if (q) gl.beginQuery(timer.TIME_ELAPSED_EXT, q);
     renderer.render(scene, camera);
+    if (q) { gl.endQuery(timer.TIME_ELAPSED_EXT); queries.push(q); }
     gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
     return performance.now() - t0;
   }
+  async function gpuMs(queries) {   // timer-query results (ms), null where unavailable or disjoint
+    if (!queries.length) return null;
+    for (let i = 0; i < 200 && !gl.getQueryParameter(queries[queries.length - 1], gl.QUERY_RESULT_AVAILABLE); i++) {
+      await new Promise((r) => setTimeout(r, 5));
+    }
+    const out = [];
+    for (const q of queries) {
+      out.push(gl.getQueryParameter(q, gl.QUERY_RESULT_AVAILABLE) ? gl.getQueryParameter(q, gl.QUERY_RESULT) / 1e6 : NaN);
+      gl.deleteQuery(q);
+    }
+    return gl.getParameter(timer.GPU_DISJOINT_EXT) || out.some(Number.isNaN) ? null : out;
+  }
 
   // interleaved blocks (10, or fewer for small n) of frames per mode; per mode the median ms per
-  // frame over all its frames and each block's median (a ratio per block pair tells the spread)
-  function timeModes(n, modes) {
+  // frame over all its frames (wall: render + GPU wait; gpu: EXT_disjoint_timer_query_webgl2 where
+  // the browser has it) and each block's wall median (a ratio per block pair tells the spread)
+  async function timeModes(n, modes) {
     const blocks = Math.min(10, n), per = Math.ceil(n / blocks);
     const times = Object.fromEntries(modes.map((m) => [m, []]));
+    const queries = Object.fromEntries(modes.map((m) => [m, []]));
     const blockMed = Object.fromEntries(modes.map((m) => [m, []]));
     const med = (a) => { const s = [...a].sort((x, y) => x - y); return s[Math.floor(s.length / 2)]; };
     const mean = (a) => a.reduce((x, y) => x + y, 0) / a.length;
-    for (const m of modes) { mesh.material = material(m.split(':')[0], m.endsWith(':on')); renderSynced(); }
+    for (const m of modes) { mesh.material = material(m.split(':')[0], m.endsWith(':on')); for (let i = 0; i < 3; i++) renderSynced(); }
     for (let rep = 0; rep < blocks; rep++) {
       for (const m of modes) {
         mesh.material = material(m.split(':')[0], m.endsWith(':on'));
         const t = [];
-        for (let i = 0; i < per; i++) { setFrame(frame + 1); t.push(renderSynced()); }
+        for (let i = 0; i < per; i++) { setFrame(frame + 1); t.push(renderSynced(queries[m])); }
         times[m].push(...t);
         blockMed[m].push(med(t));
       }
     }
-    return Object.fromEntries(modes.map((m) => [m, { median_ms: med(times[m]), mean_ms: mean(times[m]),
-                                                     frames: times[m].length, block_median_ms: blockMed[m] }]));
+    const out = {};
+    for (const m of modes) {
+      const g = await gpuMs(queries[m]);
+      out[m] = { median_ms: med(times[m]), mean_ms: mean(times[m]), frames: times[m].length,
+                 block_median_ms: blockMed[m], gpu_median_ms: g ? med(g) : null };
+    }
+    return out;
   }
 
   setFrame(frame);
@@ -167,7 +190,7 @@ async function main() {
     return;
   }
   if (bench) {
-    state.bench = timeModes(bench, ['shaded:off', 'shaded:on']);
+    state.bench = await timeModes(bench, ['shaded:off', 'shaded:on']);
     state.ready = true;
     return;
   }
@@ -196,13 +219,18 @@ async function main() {
   $('prev').onclick = () => { playing = false; $('play').textContent = 'play'; setFrame(frame - 1); };
   $('next').onclick = () => { playing = false; $('play').textContent = 'play'; setFrame(frame + 1); };
   scrub.oninput = () => { setFrame(parseInt(scrub.value, 10)); };
-  $('measure').onclick = () => {
-    const keep = mesh.material;
-    const r = timeModes(40, ['shaded:off', 'shaded:on']);
+  $('measure').onclick = async () => {
+    const keep = mesh.material, was = playing;
+    playing = false;
+    $('cost').textContent = 'measuring...';
+    const r = await timeModes(40, ['shaded:off', 'shaded:on']);
     mesh.material = keep;
+    playing = was;
     const off = r['shaded:off'].median_ms, on = r['shaded:on'].median_ms;
+    const g = r['shaded:on'].gpu_median_ms !== null
+      ? ` (GPU timer: ${r['shaded:on'].gpu_median_ms.toFixed(2)} vs ${r['shaded:off'].gpu_median_ms.toFixed(2)} ms)` : '';
     $('cost').textContent = `AO on ${on.toFixed(2)} ms vs off ${off.toFixed(2)} ms per frame: AO costs ` +
-      `${(on - off).toFixed(2)} ms (x${(on / off).toFixed(2)})`;
+      `${(on - off).toFixed(2)} ms (x${(on / off).toFixed(2)})${g}`;
   };
   window.addEventListener('resize', () => {
     camera.aspect = window.innerWidth / window.innerHeight;
