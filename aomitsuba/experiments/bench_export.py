@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import AomitsubaError
 from ..export import glsl
 from ..export import quantize as qz
-from ..export import state as st
+from ..model import state as st
 from ..export.aoz import load_aoz, read_aoz, save_aoz
 from ..model import make_estimator
 from ..model.data import load_training_data
