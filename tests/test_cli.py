@@ -4,7 +4,7 @@ import sys
 from aomitsuba.cli import main
 
 COMMANDS = ("version", "pose", "preview", "bake", "render", "fit", "evaluate", "validate", "export", "demo",
-            "bench", "assets", "motion", "dataset")
+            "bench", "assets", "motion", "dataset", "view")
 
 
 def test_cli_help_lists_every_command():
