@@ -23,8 +23,12 @@ def chromium():
         pytest.skip("chromium not installed (Debian: apt-get install chromium)")
     if shutil.which("node") is None or shutil.which("npm") is None:
         pytest.skip("node/npm not installed: cannot install three.js")
+    from aomitsuba.errors import AomitsubaError
     from aomitsuba.export.threejs import ensure_threejs
-    ensure_threejs()
+    try:
+        ensure_threejs()
+    except AomitsubaError as e:  # e.g. no network on first install (as the validator's tests)
+        pytest.skip(f"three.js unavailable: {e}")
     return path
 
 
