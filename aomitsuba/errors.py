@@ -17,3 +17,8 @@ def file_error(path, problem: str, line: int | None = None) -> AomitsubaError:
     """Build an error that names the file (and line, where known): ``path:line: problem``."""
     where = f"{path}:{line}" if line is not None else f"{path}"
     return AomitsubaError(f"{where}: {problem}")
+
+
+class Note(UserWarning):
+    """Something the user should know about their input that is not an error (e.g. weights that
+    were normalized); the CLI prints it as one ``aomitsuba: note:`` line."""

@@ -10,6 +10,7 @@
     synth = { frames = 300, seed = 0 }  #   the synthetic library (motion.synth.synthesize)
     # file = "walk.npz"                 #   a saved Motion (relative to this file)
     # bvh = "walk.bvh"                  #   a BVH clip (motion.bvh), optional label, joint_map
+    # gltf = "model.glb"                #   its own animations (motion.gltf), optional animations, fps
 
     [bake]                              # all optional; defaults in DEFAULT_BAKE
     spp = 64                            # or target_error = 0.004 (adaptive; min_spp, max_spp)
@@ -89,8 +90,7 @@ class CameraSpec:
             if missing:
                 raise AomitsubaError(f"camera {self.name!r}: character {character.name!r} has no "
                                      f"bone {', '.join(missing)}")
-            g = forward_kinematics(character.skeleton, retarget.local_rotations(character, m),
-                                   retarget.root_translation(character, m))[0]
+            g = forward_kinematics(character.skeleton, *retarget.pose(character, m))[0]
             target = np.mean([g[names.index(b), :3, 3] for b in self.target], axis=0)
         target = target + heading @ np.asarray(self.offset, float)
         d = heading @ np.asarray(self.direction, float)
@@ -155,10 +155,10 @@ def load_scene(name_or_path) -> Scene:
     if not isinstance(motions, list) or not motions or not all(isinstance(m, dict) for m in motions):
         raise fail("motions must be a non-empty array of tables ([[motions]])", "motions")
     for i, m in enumerate(motions):
-        kinds = [k for k in ("synth", "file", "bvh") if k in m]
+        kinds = [k for k in ("synth", "file", "bvh", "gltf") if k in m]
         if len(kinds) != 1:
-            raise fail(f"motion {i} needs exactly one of synth, file, bvh (got {kinds or list(m)})", "motions")
-        extra = set(m) - {"synth", "file", "bvh", "label", "joint_map"}
+            raise fail(f"motion {i} needs exactly one of synth, file, bvh, gltf (got {kinds or list(m)})", "motions")
+        extra = set(m) - {"synth", "file", "bvh", "gltf", "label", "joint_map", "animations", "fps"}
         if extra:
             raise fail(f"motion {i}: unknown key {sorted(extra)[0]!r}", sorted(extra)[0])
         if "synth" in m and (not isinstance(m["synth"], dict)
@@ -249,13 +249,18 @@ def _line_of(text: str, key: str) -> int | None:
     return None
 
 
+_GLTF_SPEC = re.compile(r"\.(glb|gltf)(#[^:]*)?(:|$)", re.IGNORECASE)  # model.glb[#SCENE][:ANIMS]
+
+
 def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
     """A Motion from a scene table ({synth|file|bvh: ...}) or a command-line string.
 
     Strings: ``synth`` (the default 4130-frame library), ``synth:FRAMES`` or
-    ``synth:FRAMES:SEED``, ``cmu`` or ``cmu:FPS`` (the shipped CMU library), or a path to a
-    ``.npz`` motion or a ``.bvh`` clip. Tables: ``{synth = {frames, seed, classes}}``,
-    ``{cmu = {subjects, clips, fps}}``, ``{file = PATH}``, ``{bvh = PATH, joint_map, label, tpose}``.
+    ``synth:FRAMES:SEED``, ``cmu`` or ``cmu:FPS`` (the shipped CMU library), a path to a
+    ``.npz`` motion or a ``.bvh`` clip, or a glTF file's own animations, ``model.glb`` (all) or
+    ``model.glb:Walk,Run`` (native motions, :mod:`aomitsuba.motion.gltf`, 30 fps). Tables:
+    ``{synth = {frames, seed, classes}}``, ``{cmu = {subjects, clips, fps}}``, ``{file = PATH}``,
+    ``{bvh = PATH, joint_map, label, tpose}``, ``{gltf = PATH, animations, fps}``.
     """
     from .motion import Motion
     if isinstance(spec, str):
@@ -273,6 +278,11 @@ def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
             if len(vals) > 2:
                 raise AomitsubaError(f"{where}: {spec!r} is not synth[:FRAMES[:SEED]]")
             spec = {"synth": dict(zip(("frames", "seed"), vals))}
+        elif _GLTF_SPEC.search(spec):
+            m = _GLTF_SPEC.search(spec)
+            names = spec[m.end():]
+            spec = {"gltf": spec[:m.end() - len(m.group(3))],
+                    **({"animations": [a for a in names.split(",") if a]} if names else {})}
         else:
             spec = {"bvh" if spec.lower().endswith(".bvh") else "file": spec}
     base = Path(base_dir) if base_dir is not None else Path.cwd()
@@ -294,6 +304,11 @@ def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
         if not p.exists():
             raise file_error(p, "no such motion file (expected a .npz motion, a .bvh clip, or synth[:FRAMES[:SEED]])")
         return Motion.load(p)
+    if "gltf" in spec:
+        from .motion.gltf import DEFAULT_FPS, gltf_motion
+        anims = spec.get("animations")
+        return gltf_motion(_resolve(spec["gltf"], base), None if anims is None else list(anims),
+                           float(spec.get("fps", DEFAULT_FPS)))
     if "bvh" in spec:
         from .motion.bvh import read_bvh
         from .motion.transfer import bvh_to_motion

@@ -55,6 +55,10 @@ def motion_hash(motion) -> str:
     h = hashlib.sha256()
     for a in (motion.rotations, motion.root_translation, motion.sequence, motion.frame_index):
         h.update(np.ascontiguousarray(a).tobytes())
+    if motion.native:  # canonical motions hash as before
+        h.update(np.asarray(motion.parents, np.int32).tobytes())
+        if motion.translations is not None:
+            h.update(np.ascontiguousarray(motion.translations).tobytes())
     h.update("\0".join(motion.joints).encode())
     h.update("\0".join(map(str, motion.labels)).encode())
     return h.hexdigest()[:16]
@@ -137,14 +141,15 @@ def plan(character, motions: Sequence, out, settings: dict, frames: str | None =
         if out.exists():
             out.rmdir()
         feature_dim = features_of(selected[0].subset(slice(0, 1)), settings).shape[1]
-        ds = Dataset.create(out, character, settings, selected[0].joints, feature_dim, chunk_frames)
+        ds = Dataset.create(out, character, settings, selected[0].joints, feature_dim, chunk_frames,
+                            parents=selected[0].parents)
     by_entry = {}
     for m in selected:
         key = motion_hash(m)
         entry = ds.find_motion(key)
         if entry is None:
             entry = ds.add_motion(m.source, frames or ":", key, m.n_frames, m.joints, m.labels,
-                                  m.rest_directions, m.leg_length, m.fps)
+                                  m.rest_directions, m.leg_length, m.fps, m.parents)
             ds.set_sequence_count(entry["index"], len(np.unique(m.sequence)))
         elif "rest_directions" not in entry:  # baked before entries kept them: record now
             ds.set_posing(entry["index"], m.rest_directions, m.leg_length, m.fps)
@@ -170,6 +175,7 @@ def bake_chunk(dataset: Dataset, chunk: int, character, motions: dict, scene=Non
     adaptive = adaptive_of(a)
     average = ad.ring_average(character.faces, character.n_vertices) if adaptive else None
     parts = {k: [] for k in dataset.arrays}
+    native = "parents" in a
     rays = 0
     for entry in a["motions"]:
         lo, hi = max(start, entry["offset"]), min(stop, entry["offset"] + entry["count"])
@@ -197,6 +203,9 @@ def bake_chunk(dataset: Dataset, chunk: int, character, motions: dict, scene=Non
         parts["features"].append(features_of(m, a))
         parts["rotations"].append(m.rotations)
         parts["root_translation"].append(m.root_translation)
+        if native:
+            parts["translations"].append(np.zeros((len(m.rotations), len(m.joints), 3), np.float32)
+                                         if m.translations is None else m.translations)
         parts["labels"].append(np.array([classes[str(x)] for x in m.labels], np.int16))
         parts["sequence"].append(np.array([entry["sequence_offset"] + seq_ids[s] for s in m.sequence]))
         parts["frame_index"].append(m.frame_index)

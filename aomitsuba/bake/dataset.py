@@ -73,8 +73,12 @@ _FRAME_ARRAYS = ("ao", "std_error", "features", "rotations", "root_translation",
                  "sequence", "frame_index", "source")
 
 
+NATIVE_ARRAYS = ("translations",)  # [F,J,3] f32: datasets of native motions (attrs ``parents``)
+
+
 def _frame_arrays(attrs) -> tuple[str, ...]:
-    return _FRAME_ARRAYS + (("sample_count",) if attrs.get("target_error") is not None else ())
+    return (_FRAME_ARRAYS + (("sample_count",) if attrs.get("target_error") is not None else ())
+            + (NATIVE_ARRAYS if "parents" in attrs else ()))
 
 
 def _write_json_atomic(path: Path, data) -> None:
@@ -115,8 +119,10 @@ class Dataset:
 
     @classmethod
     def create(cls, path, character, settings: dict, joints, feature_dim: int,
-               chunk_frames: int = DEFAULT_CHUNK_FRAMES) -> "Dataset":
-        """A new, empty dataset for ``character`` baked with ``settings`` (keys ``SETTINGS``)."""
+               chunk_frames: int = DEFAULT_CHUNK_FRAMES, parents=None) -> "Dataset":
+        """A new, empty dataset for ``character`` baked with ``settings`` (keys ``SETTINGS``).
+        ``parents`` [J]: the joints' hierarchy of native motions (:attr:`Motion.native`): the
+        dataset then also stores their ``translations`` [F,J,3] and re-poses them natively."""
         import zarr
         path = Path(path)
         if path.exists():
@@ -142,6 +148,8 @@ class Dataset:
                 "source": ((), "int16", -1)}
         if settings["target_error"] is not None:
             spec["sample_count"] = ((v,), "uint16", 0)
+        if parents is not None:
+            spec["translations"] = ((j, 3), "float32", np.nan)
         for name, (tail, dtype, fill) in spec.items():
             g.create_array(name, shape=(0, *tail), chunks=(c, *tail), dtype=dtype, fill_value=fill)
         (tmp / "done").mkdir()
@@ -150,6 +158,8 @@ class Dataset:
                  **{k: settings[k] for k in SETTINGS}, "joints": list(joints),
                  "feature_dim": int(feature_dim), "classes": [], "motions": [], "n_frames": 0,
                  "chunk_frames": int(c), "ao_dtype": AO_DTYPE, "versions": versions()}
+        if parents is not None:
+            attrs["parents"] = [int(p) for p in parents]
         g.attrs.update(attrs)
         try:
             os.rename(tmp, path)
@@ -207,7 +217,8 @@ class Dataset:
             raise file_error(self.path, "attribute 'joints' must list the joint names")
         want = {"ao": (a["n_vertices"],), "std_error": (a["n_vertices"],), "features": (a["feature_dim"],),
                 "sample_count": (a["n_vertices"],),
-                "rotations": (len(a["joints"]), 3, 3), "root_translation": (3,)}
+                "rotations": (len(a["joints"]), 3, 3), "root_translation": (3,),
+                "translations": (len(a["joints"]), 3)}
         for name, shape in shapes.items():
             if shape[0] < a["n_frames"] or shape[1:] != want.get(name, ()):
                 raise file_error(self.path, f"array {name!r} has shape {list(shape)}, expected "
@@ -287,7 +298,7 @@ class Dataset:
 
     def add_motion(self, source: str, frames: str, content_hash: str, count: int,
                    joints, labels, rest_directions=None, leg_length: float = DEFAULT_LEG_LENGTH,
-                   fps: float = 30.0) -> dict:
+                   fps: float = 30.0, parents=None) -> dict:
         """Append a motion of ``count`` frames to the plan; returns its entry (with ``offset``).
 
         ``rest_directions`` [J,3] (or None), ``leg_length`` and ``fps`` are the motion's own,
@@ -297,6 +308,13 @@ class Dataset:
         if list(joints) != a["joints"]:
             raise AomitsubaError(f"motion {source!r} has joints {', '.join(joints)}; the dataset "
                                  f"{self.path} has {', '.join(a['joints'])}")
+        if (None if parents is None else [int(p) for p in parents]) != a.get("parents"):
+            kind = {True: "a native motion (its character's own joints)", False: "canonical"}
+            raise AomitsubaError(f"motion {source!r} is {kind[parents is not None]}; the dataset "
+                                 f"{self.path} holds {kind['parents' in a]} motions of another hierarchy"
+                                 if parents is not None and "parents" in a else
+                                 f"motion {source!r} is {kind[parents is not None]}; the dataset "
+                                 f"{self.path} is {kind['parents' in a]}")
         entries = a["motions"]
         seq_offset = max([e["sequence_offset"] + e["n_sequences"] for e in entries], default=0)
         entry = {"index": len(entries), "source": source, "frames": frames, "hash": content_hash,
@@ -502,6 +520,8 @@ class Dataset:
         src = self._read("source")
         arrays = {k: getattr(self, k) for k in ("rotations", "root_translation", "labels", "sequence",
                                                  "frame_index")}
+        parents = self.attrs.get("parents")
+        moved = self._read("translations") if parents is not None else None
         cuts = np.flatnonzero(src[1:] != src[:-1]) + 1
         out = []
         for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(src)]):
@@ -511,7 +531,8 @@ class Dataset:
             out.append(Motion(joints, arrays["rotations"][a:b], arrays["root_translation"][a:b],
                               float(e.get("fps", 30.0)), arrays["labels"][a:b], arrays["sequence"][a:b],
                               arrays["frame_index"][a:b], e["source"], float(e.get("leg_length", DEFAULT_LEG_LENGTH)),
-                              _rest_from_json(e.get("rest_directions"))))
+                              _rest_from_json(e.get("rest_directions")), parents,
+                              None if moved is None else moved[a:b]))
         return out
 
     def info(self) -> dict:

@@ -2,7 +2,8 @@
 
 ``load_character("makehuman")`` reads the cached CC0 MakeHuman hm08 body
 (see :mod:`.makehuman`), ``load_character("procedural")`` builds the embedded default
-(see :mod:`.procedural`).
+(see :mod:`.procedural`), ``load_character("model.glb")`` reads a user's skinned glTF 2.0
+(see :mod:`.gltf`).
 """
 
 from __future__ import annotations
@@ -59,8 +60,9 @@ class Character:
 
 
 def load_character(name: str) -> Character:
-    """Load a character by name ("makehuman" needs `aomitsuba assets fetch` first) or from a
-    character TOML file (see :func:`aomitsuba.character.makehuman.load_character_file`)."""
+    """Load a character by name ("makehuman" needs `aomitsuba assets fetch` first), from a
+    character TOML file (see :func:`aomitsuba.character.makehuman.load_character_file`) or from a
+    skinned glTF 2.0 file, ``model.glb`` or ``model.glb#SCENE`` (see :mod:`.gltf`)."""
     if name == "makehuman":
         from .makehuman import load_makehuman
         return load_makehuman()
@@ -70,8 +72,11 @@ def load_character(name: str) -> Character:
     if name.endswith(".toml"):
         from .makehuman import load_character_file
         return load_character_file(name)
+    from .gltf import is_gltf, load_gltf
+    if is_gltf(name):
+        return load_gltf(name)
     raise AomitsubaError(f"unknown character {name!r} (choose from {', '.join(CHARACTERS)}, "
-                         "or a character .toml file)")
+                         "a character .toml file, or a skinned glTF .glb/.gltf[#SCENE])")
 
 
 def load_recorded_character(name: str, content_hash: str | None, where, what: str = "baked") -> Character:

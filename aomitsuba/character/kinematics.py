@@ -8,17 +8,22 @@ from .skeleton import Skeleton
 
 
 def forward_kinematics(skeleton: Skeleton, local_rotations: np.ndarray,
-                       root_translation: np.ndarray | None = None) -> np.ndarray:
+                       root_translation: np.ndarray | None = None,
+                       local_translations: np.ndarray | None = None) -> np.ndarray:
     """Global bone transforms in Blender's pose-bone convention.
 
-    ``G_j = G_parent(j) @ (Rest_parent^-1 @ Rest_j) @ [R_j | 0]`` and, for a root,
-    ``G_j = T(root_translation) @ Rest_j @ [R_j | 0]``: ``R_j`` (Blender's ``matrix_basis``)
+    ``G_j = G_parent(j) @ T(t_j) @ (Rest_parent^-1 @ Rest_j) @ [R_j | 0]`` and, for a root,
+    ``G_j = T(root_translation + t_j) @ Rest_j @ [R_j | 0]``: ``R_j`` (Blender's ``matrix_basis``)
     rotates bone j about its head, in its own rest frame; identity everywhere is the bind pose.
+    ``t_j`` (``local_translations``, zero by default) moves bone j's head off its rest place,
+    in its parent's posed frame axes (a root's: world axes), for rigs whose joints translate
+    (glTF animations).
 
     Args:
         skeleton: J bones.
         local_rotations: [F,J,3,3] rotation of each bone in its rest frame.
         root_translation: [F,3] world offset of the root bones' heads (default zero).
+        local_translations: [F,J,3] head offsets ``t_j`` (default zero).
     Returns:
         [F,J,4,4] world transform of each bone's posed frame.
     """
@@ -29,13 +34,19 @@ def forward_kinematics(skeleton: Skeleton, local_rotations: np.ndarray,
     local[:, :, :3, :3] = rot
     local[:, :, 3, 3] = 1.0
     out = np.empty((f, j, 4, 4))
+    moved = None if local_translations is None else np.asarray(local_translations, np.float64)
     for b, p in enumerate(skeleton.parents):
         if p < 0:
             base = np.broadcast_to(rest[b], (f, 4, 4)).copy()
             if root_translation is not None:
                 base[:, :3, 3] += np.asarray(root_translation, np.float64)
+            if moved is not None:
+                base[:, :3, 3] += moved[:, b]
         else:
-            base = out[:, p] @ (np.linalg.inv(rest[p]) @ rest[b])
+            rel = np.broadcast_to(np.linalg.inv(rest[p]) @ rest[b], (f, 4, 4)).copy()
+            if moved is not None:
+                rel[:, :3, 3] += moved[:, b]
+            base = out[:, p] @ rel
         out[:, b] = base @ local[:, b]
     return out
 

@@ -186,7 +186,8 @@ def _normals_dr(pos, faces, f, n):
 
 
 def skin_local(character, local_rotations: np.ndarray, root_translation: np.ndarray | None = None,
-               backend: str = "drjit") -> tuple[np.ndarray, np.ndarray]:
+               backend: str = "drjit", local_translations: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
     """Pose a character from rig-local bone rotations.
 
     Args:
@@ -195,6 +196,8 @@ def skin_local(character, local_rotations: np.ndarray, root_translation: np.ndar
             is the T-pose, identity the bind pose).
         root_translation: [F,3] world offset of the root bone's head (default zero).
         backend: "drjit" or "numpy".
+        local_translations: [F,J,3] head offsets of translating joints
+            (:func:`~aomitsuba.character.kinematics.forward_kinematics`; default none).
     Returns:
         vertices [F,V,3] float32, unit normals [F,V,3] float32.
     """
@@ -205,7 +208,8 @@ def skin_local(character, local_rotations: np.ndarray, root_translation: np.ndar
         raise AomitsubaError(f"local rotations have shape {rot.shape}, expected "
                              f"[F,{len(character.skeleton)},3,3] for {character.name!r}")
     A = skinning_matrices(character.skeleton,
-                          forward_kinematics(character.skeleton, rot, root_translation))
+                          forward_kinematics(character.skeleton, rot, root_translation,
+                                             local_translations))
     if backend == "numpy":
         verts = lbs_numpy(character.vertices, character.weights, A)
         return verts, vertex_normals(verts, character.faces)

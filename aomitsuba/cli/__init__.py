@@ -8,7 +8,7 @@ import sys
 
 import typer
 
-from ..errors import AomitsubaError
+from ..errors import AomitsubaError, Note
 
 app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False, add_completion=False,
                   rich_markup_mode=None,  # plain help: "A:B:S" must not become an emoji
@@ -39,7 +39,18 @@ def version() -> None:
 _register()
 
 
+def _show_note(message, category, filename, lineno, file=None, line=None, _default=None):
+    """Notes about the user's input (:class:`~aomitsuba.errors.Note`) as one line each."""
+    if issubclass(category, Note):
+        print(f"aomitsuba: note: {message}", file=sys.stderr)
+    else:
+        _default(message, category, filename, lineno, file, line)
+
+
 def main(argv: list[str] | None = None) -> int:
+    import functools
+    import warnings
+    warnings.showwarning = functools.partial(_show_note, _default=warnings.showwarning)
     try:
         rv = app(args=argv, standalone_mode=False)
     except AomitsubaError as e:

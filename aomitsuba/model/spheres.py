@@ -186,7 +186,8 @@ def skin_inputs(character, motions) -> np.ndarray:
     root = int(np.flatnonzero(np.asarray(skel.parents) < 0)[0])
     out = []
     for m in [motions] if isinstance(motions, Motion) else motions:
-        a = skinning_matrices(skel, forward_kinematics(skel, retarget.local_rotations(character, m)))
+        rot, _, moved = retarget.pose(character, m)
+        a = skinning_matrices(skel, forward_kinematics(skel, rot, None, moved))
         a = np.linalg.inv(a[:, root:root + 1]) @ a
         out.append(a[:, :, :3, :].reshape(len(a), -1).astype(np.float32))
     return np.concatenate(out) if out else np.zeros((0, 12 * len(skel)), np.float32)

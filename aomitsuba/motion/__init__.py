@@ -66,6 +66,13 @@ class Motion:
     source: str
     leg_length: float = DEFAULT_LEG_LENGTH
     rest_directions: np.ndarray | None = None
+    parents: tuple[int, ...] | None = None
+    translations: np.ndarray | None = None
+
+    @property
+    def native(self) -> bool:
+        """True for a motion in a character's own joints (``parents`` given)."""
+        return self.parents is not None
 
     def __post_init__(self):
         self.joints = tuple(self.joints)
@@ -82,6 +89,16 @@ class Motion:
         if self.rest_directions is not None:
             self.rest_directions = np.asarray(self.rest_directions, np.float32)
             shapes["rest_directions"] = (self.rest_directions.shape, (j, 3))
+        if self.parents is not None:
+            self.parents = tuple(int(p) for p in self.parents)
+            if len(self.parents) != j or any(not -1 <= p < k for k, p in enumerate(self.parents)):
+                raise AomitsubaError(f"motion {self.source!r}: parents must list, per joint, an "
+                                     "earlier joint or -1")
+        if self.translations is not None:
+            if self.parents is None:
+                raise AomitsubaError(f"motion {self.source!r}: translations need parents (a native motion)")
+            self.translations = np.asarray(self.translations, np.float32)
+            shapes["translations"] = (self.translations.shape, (f, j, 3))
         for key, (got, want) in shapes.items():
             if got != want:
                 raise AomitsubaError(f"motion {self.source!r}: {key} has shape {got}, expected {want}")
@@ -104,7 +121,8 @@ class Motion:
         idx = np.arange(self.n_frames)[frames]
         return Motion(self.joints, self.rotations[idx], self.root_translation[idx], self.fps,
                       self.labels[idx], self.sequence[idx], self.frame_index[idx], self.source,
-                      self.leg_length, self.rest_directions)
+                      self.leg_length, self.rest_directions, self.parents,
+                      None if self.translations is None else self.translations[idx])
 
     def classes(self) -> dict[str, int]:
         names, counts = np.unique(self.labels, return_counts=True)
@@ -114,6 +132,10 @@ class Motion:
         """Write atomically (temp file, then rename), so a crash never leaves half a file."""
         path = Path(path)
         optional = {} if self.rest_directions is None else {"rest_directions": self.rest_directions}
+        if self.parents is not None:
+            optional["parents"] = np.asarray(self.parents, np.int32)
+        if self.translations is not None:
+            optional["translations"] = self.translations
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:  # a handle: numpy adds no .npz
             np.savez_compressed(fh, format=FORMAT, version=VERSION, joints=np.array(self.joints),
                                 rotations=self.rotations, root_translation=self.root_translation,
@@ -135,7 +157,9 @@ class Motion:
                 return cls(tuple(str(s) for s in z["joints"]), z["rotations"], z["root_translation"],
                            float(z["fps"]), z["labels"], z["sequence"], z["frame_index"],
                            str(z["source"]), float(z["leg_length"]),
-                           z["rest_directions"] if "rest_directions" in z.files else None)
+                           z["rest_directions"] if "rest_directions" in z.files else None,
+                           tuple(z["parents"].tolist()) if "parents" in z.files else None,
+                           z["translations"] if "translations" in z.files else None)
         except AomitsubaError:
             raise
         except Exception as e:  # zip/npy corruption, missing keys

@@ -16,6 +16,12 @@ matters: the root's tilt stays (its heading, the twist about +Z from the swing-t
 decomposition ``G_hips = R_z(yaw) @ swing``, is removed; it is undefined only when the hips
 are exactly upside down) and the root height over the T-pose, in leg lengths, is appended:
 ``P = 6 J + 1``. The root is the joint "Hips"; a motion without it keeps all its joints.
+
+Native motions (``motion.native``, a character's own joints): the roots are the joints whose
+parent is -1 (left out, or with a ground the first one's tilt and height as above), and each
+non-root joint's head offset ``translations[:, j]`` (3 numbers, in leg lengths) follows the
+rotations: ``P = 6 (J - R) + 3 (J - R)`` for R roots without a ground. Canonical motions'
+features are unchanged.
 """
 
 from __future__ import annotations
@@ -45,6 +51,8 @@ def pose_features(motion: Motion, with_root: bool = False) -> np.ndarray:
         [F,P] float32: P = 6 (J - 1) without ``with_root``, 6 J + 1 with it (6 J for a
         motion without Hips).
     """
+    if motion.native:
+        return _native_features(motion, with_root)
     r = np.asarray(motion.rotations, np.float64).copy()
     if "Hips" in motion.joints:
         h = motion.joints.index("Hips")
@@ -58,3 +66,20 @@ def pose_features(motion: Motion, with_root: bool = False) -> np.ndarray:
         height = np.asarray(motion.root_translation, np.float64)[:, 2:3] / motion.leg_length
         feats = np.concatenate([feats, height], axis=1)
     return feats.astype(np.float32)
+
+
+def _native_features(motion: Motion, with_root: bool) -> np.ndarray:
+    """:func:`pose_features` of a native motion (see the module docstring)."""
+    r = np.asarray(motion.rotations, np.float64).copy()
+    roots = [j for j, p in enumerate(motion.parents) if p < 0]
+    keep = [j for j in range(len(motion.joints)) if j not in roots]
+    f = len(r)
+    parts = []
+    if with_root:
+        parts.append(np.swapaxes(remove_heading(r[:, roots[0]])[..., :2], -1, -2).reshape(f, -1))
+    parts.append(np.swapaxes(r[:, keep][..., :2], -1, -2).reshape(f, -1))
+    if motion.translations is not None:
+        parts.append(np.asarray(motion.translations, np.float64)[:, keep].reshape(f, -1) / motion.leg_length)
+    if with_root:
+        parts.append(np.asarray(motion.root_translation, np.float64)[:, 2:3] / motion.leg_length)
+    return np.concatenate(parts, axis=1).astype(np.float32)

@@ -17,6 +17,13 @@ Only limbs are matched because elsewhere the zero-pose directions differ by skel
 not posture: on MakeHuman with a standing CMU frame, also matching the hip joints (56 deg),
 fingers (30 deg) or thumbs (52 deg) stretches skin edges up to 1.5-2.3x (99.9th percentile,
 against the T-pose mesh) where limbs alone give 1.34x.
+
+Native motions (``motion.native``: a character's own joints, e.g. a glTF file's animations)
+compose down ``motion.parents`` and match rig bones by their own names; ``O_j`` is identity,
+their root translation is not rescaled, and their joint head offsets ``translations`` become
+the rig's ``local_translations`` ``t_j = W_p^T G_p d_j``. Canonical motions find a rig bone's
+canonical joint through ``character.joint_map`` (rig name -> canonical name; identity where
+absent), so a glTF humanoid with its own bone names is driven by CMU-named motions.
 """
 
 from __future__ import annotations
@@ -29,6 +36,23 @@ from ..errors import AomitsubaError
 from . import Motion
 from .jointmap import CMU_JOINTS, CMU_PARENTS, LIMB_BONES
 from .rotation import minimal_rotation
+
+
+def _deltas(motion: Motion) -> tuple[tuple[str, ...], np.ndarray]:
+    """(joint names, [F,J,3,3] global rotations ``G``): the motion's own joints composed down
+    its ``parents`` for a native motion, else :func:`global_deltas`."""
+    if not motion.native:
+        return CMU_JOINTS, global_deltas(motion)
+    local = np.asarray(motion.rotations, np.float64)
+    out = np.empty_like(local)
+    for k, p in enumerate(motion.parents):
+        out[:, k] = local[:, k] if p < 0 else out[:, p] @ local[:, k]
+    return motion.joints, out
+
+
+def canonical_name(character, bone: str) -> str:
+    """The canonical joint a rig bone plays (``character.joint_map``, else its own name)."""
+    return (getattr(character, "joint_map", None) or {}).get(bone, bone)
 
 
 def global_deltas(motion: Motion) -> np.ndarray:
@@ -58,11 +82,12 @@ def rest_corrections(character, motion: Motion) -> np.ndarray:
     direction, bone not in the motion, zero-length bone)."""
     skel = character.skeleton
     out = np.tile(np.eye(3), (len(skel), 1, 1))
-    if motion.rest_directions is None:
+    if motion.rest_directions is None or motion.native:
         return out
     rest = dict(zip(motion.joints, np.asarray(motion.rest_directions, np.float64)))
     tpose = tpose_rotations(character)
     for b, name in enumerate(skel.names):
+        name = canonical_name(character, name)
         d = rest.get(name) if name in LIMB_BONES else None
         if d is None or not np.isfinite(d).all():
             continue
@@ -83,26 +108,63 @@ def local_rotations(character, motion: Motion) -> np.ndarray:
         :func:`~aomitsuba.character.kinematics.forward_kinematics`:
         ``R_j = (Rest_p^-1 Rest_j)^-1 @ W_p^-1 @ W_j`` (root: ``Rest_j^-1 @ W_j``).
     """
+    return _pose(character, motion)[0]
+
+
+def _pose(character, motion: Motion):
+    """(local rotations [F,J,3,3], world rotations W [F,J,3,3], deltas G [F,J,3,3]) of the rig."""
     skel = character.skeleton
-    g_all = global_deltas(motion)
+    names, g_all = _deltas(motion)
+    index = {n: k for k, n in enumerate(names)}
     tpose = tpose_rotations(character)
     offset = rest_corrections(character, motion)
     rest = skel.rest_rotations
     f, j = motion.n_frames, len(skel)
     world = np.empty((f, j, 3, 3))
+    deltas = np.empty((f, j, 3, 3))
     out = np.empty((f, j, 3, 3))
     for b, p in enumerate(skel.parents):
-        name = skel.names[b]
-        if name in CMU_JOINTS:
-            g = g_all[:, CMU_JOINTS.index(name)] @ offset[b]
-        else:  # not a canonical joint: keep its T-pose offset from the parent
-            g = world[:, p] @ tpose[p].T if p >= 0 else np.eye(3)
+        name = skel.names[b] if motion.native else canonical_name(character, skel.names[b])
+        if name in index:
+            g = g_all[:, index[name]] @ offset[b]
+        else:  # not a joint of the motion: keep its T-pose offset from the parent
+            g = world[:, p] @ tpose[p].T if p >= 0 else np.broadcast_to(np.eye(3), (f, 3, 3))
+        deltas[:, b] = g
         world[:, b] = g @ tpose[b]
         if p < 0:
             out[:, b] = rest[b].T @ world[:, b]
         else:
             out[:, b] = (rest[b].T @ rest[p]) @ np.swapaxes(world[:, p], -1, -2) @ world[:, b]
+    return out, world, deltas
+
+
+def local_translations(character, motion: Motion, world=None, deltas=None) -> np.ndarray | None:
+    """[F,J,3] float64 rig head offsets ``t_j = W_p^T G_p d_j`` of a native motion with
+    ``translations`` (None otherwise): bone j's head at ``head_p + G_p (rest offset + d_j)``."""
+    if motion.translations is None:
+        return None
+    if world is None:
+        _, world, deltas = _pose(character, motion)
+    skel = character.skeleton
+    index = {n: k for k, n in enumerate(motion.joints)}
+    d = np.asarray(motion.translations, np.float64)
+    out = np.zeros((motion.n_frames, len(skel), 3))
+    for b, p in enumerate(skel.parents):
+        k = index.get(skel.names[b])
+        if k is None:
+            continue
+        if p < 0:  # world axes, beyond root_translation
+            out[:, b] = d[:, k]
+            continue
+        out[:, b] = np.einsum("fji,fjk,fk->fi", world[:, p], deltas[:, p], d[:, k])
     return out
+
+
+def pose(character, motion: Motion):
+    """(local rotations [F,J,3,3], root translation [F,3], local translations [F,J,3] or None):
+    what :func:`~aomitsuba.character.kinematics.forward_kinematics` needs to pose the rig."""
+    rot, world, deltas = _pose(character, motion)
+    return rot, root_translation(character, motion), local_translations(character, motion, world, deltas)
 
 
 def leg_length(character) -> float:
@@ -120,10 +182,12 @@ def leg_length(character) -> float:
 
 def root_translation(character, motion: Motion) -> np.ndarray:
     """[F,3] float64 offset of the rig's root head, ``motion.root_translation`` scaled by
-    ``leg_length(character) / motion.leg_length``."""
+    ``leg_length(character) / motion.leg_length`` (a native motion's as it is)."""
     if not motion.leg_length > 0:
         raise AomitsubaError(f"motion {motion.source!r}: leg length must be positive, "
                              f"got {motion.leg_length}")
+    if motion.native:  # metres of the character itself
+        return np.asarray(motion.root_translation, np.float64)
     scale = leg_length(character) / motion.leg_length
     return np.asarray(motion.root_translation, np.float64) * scale
 
@@ -141,5 +205,5 @@ def skin(character, motion, frames=None, backend: str = "drjit") -> tuple[np.nda
     """
     if frames is not None:
         motion = motion.subset(frames)
-    rot = local_rotations(character, motion)
-    return skin_local(character, rot, root_translation(character, motion), backend)
+    rot, root, moved = pose(character, motion)
+    return skin_local(character, rot, root, backend, moved)
