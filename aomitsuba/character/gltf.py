@@ -71,7 +71,9 @@ class GltfFile:
         if not self.path.is_file():
             raise file_error(self.path, "no such glTF file")
         try:
-            self.doc = g.GLTF2().load(str(self.path))
+            with warnings.catch_warnings():  # pygltflib warns about what we report below
+                warnings.simplefilter("ignore")
+                self.doc = g.GLTF2().load(str(self.path))
         except Exception as e:  # malformed JSON or GLB container
             raise file_error(self.path, f"not a glTF 2.0 file ({type(e).__name__}: {e})") from None
         if self.doc is None:

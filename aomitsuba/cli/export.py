@@ -15,7 +15,11 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
            max_bytes: int = typer.Option(None, "--max-bytes", help="trim dims/clusters to fit this many bytes"),
            character: str = typer.Option(None, "--character", help="gltf: character (default: the model's)"),
            scheme: str = typer.Option("column", "--u8-scheme", help="u8 parameters: column|vertex_cluster"),
-           validate: bool = typer.Option(False, "--validate", help="gltf: run the Khronos glTF validator")) -> None:
+           validate: bool = typer.Option(False, "--validate", help="gltf: run the Khronos glTF validator"),
+           into: str = typer.Option(None, "--into", help="gltf: write the AO into a copy of this skinned "
+                                                         ".glb (the model's character), all else kept"),
+           normalize_weights: bool = typer.Option(False, "--normalize-weights",
+                                                  help="--into: also store skin weights normalized to sum 1")) -> None:
     """Compress and export a model: .aoz file, glTF 2.0 binary, or GLSL vertex shader."""
     from ..errors import AomitsubaError
     from ..export.exporter import error_increase
@@ -26,6 +30,9 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
     from ..export.exporter import FORMATS
     if validate and fmt != "gltf":
         raise AomitsubaError("--validate checks glTF files; use it with --format gltf")
+    if into is not None:
+        return _export_into(model_path, out, fmt, quantize, scheme, into, validate, max_bytes, character,
+                            normalize_weights)
     if fmt in FORMATS:  # a glsl export also writes its .aoz beside it
         refuse_overwrite([out.with_suffix(FORMATS[fmt])] + ([out.with_suffix(".aoz")] if fmt == "glsl" else []),
                          [model_path, dataset])
@@ -57,6 +64,42 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
         print(f"{dataset}: mean abs error {r['mean_abs_error']:.5f} vs {r['mean_abs_error_f32']:.5f} "
               f"float32 (increase {r['increase']:+.5f}; max |diff| {r['max_abs_diff_vs_f32']:.4f}, "
               f"{r['frames']} frames)")
+
+
+def _export_into(model_path: Path, out: Path, fmt: str, quantize: str, scheme: str, into: str,
+                 validate: bool, max_bytes, character, normalize_weights: bool) -> None:
+    from ..atomic import refuse_overwrite
+    from ..character import load_recorded_character
+    from ..character.gltf import split_spec
+    from ..errors import AomitsubaError
+    from ..export import load_model_file
+    from ..export.gltf_into import read_into, save_into
+    if fmt != "gltf" or out.suffix.lower() != ".glb":
+        raise AomitsubaError("--into writes a .glb: use --format gltf --out NAME.glb")
+    if max_bytes is not None or character is not None:
+        raise AomitsubaError("--into takes the character from the --into file; drop --max-bytes/--character")
+    refuse_overwrite([out], [model_path, split_spec(into)[0]])
+    model = load_model_file(model_path)
+    meta = getattr(model, "meta_", {}) or {}
+    load_recorded_character(into, meta.get("character_hash"), f"--into {into}", "the model was fitted on")
+    n = save_into(model, into, out, quantize, scheme, normalize_weights)
+    read_into(out)  # what was written reads back as a model
+    print(f"{out}: {n:,} bytes ({n - split_spec(into)[0].stat().st_size:+,} bytes over {into}, {quantize})")
+    if validate:
+        from ..export.validator import summary, validate_glb
+        report = validate_glb(out)
+        print(f"glTF validator: {summary(report)}")
+        if report["issues"]["numErrors"]:
+            def codes(r):
+                return {m["code"] for m in r["issues"]["messages"] if m.get("severity") == 0}
+            source = validate_glb(split_spec(into)[0])
+            new = codes(report) - codes(source)
+            if new:
+                raise AomitsubaError(f"{out}: the glTF validator reports errors {into} does not have: "
+                                     f"{', '.join(sorted(new))}")
+            print(f"glTF validator: {into} itself has these errors ({summary(source)}); none is new"
+                  + (" (--normalize-weights fixes ACCESSOR_WEIGHTS_NON_NORMALIZED)"
+                     if "ACCESSOR_WEIGHTS_NON_NORMALIZED" in codes(report) else ""))
 
 
 def register(app: typer.Typer) -> None:

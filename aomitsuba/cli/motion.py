@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import warnings
 from pathlib import Path
+from typing import List, Optional
 
 import typer
 
@@ -51,7 +52,8 @@ def cmu(out: Path = typer.Option(..., "--out", help="motion file to write (.npz)
 
 
 @motion_app.command("import")
-def import_bvh(bvh: Path = typer.Argument(..., help="BVH file, or a DeepMimic clip (JSON)"),
+def import_bvh(bvh: Path = typer.Argument(..., help="BVH file, a DeepMimic clip (JSON), or a glTF "
+                                                   "file (.glb/.gltf[#SCENE]: its own animations)"),
                out: Path = typer.Option(..., "--out", help="motion file to write (.npz)"),
                character: str = typer.Option(None, help="check the motion drives this character "
                                                         "(makehuman or procedural)"),
@@ -63,11 +65,19 @@ def import_bvh(bvh: Path = typer.Argument(..., help="BVH file, or a DeepMimic cl
                                               "built-in for Character Creator, else the zero pose)"),
                keep_tpose: bool = typer.Option(False, "--keep-tpose",
                                                help="keep leading frames that are the T-pose itself"),
-               label: str = typer.Option("mocap", help="motion class of every frame")):
-    """Convert a BVH file (or a DeepMimic clip, told apart by its leading "{") to a motion."""
+               label: str = typer.Option("mocap", help="motion class of every frame"),
+               animation: Optional[List[str]] = typer.Option(
+                   None, help="glTF: import only this animation (repeat for more; default all, "
+                              "one sequence each, labelled by name)"),
+               fps: float = typer.Option(30.0, help="glTF: sample the animations at this rate")):
+    """Convert a BVH file (or a DeepMimic clip, told apart by its leading "{"), or a glTF file's
+    animations (native motions in its own joints), to a motion."""
     import numpy as np
 
     from ..atomic import refuse_overwrite
+    from ..character.gltf import is_gltf
+    if is_gltf(bvh):
+        return _import_gltf(bvh, out, animation, fps, [joint_map, tpose, character])
     tpose_file = tpose.rsplit(":", 1)[0] if tpose and ":" in tpose else tpose
     refuse_overwrite([out], [bvh, joint_map, tpose_file])
 
@@ -129,6 +139,19 @@ def info(motion_file: Path = typer.Argument(..., help="motion file (.npz) or BVH
     console.print(table)
     console.print(f"{motion.n_frames} frames at {motion.fps:g} fps, {len(motion.joints)} joints, "
                   f"leg length {motion.leg_length:g}, source: {motion.source}")
+
+
+def _import_gltf(path: Path, out: Path, animations, fps: float, unused) -> None:
+    from ..atomic import refuse_overwrite
+    from ..character.gltf import split_spec
+    from ..motion.gltf import gltf_motion
+    if any(u is not None for u in unused):
+        raise AomitsubaError(f"{path}: a glTF file's animations drive its own skeleton; drop "
+                             "--joint-map/--tpose/--character")
+    refuse_overwrite([out], [split_spec(path)[0]])
+    motion = gltf_motion(path, animations or None, fps)
+    motion.save(out)
+    _summary(motion, out)
 
 
 def _bvh_info(path: Path, as_json: bool) -> None:

@@ -283,7 +283,6 @@ def read_glb(path):
         K, V, D = (int(info["sizes"][k]) for k in ("K", "V", "D"))
         prim = gl.meshes[0].primitives[0]
         cols = [_attribute(gl, blob, getattr(prim.attributes, n)) for n in info["coefficients"]["attributes"]]
-        enc = info["coefficients"]["encoding"]
         region = np.zeros(V, np.int32)
         if R > 1:
             acc = gl.accessors[getattr(prim.attributes, info["regions"]["attribute"])]
@@ -293,13 +292,25 @@ def read_glb(path):
             stride = bv.byteStride or 1
             raw = np.frombuffer(_view(gl, blob, acc.bufferView), np.uint8)
             region = raw[(acc.byteOffset or 0)::stride][:V].astype(np.int32)
-        state = {n: arrays[n] for n in st.CLUSTER_ARRAYS}
-        static_bits = arrays["static_mask_bits"]
     except AomitsubaError:
         raise
     except Exception as e:  # malformed glb/JSON/extras: one line naming the file
         raise file_error(path, f"not an aomitsuba glTF model ({type(e).__name__}: {e})") from None
-    flat = np.concatenate(cols, axis=1)[:, :K * (D + 1)]
+    return model_from_parts(path, info, arrays, np.concatenate(cols, axis=1), region)
+
+
+def model_from_parts(path, info: dict, arrays: dict, flat: np.ndarray, region: np.ndarray):
+    """The fitted model of an ``extras["aomitsuba"]`` block (``info``), its decoded ``arrays``,
+    the coefficient attribute columns side by side ``flat`` [V, 4n] and the region [V]."""
+    try:
+        R = int(info["sizes"].get("R", 1))
+        K, V, D = (int(info["sizes"][k]) for k in ("K", "V", "D"))
+        enc = info["coefficients"]["encoding"]
+        state = {n: arrays[n] for n in st.CLUSTER_ARRAYS}
+        static_bits = arrays["static_mask_bits"]
+    except Exception as e:  # malformed extras: one line naming the file
+        raise file_error(path, f"not an aomitsuba glTF model ({type(e).__name__}: {e})") from None
+    flat = flat[:, :K * (D + 1)]
     fmt = {v: k for k, v in _ENC.items()}[enc]
     data = (flat.view(np.float16) if fmt == "f16" else flat).reshape(V, K, D + 1)
     q = qz.QuantizedCoef(fmt, "column" if fmt == "u8" else "", np.zeros(V, bool),

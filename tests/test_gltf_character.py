@@ -1,0 +1,183 @@
+"""Skinned glTF 2.0 characters: the loader, their animations as native motions, bakes, and the
+AO written back into the user's file. A small glb built here (tests/_gltf_builder.py) covers
+everything; RobotExpressive.glb (../shared/characters) is used where present."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from _gltf_builder import HALF, SCALE, bent, build, to_z_up
+from aomitsuba.cli import main
+from aomitsuba.errors import AomitsubaError, Note
+
+ROBOT = Path(__file__).resolve().parents[2] / "shared" / "characters" / "RobotExpressive.glb"
+needs_robot = pytest.mark.skipif(not ROBOT.is_file(), reason="../shared/characters/RobotExpressive.glb absent")
+
+
+@pytest.fixture
+def glb(tmp_path):
+    path = tmp_path / "tube.glb"
+    build(path)
+    return path
+
+
+def _load(path):
+    from aomitsuba.character.gltf import read_gltf
+    with pytest.warns(Note, match="normalized"):
+        return read_gltf(str(path))
+
+
+def _find(vertices, point):
+    d = np.linalg.norm(vertices - point, axis=1)
+    assert d.min() < 1e-6, f"no vertex at {point}"
+    return int(np.argmin(d))
+
+
+def test_loader_merges_welds_scales_and_normalizes(glb):
+    ch, layout = _load(glb)
+    # 2 primitives x 8 tube vertices (the y=1 rings coincide) + the 8-vertex cap: 12 + 8 welded
+    assert len(layout.welded) == 24 and ch.n_vertices == 20
+    assert len(ch.faces) == 10 + 10 + 12
+    np.testing.assert_allclose(ch.weights.sum(1), 1, atol=1e-6)
+    assert ch.skeleton.names == ("Base", "Middle", "Tip") and list(ch.skeleton.parents) == [-1, 0, 1]
+    # the armature's scale 2 and Y up -> Z up: joints at z = 0, 2, 4, tails along +Z (glTF +Y)
+    np.testing.assert_allclose(ch.skeleton.heads, [[0, 0, 0], [0, 0, 2], [0, 0, 4]], atol=1e-9)
+    assert (ch.skeleton.tails[:, 2] > ch.skeleton.heads[:, 2]).all()
+    corner = to_z_up([HALF, 2, HALF]) * SCALE
+    v = _find(ch.vertices, corner)
+    np.testing.assert_allclose(ch.weights[v], [0, 1, 0], atol=1e-6)      # Middle 2 -> 1
+    seam = _find(ch.vertices, to_z_up([HALF, 1, HALF]) * SCALE)
+    np.testing.assert_allclose(ch.weights[seam], [0.5, 0.5, 0], atol=1e-6)
+    # the cap hangs under Tip (armature y = 2.5): rigid to it
+    cap = _find(ch.vertices, to_z_up([0.1, 2.6, 0.1]) * SCALE)
+    np.testing.assert_allclose(ch.weights[cap], [0, 0, 1])
+    # every source vertex maps to a welded vertex at the same place
+    assert layout.welded.max() == ch.n_vertices - 1 and np.array_equal(
+        layout.welded[ch.source_indices], np.arange(ch.n_vertices))
+
+
+def test_seam_is_closed_after_welding(glb):
+    ch, _ = _load(glb)
+    tube = ch.faces[(ch.weights[ch.faces].argmax(-1) < 2).all(1)]
+    edges = np.sort(np.concatenate([tube[:, [0, 1]], tube[:, [1, 2]], tube[:, [2, 0]]]), 1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    assert (counts == 2).all()   # a closed surface: no edge on a seam is open
+
+
+def test_animation_is_a_native_motion_that_poses_like_gltf(glb):
+    from aomitsuba.motion.gltf import gltf_motion
+    from aomitsuba.motion.retarget import skin
+    ch, _ = _load(glb)
+    with pytest.warns(Note):
+        m = gltf_motion(str(glb), fps=2)
+    assert m.native and m.n_frames == 3 and set(m.labels) == {"Bend"} and m.parents == (-1, 0, 1)
+    verts, _ = skin(ch, m, backend="numpy")
+    for f, u in enumerate((0.0, 0.5, 1.0)):
+        top = _find(ch.vertices, to_z_up([HALF, 2, HALF]) * SCALE)
+        np.testing.assert_allclose(verts[f, top], to_z_up(bent([HALF, 2, HALF], u)) * SCALE, atol=1e-5)
+        seam = _find(ch.vertices, to_z_up([HALF, 1, HALF]) * SCALE)
+        want = 0.5 * (np.array([HALF, 1, HALF]) + bent([HALF, 1, HALF], u))
+        np.testing.assert_allclose(verts[f, seam], to_z_up(want) * SCALE, atol=1e-5)
+        # the cap rides on Tip, which also slides from 1 to 1.5 above Middle
+        cap = _find(ch.vertices, to_z_up([0.1, 2.6, 0.1]) * SCALE)
+        lift = np.array([0.1, 2.6 + 0.5 * u, 0.1])
+        np.testing.assert_allclose(verts[f, cap], to_z_up(bent(lift, u)) * SCALE, atol=1e-5)
+    drjit, _ = skin(ch, m)
+    np.testing.assert_allclose(drjit, verts, atol=1e-5)
+
+
+def test_native_motion_saves_and_features(glb, tmp_path):
+    from aomitsuba.motion import Motion
+    from aomitsuba.motion.features import pose_features
+    from aomitsuba.motion.gltf import gltf_motion
+    with pytest.warns(Note):
+        m = gltf_motion(str(glb), fps=4)
+    m.save(tmp_path / "m.npz")
+    back = Motion.load(tmp_path / "m.npz")
+    assert back.parents == m.parents and np.array_equal(back.translations, m.translations)
+    x = pose_features(m)
+    assert x.shape == (5, 6 * 2 + 3 * 2)            # Middle, Tip: 6D rotations + head offsets
+    assert np.ptp(x, 0).max() > 0.1                   # the bend moves them
+
+
+def test_errors_are_one_line(tmp_path, capsys):
+    flat = tmp_path / "rigid.glb"
+    build(flat, skinned=False)
+    two = tmp_path / "two.glb"
+    build(two, scenes=2)
+    out = tmp_path / "x.obj"
+    assert main(["pose", "--character", str(flat), "--out", str(out)]) == 1
+    assert "has no skinned mesh" in capsys.readouterr().err
+    assert main(["pose", "--character", str(two), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "2 scenes" in err and "#INDEX" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+    assert main(["pose", "--character", f"{two}#other", "--out", str(out)]) == 0 and out.exists()
+    bad = tmp_path / "bad.glb"
+    bad.write_bytes(b"glTF garbage")
+    assert main(["pose", "--character", str(bad), "--out", str(out)]) == 1
+    with pytest.raises(AomitsubaError, match="no animation 'Run'"):
+        from aomitsuba.motion.gltf import gltf_motion
+        gltf_motion(str(glb_path(tmp_path)), ["Run"])
+
+
+def glb_path(tmp_path):
+    p = tmp_path / "again.glb"
+    build(p)
+    return p
+
+
+def test_cli_import_bake_fit_export_into(glb, tmp_path, capsys):
+    from aomitsuba.bake.dataset import Dataset
+    from aomitsuba.export.gltf_into import read_into
+    from aomitsuba.export.validator import installed, validate_glb
+    from aomitsuba.model.io import load_model
+    mfile = tmp_path / "bend.npz"
+    assert main(["motion", "import", str(glb), "--fps", "8", "--out", str(mfile)]) == 0
+    assert "9 frames" in capsys.readouterr().out
+    ds = tmp_path / "ds.zarr"
+    assert main(["bake", "--character", str(glb), "--motion", str(mfile), "--spp", "16",
+                 "--out", str(ds)]) == 0
+    d = Dataset.open(ds)
+    assert d.ao.shape == (9, 20) and d.attrs["parents"] == [-1, 0, 1]
+    (motion,) = d.motions()                        # the dataset re-poses its native frames
+    np.testing.assert_array_equal(motion.translations, np.load(mfile)["translations"])
+    model = tmp_path / "m.npz"
+    assert main(["fit", str(ds), "--clusters", "2", "--dims", "2", "--out", str(model)]) == 0
+    out = tmp_path / "tube_ao.glb"
+    assert main(["export", str(model), "--format", "gltf", "--into", str(glb), "--out", str(out),
+                 "--normalize-weights"] + (["--validate"] if installed() else [])) == 0
+    back = read_into(out)
+    fitted = load_model(model)
+    np.testing.assert_array_equal(back.predict(d.features), fitted.predict(d.features))
+    import pygltflib as g
+    src, dst = g.GLTF2().load(str(glb)), g.GLTF2().load(str(out))
+    for key in ("materials", "textures", "images", "skins", "animations", "nodes", "scenes"):
+        assert [x.to_dict() for x in getattr(src, key)] == [x.to_dict() for x in getattr(dst, key)], key
+    assert dst.meshes[0].primitives[1].targets == src.meshes[0].primitives[1].targets
+    assert dst.meshes[0].primitives[1].attributes._AO_COEF0 is not None
+    if installed():
+        assert validate_glb(out)["issues"]["numErrors"] == 0
+    other = tmp_path / "wide.glb"
+    build(other, width=1.5)                        # another character: refused, nothing written
+    assert main(["export", str(model), "--format", "gltf", "--into", str(other),
+                 "--out", str(tmp_path / "no.glb")]) == 1
+    assert "is not the one the model was fitted on" in capsys.readouterr().err
+    assert not (tmp_path / "no.glb").exists()
+
+
+@needs_robot
+def test_robot_loads_and_poses_like_its_file():
+    from aomitsuba.character.gltf import read_gltf
+    from aomitsuba.motion.gltf import gltf_motion
+    from aomitsuba.motion.retarget import skin
+    with pytest.warns(Note, match=r"sum to 1\.\.1\.75"):
+        ch, layout = read_gltf(str(ROBOT))
+    assert len(layout.welded) == 7214 and len(ch.skeleton) == 43
+    assert 4.0 < np.ptp(ch.vertices[:, 2]) < 5.0     # mm positions x 100: a 4.5 m robot, upright
+    with pytest.warns(Note):
+        m = gltf_motion(str(ROBOT), fps=5)
+    assert len(set(m.labels)) == 14 and len(np.unique(m.sequence)) == 14
+    verts, _ = skin(ch, m.subset(slice(0, 40, 7)), backend="numpy")
+    assert np.isfinite(verts).all() and np.abs(verts - ch.vertices).max() > 0.05
