@@ -122,6 +122,16 @@ class Scene:
         return self.cameras[name]
 
 
+def character_scene(character) -> Scene:
+    """The scene of a character that has no scene file (a user's glTF): its whole body from the
+    front, the side and three-quarters ("bbox" cameras as in ``procedural.toml``), at twice its
+    rest height (the built-in scenes' 3.4 m for a 1.7 m body)."""
+    height = float(np.ptp(np.asarray(character.vertices)[:, 2])) or 1.0
+    views = {"front": (0.0, -1.0, 0.08), "side": (1.0, 0.0, 0.08), "three_quarter": (0.7, -0.7, 0.25)}
+    cameras = {n: CameraSpec(n, ("bbox",), d, 2.0 * height, width=256, height=384) for n, d in views.items()}
+    return Scene(Path(character.name).stem, Path(character.name), character.name, (), dict(DEFAULT_BAKE), cameras)
+
+
 def scene_path(name_or_path) -> Path:
     """``aomitsuba/scenes/<name>.toml`` for a bare name, else the path itself."""
     p = Path(name_or_path)

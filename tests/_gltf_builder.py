@@ -148,3 +148,39 @@ def bent(p, u: float):
     c, s = np.cos(a), np.sin(a)
     q = np.asarray(p, float) - (0, 1, 0)
     return np.stack([c * q[..., 0] - s * q[..., 1], s * q[..., 0] + c * q[..., 1] + 1, q[..., 2]], -1)
+
+
+def add_tpose_animation(src, character, out, name: str = "TPose") -> None:
+    """Copy the skinned glb ``src`` written by :func:`aomitsuba.export.gltf.save_glb` for
+    ``character`` (its nodes 0..J-1 are the bones) with a one-key animation ``name`` that holds
+    the character's T-pose (each bone's rest local rotation times its ``tpose`` rotation)."""
+    import pygltflib as g
+
+    from aomitsuba.export.gltf import _Z_UP_TO_Y_UP, _quat_xyzw
+    gl = g.GLTF2().load(str(src))
+    c4 = np.eye(4)
+    c4[:3, :3] = _Z_UP_TO_Y_UP
+    rest = c4 @ character.skeleton.rest_matrices
+    blob = bytearray(gl.binary_blob())
+
+    def acc(a, atype):
+        a = np.ascontiguousarray(a, np.float32)
+        blob.extend(b"\0" * (-len(blob) % 4))
+        gl.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=a.nbytes))
+        blob.extend(a.tobytes())
+        extra = {"min": [0.0], "max": [0.0]} if atype == "SCALAR" else {}
+        gl.accessors.append(g.Accessor(bufferView=len(gl.bufferViews) - 1, componentType=5126,
+                                       count=len(a), type=atype, **extra))
+        return len(gl.accessors) - 1
+
+    t = acc(np.zeros((1, 1)), "SCALAR")
+    samplers, chans = [], []
+    for j, p in enumerate(character.skeleton.parents):
+        local = rest[j] if p < 0 else np.linalg.solve(rest[p], rest[j])
+        q = _quat_xyzw(local[:3, :3] @ character.tpose[j])
+        samplers.append(g.AnimationSampler(input=t, output=acc(np.array([q]), "VEC4")))
+        chans.append(g.AnimationChannel(sampler=j, target=g.AnimationChannelTarget(node=j, path="rotation")))
+    gl.animations.append(g.Animation(name=name, samplers=samplers, channels=chans))
+    gl.buffers[0].byteLength = len(blob)
+    gl.set_binary_blob(bytes(blob))
+    gl.save_binary(str(out))

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _gltf_builder import HALF, SCALE, bent, build, to_z_up
+from _gltf_builder import HALF, SCALE, add_tpose_animation, bent, build, to_z_up
 from aomitsuba.cli import main
 from aomitsuba.errors import AomitsubaError, Note
 
@@ -69,8 +69,7 @@ def test_animation_is_a_native_motion_that_poses_like_gltf(glb):
     from aomitsuba.motion.gltf import gltf_motion
     from aomitsuba.motion.retarget import skin
     ch, _ = _load(glb)
-    with pytest.warns(Note):
-        m = gltf_motion(str(glb), fps=2)
+    m = gltf_motion(str(glb), fps=2)
     assert m.native and m.n_frames == 3 and set(m.labels) == {"Bend"} and m.parents == (-1, 0, 1)
     verts, _ = skin(ch, m, backend="numpy")
     for f, u in enumerate((0.0, 0.5, 1.0)):
@@ -91,8 +90,7 @@ def test_native_motion_saves_and_features(glb, tmp_path):
     from aomitsuba.motion import Motion
     from aomitsuba.motion.features import pose_features
     from aomitsuba.motion.gltf import gltf_motion
-    with pytest.warns(Note):
-        m = gltf_motion(str(glb), fps=4)
+    m = gltf_motion(str(glb), fps=4)
     m.save(tmp_path / "m.npz")
     back = Motion.load(tmp_path / "m.npz")
     assert back.parents == m.parents and np.array_equal(back.translations, m.translations)
@@ -167,6 +165,60 @@ def test_cli_import_bake_fit_export_into(glb, tmp_path, capsys):
     assert not (tmp_path / "no.glb").exists()
 
 
+def test_makehuman_round_trip(makehuman, tmp_path):
+    """MakeHuman written as a skinned glb (export.gltf: top-4 weights) with its T-pose as an
+    animation frame, loaded back through the glTF path (a character TOML naming that frame):
+    the same posed vertices as the native path with the same top-4 weights, and the same AO."""
+    import dataclasses
+
+    from aomitsuba.bake.ao import vertex_ao
+    from aomitsuba.character import load_character
+    from aomitsuba.character.skinning import top_influences
+    from aomitsuba.export.gltf import save_glb
+    from aomitsuba.model.baselines import StaticAO
+    from aomitsuba.motion.cmu import cmu_library
+    from aomitsuba.motion.retarget import skin
+    from aomitsuba.motion.synth import synthesize
+    mh = makehuman
+    V = mh.n_vertices
+    save_glb(StaticAO().fit(np.zeros((2, 1), np.float32), np.full((2, V), 0.5, np.float32)), mh,
+             tmp_path / "bare.glb")
+    add_tpose_animation(tmp_path / "bare.glb", mh, tmp_path / "mh.glb")
+    (tmp_path / "mh.toml").write_text('gltf = "mh.glb"\ntpose = "TPose:0"\n')
+    back = load_character(str(tmp_path / "mh.toml"))
+    assert back.n_vertices == V and np.array_equal(back.faces, mh.faces)
+    assert back.skeleton.names == mh.skeleton.names
+    idx, w = top_influences(mh.weights, 4)
+    top4 = np.zeros(mh.weights.shape)
+    np.add.at(top4, (np.arange(V)[:, None], idx), w)
+    native = dataclasses.replace(mh, weights=(top4 / top4.sum(1, keepdims=True)).astype(np.float32))
+    for motion in (synthesize(40, 0).subset(slice(0, 40, 8)), cmu_library(["1"], None, 1.0).subset(slice(0, 4))):
+        a, na = skin(native, motion)
+        b, nb = skin(back, motion)
+        assert np.abs(a - b).max() <= 1e-5
+    # the same bones under other names, driven by CMU-named motions through a joint map
+    import pygltflib as g
+    gl = g.GLTF2().load(str(tmp_path / "mh.glb"))
+    for node in gl.nodes[:len(mh.skeleton)]:
+        node.name = "rig_" + node.name
+    gl.save_binary(str(tmp_path / "renamed.glb"))
+    table = "\n".join(f'rig_{n} = "{n}"' for n in mh.skeleton.names)
+    (tmp_path / "renamed.toml").write_text(f'gltf = "renamed.glb"\ntpose = "TPose:0"\n[joint_map]\n{table}\n')
+    renamed = load_character(str(tmp_path / "renamed.toml"))
+    assert renamed.skeleton.names[0].startswith("rig_")
+    assert np.abs(skin(renamed, motion)[0] - a).max() <= 1e-5
+    (tmp_path / "bad.toml").write_text('gltf = "renamed.glb"\n[joint_map]\nrig_Hips = "Pelvis"\n')
+    with pytest.raises(AomitsubaError, match="'Pelvis'.*not a canonical"):
+        skin(load_character(str(tmp_path / "bad.toml")), motion)
+    same = []
+    for i in range(len(a)):
+        x, _ = vertex_ao(a[i], na[i], mh.faces, 32, seed=0, frame_key=i)
+        y, _ = vertex_ao(b[i], nb[i], back.faces, 32, seed=0, frame_key=i)
+        assert np.abs(x - y).max() <= 1 / 32 + 1e-6     # at most one of 32 rays differs
+        same.append((x == y).mean())
+    assert np.mean(same) > 0.999                      # and almost every vertex is bit-identical
+
+
 @needs_robot
 def test_robot_loads_and_poses_like_its_file():
     from aomitsuba.character.gltf import read_gltf
@@ -176,7 +228,7 @@ def test_robot_loads_and_poses_like_its_file():
         ch, layout = read_gltf(str(ROBOT))
     assert len(layout.welded) == 7214 and len(ch.skeleton) == 43
     assert 4.0 < np.ptp(ch.vertices[:, 2]) < 5.0     # mm positions x 100: a 4.5 m robot, upright
-    with pytest.warns(Note):
+    with pytest.warns(Note, match="morph target weights"):
         m = gltf_motion(str(ROBOT), fps=5)
     assert len(set(m.labels)) == 14 and len(np.unique(m.sequence)) == 14
     verts, _ = skin(ch, m.subset(slice(0, 40, 7)), backend="numpy")

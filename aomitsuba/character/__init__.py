@@ -34,6 +34,8 @@ class Character:
             that take the bind pose to the T-pose (identity where the bind pose is one).
         source_indices: [V] int64, each vertex's index in the source asset (OBJ order),
             so per-vertex data maps back onto the original file.
+        joint_map: {bone name: canonical joint name} for bones not named after the canonical
+            (CMU) joints, so canonical motions drive them (None: the bones' own names).
     """
 
     name: str
@@ -43,6 +45,7 @@ class Character:
     weights: np.ndarray
     tpose: np.ndarray
     source_indices: np.ndarray
+    joint_map: dict | None = None
 
     @property
     def n_vertices(self) -> int:

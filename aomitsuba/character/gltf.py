@@ -371,3 +371,38 @@ def read_gltf(spec) -> tuple[Character, Layout]:
 def load_gltf(spec) -> Character:
     """:func:`read_gltf`'s character."""
     return read_gltf(spec)[0]
+
+
+def load_gltf_file(toml_path, spec: dict) -> Character:
+    """A glTF character described by a character TOML file (``--character robot.toml``):
+    ``gltf`` (path relative to the TOML file, ``#SCENE`` allowed), optional ``tpose``
+    (``"ANIMATION:KEY"``: the pose at that animation's KEY-th keyframe is the T-pose that
+    canonical motions start from; default the rest pose) and ``[joint_map]`` (bone ->
+    canonical CMU joint, for canonical motions). Named after the TOML path."""
+    import dataclasses
+    toml_path = Path(toml_path)
+    unknown = set(spec) - {"gltf", "tpose", "joint_map"}
+    if unknown:
+        raise file_error(toml_path, f"unknown key {sorted(unknown)[0]!r} (a glTF character takes "
+                                    "gltf, tpose, joint_map)")
+    if not isinstance(spec["gltf"], str):
+        raise file_error(toml_path, "gltf must be a path string")
+    gpath, scene = split_spec(spec["gltf"])
+    source = str(toml_path.parent / gpath) + (f"#{scene}" if scene is not None else "")
+    ch, layout = read_gltf(source)
+    jm = spec.get("joint_map")
+    if jm is not None:
+        if not isinstance(jm, dict) or not all(isinstance(v, str) for v in jm.values()):
+            raise file_error(toml_path, "joint_map must be a table of bone = \"CanonicalJoint\"")
+        bad = [k for k in jm if k not in ch.skeleton.names]
+        if bad:  # the canonical names are checked where motions are retargeted
+            raise file_error(toml_path, f"joint_map: {bad[0]!r} is not a bone of {gpath}")
+    tpose = ch.tpose
+    if "tpose" in spec:
+        from .gltf_anim import tpose_from_frame
+        anim, _, key = str(spec["tpose"]).rpartition(":")
+        if not anim or not key.isdigit():
+            raise file_error(toml_path, f"tpose must be \"ANIMATION:KEY\", got {spec['tpose']!r}")
+        f = GltfFile(split_spec(source)[0])
+        tpose = tpose_from_frame(f, f.scene_roots(scene), ch.skeleton, layout.joints, anim, int(key))
+    return dataclasses.replace(ch, name=str(toml_path), tpose=tpose, joint_map=dict(jm) if jm else None)

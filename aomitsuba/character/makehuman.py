@@ -228,10 +228,15 @@ def load_character_file(path) -> Character:
     JSON: bones with parent, head/tail ``default_position`` in metres Z up, roll), ``weights``
     (MakeHuman weights JSON), optional ``tpose`` (MakeHuman pose JSON; default: the bind pose is
     the T-pose). The character's name is the TOML path, so datasets and models find it again.
+    A file with a ``gltf`` key describes a glTF character instead
+    (:func:`aomitsuba.character.gltf.load_gltf_file`).
     """
     from ..tomlfile import read_toml
     path = Path(path)
     spec = read_toml(path)
+    if "gltf" in spec:  # a skinned glTF with its T-pose and joint map
+        from .gltf import load_gltf_file
+        return load_gltf_file(path, spec)
     missing = [k for k in ("obj", "rig", "weights") if k not in spec]
     if missing:
         raise file_error(path, f"character file lacks {', '.join(missing)}")

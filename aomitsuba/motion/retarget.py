@@ -116,6 +116,10 @@ def _pose(character, motion: Motion):
     skel = character.skeleton
     names, g_all = _deltas(motion)
     index = {n: k for k, n in enumerate(names)}
+    bad = sorted(set((getattr(character, "joint_map", None) or {}).values()) - set(CMU_JOINTS))
+    if bad and not motion.native:
+        raise AomitsubaError(f"character {character.name!r}: joint_map names {bad[0]!r}, which is "
+                             "not a canonical (CMU) joint")
     tpose = tpose_rotations(character)
     offset = rest_corrections(character, motion)
     rest = skel.rest_rotations
@@ -169,12 +173,13 @@ def pose(character, motion: Motion):
 
 def leg_length(character) -> float:
     """Hip-to-ankle length (m) along the bones: LeftUpLeg head -> LeftLeg head -> LeftFoot head
-    (the right side where the left is missing)."""
+    (the right side where the left is missing; bones by their canonical names)."""
     skel = character.skeleton
+    bone = {canonical_name(character, n): n for n in skel.names}   # canonical -> rig bone
     for side in ("Left", "Right"):
         chain = [f"{side}UpLeg", f"{side}Leg", f"{side}Foot"]
-        if all(n in skel.names for n in chain):
-            heads = skel.heads[[skel.index(n) for n in chain]]
+        if all(n in bone for n in chain):
+            heads = skel.heads[[skel.index(bone[n]) for n in chain]]
             return float(np.linalg.norm(np.diff(heads, axis=0), axis=1).sum())
     raise AomitsubaError(f"character {character.name!r} has no UpLeg/Leg/Foot bones to measure "
                          "its leg length")

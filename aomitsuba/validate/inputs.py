@@ -246,7 +246,8 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
 
     Args:
         scene: scene name or path for the cameras (default: the scene named like the dataset's
-            character, e.g. ``aomitsuba/scenes/makehuman.toml``).
+            character, e.g. ``aomitsuba/scenes/makehuman.toml``; a glTF character's
+            :func:`aomitsuba.scene.character_scene`).
     """
     from ..bake.dataset import Dataset
     from ..character import load_recorded_character
@@ -270,7 +271,10 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
     character = load_recorded_character(a["character"], a["character_hash"], dataset_path)
     check_character(model, {"n_vertices": a["n_vertices"], "character_hash": a["character_hash"]}, dataset_path)
     motions = ds.motions()
-    sc = load_scene(scene or a["character"])
+    from ..character.gltf import is_gltf
+    from ..scene import character_scene
+    sc = character_scene(character) if scene is None and is_gltf(a["character"]) \
+        else load_scene(scene or a["character"])
     if sc.character != a["character"]:
         raise file_error(sc.path, f"scene is for character {sc.character!r}, the dataset for {a['character']!r}")
     if not sc.cameras:
