@@ -233,3 +233,19 @@ def test_robot_loads_and_poses_like_its_file():
     assert len(set(m.labels)) == 14 and len(np.unique(m.sequence)) == 14
     verts, _ = skin(ch, m.subset(slice(0, 40, 7)), backend="numpy")
     assert np.isfinite(verts).all() and np.abs(verts - ch.vertices).max() > 0.05
+
+
+@needs_robot
+def test_robot_end_to_end_on_a_few_frames(tmp_path):
+    """The committed report's pipeline (aomitsuba.experiments.robot) at 2 fps and 16 spp."""
+    from aomitsuba.experiments.robot import TEST_ANIMATIONS, run
+    from aomitsuba.export.validator import installed
+    with pytest.warns(Note):
+        f = run(ROBOT, tmp_path, tmp_path, spp=16, fps=2.0, validate=False)
+    assert f["vertices"] == 1820 and f["joints"] == 43 and len(f["animations"]) == 14
+    assert f["test_frames"] == sum(f["animations"][a] for a in TEST_ANIMATIONS)
+    assert f["frames"] == f["test_frames"] + f["train_frames"] == f["frames_baked_this_run"]
+    for e in f["exports"].values():
+        assert e["kept"]["animations"] == 14 and e["kept"]["skins"] == 2 and e["morph_targets"] == 9
+    if installed():
+        assert f["exports"]["f16"]["validator"].startswith("0 errors")   # --normalize-weights

@@ -13,9 +13,11 @@ from ..errors import AomitsubaError
 
 dataset_app = typer.Typer(no_args_is_help=True, help="Inspect and export baked AO datasets.")
 
-CHARACTER_HELP = "makehuman (needs `aomitsuba assets fetch`) or procedural (built in)"
-MOTION_HELP = ("a .npz motion, a .bvh clip, synth[:FRAMES[:SEED]] (the synthetic library) or "
-               "cmu[:FPS] (the shipped CMU real-motion library)")
+CHARACTER_HELP = ("makehuman (needs `aomitsuba assets fetch`), procedural (built in), a character "
+                  ".toml, or a skinned glTF model.glb[#SCENE]")
+MOTION_HELP = ("a .npz motion, a .bvh clip, synth[:FRAMES[:SEED]] (the synthetic library), "
+               "cmu[:FPS] (the shipped CMU real-motion library) or a glTF file's own animations "
+               "model.glb[:ANIM,...]")
 
 
 def bake_command(
@@ -191,12 +193,14 @@ def render_command(
     on the background)."""
     from ..bake.image import render_ao_image, write_ao_exr, write_ao_png
     from ..character import load_character
-    from ..scene import load_motion, load_scene
+    from ..character.gltf import is_gltf
+    from ..scene import character_scene, load_motion, load_scene
     if out.suffix.lower() != ".exr":
         raise AomitsubaError(f"{out}: --out must end in .exr")
     char = load_character(character)
     m = load_motion(motion, where=f"--motion {motion}")
-    spec = load_scene(scene or character).camera(camera)
+    sc = character_scene(char) if scene is None and is_gltf(character) else load_scene(scene or character)
+    spec = sc.camera(camera)
     img, se = render_ao_image(char, m, frame, spec, spp, seed, max_distance, variant)
     write_ao_exr(out, img, se)
     png = write_ao_png(out.with_suffix(".png"), img)

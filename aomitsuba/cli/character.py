@@ -11,7 +11,8 @@ from ..errors import AomitsubaError
 
 assets_app = typer.Typer(no_args_is_help=True, help="The CC0 MakeHuman character files and mocap clips.")
 
-CHARACTER_HELP = "makehuman (needs `aomitsuba assets fetch`) or procedural (built in)"
+CHARACTER_HELP = ("makehuman (needs `aomitsuba assets fetch`), procedural (built in), a character "
+                  ".toml, or a skinned glTF model.glb[#SCENE]")
 
 
 @assets_app.command("fetch")

@@ -92,7 +92,12 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
     if format == "u8" and scheme != "column":
         raise AomitsubaError("glTF export stores 8-bit coefficients with per-column parameters only "
                              "(scheme 'column')")
-    character, layout = read_gltf(source)
+    import warnings
+
+    from ..errors import Note
+    with warnings.catch_warnings():  # the loader's notes were given when the character was loaded
+        warnings.simplefilter("ignore", Note)
+        character, layout = read_gltf(source)
     state = st.model_state(model)
     size = st.check_state(state, "model")
     if size["V"] != character.n_vertices:
