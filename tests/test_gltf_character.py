@@ -115,6 +115,13 @@ def test_errors_are_one_line(tmp_path, capsys):
     bad = tmp_path / "bad.glb"
     bad.write_bytes(b"glTF garbage")
     assert main(["pose", "--character", str(bad), "--out", str(out)]) == 1
+    import pygltflib as g
+    draco = g.GLTF2().load(str(two))
+    draco.extensionsUsed = draco.extensionsRequired = ["KHR_draco_mesh_compression"]
+    draco.save_binary(str(tmp_path / "draco.glb"))
+    capsys.readouterr()
+    assert main(["pose", "--character", str(tmp_path / "draco.glb"), "--out", str(out)]) == 1
+    assert "cannot decode" in capsys.readouterr().err
     with pytest.raises(AomitsubaError, match="no animation 'Run'"):
         from aomitsuba.motion.gltf import gltf_motion
         gltf_motion(str(glb_path(tmp_path)), ["Run"])

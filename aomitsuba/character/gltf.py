@@ -46,6 +46,7 @@ _DTYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125:
            5126: np.float32}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 WELD_TOL = 1e-6      # of the rest bounding-box diagonal
+UNREADABLE = ("KHR_draco_mesh_compression", "EXT_meshopt_compression")  # compressed geometry
 WEIGHT_TOL = 1e-4    # welded vertices must agree on every weight to this
 
 
@@ -78,6 +79,10 @@ class GltfFile:
             raise file_error(self.path, f"not a glTF 2.0 file ({type(e).__name__}: {e})") from None
         if self.doc is None:
             raise file_error(self.path, "not a glTF 2.0 file")
+        compressed = [e for e in (self.doc.extensionsRequired or []) if e in UNREADABLE]
+        if compressed:  # their accessors hold no plain data: reading them would give zeros
+            raise file_error(self.path, f"requires {', '.join(compressed)}, which aomitsuba cannot decode "
+                                        "(export without mesh compression)")
         self._buffers: dict[int, bytes] = {}
 
     def buffer(self, i: int) -> bytes:
