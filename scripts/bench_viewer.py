@@ -2,7 +2,7 @@
 """What the web viewer's AO shader costs in a browser: ms per frame with AO on vs off, same run.
 
     python scripts/bench_viewer.py --dataset DS.zarr --proxy-model reports/demo/model.npz \
-        [--frames 982:1018] [--n 40] [--size 800x600] [--work data_viewer] [--out reports/viewer]
+        [--frames 982:1018] [--n 40] [--size 800x600] [--work data/viewer] [--out reports/viewer]
 
 For each model (the paper's clustered (5,5) and a bigger clustered (10,10), both fitted here on the
 dataset's rows outside ``--frames`` and cached in ``--work``, and the proxy-sphere model given) and
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", default="982:1018")
     ap.add_argument("--n", type=int, default=40, help="frames timed per mode")
     ap.add_argument("--size", default="800x600")
-    ap.add_argument("--work", type=Path, default=Path("data_viewer"))
+    ap.add_argument("--work", type=Path, default=Path("data") / "viewer")
     ap.add_argument("--out", type=Path, default=Path("reports/viewer"))
     args = ap.parse_args(argv)
     try:

@@ -2,7 +2,7 @@
 """A user's own glTF character end to end: RobotExpressive.glb over its own 14 animations.
 
     python scripts/robot_report.py [--robot ../shared/characters/RobotExpressive.glb] \
-        [--spp 256] [--fps 30] [--work data_robot] [--out reports/robot]
+        [--spp 256] [--fps 30] [--work data/robot] [--out reports/robot]
 
 Protocol in :mod:`aomitsuba.experiments.robot`. Writes OUT.md, OUT.json and a few of the
 validation report's images (OUT/*.png); the bake, models, exported files and the full
@@ -99,7 +99,7 @@ def main(argv=None) -> int:
     p.add_argument("--robot", type=Path, default=ROOT.parent / "shared" / "characters" / "RobotExpressive.glb")
     p.add_argument("--spp", type=int, default=256)
     p.add_argument("--fps", type=float, default=30.0)
-    p.add_argument("--work", type=Path, default=ROOT / "data_robot")
+    p.add_argument("--work", type=Path, default=ROOT / "data" / "robot")
     p.add_argument("--out", type=Path, default=ROOT / "reports" / "robot")
     p.add_argument("--no-validate", action="store_true")
     a = p.parse_args(argv)

@@ -92,3 +92,33 @@ def gltf_validator():
     except AomitsubaError as e:
         pytest.skip(f"glTF validator unavailable: {e}")
     return validator.validate_glb
+
+
+def test_a_glb_characters_own_animation_keeps_its_joint_translations(tmp_path):
+    """A native motion whose joints translate (a glTF character's clip: the test tube's Tip
+    slides off Middle) is written with those bones' translation channels, and the glb skins
+    exactly as the pipeline poses it."""
+    import warnings
+
+    from _gltf_builder import build
+
+    from aomitsuba.character.gltf import read_gltf
+    from aomitsuba.motion import retarget
+    from aomitsuba.motion.gltf import gltf_motion
+    path = tmp_path / "tube.glb"
+    build(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # the weights-normalized note
+        ch, _ = read_gltf(str(path))
+    m = gltf_motion(str(path), fps=4)
+    rot, root, moved = retarget.pose(ch, m)
+    assert moved is not None and np.abs(moved).max() > 0.1
+    anim = an.character_animation(ch, rot, root, m.fps, local_translations=moved)
+    tip = ch.skeleton.names.index("Tip")
+    assert tip in anim.translations and len(anim.translations) == 2     # the root and Tip
+    want, _ = retarget.skin(ch, m, backend="numpy")
+    got = an.skin_keyframes(ch, anim) @ an._C                           # glTF Y up -> Z up
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    # without the translations the tip would not slide: the check above can fail
+    still = an.skin_keyframes(ch, an.character_animation(ch, rot, root, m.fps)) @ an._C
+    assert np.abs(still - want).max() > 0.05

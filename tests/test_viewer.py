@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import _viewer as vw
 import numpy as np
@@ -235,3 +236,60 @@ def test_bad_input_one_line_nothing_written(tmp_path, chromium, dataset):
     p = _cli(model, "--motion", dataset, "--out", out)
     assert p.returncode == 0, p.stderr
     assert {"index.html", "viewer.js", "data.js", "character.glb", "aomitsuba-ao.js"} <= {x.name for x in out.iterdir()}
+
+
+def _own_clip_viewer(tmp_path, glb, animations=None, fps=8.0, frames=None):
+    """A viewer of a glTF character over its own clip (a small clustered model of a smooth
+    stand-in AO) -> (out, clip path, character, motion)."""
+    import warnings
+
+    from aomitsuba.character import load_character
+    from aomitsuba.model import ClusteredAO
+    from aomitsuba.motion.features import pose_features
+    from aomitsuba.motion.gltf import gltf_motion
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # the weights-normalized note
+        ch = load_character(str(glb))
+    m = gltf_motion(str(glb), animations=animations, fps=fps)
+    if frames is not None:
+        m = m.subset(frames)
+    m.save(tmp_path / "clip.npz")
+    x = pose_features(m)
+    z = ch.vertices[:, 2]
+    h = (z - z.min()) / np.ptp(z)
+    ao = np.clip(0.3 + 0.5 * h[None] + 0.1 * np.tanh(3 * x[:, :1]) * h[None], 0, 1).astype(np.float32)
+    model = ClusteredAO(n_clusters=2, n_dims=2, n_init=1).fit(x, ao)
+    model.meta_ = {"character": ch.name, "character_hash": ch.content_hash}
+    build_viewer(model, ch, tmp_path / "clip.npz", tmp_path / "view", "f16")
+    return tmp_path / "view", tmp_path / "clip.npz", ch, m
+
+
+def test_plays_a_gltf_characters_own_animation(tmp_path, browser):
+    """A glTF character over its own clip, whose joints translate (tests/_gltf_builder.py's tube:
+    Tip slides off Middle): the browser's silhouette is the pipeline's posing. (The tube's few,
+    large triangles interpolate AO differently in the two rasterizers, so only the robot's test
+    below bounds the AO values.)"""
+    from _gltf_builder import build
+
+    from aomitsuba.motion.retarget import skin
+    build(tmp_path / "tube.glb")
+    out, clip, ch, m = _own_clip_viewer(tmp_path, tmp_path / "tube.glb")
+    f = m.n_frames - 1                          # the tip slid furthest
+    ref = vw.reference(out, clip, None, f, ch)
+    want, _ = skin(ch, m.subset([f]), backend="numpy")   # the raster's skin is the pipeline's
+    assert np.abs(ref["vertices"] - want[0]).max() < 1e-5
+    c = vw.compare(vw.shot(browser, out, f), ref)
+    assert c["silhouette"] > 0.999 and c["pixels"] > 5000, c
+
+
+ROBOT = Path(__file__).resolve().parents[2] / "shared" / "characters" / "RobotExpressive.glb"
+
+
+@pytest.mark.skipif(not ROBOT.is_file(), reason="../shared/characters/RobotExpressive.glb absent")
+def test_plays_the_robot_with_its_joint_translations(tmp_path, browser):
+    """RobotExpressive over its Walking clip (every joint translates): AO values and silhouette
+    match the raster of the pipeline's posing."""
+    out, clip, ch, m = _own_clip_viewer(tmp_path, ROBOT, animations=["Walking"], fps=15.0, frames=slice(0, 8))
+    for f in (2, 7):
+        c = vw.compare(vw.shot(browser, out, f), vw.reference(out, clip, None, f, ch))
+        assert c["mae"] <= vw.MAE_BOUND and c["silhouette"] > 0.999 and c["pixels"] > 10000, c

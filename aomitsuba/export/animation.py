@@ -4,10 +4,11 @@
 :func:`~aomitsuba.character.kinematics.forward_kinematics` of rig-local rotations and the root
 translation, F frames) into the glTF node transforms of the bones :func:`.gltf.glb_bytes`
 writes: glTF is Y up, so each bone's world matrix is ``W_j = C G_j`` (``C``: ``(x,y,z) ->
-(x,z,-y)``, as for the rest mesh), its node's local transform ``W_parent^-1 W_j``. Only a
-root bone's translation moves (a child's local translation is its rest offset, which
-:func:`.gltf.glb_bytes` already writes), so the channels are every bone's ``rotation`` and the
-roots' ``translation``; keyframe i at ``i / fps`` seconds, ``LINEAR`` (spherical for the
+(x,z,-y)``, as for the rest mesh), its node's local transform ``W_parent^-1 W_j``. The
+channels are every bone's ``rotation``, the roots' ``translation`` and, for a motion whose
+joints translate (a glTF character's own animations, ``local_translations``), the
+``translation`` of every bone that moves off its rest offset (the others keep the rest
+offset :func:`.gltf.glb_bytes` writes); keyframe i at ``i / fps`` seconds, ``LINEAR`` (spherical for the
 rotations): any glTF viewer plays the motion, and at the keyframes it gives exactly the
 posed skin (``joint_matrices`` reads it back the way a viewer does).
 
@@ -125,22 +126,24 @@ class Animation:
         gl.animations.append(g.Animation(name=self.name, samplers=samplers, channels=channels, extras=extras))
 
 
-def world_matrices(character, local_rotations: np.ndarray, root_translation: np.ndarray) -> np.ndarray:
+def world_matrices(character, local_rotations: np.ndarray, root_translation: np.ndarray,
+                   local_translations: np.ndarray | None = None) -> np.ndarray:
     """[F,J,4,4] glTF (Y up) world matrices ``C G_j`` of the posed bones."""
     from ..character.kinematics import forward_kinematics
-    g = forward_kinematics(character.skeleton, local_rotations, root_translation)
+    g = forward_kinematics(character.skeleton, local_rotations, root_translation, local_translations)
     return _c4() @ g
 
 
 def character_animation(character, local_rotations: np.ndarray, root_translation: np.ndarray, fps: float,
-                        frame_data: dict | None = None, info: dict | None = None) -> Animation:
-    """The glTF animation posing ``character`` with rig-local rotations [F,J,3,3] and root
-    translation [F,3] (Z up, metres; :func:`aomitsuba.motion.retarget.local_rotations` and
-    :func:`~aomitsuba.motion.retarget.root_translation`), keyframes at ``fps``."""
+                        frame_data: dict | None = None, info: dict | None = None,
+                        local_translations: np.ndarray | None = None) -> Animation:
+    """The glTF animation posing ``character`` with rig-local rotations [F,J,3,3], root
+    translation [F,3] and optional bone head offsets [F,J,3] (Z up, metres; what
+    :func:`aomitsuba.motion.retarget.pose` gives), keyframes at ``fps``."""
     if not fps > 0:
         raise AomitsubaError(f"animation frame rate must be positive, got {fps}")
     parents = np.asarray(character.skeleton.parents)
-    w = world_matrices(character, local_rotations, root_translation)
+    w = world_matrices(character, local_rotations, root_translation, local_translations)
     local = w.copy()
     for j, p in enumerate(parents):
         if p >= 0:
@@ -149,14 +152,17 @@ def character_animation(character, local_rotations: np.ndarray, root_translation
     for f in range(1, len(q)):                     # shortest arcs between keyframes
         flip = (q[f] * q[f - 1]).sum(-1) < 0
         q[f, flip] *= -1
-    trans = {int(j): local[:, j, :3, 3].astype(np.float32) for j in np.flatnonzero(parents < 0)}
+    moving = set(np.flatnonzero(parents < 0).tolist())
+    if local_translations is not None:
+        moving |= set(np.flatnonzero(np.abs(np.asarray(local_translations)).max((0, 2)) > 0).tolist())
+    trans = {int(j): local[:, j, :3, 3].astype(np.float32) for j in sorted(moving)}
     return Animation(float(fps), q.astype(np.float32), trans, dict(frame_data or {}), dict(info or {}))
 
 
 def joint_matrices(character, anim: Animation) -> np.ndarray:
     """[F,J,4,4] the bones' world matrices at the keyframes as a glTF viewer computes them
     from the file: the rest nodes of :func:`.gltf.glb_bytes` with the animated rotations and
-    root translations (children keep their rest translation)."""
+    translations (bones without a translation channel keep their rest offset)."""
     sk = character.skeleton
     rest = _c4() @ sk.rest_matrices
     F, J = anim.n_frames, len(sk)
@@ -165,7 +171,8 @@ def joint_matrices(character, anim: Animation) -> np.ndarray:
         local = np.zeros((F, 4, 4))
         local[:, :3, :3] = rotation_matrices(anim.rotations[:, j])
         local[:, 3, 3] = 1
-        local[:, :3, 3] = anim.translations[j] if p < 0 else np.linalg.solve(rest[p], rest[j])[:3, 3]
+        local[:, :3, 3] = anim.translations[j] if j in anim.translations else \
+            np.linalg.solve(rest[p], rest[j])[:3, 3]
         out[:, j] = local if p < 0 else out[:, p] @ local
     return out
 

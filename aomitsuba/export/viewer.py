@@ -60,6 +60,7 @@ class ViewMotion:
     labels: np.ndarray
     rows: np.ndarray
     source: str
+    local_translations: np.ndarray | None = None   # [F,J,3] bone head offsets (native motions)
 
 
 def _rows(spec, sequence: np.ndarray, where) -> np.ndarray:
@@ -93,14 +94,17 @@ def load_view_motion(path, character, frames: str | None = None) -> ViewMotion:
         fps = {motions[i].fps for i in np.unique(which)}
         if len(fps) > 1:
             raise file_error(path, f"the frames {frames!r} mix frame rates {sorted(fps)}; pick rows of one")
-        rot, root = [], []
+        rot, root, tr = [], [], []
         for i in np.unique(which):
-            m = motions[i].subset(rows[which == i] - starts[i])
-            rot.append(retarget.local_rotations(character, m))
-            root.append(retarget.root_translation(character, m))
+            r, t, d = retarget.pose(character, motions[i].subset(rows[which == i] - starts[i]))
+            rot.append(r)
+            root.append(t)
+            tr.append(d)
         gt = np.asarray(ds.ao[rows], np.float32)
+        moved = None if all(d is None for d in tr) else np.concatenate(
+            [np.zeros((len(r), len(character.skeleton), 3)) if d is None else d for r, d in zip(rot, tr)])
         return ViewMotion(np.concatenate(rot), np.concatenate(root), fps.pop(), np.asarray(ds.features[rows]),
-                          gt, np.asarray(ds.labels[rows]).astype(str), rows, str(path))
+                          gt, np.asarray(ds.labels[rows]).astype(str), rows, str(path), moved)
     from ..motion import Motion
     try:
         motion = Motion.load(path)
@@ -110,16 +114,18 @@ def load_view_motion(path, character, frames: str | None = None) -> ViewMotion:
         raise file_error(path, f"not a motion .npz or bake dataset ({type(e).__name__}: {e})") from None
     rows = _rows(frames, np.asarray(motion.sequence), path)
     m = motion.subset(rows)
-    return ViewMotion(retarget.local_rotations(character, m), retarget.root_translation(character, m), m.fps,
-                      None, None, np.asarray(m.labels).astype(str), rows, str(path))
+    rot, root, moved = retarget.pose(character, m)
+    return ViewMotion(rot, root, m.fps, None, None, np.asarray(m.labels).astype(str), rows, str(path), moved)
 
 
 def _pose_features(model, motion_path, rows) -> np.ndarray:
     from ..motion import Motion
     from ..motion.features import pose_features
     m = Motion.load(motion_path).subset(rows)
-    P, J = int(getattr(model, "n_features_in_", 0)), len(m.joints)
-    x = pose_features(m, with_root=P in (6 * J + 1, 6 * J))   # the model's P says whether it had a ground
+    P = int(getattr(model, "n_features_in_", 0))
+    x = pose_features(m)
+    if x.shape[1] != P:                  # a model baked with a ground plane: features carry the root
+        x = pose_features(m, with_root=True)
     if x.shape[1] != P:
         raise file_error(motion_path, f"its pose features have {x.shape[1]} dims, the model takes {P}")
     return x
@@ -133,7 +139,8 @@ def model_inputs(model, character, vm: ViewMotion) -> np.ndarray:
     from ..character.kinematics import forward_kinematics, skinning_matrices
     skel = character.skeleton
     root = int(np.flatnonzero(np.asarray(skel.parents) < 0)[0])
-    a = skinning_matrices(skel, forward_kinematics(skel, vm.local_rotations))
+    a = skinning_matrices(skel, forward_kinematics(skel, vm.local_rotations,
+                                                   local_translations=vm.local_translations))
     a = np.linalg.inv(a[:, root:root + 1]) @ a
     return a[:, :, :3, :].reshape(len(a), -1).astype(np.float32)
 
@@ -226,7 +233,8 @@ def build_viewer(model, character, motion_path, out, encoding: str = "f16", fram
                                       f"{model.n_features_in_}")
     if vm.gt is not None and vm.gt.shape[1] != V:
         raise file_error(motion_path, f"its AO has {vm.gt.shape[1]} vertices, the character {V}")
-    anim = an.character_animation(character, vm.local_rotations, vm.root_translation, vm.fps)
+    anim = an.character_animation(character, vm.local_rotations, vm.root_translation, vm.fps,
+                                  local_translations=vm.local_translations)
     data, info = frame_data(model, character, vm, anim)
     anim.frame_data, anim.info = data, {**info, "source": vm.source, "rows": [int(vm.rows[0]), int(vm.rows[-1])]}
     glb = gltf.glb_bytes(model, character, encoding, "column", animation=anim)
