@@ -16,3 +16,20 @@ def makehuman():
     except AomitsubaError as e:  # no cache and no network
         pytest.skip(f"MakeHuman assets unavailable: {e}")
     return load_makehuman()
+
+
+@pytest.fixture(scope="session")
+def gltf_validator():
+    """The Khronos validator's ``validate_glb``, installed with npm into the aomitsuba cache on
+    first use (skips where node/npm or the install is unavailable, e.g. no network)."""
+    import shutil
+
+    from aomitsuba.errors import AomitsubaError
+    from aomitsuba.export import validator
+    if shutil.which("node") is None or shutil.which("npm") is None:
+        pytest.skip("node/npm not installed: cannot run the Khronos glTF validator")
+    try:
+        validator.ensure_validator()
+    except AomitsubaError as e:  # e.g. no network on first install
+        pytest.skip(f"glTF validator unavailable: {e}")
+    return validator.validate_glb

@@ -80,20 +80,6 @@ def test_animated_glb_validates_and_keeps_the_static_export(tmp_path, character,
     assert np.array_equal(gltf.read_glb(path).coef_, gltf.read_glb(tmp_path / "plain.glb").coef_)
 
 
-@pytest.fixture(scope="session")
-def gltf_validator():
-    import shutil
-
-    from aomitsuba.errors import AomitsubaError
-    if shutil.which("node") is None or shutil.which("npm") is None:
-        pytest.skip("node/npm not installed: cannot run the Khronos glTF validator")
-    try:
-        validator.ensure_validator()
-    except AomitsubaError as e:
-        pytest.skip(f"glTF validator unavailable: {e}")
-    return validator.validate_glb
-
-
 def test_a_glb_characters_own_animation_keeps_its_joint_translations(tmp_path):
     """A native motion whose joints translate (a glTF character's clip: the test tube's Tip
     slides off Middle) is written with those bones' translation channels, and the glb skins

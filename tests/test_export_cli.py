@@ -1,6 +1,5 @@
 import copy
 import re
-import shutil
 
 import numpy as np
 import pytest
@@ -66,16 +65,8 @@ def test_bad_input_is_one_line(files, capsys):
     assert "unknown character 'synthetic'" in capsys.readouterr().err
 
 
-def test_export_gltf_validates(tmp_path, capsys):
-    if shutil.which("node") is None or shutil.which("npm") is None:
-        pytest.skip("node/npm not installed")
+def test_export_gltf_validates(tmp_path, capsys, gltf_validator):
     from aomitsuba.character import load_character
-    from aomitsuba.errors import AomitsubaError
-    from aomitsuba.export import validator
-    try:
-        validator.ensure_validator()
-    except AomitsubaError as e:
-        pytest.skip(f"glTF validator unavailable: {e}")
     ch = load_character("procedural")
     model, _, _ = fitted(n_clusters=5, n_dims=5, n_vertices=ch.n_vertices)
     model = copy.copy(model)

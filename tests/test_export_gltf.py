@@ -1,4 +1,3 @@
-import shutil
 
 import numpy as np
 import pytest
@@ -18,18 +17,6 @@ def character():
 @pytest.fixture(scope="module")
 def model(character):
     return fitted(n_clusters=5, n_dims=5, n_vertices=character.n_vertices)
-
-
-@pytest.fixture(scope="session")
-def gltf_validator():
-    """The Khronos validator, installed with npm into the aomitsuba cache on first use."""
-    if shutil.which("node") is None or shutil.which("npm") is None:
-        pytest.skip("node/npm not installed: cannot run the Khronos glTF validator")
-    try:
-        validator.ensure_validator()
-    except AomitsubaError as e:  # e.g. no network on first install
-        pytest.skip(f"glTF validator unavailable: {e}")
-    return validator.validate_glb
 
 
 @pytest.mark.parametrize("fmt", ["f32", "f16", "u8"])

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..character.gltf import quat_matrix as rotation_matrices  # [...,4] (x, y, z, w) -> [...,3,3]
 from ..errors import AomitsubaError
 
 FLOAT = 5126
@@ -67,16 +68,6 @@ def quaternions(r: np.ndarray) -> np.ndarray:
             q[s] = out
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     return q.reshape(np.shape(r)[:-2] + (4,))
-
-
-def rotation_matrices(q: np.ndarray) -> np.ndarray:
-    """[...,3,3] rotation matrices of quaternions [...,4] (x, y, z, w)."""
-    q = np.asarray(q, np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-                     np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-                     np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], -2)
 
 
 @dataclass

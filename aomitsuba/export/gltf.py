@@ -48,6 +48,27 @@ ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 _Z_UP_TO_Y_UP = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], np.float64)  # (x,y,z) -> (x,z,-y)
 
 
+def coefficient_columns(q, format: str) -> list[tuple[np.ndarray, int, bool]]:
+    """The ``_AO_COEF<i>`` attributes of quantized coefficients ``q`` (:mod:`.quantize`): each
+    vertex's [K, D+1] flattened cluster-major, zero-padded to a multiple of 4, as [V,4] columns
+    with their glTF component type and normalized flag (f32 FLOAT; f16 half bits in
+    UNSIGNED_SHORT; u8 normalized UNSIGNED_BYTE)."""
+    V = q.data.shape[0]
+    K, _, D1 = q.shape
+    flat = q.data.reshape(V, K * D1)
+    flat = np.pad(flat, ((0, 0), (0, -flat.shape[1] % 4)))
+    out = []
+    for i in range(flat.shape[1] // 4):
+        col = np.ascontiguousarray(flat[:, 4 * i:4 * i + 4])
+        if format == "f32":
+            out.append((col.astype(np.float32), FLOAT, False))
+        elif format == "f16":
+            out.append((col.view(np.uint16), USHORT, False))
+        else:
+            out.append((col, UBYTE, True))
+    return out
+
+
 def _quat_xyzw(r: np.ndarray) -> list[float]:
     """Unit quaternion (x, y, z, w) of a rotation matrix [3,3]."""
     m = np.asarray(r, np.float64)
@@ -152,20 +173,10 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
         attrs[REGION_ATTRIBUTE] = len(gl.accessors) - 1
 
     # AO coefficients as custom attributes
-    K, _, D1 = q.shape
-    flat = q.data.reshape(V, K * D1)
-    flat = np.pad(flat, ((0, 0), (0, -flat.shape[1] % 4)))
     names = []
-    for i in range(flat.shape[1] // 4):
-        col = np.ascontiguousarray(flat[:, 4 * i:4 * i + 4])
-        if format == "f32":
-            a = blob.accessor(col, FLOAT, "VEC4", ARRAY_BUFFER)
-        elif format == "f16":
-            a = blob.accessor(col.view(np.uint16), USHORT, "VEC4", ARRAY_BUFFER)
-        else:
-            a = blob.accessor(col, UBYTE, "VEC4", ARRAY_BUFFER, normalized=True)
+    for i, (col, ctype, normalized) in enumerate(coefficient_columns(q, format)):
         names.append(f"_AO_COEF{i}")
-        attrs[names[-1]] = a
+        attrs[names[-1]] = blob.accessor(col, ctype, "VEC4", ARRAY_BUFFER, normalized=normalized)
 
     if proxy:
         extras = px.gltf_extras(model, q, names, blob, character)

@@ -35,24 +35,6 @@ from ..model import state as st
 INTO_KEY = "into"
 
 
-def _columns(q, fmt: str) -> list[tuple[np.ndarray, int, bool]]:
-    """The coefficient attributes' data [V,4] each, with component type and normalized flag."""
-    V = q.data.shape[0]
-    K, _, D1 = q.shape
-    flat = q.data.reshape(V, K * D1)
-    flat = np.pad(flat, ((0, 0), (0, -flat.shape[1] % 4)))
-    out = []
-    for i in range(flat.shape[1] // 4):
-        col = np.ascontiguousarray(flat[:, 4 * i:4 * i + 4])
-        if fmt == "f32":
-            out.append((col.astype(np.float32), gx.FLOAT, False))
-        elif fmt == "f16":
-            out.append((col.view(np.uint16), gx.USHORT, False))
-        else:
-            out.append((col, gx.UBYTE, True))
-    return out
-
-
 def _normalize_weights(gl, blob, done) -> int:
     """Give every skinned primitive of ``done`` new ``WEIGHTS_n`` accessors whose rows sum to 1
     (the old ones stay in the file, unused); returns how many primitives needed it."""
@@ -108,7 +90,7 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
         raise file_error(path, "--into needs a .glb with its one binary buffer (no external buffers)")
     q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme, prune=False,
                     region=state["region_"])
-    cols = _columns(q, format)
+    cols = gx.coefficient_columns(q, format)
     blob = gx._Blob(gl)
     blob.data = bytearray(gl.binary_blob() or b"")
     done: dict[tuple[int, int], np.ndarray] = {}  # (mesh, primitive) -> welded index [n]

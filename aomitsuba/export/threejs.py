@@ -9,7 +9,6 @@ of local files) and needs no network or server. Both versions are pinned; set-up
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -36,19 +35,11 @@ def installed() -> bool:
 def ensure_threejs() -> Path:
     """Install ``three@THREE_VERSION`` and ``esbuild@ESBUILD_VERSION`` with npm into the cache
     (once); returns the folder holding their ``node_modules``."""
+    from .validator import npm_install
     folder = threejs_dir()
-    if installed():
-        return folder
-    npm = shutil.which("npm")
-    if npm is None or shutil.which("node") is None:
-        raise AomitsubaError("the web viewer needs node and npm to install three.js (apt-get install nodejs npm)")
-    folder.mkdir(parents=True, exist_ok=True)
-    p = subprocess.run([npm, "install", "--no-audit", "--no-fund", "--silent", "--prefix", str(folder),
-                        f"three@{THREE_VERSION}", f"esbuild@{ESBUILD_VERSION}"],
-                       capture_output=True, text=True, timeout=600)
-    if p.returncode != 0 or not installed():
-        last = (p.stderr.strip().splitlines() or ["no output"])[-1]
-        raise AomitsubaError(f"npm install three@{THREE_VERSION} esbuild@{ESBUILD_VERSION} failed: {last}")
+    if not installed():
+        npm_install(folder, [f"three@{THREE_VERSION}", f"esbuild@{ESBUILD_VERSION}"],
+                    "the web viewer (three.js)", installed)
     return folder
 
 

@@ -29,20 +29,25 @@ def installed() -> bool:
     return (validator_dir() / "node_modules" / "gltf-validator" / "package.json").is_file()
 
 
+def npm_install(folder: Path, packages: list[str], purpose: str, check) -> None:
+    """``npm install packages`` into ``folder`` (the cache); ``check()`` says it worked.
+    AomitsubaError (one line) without node/npm or when the install fails (e.g. no network)."""
+    npm = shutil.which("npm")
+    if npm is None or shutil.which("node") is None:
+        raise AomitsubaError(f"{purpose} needs node and npm (apt-get install nodejs npm)")
+    folder.mkdir(parents=True, exist_ok=True)
+    p = subprocess.run([npm, "install", "--no-audit", "--no-fund", "--silent", "--prefix", str(folder), *packages],
+                       capture_output=True, text=True, timeout=600)
+    if p.returncode != 0 or not check():
+        last = (p.stderr.strip().splitlines() or ["no output"])[-1]
+        raise AomitsubaError(f"npm install {' '.join(packages)} failed: {last}")
+
+
 def ensure_validator() -> Path:
     """Install ``gltf-validator@VERSION`` with npm into the cache (once); returns its folder."""
     folder = validator_dir()
-    if installed():
-        return folder
-    npm = shutil.which("npm")
-    if npm is None or shutil.which("node") is None:
-        raise AomitsubaError("the glTF validator needs node and npm (apt-get install nodejs npm)")
-    folder.mkdir(parents=True, exist_ok=True)
-    p = subprocess.run([npm, "install", "--no-audit", "--no-fund", "--silent", "--prefix", str(folder),
-                        f"gltf-validator@{VERSION}"], capture_output=True, text=True, timeout=600)
-    if p.returncode != 0 or not installed():
-        last = (p.stderr.strip().splitlines() or ["no output"])[-1]
-        raise AomitsubaError(f"npm install gltf-validator@{VERSION} failed: {last}")
+    if not installed():
+        npm_install(folder, [f"gltf-validator@{VERSION}"], "the glTF validator", installed)
     return folder
 
 
