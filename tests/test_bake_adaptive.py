@@ -222,3 +222,13 @@ def test_corrupt_sample_counts_are_caught_and_rebaked(tmp_path, reference, chara
     s = bake(character, [motion], t, SETTINGS, frames=FRAMES, chunk_frames=CHUNK)
     assert s.corrupt_chunks == (1,) and s.frames_baked == CHUNK
     assert identical(reference, t)
+
+
+def test_validation_inputs_describe_an_adaptive_gt(tmp_path, reference):
+    """The validation page names an adaptive GT as such (its ``spp`` is only the floor)."""
+    from aomitsuba.cli import main as cli
+    from aomitsuba.validate.inputs import load_inputs
+    assert cli(["fit", str(reference), "--out", str(tmp_path / "m.npz"), "--method", "static"]) == 0
+    inp = load_inputs(tmp_path / "m.npz", reference)
+    mean = Dataset.open(reference).sample_count.mean()
+    assert inp.gt_sampling == f"adaptive: {mean:.0f} spp on average, to a 0.01 standard error"

@@ -75,6 +75,7 @@ class Inputs:
     work: Path | None = None
     scene_name: str = ""
     skin_features: np.ndarray | None = None     # [F,12J] skinning matrices (ProxyAO inputs)
+    gt_sampling: str | None = None              # how the GT was sampled, for the page ("128 spp")
     _vertex_scene: object = field(default=None, repr=False)
 
     def inputs_for(self, model) -> np.ndarray:
@@ -280,10 +281,12 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
     if not sc.cameras:
         raise file_error(sc.path, "scene has no cameras ([cameras.NAME]) to validate images with")
     settings = {k: a.get(k, DEFAULT_BAKE[k]) for k in DEFAULT_BAKE}
+    sampling = f"{a.get('spp')} spp" if a.get("target_error") is None else (
+        f"adaptive: {float(ds.sample_count.mean()):.0f} spp on average, to a {a['target_error']} standard error")
     return Inputs(model=model, model_path=str(model_path), dataset=str(dataset_path),
                   features=arrays["features"], ao=arrays["ao"], std_error=arrays["std_error"],
                   labels=arrays["labels"], sequence=arrays["sequence"], frame_index=arrays["frame_index"],
                   spp=a.get("spp"), character=character, motions=motions,
                   cameras=scene_cameras(sc, character, motions), bake_settings=settings,
                   reference_images=not a.get("ground", False), work=Path(work) if work else None,
-                  scene_name=str(sc.path))
+                  scene_name=str(sc.path), gt_sampling=sampling)

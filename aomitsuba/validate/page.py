@@ -37,7 +37,8 @@ def findings(run: Run, metrics: dict, acc: Accuracy, ref: Reference, skipped: di
     (``metrics``: the run's metrics.json sections; ``skipped``: every skipped section)."""
     am, st, inp = metrics["accuracy"], metrics.get("stability", {}), run.inputs
     vr = am["vs_reference"]
-    floor = (f"the dataset's own {inp.spp}-spp GT is {fmt(vr['dataset_gt'])} from the reference, a floor no "
+    gt = f"{inp.spp}-spp GT" if inp.gt_sampling in (None, f"{inp.spp} spp") else f"GT ({inp.gt_sampling})"
+    floor = (f"the dataset's own {gt} is {fmt(vr['dataset_gt'])} from the reference, a floor no "
              "model fitted to it can be expected to beat by much.")
     if vr["refit"] is not None:
         out = [f"Held-out error {fmt(vr['refit'])} per vertex against the {run.settings.ref_spp}-spp reference "
@@ -162,7 +163,7 @@ def _accuracy(page: Html, run: Run, ref: Reference, acc: Accuracy) -> None:
     where = "the held-out test sequences" if run.split else "all frames (nothing is held out)"
     page.p(f"Mean |error| per vertex on {where}: against the reference bake of {nref} "
            f"test frames ({run.settings.ref_spp} spp; the thresholds use these) and against the dataset's own GT on "
-           f"all {int(test.sum())} test frames ({inp.spp} spp, which includes that GT's noise).")
+           f"all {int(test.sum())} test frames ({inp.gt_sampling or f'{inp.spp} spp'}, which includes that GT's noise).")
     rows = [["model as given", vs_ref["model"], vm["mae"], vm["rmse"], vm["psnr"], vm["p99"], vm["max"]]]
     if acc.refit is not None:
         rows += [["same configuration refitted on training sequences", vs_ref["refit"], acc.held, None, None, None,
