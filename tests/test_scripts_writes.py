@@ -1,12 +1,12 @@
 """The Table 1 experiment (aomitsuba.experiments.table1.write_report, what scripts/table1.py
-writes with), scripts/bench_bake.py and validate_pipeline.py write their outputs atomically
+writes with), aomitsuba.experiments.bench_bake and validate_pipeline (scripts/bench_bake.py, validate_pipeline.py) write their outputs atomically
 (aomitsuba.atomic): a write that fails at the rename keeps the old file and leaves no temp file.
 
 Table 1's result is measured on a tiny synthetic set; bench_bake's measurements are replaced by
 stand-ins, so only its writing runs (no test reads a committed report).
 """
 
-import importlib.util
+import importlib
 import json
 import os
 from pathlib import Path
@@ -14,14 +14,12 @@ from types import SimpleNamespace
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _script(name):
-    spec = importlib.util.spec_from_file_location(f"script_{name}", ROOT / "scripts" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """The library module behind ``scripts/<name>.py`` (the scripts are argparse shims)."""
+    package = "aomitsuba.cli" if name == "validate_pipeline" else "aomitsuba.experiments"
+    return importlib.import_module(f"{package}.{name}")
 
 
 def _fail_renames(monkeypatch):

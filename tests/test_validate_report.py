@@ -263,15 +263,9 @@ def test_error_regions_names_the_dominant_bones():
 
 
 def test_pipeline_script_reuses_the_dataset(data):
-    """scripts/validate_pipeline.py: bake (resumed: nothing left to do), fit on the training
+    """scripts/validate_pipeline.py (aomitsuba.cli.validate_pipeline): bake (resumed: nothing left to do), fit on the training
     sequences, validate; writes the README with the regenerating command."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parent.parent / "scripts" / "validate_pipeline.py"
-    spec = importlib.util.spec_from_file_location("validate_pipeline", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    from aomitsuba.cli import validate_pipeline as mod
     out = data / "rep_pipe"
     argv = ["procedural", "--out", str(out), "--dataset", str(data / "ds.zarr"), "--motion", "synth:1800:0",
             "--frames", "::9", "--spp", "64", "--clusters", "5", "--dims", "5",
