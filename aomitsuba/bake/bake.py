@@ -16,7 +16,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Sequence, TypedDict
 
 import numpy as np
 
@@ -64,9 +64,26 @@ def motion_hash(motion) -> str:
     return h.hexdigest()[:16]
 
 
+class BakeSettings(TypedDict):
+    """The settings a dataset records and a resumed bake must match (``dataset.SETTINGS``)."""
+
+    spp: int                      # samples per vertex (an adaptive bake: min_spp, the floor)
+    sampler: str                  # "sobol" | "independent"
+    replicates: int               # K, behind the standard error
+    seed: int
+    variant: str                  # the Mitsuba variant
+    epsilon: float                # ray offset (m), from the rest pose
+    max_distance: float | None    # None: unbounded
+    ground: bool
+    feature_version: int
+    target_error: float | None    # adaptive sampling (bake.adaptive); None: fixed spp
+    min_spp: int | None
+    max_spp: int | None
+
+
 def bake_settings(character, spp: "int | ad.Adaptive", seed: int = 0, sampler: str = ao_mod.DEFAULT_SAMPLER,
                   replicates: int = ao_mod.DEFAULT_REPLICATES, variant: str | None = None,
-                  max_distance: float = math.inf, ground: bool = False) -> dict:
+                  max_distance: float = math.inf, ground: bool = False) -> BakeSettings:
     """The settings a dataset records and checks on resume (see ``dataset.SETTINGS``).
 
     ``spp``: samples per vertex, or an :class:`~aomitsuba.bake.adaptive.Adaptive` for an
@@ -81,14 +98,14 @@ def bake_settings(character, spp: "int | ad.Adaptive", seed: int = 0, sampler: s
     ao_mod.check_settings(spp, sampler, replicates)
     if not max_distance > 0:
         raise AomitsubaError(f"max_distance must be positive, got {max_distance}")
-    return {"spp": int(spp), "sampler": sampler, "replicates": int(replicates), "seed": int(seed),
+    return BakeSettings(**{"spp": int(spp), "sampler": sampler, "replicates": int(replicates), "seed": int(seed),
             "variant": ao_mod.resolve_variant(variant),
             "epsilon": ao_mod.mesh_epsilon(character.vertices),  # rest pose: one value per character
             "max_distance": None if math.isinf(max_distance) else float(max_distance),
             "ground": bool(ground), "feature_version": FEATURE_VERSION,
             "target_error": None if adaptive is None else float(adaptive.target_error),
             "min_spp": None if adaptive is None else adaptive.min_spp,
-            "max_spp": None if adaptive is None else adaptive.max_spp}
+            "max_spp": None if adaptive is None else adaptive.max_spp})
 
 
 def adaptive_of(attrs) -> "ad.Adaptive | None":

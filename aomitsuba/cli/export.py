@@ -41,7 +41,7 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
     if dataset is not None:  # read (and check) before anything is written
         from ..model.data import check_character, load_training_data
         data = load_training_data(dataset)
-        check_character(model, data[-1], dataset)
+        check_character(model, data.meta, dataset)
     res = run_export(model, out, fmt, quantize, scheme, max_bytes, character)
     for step in res.trim_steps:
         print(f"trimmed: {step}")
@@ -56,10 +56,10 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
         if report["issues"]["numErrors"]:
             raise AomitsubaError(f"{out}: the glTF validator reports errors")
     if data is not None:
-        features, ao = data[0], data[1]
+        features, ao = data.features, data.ao
         if getattr(model, "input_kind", "pose") == "skin":
             from ..model.data import skin_inputs_of
-            features = skin_inputs_of(dataset, data[-1])[0]
+            features = skin_inputs_of(dataset, data.meta)[0]
         r = error_increase(model, res.model, features, ao)
         print(f"{dataset}: mean abs error {r['mean_abs_error']:.5f} vs {r['mean_abs_error_f32']:.5f} "
               f"float32 (increase {r['increase']:+.5f}; max |diff| {r['max_abs_diff_vs_f32']:.4f}, "

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import zipfile
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -21,13 +22,21 @@ from ..errors import AomitsubaError, file_error
 _KEYS = ("ao", "std_error", "features", "labels", "sequence", "frame_index")
 
 
-def load_training_data(path):
-    """Load a dataset for fitting or scoring.
+class TrainingData(NamedTuple):
+    """What :func:`load_training_data` returns (a tuple: ``x, ao, se, labels, seq, meta = ...``
+    unpacks it as before)."""
 
-    Returns:
-        features [F,P] f32, ao [F,V] f32, std_error [F,V] f32, labels [F] str,
-        sequence [F] i64, meta (dict: path, spp, character, character_hash, n_vertices, ...).
-    """
+    features: np.ndarray    # [F,P] float32 pose features
+    ao: np.ndarray          # [F,V] float32
+    std_error: np.ndarray   # [F,V] float32 (NaN where the file has none)
+    labels: np.ndarray      # [F] str
+    sequence: np.ndarray    # [F] int64 sequence ids
+    meta: dict              # path, n_vertices, frames, and the dataset's scalar attributes (spp, character, ...)
+
+
+def load_training_data(path) -> TrainingData:
+    """Load a dataset for fitting or scoring: a :class:`TrainingData` (features [F,P] f32, ao
+    [F,V] f32, std_error [F,V] f32, labels [F] str, sequence [F] i64, meta dict)."""
     path = Path(path)
     if not path.exists():
         raise file_error(path, "no such dataset")
@@ -56,7 +65,7 @@ def load_training_data(path):
         raise file_error(path, "ao or features hold NaN/inf (an unfinished bake?)")
     meta = {"path": str(path), "n_vertices": int(ao.shape[1]), "frames": int(f)}
     meta.update({k: v for k, v in attrs.items() if isinstance(v, (str, int, float, bool))})
-    return features, ao, std, labels, sequence, meta
+    return TrainingData(features, ao, std, labels, sequence, meta)
 
 
 def _read_npz(path: Path):
