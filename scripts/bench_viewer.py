@@ -11,7 +11,7 @@ Chromium: interleaved blocks of frames with the AO shader and with the same mate
 each frame's render followed by a 1-pixel read so the time includes the GPU's work; medians. On a
 machine without a GPU, WebGL runs on SwiftShader (a CPU rasterizer): the ratios, not the ms, are
 the comparable figures. Also the screenshot check on the proxy model (the browser's AO-only frame
-against the project's raster, tests/test_viewer.py's measure) and the README's screenshots
+against the project's raster, aomitsuba.validate.viewer_check, tests/test_viewer.py's measure) and the README's screenshots
 (OUT.png: AO off, AO on, AO only, error vs ground truth; OUT_ui.png: the viewer's page).
 Writes OUT.json and OUT.md.
 """
@@ -28,10 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from aomitsuba.atomic import write_text  # noqa: E402
-from aomitsuba.errors import AomitsubaError  # noqa: E402
+from aomitsuba.atomic import write_text
+from aomitsuba.errors import AomitsubaError
 
 READY = "window.aomitsuba && (window.aomitsuba.ready || window.aomitsuba.error)"
 
@@ -81,13 +79,12 @@ def main(argv=None) -> int:
 
 
 def run(args) -> int:
-    import _viewer as vw
-
     from aomitsuba.bake.bake import parse_frames
     from aomitsuba.character import load_recorded_character
     from aomitsuba.export import load_model_file
     from aomitsuba.export.cdp import Browser
     from aomitsuba.export.viewer import build_viewer
+    from aomitsuba.validate import viewer_check as vw
     from aomitsuba.validate.browser import find_chromium
 
     chromium = find_chromium()
