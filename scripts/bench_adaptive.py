@@ -110,12 +110,6 @@ def write_md(r: dict, path: Path) -> None:
     write_text(path, "\n".join(L))
 
 
-def rerender(json_path: Path) -> None:
-    """Rewrite the .md beside a report's .json from it (no measurement)."""
-    import json
-    write_md(json.loads(json_path.read_text()), json_path.with_suffix(".md"))
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--character", default="makehuman")

@@ -156,7 +156,8 @@ def add_tpose_animation(src, character, out, name: str = "TPose") -> None:
     the character's T-pose (each bone's rest local rotation times its ``tpose`` rotation)."""
     import pygltflib as g
 
-    from aomitsuba.export.gltf import _Z_UP_TO_Y_UP, _quat_xyzw
+    from aomitsuba.export.gltf import _Z_UP_TO_Y_UP
+    from aomitsuba.motion.rotation import matrix_quaternion
     gl = g.GLTF2().load(str(src))
     c4 = np.eye(4)
     c4[:3, :3] = _Z_UP_TO_Y_UP
@@ -177,7 +178,7 @@ def add_tpose_animation(src, character, out, name: str = "TPose") -> None:
     samplers, chans = [], []
     for j, p in enumerate(character.skeleton.parents):
         local = rest[j] if p < 0 else np.linalg.solve(rest[p], rest[j])
-        q = _quat_xyzw(local[:3, :3] @ character.tpose[j])
+        q = matrix_quaternion(local[:3, :3] @ character.tpose[j])
         samplers.append(g.AnimationSampler(input=t, output=acc(np.array([q]), "VEC4")))
         chans.append(g.AnimationChannel(sampler=j, target=g.AnimationChannelTarget(node=j, path="rotation")))
     gl.animations.append(g.Animation(name=name, samplers=samplers, channels=chans))

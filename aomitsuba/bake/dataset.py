@@ -346,22 +346,22 @@ class Dataset:
     def _marker(self, chunk: int) -> Path:
         return self.path / "done" / f"{chunk:08d}.json"
 
-    def chunk_done(self, chunk: int) -> bool:
-        """The chunk's marker exists and covers the chunk's current frames."""
+    def _finished_marker(self, chunk: int) -> dict | None:
+        """The chunk's marker if it exists, parses and covers the chunk's current frames."""
         try:
             with open(self._marker(chunk)) as f:
                 m = json.load(f)
         except (FileNotFoundError, ValueError):
-            return False
-        return [m.get("start"), m.get("stop")] == list(self.chunk_range(chunk))
+            return None
+        return m if [m.get("start"), m.get("stop")] == list(self.chunk_range(chunk)) else None
+
+    def chunk_done(self, chunk: int) -> bool:
+        """The chunk's marker exists and covers the chunk's current frames."""
+        return self._finished_marker(chunk) is not None
 
     def chunk_stats(self, chunk: int) -> dict:
         """The stats a finished chunk's marker records (frames, rays, seconds; {} if none)."""
-        try:
-            with open(self._marker(chunk)) as f:
-                m = json.load(f)
-        except (FileNotFoundError, ValueError):
-            return {}
+        m = self._finished_marker(chunk) or {}
         return {k: m[k] for k in ("frames", "rays", "seconds") if k in m}
 
     def pending_chunks(self) -> list[int]:
@@ -410,15 +410,10 @@ class Dataset:
         """{chunk: the arrays of it that fail} for every bad finished chunk (see :meth:`verify`)."""
         bad = {}
         for c in range(self.n_chunks):
-            if not self.chunk_done(c):
+            m = self._finished_marker(c)   # read once: unfinished chunks have nothing to check
+            if m is None:
                 continue
             a, b = self.chunk_range(c)
-            try:
-                with open(self._marker(c)) as f:
-                    m = json.load(f)
-            except (OSError, ValueError):
-                bad[c] = ["marker"]
-                continue
             sums = m.get("arrays")
             names = self.arrays if isinstance(sums, dict) else ("ao", "std_error")
             data = {}

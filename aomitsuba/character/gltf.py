@@ -37,6 +37,7 @@ import numpy as np
 
 from ..errors import AomitsubaError, Note, file_error
 from . import Character
+from .kinematics import quat_matrix
 from .skeleton import Skeleton
 
 Y_UP_TO_Z_UP = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], np.float64)  # (x,y,z) -> (x,-z,y)
@@ -144,16 +145,6 @@ class GltfFile:
 
     def parents(self) -> dict[int, int]:
         return {c: p for p, n in enumerate(self.doc.nodes) for c in (n.children or [])}
-
-
-def quat_matrix(q: np.ndarray) -> np.ndarray:
-    """[...,3,3] rotation of unit quaternions [...,4] (x, y, z, w) (normalized first)."""
-    q = np.asarray(q, np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-                     np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-                     np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], -2)
 
 
 def node_trs(node) -> tuple[np.ndarray, np.ndarray, np.ndarray] | np.ndarray:

@@ -54,3 +54,15 @@ def forward_kinematics(skeleton: Skeleton, local_rotations: np.ndarray,
 def skinning_matrices(skeleton: Skeleton, global_transforms: np.ndarray) -> np.ndarray:
     """[F,J,4,4] transforms taking rest-pose points to posed points: ``G_j @ Rest_j^-1``."""
     return global_transforms @ np.linalg.inv(skeleton.rest_matrices)
+
+
+def quat_matrix(q: np.ndarray, normalize: bool = True) -> np.ndarray:
+    """[...,3,3] rotation of unit quaternions [...,4] (x, y, z, w) (normalized first unless
+    ``normalize`` is False: the caller already did)."""
+    q = np.asarray(q, np.float64)
+    if normalize:
+        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+                     np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+                     np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], -2)

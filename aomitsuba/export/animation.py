@@ -28,8 +28,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..character.gltf import quat_matrix as rotation_matrices  # [...,4] (x, y, z, w) -> [...,3,3]
+from ..character.kinematics import quat_matrix as rotation_matrices  # [...,4] (x, y, z, w) -> [...,3,3]
 from ..errors import AomitsubaError
+from ..motion.rotation import matrix_quaternion
 
 FLOAT = 5126
 _C = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], np.float64)   # Z up -> Y up, as gltf._Z_UP_TO_Y_UP
@@ -42,32 +43,8 @@ def _c4() -> np.ndarray:
 
 
 def quaternions(r: np.ndarray) -> np.ndarray:
-    """[...,4] unit quaternions (x, y, z, w) of rotation matrices [...,3,3] (Shepperd's method)."""
-    m = np.asarray(r, np.float64).reshape(-1, 3, 3)
-    q = np.empty((len(m), 4))
-    t = np.trace(m, axis1=1, axis2=2)
-    d = np.diagonal(m, axis1=1, axis2=2)
-    case = np.where(t > d.max(1), 3, np.argmax(d, 1))        # 3: w largest, else i = x, y, z
-    for c in range(4):
-        s = case == c
-        if not s.any():
-            continue
-        a = m[s]
-        if c == 3:
-            w = np.sqrt(np.maximum(1 + t[s], 1e-300)) / 2
-            q[s] = np.stack([(a[:, 2, 1] - a[:, 1, 2]) / (4 * w), (a[:, 0, 2] - a[:, 2, 0]) / (4 * w),
-                             (a[:, 1, 0] - a[:, 0, 1]) / (4 * w), w], 1)
-        else:
-            i, j, k = c, (c + 1) % 3, (c + 2) % 3
-            v = np.sqrt(np.maximum(1 + a[:, i, i] - a[:, j, j] - a[:, k, k], 1e-300)) / 2
-            out = np.empty((len(a), 4))
-            out[:, i] = v
-            out[:, j] = (a[:, j, i] + a[:, i, j]) / (4 * v)
-            out[:, k] = (a[:, k, i] + a[:, i, k]) / (4 * v)
-            out[:, 3] = (a[:, k, j] - a[:, j, k]) / (4 * v)
-            q[s] = out
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return q.reshape(np.shape(r)[:-2] + (4,))
+    """[...,4] unit quaternions (x, y, z, w), glTF's order, of rotation matrices [...,3,3]."""
+    return matrix_quaternion(r)
 
 
 @dataclass

@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import AomitsubaError, file_error
+from ..motion.rotation import matrix_quaternion
 from . import quantize as qz
 from ..model import state as st
 from .aoz import write_atomic
@@ -67,24 +68,6 @@ def coefficient_columns(q, format: str) -> list[tuple[np.ndarray, int, bool]]:
         else:
             out.append((col, UBYTE, True))
     return out
-
-
-def _quat_xyzw(r: np.ndarray) -> list[float]:
-    """Unit quaternion (x, y, z, w) of a rotation matrix [3,3]."""
-    m = np.asarray(r, np.float64)
-    t = np.trace(m)
-    if t > 0:
-        s = 2 * np.sqrt(1 + t)
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4]
-    else:
-        i = int(np.argmax(np.diag(m)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2 * np.sqrt(1 + m[i, i] - m[j, j] - m[k, k])
-        q = [0.0] * 4
-        q[i], q[j], q[k] = s / 4, (m[j, i] + m[i, j]) / s, (m[k, i] + m[i, k]) / s
-        q[3] = (m[k, j] - m[j, k]) / s
-    q = np.asarray(q) / np.linalg.norm(q)
-    return [float(v) for v in q]
 
 
 class _Blob:
@@ -201,7 +184,7 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
         p = sk.parents[j]
         local = rest[j] if p < 0 else np.linalg.solve(rest[p], rest[j])
         gl.nodes.append(g.Node(name=sk.names[j], translation=[float(v) for v in local[:3, 3]],
-                               rotation=_quat_xyzw(local[:3, :3]),
+                               rotation=[float(v) for v in matrix_quaternion(local[:3, :3])],
                                children=sk.children(j) or None))
     ibm = np.linalg.inv(rest).transpose(0, 2, 1).astype(np.float32)  # column-major
     gl.skins.append(g.Skin(name="skeleton", joints=list(range(J)),

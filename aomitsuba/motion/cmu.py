@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import AomitsubaError, file_error
 from . import Motion
-from .rotation import quaternion_matrix
+from .rotation import matrix_quaternion, quaternion_matrix
 
 FORMAT, VERSION = "aomitsuba-cmu-library", 1
 LIBRARY = Path(__file__).parent / "data" / "cmu.npz"
@@ -62,9 +62,8 @@ def label_subject(label: str) -> int | None:
 
 def rotation_quaternions(r: np.ndarray) -> np.ndarray:
     """[...,4] unit quaternions (w, x, y, z), w >= 0, of rotation matrices [...,3,3]."""
-    from scipy.spatial.transform import Rotation
     shape = r.shape[:-2]
-    xyzw = Rotation.from_matrix(np.asarray(r, np.float64).reshape(-1, 3, 3)).as_quat()
+    xyzw = matrix_quaternion(r).reshape(-1, 4)
     q = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=1)
     q *= np.where(q[:, :1] < 0, -1.0, 1.0)
     return q.reshape(shape + (4,))

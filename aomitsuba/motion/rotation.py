@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..character.kinematics import quat_matrix
+
 _AXES = {"X": 0, "Y": 1, "Z": 2}
 
 
@@ -87,12 +89,16 @@ def minimal_rotation(a, b) -> np.ndarray:
 
 
 def quaternion_matrix(q: np.ndarray) -> np.ndarray:
-    """[...,3,3] rotation matrices of quaternions [...,4] (w, x, y, z; normalized here)."""
+    """[...,3,3] rotation matrices of quaternions [...,4] (w, x, y, z; normalized here):
+    :func:`aomitsuba.character.kinematics.quat_matrix` with glTF's (x, y, z, w) order."""
     q = np.asarray(q, np.float64)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
+    return quat_matrix(np.roll(q, -1, axis=-1), normalize=False)
+
+
+def matrix_quaternion(r: np.ndarray) -> np.ndarray:
+    """[...,4] unit quaternions (x, y, z, w) of rotation matrices [...,3,3] (scipy's
+    ``Rotation.from_matrix``; the sign is scipy's, not canonicalized)."""
+    from scipy.spatial.transform import Rotation
+    r = np.asarray(r, np.float64)
+    return Rotation.from_matrix(r.reshape(-1, 3, 3)).as_quat().reshape(r.shape[:-2] + (4,))
