@@ -149,7 +149,7 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     t0 = time.perf_counter()
     regions = None
     if plan.method == "regional":
-        from .model.regions import body_regions
+        from .character.regions import body_regions
         regions = body_regions(char.weights, char.skeleton.names)
     proxy = None
     if plan.proxy:   # the proxy-sphere model joins the search, on the frames' skinning matrices

@@ -3,7 +3,8 @@
 import numpy as np
 import trimesh
 
-from aomitsuba.experiments.error_analysis import contact_distance, inside_skin, region_adjacency
+from aomitsuba.character.inside import inside_skin
+from aomitsuba.experiments.error_analysis import contact_distance, region_adjacency
 
 
 def test_region_adjacency_follows_faces():

@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from aomitsuba.experiments.penetration import entered_part, markdown
+from aomitsuba.character.inside import entered_part
+from aomitsuba.experiments.penetration import markdown
 
 
 def test_entered_part_is_the_nearest_other_part():

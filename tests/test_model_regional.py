@@ -105,7 +105,7 @@ def test_a_regional_model_exports_and_loads_back(tmp_path):
 
 def test_body_regions_of_the_procedural_character():
     from aomitsuba.character.procedural import build_procedural
-    from aomitsuba.model.regions import BODY_REGIONS
+    from aomitsuba.character.regions import BODY_REGIONS
     ch = build_procedural()
     reg = body_regions(ch.weights, ch.skeleton.names)
     assert reg.shape == (len(ch.vertices),) and reg.min() >= 0 and reg.max() < len(BODY_REGIONS)

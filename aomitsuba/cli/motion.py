@@ -1,4 +1,4 @@
-"""CLI commands of the motion stage: `aomitsuba motion synth|mocap|cmu|import|info`."""
+"""CLI commands of the motion stage: `aomitsuba motion synth|mocap|cmu|import|clear-arms|info`."""
 
 from __future__ import annotations
 
@@ -112,6 +112,36 @@ def import_bvh(bvh: Path = typer.Argument(..., help="BVH file, a DeepMimic clip 
             raise AomitsubaError(f"{bvh}: retargeting onto {character} gives non-finite rotations")
     motion.save(out)
     _summary(motion, out)
+
+
+@motion_app.command("clear-arms")
+def clear_arms_cmd(motion_file: Path = typer.Argument(..., help="canonical motion file (.npz)"),
+                   character: str = typer.Option(..., help="the character whose body the arms must clear"),
+                   out: Path = typer.Option(..., "--out", help="motion file to write (.npz)"),
+                   step: float = typer.Option(2.0, help="angle grid step (degrees)"),
+                   max_angle: float = typer.Option(30.0, "--max-angle", help="largest extra abduction (degrees)"),
+                   stride: int = typer.Option(3, help="search every STRIDE-th frame of each sequence"),
+                   smooth: float = typer.Option(0.2, help="widen and smooth the angles over this many seconds")):
+    """Turn the arms outwards by the smallest angle that keeps them out of the character's torso
+    and thighs (retargeting a narrow actor onto a wider character); write the edited motion."""
+    import numpy as np
+
+    from ..atomic import refuse_overwrite
+    from ..character import load_character
+    from ..motion import Motion
+    from ..motion.clearance import clear_arms
+    refuse_overwrite([out], [motion_file])
+    motion = Motion.load(motion_file)
+    rig = load_character(character)
+    cleared, angles = clear_arms(rig, motion, step=step, max_angle=max_angle, stride=stride,
+                                 smooth=smooth, log=lambda s: typer.echo(s, err=True))
+    cleared.save(out)
+    deg = np.degrees(angles)
+    moved = (deg > 0).any(axis=1)
+    typer.echo(f"arms turned out in {moved.mean():.0%} of frames: mean {deg[moved].mean() if moved.any() else 0:.1f} "
+               f"deg where turned, max {deg.max():.1f} deg (left, right mean {deg[:, 0].mean():.1f}, "
+               f"{deg[:, 1].mean():.1f})")
+    _summary(cleared, out)
 
 
 @motion_app.command("info")

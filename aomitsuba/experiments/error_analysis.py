@@ -4,7 +4,7 @@ On the held-out-subject protocol of :mod:`.subject_holdout` (leave one CMU subje
 static, global-linear and regional (5,5) models' per-vertex errors on every held-out test frame
 are broken down
 
-- per body part (:data:`aomitsuba.model.regions.BODY_REGIONS`): mean error and share of the total;
+- per body part (:data:`aomitsuba.character.regions.BODY_REGIONS`): mean error and share of the total;
 - by contact: each vertex's distance, in its posed frame, to the nearest vertex of another body
   part that is not joined to its own by a face (so hand-thigh or forearm-chest counts, the
   shoulder seam does not), in bins;
@@ -23,7 +23,8 @@ from ..character import load_character
 from ..motion.retarget import skin
 from ..model import GlobalLinearAO, make_estimator
 from ..model.data import load_training_data
-from ..model.regions import BODY_REGIONS, body_regions
+from ..character.inside import inside_skin
+from ..character.regions import BODY_REGIONS, body_regions
 from ..motion.cmu import label_class, label_subject
 
 DISTANCE_BINS = (0.0, 0.01, 0.03, 0.10, np.inf)   # metres
@@ -53,13 +54,6 @@ def contact_distance(vertices: np.ndarray, regions: np.ndarray, adjacency: np.nd
                 d, _ = tree.query(vertices[mine])
                 out[mine] = np.minimum(out[mine], d)
     return out
-
-
-def inside_skin(vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """[V] bool: vertex (nudged 1 mm along its normal, off its own surface) inside the skin."""
-    import trimesh
-    mesh = trimesh.Trimesh(vertices, faces, process=False)
-    return mesh.contains(vertices + 1e-3 * normals)
 
 
 def _posed(ds_path):

@@ -28,7 +28,8 @@ from ..model import make_estimator
 from ..model.data import load_training_data
 from ..model.evaluate import predict
 from ..model.io import model_bytes
-from ..model.regions import BODY_REGIONS, dataset_regions
+from ..character.regions import BODY_REGIONS
+from ..model.regions import dataset_regions
 from .poses import nearest_pose_distance
 
 # name -> estimator given the body regions of the character ([V], or None: model skipped)

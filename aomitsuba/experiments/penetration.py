@@ -1,8 +1,8 @@
 """Where the retargeted skin passes through itself: which body part each inside vertex is in.
 
 Issue 14's error analysis counts skin vertices inside the posed skin (a ray-parity inside
-test, :func:`aomitsuba.experiments.error_analysis.inside_skin`). This attributes them: for
-an inside vertex of part p (:data:`aomitsuba.model.regions.BODY_REGIONS`), the part of the
+test, :func:`aomitsuba.character.inside.inside_skin`). This attributes them: for
+an inside vertex of part p (:data:`aomitsuba.character.regions.BODY_REGIONS`), the part of the
 nearest vertex among the *other* parts is the one it has entered (a
 hand in a thigh, an upper arm in the torso). The rest pose is measured the same way, so what
 the motions add is told apart from the mesh's own overlaps (eyelids, toes).
@@ -19,22 +19,13 @@ import numpy as np
 
 from ..bake.dataset import Dataset
 from ..character import load_character
+from ..character.inside import NUDGE, entered_part, inside_skin
 from ..character.skinning import vertex_normals
-from ..model.regions import BODY_REGIONS, body_regions
+from ..character.regions import BODY_REGIONS, body_regions
 from ..motion.retarget import skin
-from .error_analysis import inside_skin
 
 ARMS = ("left upper arm", "right upper arm", "left forearm", "right forearm", "left hand", "right hand")
 BODY = ("torso", "left thigh", "right thigh")
-
-
-def entered_part(vertices: np.ndarray, regions: np.ndarray, points: np.ndarray, part: int) -> np.ndarray:
-    """[N] the region of the nearest vertex not of ``part`` for each of ``points`` [N,3]
-    (``vertices`` [V,3], ``regions`` [V] int): the part a point inside the skin has entered."""
-    from scipy.spatial import cKDTree
-    foreign = np.flatnonzero(regions != part)
-    _, i = cKDTree(vertices[foreign]).query(points)
-    return regions[foreign][i]
 
 
 def _attribute(vertices, normals, faces, regions, n_parts):
@@ -43,7 +34,7 @@ def _attribute(vertices, normals, faces, regions, n_parts):
     counts = np.zeros((n_parts, n_parts), np.int64)
     for p in np.unique(regions[inside]):
         sel = np.flatnonzero(inside & (regions == p))
-        into = entered_part(vertices, regions, vertices[sel] + 1e-3 * normals[sel], int(p))
+        into = entered_part(vertices, regions, vertices[sel] + NUDGE * normals[sel], int(p))
         counts[p] += np.bincount(into, minlength=n_parts)
     return inside, counts
 

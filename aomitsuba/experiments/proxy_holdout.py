@@ -28,7 +28,7 @@ from ..model import NearestClusterAO, StaticAO, make_estimator
 from ..model.data import load_training_data, skin_inputs_of
 from ..model.evaluate import seconds_per_frame
 from ..model.proxy import ProxyAO, proxy_bytes
-from ..model.regions import BODY_REGIONS, body_regions
+from ..character.regions import BODY_REGIONS, body_regions
 from ..model.spheres import ProxyRig
 from ..motion.cmu import label_class, label_subject
 

@@ -8,7 +8,7 @@ from .clustered import ClusteredAO, blend_weights
 from .methods import METHODS, make_estimator
 from .proxy import ProxyAO
 from .regional import RegionalAO
-from .regions import body_regions
+from ..character.regions import body_regions
 
 ESTIMATORS = {c.__name__: c for c in (ClusteredAO, StaticAO, GlobalLinearAO, NearestClusterAO,
                                       RegionalAO, ProxyAO)}

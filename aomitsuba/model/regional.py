@@ -1,7 +1,7 @@
 """One clustered AO model per body region: region-local clusters and reduced coordinates.
 
 ``RegionalAO`` fits an independent :class:`~aomitsuba.model.clustered.ClusteredAO` to each
-vertex region (``regions`` [V], e.g. :func:`aomitsuba.model.regions.body_regions`) on that
+vertex region (``regions`` [V], e.g. :func:`aomitsuba.character.regions.body_regions`) on that
 region's vertices only, with the same parameters. By default ``reduction="rrr"`` and
 ``feature_scaling="relevance"``, so each region's d pose directions are the ones that
 predict *its* AO and its k-means clusters split the poses where *its* AO changes. Why: AO

@@ -43,7 +43,7 @@ CHUNK_LANES = 1 << 21            # (frame, vertex) lanes per Dr.Jit launch
 
 
 def _part_of_bone(name: str) -> int:
-    from .regions import BODY_REGIONS
+    from ..character.regions import BODY_REGIONS
     for region, bones in BODY_REGIONS.items():
         if name in bones:
             if region in ("torso", "head"):

@@ -1,0 +1,39 @@
+#!/usr/bin/env python
+"""Errors with and without the arm-clearance retarget, held out by subject (issue 14, item 3).
+
+    python scripts/clearance_cmu.py --train data/cmu_train128.zarr --test data/cmu_test4096.zarr \
+        --cleared-train data/cmu_clear_train128.zarr --cleared-test data/cmu_clear_test4096.zarr \
+        [--out reports/clearance_cmu]
+
+The cleared datasets come from ``scripts/bake_cmu_data.sh`` (``aomitsuba motion clear-arms``).
+See :mod:`aomitsuba.experiments.clearance`. Writes OUT.json and OUT.md.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from aomitsuba.atomic import write_json, write_text
+from aomitsuba.experiments import clearance
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for name in ("--train", "--test", "--cleared-train", "--cleared-test"):
+        ap.add_argument(name, required=True, type=Path)
+    ap.add_argument("--out", type=Path, default=Path("reports/clearance_cmu"))
+    args = ap.parse_args(argv)
+    res = clearance.run({"as retargeted": (args.train, args.test),
+                         "arms cleared": (args.cleared_train, args.cleared_test)},
+                        log=lambda s: print(s, file=sys.stderr))
+    cmd = " ".join(["python", "scripts/clearance_cmu.py"] + (sys.argv[1:] if argv is None else list(argv)))
+    res["command"] = cmd
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_json(args.out.with_suffix(".json"), res, indent=1)
+    write_text(args.out.with_suffix(".md"), clearance.markdown(res, cmd))
+    print(f"wrote {args.out.with_suffix('.md')}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
