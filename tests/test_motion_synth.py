@@ -7,7 +7,9 @@ from aomitsuba.errors import AomitsubaError
 from aomitsuba.motion.jointmap import CMU_JOINTS
 from aomitsuba.motion.retarget import global_deltas
 from aomitsuba.motion.rotation import rotation_angle
-from aomitsuba.motion.synth import CLASSES, FPS, joint_angles, limits_table, synthesize
+from aomitsuba.motion.synth import CLASSES, synthesize
+from aomitsuba.motion.synth.dofs import joint_angles, limits_table
+from aomitsuba.motion.synth.generators import FPS
 
 
 @pytest.fixture(scope="module")

@@ -1,138 +1,22 @@
-"""Synthetic motion library: seeded, parametric walking, running, skipping, reaching, crouching,
-and on request a range-of-motion class (``rom``) that sweeps every DOF over its limits.
+"""The synthetic library's movement generators, one per motion class (walk, run, skip, reach,
+crouch, rom), each ``(rng, n) -> (angles {(joint, dof): [n] degrees}, speed [n] m/s along the
+heading, lift [n] m)`` on the DOFs of :mod:`aomitsuba.motion.synth.dofs`.
 
-Poses are authored as joint angles (degrees) on the degrees of freedom of :data:`JOINT_LIMITS`
-and turned into canonical local deltas in world T-pose axes (Z up, facing -Y, left at +X):
-each joint's rotation is the product of its DOF rotations in table order (outermost first),
-``R = R_a1(s1 q1) @ R_a2(s2 q2) @ R_a3(s3 q3)``. Rows are written for the left side; a right
-joint uses the same anatomical angles mirrored through the X = 0 plane (rotations about X keep
-their sign, about Y and Z flip it), so both sides share one table.
-
-Each sequence (2-4 s at 30 fps) runs a few cycles of one class. Per cycle the generator draws
-its parameters (cadence, stride, arm swing, elbow bend, reach target, crouch depth, ...);
-between cycle boundaries they blend with a smoothstep in phase, so every angle is C1 in time.
-Angles are clipped to the limits (the generators stay inside them by construction; the clip
-is a guard). The root height keeps the lower ankle on the ground (a smooth maximum over the
-legs, nominal thigh/shin lengths) plus a flight/hop term; the root moves along the heading.
+Per cycle a generator draws its parameters (cadence, stride, arm swing, elbow bend, reach
+target, crouch depth, ...); between cycle boundaries they blend with a smoothstep in phase, so
+every angle is C1 in time. The phase integrates the per-cycle cadence at :data:`FPS`; speeds
+use the nominal leg segments :data:`THIGH` and :data:`SHIN`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..errors import AomitsubaError
-from . import Motion
-from .jointmap import CMU_JOINTS, CMU_PARENTS
-from .rotation import axis_rotation
+from .dofs import limits_table
 
-CLASSES = ("walk", "run", "skip", "reach", "crouch")  # the default library (the paper's kinds)
-EXTRA_CLASSES = ("rom",)  # range of motion: on request, to widen the library's coverage
 FPS = 30.0
 THIGH, SHIN = 0.43, 0.42  # nominal segment lengths (m); leg_length = THIGH + SHIN
-SEQUENCE_SECONDS = (2.0, 4.0)
 
-# (joint, dof, axis, sign, min_deg, max_deg): factors multiply in this order per joint.
-# Signs make the positive angle the anatomical one named (flexion forward, lowering, ...).
-JOINT_LIMITS = (
-    ("Hips", "turn", "Z", +1, -30, 30),          # pelvis yaw relative to the heading
-    ("Hips", "tilt", "X", +1, -20, 60),          # forward pitch
-    ("Hips", "roll", "Y", +1, -20, 20),
-    ("LeftUpLeg", "flex", "X", -1, -20, 120),    # thigh forward
-    ("LeftUpLeg", "abduct", "Y", -1, -15, 45),   # thigh outward
-    ("LeftUpLeg", "twist", "Z", +1, -30, 30),
-    ("LeftLeg", "flex", "X", +1, 0, 150),        # knee: shin backward
-    ("LeftFoot", "plantar", "X", +1, -25, 50),   # toes down (negative: dorsiflexion)
-    ("LeftToeBase", "extend", "X", -1, -10, 50),  # toes up
-    ("LowerBack", "flex", "X", +1, -20, 40),     # bend forward
-    ("LowerBack", "bend", "Y", +1, -20, 20),     # bend to the left
-    ("LowerBack", "twist", "Z", +1, -30, 30),
-    ("Spine", "flex", "X", +1, -20, 40),
-    ("Spine", "bend", "Y", +1, -20, 20),
-    ("Spine", "twist", "Z", +1, -30, 30),
-    ("Spine1", "flex", "X", +1, -20, 40),
-    ("Spine1", "bend", "Y", +1, -20, 20),
-    ("Spine1", "twist", "Z", +1, -30, 30),
-    ("Neck", "flex", "X", +1, -30, 40),
-    ("Neck", "twist", "Z", +1, -40, 40),
-    ("Neck1", "flex", "X", +1, -30, 40),
-    ("Head", "flex", "X", +1, -30, 40),
-    ("Head", "bend", "Y", +1, -30, 30),
-    ("Head", "twist", "Z", +1, -60, 60),
-    ("LeftShoulder", "elevate", "Y", -1, -10, 30),   # clavicle up
-    ("LeftShoulder", "protract", "Z", -1, -15, 25),  # clavicle forward
-    ("LeftArm", "horiz", "Z", -1, -30, 120),     # swing the lowered/raised arm forward about Z
-    ("LeftArm", "flex", "X", -1, -60, 80),       # sagittal swing of the lowered arm
-    ("LeftArm", "down", "Y", +1, -90, 95),       # lower from the T-pose (90: at the side)
-    ("LeftForeArm", "flex", "Z", -1, 0, 150),    # elbow
-    ("LeftForeArm", "twist", "X", +1, -80, 80),
-    ("LeftHand", "flex", "Y", +1, -70, 70),
-    ("LeftHand", "deviate", "Z", -1, -20, 30),
-    ("LeftFingerBase", "curl", "Y", +1, 0, 90),
-    ("LeftHandFinger1", "curl", "Y", +1, 0, 90),
-    ("LThumb", "curl", "Z", -1, 0, 60),
-)
-_MIRROR = {"Left": "Right", "LHip": "RHip", "LThumb": "RThumb"}
-_MIRROR_SIGN = {"X": 1, "Y": -1, "Z": -1}
-
-
-def _mirror(joint: str) -> str | None:
-    for a, b in _MIRROR.items():
-        if joint.startswith(a):
-            return b + joint[len(a):]
-    return None
-
-
-def limits_table() -> list[tuple[str, str, str, int, float, float]]:
-    """All DOF rows, both sides: (joint, dof, axis, sign, min_deg, max_deg); right rows carry
-    the mirrored sign."""
-    rows = []
-    for joint, dof, axis, sign, lo, hi in JOINT_LIMITS:
-        rows.append((joint, dof, axis, sign, lo, hi))
-        other = _mirror(joint)
-        if other is not None:
-            rows.append((other, dof, axis, sign * _MIRROR_SIGN[axis], lo, hi))
-    return rows
-
-
-def compose(angles: dict[tuple[str, str], np.ndarray], n: int) -> np.ndarray:
-    """[n,31,3,3] canonical local rotations from DOF angles {(joint, dof): [n] degrees}
-    (missing DOFs are 0). Joint keys name either side; see :func:`limits_table`."""
-    out = np.broadcast_to(np.eye(3), (n, len(CMU_JOINTS), 3, 3)).copy()
-    for joint, dof, axis, sign, lo, hi in limits_table():
-        q = angles.get((joint, dof))
-        if q is None:
-            continue
-        q = np.clip(np.broadcast_to(q, (n,)), lo, hi)
-        k = CMU_JOINTS.index(joint)
-        out[:, k] = out[:, k] @ axis_rotation(axis, np.radians(sign * q))
-    return out
-
-
-def joint_angles(rotations: np.ndarray, joint: str) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """Invert :func:`compose` for one joint: ({dof: [F] degrees}, [F] residual degrees).
-
-    ``rotations`` are [F,3,3] local deltas of ``joint``. The joint's DOF axes are completed
-    to a Tait-Bryan triple (the middle angle of every table row lies within +-90 degrees),
-    decomposed, and the residual is the angle about the axis without a DOF (0 if the
-    rotation is one the table can express).
-    """
-    rows = [r for r in limits_table() if r[0] == joint]
-    axes = [r[2] for r in rows]
-    full = axes + [a for a in "XYZ" if a not in axes]
-    # With fewer than 3 DOFs the spare axes go last; try the orders that keep the table order.
-    i, j, k = ("XYZ".index(a) for a in full)
-    eps = 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
-    r = np.asarray(rotations, np.float64)
-    b = np.arcsin(np.clip(eps * r[:, i, k], -1.0, 1.0))
-    a = np.arctan2(-eps * r[:, j, k], r[:, k, k])
-    c = np.arctan2(-eps * r[:, i, j], r[:, i, i])
-    angles = np.degrees(np.stack([a, b, c]))
-    out = {row[1]: angles[n] * row[3] for n, row in enumerate(rows)}
-    residual = np.abs(angles[len(rows):]).max(axis=0) if len(rows) < 3 else np.zeros(len(r))
-    return out, residual
-
-
-# ---------------------------------------------------------------------------------- helpers
 
 def _bump(phase, centre, kappa):
     """Periodic smooth bump in [0,1] peaking at ``centre`` (cycles); larger kappa = narrower."""
@@ -163,11 +47,6 @@ def _phase(freq: _Cycles, n: int, start: float) -> np.ndarray:
     for i in range(1, n):
         phase[i] = phase[i - 1] + freq("freq", phase[i - 1]) / FPS
     return phase
-
-
-def _softmax(a, b, tau=0.01):
-    m = np.maximum(a, b)
-    return m + tau * np.log(np.exp((a - m) / tau) + np.exp((b - m) / tau))
 
 
 def _gait(angles, phase, hip_mean, hip_amp, knee_stance, knee_swing, swing_kappa, ankle, toe):
@@ -350,83 +229,5 @@ def _rom(rng, n):
     return a, np.zeros(n), np.zeros(n)
 
 
-_GENERATORS = {"walk": _walk, "run": _run, "skip": _skip, "reach": _reach, "crouch": _crouch,
-               "rom": _rom}
-
-
-# ---------------------------------------------------------------------------------- assembly
-
-def _lengths(rng, total: int) -> list[int]:
-    """Split ``total`` frames into sequences of about 2-4 s."""
-    lo, hi = (int(s * FPS) for s in SEQUENCE_SECONDS)
-    count = max(1, int(round(total / ((lo + hi) / 2))))
-    w = rng.uniform(lo, hi, count)
-    sizes = np.floor(w / w.sum() * total).astype(int)
-    sizes[: total - sizes.sum()] += 1
-    return [int(s) for s in sizes if s > 0]
-
-
-def _root(rotations, heading, speed, lift):
-    """[n,3] root translation: lower ankle on the ground, forward along the heading."""
-    g = np.empty_like(rotations)
-    for k, p in enumerate(CMU_PARENTS):
-        g[:, k] = rotations[:, k] if p < 0 else g[:, p] @ rotations[:, k]
-    heights = []
-    for side in ("Left", "Right"):
-        thigh = g[:, CMU_JOINTS.index(f"{side}UpLeg"), 2, 2]  # z of G @ (0,0,1) = cos of tilt
-        shin = g[:, CMU_JOINTS.index(f"{side}Leg"), 2, 2]
-        heights.append(THIGH * thigh + SHIN * shin)
-    z = _softmax(*heights) - (THIGH + SHIN) + lift
-    forward = np.stack([np.sin(heading), -np.cos(heading)], -1)  # R_z(heading) @ (0,-1)
-    xy = np.cumsum(forward * speed[:, None] / FPS, axis=0)
-    xy -= xy[0]
-    return np.concatenate([xy, z[:, None]], -1)
-
-
-MAX_FRAMES = 1_000_000
-
-
-def synthesize(frames: int = 4130, seed: int = 0, classes=CLASSES) -> Motion:
-    """A seeded synthetic motion library.
-
-    Args:
-        frames: total frames, split as evenly as possible over ``classes``.
-        seed: the same seed gives the same motion.
-        classes: any of :data:`CLASSES` and :data:`EXTRA_CLASSES`, in the order they appear
-            in the output.
-    Returns:
-        A Motion at 30 fps over all 31 canonical joints; each class comes as several
-        sequences of about 2-4 s, labelled with the class and a sequence id.
-    """
-    classes = tuple(classes)
-    unknown = [c for c in classes if c not in _GENERATORS]
-    if unknown or not classes:
-        raise AomitsubaError(f"unknown motion class(es) {', '.join(unknown) or '(none given)'}; "
-                             f"choose from {', '.join(CLASSES + EXTRA_CLASSES)}")
-    if len(set(classes)) != len(classes):
-        raise AomitsubaError(f"motion classes listed twice: {', '.join(classes)}")
-    if frames < len(classes):
-        raise AomitsubaError(f"{frames} frames cannot cover {len(classes)} classes")
-    if frames > MAX_FRAMES:   # rotations alone are 1.1 kB a frame
-        raise AomitsubaError(f"{frames} frames is more than a motion library needs (at most "
-                             f"{MAX_FRAMES:,}, about {MAX_FRAMES * 1116 / 1e9:.0f} GB of rotations)")
-    rng = np.random.default_rng(seed)
-    per_class = [frames // len(classes) + (i < frames % len(classes)) for i in range(len(classes))]
-    rots, roots, labels, seqs, index = [], [], [], [], []
-    seq_id = 0
-    for cls, total in zip(classes, per_class):
-        for n in _lengths(rng, total):
-            angles, speed, lift = _GENERATORS[cls](rng, n)
-            heading_rate = rng.uniform(-0.25, 0.25) if speed.any() else 0.0
-            heading = rng.uniform(-np.pi, np.pi) + heading_rate * np.arange(n) / FPS
-            r = compose(angles, n)
-            r[:, 0] = axis_rotation("Z", heading) @ r[:, 0]  # heading is free, not a joint limit
-            rots.append(r)
-            roots.append(_root(r, heading, speed, lift))
-            labels += [cls] * n
-            seqs.append(np.full(n, seq_id))
-            index.append(np.arange(n))
-            seq_id += 1
-    return Motion(CMU_JOINTS, np.concatenate(rots), np.concatenate(roots), FPS, np.array(labels),
-                  np.concatenate(seqs), np.concatenate(index),
-                  f"synth seed={seed} classes={','.join(classes)}", THIGH + SHIN)
+GENERATORS = {"walk": _walk, "run": _run, "skip": _skip, "reach": _reach, "crouch": _crouch,
+              "rom": _rom}
