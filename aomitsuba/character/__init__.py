@@ -75,7 +75,8 @@ def load_character(name: str) -> Character:
     if name.endswith(".toml"):
         from .makehuman import load_character_file
         return load_character_file(name)
-    from .gltf import is_gltf, load_gltf
+    from .gltf import load_gltf
+    from .gltf_file import is_gltf
     if is_gltf(name):
         return load_gltf(name)
     raise AomitsubaError(f"unknown character {name!r} (choose from {', '.join(CHARACTERS)}, "

@@ -1,4 +1,5 @@
-"""A user's skinned glTF 2.0 character (``.glb`` or ``.gltf``), read with pygltflib.
+"""A user's skinned glTF 2.0 character (``.glb`` or ``.gltf``): the file's skins merged and welded
+into one :class:`~aomitsuba.character.Character` (the file itself is read by :mod:`.gltf_file`).
 
 ``load_gltf("model.glb")`` (``"model.glb#SCENE"``: a scene by index or name, needed when the file
 has more than one) gives a :class:`~aomitsuba.character.Character`:
@@ -15,20 +16,20 @@ has more than one) gives a :class:`~aomitsuba.character.Character`:
 - Vertices that coincide (within ``1e-6`` of the rest bounding-box diagonal) and carry the same
   weights are welded, so UV and normal seams, and primitives that meet, do not leak light;
   faces that collapse are dropped. ``source_indices[v]`` is the welded vertex's first source
-  vertex in the merged order (:func:`gltf_layout` gives every source vertex's welded index).
+  vertex in the merged order (:func:`read_gltf`'s :class:`Layout` gives every source vertex's
+  welded index).
 - Skeleton: the skins' joints (union, by node), each joint's parent its nearest joint ancestor.
   Rest frame ``Rest_j``: the rotation of its world matrix at rest (scale divided out; a
   non-uniform scale is refused) and its origin as the head; the tail lies along the frame's +Y
   (glTF exporters point bones along +Y) at the distance of the farthest child joint along it.
   ``tpose`` is identity: the file's rest pose is the character's T-pose reference.
 
-Morph targets are not applied (AO is baked on the base mesh). Animations are read by
-:func:`joint_world` (sampling, used by :mod:`aomitsuba.motion.gltf`).
+Morph targets are not applied (AO is baked on the base mesh). Animations are sampled by
+:mod:`.gltf_anim` (used by :mod:`aomitsuba.motion.gltf` and a character TOML's ``tpose``).
 """
 
 from __future__ import annotations
 
-import base64
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,153 +38,12 @@ import numpy as np
 
 from ..errors import AomitsubaError, Note, file_error
 from . import Character
-from .kinematics import quat_matrix
+from .gltf_anim import tpose_from_frame
+from .gltf_file import Y_UP_TO_Z_UP, Y_UP_TO_Z_UP4, GltfFile, split_spec, world_matrices
 from .skeleton import Skeleton
 
-Y_UP_TO_Z_UP = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], np.float64)  # (x,y,z) -> (x,-z,y)
-_C4 = np.eye(4)
-_C4[:3, :3] = Y_UP_TO_Z_UP
-_DTYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32,
-           5126: np.float32}
-_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 WELD_TOL = 1e-6      # of the rest bounding-box diagonal
-UNREADABLE = ("KHR_draco_mesh_compression", "EXT_meshopt_compression")  # compressed geometry
 WEIGHT_TOL = 1e-4    # welded vertices must agree on every weight to this
-
-
-def split_spec(spec) -> tuple[Path, str | None]:
-    """``"model.glb#SCENE"`` -> (path, "SCENE"); without ``#``: (path, None)."""
-    text = str(spec)
-    if "#" in text:
-        path, scene = text.rsplit("#", 1)
-        return Path(path), scene
-    return Path(text), None
-
-
-def is_gltf(spec) -> bool:
-    return split_spec(spec)[0].suffix.lower() in (".glb", ".gltf")
-
-
-class GltfFile:
-    """A parsed glTF file: the document, its buffers and decoded accessors."""
-
-    def __init__(self, path):
-        import pygltflib as g
-        self.path = Path(path)
-        if not self.path.is_file():
-            raise file_error(self.path, "no such glTF file")
-        try:
-            with warnings.catch_warnings():  # pygltflib warns about what we report below
-                warnings.simplefilter("ignore")
-                self.doc = g.GLTF2().load(str(self.path))
-        except Exception as e:  # malformed JSON or GLB container
-            raise file_error(self.path, f"not a glTF 2.0 file ({type(e).__name__}: {e})") from None
-        if self.doc is None:
-            raise file_error(self.path, "not a glTF 2.0 file")
-        compressed = [e for e in (self.doc.extensionsRequired or []) if e in UNREADABLE]
-        if compressed:  # their accessors hold no plain data: reading them would give zeros
-            raise file_error(self.path, f"requires {', '.join(compressed)}, which aomitsuba cannot decode "
-                                        "(export without mesh compression)")
-        self._buffers: dict[int, bytes] = {}
-
-    def buffer(self, i: int) -> bytes:
-        if i not in self._buffers:
-            uri = self.doc.buffers[i].uri
-            if uri is None:
-                self._buffers[i] = self.doc.binary_blob() or b""
-            elif uri.startswith("data:"):
-                self._buffers[i] = base64.b64decode(uri.split(",", 1)[1])
-            else:
-                self._buffers[i] = (self.path.parent / uri).read_bytes()
-        return self._buffers[i]
-
-    def accessor(self, i: int) -> np.ndarray:
-        """Accessor ``i`` as [count, n] (normalized integers as floats in [0,1]/[-1,1];
-        MAT4 as [count,4,4] row-major, i.e. transposed from glTF's column-major)."""
-        try:
-            acc = self.doc.accessors[i]
-            dtype = np.dtype(_DTYPES[acc.componentType]).newbyteorder("<")
-            n = _WIDTH[acc.type]
-            out = np.zeros((acc.count, n), dtype)
-            if acc.bufferView is not None:
-                bv = self.doc.bufferViews[acc.bufferView]
-                raw = self.buffer(bv.buffer)
-                start = (bv.byteOffset or 0) + (acc.byteOffset or 0)
-                stride = bv.byteStride or dtype.itemsize * n
-                rows = np.ndarray((acc.count, n), dtype, raw, start, (stride, dtype.itemsize))
-                out = rows.copy()
-            if acc.sparse is not None:
-                s = acc.sparse
-                ib, vb = self.doc.bufferViews[s.indices.bufferView], self.doc.bufferViews[s.values.bufferView]
-                idx = np.frombuffer(self.buffer(ib.buffer), _DTYPES[s.indices.componentType], s.count,
-                                    (ib.byteOffset or 0) + (s.indices.byteOffset or 0))
-                out[idx.astype(np.int64)] = np.frombuffer(
-                    self.buffer(vb.buffer), dtype, s.count * n,
-                    (vb.byteOffset or 0) + (s.values.byteOffset or 0)).reshape(-1, n)
-        except Exception as e:
-            raise file_error(self.path, f"accessor {i} cannot be read ({type(e).__name__}: {e})") from None
-        if acc.normalized and dtype.kind in "iu":
-            info = np.iinfo(dtype)
-            return np.maximum(out.astype(np.float64) / info.max, -1.0)
-        out = out.astype(np.float64) if dtype.kind == "f" else out.astype(np.int64)
-        return out.reshape(acc.count, 4, 4).transpose(0, 2, 1) if n == 16 else out
-
-    def scene_roots(self, scene: str | None) -> list[int]:
-        scenes = self.doc.scenes or []
-        if not scenes:
-            return [i for i in range(len(self.doc.nodes)) if i not in self.parents()]
-        if scene is None:
-            if len(scenes) > 1:
-                names = ", ".join(s.name or str(i) for i, s in enumerate(scenes))
-                raise file_error(self.path, f"has {len(scenes)} scenes ({names}); choose one with "
-                                            f"{self.path}#INDEX or #NAME")
-            return list(scenes[0].nodes or [])
-        for i, s in enumerate(scenes):
-            if scene == str(i) or scene == s.name:
-                return list(s.nodes or [])
-        raise file_error(self.path, f"no scene {scene!r} (it has {len(scenes)})")
-
-    def parents(self) -> dict[int, int]:
-        return {c: p for p, n in enumerate(self.doc.nodes) for c in (n.children or [])}
-
-
-def node_trs(node) -> tuple[np.ndarray, np.ndarray, np.ndarray] | np.ndarray:
-    """A node's rest local transform: its ``matrix`` [4,4], or (T [3], R quaternion [4], S [3])."""
-    if node.matrix is not None:
-        return np.asarray(node.matrix, np.float64).reshape(4, 4).T
-    return (np.asarray(node.translation or (0, 0, 0), np.float64),
-            np.asarray(node.rotation or (0, 0, 0, 1), np.float64),
-            np.asarray(node.scale or (1, 1, 1), np.float64))
-
-
-def trs_matrix(t: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """[...,4,4] ``T @ R @ S`` from translations [...,3], quaternions [...,4], scales [...,3]."""
-    t, r, s = (np.asarray(a, np.float64) for a in (t, r, s))
-    shape = np.broadcast_shapes(t.shape[:-1], r.shape[:-1], s.shape[:-1])
-    m = np.zeros(shape + (4, 4))
-    m[..., :3, :3] = quat_matrix(np.broadcast_to(r, shape + (4,))) * np.broadcast_to(s, shape + (3,))[..., None, :]
-    m[..., :3, 3] = np.broadcast_to(t, shape + (3,))
-    m[..., 3, 3] = 1.0
-    return m
-
-
-def world_matrices(f: GltfFile, roots, local: dict | None = None, frames: int | None = None) -> dict:
-    """{node: world matrix [4,4] (or [F,4,4] with ``frames``)} of every node below ``roots``, in
-    glTF's Y-up axes. ``local``: {node: [F,4,4]} local transforms overriding the rest ones."""
-    out = {}
-    stack = [(r, None) for r in roots]
-    while stack:
-        n, parent = stack.pop()
-        if local is not None and n in local:
-            m = local[n]
-        else:
-            trs = node_trs(f.doc.nodes[n])
-            m = trs if isinstance(trs, np.ndarray) else trs_matrix(*trs)
-            if frames is not None:
-                m = np.broadcast_to(m, (frames, 4, 4))
-        out[n] = m if parent is None else out[parent] @ m
-        stack.extend((c, n) for c in (f.doc.nodes[n].children or []))
-    return out
 
 
 @dataclass
@@ -237,7 +97,7 @@ def _skeleton(f: GltfFile, roots, world: dict) -> tuple[Skeleton, list[int]]:
     names = [f.doc.nodes[n].name or f"joint{n}" for n in order]
     dup = {x for x in names if names.count(x) > 1}
     names = [f"{x}#{n}" if x in dup else x for x, n in zip(names, order)]
-    rest = np.stack([_C4 @ rigid_frame(world[n], f"{f.path}: joint {names[i]!r}")
+    rest = np.stack([Y_UP_TO_Z_UP4 @ rigid_frame(world[n], f"{f.path}: joint {names[i]!r}")
                      for i, n in enumerate(order)])
     heads = rest[:, :3, 3]
     length = np.zeros(len(order))
@@ -395,7 +255,6 @@ def load_gltf_file(toml_path, spec: dict) -> Character:
             raise file_error(toml_path, f"joint_map: {bad[0]!r} is not a bone of {gpath}")
     tpose = ch.tpose
     if "tpose" in spec:
-        from .gltf_anim import tpose_from_frame
         anim, _, key = str(spec["tpose"]).rpartition(":")
         if not anim or not key.isdigit():
             raise file_error(toml_path, f"tpose must be \"ANIMATION:KEY\", got {spec['tpose']!r}")

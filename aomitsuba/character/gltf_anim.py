@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import file_error
-from .gltf import GltfFile, node_trs, trs_matrix, world_matrices
+from .gltf_file import Y_UP_TO_Z_UP4, GltfFile, node_trs, trs_matrix, world_matrices
 
 PATHS = ("translation", "rotation", "scale")
 
@@ -128,13 +128,12 @@ def tpose_from_frame(f: GltfFile, roots, skeleton, joints, anim_name: str, key: 
     animation ``anim_name`` does at its ``key``-th keyframe time (its channels' earliest keys):
     ``R_j = Rest_j^T Rest_p W_p^T W_j`` (root: ``Rest_j^T W_j``), ``W`` the posed world rotations
     in Z up. Translations are not part of a T-pose."""
-    from .gltf import _C4
     anim = find_animation(f, anim_name)
     keys = np.unique(np.concatenate([c[2] for c in channels(f, anim)]))
     if not 0 <= key < len(keys):
         raise file_error(f.path, f"animation {anim_name!r} has {len(keys)} keyframes, no key {key}")
     world, _ = animated_world(f, roots, anim, keys[key:key + 1], set(joints))
-    w = rigid_rotations((_C4 @ np.stack([world[j][0] for j in joints]))[:, :3, :3])
+    w = rigid_rotations((Y_UP_TO_Z_UP4 @ np.stack([world[j][0] for j in joints]))[:, :3, :3])
     rest = skeleton.rest_rotations
     out = np.empty_like(w)
     for j, p in enumerate(skeleton.parents):

@@ -193,7 +193,7 @@ def render_command(
     on the background)."""
     from ..bake.image import render_ao_image, write_ao_exr, write_ao_png
     from ..character import load_character
-    from ..character.gltf import is_gltf
+    from ..character.gltf_file import is_gltf
     from ..scene import character_scene, load_motion, load_scene
     if out.suffix.lower() != ".exr":
         raise AomitsubaError(f"{out}: --out must end in .exr")

@@ -70,7 +70,7 @@ def _export_into(model_path: Path, out: Path, fmt: str, quantize: str, scheme: s
                  validate: bool, max_bytes, character, normalize_weights: bool) -> None:
     from ..atomic import refuse_overwrite
     from ..character import load_recorded_character
-    from ..character.gltf import split_spec
+    from ..character.gltf_file import split_spec
     from ..errors import AomitsubaError
     from ..export import load_model_file
     from ..export.gltf_into import read_into, save_into

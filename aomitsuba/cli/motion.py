@@ -75,7 +75,7 @@ def import_bvh(bvh: Path = typer.Argument(..., help="BVH file, a DeepMimic clip 
     import numpy as np
 
     from ..atomic import refuse_overwrite
-    from ..character.gltf import is_gltf
+    from ..character.gltf_file import is_gltf
     if is_gltf(bvh):
         return _import_gltf(bvh, out, animation, fps, [joint_map, tpose, character])
     tpose_file = tpose.rsplit(":", 1)[0] if tpose and ":" in tpose else tpose
@@ -173,7 +173,7 @@ def info(motion_file: Path = typer.Argument(..., help="motion file (.npz) or BVH
 
 def _import_gltf(path: Path, out: Path, animations, fps: float, unused) -> None:
     from ..atomic import refuse_overwrite
-    from ..character.gltf import split_spec
+    from ..character.gltf_file import split_spec
     from ..motion.gltf import gltf_motion
     if any(u is not None for u in unused):
         raise AomitsubaError(f"{path}: a glTF file's animations drive its own skeleton; drop "

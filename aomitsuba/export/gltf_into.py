@@ -38,7 +38,7 @@ INTO_KEY = "into"
 def _normalize_weights(gl, blob, done) -> int:
     """Give every skinned primitive of ``done`` new ``WEIGHTS_n`` accessors whose rows sum to 1
     (the old ones stay in the file, unused); returns how many primitives needed it."""
-    from ..character.gltf import GltfFile
+    from ..character.gltf_file import GltfFile
     reader = GltfFile.__new__(GltfFile)
     reader.doc, reader._buffers = gl, {0: bytes(blob.data)}
     fixed = 0
@@ -66,7 +66,8 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
     normalizes them) by normalized float copies, so the validator has nothing to say."""
     import pygltflib as g
 
-    from ..character.gltf import read_gltf, split_spec
+    from ..character.gltf import read_gltf
+    from ..character.gltf_file import split_spec
     path = split_spec(source)[0]
     if hasattr(model, "rig"):
         raise AomitsubaError("--into writes the pose-space models (clustered, regional, baselines); "

@@ -24,8 +24,9 @@ import warnings
 
 import numpy as np
 
-from ..character.gltf import _C4, GltfFile, read_gltf, split_spec
+from ..character.gltf import read_gltf
 from ..character.gltf_anim import animated_world, channels, rigid_rotations
+from ..character.gltf_file import Y_UP_TO_Z_UP4, GltfFile, split_spec
 from ..errors import Note, file_error
 from . import Motion
 
@@ -67,7 +68,7 @@ def gltf_motion(spec, animations=None, fps: float = DEFAULT_FPS) -> Motion:
         world, lost = animated_world(f, roots, anim, np.arange(n) / fps, set(order))
         dropped |= lost
         mats = np.stack([world[j] for j in order], 1)                   # [F,J,4,4] Y up
-        mats = _C4 @ mats
+        mats = Y_UP_TO_Z_UP4 @ mats
         heads = mats[..., :3, 3]
         w = rigid_rotations(mats[..., :3, :3].reshape(-1, 3, 3)).reshape(n, len(order), 3, 3)
         g = w @ np.swapaxes(skel.rest_rotations, -1, -2)[None]

@@ -272,7 +272,7 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
     character = load_recorded_character(a["character"], a["character_hash"], dataset_path)
     check_character(model, {"n_vertices": a["n_vertices"], "character_hash": a["character_hash"]}, dataset_path)
     motions = ds.motions()
-    from ..character.gltf import is_gltf
+    from ..character.gltf_file import is_gltf
     from ..scene import character_scene
     sc = character_scene(character) if scene is None and is_gltf(a["character"]) \
         else load_scene(scene or a["character"])
