@@ -43,7 +43,7 @@ def test_quick_bench_writes_all_figures(tmp_path):
     # the fit's frame count is what was baked (no replication)
     assert r["fit"]["frames"] == len(range(0, 4130, 4130 // r["plan"]["fit_frames"]))
     assert r["dask"]["identical"] is True and r["dask"]["workers"] == 2
-    from aomitsuba.bench import has_cuda
+    from aomitsuba.bench.measurements import has_cuda
     if has_cuda():   # a CUDA machine measures the variant, any other says why it skipped
         assert r["cuda"]["bake_rays_per_s"] > 0
     else:
@@ -76,7 +76,8 @@ def test_fit_data_from_a_dataset_checks_the_character(tmp_path):
     import dataclasses
 
     from aomitsuba.bake.bake import bake
-    from aomitsuba.bench import QUICK, fit_data
+    from aomitsuba.bench.measurements import fit_data
+    from aomitsuba.bench.plan import QUICK
     from aomitsuba.character import load_character
     from aomitsuba.errors import AomitsubaError
     from aomitsuba.motion.synth import synthesize
