@@ -23,7 +23,7 @@ from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.experiments import proxy_holdout as ph
 
-TARGETS = {"error": 0.020, "walk": 0.012, "hands": 0.04, "mocap": 0.030, "bytes_u8": 40.0}
+TARGETS = ph.TARGETS
 
 
 def _name(r):

@@ -33,6 +33,8 @@ from ..model.spheres import ProxyRig
 from ..motion.cmu import label_class, label_subject
 
 HANDS = ("left hand", "right hand")
+#: issue 14's targets on this protocol (mean abs error; bytes per vertex after u8 export)
+TARGETS = {"error": 0.020, "walk": 0.012, "hands": 0.04, "mocap": 0.030, "bytes_u8": 40.0}
 
 
 def quantized(model: ProxyAO, fmt: str = "u8") -> tuple[ProxyAO, int]:

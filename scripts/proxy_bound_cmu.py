@@ -1,0 +1,36 @@
+#!/usr/bin/env python
+"""The proxy-sphere model's floor on real motion: held out, subject seen, fitted on the test frames.
+
+    python scripts/proxy_bound_cmu.py --train data/cmu_train128.zarr --test data/cmu_test4096.zarr \
+        [--out reports/proxy_bound_cmu]
+
+See :mod:`aomitsuba.experiments.proxy_bound`. Writes OUT.json and OUT.md.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from aomitsuba.atomic import write_json, write_text
+from aomitsuba.experiments import proxy_bound
+from aomitsuba.experiments.proxy_holdout import TARGETS
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--train", required=True, type=Path)
+    ap.add_argument("--test", required=True, type=Path)
+    ap.add_argument("--out", type=Path, default=Path("reports/proxy_bound_cmu"))
+    args = ap.parse_args(argv)
+    res = proxy_bound.run(args.train, args.test, log=lambda s: print(s, file=sys.stderr))
+    cmd = " ".join(["python", "scripts/proxy_bound_cmu.py"] + (sys.argv[1:] if argv is None else list(argv)))
+    res["command"] = cmd
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_json(args.out.with_suffix(".json"), res, indent=1)
+    write_text(args.out.with_suffix(".md"), proxy_bound.markdown(res, cmd, TARGETS))
+    print(f"wrote {args.out.with_suffix('.md')}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
