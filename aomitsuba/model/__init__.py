@@ -1,10 +1,12 @@
 """The model stage: clustered linear AO (Kirk & Arikan 2006), baselines, evaluation, files.
 
-See :mod:`aomitsuba.model.clustered` for the method and the exact blending formulas.
+See :mod:`aomitsuba.model.clustered` for the method and :mod:`aomitsuba.model.blending` for the
+exact blending formulas.
 """
 
 from .baselines import GlobalLinearAO, NearestClusterAO, StaticAO
-from .clustered import ClusteredAO, blend_weights
+from .blending import blend_weights
+from .clustered import ClusteredAO
 from .methods import METHODS, make_estimator
 from .proxy import ProxyAO
 from .regional import RegionalAO

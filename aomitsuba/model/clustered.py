@@ -9,8 +9,7 @@ Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
    ``feature_scaling="std"``: the per-feature standard deviation (a feature whose std is
    below ``1e-6``, a joint that never moves, gets scale 1). Why centring: the features are
    6D rotation-matrix entries, all in one unit, so their raw spread already says how much a
-   joint moves; z-scoring blows a joint that barely moves (std 2e-4) up to the weight of the
-   knee, and k-means and PCA then spend clusters and dims on it (the measurement behind the
+   joint moves; z-scoring blows a joint that barely moves up to the weight of the knee, and k-means and PCA then spend clusters and dims on it (the measurement behind the
    default: ``docs/model_defaults.md``).
    ``feature_scaling="relevance"``: a metric in which distance is change of AO. A ridge
    regression of the centred AO (non-static vertices) on the centred x with all P features
@@ -20,13 +19,11 @@ Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
    k-means and PCA spend clusters and dims on what moves AO. Small on its own
    (``docs/model_defaults.md``); it is what lets each region of a
    :class:`~aomitsuba.model.regional.RegionalAO` cluster its own poses.
-2. k-means (scikit-learn, ``n_init`` seeded starts, ``sample_weight`` honoured) in z-space
-   gives ``centers_`` [K,P]. ``cluster_scale_[k] = blend_width * rms_k`` where ``rms_k`` is the
-   weighted RMS distance of cluster k's frames to its centre (a cluster whose frames all sit
-   on the centre borrows the median radius of the others; 1 if there is none). The distance
-   of a pose to cluster k is ``d_k = |z - centers_[k]| / cluster_scale_[k]``. Each training
-   frame then belongs to the cluster of smallest ``d_k`` -- the same rule prediction uses,
-   so a cluster's linear model is fitted on exactly the poses it is nearest to.
+2. Weighted k-means in z-space (:func:`~aomitsuba.model.blending.pose_clusters`) gives
+   ``centers_`` [K,P] and ``cluster_scale_[k] = blend_width * rms_k`` (rms_k: the weighted RMS
+   distance of cluster k's frames to its centre). Each training frame then belongs to the
+   cluster of smallest ``d_k = |z - centers_[k]| / cluster_scale_[k]`` -- the same rule
+   prediction uses, so a cluster's linear model is fitted on exactly the poses it is nearest to.
 3. Per cluster, a d-dim linear reduction of its frames' z, ``n_dims_[k] = min(n_dims,
    n_k - 1, rank)`` (rank: singular values above ``1e-6`` of the largest):
    ``pca_mean_[k]`` (the frames' mean z), ``pca_components_[k]`` [D,P] (orthonormal rows,
@@ -42,9 +39,9 @@ Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
    Yhat V_d``, and a small lambda's huge, meaningless B along directions the poses barely
    span cannot pull W there), and the components are an orthonormal basis of W's column
    space (QR). Step 4 then refits the
-   per-vertex model on these y, so the state and its use are exactly as with PCA. It costs
-   about twice the fit time (the extra ridge fit with all P features); measured:
-   ``docs/model_defaults.md``, and ``scripts/table1.py`` reports both over the whole grid.
+   per-vertex model on these y, so the state and its use are exactly as with PCA. Its extra
+   cost (a ridge fit with all P features) and gain: ``docs/model_defaults.md``, and
+   ``scripts/table1.py`` reports both over the whole grid.
 4. Per cluster, one ridge regression of all V vertices' AO on ``[1, y_k]``
    (:func:`aomitsuba.model.ridge.ridge_fit`: one SVD, V right-hand sides, one lambda per
    cluster shared by its vertices); ``coef_[k,v] = (bias, slopes)`` [K,V,D+1], ``ridge_``
@@ -64,25 +61,8 @@ Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
    ``static_tol`` are static (``static_mask_``): bias = their weighted mean AO in every
    cluster, slopes 0; a renderer stores one number for them.
 
-Prediction (MLS blending; :func:`blend_weights` computes it). With the distances sorted
-``d_(1) <= d_(2) <= ...`` and ``m = min(n_blend, K)``, the m nearest clusters blend with
-
-    b    = max(min(d_(m+1) - d_(1), 1), 1e-12)        (d_(m+1) = +inf when K <= m)
-    r_k  = (d_k - d_(1)) / b
-    phi(r) = (1 - r^2)^2 for r < 1, else 0
-    w_k  = phi(r_k) / sum_j phi(r_j)                   (the nearest has phi = 1: sum >= 1)
-    y_k  = clip(pca_components_[k] @ (z - pca_mean_[k]), y_lo_[k], y_hi_[k])
-    AO   = clamp(sum_k w_k (coef_[k,v,0] + coef_[k,v,1:] . y_k), 0, 1)
-
-Why this form: every term is continuous in the pose (the clip too). Where the nearest cluster changes,
-``d_(1)`` is a continuous minimum and the two clusters trade places smoothly; where the
-m-nearest set changes (``d_(m) = d_(m+1)``), the leaving cluster has ``r >= 1`` so its
-weight is already 0. The cap ``b <= 1`` makes the support compact in absolute terms: a
-cluster more than one ``cluster_scale_`` unit (= ``blend_width`` cluster radii) farther
-than the nearest has weight exactly 0, so deep inside a cluster its own model is used
-alone and a piecewise-linear truth is reproduced exactly. ``n_blend = 1`` is
-nearest-cluster prediction (:class:`~aomitsuba.model.baselines.NearestClusterAO`).
-The only discontinuity is at exact ties of ``m + 1`` clusters (measure zero).
+Prediction: the m = min(``n_blend``, K) nearest clusters' models, MLS-blended (the formula,
+stated once: :mod:`aomitsuba.model.blending`).
 
 The defaults of ``y_margin``, ``blend_width``, ``n_blend`` and ``static_tol`` were chosen by
 held-out error on a real bake (``scripts/model_holdout.py``; the figures:
@@ -91,15 +71,15 @@ held-out error on a real bake (``scripts/model_holdout.py``; the figures:
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 from sklearn.base import BaseEstimator
-from sklearn.cluster import KMeans
 from sklearn.decomposition import PCA
-from sklearn.exceptions import ConvergenceWarning
 
 from ..errors import AomitsubaError, ParameterError
+# blend_weights stays importable from here: exported .glb files name it
+# aomitsuba.model.clustered.blend_weights (export.gltf._FORMULA)
+from .blending import blend_weights, cluster_distances, pose_clusters  # noqa: F401
+from .data import check_fit_input, check_groups, weighted_mean_std
 from .ridge import n_groups, ridge_fit
 
 FEATURE_STD_TOL = 1e-6   # below: a constant feature, scale 1
@@ -161,7 +141,7 @@ class ClusteredAO(BaseEstimator):
         the chosen lambdas (diagnostic).
 
     The file layout of this state is :mod:`aomitsuba.model.io`'s; the blend is
-    :func:`blend_weights` (the one statement of the formula).
+    :func:`~aomitsuba.model.blending.blend_weights` (the one statement of the formula).
     """
 
     def __init__(self, n_clusters: int = 5, n_dims: int = 5, n_blend: int = 3,
@@ -203,8 +183,8 @@ class ClusteredAO(BaseEstimator):
             groups: optional [F] sequence ids (scikit-learn's ``groups``): with them the
                 ridge lambdas are cross-validated over whole sequences (``ridge="auto"``).
         """
-        x, a, w = _check_fit_input(features, ao, sample_weight)
-        g = _check_groups(groups, len(x))
+        x, a, w = check_fit_input(features, ao, sample_weight)
+        g = check_groups(groups, len(x))
         self._check_params(len(x))
         mode = self.ridge
         if mode == "auto":
@@ -256,33 +236,15 @@ class ClusteredAO(BaseEstimator):
 
     def _fit_clusters(self, z: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Set centers_ and cluster_scale_; return each frame's cluster (smallest d_k) [F]."""
-        k = self.n_clusters
-        if k == 1:
-            centers, labels = ((w @ z) / w.sum())[None], np.zeros(len(z), np.int64)
-        else:
-            with warnings.catch_warnings():
-                warnings.simplefilter("error", ConvergenceWarning)
-                try:
-                    km = KMeans(n_clusters=k, n_init=self.n_init, random_state=self.random_state)
-                    km.fit(z, sample_weight=w)
-                except ConvergenceWarning as e:
-                    raise AomitsubaError(f"n_clusters={k} is more than the distinct training "
-                                         f"poses ({e})") from None
-            centers, labels = km.cluster_centers_, km.labels_
-        sq = ((z - centers[labels]) ** 2).sum(axis=1)
-        rms = np.array([np.sqrt((w[labels == j] @ sq[labels == j]) / max(w[labels == j].sum(), 1e-300))
-                        if (labels == j).any() else 0.0 for j in range(k)])
-        good = rms > 1e-9 * max(1.0, rms.max(initial=0.0))
-        rms[~good] = np.median(rms[good]) if good.any() else 1.0
-        self.centers_ = centers.astype(np.float32)
-        self.cluster_scale_ = (self.blend_width * rms).astype(np.float32)
+        self.centers_, self.cluster_scale_ = pose_clusters(z, w, self.n_clusters, self.blend_width,
+                                                           self.n_init, self.random_state)
         return cluster_distances(self, z).argmin(axis=1)
 
     def _fit_local_models(self, z: np.ndarray, a: np.ndarray, w: np.ndarray, labels: np.ndarray,
                           mode: str | float, groups: np.ndarray | None):
         k, p, v = self.n_clusters, z.shape[1], a.shape[1]
         d = p if self.n_dims is None else int(self.n_dims)
-        mean, std = _weighted_mean_std(a, w)
+        mean, std = weighted_mean_std(a, w)
         static = std < self.static_tol
         dyn = np.flatnonzero(~static)
 
@@ -358,7 +320,7 @@ class ClusteredAO(BaseEstimator):
 
 def _relevance_scale(x, a, w, static_tol, mode, groups) -> np.ndarray:
     """feature_scale_ [P] f32 of ``feature_scaling="relevance"`` (module docstring, step 1)."""
-    dyn = np.flatnonzero(_weighted_mean_std(a, w)[1] >= static_tol)
+    dyn = np.flatnonzero(weighted_mean_std(a, w)[1] >= static_tol)
     if mode == "group-cv" and n_groups(groups, w) < 2:
         mode = "gcv"
     if len(dyn) == 0:
@@ -404,91 +366,3 @@ def _rrr_components(z: np.ndarray, a: np.ndarray, w: np.ndarray, d: int, mode: s
     w_dir = vt[keep].T @ (vt[keep] @ (beta @ vmt[:r].T))
     q, _ = np.linalg.qr(w_dir)
     return q.T
-
-
-def _weighted_mean_std(a: np.ndarray, w: np.ndarray, chunk: int = 4096):
-    """Per-column weighted mean and std [V] (float64) of a [F,V], in column blocks."""
-    wn = w / w.sum()
-    mean, std = np.empty(a.shape[1]), np.empty(a.shape[1])
-    for s in range(0, a.shape[1], chunk):
-        blk = a[:, s:s + chunk].astype(np.float64)
-        mean[s:s + chunk] = mu = wn @ blk
-        std[s:s + chunk] = np.sqrt(np.maximum(wn @ (blk - mu) ** 2, 0.0))
-    return mean, std
-
-
-def standardize(model, features) -> np.ndarray:
-    """z [F,P] float64 = (features - feature_mean_) / feature_scale_."""
-    x = np.asarray(features, np.float64)
-    p = model.feature_mean_.shape[0]
-    if x.ndim != 2 or x.shape[1] != p:
-        raise AomitsubaError(f"features have shape {x.shape}, the model expects [F,{p}]")
-    return (x - model.feature_mean_) / model.feature_scale_
-
-
-def cluster_distances(model, z: np.ndarray) -> np.ndarray:
-    """d [F,K] = |z - centers_[k]| / cluster_scale_[k] for standardized poses z [F,P]."""
-    c = model.centers_.astype(np.float64)
-    sq = (z ** 2).sum(1)[:, None] - 2 * z @ c.T + (c ** 2).sum(1)[None, :]
-    return np.sqrt(np.maximum(sq, 0.0)) / model.cluster_scale_.astype(np.float64)
-
-
-def blend_weights(model, features):
-    """The per-frame blending state of a fitted model (the shader's uniforms).
-
-    Args:
-        model: a fitted ClusteredAO (or baseline).
-        features: [F,P] pose features.
-
-    Returns:
-        idx [F,m] int32 active clusters (nearest first), w [F,m] float32 weights (sum 1),
-        y [F,m,D] float32 reduced coordinates of the pose in each active cluster, clamped
-        to ``[y_lo_[k], y_hi_[k]]`` (m = min(n_blend, K); D = the model's padded dims,
-        zeros past ``n_dims_[k]``).
-    """
-    z = standardize(model, features)
-    dist = cluster_distances(model, z)
-    k = dist.shape[1]
-    m = min(int(getattr(model, "n_blend", 1)), k)
-    order = np.argsort(dist, axis=1, kind="stable")
-    idx = order[:, :m]
-    ds = np.take_along_axis(dist, order, axis=1)
-    nxt = ds[:, m] if k > m else np.full(len(z), np.inf)
-    b = np.maximum(np.minimum(nxt - ds[:, 0], 1.0), 1e-12)
-    r = (ds[:, :m] - ds[:, :1]) / b[:, None]
-    phi = np.where(r < 1.0, (1.0 - r ** 2) ** 2, 0.0)
-    w = phi / phi.sum(axis=1, keepdims=True)
-
-    comps = model.pca_components_.astype(np.float64)
-    y = np.zeros((len(z), m, comps.shape[1]))
-    for j in range(k):   # only the active (frame, cluster) pairs: O(F m P D)
-        f, slot = np.nonzero(idx == j)
-        if len(f):
-            y[f, slot] = np.clip((z[f] - model.pca_mean_[j]) @ comps[j].T,
-                                 model.y_lo_[j], model.y_hi_[j])
-    return idx.astype(np.int32), w.astype(np.float32), y.astype(np.float32)
-
-
-def _check_groups(groups, n: int):
-    if groups is None:
-        return None
-    g = np.asarray(groups)
-    if g.shape != (n,):
-        raise AomitsubaError(f"groups must be [F={n}] (one sequence id per frame), got {g.shape}")
-    return g
-
-
-def _check_fit_input(features, ao, sample_weight):
-    x = np.asarray(features, np.float64)
-    a = np.asarray(ao, np.float32)
-    if x.ndim != 2 or a.ndim != 2 or len(x) != len(a):
-        raise AomitsubaError(f"fit needs features [F,P] and ao [F,V] with the same F, got "
-                             f"{x.shape} and {a.shape}")
-    if len(x) == 0 or a.shape[1] == 0:
-        raise AomitsubaError("fit needs at least one frame and one vertex")
-    if not (np.isfinite(x).all() and np.isfinite(a).all()):
-        raise AomitsubaError("features or ao contain NaN or infinite values")
-    w = np.ones(len(x)) if sample_weight is None else np.asarray(sample_weight, np.float64)
-    if w.shape != (len(x),) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
-        raise AomitsubaError(f"sample_weight must be [F={len(x)}] finite, >= 0, not all zero")
-    return x, a, w

@@ -6,6 +6,9 @@ and the plain ``.npz`` written by ``aomitsuba dataset export``: keys ``ao`` [F,V
 ``sequence`` [F] and ``attrs`` (a JSON string of the dataset's attributes: ``spp``,
 ``character``, ``character_hash``, ...). Without ``sequence``, a new sequence starts wherever
 ``frame_index`` does not step by +1 or the label changes.
+
+The estimators' checks of their training inputs (:func:`check_fit_input`, :func:`check_groups`)
+and the per-vertex weighted AO statistics (:func:`weighted_mean_std`) are here too.
 """
 
 from __future__ import annotations
@@ -146,3 +149,44 @@ def skin_inputs_of(path, meta: dict | None = None):
     if len(x) != len(ds.ao):
         raise file_error(path, f"{len(x)} posed frames for {len(ds.ao)} AO rows")
     return x, ch
+
+
+# -- an estimator's training inputs -------------------------------------------------------
+
+def weighted_mean_std(a: np.ndarray, w: np.ndarray, chunk: int = 4096):
+    """Per-column weighted mean and std [V] (float64) of a [F,V], in column blocks."""
+    wn = w / w.sum()
+    mean, std = np.empty(a.shape[1]), np.empty(a.shape[1])
+    for s in range(0, a.shape[1], chunk):
+        blk = a[:, s:s + chunk].astype(np.float64)
+        mean[s:s + chunk] = mu = wn @ blk
+        std[s:s + chunk] = np.sqrt(np.maximum(wn @ (blk - mu) ** 2, 0.0))
+    return mean, std
+
+
+def check_groups(groups, n: int):
+    """``groups`` as an [F=n] array of sequence ids (None stays None); AomitsubaError otherwise."""
+    if groups is None:
+        return None
+    g = np.asarray(groups)
+    if g.shape != (n,):
+        raise AomitsubaError(f"groups must be [F={n}] (one sequence id per frame), got {g.shape}")
+    return g
+
+
+def check_fit_input(features, ao, sample_weight):
+    """An estimator's training inputs checked: (features [F,P] float64, ao [F,V] float32,
+    weights [F] float64, ones without ``sample_weight``); AomitsubaError otherwise."""
+    x = np.asarray(features, np.float64)
+    a = np.asarray(ao, np.float32)
+    if x.ndim != 2 or a.ndim != 2 or len(x) != len(a):
+        raise AomitsubaError(f"fit needs features [F,P] and ao [F,V] with the same F, got "
+                             f"{x.shape} and {a.shape}")
+    if len(x) == 0 or a.shape[1] == 0:
+        raise AomitsubaError("fit needs at least one frame and one vertex")
+    if not (np.isfinite(x).all() and np.isfinite(a).all()):
+        raise AomitsubaError("features or ao contain NaN or infinite values")
+    w = np.ones(len(x)) if sample_weight is None else np.asarray(sample_weight, np.float64)
+    if w.shape != (len(x),) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
+        raise AomitsubaError(f"sample_weight must be [F={len(x)}] finite, >= 0, not all zero")
+    return x, a, w

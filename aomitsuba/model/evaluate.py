@@ -1,6 +1,6 @@
 """Evaluating a fitted model: a Dr.Jit fast path and a numpy reference (agree to 1e-5).
 
-Both take the per-frame blending state from :func:`~aomitsuba.model.clustered.blend_weights`
+Both take the per-frame blending state from :func:`~aomitsuba.model.blending.blend_weights`
 (idx [F,m], w [F,m], y [F,m,D]; cost O(K P D) per frame) and then compute, per frame f and
 vertex v,
 
@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from ..errors import AomitsubaError
-from .clustered import blend_weights
+from .blending import blend_weights
 
 _DRJIT_LANES = 1 << 24  # frames x vertices per Dr.Jit launch (64 MiB of float32 output)
 _VERTS_PER_LANE = 8     # vertices per kernel lane (frame-level values gathered once for them)

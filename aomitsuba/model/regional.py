@@ -32,7 +32,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
-from .clustered import ClusteredAO, _check_fit_input, _check_groups
+from .clustered import ClusteredAO
+from .data import check_fit_input, check_groups
 from .state import CLUSTER_ARRAYS, FITTED
 
 #: ClusteredAO arrays stored per region (as ``region_<name>``, leading [R] axis)
@@ -78,8 +79,8 @@ class RegionalAO(ClusteredAO):
     def fit(self, features, ao, sample_weight=None, groups=None) -> "RegionalAO":
         """Fit one ClusteredAO per region on features [F,P] and AO [F,V] (arguments as
         ClusteredAO.fit)."""
-        x, a, w = _check_fit_input(features, ao, sample_weight)
-        _check_groups(groups, len(x))
+        x, a, w = check_fit_input(features, ao, sample_weight)
+        check_groups(groups, len(x))
         region = self._check_regions(a.shape[1])
         self._check_params(len(x))
         models = [self._local().fit(x, a[:, region == r], w, groups)

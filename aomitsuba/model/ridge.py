@@ -29,7 +29,7 @@ Choosing lambda (``ridge``):
   penalty of the mean squared error), so folds of different sizes share one grid. With
   ``clip_margin`` the held-out inputs are first clipped to the fold's training range widened
   by that fraction of its width -- the clamp prediction applies (see
-  :mod:`aomitsuba.model.clustered`), so the CV scores the model as it will be used.
+  :mod:`aomitsuba.model.blending`), so the CV scores the model as it will be used.
 - ``"gcv"``: generalized cross-validation (fallback when groups are unknown).
 - a number: that per-frame lambda.
 """

@@ -29,7 +29,8 @@ import warnings
 from sklearn.model_selection import GroupKFold, StratifiedGroupKFold
 
 from ..errors import AomitsubaError
-from .clustered import ClusteredAO, _weighted_mean_std
+from .clustered import ClusteredAO
+from .data import weighted_mean_std
 from .io import state_bytes
 
 
@@ -74,7 +75,7 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
         raise AomitsubaError(f"max_error must be > 0, got {max_error!r}")
     w = np.ones(len(x)) if sample_weight is None else np.asarray(sample_weight, np.float64)
     tol = params.get("static_tol", ClusteredAO().static_tol)
-    n_static = int((_weighted_mean_std(a, w)[1] < tol).sum())
+    n_static = int((weighted_mean_std(a, w)[1] < tol).sum())
     p, v = x.shape[1], a.shape[1]
     cands = [(state_bytes(k, d, p, v, n_static), k, d) for k in clusters for d in dims]
     if proxy is not None:

@@ -138,7 +138,7 @@ def model_class(name: str, where="model"):
 def blend_weights(model, features):
     """The per-frame blending of every region: ``(idx [F,R,m], w [F,R,m], y [F,R,m,D])``
     (region r's is its model's :func:`aomitsuba.model.blend_weights`)."""
-    from .clustered import blend_weights as bw
+    from .blending import blend_weights as bw
     parts = [bw(m, features) for m in model.region_models()]
     return tuple(np.stack(p, axis=1) for p in zip(*parts))
 

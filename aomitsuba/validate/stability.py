@@ -91,7 +91,7 @@ def nearest_cluster(model, features: np.ndarray) -> tuple[np.ndarray, np.ndarray
     A RegionalAO has a nearest cluster per region: the id then numbers the combinations of
     the regions' nearest clusters (it changes when any region's does) and the distance is
     the mean over regions of each region's d_(1)."""
-    from ..model.clustered import cluster_distances, standardize
+    from ..model.blending import cluster_distances, standardize
     models = model.region_models()
     if len(models) > 1:
         parts = [nearest_cluster(m, features) for m in models]
