@@ -184,7 +184,5 @@ def with_state(model, **arrays):
     :data:`FITTED`, cluster arrays [R,...]) and the matching size params replaced."""
     out = _assign(copy.copy(model), arrays)
     K, _, D1 = np.shape(out.coef_)
-    for name, value in (("n_clusters", K), ("n_dims", D1 - 1)):
-        if hasattr(out, name):
-            setattr(out, name, value)
-    return out
+    names = out._get_param_names()
+    return out.set_params(**{n: v for n, v in (("n_clusters", K), ("n_dims", D1 - 1)) if n in names})
