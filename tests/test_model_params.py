@@ -11,8 +11,8 @@ from aomitsuba.model import METHODS, ESTIMATORS, ClusteredAO, GlobalLinearAO, Ne
 from aomitsuba.model.spheres import ProxyRig
 
 
-def same_params(a, b) -> bool:
-    """get_params equal, arrays (``regions``) by value and a rig by its arrays."""
+def same_params(a, b, rig_atol=0.0) -> bool:
+    """get_params equal, arrays (``regions``) by value and a rig by its arrays (to ``rig_atol``)."""
     pa, pb = a.get_params(), b.get_params()
     if pa.keys() != pb.keys():
         return False
@@ -20,7 +20,8 @@ def same_params(a, b) -> bool:
         y = pb[k]
         if isinstance(x, ProxyRig) or isinstance(y, ProxyRig):
             ok = isinstance(x, ProxyRig) and isinstance(y, ProxyRig) and all(
-                np.array_equal(u, v) for u, v in zip(x.arrays().values(), y.arrays().values()))
+                u.shape == v.shape and np.allclose(u, v, rtol=0, atol=rig_atol)
+                for u, v in zip(x.arrays().values(), y.arrays().values()))
         elif isinstance(x, (np.ndarray, list)) or isinstance(y, (np.ndarray, list)):
             ok = np.array_equal(x, y)
         else:
@@ -83,3 +84,72 @@ def test_fixed_values_are_the_defaults_and_predict_as_before():
     x, ao, seq = smooth(f=120, v=20)
     s = StaticAO().fit(x, ao)
     np.testing.assert_allclose(s.predict(x[:3]), np.broadcast_to(ao.mean(0), (3, 20)), atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def fitted_models(rig):
+    """{method: (fitted estimator, its inputs)} on the procedural character's V vertices."""
+    from aomitsuba.character.procedural import build_procedural
+    from aomitsuba.model import body_regions
+    from aomitsuba.model.spheres import skin_inputs
+    from aomitsuba.motion.features import pose_features
+    from aomitsuba.motion.synth import synthesize
+    ch = build_procedural()
+    motion = synthesize(frames=60, seed=2)
+    x, skin = pose_features(motion), skin_inputs(ch, motion)
+    rng = np.random.default_rng(0)
+    ao = np.clip(0.6 + np.tanh(x @ rng.normal(size=(x.shape[1], 3)) / 4) @ rng.normal(size=(3, ch.n_vertices)) * 0.1,
+                 0, 1).astype(np.float32)
+    regions = np.unique(body_regions(ch.weights, ch.skeleton.names), return_inverse=True)[1].reshape(-1)
+    out = {}
+    for method in METHODS:
+        est = make_estimator(method, 3, 2, blend=2, seed=1, regions=regions, rig=rig, ridge=1e-4)
+        inputs = skin if method == "proxy" else x
+        out[method] = (est.fit(inputs, ao, groups=np.arange(60) // 12), inputs)
+    return ch, out
+
+
+@pytest.mark.parametrize("fmt", ["npz", "aoz", "glb"])
+@pytest.mark.parametrize("method", METHODS)
+def test_a_loaded_model_has_the_saved_models_parameters(method, fmt, fitted_models, tmp_path):
+    """Every file format rebuilds the estimator with the saved one's get_params (a
+    RegionalAO's ``regions`` from its fitted ``region_``; a ProxyAO's ``rig`` from its
+    arrays) and predicts the same (a proxy ``.glb`` stores unit normals, renormalized in
+    float32: its rig's normals and so its AO agree to 1e-5)."""
+    from aomitsuba.export import load_model_file
+    from aomitsuba.export.aoz import save_aoz
+    from aomitsuba.export.gltf import read_glb, save_glb
+    from aomitsuba.model.io import save_model
+    ch, models = fitted_models
+    model, x = models[method]
+    path = tmp_path / f"m.{fmt}"
+    if fmt == "npz":
+        save_model(model, path)
+        back = load_model_file(path)
+    elif fmt == "aoz":
+        save_aoz(model, path)
+        back = load_model_file(path)
+    else:
+        save_glb(model, ch, path)
+        back = read_glb(path)
+    tol = 1e-5 if (method, fmt) == ("proxy", "glb") else 0.0
+    assert type(back) is type(model) and same_params(back, model, tol)
+    assert same_params(clone(back), model, tol)
+    np.testing.assert_allclose(back.predict(x[:4]), model.predict(x[:4]), rtol=0, atol=tol)
+
+
+def test_a_loaded_regional_model_refits_as_the_saved_one(tmp_path):
+    """Region labels that are not 0..R-1 load as their relabelling (the fitted ``region_``):
+    the same partition, so a refit of the loaded model's clone is the original model."""
+    from aomitsuba.model import RegionalAO
+    from aomitsuba.model.io import load_model, save_model
+    from model_data import smooth
+    x, ao, seq = smooth(f=120, v=30)
+    labels = np.repeat([9, 2, 5], 10)
+    model = RegionalAO(regions=labels, n_clusters=2, n_dims=2).fit(x, ao, groups=seq)
+    back = load_model(save_model(model, tmp_path / "r.npz"))
+    assert np.array_equal(back.regions, model.region_) and not np.array_equal(back.regions, labels)
+    assert {k: v for k, v in back.get_params().items() if k != "regions"} == \
+        {k: v for k, v in model.get_params().items() if k != "regions"}
+    again = clone(back).fit(x, ao, groups=seq)
+    np.testing.assert_array_equal(again.predict(x), model.predict(x))

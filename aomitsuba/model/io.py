@@ -30,11 +30,16 @@ A ``RegionalAO`` file (estimator "RegionalAO") stores
 :data:`aomitsuba.model.regional.REGIONAL_STATE` instead of the per-cluster reduction keys
 (``region_`` [V] i32 and the ``region_*`` arrays with a leading [R] axis; see
 :mod:`aomitsuba.model.regional`); its ``params`` hold ``regions: null`` (the fitted
-``region_`` is the region list; loading sets ``regions`` from it).
+``region_`` is the region list: loading constructs the RegionalAO with ``regions=region_``, the
+same partition relabelled 0..R-1 in sorted order, so a refit gives the same model).
 
 A ``ProxyAO`` file (estimator "ProxyAO", :mod:`aomitsuba.model.proxy`) stores ``coef_`` [V,9]
 f32, ``ridge_`` [V] f32 and its rig as ``rig_<field>`` (:class:`~aomitsuba.model.spheres.ProxyRig`
-fields); ``params`` hold ``rig: null`` (loading rebuilds the rig from those arrays).
+fields); ``params`` hold ``rig: null`` (loading constructs the ProxyAO with the rig rebuilt
+from those arrays).
+
+Loading constructs the estimator from the saved parameters (``cls(**params)``) and then sets
+only fitted state (names ending in ``_``) and ``meta_``.
 
 ``.aoz`` files (the export stage's compressed format) load through
 ``aomitsuba.export.load_model_file`` (either kind of file) or ``aomitsuba.export.aoz.load_aoz``.
@@ -133,43 +138,56 @@ def _from_arrays(path, arrays: dict):
         raise file_error(path, f"unknown estimator {name!r}")
     try:
         params = json.loads(str(need("params")))
-        if "feature_scaling" in ESTIMATORS[name]._get_param_names():
-            params.setdefault("feature_scaling", "std")  # files from before the parameter z-scored
+        meta = json.loads(str(need("meta")))
+    except ValueError as e:
+        raise file_error(path, f"bad estimator parameters ({e})") from None
+    if not isinstance(params, dict):
+        raise file_error(path, "bad estimator parameters (not a JSON object)")
+    if "feature_scaling" in ESTIMATORS[name]._get_param_names():
+        params.setdefault("feature_scaling", "std")  # files from before the parameter z-scored
+    if name == "ProxyAO":
+        state = _proxy_state(path, arrays)
+        params["rig"] = state.pop("rig")     # saved as the rig_* arrays
+    else:
+        state = {}
+        for key, dt in _state_keys(name).items():
+            if version == 1 and key in _V1_MISSING:
+                k, d = need("pca_components_").shape[:2] if need("pca_components_").ndim == 3 else (0, 0)
+                state[key] = np.full((k, d), -np.inf if key == "y_lo_" else np.inf, np.float32)
+                continue
+            a = need(key)
+            if a.dtype != dt:
+                raise file_error(path, f"{key} has dtype {a.dtype}, expected {np.dtype(dt)}")
+            state[key] = a
+        if name == "RegionalAO" and params.get("regions") is None:
+            params["regions"] = state["region_"]   # saved once, as the fitted region index
+    try:
         model = ESTIMATORS[name](**params)
-        model.meta_ = json.loads(str(need("meta")))
     except (TypeError, ValueError) as e:
         raise file_error(path, f"bad estimator parameters ({e})") from None
-    if name == "ProxyAO":
-        return _proxy_from_arrays(path, model, arrays)
-    for key, dt in _state_keys(name).items():
-        if version == 1 and key in _V1_MISSING:
-            k, d = need("pca_components_").shape[:2] if need("pca_components_").ndim == 3 else (0, 0)
-            setattr(model, key, np.full((k, d), -np.inf if key == "y_lo_" else np.inf, np.float32))
-            continue
-        a = need(key)
-        if a.dtype != dt:
-            raise file_error(path, f"{key} has dtype {a.dtype}, expected {np.dtype(dt)}")
+    for key, a in state.items():
         setattr(model, key, a)
-    if name == "RegionalAO":
-        model.regions = model.region_
-    check_state(model_state(model), path)   # the contract's checks (aomitsuba.model.state)
+    model.meta_ = meta
+    if name != "ProxyAO":
+        check_state(model_state(model), path)   # the contract's checks (aomitsuba.model.state)
     return model
 
 
-def _proxy_from_arrays(path, model, arrays):
+def _proxy_state(path, arrays) -> dict:
+    """A ProxyAO file's ``coef_``, ``ridge_`` and its ``rig`` (from the ``rig_*`` arrays), checked."""
     from .spheres import N_COEF, ProxyRig
     missing = [k for k in ("coef_", "ridge_") + tuple("rig_" + f for f in ProxyRig.FIELDS)
                if k not in arrays]
     if missing:
         raise file_error(path, f"model file lacks {missing[0]!r}")
-    model.rig = ProxyRig.from_arrays({f: arrays["rig_" + f] for f in ProxyRig.FIELDS}, path)
-    v = len(model.rig.vertices)
+    state = {"rig": ProxyRig.from_arrays({f: arrays["rig_" + f] for f in ProxyRig.FIELDS}, path)}
+    v = len(state["rig"].vertices)
     for key, shape in (("coef_", (v, N_COEF)), ("ridge_", (v,))):
         a = arrays[key]
         if a.dtype != np.float32 or a.shape != shape or not np.isfinite(a).all():
             raise file_error(path, f"{key} must be finite float32 of shape {shape}, got {a.dtype} {a.shape}")
-        setattr(model, key, a)
-    return model
+        state[key] = a
+    return state
 
 
 def _state_keys(name: str) -> dict:

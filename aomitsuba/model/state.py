@@ -150,7 +150,6 @@ def _assign(model, arrays: dict[str, np.ndarray], where="model"):
         if n == "region_":
             if regional:
                 model.region_ = a
-                model.regions = a
             elif np.any(a != 0):
                 raise AomitsubaError(f"{where}: {type(model).__name__} has one region")
         elif n in CLUSTER_ARRAYS:
@@ -168,8 +167,13 @@ def _assign(model, arrays: dict[str, np.ndarray], where="model"):
 
 def build_model(name: str, params: dict, state: dict[str, np.ndarray], meta: dict | None = None,
                 where="model"):
-    """A fitted estimator ``name`` with ``params``, the arrays of ``state`` and ``meta_``."""
+    """A fitted estimator ``name`` with ``params``, the arrays of ``state`` and ``meta_``.
+
+    The estimator is constructed with ``params`` (a RegionalAO's ``regions``, which files store
+    as null, from the state's ``region_``: the same partition) and then given the state."""
     cls = model_class(name, where)
+    if getattr(cls, "per_region_state", False) and params.get("regions") is None and "region_" in state:
+        params = {**params, "regions": state["region_"]}
     try:
         model = cls(**params)
     except TypeError as e:
