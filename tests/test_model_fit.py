@@ -237,6 +237,26 @@ def test_nearest_cluster_of_a_fitted_model_is_the_unblended_refit():
     assert not np.allclose(near.predict(x), m.predict(x), atol=1e-4)
 
 
+@pytest.mark.parametrize("make", [lambda: ClusteredAO(n_clusters=3, n_dims=2),
+                                  lambda: NearestClusterAO(n_clusters=3, n_dims=2),
+                                  lambda: RegionalAO(regions=np.arange(30) % 2, n_clusters=3, n_dims=2)])
+def test_without_blending_is_the_model_with_n_blend_1(make):
+    """model.baselines.without_blending (the validation's pop without blending) predicts what
+    the fitted model with ``n_blend = 1`` set on a copy predicted, and leaves the model as it was."""
+    import copy
+    from aomitsuba.model.baselines import without_blending
+    from model_data import smooth
+    x, ao, seq = smooth(f=300, v=30)
+    m = make().fit(x, ao, groups=seq)
+    before = m.predict(x)
+    old = copy.copy(m)
+    old.n_blend = 1
+    near = without_blending(m)
+    assert near.n_blend == 1 and type(near) is (RegionalAO if isinstance(m, RegionalAO) else NearestClusterAO)
+    np.testing.assert_array_equal(near.predict(x), old.predict(x))
+    np.testing.assert_array_equal(m.predict(x), before)
+
+
 @pytest.mark.parametrize("make", [
     lambda: ClusteredAO(n_clusters=0), lambda: ClusteredAO(ridge="often"),
     lambda: NearestClusterAO(n_blend=2), lambda: RegionalAO(regions=[0, 1])])

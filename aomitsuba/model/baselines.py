@@ -134,3 +134,15 @@ class NearestClusterAO(ClusteredAO):
         if self.n_blend != 1:
             raise ParameterError(f"NearestClusterAO blends nothing: n_blend must be 1, got {self.n_blend!r}")
         super()._check_params(n_frames)
+
+
+def without_blending(model: ClusteredAO) -> ClusteredAO:
+    """A fitted clustered-family ``model``'s clusters and fits, each pose (each region's pose,
+    for a RegionalAO) using its nearest cluster only (no refit): :meth:`NearestClusterAO.of`
+    for a one-region model; for a RegionalAO, a RegionalAO with its parameters but
+    ``n_blend=1`` and a copy of its fitted state."""
+    if not model.per_region_state:
+        return NearestClusterAO.of(model)
+    out = type(model)(**{**model.get_params(), "n_blend": 1})
+    out.__dict__.update({k: v for k, v in vars(model).items() if k.endswith("_")})
+    return out

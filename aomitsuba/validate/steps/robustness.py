@@ -6,13 +6,13 @@ cluster-only ones say why they are not measured for a model without pose cluster
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from sklearn.base import clone
 
+from ...model.baselines import without_blending
 from ...motion.cmu import label_class
 from .. import plots
 from .. import stability as suite
@@ -68,8 +68,7 @@ def stability(run: Run, ref: Reference, acc: Accuracy, speed: SpeedAccuracy) -> 
     if k is not None and k > 1:
         tp = suite.transition_pops(acc.pred, inp.ao[test], acc.nearest, inp.sequence[test],
                                    inp.frame_index[test])
-        nearest = copy.copy(model)
-        nearest.n_blend = 1
+        nearest = without_blending(model)   # the same clusters and fits, nearest cluster only
         tpn = suite.transition_pops(nearest.predict(inp.features[test]), inp.ao[test], acc.nearest,
                                     inp.sequence[test], inp.frame_index[test])
         out["transitions"] = {"pop": tp["pop"], "switches": tp["switches"], "transitions": tp["transitions"],
