@@ -9,8 +9,9 @@ Fit (``ClusteredAO.fit(features [F,P], ao [F,V])``):
    ``feature_scaling="std"``: the per-feature standard deviation (a feature whose std is
    below ``1e-6``, a joint that never moves, gets scale 1). Why centring: the features are
    6D rotation-matrix entries, all in one unit, so their raw spread already says how much a
-   joint moves; z-scoring blows a joint that barely moves up to the weight of the knee, and k-means and PCA then spend clusters and dims on it (the measurement behind the
-   default: ``docs/model_defaults.md``).
+   joint moves; z-scoring blows a joint that barely moves up to the weight of the knee, and
+   k-means and PCA then spend clusters and dims on it (the measurement behind the default:
+   ``docs/model_defaults.md``).
    ``feature_scaling="relevance"``: a metric in which distance is change of AO. A ridge
    regression of the centred AO (non-static vertices) on the centred x with all P features
    (lambda as in step 4) gives ``B`` [P,V]; feature i's relevance ``r_i = |B[i,:]|`` (how
@@ -128,9 +129,13 @@ class ClusteredAO(BaseEstimator):
     feature_mean_, feature_scale_ : ndarray [P] float32
         the feature standardization.
     centers_ : ndarray [K,P] float32
-        cluster centres in standardized feature space; ``cluster_scale_`` [K] their radii.
+        cluster centres in standardized feature space.
+    cluster_scale_ : ndarray [K] float32
+        each cluster's metric scale (``blend_width`` cluster radii).
     pca_mean_ : ndarray [K,P] float32; pca_components_ : ndarray [K,D,P] float32
-        each cluster's reduction (rows past ``n_dims_[k]`` are zero); ``n_dims_`` [K] int32.
+        each cluster's reduction (rows past ``n_dims_[k]`` are zero).
+    n_dims_ : ndarray [K] int32
+        the reduced dims each cluster uses (<= D).
     coef_ : ndarray [K,V,D+1] float32
         per cluster and vertex: constant, then one coefficient per reduced dim.
     static_mask_ : ndarray [V] bool
@@ -139,6 +144,8 @@ class ClusteredAO(BaseEstimator):
         clamp range of each cluster's reduced coordinates.
     ridge_ : ndarray [K] float64
         the chosen lambdas (diagnostic).
+    n_features_in_ : int
+        P (a property of the fitted state).
 
     The file layout of this state is :mod:`aomitsuba.model.io`'s; the blend is
     :func:`~aomitsuba.model.blending.blend_weights` (the one statement of the formula).

@@ -39,8 +39,9 @@ class ProxyAO(BaseEstimator):
 
     Parameters
     ----------
-    rig : ProxyRig
-        the character's rest skin and spheres, e.g. ``ProxyRig.of(character)``.
+    rig : ProxyRig or None, default None
+        the character's rest skin and spheres, e.g. ``ProxyRig.of(character)`` (V vertices,
+        S spheres, J bones; ``fit`` needs one).
     ridge : "auto" or float >= 0, default "auto"
         "auto": lambda per vertex from :data:`RIDGE_GRID` by group CV (or the grid's second
         value without ``groups``); a number fixes it.
@@ -51,6 +52,8 @@ class ProxyAO(BaseEstimator):
         per vertex: constant, the 7 group sums', the squared total's coefficients.
     ridge_ : ndarray [V] float32
         the chosen lambdas.
+    n_features_in_ : int
+        12 J, the skin inputs' width (a property of the rig).
     """
 
     input_kind = "skin"

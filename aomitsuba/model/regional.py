@@ -6,9 +6,9 @@ region's vertices only, with the same parameters. By default ``reduction="rrr"``
 ``feature_scaling="relevance"``, so each region's d pose directions are the ones that
 predict *its* AO and its k-means clusters split the poses where *its* AO changes. Why: AO
 is far from linear in the pose, and one model for the whole body spends its K clusters and
-d shared directions on the regions with the most AO variance (the hands hold half the
-held-out error); per region the same budget goes where that region needs it. The
-cross-validated measurements that chose these defaults: ``docs/model_defaults.md``;
+d shared directions on the regions with the most AO variance; per region the same budget
+goes where that region needs it. The cross-validated measurements that chose these
+defaults (and where the whole-body model's error sits): ``docs/model_defaults.md``;
 ``scripts/table1.py`` reports the held-out test set.
 
 Fitted state: ``region_`` [V] int32 (the vertex's region r in 0..R-1: ``regions``
@@ -51,7 +51,10 @@ class RegionalAO(ClusteredAO):
     ----------
     regions : array-like [V] of int or None, default None
         region label per vertex (any integers; None: one region, which is ClusteredAO with
-        the same parameters exactly).
+        the same parameters exactly). A loaded model's is its fitted ``region_`` (files
+        store the partition once).
+    n_clusters, n_dims, n_blend : int, defaults 5, 5, 3
+        K, D and m of every region's model (shared, so the state stacks to [R,...]).
     reduction, feature_scaling : as ClusteredAO, but by default "rrr" and "relevance".
     others : as :class:`~aomitsuba.model.clustered.ClusteredAO`.
 
@@ -64,6 +67,8 @@ class RegionalAO(ClusteredAO):
         ``centers_``, ``pca_components_``, ...), the R regions' arrays on a leading axis.
     coef_ : ndarray [K,V,D+1] float32; static_mask_ : ndarray [V] bool
         every vertex's coefficients and flag as its region's model has them.
+    n_features_in_ : int
+        P (a property of the fitted state).
     """
 
     def __init__(self, regions=None, n_clusters: int = 5, n_dims: int = 5, n_blend: int = 3,
