@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from aomitsuba.bake import ao
+from aomitsuba.bake import ao, sampling
 from aomitsuba.errors import AomitsubaError
 
 
@@ -132,7 +132,7 @@ def test_same_seed_same_output_other_seed_differs():
 
 
 def test_sobol_net_is_stratified():
-    x, y = ao.sobol_net(256)
+    x, y = sampling.sobol_net(256)
     cells = (x >> 28).astype(int) * 16 + (y >> 28).astype(int)    # 16 x 16 squares
     assert len(np.unique(cells)) == 256
     cells = (x >> 24).astype(int) * 1 + 0 * y                       # 256 x 1 strips
@@ -148,7 +148,7 @@ def test_scrambled_net_stays_stratified():
     n, keys = 256, 5
     j = dr.arange(mi.UInt32, 2 * n * keys) % (2 * n)                  # 2 replicates per key
     key = dr.arange(mi.UInt32, 2 * n * keys) // (2 * n) * 7919 + 11
-    u = ao.sample_2d("sobol", j, n, key)
+    u = sampling.sample_2d("sobol", j, n, key)
     x, y = u.x.numpy().reshape(keys, 2, n), u.y.numpy().reshape(keys, 2, n)
     for k in range(keys):
         for r in range(2):

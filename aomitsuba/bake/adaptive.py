@@ -4,7 +4,7 @@ Most skin vertices see an open sky (AO near 1, tiny variance) or sit in a fixed 
 vertices near contacts need many samples. A frame is baked in two stages:
 
 1. **Pilot.** Every vertex gets ``min_spp`` samples (the same K-replicate Owen-scrambled
-   Sobol' construction as a fixed bake, :func:`~aomitsuba.bake.ao.estimate`) from a key stream
+   Sobol' construction as a fixed bake, :func:`~aomitsuba.bake.estimator.estimate`) from a key stream
    of its own (``frame_key | PILOT_BIT``). Its replicate variance, averaged over the vertex's
    closed one-ring on the mesh (neighbouring vertices see nearly the same hemisphere, so the
    average has many more degrees of freedom than one vertex's K - 1), predicts the standard
@@ -37,6 +37,7 @@ import numpy as np
 
 from ..errors import AomitsubaError, ParameterError
 from . import ao as ao_mod
+from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER
 
 RATE = {"sobol": 0.7, "independent": 0.5}  # standard error ~ spp ** -RATE (see module docstring)
 PILOT_BIT = 1 << 31       # pilot key stream: frame_key | PILOT_BIT (frame keys stay below 2^31)
@@ -114,7 +115,7 @@ def ring_average(faces: np.ndarray, n_vertices: int):
 
 
 def allocate(pilot_se: np.ndarray, settings: Adaptive, average=None,
-             sampler: str = ao_mod.DEFAULT_SAMPLER) -> np.ndarray:
+             sampler: str = DEFAULT_SAMPLER) -> np.ndarray:
     """[V] samples each vertex gets in the final stage, from its pilot standard error [V]
     (at ``min_spp``): the fewest level whose predicted standard error is <= the target."""
     var = np.asarray(pilot_se, np.float64) ** 2
@@ -128,8 +129,8 @@ def allocate(pilot_se: np.ndarray, settings: Adaptive, average=None,
 
 
 def adaptive_point_ao(scene, points, normals, settings: Adaptive, seed: int = 0, frame_key: int = 0,
-                      max_distance: float = math.inf, sampler: str = ao_mod.DEFAULT_SAMPLER,
-                      replicates: int = ao_mod.DEFAULT_REPLICATES, epsilon: float = 0.0,
+                      max_distance: float = math.inf, sampler: str = DEFAULT_SAMPLER,
+                      replicates: int = DEFAULT_REPLICATES, epsilon: float = 0.0,
                       average=None):
     """Adaptive AO at N points of a Mitsuba scene (the module docstring's two stages).
 
@@ -162,7 +163,7 @@ def adaptive_point_ao(scene, points, normals, settings: Adaptive, seed: int = 0,
 
 def adaptive_vertex_ao(vertices, normals, faces, settings: Adaptive, seed: int = 0, frame_key: int = 0,
                        max_distance: float = math.inf, variant: str | None = None,
-                       sampler: str = ao_mod.DEFAULT_SAMPLER, replicates: int = ao_mod.DEFAULT_REPLICATES,
+                       sampler: str = DEFAULT_SAMPLER, replicates: int = DEFAULT_REPLICATES,
                        epsilon: float | None = None, scene: ao_mod.VertexScene | None = None,
                        average=None):
     """Per-vertex adaptive AO of one posed mesh (as :func:`~aomitsuba.bake.ao.vertex_ao`).

@@ -25,6 +25,7 @@ from . import adaptive as ad
 from . import ao as ao_mod
 from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
 from .lock import store_lock
+from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER, check_settings
 
 
 
@@ -81,8 +82,8 @@ class BakeSettings(TypedDict):
     max_spp: int | None
 
 
-def bake_settings(character, spp: "int | ad.Adaptive", seed: int = 0, sampler: str = ao_mod.DEFAULT_SAMPLER,
-                  replicates: int = ao_mod.DEFAULT_REPLICATES, variant: str | None = None,
+def bake_settings(character, spp: "int | ad.Adaptive", seed: int = 0, sampler: str = DEFAULT_SAMPLER,
+                  replicates: int = DEFAULT_REPLICATES, variant: str | None = None,
                   max_distance: float = math.inf, ground: bool = False) -> BakeSettings:
     """The settings a dataset records and checks on resume (see ``dataset.SETTINGS``).
 
@@ -95,7 +96,7 @@ def bake_settings(character, spp: "int | ad.Adaptive", seed: int = 0, sampler: s
         adaptive, spp = spp.check(replicates), spp.min_spp
     elif not isinstance(spp, int) or isinstance(spp, bool):
         raise AomitsubaError(f"spp must be an integer or adaptive settings, got {spp!r}")
-    ao_mod.check_settings(spp, sampler, replicates)
+    check_settings(spp, sampler, replicates)
     if not max_distance > 0:
         raise AomitsubaError(f"max_distance must be positive, got {max_distance}")
     return BakeSettings(**{"spp": int(spp), "sampler": sampler, "replicates": int(replicates), "seed": int(seed),
@@ -277,7 +278,7 @@ class Summary:
 
 
 def bake(character, motions: Sequence, out, spp: "int | ad.Adaptive", seed: int = 0, frames: str | None = None,
-         sampler: str = ao_mod.DEFAULT_SAMPLER, replicates: int = ao_mod.DEFAULT_REPLICATES,
+         sampler: str = DEFAULT_SAMPLER, replicates: int = DEFAULT_REPLICATES,
          variant: str | None = None, max_distance: float = math.inf, ground: bool = False,
          chunk_frames: int = DEFAULT_CHUNK_FRAMES,
          progress: Callable[[Progress], None] | None = None) -> Summary:

@@ -238,6 +238,7 @@ def bench_adaptive(character, sets: dict, n_vertices: int, fixed_spps, targets, 
     from . import adaptive as ad
     from . import ao
     from ..motion.retarget import skin
+    from .sampling import DEFAULT_SAMPLER
     eps = ao.mesh_epsilon(character.vertices)
     V = character.n_vertices
     rng = np.random.default_rng(0)
@@ -245,7 +246,7 @@ def bench_adaptive(character, sets: dict, n_vertices: int, fixed_spps, targets, 
     vs = ao.VertexScene(character.faces, V)
     avg = ad.ring_average(character.faces, V)
     configs = [("fixed", s) for s in fixed_spps] + [("adaptive", e) for e in targets]
-    rate = ad.RATE[ao.DEFAULT_SAMPLER]
+    rate = ad.RATE[DEFAULT_SAMPLER]
     bound_spp = 1024 if 1024 in fixed_spps else sorted(fixed_spps)[len(fixed_spps) // 2]
 
     def run(kind, x, v, n, key):

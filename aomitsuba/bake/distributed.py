@@ -43,6 +43,7 @@ from .adaptive import Adaptive
 from .bake import Progress, Summary, bake, bake_chunk, bake_settings, make_scene, plan
 from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
 from .lock import store_lock
+from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER
 
 DEFAULT_RETRIES = 2
 
@@ -160,8 +161,8 @@ def _error_text(future) -> str:
 
 
 def distributed_bake(character, motions: Sequence, out, spp: "int | Adaptive", seed: int = 0,
-                     frames: str | None = None, sampler: str = ao_mod.DEFAULT_SAMPLER,
-                     replicates: int = ao_mod.DEFAULT_REPLICATES, variant: str | None = None,
+                     frames: str | None = None, sampler: str = DEFAULT_SAMPLER,
+                     replicates: int = DEFAULT_REPLICATES, variant: str | None = None,
                      max_distance: float = math.inf, ground: bool = False,
                      chunk_frames: int = DEFAULT_CHUNK_FRAMES, *, client,
                      retries: int = DEFAULT_RETRIES,

@@ -2,7 +2,7 @@
 
 Each pixel's primary ray goes through the pixel centre (stratified sampler, no jitter, box
 filter: no antialiasing, so a pixel is one surface point), and AO is estimated there exactly as
-for a vertex (:func:`aomitsuba.bake.ao.estimate`, shading normal = interpolated skinned vertex
+for a vertex (:func:`aomitsuba.bake.estimator.estimate`, shading normal = interpolated skinned vertex
 normals, the same epsilon as the vertex bake).
 
 Files: ``write_ao_exr`` writes a float32 EXR with channels ``Y`` (AO; NaN on the background),
@@ -21,6 +21,7 @@ import numpy as np
 from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
 from . import ao as ao_mod
+from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER, check_settings
 
 
 def mesh_scene(vertices, normals, faces, camera):
@@ -47,7 +48,7 @@ def mesh_scene(vertices, normals, faces, camera):
 
 def render_mesh_ao(vertices, normals, faces, camera, spp: int, seed: int = 0,
                    max_distance: float = math.inf, variant: str | None = None,
-                   sampler: str = ao_mod.DEFAULT_SAMPLER, replicates: int = ao_mod.DEFAULT_REPLICATES,
+                   sampler: str = DEFAULT_SAMPLER, replicates: int = DEFAULT_REPLICATES,
                    epsilon: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per-pixel AO of a posed mesh seen by ``camera``.
 
@@ -59,7 +60,7 @@ def render_mesh_ao(vertices, normals, faces, camera, spp: int, seed: int = 0,
         (ao [H,W] float32, NaN on the background; std_error [H,W] float32, NaN likewise).
     """
     import mitsuba as mi
-    ao_mod.check_settings(spp, sampler, replicates)
+    check_settings(spp, sampler, replicates)
     ao_mod.resolve_variant(variant)
     scene, sensor = mesh_scene(vertices, normals, faces, camera)
     eps = ao_mod.mesh_epsilon(vertices) if epsilon is None else float(epsilon)
