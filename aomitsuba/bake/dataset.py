@@ -24,10 +24,9 @@ so rounding adds at most 0.00024 and 0.00014 RMS (step / sqrt 12); the 1024-spp 
 ~0.0032 RMS, so the rounding changes the total error by about 0.1 % (measured on the body in
 reports/bench_bake.md). float16 halves the store against float32.
 
-Atomicity: zarr writes every chunk file by temp file + rename. A bake chunk writes all its
-arrays, then its marker ``done/<chunk>.json`` (temp + rename, last); a chunk without a marker,
-or whose marker covers other frames (the dataset grew into it), is baked again. Readers see
-only frames of marked chunks, so a ``kill -9`` never exposes or corrupts a finished frame.
+Atomicity: a bake chunk writes all its arrays, then its marker ``done/<chunk>.json`` (last);
+readers see only frames of marked chunks, and each marker holds the chunk's checksums
+(:mod:`aomitsuba.bake.chunks`).
 
 Attributes (``zarr.json``): format, version, character, character_hash, n_vertices, the bake
 settings (spp, sampler, replicates, seed, variant, epsilon, max_distance, ground; for an
@@ -37,20 +36,13 @@ feature_version, feature_dim, classes, motions (one entry per added motion: sour
 content hash, offset, count, sequence offset, and what re-posing its frames needs besides the
 arrays: ``leg_length``, ``fps`` and ``rest_directions``), n_frames, chunk_frames, versions.
 
-Re-posing: :meth:`Dataset.motions` rebuilds the finished frames as one
-:class:`~aomitsuba.motion.Motion` per motion entry, so each keeps its own ``rest_directions``
-(the limb correction of a mocap whose zero pose is not the T-pose, ``motion.retarget``) and
-``leg_length`` (root translation scale): a dataset may mix motions whose rest directions
-differ (BVH clips of different subjects). ``rest_directions`` is stored as [J] rows of 3
-floats, ``null`` for a row's undefined (NaN) entries, or ``null`` for a motion without them
-(synthetic ones). Datasets written before these keys existed rebuild with ``rest_directions``
-None, ``leg_length`` 0.85 and ``fps`` 30 (the Motion defaults); re-running their bake command
-with the same motions records the keys (it traces no rays when the dataset is complete).
+Re-posing: :meth:`Dataset.motions` rebuilds the finished frames as one Motion per motion
+entry, each with its own ``rest_directions``, ``leg_length`` and ``fps`` (stored form and old
+datasets: :mod:`aomitsuba.bake.motion_entries`).
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -60,8 +52,9 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
-from ..motion import DEFAULT_LEG_LENGTH
 from ..plain import versions
+from .chunks import ChunkMarkers
+from .motion_entries import MotionEntries
 
 FORMAT, VERSION = "aomitsuba-bake", 1
 DEFAULT_CHUNK_FRAMES = 16
@@ -81,29 +74,7 @@ def _frame_arrays(attrs) -> tuple[str, ...]:
             + (NATIVE_ARRAYS if "parents" in attrs else ()))
 
 
-def _write_json_atomic(path: Path, data) -> None:
-    with atomic_path(path) as tmp, open(tmp, "w") as f:
-        json.dump(data, f)
-        f.flush()
-        os.fsync(f.fileno())
-
-
-def _posing(rest_directions, leg_length: float, fps: float) -> dict:
-    """A motion entry's re-posing keys, JSON-safe (NaN -> null; float32 values round-trip)."""
-    rest = None
-    if rest_directions is not None:
-        rest = [[float(x) if np.isfinite(x) else None for x in row]
-                for row in np.asarray(rest_directions, np.float32)]
-    return {"rest_directions": rest, "leg_length": float(leg_length), "fps": float(fps)}
-
-
-def _rest_from_json(rows) -> np.ndarray | None:
-    if rows is None:
-        return None
-    return np.array([[np.nan if x is None else x for x in row] for row in rows], np.float32)
-
-
-class Dataset:
+class Dataset(ChunkMarkers, MotionEntries):
     """A baked dataset on disk. Create with :meth:`create`, open with :meth:`open`.
 
     The array properties (``ao``, ``features``, ...) return the finished frames only, in
@@ -225,15 +196,6 @@ class Dataset:
                                             f"[>= {a['n_frames']}, {', '.join(map(str, want.get(name, ())))}]"
                                             .replace(", ]", "]"))
 
-    def require_intact(self) -> None:
-        """AomitsubaError naming the dataset if any finished chunk fails its checksums
-        (:meth:`verify`): a reader never uses corrupt frames silently."""
-        bad = self.verify_arrays()
-        if bad:
-            shown = "; ".join(f"chunk {c} ({', '.join(v)})" for c, v in list(bad.items())[:6]) \
-                + ("; ..." if len(bad) > 6 else "")
-            raise file_error(self.path, f"{len(bad)} chunk(s) fail their checksums (corrupt or missing "
-                                        f"chunk files: {shown}); rerun the bake to re-bake them")
 
     # -- metadata ----------------------------------------------------------------------------
 
@@ -287,158 +249,6 @@ class Dataset:
                         "into a new --out)")
             raise file_error(self.path, "dataset was baked with other settings: " + "; ".join(diff)
                              + hint)
-
-    # -- planning ----------------------------------------------------------------------------
-
-    def find_motion(self, content_hash: str) -> dict | None:
-        for entry in self._group.attrs["motions"]:
-            if entry["hash"] == content_hash:
-                return entry
-        return None
-
-    def add_motion(self, source: str, frames: str, content_hash: str, count: int,
-                   joints, labels, rest_directions=None, leg_length: float = DEFAULT_LEG_LENGTH,
-                   fps: float = 30.0, parents=None) -> dict:
-        """Append a motion of ``count`` frames to the plan; returns its entry (with ``offset``).
-
-        ``rest_directions`` [J,3] (or None), ``leg_length`` and ``fps`` are the motion's own,
-        kept so :meth:`motions` can re-pose its frames."""
-        self._need_writable()
-        a = self.attrs
-        if list(joints) != a["joints"]:
-            raise AomitsubaError(f"motion {source!r} has joints {', '.join(joints)}; the dataset "
-                                 f"{self.path} has {', '.join(a['joints'])}")
-        if (None if parents is None else [int(p) for p in parents]) != a.get("parents"):
-            kind = {True: "a native motion (its character's own joints)", False: "canonical"}
-            raise AomitsubaError(f"motion {source!r} is {kind[parents is not None]}; the dataset "
-                                 f"{self.path} holds {kind['parents' in a]} motions of another hierarchy"
-                                 if parents is not None and "parents" in a else
-                                 f"motion {source!r} is {kind[parents is not None]}; the dataset "
-                                 f"{self.path} is {kind['parents' in a]}")
-        entries = a["motions"]
-        seq_offset = max([e["sequence_offset"] + e["n_sequences"] for e in entries], default=0)
-        entry = {"index": len(entries), "source": source, "frames": frames, "hash": content_hash,
-                 "offset": a["n_frames"], "count": int(count), "sequence_offset": int(seq_offset),
-                 "n_sequences": 0, **_posing(rest_directions, leg_length, fps)}
-        classes = list(a["classes"]) + sorted(set(map(str, labels)) - set(a["classes"]))
-        # Arrays first, then the plan: arrays longer than the plan are harmless.
-        n = a["n_frames"] + int(count)
-        for name in self.arrays:
-            arr = self._group[name]
-            arr.resize((n, *arr.shape[1:]))
-        self._group.attrs.update({"motions": entries + [entry], "classes": classes, "n_frames": n})
-        return entry
-
-    def set_posing(self, index: int, rest_directions, leg_length: float, fps: float) -> None:
-        """Record entry ``index``'s re-posing keys (datasets baked before they existed)."""
-        self._need_writable()
-        entries = self.attrs["motions"]
-        entries[index].update(_posing(rest_directions, leg_length, fps))
-        self._group.attrs.update({"motions": entries})
-
-    def set_sequence_count(self, index: int, n_sequences: int) -> None:
-        entries = self.attrs["motions"]
-        entries[index]["n_sequences"] = int(n_sequences)
-        self._group.attrs.update({"motions": entries})
-
-    # -- chunks ------------------------------------------------------------------------------
-
-    def _marker(self, chunk: int) -> Path:
-        return self.path / "done" / f"{chunk:08d}.json"
-
-    def _finished_marker(self, chunk: int) -> dict | None:
-        """The chunk's marker if it exists, parses and covers the chunk's current frames."""
-        try:
-            with open(self._marker(chunk)) as f:
-                m = json.load(f)
-        except (FileNotFoundError, ValueError):
-            return None
-        return m if [m.get("start"), m.get("stop")] == list(self.chunk_range(chunk)) else None
-
-    def chunk_done(self, chunk: int) -> bool:
-        """The chunk's marker exists and covers the chunk's current frames."""
-        return self._finished_marker(chunk) is not None
-
-    def chunk_stats(self, chunk: int) -> dict:
-        """The stats a finished chunk's marker records (frames, rays, seconds; {} if none)."""
-        m = self._finished_marker(chunk) or {}
-        return {k: m[k] for k in ("frames", "rays", "seconds") if k in m}
-
-    def pending_chunks(self) -> list[int]:
-        return [c for c in range(self.n_chunks) if not self.chunk_done(c)]
-
-    def done_mask(self) -> np.ndarray:
-        """[F] bool: frames of finished chunks."""
-        mask = np.zeros(self.n_frames, bool)
-        for c in range(self.n_chunks):
-            if self.chunk_done(c):
-                a, b = self.chunk_range(c)
-                mask[a:b] = True
-        return mask
-
-    def write_chunk(self, chunk: int, arrays: dict[str, np.ndarray], stats: dict | None = None) -> None:
-        """Write every per-frame array of ``chunk``, then its marker (last, atomically)."""
-        self._need_writable()
-        a, b = self.chunk_range(chunk)
-        missing = [k for k in self.arrays if k not in arrays]
-        if missing:
-            raise AomitsubaError(f"chunk {chunk}: missing arrays {', '.join(missing)}")
-        marker = self._marker(chunk)
-        marker.unlink(missing_ok=True)  # rewriting a grown chunk: unfinished until the new marker
-        digest = hashlib.sha256()
-        sums = {}
-        for name in self.arrays:
-            arr = self._group[name]
-            data = np.asarray(arrays[name]).astype(arr.dtype)
-            if data.shape != (b - a, *arr.shape[1:]):
-                raise AomitsubaError(f"chunk {chunk}: {name} has shape {data.shape}, expected "
-                                     f"{(b - a, *arr.shape[1:])}")
-            arr[a:b] = data
-            sums[name] = hashlib.sha256(np.ascontiguousarray(data).tobytes()).hexdigest()
-            if name in ("ao", "std_error"):
-                digest.update(np.ascontiguousarray(data).tobytes())
-        _write_json_atomic(marker, {"chunk": chunk, "start": a, "stop": b,
-                                    "sha256": digest.hexdigest(), "arrays": sums, **(stats or {})})
-
-    def verify(self) -> list[int]:
-        """Finished chunks whose stored arrays no longer match their marker's checksums (every
-        per-frame array; markers written before per-array sums: AO and std_error), or that
-        cannot be read at all (truncated or garbage chunk files)."""
-        return sorted(self.verify_arrays())
-
-    def verify_arrays(self) -> dict[int, list[str]]:
-        """{chunk: the arrays of it that fail} for every bad finished chunk (see :meth:`verify`)."""
-        bad = {}
-        for c in range(self.n_chunks):
-            m = self._finished_marker(c)   # read once: unfinished chunks have nothing to check
-            if m is None:
-                continue
-            a, b = self.chunk_range(c)
-            sums = m.get("arrays")
-            names = self.arrays if isinstance(sums, dict) else ("ao", "std_error")
-            data = {}
-            for n in names:
-                try:
-                    data[n] = np.ascontiguousarray(self._group[n][a:b]).tobytes()
-                except Exception:  # an undecodable chunk file is as bad as a wrong one
-                    data[n] = None
-            if isinstance(sums, dict):
-                wrong = [n for n in names if data[n] is None
-                         or hashlib.sha256(data[n]).hexdigest() != sums.get(n)]
-            elif any(v is None for v in data.values()):
-                wrong = [n for n, v in data.items() if v is None]
-            else:
-                ok = hashlib.sha256(data["ao"] + data["std_error"]).hexdigest() == m.get("sha256")
-                wrong = [] if ok else ["ao or std_error"]
-            if wrong:
-                bad[c] = wrong
-        return bad
-
-    def forget_chunks(self, chunks) -> None:
-        """Mark ``chunks`` unfinished (their markers removed), so a bake re-bakes them."""
-        self._need_writable()
-        for c in chunks:
-            self._marker(c).unlink(missing_ok=True)
 
     def _need_writable(self):
         if not self.writable:
@@ -504,31 +314,6 @@ class Dataset:
         names = np.array([e["source"] for e in self.attrs["motions"]] or [""], dtype=str)
         return names[self._read("source")]
 
-    def motions(self) -> list:
-        """The finished frames as Motions that re-pose them: one per run of frames of one motion
-        entry, in dataset order (concatenated, frame i poses finished row i), each with its
-        entry's ``rest_directions``, ``leg_length`` and ``fps``; ``sequence`` holds the
-        dataset's sequence ids, ``source`` the entry's source."""
-        from ..motion import Motion
-        entries = {e["index"]: e for e in self.attrs["motions"]}
-        joints = tuple(self.attrs["joints"])
-        src = self._read("source")
-        arrays = {k: getattr(self, k) for k in ("rotations", "root_translation", "labels", "sequence",
-                                                 "frame_index")}
-        parents = self.attrs.get("parents")
-        moved = self._read("translations") if parents is not None else None
-        cuts = np.flatnonzero(src[1:] != src[:-1]) + 1
-        out = []
-        for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(src)]):
-            if a == b:
-                continue
-            e = entries[int(src[a])]
-            out.append(Motion(joints, arrays["rotations"][a:b], arrays["root_translation"][a:b],
-                              float(e.get("fps", 30.0)), arrays["labels"][a:b], arrays["sequence"][a:b],
-                              arrays["frame_index"][a:b], e["source"], float(e.get("leg_length", DEFAULT_LEG_LENGTH)),
-                              _rest_from_json(e.get("rest_directions")), parents,
-                              None if moved is None else moved[a:b]))
-        return out
 
     def info(self) -> dict:
         """Summary for `aomitsuba dataset info`."""
