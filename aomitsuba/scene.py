@@ -12,7 +12,7 @@
     # bvh = "walk.bvh"                  #   a BVH clip (motion.bvh), optional label, joint_map
     # gltf = "model.glb"                #   its own animations (motion.gltf), optional animations, fps
 
-    [bake]                              # all optional; defaults in DEFAULT_BAKE
+    [bake]                              # all optional; defaults: bake.bake.DEFAULT_BAKE
     spp = 64                            # or target_error = 0.004 (adaptive; min_spp, max_spp)
     frames = "0:300:1"                  # A:B:S applied to every motion
 
@@ -31,21 +31,18 @@ root's heading (:func:`aomitsuba.motion.rotation.yaw_about_z` of the Hips rotati
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .bake.bake import DEFAULT_BAKE
 from .camera import Camera
 from .errors import AomitsubaError, file_error
 from .tomlfile import read_toml
 
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"   # package data: works installed
-DEFAULT_BAKE = {"spp": 1024, "seed": 0, "sampler": "sobol", "replicates": 4, "chunk_frames": 16,
-                "max_distance": math.inf, "ground": False, "frames": None, "variant": None,
-                "target_error": None, "min_spp": 64, "max_spp": 8192}  # target_error: adaptive
 _TOP_KEYS = {"name", "character", "out", "motions", "bake", "cameras", "description"}
 _CAMERA_KEYS = {"target", "offset", "direction", "distance", "fov", "width", "height", "up"}
 

@@ -94,7 +94,7 @@ def sampling(spp: int | None = None, target_error: float | None = None, min_spp:
 
 
 def scene_sampling(bake: dict, spp: int | None = None) -> "int | Adaptive":
-    """A scene file's ``[bake]`` table (``scene.DEFAULT_BAKE`` keys) as :func:`sampling` takes
+    """A scene file's ``[bake]`` table (``bake.DEFAULT_BAKE`` keys) as :func:`sampling` takes
     it; ``spp`` (a command-line override) replaces the scene's sampling with a fixed count."""
     if spp:
         return int(spp)

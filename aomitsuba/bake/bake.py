@@ -82,6 +82,23 @@ class BakeSettings(TypedDict):
     max_spp: int | None
 
 
+#: The one table of bake-setting defaults: what a scene file's ``[bake]`` table starts from
+#: (its keys are the keys that table allows, ``aomitsuba.scene``); ``bake()``'s keywords and the
+#: sampler / replicates / chunk size / adaptive constants it takes its values from agree.
+DEFAULT_BAKE = {"spp": 1024, "seed": 0, "sampler": DEFAULT_SAMPLER, "replicates": DEFAULT_REPLICATES,
+                "chunk_frames": DEFAULT_CHUNK_FRAMES, "max_distance": math.inf, "ground": False,
+                "frames": None, "variant": None, "target_error": None,  # target_error: adaptive
+                "min_spp": ad.Adaptive.min_spp, "max_spp": ad.Adaptive.max_spp}
+
+#: :data:`DEFAULT_BAKE` as a dataset records it (:class:`BakeSettings`), for the keys a reader
+#: needs to bake more of the same: an unbounded ``max_distance`` is None, and ``epsilon`` None
+#: stands for the bake's own (``ao.mesh_epsilon`` of the rest pose). Validation assumes these
+#: for an ``Inputs`` built from arrays and for keys a dataset lacks (``validate.inputs``).
+RECORDED_DEFAULTS = {**{k: DEFAULT_BAKE[k] for k in ("seed", "sampler", "replicates")}, "epsilon": None,
+                     "max_distance": None if math.isinf(DEFAULT_BAKE["max_distance"]) else DEFAULT_BAKE["max_distance"],
+                     **{k: DEFAULT_BAKE[k] for k in ("ground", "variant")}}
+
+
 def bake_settings(character, spp: "int | ad.Adaptive", seed: int = 0, sampler: str = DEFAULT_SAMPLER,
                   replicates: int = DEFAULT_REPLICATES, variant: str | None = None,
                   max_distance: float = math.inf, ground: bool = False) -> BakeSettings:

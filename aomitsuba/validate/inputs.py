@@ -21,12 +21,9 @@ from typing import Callable
 import numpy as np
 
 from ..atomic import atomic_path
+from ..bake.bake import RECORDED_DEFAULTS
 from ..camera import Camera
 from ..errors import AomitsubaError, file_error
-
-#: bake settings used when an Inputs is built from arrays (same defaults as the bake stage)
-DEFAULT_BAKE = {"seed": 0, "sampler": "sobol", "replicates": 4, "epsilon": None, "max_distance": None,
-                "ground": False, "variant": None}
 
 
 def purpose_seed(purpose: str, spp: int, avoid: int) -> int:
@@ -51,7 +48,8 @@ class Inputs:
             them, so each keeps its own ``rest_directions`` and ``leg_length``).
         cameras: callable(row, vertices [V,3]) -> list[Camera] for one posed frame (scene
             cameras are placed relative to the posed character).
-        bake_settings: the dataset's bake settings (keys of :data:`DEFAULT_BAKE`).
+        bake_settings: the dataset's bake settings (keys of
+            :data:`aomitsuba.bake.bake.RECORDED_DEFAULTS`, its defaults where missing).
         reference_images: False to skip Mitsuba per-pixel references (then (b), (c) and camera
             agreement are reported as not measured).
         work: folder for cached bakes (None: no cache).
@@ -90,7 +88,7 @@ class Inputs:
 
     def __post_init__(self):
         f = len(self.ao)
-        self.bake_settings = {**DEFAULT_BAKE, **(self.bake_settings or {})}
+        self.bake_settings = {**RECORDED_DEFAULTS, **(self.bake_settings or {})}
         self.labels = np.asarray(self.labels).astype(str)
         self.sequence = np.asarray(self.sequence)
         self.frame_index = np.asarray(self.frame_index)
@@ -280,7 +278,7 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
         raise file_error(sc.path, f"scene is for character {sc.character!r}, the dataset for {a['character']!r}")
     if not sc.cameras:
         raise file_error(sc.path, "scene has no cameras ([cameras.NAME]) to validate images with")
-    settings = {k: a.get(k, DEFAULT_BAKE[k]) for k in DEFAULT_BAKE}
+    settings = {k: a.get(k, RECORDED_DEFAULTS[k]) for k in RECORDED_DEFAULTS}
     sampling = f"{a.get('spp')} spp" if a.get("target_error") is None else (
         f"adaptive: {float(ds.sample_count.mean()):.0f} spp on average, to a {a['target_error']} standard error")
     return Inputs(model=model, model_path=str(model_path), dataset=str(dataset_path),
