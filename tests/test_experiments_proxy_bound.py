@@ -11,3 +11,24 @@ def test_markdown_lists_every_fit_and_the_targets():
     assert "| held out | 0.0254 | 0.0508 | 0.0127 | s1 0.0254, s3 0.0254 |" in page
     assert "| fitted on the test frames | 0.0150 |" in page and "| target (issue 14) | 0.020 | 0.040 | 0.012 |" in page
     assert "Protocol" in page and "least squares" in page
+
+
+def test_run_scores_each_subject_held_out_seen_and_on_its_own_frames(tmp_path):
+    import numpy as np
+
+    from aomitsuba.bake.bake import bake
+    from aomitsuba.character import load_character
+    from aomitsuba.experiments.proxy_bound import run
+    from aomitsuba.motion.synth import synthesize
+    character = load_character("procedural")
+    m = synthesize(frames=96, seed=4, classes=("walk", "crouch", "reach"))
+    m.labels = np.array([f"{c}:s{1 + int(q) % 3}" for c, q in zip(m.labels, m.sequence)])
+    bake(character, [m.subset(slice(0, 96, 2))], tmp_path / "train.zarr", spp=4, replicates=2)
+    bake(character, [m.subset(slice(1, 96, 2))], tmp_path / "test.zarr", spp=4, replicates=2)
+    r = run(tmp_path / "train.zarr", tmp_path / "test.zarr", log=lambda s: None)
+    assert r["frames"] == 48 and set(r["rows"]) == {"held out", "subject seen", "fitted on the test frames"}
+    held, own = r["rows"]["held out"], r["rows"]["fitted on the test frames"]
+    assert set(held["per_subject"]) == {"1", "2", "3"}
+    assert own["mean_abs_error"] < held["mean_abs_error"]   # least squares on the scored frames
+    for row in r["rows"].values():
+        assert 0 < row["hands"] < 1 and 0 < row["walk"] < 1

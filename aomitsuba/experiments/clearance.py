@@ -18,19 +18,15 @@ import numpy as np
 
 from ..bake.dataset import Dataset
 from ..character import load_character
-from ..character.regions import BODY_REGIONS, body_regions
 from ..model import make_estimator
-from ..model.data import load_training_data, skin_inputs_of
-from ..model.spheres import ProxyRig
-from ..motion.cmu import label_class, label_subject
 from ..motion.clearance import SIDES, arm_penetration
 from ..motion.jointmap import CMU_JOINTS
 from ..motion.retarget import global_deltas
 from ..motion.rotation import rotation_angle
 from . import penetration
+from .proxy_holdout import load_holdout, scores
 
 METHODS = ("static", "global-linear", "clustered(5,5)", "regional(5,5)", "proxy")
-HANDS = ("left hand", "right hand")
 
 
 def _model(name, regions, rig):
@@ -42,30 +38,17 @@ def _model(name, regions, rig):
 
 def holdout(train_path, test_path, log=print) -> dict:
     """Leave-one-subject-out errors of :data:`METHODS` on one (train, test) pair."""
-    xtr, atr, _, ltr, seq, mtr = load_training_data(train_path)
-    xte, ate, ste, lte, _, _ = load_training_data(test_path)
-    ktr, ch = skin_inputs_of(train_path, mtr)
-    kte, _ = skin_inputs_of(test_path)
-    rig = ProxyRig.of(ch)
-    regions = body_regions(ch.weights, ch.skeleton.names)
-    hands = np.isin(regions, [list(BODY_REGIONS).index(h) for h in HANDS])
-    s_tr = np.array([label_subject(c) for c in ltr])
-    s_te = np.array([label_subject(c) for c in lte])
-    walk = np.array([label_class(c) == "walk" for c in lte])
-    err = {m: np.zeros(ate.shape, np.float32) for m in METHODS}
-    for s in sorted(set(s_te)):
-        tr, te = s_tr != s, s_te == s
+    d = load_holdout(train_path, test_path)
+    err = {m: np.zeros(d.ao_test.shape, np.float32) for m in METHODS}
+    for s in sorted(set(d.subjects_test)):
+        tr, te = d.subjects_train != s, d.subjects_test == s
         for name in METHODS:
-            x_fit, x_eval = (ktr, kte) if name == "proxy" else (xtr, xte)
-            m = _model(name, regions, rig).fit(x_fit[tr], atr[tr], groups=seq[tr])
-            err[name][te] = np.abs(m.predict(x_eval[te]) - ate[te])
+            x_fit, x_eval = (d.skin_train, d.skin_test) if name == "proxy" else (d.x_train, d.x_test)
+            m = _model(name, d.regions, d.rig).fit(x_fit[tr], d.ao_train[tr], groups=d.groups[tr])
+            err[name][te] = np.abs(m.predict(x_eval[te]) - d.ao_test[te])
             log(f"{test_path} subject {s} {name}: {err[name][te].mean():.4f}")
-    return {"train": str(train_path), "test": str(test_path), "frames": int(len(ate)),
-            "gt_noise": float(np.sqrt(2 / np.pi) * np.nanmean(ste)),
-            "rows": {m: {"mean_abs_error": float(e.mean()), "hands": float(e[:, hands].mean()),
-                         "walk": float(e[walk].mean()),
-                         "per_subject": {str(s): float(e[s_te == s].mean()) for s in sorted(set(s_te))}}
-                     for m, e in err.items()}}
+    return {"train": str(train_path), "test": str(test_path), "frames": int(len(d.ao_test)),
+            "gt_noise": d.gt_noise, "rows": {m: scores(e, d) for m, e in err.items()}}
 
 
 def _motion(path):

@@ -21,44 +21,27 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..character.regions import BODY_REGIONS, body_regions
-from ..model.data import load_training_data, skin_inputs_of
 from ..model.proxy import ProxyAO
-from ..model.spheres import ProxyRig
-from ..motion.cmu import label_class, label_subject
+from .proxy_holdout import load_holdout, scores
 
-HANDS = ("left hand", "right hand")
+FITS = ("held out", "subject seen", "fitted on the test frames")
 ORACLE_RIDGE = 1e-6
 
 
 def run(train_path, test_path, log=print) -> dict:
     """The three fits of the module docstring; returns the JSON-able result."""
-    _, atr, _, ltr, seq, mtr = load_training_data(train_path)
-    _, ate, ste, lte, seq_te, _ = load_training_data(test_path)
-    ktr, ch = skin_inputs_of(train_path, mtr)
-    kte, _ = skin_inputs_of(test_path)
-    rig = ProxyRig.of(ch)
-    regions = body_regions(ch.weights, ch.skeleton.names)
-    hands = np.isin(regions, [list(BODY_REGIONS).index(h) for h in HANDS])
-    s_tr = np.array([label_subject(c) for c in ltr])
-    s_te = np.array([label_subject(c) for c in lte])
-    walk = np.array([label_class(c) == "walk" for c in lte])
-    pred = {k: np.zeros(ate.shape, np.float32) for k in ("held out", "subject seen", "fitted on the test frames")}
-    seen = ProxyAO(rig).fit(ktr, atr, groups=seq)
-    pred["subject seen"] = seen.predict(kte)
-    for s in sorted(set(s_te)):
-        tr, te = s_tr != s, s_te == s
-        pred["held out"][te] = ProxyAO(rig).fit(ktr[tr], atr[tr], groups=seq[tr]).predict(kte[te])
-        pred["fitted on the test frames"][te] = ProxyAO(rig, ridge=ORACLE_RIDGE).fit(kte[te], ate[te]).predict(kte[te])
-        log(f"subject {s}: " + ", ".join(f"{k} {np.abs(p[te] - ate[te]).mean():.4f}" for k, p in pred.items()))
-    rows = {}
-    for k, p in pred.items():
-        e = np.abs(p - ate)
-        rows[k] = {"mean_abs_error": float(e.mean()), "hands": float(e[:, hands].mean()),
-                   "walk": float(e[walk].mean()),
-                   "per_subject": {str(s): float(e[s_te == s].mean()) for s in sorted(set(s_te))}}
-    return {"train": str(train_path), "test": str(test_path), "frames": int(len(ate)),
-            "gt_noise": float(np.sqrt(2 / np.pi) * np.nanmean(ste)), "rows": rows}
+    d = load_holdout(train_path, test_path)
+    pred = {k: np.zeros(d.ao_test.shape, np.float32) for k in FITS}
+    pred["subject seen"] = ProxyAO(d.rig).fit(d.skin_train, d.ao_train, groups=d.groups).predict(d.skin_test)
+    for s in sorted(set(d.subjects_test)):
+        tr, te = d.subjects_train != s, d.subjects_test == s
+        held = ProxyAO(d.rig).fit(d.skin_train[tr], d.ao_train[tr], groups=d.groups[tr])
+        pred["held out"][te] = held.predict(d.skin_test[te])
+        own = ProxyAO(d.rig, ridge=ORACLE_RIDGE).fit(d.skin_test[te], d.ao_test[te])
+        pred["fitted on the test frames"][te] = own.predict(d.skin_test[te])
+        log(f"subject {s}: " + ", ".join(f"{k} {np.abs(p[te] - d.ao_test[te]).mean():.4f}" for k, p in pred.items()))
+    return {"train": str(train_path), "test": str(test_path), "frames": int(len(d.ao_test)),
+            "gt_noise": d.gt_noise, "rows": {k: scores(np.abs(p - d.ao_test), d) for k, p in pred.items()}}
 
 
 def markdown(r: dict, command: str, targets: dict | None = None) -> str:

@@ -21,6 +21,7 @@ counted, its inputs are the skinning matrices); pose-space errors come from
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -35,6 +36,57 @@ from ..motion.cmu import label_class, label_subject
 HANDS = ("left hand", "right hand")
 #: issue 14's targets on this protocol (mean abs error; bytes per vertex after u8 export)
 TARGETS = {"error": 0.020, "walk": 0.012, "hands": 0.04, "mocap": 0.030, "bytes_u8": 40.0}
+
+
+@dataclass(frozen=True, eq=False)
+class Holdout:
+    """A (train, test) pair of the held-out-subject protocol, loaded: pose features ``x_*``
+    [F,P], skin inputs ``skin_*`` [F,12J], AO ``ao_*`` [F,V], the test standard errors,
+    labels, sequence ids (``groups``), subjects and walking-clip mask per frame; the
+    character's proxy rig, body regions [V] and hand mask [V]; the train set's metadata."""
+
+    x_train: np.ndarray
+    ao_train: np.ndarray
+    labels_train: np.ndarray
+    groups: np.ndarray
+    meta_train: dict
+    skin_train: np.ndarray
+    subjects_train: np.ndarray
+    x_test: np.ndarray
+    ao_test: np.ndarray
+    se_test: np.ndarray
+    labels_test: np.ndarray
+    skin_test: np.ndarray
+    subjects_test: np.ndarray
+    walk: np.ndarray
+    rig: ProxyRig
+    regions: np.ndarray
+    hands: np.ndarray
+
+    @property
+    def gt_noise(self) -> float:
+        """Mean abs error of the test GT (from its standard errors, half-normal)."""
+        return float(np.sqrt(2 / np.pi) * np.nanmean(self.se_test))
+
+
+def load_holdout(train_path, test_path) -> Holdout:
+    """Load a (train, test) pair of datasets for the held-out-subject experiments."""
+    xtr, atr, _, ltr, seq, mtr = load_training_data(train_path)
+    xte, ate, ste, lte, _, _ = load_training_data(test_path)
+    ktr, ch = skin_inputs_of(train_path, mtr)
+    kte, _ = skin_inputs_of(test_path)
+    regions = body_regions(ch.weights, ch.skeleton.names)
+    return Holdout(xtr, atr, ltr, seq, mtr, ktr, np.array([label_subject(c) for c in ltr]),
+                   xte, ate, ste, lte, kte, np.array([label_subject(c) for c in lte]),
+                   np.array([label_class(c) == "walk" for c in lte]), ProxyRig.of(ch), regions,
+                   np.isin(regions, [list(BODY_REGIONS).index(h) for h in HANDS]))
+
+
+def scores(e: np.ndarray, d: Holdout) -> dict:
+    """Pooled, hands, walking clips and per-subject mean abs error of ``e`` [F,V]."""
+    return {"mean_abs_error": float(e.mean()), "hands": float(e[:, d.hands].mean()),
+            "walk": float(e[d.walk].mean()),
+            "per_subject": {str(s): float(e[d.subjects_test == s].mean()) for s in sorted(set(d.subjects_test))}}
 
 
 def quantized(model: ProxyAO, fmt: str = "u8") -> tuple[ProxyAO, int]:
@@ -57,14 +109,10 @@ def run(train_path, test_path, mocap_path=None, table1=None, log=print) -> dict:
     """Every measurement above; ``table1``: the parsed ``reports/table1_cmu.json`` (its rows
     are timed here and charted with the proxy model's). Returns the JSON-able result, plus
     ``_pred`` [F,V]: each test frame's held-out prediction (for error maps)."""
-    xtr, atr, _, ltr, seq, mtr = load_training_data(train_path)
-    xte, ate, ste, lte, _, _ = load_training_data(test_path)
-    str_skin, ch = skin_inputs_of(train_path, mtr)
-    ste_skin, _ = skin_inputs_of(test_path)
-    rig = ProxyRig.of(ch)
-    regions = body_regions(ch.weights, ch.skeleton.names)
-    s_tr = np.array([label_subject(c) for c in ltr])
-    s_te = np.array([label_subject(c) for c in lte])
+    d = load_holdout(train_path, test_path)
+    xtr, atr, seq, mtr, str_skin, s_tr = d.x_train, d.ao_train, d.groups, d.meta_train, d.skin_train, d.subjects_train
+    xte, ate, lte, ste_skin, s_te = d.x_test, d.ao_test, d.labels_test, d.skin_test, d.subjects_test
+    rig, regions = d.rig, d.regions
     cls = np.array([label_class(c) for c in lte])
     err = {"proxy": np.zeros(ate.shape, np.float32), "proxy-u8": np.zeros(ate.shape, np.float32),
            "static": np.zeros(ate.shape, np.float32)}
@@ -82,11 +130,11 @@ def run(train_path, test_path, mocap_path=None, table1=None, log=print) -> dict:
         err["static"][te] = np.abs(StaticAO().fit(xtr[tr], atr[tr]).predict(xte[te]) - ate[te])
         log(f"subject {s}: proxy {err['proxy'][te].mean():.4f}, u8 {err['proxy-u8'][te].mean():.4f}, "
             f"static {err['static'][te].mean():.4f} (fit {fit_s[-1]:.1f} s)")
-    hands = np.isin(regions, [list(BODY_REGIONS).index(h) for h in HANDS])
+    hands = d.hands
     frame = err["proxy"].mean(1)
     res = {"train": {"path": str(train_path), "frames": int(len(atr)), "spp": mtr.get("spp")},
            "test": {"path": str(test_path), "frames": int(len(ate)),
-                    "gt_noise": float(np.sqrt(2 / np.pi) * np.nanmean(ste))},
+                    "gt_noise": d.gt_noise},
            "vertices": int(ate.shape[1]), "spheres": int(len(rig.sphere_bone)),
            "fit_seconds": float(np.mean(fit_s)), "rows": {}}
     for name, e in err.items():
