@@ -10,8 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from aomitsuba.atomic import write_json, write_text
-from aomitsuba.experiments import penetration
+from aomitsuba.experiments import penetration, write_report
 
 
 def main(argv=None) -> int:
@@ -22,10 +21,7 @@ def main(argv=None) -> int:
     res = penetration.run(args.dataset, log=lambda s: print(s, file=sys.stderr))
     cmd = " ".join(["python", "scripts/penetration_cmu.py"] + (sys.argv[1:] if argv is None else list(argv)))
     res["command"] = cmd
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_json(args.out.with_suffix(".json"), res, indent=1)
-    write_text(args.out.with_suffix(".md"), penetration.markdown(res, cmd))
-    print(f"wrote {args.out.with_suffix('.md')}")
+    print(f"wrote {write_report(args.out, res, penetration.markdown(res, cmd))}")
     return 0
 
 

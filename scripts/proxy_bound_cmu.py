@@ -11,8 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from aomitsuba.atomic import write_json, write_text
-from aomitsuba.experiments import proxy_bound
+from aomitsuba.experiments import proxy_bound, write_report
 from aomitsuba.experiments.proxy_holdout import TARGETS
 
 
@@ -25,10 +24,7 @@ def main(argv=None) -> int:
     res = proxy_bound.run(args.train, args.test, log=lambda s: print(s, file=sys.stderr))
     cmd = " ".join(["python", "scripts/proxy_bound_cmu.py"] + (sys.argv[1:] if argv is None else list(argv)))
     res["command"] = cmd
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_json(args.out.with_suffix(".json"), res, indent=1)
-    write_text(args.out.with_suffix(".md"), proxy_bound.markdown(res, cmd, TARGETS))
-    print(f"wrote {args.out.with_suffix('.md')}")
+    print(f"wrote {write_report(args.out, res, proxy_bound.markdown(res, cmd, TARGETS))}")
     return 0
 
 

@@ -16,15 +16,12 @@ only (its default ``feature_scaling="none"``). The paper's own numbers: :data:`a
 
 from __future__ import annotations
 
-import json
 import platform
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-from ..atomic import write_text
 from ..errors import AomitsubaError
 from ..model import NearestClusterAO, make_estimator
 from ..model.data import load_training_data
@@ -35,6 +32,7 @@ from ..motion.features import FEATURE_VERSION
 from ..paper import TABLE1 as PAPER_TABLE1
 from ..paper import TABLE1_GRID as GRID
 from ..validate.metrics import mean_abs_error
+from . import write_report as write_files
 
 
 def _score(model, features, ao) -> float:
@@ -148,7 +146,4 @@ def markdown(res: dict) -> str:
 def write_report(res: dict, out) -> None:
     """Write OUT.md (:func:`markdown`) and OUT.json (the result) for ``out`` (a path without
     suffix), each atomically (a failed write keeps the old file)."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    for suffix, text in ((".md", markdown(res)), (".json", json.dumps(res, indent=2))):
-        write_text(out.with_name(out.name + suffix), text)
+    write_files(out, res, markdown(res), indent=2)
