@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 
@@ -16,3 +17,20 @@ def write_report(out, result: dict, page: str, indent: int = 1) -> Path:
     write_text(page_path, page)
     write_json(out.with_name(out.name + ".json"), result, indent=indent)
     return page_path
+
+
+def protocol_markdown(doc: str, end: str | None = None) -> str:
+    """A module docstring's protocol as Markdown: from "Protocol" up to ``end`` (else the first
+    blank line), reST roles and double backticks as code, lines joined except list items."""
+    text = "Protocol" + doc.split("Protocol", 1)[1]
+    text = text.split(end, 1)[0] if end else text.split("\n\n", 1)[0]
+    text = re.sub(r":\w+:`~?\.?([^`]+)`", r"`\1`", text).replace("``", "`")
+    out: list[str] = []
+    for line in (ln.strip() for ln in text.strip().splitlines()):
+        if not line:
+            continue
+        if line.startswith("- ") or not out:
+            out.append(line)
+        else:
+            out[-1] += " " + line
+    return "\n".join(out)

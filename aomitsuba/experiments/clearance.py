@@ -23,7 +23,7 @@ from ..motion.clearance import SIDES, arm_penetration
 from ..motion.jointmap import CMU_JOINTS
 from ..motion.retarget import global_deltas
 from ..motion.rotation import rotation_angle
-from . import penetration
+from . import penetration, protocol_markdown
 from .proxy_holdout import load_holdout, scores
 
 METHODS = ("static", "global-linear", "clustered(5,5)", "regional(5,5)", "proxy")
@@ -98,7 +98,7 @@ def markdown(r: dict, command: str) -> str:
     v = r["versions"]
     names = list(v)
     L = ["# Arm clearance: errors with and without keeping the arms out of the body (CMU, held out by subject)", "",
-         f"Command: `{command}`", "", "## Protocol", "", __doc__.split("Protocol", 1)[1].split("\n\n")[0].strip(": \n"), "",
+         f"Command: `{command}`", "", "## Protocol", "", protocol_markdown(__doc__).replace("`penetration`", "`reports/penetration_cmu`"), "",
          "## Interpenetration of the test frames", "",
          "| version | test set | forearm/hand vertices in torso or thighs per frame | frames with any | "
          "inside vertices per frame (all parts) | arm vertices in torso or thighs per frame |",

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.proxy import ProxyAO
+from . import protocol_markdown
 from .proxy_holdout import load_holdout, scores
 
 FITS = ("held out", "subject seen", "fitted on the test frames")
@@ -41,6 +42,7 @@ def run(train_path, test_path, log=print) -> dict:
         pred["fitted on the test frames"][te] = own.predict(d.skin_test[te])
         log(f"subject {s}: " + ", ".join(f"{k} {np.abs(p[te] - d.ao_test[te]).mean():.4f}" for k, p in pred.items()))
     return {"train": str(train_path), "test": str(test_path), "frames": int(len(d.ao_test)),
+            "frames_per_subject": {str(s): int((d.subjects_test == s).sum()) for s in sorted(set(d.subjects_test))},
             "gt_noise": d.gt_noise, "rows": {k: scores(np.abs(p - d.ao_test), d) for k, p in pred.items()}}
 
 
@@ -50,8 +52,11 @@ def markdown(r: dict, command: str, targets: dict | None = None) -> str:
     L = ["# The proxy-sphere model's floor on real motion: held out, seen, fitted on the test frames", "",
          f"Command: `{command}`  ", f"Train `{r['train']}`, test `{r['test']}` ({r['frames']} frames, GT noise "
          f"{r['gt_noise']:.4f}).", "", "## Protocol", "",
-         __doc__.split("Protocol", 1)[1].split("Scored per set", 1)[0].strip(": \n"), "",
-         "## Mean abs AO error", "", "| fit | all | hands | walking clips | per subject |", "|---|---:|---:|---:|---|"]
+         protocol_markdown(__doc__, "Scored per set"), "",
+         "## Mean abs AO error", "",
+         "Test frames per subject: " + ", ".join(f"s{s} {n}" for s, n in r.get("frames_per_subject", {}).items())
+         + " (the fit on a subject's own test frames has 9 coefficients per vertex: on a few frames it "
+         "fits them nearly exactly, a loose floor there).", "", "| fit | all | hands | walking clips | per subject |", "|---|---:|---:|---:|---|"]
     for k, x in r["rows"].items():
         subj = ", ".join(f"s{s} {e:.4f}" for s, e in x["per_subject"].items())
         L.append(f"| {k} | {x['mean_abs_error']:.4f} | {x['hands']:.4f} | {x['walk']:.4f} | {subj} |")
