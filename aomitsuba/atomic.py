@@ -12,6 +12,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from .errors import file_error
+
 
 @contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
@@ -22,7 +24,6 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     with the usual permissions. A missing folder is created; a folder or file that cannot be
     written is an AomitsubaError naming ``path`` (never the temp name).
     """
-    from .errors import file_error
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -62,7 +63,6 @@ def write_json(path: str | os.PathLike, obj, **dumps_kwargs) -> None:
 def refuse_overwrite(outputs, inputs) -> None:
     """Raise AomitsubaError naming the output when an output path is one of the inputs (the
     same file, or a path inside an input folder such as a zarr dataset)."""
-    from .errors import file_error
     ins = [Path(p).resolve() for p in inputs if p is not None]
     for out in outputs:
         o = Path(out).resolve()

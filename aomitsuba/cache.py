@@ -20,6 +20,8 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import platformdirs
+
 from .errors import AomitsubaError
 
 MANIFEST = "manifest.json"
@@ -30,7 +32,6 @@ def cache_dir() -> Path:
     env = os.environ.get("AOMITSUBA_CACHE")
     if env:
         return Path(env).expanduser()
-    import platformdirs
     return Path(platformdirs.user_cache_dir("aomitsuba", appauthor=False))
 
 

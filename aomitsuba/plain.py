@@ -6,6 +6,9 @@ import math
 import platform
 
 import numpy as np
+import zarr
+
+from . import __version__
 
 
 def json_safe(o):
@@ -29,9 +32,6 @@ def versions() -> dict[str, str]:
     Python, machine)."""
     import drjit
     import mitsuba
-    import zarr
-
-    from . import __version__
     return {"aomitsuba": __version__, "mitsuba": mitsuba.__version__, "drjit": drjit.__version__,
             "numpy": np.__version__, "zarr": zarr.__version__, "python": platform.python_version(),
             "machine": platform.machine()}

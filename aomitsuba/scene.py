@@ -41,6 +41,15 @@ from .bake.bake import DEFAULT_BAKE
 from .camera import Camera
 from .errors import AomitsubaError, file_error
 from .tomlfile import read_toml
+from .character.kinematics import forward_kinematics
+from .motion import retarget, Motion
+from .motion.rotation import axis_rotation, yaw_about_z
+from .motion.retarget import skin
+from .motion.synth import synthesize
+from .motion.cmu import cmu_library
+from .motion.gltf import DEFAULT_FPS, gltf_motion
+from .motion.bvh import read_bvh
+from .motion.transfer import bvh_to_motion
 
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"   # package data: works installed
 _TOP_KEYS = {"name", "character", "out", "motions", "bake", "cameras", "description"}
@@ -64,9 +73,6 @@ class CameraSpec:
     def resolve(self, character, motion, frame: int, vertices: np.ndarray | None = None) -> Camera:
         """The world camera for ``motion`` frame ``frame`` (``vertices`` [V,3]: the posed skin,
         needed for the "bbox" target; computed when omitted)."""
-        from .character.kinematics import forward_kinematics
-        from .motion import retarget
-        from .motion.rotation import axis_rotation, yaw_about_z
         if not 0 <= frame < motion.n_frames:
             raise AomitsubaError(f"frame {frame} out of range (motion {motion.source!r} has "
                                  f"{motion.n_frames} frames)")
@@ -78,7 +84,6 @@ class CameraSpec:
         heading = np.asarray(axis_rotation("Z", np.array([yaw])))[0]
         if self.target == ("bbox",):
             if vertices is None:
-                from .motion.retarget import skin
                 vertices = skin(character, m)[0][0]
             target = 0.5 * (np.min(vertices, 0) + np.max(vertices, 0))
         else:
@@ -269,7 +274,6 @@ def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
     ``{synth = {frames, seed, classes}}``, ``{cmu = {subjects, clips, fps}}``, ``{file = PATH}``,
     ``{bvh = PATH, joint_map, label, tpose}``, ``{gltf = PATH, animations, fps}``.
     """
-    from .motion import Motion
     if isinstance(spec, str):
         if spec == "cmu" or spec.startswith("cmu:"):
             try:
@@ -294,7 +298,6 @@ def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
             spec = {"bvh" if spec.lower().endswith(".bvh") else "file": spec}
     base = Path(base_dir) if base_dir is not None else Path.cwd()
     if "synth" in spec:
-        from .motion.synth import synthesize
         s = spec["synth"]
         kw = {"frames": s.get("frames", 4130), "seed": s.get("seed", 0)}
         if "classes" in s:
@@ -303,7 +306,6 @@ def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
             raise AomitsubaError(f"{where}: synth frames must be a positive integer, got {kw['frames']!r}")
         return synthesize(**kw)
     if "cmu" in spec:
-        from .motion.cmu import cmu_library
         c = spec["cmu"] if isinstance(spec["cmu"], dict) else {}
         return cmu_library(c.get("subjects"), c.get("clips"), float(c.get("fps", 30.0)))
     if "file" in spec:
@@ -312,13 +314,10 @@ def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
             raise file_error(p, "no such motion file (expected a .npz motion, a .bvh clip, or synth[:FRAMES[:SEED]])")
         return Motion.load(p)
     if "gltf" in spec:
-        from .motion.gltf import DEFAULT_FPS, gltf_motion
         anims = spec.get("animations")
         return gltf_motion(_resolve(spec["gltf"], base), None if anims is None else list(anims),
                            float(spec.get("fps", DEFAULT_FPS)))
     if "bvh" in spec:
-        from .motion.bvh import read_bvh
-        from .motion.transfer import bvh_to_motion
         p = _resolve(spec["bvh"], base)
         if not p.exists():
             raise file_error(p, "no such BVH file")

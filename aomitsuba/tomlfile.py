@@ -5,15 +5,16 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
 from .errors import file_error
 
 
 def read_toml(path: Path, text: str | None = None) -> dict:
     """Parse a TOML file; syntax errors name the file and line."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib
     try:
         return tomllib.loads(Path(path).read_text() if text is None else text)
     except tomllib.TOMLDecodeError as e:

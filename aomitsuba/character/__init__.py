@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import AomitsubaError
 from .skeleton import Skeleton
+from .gltf_file import is_gltf
 
 CHARACTERS = ("makehuman", "procedural")
 
@@ -66,6 +67,7 @@ def load_character(name: str) -> Character:
     """Load a character by name ("makehuman" needs `aomitsuba assets fetch` first), from a
     character TOML file (see :func:`aomitsuba.character.makehuman.load_character_file`) or from a
     skinned glTF 2.0 file, ``model.glb`` or ``model.glb#SCENE`` (see :mod:`.gltf`)."""
+    # the loaders import Character from this module (an import cycle at the top)
     if name == "makehuman":
         from .makehuman import load_makehuman
         return load_makehuman()
@@ -76,7 +78,6 @@ def load_character(name: str) -> Character:
         from .makehuman import load_character_file
         return load_character_file(name)
     from .gltf import load_gltf
-    from .gltf_file import is_gltf
     if is_gltf(name):
         return load_gltf(name)
     raise AomitsubaError(f"unknown character {name!r} (choose from {', '.join(CHARACTERS)}, "

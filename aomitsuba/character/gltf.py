@@ -33,6 +33,7 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+import dataclasses
 
 import numpy as np
 
@@ -235,7 +236,6 @@ def load_gltf_file(toml_path, spec: dict) -> Character:
     (``"ANIMATION:KEY"``: the pose at that animation's KEY-th keyframe is the T-pose that
     canonical motions start from; default the rest pose) and ``[joint_map]`` (bone ->
     canonical CMU joint, for canonical motions). Named after the TOML path."""
-    import dataclasses
     toml_path = Path(toml_path)
     unknown = set(spec) - {"gltf", "tpose", "joint_map"}
     if unknown:

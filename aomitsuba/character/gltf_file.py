@@ -21,6 +21,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pygltflib as g
 
 from ..errors import file_error
 from .kinematics import quat_matrix
@@ -51,7 +52,6 @@ class GltfFile:
     """A parsed glTF file: the document, its buffers and decoded accessors."""
 
     def __init__(self, path):
-        import pygltflib as g
         self.path = Path(path)
         if not self.path.is_file():
             raise file_error(self.path, "no such glTF file")

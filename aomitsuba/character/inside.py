@@ -9,6 +9,8 @@ with each point nudged 1 mm along its normal so a vertex is not tested on its ow
 from __future__ import annotations
 
 import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
 
 #: metres a vertex is moved along its normal before the inside test
 NUDGE = 1e-3
@@ -25,7 +27,6 @@ def inside_skin(vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray,
         [V] bool (or [N] for ``which``): the vertex, nudged :data:`NUDGE` along its normal,
         is inside the skin by ray parity.
     """
-    import trimesh
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     idx = slice(None) if which is None else which
     return mesh.contains(vertices[idx] + NUDGE * normals[idx])
@@ -34,7 +35,6 @@ def inside_skin(vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray,
 def entered_part(vertices: np.ndarray, regions: np.ndarray, points: np.ndarray, part: int) -> np.ndarray:
     """[N] the region of the nearest vertex not of ``part`` for each of ``points`` [N,3]
     (``vertices`` [V,3], ``regions`` [V] int): the part a point inside the skin has entered."""
-    from scipy.spatial import cKDTree
     foreign = np.flatnonzero(regions != part)
     _, i = cKDTree(vertices[foreign]).query(points)
     return regions[foreign][i]

@@ -25,6 +25,8 @@ from ..errors import AomitsubaError, file_error
 from . import Character
 from .assets import asset_path
 from .skeleton import Skeleton
+from ..tomlfile import read_toml
+from .gltf import load_gltf_file
 
 OBJ = "3dobjs/base.obj"
 RIG = "rigs/standard/rig.cmu_mb.json"
@@ -231,11 +233,9 @@ def load_character_file(path) -> Character:
     A file with a ``gltf`` key describes a glTF character instead
     (:func:`aomitsuba.character.gltf.load_gltf_file`).
     """
-    from ..tomlfile import read_toml
     path = Path(path)
     spec = read_toml(path)
     if "gltf" in spec:  # a skinned glTF with its T-pose and joint map
-        from .gltf import load_gltf_file
         return load_gltf_file(path, spec)
     missing = [k for k in ("obj", "rig", "weights") if k not in spec]
     if missing:

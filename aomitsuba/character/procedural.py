@@ -24,6 +24,9 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+import scipy.sparse as sp
+from skimage.measure import marching_cubes
+from scipy.sparse.linalg import splu
 
 from . import Character
 from .skeleton import Skeleton
@@ -123,7 +126,6 @@ def body_sdf(points: np.ndarray) -> np.ndarray:
 
 
 def _mesh() -> tuple[np.ndarray, np.ndarray]:
-    from skimage.measure import marching_cubes
     lo = np.array([-0.90, -0.26, -0.04])
     hi = np.array([0.90, 0.18, 1.80])
     n = np.ceil((hi - lo) / GRID_STEP).astype(int) + 1
@@ -149,8 +151,6 @@ def _segment_distances(points, heads, tails):
 
 def bone_heat_weights(vertices, faces, heads, tails) -> np.ndarray:
     """[V,J] float32 smooth skin weights by bone-heat diffusion (see the module docstring)."""
-    import scipy.sparse as sp
-    from scipy.sparse.linalg import splu
     nv, nj = len(vertices), len(heads)
     edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     edges = np.unique(np.sort(edges, 1), axis=0)

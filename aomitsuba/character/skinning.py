@@ -16,6 +16,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..errors import AomitsubaError
 from .kinematics import forward_kinematics, skinning_matrices
@@ -126,7 +127,6 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     Returns:
         [F,V,3] (or [V,3]) float32 unit normals; zero for a vertex without any face area.
     """
-    import scipy.sparse as sp
     verts = np.asarray(vertices)
     single = verts.ndim == 2
     verts = verts[None] if single else verts

@@ -23,6 +23,7 @@ replay it, and a model fitted on it is fitted on poses the character can take.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..character.inside import NUDGE, entered_part, inside_skin
 from ..character.regions import BODY_REGIONS, body_regions
@@ -100,7 +101,6 @@ class _Parts:
         """The arm vertices within :data:`REACH` of a torso or thigh vertex and at most
         :data:`MARGIN` in front of its tangent plane: the only ones the inside test can find
         inside those parts (a hand in a thigh lies behind the nearest thigh vertex's plane)."""
-        from scipy.spatial import cKDTree
         arm, body = self.arm_vertices, self.body_vertices
         d, i = cKDTree(vertices[body]).query(vertices[arm], distance_upper_bound=REACH)
         near = np.isfinite(d)

@@ -22,12 +22,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+import csv
 
 import numpy as np
 
 from ..errors import AomitsubaError, file_error
 from . import Motion
 from .rotation import matrix_quaternion, quaternion_matrix
+from .bvh import read_bvh
+from .transfer import bvh_to_motion, leading_tpose_frames
+from ..atomic import atomic_path
 
 FORMAT, VERSION = "aomitsuba-cmu-library", 1
 LIBRARY = Path(__file__).parent / "data" / "cmu.npz"
@@ -157,10 +161,6 @@ def convert_folder(folder, fps: float = 30.0) -> dict:
     Character Creator map and T-pose, leading T-pose frames dropped, every
     round(source_fps / fps)-th frame kept. Every clip must share one skeleton (same joints,
     rest directions and leg length); AomitsubaError otherwise."""
-    import csv
-
-    from .bvh import read_bvh
-    from .transfer import bvh_to_motion, leading_tpose_frames
     folder = Path(folder)
     table_path = folder / "clips.csv"
     if not table_path.exists():
@@ -200,6 +200,5 @@ def convert_folder(folder, fps: float = 30.0) -> dict:
 
 def write_library(arrays: dict, path=LIBRARY) -> None:
     """Write :func:`convert_folder`'s arrays atomically as a library file."""
-    from ..atomic import atomic_path
     with atomic_path(Path(path)) as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, format=FORMAT, version=VERSION, **arrays)

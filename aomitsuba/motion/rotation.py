@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..character.kinematics import quat_matrix
 
@@ -99,6 +100,5 @@ def quaternion_matrix(q: np.ndarray) -> np.ndarray:
 def matrix_quaternion(r: np.ndarray) -> np.ndarray:
     """[...,4] unit quaternions (x, y, z, w) of rotation matrices [...,3,3] (scipy's
     ``Rotation.from_matrix``; the sign is scipy's, not canonicalized)."""
-    from scipy.spatial.transform import Rotation
     r = np.asarray(r, np.float64)
     return Rotation.from_matrix(r.reshape(-1, 3, 3)).as_quat().reshape(r.shape[:-2] + (4,))
