@@ -34,6 +34,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..errors import AomitsubaError, ParameterError
 from . import ao as ao_mod
@@ -104,7 +105,6 @@ def scene_sampling(bake: dict, spp: int | None = None) -> "int | Adaptive":
 def ring_average(faces: np.ndarray, n_vertices: int):
     """The [V,V] sparse operator averaging a per-vertex value over the closed one-ring
     (the vertex and its edge neighbours in ``faces`` [T,3])."""
-    import scipy.sparse as sp
     f = np.asarray(faces, np.int64)
     i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0], np.arange(n_vertices)])
     j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2], np.arange(n_vertices)])

@@ -26,6 +26,8 @@ from . import ao as ao_mod
 from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
 from .lock import store_lock
 from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER, check_settings
+from ..motion.features import FEATURE_VERSION, pose_features
+from ..motion.retarget import skin
 
 
 
@@ -107,7 +109,6 @@ def bake_settings(character, spp: "int | ad.Adaptive", seed: int = 0, sampler: s
     ``spp``: samples per vertex, or an :class:`~aomitsuba.bake.adaptive.Adaptive` for an
     adaptive bake (recorded as its target_error, min_spp, max_spp, with ``spp`` = min_spp).
     """
-    from ..motion.features import FEATURE_VERSION
     adaptive = None
     if isinstance(spp, ad.Adaptive):
         adaptive, spp = spp.check(replicates), spp.min_spp
@@ -135,7 +136,6 @@ def adaptive_of(attrs) -> "ad.Adaptive | None":
 
 def features_of(motion, settings: dict) -> np.ndarray:
     """[F,P] pose features; with a ground plane they carry the root tilt and height."""
-    from ..motion.features import pose_features
     return pose_features(motion, with_root=bool(settings["ground"]))
 
 
@@ -156,7 +156,6 @@ def plan(character, motions: Sequence, out, settings: dict, frames: str | None =
     """
     if not motions:
         raise AomitsubaError("no motion to bake")
-    from ..motion.retarget import skin
     selected = []
     for m in motions:
         idx = parse_frames(frames, m.n_frames, f"motion {m.source!r}")
@@ -200,7 +199,6 @@ def bake_chunk(dataset: Dataset, chunk: int, character, motions: dict, scene=Non
         motions: entry index -> selected Motion, for every entry the chunk touches.
         scene: an :class:`~aomitsuba.bake.ao.VertexScene` of the character to reuse.
     """
-    from ..motion.retarget import skin
     a = dataset.attrs
     start, stop = dataset.chunk_range(chunk)
     if scene is None:

@@ -24,6 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
+from . import ao, adaptive as ad
+from ..motion.retarget import skin
+from .bake import bake
+from .crosscheck import compare, embree_ao
+from .sampling import DEFAULT_SAMPLER
+
 LIBRARY_FRAMES = 4130  # frames of the default synthetic library (the paper's training set size)
 
 
@@ -42,12 +48,10 @@ def bench_rays(character, motion, frames, spp, repeats):
     """Rays/s of the bake, of Mitsuba ``ray_test`` and of embreex on the same rays of ``frames``
     (library frame numbers of ``motion``) at ``spp``, current Mitsuba variant."""
     import drjit as dr
-    import embreex.mesh_construction as emc
+    import embreex.mesh_construction as emc  # optional (the dev extra)
     import embreex.rtcore_scene as ers
     import mitsuba as mi
 
-    from . import ao
-    from ..motion.retarget import skin
     eps = ao.mesh_epsilon(character.vertices)
     verts, normals = skin(character, motion, frames=frames)
     vs = ao.VertexScene(character.faces, character.n_vertices)
@@ -103,8 +107,6 @@ def bench_noise(character, motion, frames, n_vertices, spps, ref_spp, seeds,
     """Mean abs / RMS error against a ``ref_spp`` reference on ``n_vertices`` random vertices
     of ``frames``, for each sampler x spp (K = 4 replicates) and, when ``"sobol"`` is among the
     samplers, at 1024 spp for each K in ``replicate_study``."""
-    from . import ao
-    from ..motion.retarget import skin
     eps = ao.mesh_epsilon(character.vertices)
     verts, normals = skin(character, motion, frames=frames)
     rng = np.random.default_rng(0)
@@ -161,7 +163,6 @@ def bench_noise(character, motion, frames, n_vertices, spps, ref_spp, seeds,
 def bench_frames(character, motion, spp, stride):
     """Seconds per frame of ``bake()`` over every ``stride``-th frame of ``motion``, extrapolated
     to the library."""
-    from .bake import bake
     with tempfile.TemporaryDirectory() as d:
         t, c = time.perf_counter(), time.process_time()
         s = bake(character, [motion], Path(d) / "ds", spp, frames=f"0:{motion.n_frames}:{stride}")
@@ -184,9 +185,6 @@ def bench_frames(character, motion, spp, stride):
 def bench_crosscheck(character, motion, frames, n_points, spp):
     """This bake against ``bake.crosscheck`` (numpy sampling + embreex) on ``n_points`` random
     vertices of each of ``frames``."""
-    from . import ao
-    from .crosscheck import compare, embree_ao
-    from ..motion.retarget import skin
     eps = ao.mesh_epsilon(character.vertices)
     verts, normals = skin(character, motion, frames=frames)
     rng = np.random.default_rng(0)
@@ -235,10 +233,6 @@ def bench_adaptive(character, sets: dict, n_vertices: int, fixed_spps, targets, 
     """
     import drjit as dr
 
-    from . import adaptive as ad
-    from . import ao
-    from ..motion.retarget import skin
-    from .sampling import DEFAULT_SAMPLER
     eps = ao.mesh_epsilon(character.vertices)
     V = character.n_vertices
     rng = np.random.default_rng(0)

@@ -49,12 +49,14 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import zarr
 
 from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
 from ..plain import versions
 from .chunks import ChunkMarkers
 from .motion_entries import MotionEntries
+from ..motion.features import FEATURE_VERSION
 
 FORMAT, VERSION = "aomitsuba-bake", 1
 DEFAULT_CHUNK_FRAMES = 16
@@ -94,7 +96,6 @@ class Dataset(ChunkMarkers, MotionEntries):
         """A new, empty dataset for ``character`` baked with ``settings`` (keys ``SETTINGS``).
         ``parents`` [J]: the joints' hierarchy of native motions (:attr:`Motion.native`): the
         dataset then also stores their ``translations`` [F,J,3] and re-poses them natively."""
-        import zarr
         path = Path(path)
         if path.exists():
             raise file_error(path, "already exists")
@@ -142,7 +143,6 @@ class Dataset(ChunkMarkers, MotionEntries):
     @classmethod
     def open(cls, path, mode: str = "r") -> "Dataset":
         """Open an existing dataset (``mode`` "r" or "r+")."""
-        import zarr
         path = Path(path)
         if not (path / "zarr.json").is_file():
             raise file_error(path, "no such dataset (expected a zarr v3 group from `aomitsuba bake`)")
@@ -279,8 +279,7 @@ class Dataset(ChunkMarkers, MotionEntries):
         """[F,P] pose features. Features are a pure function of the stored pose, so those of
         a dataset baked under an older ``feature_version`` are recomputed from its rotations
         (no rays): old datasets fit and score with the current features."""
-        from ..motion.features import FEATURE_VERSION
-        from .bake import features_of
+        from .bake import features_of  # bake.bake imports this module
         a = self.attrs
         if a.get("feature_version") == FEATURE_VERSION:
             return self._read("features")
@@ -349,7 +348,6 @@ class Dataset(ChunkMarkers, MotionEntries):
         Crash-safe: the array is resized and rewritten chunk file by chunk file, and the
         version attribute changes last; until it does, :attr:`features` recomputes, so a
         reader never sees a mix of versions."""
-        from ..motion.features import FEATURE_VERSION
         self._need_writable()
         if self.attrs.get("feature_version") == FEATURE_VERSION:
             return False
@@ -372,7 +370,6 @@ class Dataset(ChunkMarkers, MotionEntries):
         out = Path(out)
         if self.done_mask().sum() == 0:
             raise file_error(self.path, "dataset has no finished frames to export")
-        from ..motion.features import FEATURE_VERSION
         features = self.features  # current version (recomputed for an older dataset)
         attrs = {**self.attrs, "feature_version": FEATURE_VERSION, "feature_dim": int(features.shape[1])}
         with atomic_path(out) as tmp, open(tmp, "wb") as fh:  # a handle: numpy adds no .npz

@@ -33,6 +33,8 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
+import socket
+import logging
 
 import numpy as np
 from distributed import WorkerPlugin
@@ -44,6 +46,8 @@ from .bake import Progress, Summary, bake, bake_chunk, bake_settings, make_scene
 from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
 from .lock import store_lock
 from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER
+from ..character import load_character
+from ..motion.synth import synthesize
 
 DEFAULT_RETRIES = 2
 
@@ -71,10 +75,8 @@ def _character_and_scene(name: str, attrs: dict):
     """The dataset's character (loaded by name, hash checked) and its reusable Mitsuba scene."""
     key = (name, attrs["character_hash"], attrs["variant"], attrs["ground"])
     if key not in _WORKER_STATE:
-        from ..character import load_character
         character = load_character(name)
         if character.content_hash != attrs["character_hash"]:
-            import socket
             raise AomitsubaError(
                 f"worker {socket.gethostname()}: character {name!r} loads with hash "
                 f"{character.content_hash}, the dataset holds {attrs['character_hash']} (share "
@@ -118,8 +120,6 @@ def connect(workers: int | None = None, scheduler: str | None = None) -> Iterato
     through Dr.Jit: ``cores // workers`` Dr.Jit threads each. Workers of an existing cluster
     keep their own Dr.Jit default (all cores of their machine; run one worker per machine).
     """
-    import logging
-
     from distributed import Client, LocalCluster
     if (workers is None) == (scheduler is None):
         raise AomitsubaError("give exactly one of --workers N and --scheduler tcp://HOST:PORT")
@@ -250,8 +250,6 @@ def distributed_throughput(character: str = "procedural", frames: int = 32, spp:
         dict: workers, frames, spp, vertices, cores, single / distributed {seconds,
         frames_per_second, rays_per_second}, startup_seconds, speedup, identical.
     """
-    from ..character import load_character
-    from ..motion.synth import synthesize
     char = load_character(character)
     motion = synthesize(frames=frames, seed=seed)
     span = f"0:{frames}"

@@ -22,6 +22,7 @@ from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
 from . import ao as ao_mod
 from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER, check_settings
+from ..motion.retarget import skin
 
 
 def mesh_scene(vertices, normals, faces, camera):
@@ -81,7 +82,6 @@ def render_ao_image(character, motion, frame: int, camera, spp: int, seed: int =
                     max_distance: float = math.inf, variant: str | None = None):
     """AO image of ``character`` posed at ``motion`` frame ``frame``: ([H,W] AO, [H,W] std_error),
     NaN on the background. ``camera``: a Camera, or a scene CameraSpec (resolved on the pose)."""
-    from ..motion.retarget import skin
     if not 0 <= frame < motion.n_frames:
         raise AomitsubaError(f"frame {frame} out of range (motion {motion.source!r} has "
                              f"{motion.n_frames} frames)")

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import AomitsubaError
-from ..motion import DEFAULT_LEG_LENGTH
+from ..motion import DEFAULT_LEG_LENGTH, Motion
 
 
 def _posing(rest_directions, leg_length: float, fps: float) -> dict:
@@ -103,7 +103,6 @@ class MotionEntries:
         entry, in dataset order (concatenated, frame i poses finished row i), each with its
         entry's ``rest_directions``, ``leg_length`` and ``fps``; ``sequence`` holds the
         dataset's sequence ids, ``source`` the entry's source."""
-        from ..motion import Motion
         entries = {e["index"]: e for e in self.attrs["motions"]}
         joints = tuple(self.attrs["joints"])
         src = self._read("source")
