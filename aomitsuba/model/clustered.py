@@ -82,6 +82,7 @@ from ..errors import AomitsubaError, ParameterError
 from .blending import blend_weights, cluster_distances, pose_clusters  # noqa: F401
 from .data import check_fit_input, check_groups, weighted_mean_std
 from .ridge import n_groups, ridge_fit
+from .evaluate import predict
 
 FEATURE_STD_TOL = 1e-6   # below: a constant feature, scale 1
 RANK_RTOL = 1e-6         # PCA components with smaller relative singular value are dropped
@@ -321,7 +322,6 @@ class ClusteredAO(BaseEstimator):
 
     def predict(self, features, backend: str = "numpy") -> np.ndarray:
         """AO [F,V] float32 in [0,1] for features [F,P] (backend "numpy" or "drjit")."""
-        from .evaluate import predict
         return predict(self, features, backend=backend)
 
 

@@ -21,6 +21,9 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import AomitsubaError, file_error
+from ..character import load_recorded_character
+from .spheres import skin_inputs
+from ..bake.dataset import Dataset
 
 _KEYS = ("ao", "std_error", "features", "labels", "sequence", "frame_index")
 
@@ -87,11 +90,6 @@ def _read_npz(path: Path):
 
 
 def _read_zarr(path: Path):
-    try:
-        from ..bake.dataset import Dataset
-    except ImportError:
-        raise file_error(path, "zarr datasets need aomitsuba.bake.dataset (not available in "
-                               "this build); pass the .npz from `aomitsuba dataset export`") from None
     ds = Dataset.open(path)
     ds.require_intact()
     arrays = {k: np.asarray(getattr(ds, k)) for k in _KEYS if getattr(ds, k, None) is not None}
@@ -133,12 +131,9 @@ def skin_inputs_of(path, meta: dict | None = None):
     """:func:`~aomitsuba.model.spheres.skin_inputs` [F,12J] of a bake dataset's finished frames
     (its motions re-posed on its character) and the character. A ``.npz`` export carries no
     motions: AomitsubaError naming ``path``, as for a dataset whose character is not the one here."""
-    from ..character import load_recorded_character
-    from .spheres import skin_inputs
     path = Path(path)
     if path.suffix == ".npz":
         raise file_error(path, "proxy models need the bake's zarr dataset (its motions), not an .npz export")
-    from ..bake.dataset import Dataset
     ds = Dataset.open(path)
     ds.require_intact()
     name = ds.attrs.get("character")

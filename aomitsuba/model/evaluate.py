@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import AomitsubaError
 from .blending import blend_weights
+from .io import model_bytes
 
 _DRJIT_LANES = 1 << 24  # frames x vertices per Dr.Jit launch (64 MiB of float32 output)
 _VERTS_PER_LANE = 8     # vertices per kernel lane (frame-level values gathered once for them)
@@ -134,9 +135,6 @@ def evaluate_model(model, features, ao, std_error=None, labels=None, spp=None,
     ``eval_ms_per_frame`` times one pass over all frames after a short warm-up (which also
     compiles the Dr.Jit kernel), blending weights included.
     """
-    import time
-
-    from .io import model_bytes
     predict(model, features[: min(len(features), 8)], backend=backend)
     t0 = time.perf_counter()
     pred = predict(model, features, backend=backend)

@@ -58,6 +58,8 @@ from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
 from ..plain import json_safe
 from .state import FITTED, check_state, model_state
+from .spheres import N_COEF, ProxyRig
+from .proxy import proxy_bytes
 
 FORMAT, VERSION = "aomitsuba-model", 2
 _V1_MISSING = ("y_lo_", "y_hi_")  # added in version 2
@@ -76,7 +78,7 @@ def _checksum(arrays: dict) -> str:
 
 def save_model(model, path) -> Path:
     """Write a fitted model atomically (temp file in the same folder, then rename)."""
-    from . import ESTIMATORS
+    from . import ESTIMATORS  # the package's estimators import this module
     path = Path(path)
     name = type(model).__name__
     if name not in ESTIMATORS or not hasattr(model, "coef_"):
@@ -117,7 +119,7 @@ def load_model(path):
 
 
 def _from_arrays(path, arrays: dict):
-    from . import ESTIMATORS
+    from . import ESTIMATORS  # the package's estimators import this module
 
     def need(key):
         if key not in arrays:
@@ -175,7 +177,6 @@ def _from_arrays(path, arrays: dict):
 
 def _proxy_state(path, arrays) -> dict:
     """A ProxyAO file's ``coef_``, ``ridge_`` and its ``rig`` (from the ``rig_*`` arrays), checked."""
-    from .spheres import N_COEF, ProxyRig
     missing = [k for k in ("coef_", "ridge_") + tuple("rig_" + f for f in ProxyRig.FIELDS)
                if k not in arrays]
     if missing:
@@ -194,7 +195,7 @@ def _state_keys(name: str) -> dict:
     if name == "ProxyAO":
         return {"coef_": np.float32, "ridge_": np.float32}
     if name == "RegionalAO":
-        from .regional import REGIONAL_STATE
+        from .regional import REGIONAL_STATE  # regional imports this module
         return REGIONAL_STATE
     return _STATE
 
@@ -204,10 +205,9 @@ def model_bytes(model) -> int:
     ranges, the coefficients of varying vertices (padded to D+1 per cluster), one number per static
     vertex and a 1-bit static mask (a RegionalAO: :func:`~aomitsuba.model.regional.regional_bytes`)."""
     if hasattr(model, "rig"):
-        from .proxy import proxy_bytes
         return proxy_bytes(model)
     if model.per_region_state:
-        from .regional import regional_bytes
+        from .regional import regional_bytes  # regional imports this module
         return regional_bytes(model)
     k, v, d1 = model.coef_.shape
     p = model.centers_.shape[1]

@@ -27,7 +27,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from ..errors import AomitsubaError, ParameterError
-from .spheres import N_COEF, ProxyRig, _kernel, design, group_occlusion
+from .spheres import N_COEF, ProxyRig, _kernel, design, group_occlusion, _matrices
 
 RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3)
 FOLDS = 5
@@ -128,7 +128,6 @@ class ProxyAO(BaseEstimator):
             return np.clip(np.einsum("fvi,vi->fv", d, self.coef_), 0.0, 1.0).astype(np.float32)
         if backend != "drjit":
             raise AomitsubaError(f"unknown backend {backend!r} (choose numpy or drjit)")
-        from .spheres import _matrices
         return _kernel(self.rig, _matrices(inputs, self.rig.n_joints), self.coef_)
 
 

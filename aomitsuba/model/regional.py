@@ -35,6 +35,8 @@ from ..errors import ParameterError
 from .clustered import ClusteredAO
 from .data import check_fit_input, check_groups
 from .state import CLUSTER_ARRAYS, FITTED
+from .evaluate import predict_drjit, predict_numpy, check_backend
+from .io import model_bytes
 
 #: ClusteredAO arrays stored per region (as ``region_<name>``, leading [R] axis)
 PER_REGION = CLUSTER_ARRAYS
@@ -139,7 +141,6 @@ class RegionalAO(ClusteredAO):
 
     def predict(self, features, backend: str = "numpy") -> np.ndarray:
         """AO [F,V] float32 in [0,1] for features [F,P] (backend "numpy" or "drjit")."""
-        from .evaluate import predict_drjit, predict_numpy, check_backend
         check_backend(backend)
         run = predict_numpy if backend == "numpy" else predict_drjit
         x = np.asarray(features)
@@ -153,6 +154,5 @@ def regional_bytes(model: RegionalAO) -> int:
     """Bytes a renderer needs: every region's :func:`~aomitsuba.model.io.model_bytes` (its
     standardizer, centres, scales, bases, clamp ranges, coefficients, static values and mask)
     plus the region index (int32) per vertex."""
-    from .io import model_bytes
     return sum(model_bytes(m) for m in model.region_models()) \
         + 4 * model.coef_.shape[1]

@@ -7,13 +7,13 @@ import numpy as np
 
 from ..character.regions import body_regions
 from ..errors import AomitsubaError
+from ..character import load_recorded_character
 
 
 def dataset_regions(meta: dict, path, n_vertices: int) -> np.ndarray | None:
     """:func:`body_regions` of a dataset's character (``meta`` from
     :func:`~aomitsuba.model.data.load_training_data`); None when the dataset names no
     character. AomitsubaError naming ``path`` when the character here is not the one baked."""
-    from ..character import load_recorded_character
     name = meta.get("character")
     if not name:
         return None

@@ -32,6 +32,8 @@ from ..errors import AomitsubaError
 from .clustered import ClusteredAO
 from .data import weighted_mean_std
 from .io import state_bytes
+from .proxy import ProxyAO, proxy_bytes
+from .regional import RegionalAO
 
 
 @dataclass
@@ -79,7 +81,6 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
     p, v = x.shape[1], a.shape[1]
     cands = [(state_bytes(k, d, p, v, n_static), k, d) for k in clusters for d in dims]
     if proxy is not None:
-        from .proxy import ProxyAO, proxy_bytes
         rig, px = proxy[0], np.asarray(proxy[1], np.float32)
         if len(px) != len(x):
             raise AomitsubaError(f"select_model: {len(px)} skin inputs for {len(x)} frames")
@@ -90,8 +91,6 @@ def select_model(features, ao, sequence, max_error: float, max_bytes: int | None
         def make(k, d):
             return ClusteredAO(n_clusters=k, n_dims=d, **params)
     else:
-        from .regional import RegionalAO
-
         def make(k, d):
             return RegionalAO(regions, n_clusters=k, n_dims=d, **params)
     min_train = min(len(tr) for tr, _ in folds)

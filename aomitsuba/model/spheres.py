@@ -33,8 +33,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from sklearn.cluster import KMeans
 
 from ..errors import AomitsubaError
+from ..character.regions import BODY_REGIONS
+from ..character.skinning import top_influences, vertex_normals
+from ..character.kinematics import forward_kinematics, skinning_matrices
+from ..motion import Motion, retarget
 
 GROUPS = ("torso", "head", "left arm", "right arm", "left leg", "right leg", "adjacent")
 IGNORED = len(GROUPS)            # group id of a sphere a vertex does not see (its own bone's)
@@ -43,7 +48,6 @@ CHUNK_LANES = 1 << 21            # (frame, vertex) lanes per Dr.Jit launch
 
 
 def _part_of_bone(name: str) -> int:
-    from ..character.regions import BODY_REGIONS
     for region, bones in BODY_REGIONS.items():
         if name in bones:
             if region in ("torso", "head"):
@@ -83,9 +87,6 @@ class ProxyRig:
     def of(cls, character, vertices_per_sphere: int = 150, radius_scale: float = 0.9,
            random_state: int = 0) -> "ProxyRig":
         """Spheres fitted to ``character``'s rest-pose skin (see the module docstring)."""
-        from sklearn.cluster import KMeans
-
-        from ..character.skinning import top_influences, vertex_normals
         v = np.asarray(character.vertices, np.float64)
         w = np.asarray(character.weights, np.float64)
         names, parents = list(character.skeleton.names), list(character.skeleton.parents)
@@ -180,8 +181,6 @@ def skin_inputs(character, motions) -> np.ndarray:
     row-major), concatenated over ``motions`` (a Motion or a list, each retargeted with its own
     rest directions). Relative to the root bone, so a rigid move of the whole body changes
     nothing (as it changes no AO)."""
-    from ..character.kinematics import forward_kinematics, skinning_matrices
-    from ..motion import Motion, retarget
     skel = character.skeleton
     root = int(np.flatnonzero(np.asarray(skel.parents) < 0)[0])
     out = []

@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import AomitsubaError
 from ..plain import json_safe
+from .blending import blend_weights as bw
 
 #: name -> (dtype, shape in terms of R regions, K clusters, V vertices, D dims, P features)
 FITTED = {
@@ -129,7 +130,7 @@ def check_state(state: dict[str, np.ndarray], where) -> dict[str, int]:
 
 def model_class(name: str, where="model"):
     """The estimator class called ``name`` (ClusteredAO, RegionalAO or a baseline)."""
-    from . import ESTIMATORS
+    from . import ESTIMATORS  # the package's estimators import this module
     if name not in ESTIMATORS:
         raise AomitsubaError(f"{where}: unknown estimator {name!r}")
     return ESTIMATORS[name]
@@ -138,7 +139,6 @@ def model_class(name: str, where="model"):
 def blend_weights(model, features):
     """The per-frame blending of every region: ``(idx [F,R,m], w [F,R,m], y [F,R,m,D])``
     (region r's is its model's :func:`aomitsuba.model.blend_weights`)."""
-    from .blending import blend_weights as bw
     parts = [bw(m, features) for m in model.region_models()]
     return tuple(np.stack(p, axis=1) for p in zip(*parts))
 
