@@ -10,12 +10,13 @@
 
 from pathlib import Path
 
+from .aoz import load_aoz
+from ..model.io import load_model
+
 
 def load_model_file(path):
     """Any model file: a fitted model ``.npz`` (:func:`aomitsuba.model.io.load_model`) or an
     exported ``.aoz`` (:func:`.aoz.load_aoz`, coefficients dequantized), by suffix."""
     if Path(path).suffix == ".aoz":
-        from .aoz import load_aoz
         return load_aoz(path)
-    from ..model.io import load_model
     return load_model(path)

@@ -27,10 +27,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import pygltflib as g
 
 from ..character.kinematics import quat_matrix as rotation_matrices  # [...,4] (x, y, z, w) -> [...,3,3]
 from ..errors import AomitsubaError
 from ..motion.rotation import matrix_quaternion
+from ..character.kinematics import forward_kinematics
+from ..character.skinning import top_influences
 
 FLOAT = 5126
 _C = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], np.float64)   # Z up -> Y up, as gltf._Z_UP_TO_Y_UP
@@ -76,7 +79,6 @@ class Animation:
     def write(self, gl, blob) -> None:
         """Append the animation (samplers, channels, its accessors and the per-frame extras) to
         ``gl`` / ``blob`` (:class:`.gltf._Blob`); called by :func:`.gltf.glb_bytes`."""
-        import pygltflib as g
         t = self.times()
         inp = blob.accessor(t[:, None], FLOAT, "SCALAR", None, minmax=True)
         samplers, channels = [], []
@@ -97,7 +99,6 @@ class Animation:
 def world_matrices(character, local_rotations: np.ndarray, root_translation: np.ndarray,
                    local_translations: np.ndarray | None = None) -> np.ndarray:
     """[F,J,4,4] glTF (Y up) world matrices ``C G_j`` of the posed bones."""
-    from ..character.kinematics import forward_kinematics
     g = forward_kinematics(character.skeleton, local_rotations, root_translation, local_translations)
     return _c4() @ g
 
@@ -149,7 +150,6 @@ def skin_keyframes(character, anim: Animation) -> np.ndarray:
     """[F,V,3] f32 the skinned mesh (glTF Y-up frame) at the keyframes, the way glTF skinning
     does it: ``JOINTS_0``/``WEIGHTS_0`` (the 4 largest weights, renormalized, f32) and the
     joint matrices times the inverse bind matrices."""
-    from ..character.skinning import top_influences
     joints, weights = top_influences(character.weights, 4)
     weights = (weights / weights.sum(1, keepdims=True)).astype(np.float32).astype(np.float64)
     rest = _c4() @ character.skeleton.rest_matrices

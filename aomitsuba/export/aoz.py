@@ -91,7 +91,7 @@ def _npy(a: np.ndarray) -> bytes:
 def aoz_bytes(model, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) -> bytes:
     """Encode ``model`` as ``.aoz`` bytes (see the module docstring)."""
     if hasattr(model, "rig"):
-        from . import proxy
+        from . import proxy  # proxy imports this module
         arrays, fields = proxy.aoz_arrays(model, format)
         meta = dict(getattr(model, "meta_", {}) or {})
         manifest = {"format": FORMAT, "schema_version": SCHEMA_VERSION, **fields,
@@ -198,7 +198,7 @@ def read_aoz(path) -> Aoz:
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, RuntimeError) as e:
         raise file_error(path, f"not a readable .aoz (truncated or corrupted: {e})") from None
     if m.get("kind") == "proxy":
-        from . import proxy
+        from . import proxy  # proxy imports this module
         return Aoz(str(path), {}, None, m, proxy.read_arrays(path, m, arr))
     fmt = m["quantization"].get("format")
     if fmt not in qz.FORMATS:

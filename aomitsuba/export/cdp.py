@@ -19,8 +19,10 @@ import subprocess
 import tempfile
 import threading
 import time
+import base64
 
 from ..errors import AomitsubaError
+from ..atomic import write_bytes
 
 FLAGS = ("--headless", "--no-sandbox", "--disable-background-networking", "--disable-component-update",
          "--no-first-run", "--disable-sync", "--hide-scrollbars", "--mute-audio", "--disable-dev-shm-usage",
@@ -170,9 +172,6 @@ class Browser:
 
     def screenshot(self, path) -> None:
         """Write a PNG of the page as it is now (``Page.captureScreenshot``)."""
-        import base64
-
-        from ..atomic import write_bytes
         write_bytes(path, base64.b64decode(self.call("Page.captureScreenshot", {"format": "png"}, session=True)["data"]))
 
     def errors(self) -> list[dict]:

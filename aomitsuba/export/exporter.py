@@ -17,8 +17,9 @@ import numpy as np
 
 from ..errors import AomitsubaError
 from ..validate.metrics import mean_abs_error
-from . import quantize as qz
+from . import quantize as qz, aoz, glsl, gltf, proxy
 from ..model import state as st
+from ..character import load_recorded_character
 
 FORMATS = {"aoz": ".aoz", "gltf": ".glb", "glsl": ".glsl"}
 
@@ -43,7 +44,6 @@ class ExportResult:
 
 
 def _character(model, name: str | None):
-    from ..character import load_recorded_character
     meta = getattr(model, "meta_", {}) or {}
     name = name or meta.get("character")
     if not name:
@@ -52,9 +52,7 @@ def _character(model, name: str | None):
 
 
 def _encode(model, fmt: str, quant: str, scheme: str, character) -> dict[str, bytes]:
-    from . import aoz, glsl, gltf
     if hasattr(model, "rig") and fmt != "gltf":      # ProxyAO
-        from . import proxy
         blobs = {".aoz": aoz.aoz_bytes(model, quant)}
         if fmt == "glsl":
             blobs = {".glsl": proxy.shader_source(proxy.quantize(model, quant), model.rig).encode(), **blobs}
@@ -72,8 +70,6 @@ def export(model, out, format: str, quantize: str = "f32", scheme: str = qz.DEFA
            max_bytes: int | None = None, character: str | None = None) -> ExportResult:
     """Export ``model`` to ``out`` (see the module docstring); ``max_bytes`` trims the model
     (:func:`~.quantize.trim_to_budget`) until everything written fits."""
-    from . import aoz, gltf
-
     out = Path(out)
     if format not in FORMATS:
         raise AomitsubaError(f"unknown export format {format!r} (choose from {', '.join(FORMATS)})")

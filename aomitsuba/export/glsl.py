@@ -12,6 +12,8 @@ CPU, then O(m D) per vertex on the GPU, from its region's m slots).
 from __future__ import annotations
 
 from importlib import resources
+import os
+import sys
 
 import numpy as np
 
@@ -126,9 +128,6 @@ def run_shader(source: str, buffers: dict, uniforms: dict[str, np.ndarray], n_ve
     Returns:
         [F,V] float32 AO as the GPU computed it.
     """
-    import os
-    import sys
-
     import moderngl
     if "OpenGL" not in sys.modules:  # PyOpenGL binds its platform on first import
         os.environ.setdefault("PYOPENGL_PLATFORM", "egl")

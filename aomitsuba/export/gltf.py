@@ -30,12 +30,14 @@ AO model, under ``meshes[0].extras["aomitsuba"]``:
 from __future__ import annotations
 
 import numpy as np
+import pygltflib as g
 
 from ..errors import AomitsubaError, file_error
 from ..motion.rotation import matrix_quaternion
 from . import quantize as qz
 from ..model import state as st
 from .aoz import write_atomic
+from ..character.skinning import top_influences, vertex_normals
 
 SCHEMA_VERSION = 3  # 2: clamp ranges y_lo_, y_hi_; 3: R regions (2 reads as R = 1)
 READS = (2, 3)
@@ -77,7 +79,6 @@ class _Blob:
         self.gltf, self.data = gltf, bytearray()
 
     def view(self, a: np.ndarray, target: int | None = None, stride: int | None = None) -> int:
-        import pygltflib as g
         raw = np.ascontiguousarray(a).astype(a.dtype.newbyteorder("<"), copy=False).tobytes()
         self.data += b"\0" * (-len(self.data) % 4)
         self.gltf.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(self.data),
@@ -88,7 +89,6 @@ class _Blob:
 
     def accessor(self, a: np.ndarray, ctype: int, atype: str, target: int | None,
                  normalized: bool = False, minmax: bool = False) -> int:
-        import pygltflib as g
         acc = g.Accessor(bufferView=self.view(a, target), componentType=ctype, count=len(a),
                          type=atype, normalized=normalized or None)
         if minmax:
@@ -102,17 +102,13 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
               animation=None) -> bytes:
     """Encode the character's skinned rest mesh and ``model`` as a ``.glb``; ``animation``
     (:class:`.animation.Animation`, optional) adds the motion and its per-frame AO data."""
-    import pygltflib as g
-
-    from ..character.skinning import top_influences, vertex_normals
-
     if format == "u8" and scheme != "column":
         raise AomitsubaError("glTF export stores 8-bit coefficients with per-column parameters "
                              "only (scheme 'column')")
     V = character.n_vertices
     proxy = hasattr(model, "rig")          # ProxyAO: its own extras (aomitsuba.export.proxy)
     if proxy:
-        from . import proxy as px
+        from . import proxy as px  # proxy imports this module
         size = {"V": int(np.shape(model.coef_)[0]), "R": 1}
     else:
         state = st.model_state(model)
@@ -247,7 +243,7 @@ def _attribute(gl, blob: bytes, index: int) -> np.ndarray:
 
 
 def _read_proxy(path, gl, blob, info, arrays):
-    from . import proxy
+    from . import proxy  # proxy imports this module
     prim = gl.meshes[0].primitives[0]
     attributes = {n: _attribute(gl, blob, getattr(prim.attributes, n))
                   for n in ("POSITION", "NORMAL", "JOINTS_0", "WEIGHTS_0")}
@@ -258,7 +254,6 @@ def _read_proxy(path, gl, blob, info, arrays):
 def read_glb(path):
     """Rebuild the fitted model (``RegionalAO``, ``ClusteredAO`` or a baseline) stored in a
     ``.glb`` written by :func:`save_glb`."""
-    import pygltflib as g
     try:
         gl = g.GLTF2().load_binary(str(path))
         blob = gl.binary_blob()

@@ -25,12 +25,17 @@ the canonical bones). :func:`read_into` rebuilds the model from such a file.
 
 from __future__ import annotations
 
-import numpy as np
+import warnings
 
-from ..errors import AomitsubaError, file_error
+import numpy as np
+import pygltflib as g
+
+from ..errors import AomitsubaError, file_error, Note
 from . import gltf as gx
 from . import quantize as qz
 from ..model import state as st
+from ..character.gltf_file import GltfFile, split_spec
+from ..character.gltf import read_gltf
 
 INTO_KEY = "into"
 
@@ -38,7 +43,6 @@ INTO_KEY = "into"
 def _normalize_weights(gl, blob, done) -> int:
     """Give every skinned primitive of ``done`` new ``WEIGHTS_n`` accessors whose rows sum to 1
     (the old ones stay in the file, unused); returns how many primitives needed it."""
-    from ..character.gltf_file import GltfFile
     reader = GltfFile.__new__(GltfFile)
     reader.doc, reader._buffers = gl, {0: bytes(blob.data)}
     fixed = 0
@@ -64,10 +68,6 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
     """The user's glTF file ``source`` (path, ``#SCENE`` allowed) with ``model`` added;
     ``normalize_weights``: also replace skin weights that do not sum to 1 (as the loader
     normalizes them) by normalized float copies, so the validator has nothing to say."""
-    import pygltflib as g
-
-    from ..character.gltf import read_gltf
-    from ..character.gltf_file import split_spec
     path = split_spec(source)[0]
     if hasattr(model, "rig"):
         raise AomitsubaError("--into writes the pose-space models (clustered, regional, baselines); "
@@ -75,9 +75,6 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
     if format == "u8" and scheme != "column":
         raise AomitsubaError("glTF export stores 8-bit coefficients with per-column parameters only "
                              "(scheme 'column')")
-    import warnings
-
-    from ..errors import Note
     with warnings.catch_warnings():  # the loader's notes were given when the character was loaded
         warnings.simplefilter("ignore", Note)
         character, layout = read_gltf(source)
@@ -142,7 +139,6 @@ def save_into(model, source, out, format: str = "f32", scheme: str = qz.DEFAULT_
 
 def read_into(path):
     """The model stored in a file written by :func:`save_into` (predicts as the exported one)."""
-    import pygltflib as g
     try:
         gl = g.GLTF2().load_binary(str(path))
         blob = gl.binary_blob()

@@ -22,6 +22,10 @@ import numpy as np
 from ..errors import AomitsubaError, file_error
 from . import quantize as qz
 from .aoz import _BOUND_TEXT
+from ..model.proxy import ProxyAO
+from ..model.spheres import N_COEF, ProxyRig
+from .glsl import run_shader
+from .gltf import _ENC, _Z_UP_TO_Y_UP, SCHEMA_VERSION
 
 KIND = "proxy"
 _FORMAT_CODE = {"f32": 0, "f16": 1, "u8": 2}
@@ -36,7 +40,6 @@ def quantize(model, fmt: str) -> qz.QuantizedCoef:
 
 def _fitted(rig, ridge, q: qz.QuantizedCoef, meta: dict, ridge_=None):
     """A ProxyAO on ``rig`` predicting with the coefficients ``q`` stands for."""
-    from ..model.proxy import ProxyAO
     out = ProxyAO(rig, ridge)
     out.coef_ = qz.dequantize(q)[0].astype(np.float32)
     out.ridge_ = np.zeros(len(out.coef_), np.float32) if ridge_ is None else ridge_
@@ -47,7 +50,6 @@ def _fitted(rig, ridge, q: qz.QuantizedCoef, meta: dict, ridge_=None):
 def _stored(path, fmt: str, rig, data, scale=None, offset=None, s_scale=None, s_offset=None) -> qz.QuantizedCoef:
     """The stored coefficients of a file as a QuantizedCoef (u8: scale/offset per dominant bone
     and coefficient, checked); one-line errors naming ``path``."""
-    from ..model.spheres import N_COEF
     if fmt == "u8":
         rows = int(rig.vertex_bone.max()) + 1
         if any(a is None or a.shape != (rows, N_COEF) or a.dtype != np.float32 for a in (scale, offset)):
@@ -80,7 +82,6 @@ def aoz_arrays(model, fmt: str) -> tuple[dict, dict]:
 
 def read_arrays(path, manifest: dict, arr: dict):
     """The ProxyAO of a proxy ``.aoz`` (``arr``: its arrays by name); one-line errors naming ``path``."""
-    from ..model.spheres import N_COEF, ProxyRig
     need = [f"rig.{f}" for f in ProxyRig.FIELDS] + ["coef.data", "coef.static_bits", "coef.static_values"]
     fmt = manifest.get("quantization", {}).get("format")
     if fmt not in qz.FORMATS:
@@ -152,7 +153,6 @@ def frame_uniforms(rig, inputs) -> dict[str, np.ndarray]:
 def shader_agreement(model, q: qz.QuantizedCoef, inputs) -> dict:
     """Run the shader on skin inputs [F,12J]; compare with the same quantized model in
     Python and with the float32 ``model``."""
-    from .glsl import run_shader
     gpu = run_shader(shader_source(q, model.rig), shader_buffers(q, model.rig),
                      frame_uniforms(model.rig, inputs), len(model.rig.vertices))
     py = dequantized_model(model, q).predict(inputs)
@@ -167,7 +167,6 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character) -
     frame, as the engine's joint matrices move them), the group table, the dominant bone per
     vertex and, for u8, the per-bone dequantization; the mesh, its normals and its 4-influence
     skin are the primitive's own POSITION, NORMAL, JOINTS_0, WEIGHTS_0."""
-    from .gltf import _ENC, _Z_UP_TO_Y_UP, SCHEMA_VERSION
     rig = model.rig
     arrays = {"sphere_bone": rig.sphere_bone, "sphere_center": (rig.sphere_center @ _Z_UP_TO_Y_UP.T.astype(np.float32)),
               "sphere_radius": rig.sphere_radius, "sphere_group": rig.sphere_group,
@@ -195,8 +194,6 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character) -
 def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.ndarray]):
     """The ProxyAO of a proxy ``.glb`` (``attributes``: POSITION, NORMAL, JOINTS_0, WEIGHTS_0
     of its primitive as arrays; ``cols``: the coefficient attributes [V,4] each)."""
-    from ..model.spheres import N_COEF, ProxyRig
-    from .gltf import _ENC, _Z_UP_TO_Y_UP
     fmt = {v: k for k, v in _ENC.items()}.get(info["coefficients"]["encoding"])
     if fmt is None:
         raise file_error(path, f"unknown coefficient encoding {info['coefficients']['encoding']!r}")

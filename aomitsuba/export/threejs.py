@@ -13,13 +13,14 @@ import subprocess
 from pathlib import Path
 
 from ..errors import AomitsubaError
+from ..cache import cache_dir
+from .validator import npm_install
 
 THREE_VERSION = "0.187.0"
 ESBUILD_VERSION = "0.28.2"
 
 
 def threejs_dir() -> Path:
-    from ..cache import cache_dir
     return cache_dir() / "node" / f"three-{THREE_VERSION}-esbuild-{ESBUILD_VERSION}"
 
 
@@ -35,7 +36,6 @@ def installed() -> bool:
 def ensure_threejs() -> Path:
     """Install ``three@THREE_VERSION`` and ``esbuild@ESBUILD_VERSION`` with npm into the cache
     (once); returns the folder holding their ``node_modules``."""
-    from .validator import npm_install
     folder = threejs_dir()
     if not installed():
         npm_install(folder, [f"three@{THREE_VERSION}", f"esbuild@{ESBUILD_VERSION}"],

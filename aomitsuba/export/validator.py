@@ -8,6 +8,7 @@ import subprocess
 from pathlib import Path
 
 from ..errors import AomitsubaError, file_error
+from ..cache import cache_dir
 
 VERSION = "2.0.0-dev.3.10"
 _SCRIPT = """
@@ -21,7 +22,6 @@ validator.validateBytes(data, {maxIssues: 200})
 
 
 def validator_dir() -> Path:
-    from ..cache import cache_dir
     return cache_dir() / "node" / f"gltf-validator-{VERSION}"
 
 

@@ -32,11 +32,20 @@ import shutil
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+import dataclasses
 
 import numpy as np
 
 from ..errors import AomitsubaError, file_error
-from . import animation as an
+from . import animation as an, gltf
+from ..bake.bake import parse_frames
+from ..motion import retarget, Motion
+from ..bake.dataset import Dataset
+from ..motion.features import pose_features
+from ..character.kinematics import forward_kinematics, skinning_matrices
+from .glsl import frame_uniforms
+from ..camera import Camera
+from .threejs import bundle, ensure_threejs
 
 ASSETS = ("index.html", "main.js", "ao.js", "example.html")
 THREE_FILES = ("build/three.module.js", "build/three.core.js", "examples/jsm/loaders/GLTFLoader.js",
@@ -64,7 +73,6 @@ class ViewMotion:
 
 
 def _rows(spec, sequence: np.ndarray, where) -> np.ndarray:
-    from ..bake.bake import parse_frames
     if spec:
         return parse_frames(spec, len(sequence), str(where))
     return np.flatnonzero(sequence == sequence[0])
@@ -73,12 +81,10 @@ def _rows(spec, sequence: np.ndarray, where) -> np.ndarray:
 def load_view_motion(path, character, frames: str | None = None) -> ViewMotion:
     """The frames of a bake dataset (a folder) or a Motion ``.npz`` posed on ``character``;
     one-line errors naming ``path``."""
-    from ..motion import retarget
     path = Path(path)
     if not path.exists():
         raise file_error(path, "no such motion or dataset")
     if path.is_dir():
-        from ..bake.dataset import Dataset
         ds = Dataset.open(path)
         ds.require_intact()
         if ds.attrs.get("character_hash") not in (None, "", character.content_hash):
@@ -105,7 +111,6 @@ def load_view_motion(path, character, frames: str | None = None) -> ViewMotion:
             [np.zeros((len(r), len(character.skeleton), 3)) if d is None else d for r, d in zip(rot, tr)])
         return ViewMotion(np.concatenate(rot), np.concatenate(root), fps.pop(), np.asarray(ds.features[rows]),
                           gt, np.asarray(ds.labels[rows]).astype(str), rows, str(path), moved)
-    from ..motion import Motion
     try:
         motion = Motion.load(path)
     except AomitsubaError:
@@ -119,8 +124,6 @@ def load_view_motion(path, character, frames: str | None = None) -> ViewMotion:
 
 
 def _pose_features(model, motion_path, rows) -> np.ndarray:
-    from ..motion import Motion
-    from ..motion.features import pose_features
     m = Motion.load(motion_path).subset(rows)
     P = int(getattr(model, "n_features_in_", 0))
     x = pose_features(m)
@@ -136,7 +139,6 @@ def model_inputs(model, character, vm: ViewMotion) -> np.ndarray:
     model, :func:`~aomitsuba.model.spheres.skin_inputs` rows [F,12J] (relative to the root)."""
     if not hasattr(model, "rig"):
         return vm.features
-    from ..character.kinematics import forward_kinematics, skinning_matrices
     skel = character.skeleton
     root = int(np.flatnonzero(np.asarray(skel.parents) < 0)[0])
     a = skinning_matrices(skel, forward_kinematics(skel, vm.local_rotations,
@@ -157,7 +159,6 @@ def frame_data(model, character, vm: ViewMotion, anim: an.Animation) -> tuple[di
         r2 = np.broadcast_to(np.asarray(rig.sphere_radius, np.float64)[None, :, None] ** 2, centres.shape[:2] + (1,))
         spheres = np.concatenate([centres, r2], -1).astype(np.float32)
         return {"ao_spheres": spheres}, {"kind": "proxy", "ao_spheres": "[F,S,4] posed centre (glTF mesh frame), radius^2"}
-    from .glsl import frame_uniforms
     u = frame_uniforms(model, vm.features)
     return u, {"kind": "clustered", "ao_cluster": "[F,R*m] clusters blended, per region",
                "ao_weight": "[F,R*m] their weights", "ao_y": "[F,R*m*D] reduced coordinates"}
@@ -167,7 +168,6 @@ def default_camera(vertices_zup: np.ndarray, width: int = 480, height: int = 640
     """A front-left camera (:class:`aomitsuba.camera.Camera`, Z up) on frame 0's skin [V,3] of
     [F,V,3], far enough that any frame's skin fits when the camera follows the root
     (:func:`camera_at`)."""
-    from ..camera import Camera
     v = np.asarray(vertices_zup, np.float64)
     lo, hi = v.min(1), v.max(1)                                   # [F,3] per frame
     centre, half = (lo[0] + hi[0]) / 2, ((hi - lo) / 2).max(0)
@@ -187,7 +187,6 @@ def follow_offsets(root_translation: np.ndarray) -> np.ndarray:
 
 def camera_at(camera, offset):
     """``camera`` moved by ``offset`` [3] (eye and target)."""
-    import dataclasses
     o = np.asarray(offset, np.float64)
     return dataclasses.replace(camera, eye=tuple(map(float, np.asarray(camera.eye) + o)),
                                target=tuple(map(float, np.asarray(camera.target) + o)))
@@ -216,8 +215,6 @@ def build_viewer(model, character, motion_path, out, encoding: str = "f16", fram
     """Write the viewer folder ``out`` (module docstring). Checks everything before writing;
     the folder appears whole (built beside it, then renamed). Returns {"files": {name: bytes},
     "frames": F, "kind": ..., "camera": Camera}."""
-    from . import gltf
-    from .threejs import bundle, ensure_threejs
     out = Path(out)
     if encoding not in ENCODINGS:
         raise AomitsubaError(f"unknown encoding {encoding!r} (choose from {', '.join(ENCODINGS)})")

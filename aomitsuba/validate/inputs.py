@@ -21,9 +21,19 @@ from typing import Callable
 import numpy as np
 
 from ..atomic import atomic_path
-from ..bake.bake import RECORDED_DEFAULTS
+from ..bake.bake import RECORDED_DEFAULTS, make_scene
 from ..camera import Camera
 from ..errors import AomitsubaError, file_error
+from ..model.spheres import skin_inputs
+from ..bake.ao import mesh_epsilon, vertex_ao
+from ..motion.retarget import skin
+from ..bake.image import render_mesh_ao
+from ..bake.dataset import Dataset
+from ..character import load_recorded_character
+from ..model.data import check_character
+from ..export import load_model_file as load_model
+from ..scene import load_scene, character_scene
+from ..character.gltf_file import is_gltf
 
 
 def purpose_seed(purpose: str, spp: int, avoid: int) -> int:
@@ -82,7 +92,6 @@ class Inputs:
         if getattr(model, "input_kind", "pose") != "skin":
             return self.features
         if self.skin_features is None:
-            from ..model.spheres import skin_inputs
             self.skin_features = skin_inputs(self.character, self.motions)
         return self.skin_features
 
@@ -118,7 +127,6 @@ class Inputs:
 
     @property
     def epsilon(self) -> float:
-        from ..bake.ao import mesh_epsilon
         e = self.bake_settings["epsilon"]
         return mesh_epsilon(self.character.vertices) if e is None else float(e)
 
@@ -127,7 +135,6 @@ class Inputs:
 
     def pose(self, rows) -> tuple[np.ndarray, np.ndarray]:
         """Posed vertices and normals [n,V,3] of dataset rows."""
-        from ..motion.retarget import skin
         rows = np.asarray(rows, np.int64)
         part = np.searchsorted(self._starts, rows, side="right") - 1
         verts = np.empty((len(rows), self.character.n_vertices, 3), np.float32)
@@ -144,8 +151,6 @@ class Inputs:
         (posed mesh upload, BVH rebuild and tracing; the kernel-compiling first frame excluded;
         a single frame is traced twice for that unless ``timed`` is False, then NaN).
         """
-        from ..bake.ao import vertex_ao
-
         rows = np.asarray(rows, np.int64)
         seed = self.seed(purpose, spp)
         st = self.bake_settings
@@ -159,7 +164,6 @@ class Inputs:
             with np.load(path) as z:
                 return z["ao"], z["std_error"], float(z["seconds_per_frame"])
         if self._vertex_scene is None:  # the dataset's own scene (character, ground if any)
-            from ..bake.bake import make_scene
             self._vertex_scene = make_scene(self.character, st)
 
         def one(i):
@@ -188,8 +192,6 @@ class Inputs:
     def reference(self, row: int, camera: Camera, vertices, normals, spp: int):
         """Mitsuba per-pixel AO image [H,W] (NaN = background) of one posed row and camera, or
         None when reference images are off. Cached like the bakes."""
-        from ..bake.image import render_mesh_ao
-
         if not self.reference_images:
             return None
         st = self.bake_settings
@@ -248,12 +250,6 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
             character, e.g. ``aomitsuba/scenes/makehuman.toml``; a glTF character's
             :func:`aomitsuba.scene.character_scene`).
     """
-    from ..bake.dataset import Dataset
-    from ..character import load_recorded_character
-    from ..model.data import check_character
-    from ..export import load_model_file as load_model
-    from ..scene import load_scene
-
     model = load_model(model_path)
     dataset_path = Path(dataset_path)
     if dataset_path.suffix == ".npz":
@@ -270,8 +266,6 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
     character = load_recorded_character(a["character"], a["character_hash"], dataset_path)
     check_character(model, {"n_vertices": a["n_vertices"], "character_hash": a["character_hash"]}, dataset_path)
     motions = ds.motions()
-    from ..character.gltf_file import is_gltf
-    from ..scene import character_scene
     sc = character_scene(character) if scene is None and is_gltf(a["character"]) \
         else load_scene(scene or a["character"])
     if sc.character != a["character"]:

@@ -19,6 +19,8 @@ import math
 from pathlib import Path
 
 import numpy as np
+import flip_evaluator
+from skimage.metrics import structural_similarity
 
 from ..atomic import atomic_path
 from ..errors import AomitsubaError
@@ -59,8 +61,6 @@ def psnr(mse: float) -> float:
 
 def ssim_map(test: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """[H,W] local SSIM (see module docstring); unmasked pixels of both set to 0 first."""
-    from skimage.metrics import structural_similarity
-
     t, r, m = _check(test, ref, mask)
     t, r = np.where(m, t, 0.0), np.where(m, r, 0.0)
     _, smap = structural_similarity(r, t, data_range=1.0, gaussian_weights=True, sigma=1.5,
@@ -70,8 +70,6 @@ def ssim_map(test: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 def flip_map(test: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """[H,W] LDR-FLIP error map of linear grey images (unmasked pixels of both set to 0)."""
-    import flip_evaluator
-
     t, r, m = _check(test, ref, mask)
     t = np.repeat(np.where(m, np.clip(t, 0, 1), 0.0)[..., None], 3, -1).astype(np.float32)
     r = np.repeat(np.where(m, np.clip(r, 0, 1), 0.0)[..., None], 3, -1).astype(np.float32)
@@ -121,7 +119,7 @@ def heatmap_png(path, error: np.ndarray, mask: np.ndarray | None = None, *, vmax
         signed: use a diverging map symmetric around 0 (``RdBu_r``) for signed differences.
         Pixels outside the mask are transparent-grey.
     """
-    import matplotlib
+    import matplotlib  # deferred: slow, and its backend is chosen here
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -148,7 +146,7 @@ def heatmap_png(path, error: np.ndarray, mask: np.ndarray | None = None, *, vmax
 
 def save_figure(fig, path) -> Path:
     """Save a matplotlib figure as PNG atomically and close it."""
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: slow; the figure's maker chose the backend
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -13,7 +13,7 @@ from .metrics import save_figure
 
 
 def _plt():
-    import matplotlib
+    import matplotlib  # deferred: slow, and its backend is chosen here
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt

@@ -56,6 +56,7 @@ from .steps import Run, accuracy, reference, speed_accuracy, views
 from .steps import stability as stability_step
 from .steps.context import NO_SPLIT
 from .thresholds import judge, load_thresholds
+from .browser import check_report, find_chromium
 
 __all__ = ["Settings", "error_regions", "run_validation"]
 
@@ -160,7 +161,6 @@ def run_validation(inputs, out, settings: Settings | None = None, thresholds: di
 
 
 def _browser_check(out: Path, metrics: dict) -> None:
-    from .browser import check_report, find_chromium
     if find_chromium() is None:
         metrics["browser"] = {"checked": False, "reason": "chromium not installed"}
         return

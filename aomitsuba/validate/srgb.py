@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from ..atomic import atomic_path
 
@@ -44,8 +45,6 @@ def write_png(path, image: np.ndarray, mask: np.ndarray | None = None, *, linear
         linear: True for linear values (encoded with :func:`to_srgb`); False for display-referred
             images (colour maps) that are only quantized.
     """
-    from PIL import Image
-
     path = Path(path)
     img = np.asarray(image)
     if img.ndim == 2:

@@ -21,11 +21,14 @@ from __future__ import annotations
 import fnmatch
 import math
 import warnings
+import time
 
 import numpy as np
 from sklearn.base import clone
+from scipy.stats import spearmanr
 
 from ..errors import AomitsubaError
+from ..model.blending import cluster_distances, standardize
 
 
 def holdout_split(labels: np.ndarray, sequence: np.ndarray, test_fraction: float = 0.25) -> np.ndarray:
@@ -91,7 +94,6 @@ def nearest_cluster(model, features: np.ndarray) -> tuple[np.ndarray, np.ndarray
     A RegionalAO has a nearest cluster per region: the id then numbers the combinations of
     the regions' nearest clusters (it changes when any region's does) and the distance is
     the mean over regions of each region's d_(1)."""
-    from ..model.blending import cluster_distances, standardize
     models = model.region_models()
     if len(models) > 1:
         parts = [nearest_cluster(m, features) for m in models]
@@ -215,8 +217,6 @@ def extrapolation(model, features_test, errors_test, n_bins: int = 6) -> dict:
         {"distance" [F], "error" [F], "bin_edges" [B+1], "bin_error" [B], "bin_count" [B],
          "far_near_ratio", "spearman"}
     """
-    from scipy.stats import spearmanr
-
     _, dist = nearest_cluster(model, features_test)
     e = np.asarray(errors_test, np.float64)
     edges = np.quantile(dist, np.linspace(0, 1, n_bins + 1))
@@ -243,8 +243,6 @@ def grid_sensitivity(template, features_train, ao_train, features_test, ao_test,
         {"clusters", "dims", "error" [nK,nD], "models" {(k,d): fitted model},
          "fit_seconds" {(k,d): s}, "failures"}
     """
-    import time
-
     err = np.full((len(clusters), len(dims)), np.nan)
     models, failures, fit_s = {}, {}, {}
     for i, k in enumerate(clusters):

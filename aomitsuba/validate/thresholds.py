@@ -51,6 +51,11 @@ import math
 import re
 from pathlib import Path
 
+try:
+    import tomllib
+except ImportError:  # Python 3.10
+    import tomli as tomllib
+
 from ..errors import file_error
 
 #: The real-motion profile (a thresholds file): absolute limits by the same rule as the
@@ -86,10 +91,6 @@ def load_thresholds(path: Path | None) -> dict[str, float]:
         if path.suffix == ".json":
             data = json.loads(text)
         else:
-            try:
-                import tomllib
-            except ImportError:  # Python 3.10
-                import tomli as tomllib
             data = tomllib.loads(text)
     except Exception as e:  # TOMLDecodeError / JSONDecodeError carry line numbers in the message
         line = getattr(e, "lineno", None)  # JSON; tomllib only says "(at line N, ...)"

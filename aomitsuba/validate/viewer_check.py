@@ -10,6 +10,11 @@ import base64
 
 import numpy as np
 
+from ..export import animation as an, gltf, viewer
+from .raster import Rasterizer
+from .srgb import to_srgb
+from .metrics import interior
+
 READY = "window.aomitsuba && (window.aomitsuba.ready || window.aomitsuba.error)"
 #: the AO-only screenshot's mean |browser - raster| (sRGB, 0..1, interior pixels) may reach:
 #: 8-bit rounding of the browser's output alone is uniform on +-0.5/255 (mean 1/1020 = 0.001);
@@ -35,10 +40,6 @@ def reference(folder, motion_path, frames: str | None, frame: int, ch, values=No
     """The project's raster (validate.raster, float) of ``frame`` with the same camera, the
     glb's skinning (4 influences) and the AO the glb's model predicts (or ``values`` [V]):
     sRGB [H,W] and mask."""
-    from ..export import animation as an
-    from ..export import gltf, viewer
-    from .raster import Rasterizer
-    from .srgb import to_srgb
     m = gltf.read_glb(folder / "character.glb")
     vm = viewer.load_view_motion(motion_path, ch, frames)
     if vm.features is None and not hasattr(m, "rig"):
@@ -54,7 +55,6 @@ def reference(folder, motion_path, frames: str | None, frame: int, ch, values=No
 
 def compare(pixels: np.ndarray, ref: dict) -> dict:
     """MAE (sRGB 0..1) over the raster's interior pixels, and silhouette agreement."""
-    from .metrics import interior
     got = pixels[..., 0] / 255.0
     m = interior(ref["mask"])
     return {"mae": float(np.abs(got - ref["srgb"])[m].mean()), "pixels": int(m.sum()),

@@ -19,6 +19,9 @@ from ..metrics import heatmap_png, mean_abs_error, vertex_metrics
 from ..raster import Rasterizer
 from .context import Run, Step, label, shape
 from .reference import Reference
+from ...model import StaticAO
+from ...model.io import model_bytes
+from ...camera import Camera
 
 
 @dataclass(kw_only=True)
@@ -53,9 +56,6 @@ class Accuracy(Step):
 
 def accuracy(run: Run, ref: Reference) -> Accuracy:
     """Measure the model's accuracy on the test frames (see the module docstring)."""
-    from ...model import StaticAO
-    from ...model.io import model_bytes
-
     inp, test, train = run.inputs, run.test, run.train
     model = inp.model
     step = Step()  # metrics, values and skips while measuring
@@ -165,7 +165,6 @@ def _paint_vertex_error(run: Run, vertex_err: np.ndarray) -> list[tuple[str, str
 
 def framing(verts: np.ndarray, name: str, direction, scale: float, fov: float = 30.0):
     """A camera looking at the bounding box of ``verts`` [V,3] from ``direction``, framing it."""
-    from ...camera import Camera
     lo, hi = verts.min(0).astype(float), verts.max(0).astype(float)
     centre = 0.5 * (lo + hi)
     w, h = max(8, int(round(320 * scale))), max(8, int(round(400 * scale)))

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..settings import Settings
+from ...model import ClusteredAO
 
 NO_SPLIT_WHY = "no class has two or more sequences, so none can be held out"
 NO_SPLIT = f"no training split ({NO_SPLIT_WHY})"
@@ -91,7 +92,6 @@ def label(model) -> str:
 
 def clustered_template(model):
     """A ClusteredAO with the model's settings where it is one (the grid, tiny clusters)."""
-    from ...model import ClusteredAO
     if type(model) is ClusteredAO:
         return ClusteredAO(**model.get_params())
     return ClusteredAO()

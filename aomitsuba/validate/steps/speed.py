@@ -14,6 +14,9 @@ from .accuracy import Accuracy
 from ..metrics import mean_abs_error
 from .context import Run, Step, clustered_template, label, shape
 from .reference import Reference
+from ...model.evaluate import seconds_per_frame
+from ...model import GlobalLinearAO, NearestClusterAO, StaticAO
+from ...model.io import model_bytes
 
 
 @dataclass(kw_only=True)
@@ -37,15 +40,11 @@ class SpeedAccuracy(Step):
 
 def _eval_time(model, features, repeats: int) -> float:
     """Seconds per frame of Dr.Jit evaluation (blending weights included)."""
-    from ...model.evaluate import seconds_per_frame
     return seconds_per_frame(model, features, repeats)
 
 
 def speed_accuracy(run: Run, ref: Reference, acc: Accuracy) -> SpeedAccuracy:
     """Time and score every method (see the module docstring)."""
-    from ...model import GlobalLinearAO, NearestClusterAO, StaticAO
-    from ...model.io import model_bytes
-
     inp, s = run.inputs, run.settings
     step = Step()
     xtr, atr, gtr = inp.features[run.train], inp.ao[run.train], inp.sequence[run.train]
