@@ -28,6 +28,22 @@ import numpy as np
 from rich.console import Console
 
 from .errors import AomitsubaError
+from .character.assets import fetch_assets
+from .model import StaticAO, ClusteredAO, RegionalAO, ProxyAO
+from .model.select import cv_folds, select_model
+from .bake.bake import bake
+from .bake.dataset import Dataset
+from .character import load_character
+from .export.exporter import export
+from .model.data import training_meta
+from .model.io import model_bytes, save_model
+from .motion.cmu import CREDIT, cmu_library
+from .validate.inputs import load_inputs
+from .validate.report import Settings, run_validation
+from .validate.stability import label_holdout
+from .validate.thresholds import REAL_MOTION_THRESHOLDS, load_thresholds
+from .character.regions import body_regions
+from .model.spheres import ProxyRig, skin_inputs
 
 
 @dataclass(frozen=True)
@@ -54,7 +70,6 @@ def pick_character(console: Console, requested: str | None) -> str:
     """``requested``, or MakeHuman if its assets are cached or can be fetched, else procedural."""
     if requested:
         return requested
-    from .character.assets import fetch_assets
     try:
         fetch_assets()
         return "makehuman"
@@ -71,8 +86,6 @@ def gt_noise_mae(std_error: np.ndarray) -> float:
 def static_cv_error(x, ao, sequence, labels, n_folds: int = 3) -> float:
     """Static AO's mean abs error over :func:`~aomitsuba.model.select.cv_folds` (the folds
     ``select_model`` scores its candidates on)."""
-    from .model import StaticAO
-    from .model.select import cv_folds
     total = 0.0
     for tr, te in cv_folds(sequence, labels, n_folds):
         m = StaticAO().fit(x[tr], ao[tr])
@@ -83,20 +96,6 @@ def static_cv_error(x, ao, sequence, labels, n_folds: int = 3) -> float:
 def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(),
              data: Path = Path("data/demo"), browser: bool = True) -> Path:
     """Run every stage; returns the path of report.html."""
-    from .bake.bake import bake
-    from .bake.dataset import Dataset
-    from .character import load_character
-    from .export.exporter import export
-    from .model import ClusteredAO, RegionalAO
-    from .model.data import training_meta
-    from .model.io import model_bytes, save_model
-    from .model.select import select_model
-    from .motion.cmu import CREDIT, cmu_library
-    from .validate.inputs import load_inputs
-    from .validate.report import Settings, run_validation
-    from .validate.stability import label_holdout
-    from .validate.thresholds import REAL_MOTION_THRESHOLDS, load_thresholds
-
     console = Console(stderr=True)
     t_start = time.perf_counter()
     out, data = Path(out), Path(data)
@@ -149,11 +148,9 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     t0 = time.perf_counter()
     regions = None
     if plan.method == "regional":
-        from .character.regions import body_regions
         regions = body_regions(char.weights, char.skeleton.names)
     proxy = None
     if plan.proxy:   # the proxy-sphere model joins the search, on the frames' skinning matrices
-        from .model.spheres import ProxyRig, skin_inputs
         proxy = (ProxyRig.of(char), skin_inputs(char, ds.motions())[train])
     sel = select_model(x, ao, sequence[train], budget, labels=labels[train],
                        clusters=plan.grid_clusters, dims=plan.grid_dims, regions=regions, proxy=proxy)
@@ -170,7 +167,6 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
         console.print(f"[yellow]no model in the grid meets the budget {budget:.4f}; continuing with "
                       f"the most accurate, {what}[/]")
         if best["clusters"] is None:
-            from .model import ProxyAO
             model = ProxyAO(proxy[0]).fit(proxy[1], ao, groups=sequence[train])
         else:
             model = ClusteredAO(n_clusters=best["clusters"], n_dims=best["dims"]) if regions is None \

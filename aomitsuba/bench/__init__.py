@@ -43,21 +43,21 @@ from ..errors import AomitsubaError
 from .measurements import bench_cuda, fit_data, machine_info, peak_rss_mib, time_eval
 from .plan import FULL, GT_SAMPLER, QUICK
 from .report import markdown
+from ..bake import ao
+from ..bake.benchmark import LIBRARY_FRAMES, bench_adaptive, bench_noise, bench_rays, equivalent_fixed
+from ..character import load_character
+from ..export.aoz import aoz_bytes, write_atomic
+from ..model import ClusteredAO
+from ..model.io import model_bytes
+from ..motion.features import pose_features
+from ..motion.synth import synthesize
 
 
 def run_bench(out, character: str = "makehuman", dataset=None, quick: bool = False,
               command: str = "aomitsuba bench", console: Console | None = None) -> dict:
     """Measure everything (sizes: :data:`QUICK` or :data:`FULL`), write ``out/bench.json`` and
     ``out/bench.md`` atomically, return the report dict."""
-    from ..bake import ao
-    from ..bake.benchmark import LIBRARY_FRAMES, bench_adaptive, bench_noise, bench_rays, equivalent_fixed
-    from ..bake.distributed import distributed_throughput
-    from ..character import load_character
-    from ..export.aoz import aoz_bytes, write_atomic
-    from ..model import ClusteredAO
-    from ..model.io import model_bytes
-    from ..motion.features import pose_features
-    from ..motion.synth import synthesize
+    from ..bake.distributed import distributed_throughput  # loads dask
 
     console = console or Console(stderr=True)
     plan = QUICK if quick else FULL

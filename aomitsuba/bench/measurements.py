@@ -17,9 +17,16 @@ import time
 from pathlib import Path
 
 import numpy as np
+import sklearn
 
 from ..errors import AomitsubaError
 from .plan import BenchPlan
+from ..bake.benchmark import cpu_model, LIBRARY_FRAMES, bench_rays
+from ..bake.ao import has_cuda_backend
+from ..model.evaluate import predict
+from ..bake.bake import bake
+from ..model.data import load_training_data
+from ..bake import ao
 
 def peak_rss_mib() -> float:
     """Maximum resident set size of this process so far (MiB). Not of its children: a child's
@@ -32,9 +39,6 @@ def machine_info() -> dict:
     """CPU model, cores, Dr.Jit threads, platform and the versions that matter for speed."""
     import drjit as dr
     import mitsuba as mi
-    import sklearn
-
-    from ..bake.benchmark import cpu_model
     try:
         import embreex
         embreex_version = getattr(embreex, "__version__", "?")
@@ -51,7 +55,6 @@ def has_cuda() -> bool:
     """A CUDA device that Dr.Jit can use and Mitsuba's cuda_ad_rgb variant."""
     import mitsuba as mi
 
-    from ..bake.ao import has_cuda_backend
     return "cuda_ad_rgb" in mi.variants() and has_cuda_backend()
 
 
@@ -59,7 +62,6 @@ def time_eval(model, features: np.ndarray, repeats: int) -> dict:
     """Frames/s of ``predict`` with each backend on features [F,P], interleaved, median of
     ``repeats`` passes after one warm-up pass (which compiles the Dr.Jit kernel); blending
     weights included. Also the largest |drjit - numpy| (they must agree to 1e-5)."""
-    from ..model.evaluate import predict
     backends = ("drjit", "numpy")
     out = {b: predict(model, features, backend=b) for b in backends}
     diff = float(np.abs(out["drjit"] - out["numpy"]).max())
@@ -82,9 +84,6 @@ def fit_data(character, motion, dataset, plan: BenchPlan, work: Path) -> tuple:
     Returns:
         (features [F,P], ao [F,V], sequence [F], info dict).
     """
-    from ..bake.bake import bake
-    from ..bake.benchmark import LIBRARY_FRAMES
-    from ..model.data import load_training_data
     if dataset is not None:
         x, a, _, _, seq, meta = load_training_data(dataset)
         if meta.get("character") not in (None, character.name):
@@ -109,8 +108,6 @@ def bench_cuda(character, motion, frames, plan: BenchPlan) -> dict:
     The Mitsuba variant is restored afterwards."""
     import mitsuba as mi
 
-    from ..bake import ao
-    from ..bake.benchmark import bench_rays
     if not has_cuda():
         return {"skipped": "no CUDA device (Dr.Jit has no CUDA backend on this machine)"}
     before = mi.variant()

@@ -28,6 +28,11 @@ from ..atomic import write_json, write_text
 from ..bake.benchmark import (LIBRARY_FRAMES, bench_crosscheck, bench_frames, bench_noise,
                                       bench_rays)
 from ..bake.benchmark import cpu_model as _cpu
+from ..bake import ao
+from ..character import load_character
+from ..motion.synth import synthesize
+from ..motion.bvh import read_bvh
+from ..motion.transfer import bvh_to_motion
 
 TARGETS = {"ratio_vs_embreex": 2.5, "mean_abs_error_1024": 0.003, "full_bake_minutes": 40.0}
 
@@ -135,12 +140,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     import drjit
-    import embreex
+    import embreex  # optional (the dev extra)
     import mitsuba
 
-    from ..bake import ao
-    from ..character import load_character
-    from ..motion.synth import synthesize
     ao.resolve_variant()
     load_before = os.getloadavg()[0]
     character = load_character(args.character)
@@ -161,8 +163,6 @@ def main(argv=None) -> int:
     print(f"time: {frames['seconds_per_frame']:.3f} s/frame -> {frames['extrapolated_full_bake_minutes']:.1f} "
           f"min for {LIBRARY_FRAMES} frames (extrapolated)", flush=True)
     if args.bvh:
-        from ..motion.bvh import read_bvh
-        from ..motion.transfer import bvh_to_motion
         cmotion = bvh_to_motion(read_bvh(args.bvh))
         cframes = np.linspace(0, cmotion.n_frames - 1, 4).round().astype(int)
     else:

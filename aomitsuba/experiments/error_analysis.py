@@ -17,6 +17,7 @@ are broken down
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..bake.dataset import Dataset
 from ..character import load_character
@@ -44,7 +45,6 @@ def region_adjacency(regions: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def contact_distance(vertices: np.ndarray, regions: np.ndarray, adjacency: np.ndarray) -> np.ndarray:
     """[V] distance of each vertex to the nearest vertex of a region not adjacent to its own."""
-    from scipy.spatial import cKDTree
     out = np.full(len(vertices), np.inf)
     trees = {r: cKDTree(vertices[regions == r]) for r in np.unique(regions)}
     for r in np.unique(regions):

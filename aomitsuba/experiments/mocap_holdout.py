@@ -31,6 +31,13 @@ from ..model.io import model_bytes
 from ..character.regions import BODY_REGIONS
 from ..model.regions import dataset_regions
 from .poses import nearest_pose_distance
+from ..bake.dataset import Dataset
+from ..camera import Camera
+from ..character import load_character
+from ..motion.retarget import skin
+from ..validate.inputs import motion_at
+from ..validate.metrics import save_figure
+from ..validate.raster import Rasterizer
 
 # name -> estimator given the body regions of the character ([V], or None: model skipped)
 MODELS = (("static", lambda r: make_estimator("static")),
@@ -100,17 +107,9 @@ def run(train_path, test_path) -> tuple[dict, dict]:
 def figure(test_path, fitted: dict, out_png, clips=FIGURE_CLIPS) -> None:
     """One middle frame per clip of ``clips``: GT AO, then each FIGURE_MODELS prediction and its
     |error|, rasterized (float32 moderngl) from a camera in front of the frame's bounding box."""
-    import matplotlib
+    import matplotlib  # deferred: slow, and its backend is chosen here
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from ..bake.dataset import Dataset
-    from ..camera import Camera
-    from ..character import load_character
-    from ..motion.retarget import skin
-    from ..validate.inputs import motion_at
-    from ..validate.metrics import save_figure
-    from ..validate.raster import Rasterizer
 
     ds = Dataset.open(test_path)
     character, motions, labels, gt = load_character(ds.attrs["character"]), ds.motions(), ds.labels, ds.ao

@@ -32,6 +32,7 @@ from ..model.proxy import ProxyAO, proxy_bytes
 from ..character.regions import BODY_REGIONS, body_regions
 from ..model.spheres import ProxyRig
 from ..motion.cmu import label_class, label_subject
+from ..export.proxy import dequantized_model, quantize
 
 HANDS = ("left hand", "right hand")
 #: issue 14's targets on this protocol (mean abs error; bytes per vertex after u8 export)
@@ -93,7 +94,6 @@ def quantized(model: ProxyAO, fmt: str = "u8") -> tuple[ProxyAO, int]:
     """The model with its coefficients as the export stores them
     (:func:`aomitsuba.export.proxy.quantize`: u8 per dominant bone and coefficient), and the
     bytes of the stored coefficients and parameters plus the spheres' table."""
-    from ..export.proxy import dequantized_model, quantize
     q = quantize(model, fmt)
     return dequantized_model(model, q), q.nbytes + proxy_bytes(model) - 4 * model.coef_.size
 

@@ -22,6 +22,22 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pygltflib
+
+from ..bake.bake import bake
+from ..bake.dataset import Dataset
+from ..character.gltf import read_gltf
+from ..export.gltf_into import read_into, save_into
+from ..export.validator import installed, summary, validate_glb
+from ..model import ClusteredAO
+from ..model.baselines import GlobalLinearAO, StaticAO
+from ..model.data import training_meta
+from ..model.io import model_bytes, save_model
+from ..motion.gltf import gltf_motion
+from ..validate.stability import label_holdout
+from ..validate.inputs import load_inputs
+from ..validate.report import Settings, run_validation
+from ..validate.thresholds import load_thresholds
 
 TEST_ANIMATIONS = ("Walking", "Wave", "Yes")
 
@@ -29,20 +45,6 @@ TEST_ANIMATIONS = ("Walking", "Wave", "Yes")
 def run(robot: Path, out: Path, work: Path, spp: int = 256, fps: float = 30.0,
         validate: bool = True, browser: bool = False) -> dict:
     """Bake (resumable, under ``work``), fit, score, validate and export; returns the figures."""
-    from ..bake.bake import bake
-    from ..bake.dataset import Dataset
-    from ..character.gltf import read_gltf
-    from ..export.gltf_into import read_into, save_into
-    from ..export.validator import installed, summary, validate_glb
-    from ..model import ClusteredAO
-    from ..model.baselines import GlobalLinearAO, StaticAO
-    from ..model.data import training_meta
-    from ..model.io import model_bytes, save_model
-    from ..motion.gltf import gltf_motion
-    from ..validate.stability import label_holdout
-
-    import pygltflib
-
     work.mkdir(parents=True, exist_ok=True)
     character, layout = read_gltf(str(robot))
     motion = gltf_motion(str(robot), None, fps)
@@ -98,9 +100,6 @@ def run(robot: Path, out: Path, work: Path, spp: int = 256, fps: float = 30.0,
 
 
 def _validate(model_path: Path, ds_path: Path, out: Path, work: Path, browser: bool) -> dict:
-    from ..validate.inputs import load_inputs
-    from ..validate.report import Settings, run_validation
-    from ..validate.thresholds import load_thresholds
     settings = Settings(hold_out=TEST_ANIMATIONS, image_frames=2, ref_frames=12, ref_spp=4096,
                         bake_spps=(16, 64, 256), noise_spps=(64, 256), noise_frames=120,
                         grid_clusters=(2, 5, 10), grid_dims=(2, 5, 10), tiny_multiples=(1, 2),
