@@ -4,6 +4,9 @@ graph of the package's units (stage packages and top-level modules) has no cycle
 internal import counts, also those inside functions."""
 
 import ast
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "aomitsuba"
@@ -79,3 +82,91 @@ def test_no_import_cycle_between_units():
     for u in list(g):
         if u not in state:
             visit(u)
+
+
+# Deferred imports. The heavy optional dependencies load only where they are used; the CLI defers
+# the stage modules it runs; library modules import the package's own modules at the top, unless
+# that module loads a heavy dependency at import or importing it at the top would be a cycle.
+HEAVY = ("mitsuba", "drjit", "pyrender", "moderngl", "dask", "distributed", "OpenImageIO")
+
+
+def test_importing_the_cli_loads_no_heavy_dependency():
+    code = f"import aomitsuba.cli, sys; print(' '.join(m for m in {HEAVY!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], cwd=PKG.parent, capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(PKG.parent)})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "", f"`import aomitsuba.cli` loads {out.stdout.strip()}"
+
+
+def _name(f: Path) -> str:
+    parts = f.relative_to(PKG.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _targets(name: str, f: Path, node, modules) -> list[str]:
+    """The aomitsuba modules an import statement names (``from P import m``: P.m where m is a module)."""
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names if a.name.split(".")[0] == "aomitsuba"]
+    if node.level:
+        base = name.split(".")[:len(name.split(".")) - node.level + (f.name == "__init__.py")]
+        module = ".".join(base + ([node.module] if node.module else []))
+    else:
+        module = node.module or ""
+    if module.split(".")[0] != "aomitsuba":
+        return []
+    return [f"{module}.{a.name}" if f"{module}.{a.name}" in modules else module for a in node.names]
+
+
+def _module_level(tree) -> list:
+    """Import statements run at import time (module level, also under `if` / `try`)."""
+    out, todo = [], list(tree.body)
+    while todo:
+        s = todo.pop()
+        if isinstance(s, (ast.Import, ast.ImportFrom)):
+            out.append(s)
+        elif isinstance(s, (ast.If, ast.Try)):
+            todo += s.body + s.orelse + getattr(s, "finalbody", []) + [x for h in getattr(s, "handlers", [])
+                                                                       for x in h.body]
+    return out
+
+
+def test_library_modules_defer_only_heavy_or_cyclic_imports():
+    files = {_name(f): f for f in PKG.rglob("*.py")}
+    trees = {m: ast.parse(f.read_text()) for m, f in files.items()}
+    top, heavy = {}, set()
+    for m, tree in trees.items():
+        stmts = _module_level(tree)
+        top[m] = {t for s in stmts for t in _targets(m, files[m], s, files)}
+        if any((a.name if isinstance(s, ast.Import) else s.module or "").split(".")[0] in HEAVY
+               for s in stmts if not (isinstance(s, ast.ImportFrom) and s.level) for a in s.names):
+            heavy.add(m)
+
+    def reaches(start, goal, parents):
+        """Whether importing ``start`` runs a module that ``goal`` accepts (``parents``: also counting
+        the packages that importing a module runs first)."""
+        seen, todo = set(), [start]
+        while todo:
+            u = todo.pop()
+            if u in seen or u not in files:
+                continue
+            seen.add(u)
+            if goal(u):
+                return True
+            todo += top[u]
+            if parents:
+                todo += [u.rsplit(".", i)[0] for i in range(1, u.count("."))]
+        return False
+
+    bad = []
+    for m, tree in trees.items():
+        if m.startswith("aomitsuba.cli"):
+            continue
+        module_level = set(map(id, _module_level(tree)))
+        for node in ast.walk(tree):
+            if not isinstance(node, (ast.Import, ast.ImportFrom)) or id(node) in module_level:
+                continue
+            for t in _targets(m, files[m], node, files):
+                if not (reaches(t, heavy.__contains__, True)          # it loads a heavy dependency
+                        or reaches(t, m.__eq__, False)):              # at the top: an import cycle
+                    bad.append(f"{files[m].relative_to(PKG.parent)}:{node.lineno} {t}")
+    assert not bad, "function-level imports that belong at the top of their module:\n" + "\n".join(bad)
