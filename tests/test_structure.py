@@ -165,7 +165,7 @@ def test_library_modules_defer_only_heavy_or_cyclic_imports():
         for node in ast.walk(tree):
             if not isinstance(node, (ast.Import, ast.ImportFrom)) or id(node) in module_level:
                 continue
-            for t in _targets(m, files[m], node, files):
+            for t in sorted(set(_targets(m, files[m], node, files))):
                 if not (reaches(t, heavy.__contains__, True)          # it loads a heavy dependency
                         or reaches(t, m.__eq__, False)):              # at the top: an import cycle
                     bad.append(f"{files[m].relative_to(PKG.parent)}:{node.lineno} {t}")

@@ -5,12 +5,13 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from ..atomic import write_json, write_text
+
 
 def write_report(out, result: dict, page: str, indent: int = 1) -> Path:
     """Write ``OUT.md`` (``page``) and ``OUT.json`` (``result``) for ``out`` (a path without
     suffix), each atomically (a failed write keeps the old file), making the folder; returns
     the page's path."""
-    from ..atomic import write_json, write_text
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     page_path = out.with_name(out.name + ".md")
