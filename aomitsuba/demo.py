@@ -27,23 +27,23 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 
-from .errors import AomitsubaError
-from .character.assets import fetch_assets
-from .model import StaticAO, ClusteredAO, RegionalAO, ProxyAO
-from .model.select import cv_folds, select_model
 from .bake.bake import bake
 from .bake.dataset import Dataset
 from .character import load_character
+from .character.assets import fetch_assets
+from .character.regions import body_regions
+from .errors import AomitsubaError
 from .export.exporter import export
+from .model import ClusteredAO, ProxyAO, RegionalAO, StaticAO
 from .model.data import training_meta
 from .model.io import model_bytes, save_model
+from .model.select import cv_folds, select_model
+from .model.spheres import ProxyRig, skin_inputs
 from .motion.cmu import CREDIT, cmu_library
 from .validate.inputs import load_inputs
 from .validate.report import Settings, run_validation
 from .validate.stability import label_holdout
 from .validate.thresholds import REAL_MOTION_THRESHOLDS, load_thresholds
-from .character.regions import body_regions
-from .model.spheres import ProxyRig, skin_inputs
 
 
 @dataclass(frozen=True)

@@ -39,17 +39,17 @@ import numpy as np
 
 from .bake.bake import DEFAULT_BAKE
 from .camera import Camera
-from .errors import AomitsubaError, file_error
-from .tomlfile import read_toml
 from .character.kinematics import forward_kinematics
-from .motion import retarget, Motion
-from .motion.rotation import axis_rotation, yaw_about_z
-from .motion.retarget import skin
-from .motion.synth import synthesize
+from .errors import AomitsubaError, file_error
+from .motion import Motion, retarget
+from .motion.bvh import read_bvh
 from .motion.cmu import cmu_library
 from .motion.gltf import DEFAULT_FPS, gltf_motion
-from .motion.bvh import read_bvh
+from .motion.retarget import skin
+from .motion.rotation import axis_rotation, yaw_about_z
+from .motion.synth import synthesize
 from .motion.transfer import bvh_to_motion
+from .tomlfile import read_toml
 
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"   # package data: works installed
 _TOP_KEYS = {"name", "character", "out", "motions", "bake", "cameras", "description"}

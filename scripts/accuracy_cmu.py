@@ -115,8 +115,8 @@ def worst_maps(res: dict, test: Path, model_path: Path | None, out: Path) -> Non
     from aomitsuba.bake.dataset import Dataset
     from aomitsuba.camera import Camera
     from aomitsuba.character import load_character
-    from aomitsuba.motion.retarget import skin
     from aomitsuba.model.data import load_training_data
+    from aomitsuba.motion.retarget import skin
     from aomitsuba.validate.inputs import motion_at
     from aomitsuba.validate.plots import _plt
     from aomitsuba.validate.raster import Rasterizer

@@ -18,13 +18,12 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-
 from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
+from aomitsuba.export import load_model_file as load_model
 from aomitsuba.model import ClusteredAO, StaticAO
 from aomitsuba.model.data import load_training_data, skin_inputs_of
 from aomitsuba.model.evaluate import seconds_per_frame
-from aomitsuba.export import load_model_file as load_model
 
 
 def _fps(model, x) -> float:

@@ -71,8 +71,8 @@ args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
 
 # Previews: four frames from each of four clips (climb, walk, dance, dribble) in one picture.
 from aomitsuba.character.preview import framing_camera, render_preview  # noqa: E402
-from aomitsuba.motion.retarget import skin  # noqa: E402
 from aomitsuba.motion.bvh import read_bvh  # noqa: E402
+from aomitsuba.motion.retarget import skin  # noqa: E402
 from aomitsuba.motion.transfer import bvh_to_motion  # noqa: E402
 from aomitsuba.validate.raster import Rasterizer  # noqa: E402
 from aomitsuba.validate.srgb import write_png  # noqa: E402

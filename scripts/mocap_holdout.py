@@ -17,6 +17,7 @@ from aomitsuba.atomic import write_json, write_text
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.experiments.mocap_holdout import figure, markdown, run
 
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     ap.add_argument("--train", required=True)

@@ -11,8 +11,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from aomitsuba.validate.viewer_check import MAE_BOUND, READY, compare, shot  # noqa: F401
 from aomitsuba.validate import viewer_check
+from aomitsuba.validate.viewer_check import MAE_BOUND, READY, compare, shot  # noqa: F401
 
 
 @lru_cache(maxsize=None)

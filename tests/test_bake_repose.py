@@ -3,16 +3,16 @@
 
 import numpy as np
 import pytest
+from motion_cmu import cmu_bvh
 
 from aomitsuba.bake.bake import bake
 from aomitsuba.bake.dataset import Dataset
 from aomitsuba.character import load_character
-from aomitsuba.motion.retarget import skin
 from aomitsuba.motion import Motion
 from aomitsuba.motion.bvh import Bvh
-from aomitsuba.motion.transfer import bvh_to_motion
+from aomitsuba.motion.retarget import skin
 from aomitsuba.motion.synth import synthesize
-from motion_cmu import cmu_bvh
+from aomitsuba.motion.transfer import bvh_to_motion
 
 FRAMES = 6
 

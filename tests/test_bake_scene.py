@@ -105,6 +105,7 @@ def test_pixel_ao_is_point_ao_at_the_pixel():
     (and shading normal) point_ao gives the same distribution, so the per-pixel differences
     have zero mean and the spread the two standard errors predict."""
     import mitsuba as mi
+
     from aomitsuba.bake import ao
     from aomitsuba.bake.image import mesh_scene, render_mesh_ao
     from aomitsuba.motion.retarget import skin

@@ -6,10 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from aomitsuba.character import assets
 from aomitsuba.cache import PinnedWheel
-from aomitsuba.character.makehuman import euler_xyz, read_obj_group, read_pose, read_rig
+from aomitsuba.character import assets
 from aomitsuba.character.kinematics import forward_kinematics
+from aomitsuba.character.makehuman import euler_xyz, read_obj_group, read_pose, read_rig
 from aomitsuba.character.skinning import skin_local
 from aomitsuba.errors import AomitsubaError
 

@@ -5,8 +5,7 @@ import time
 import numpy as np
 import pytest
 
-from aomitsuba.character import load_character
-from aomitsuba.character import procedural
+from aomitsuba.character import load_character, procedural
 from aomitsuba.character.skinning import skin_local
 
 REQUIRED = ["Hips", "LowerBack", "Spine", "Spine1", "Neck", "Neck1", "Head", "LHipJoint", "RHipJoint",

@@ -5,10 +5,9 @@ import pytest
 
 from aomitsuba.character.kinematics import forward_kinematics, skinning_matrices
 from aomitsuba.character.procedural import build_procedural
-from aomitsuba.motion.retarget import skin
-from aomitsuba.character.skinning import (lbs_drjit, lbs_numpy, skin_local, top_influences,
-                                          vertex_normals)
+from aomitsuba.character.skinning import lbs_drjit, lbs_numpy, skin_local, top_influences, vertex_normals
 from aomitsuba.errors import AomitsubaError
+from aomitsuba.motion.retarget import skin
 
 
 def random_rotations(rng, shape, scale):

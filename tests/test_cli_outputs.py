@@ -4,9 +4,9 @@ its inputs writes nothing."""
 import json
 
 import numpy as np
+from model_data import smooth
 
 from aomitsuba.cli import main
-from model_data import smooth
 
 
 def _dataset(path):
@@ -59,12 +59,12 @@ def test_a_bake_the_character_cannot_play_writes_nothing(tmp_path):
     """Issue 15, item 6: a character without leg bones cannot take a motion's root translation;
     the bake says so before it creates the dataset."""
     import pytest
+    from test_character_custom import _write_character  # two bones, no legs
 
     from aomitsuba.bake.bake import bake
     from aomitsuba.character import load_character
     from aomitsuba.errors import AomitsubaError
     from aomitsuba.motion.synth import synthesize
-    from test_character_custom import _write_character   # two bones, no legs
     out = tmp_path / "ds.zarr"
     with pytest.raises(AomitsubaError, match="no UpLeg/Leg/Foot bones"):
         bake(load_character(str(_write_character(tmp_path))), [synthesize(frames=5, seed=0)], out, spp=8)

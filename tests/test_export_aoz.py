@@ -37,8 +37,8 @@ def test_round_trip(tmp_path, fmt, scheme):
 
 def test_baseline_and_model_io(tmp_path):
     """Baselines share the state; load_model_file opens .aoz; a loaded .aoz saves as .npz."""
-    from aomitsuba.model import StaticAO
     from aomitsuba.export import load_model_file as load_model
+    from aomitsuba.model import StaticAO
     from aomitsuba.model.io import save_model
     _, x, ao = fitted()
     static = StaticAO().fit(x, ao)

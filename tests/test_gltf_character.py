@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from _gltf_builder import HALF, SCALE, add_tpose_animation, bent, build, to_z_up
+
 from aomitsuba.cli import main
 from aomitsuba.errors import AomitsubaError, Note
 

@@ -5,9 +5,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from model_data import smooth
 
 from aomitsuba.experiments import mocap_holdout
-from model_data import smooth
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "mocap_holdout.py"
 

@@ -2,12 +2,11 @@ import json
 
 import numpy as np
 import pytest
+from model_data import smooth
 
 from aomitsuba.cli import main
-from aomitsuba.model.data import load_training_data
 from aomitsuba.export import load_model_file as load_model
-
-from model_data import smooth
+from aomitsuba.model.data import load_training_data
 
 
 def _dataset(path, v=300, character_hash="00ff", with_sequence=True):
@@ -46,8 +45,8 @@ def test_fit_auto_prints_the_table(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "model search" in text and "meets" in text
     # the chosen model is the smallest candidate that meets the budget: every smaller one missed it
-    from aomitsuba.model.select import select_model
     from aomitsuba.model.data import load_training_data
+    from aomitsuba.model.select import select_model
     x, a, _, labels, seq, _ = load_training_data(tmp_path / "ds.npz")
     sel = select_model(x, a, seq, 0.05, clusters=(2, 3), dims=(1, 2), labels=labels)
     rows = sel.table

@@ -1,11 +1,10 @@
 import numpy as np
 import pytest
+from model_data import smooth
 
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, StaticAO, blend_weights
 from aomitsuba.model.evaluate import error_report, predict, predict_drjit, predict_numpy
-
-from model_data import smooth
 
 
 @pytest.mark.parametrize("model", [ClusteredAO(5, 4), ClusteredAO(4, 3, n_blend=4),

@@ -1,10 +1,9 @@
 import numpy as np
 import pytest
+from model_data import piecewise_linear, smooth
 
 from aomitsuba.errors import AomitsubaError, ParameterError
 from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, RegionalAO, StaticAO, blend_weights
-
-from model_data import piecewise_linear, smooth
 
 
 @pytest.mark.parametrize("cls", [ClusteredAO, NearestClusterAO])
@@ -226,8 +225,9 @@ def test_rrr_ignores_directions_along_which_the_poses_barely_vary():
 
 def test_nearest_cluster_of_a_fitted_model_is_the_unblended_refit():
     """NearestClusterAO.of(fitted) predicts what NearestClusterAO fitted alike predicts."""
-    from aomitsuba.model import ClusteredAO, NearestClusterAO
     from model_data import smooth
+
+    from aomitsuba.model import ClusteredAO, NearestClusterAO
     x, ao, seq = smooth(f=300, v=30)
     m = ClusteredAO(n_clusters=3, n_dims=2).fit(x, ao, groups=seq)
     near = NearestClusterAO.of(m)
@@ -244,8 +244,10 @@ def test_without_blending_is_the_model_with_n_blend_1(make):
     """model.baselines.without_blending (the validation's pop without blending) predicts what
     the fitted model with ``n_blend = 1`` set on a copy predicted, and leaves the model as it was."""
     import copy
-    from aomitsuba.model.baselines import without_blending
+
     from model_data import smooth
+
+    from aomitsuba.model.baselines import without_blending
     x, ao, seq = smooth(f=300, v=30)
     m = make().fit(x, ao, groups=seq)
     before = m.predict(x)

@@ -1,11 +1,10 @@
 import numpy as np
 import pytest
+from model_data import smooth
 
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, StaticAO
 from aomitsuba.model.io import load_model, model_bytes, save_model, state_bytes
-
-from model_data import smooth
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,16 @@ import numpy as np
 import pytest
 
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.model import (METHODS, ClusteredAO, GlobalLinearAO, NearestClusterAO, ProxyAO, RegionalAO,
-                             StaticAO, make_estimator)
+from aomitsuba.model import (
+    METHODS,
+    ClusteredAO,
+    GlobalLinearAO,
+    NearestClusterAO,
+    ProxyAO,
+    RegionalAO,
+    StaticAO,
+    make_estimator,
+)
 
 
 def test_each_method_builds_its_estimator_with_the_knobs_that_apply():

@@ -7,7 +7,7 @@ import pytest
 from sklearn.base import clone
 
 from aomitsuba.errors import ParameterError
-from aomitsuba.model import METHODS, ESTIMATORS, ClusteredAO, GlobalLinearAO, NearestClusterAO, StaticAO, make_estimator
+from aomitsuba.model import ESTIMATORS, METHODS, ClusteredAO, GlobalLinearAO, NearestClusterAO, StaticAO, make_estimator
 from aomitsuba.model.spheres import ProxyRig
 
 
@@ -141,9 +141,10 @@ def test_a_loaded_model_has_the_saved_models_parameters(method, fmt, fitted_mode
 def test_a_loaded_regional_model_refits_as_the_saved_one(tmp_path):
     """Region labels that are not 0..R-1 load as their relabelling (the fitted ``region_``):
     the same partition, so a refit of the loaded model's clone is the original model."""
+    from model_data import smooth
+
     from aomitsuba.model import RegionalAO
     from aomitsuba.model.io import load_model, save_model
-    from model_data import smooth
     x, ao, seq = smooth(f=120, v=30)
     labels = np.repeat([9, 2, 5], 10)
     model = RegionalAO(regions=labels, n_clusters=2, n_dims=2).fit(x, ao, groups=seq)

@@ -6,12 +6,11 @@ from sklearn.base import clone
 
 from aomitsuba.character.procedural import build_procedural
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.model import ProxyAO
 from aomitsuba.export import load_model_file as load_model
+from aomitsuba.model import ProxyAO
 from aomitsuba.model.io import model_bytes, save_model
 from aomitsuba.model.select import select_model
-from aomitsuba.model.spheres import (GROUPS, IGNORED, ProxyRig, design, group_occlusion, skin_inputs,
-                                     sphere_occlusion)
+from aomitsuba.model.spheres import GROUPS, IGNORED, ProxyRig, design, group_occlusion, skin_inputs, sphere_occlusion
 from aomitsuba.motion.synth import synthesize
 
 

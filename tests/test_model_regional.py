@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
+from model_data import piecewise_linear
 
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.model import ClusteredAO, RegionalAO, body_regions
 from aomitsuba.export import load_model_file as load_model
+from aomitsuba.model import ClusteredAO, RegionalAO, body_regions
 from aomitsuba.model.io import model_bytes, save_model
-from model_data import piecewise_linear
 
 
 def two_region_data(f=200, p=6, v=20, seed=0):

@@ -1,12 +1,11 @@
 import numpy as np
 import pytest
+from model_data import cycles
+from sklearn.model_selection import GroupKFold
 
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.model import ClusteredAO, GlobalLinearAO
 from aomitsuba.model.ridge import ridge_fit
-from sklearn.model_selection import GroupKFold
-
-from model_data import cycles
 
 
 def _brute_force_sse(x, a, w, groups, lam):

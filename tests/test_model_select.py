@@ -1,11 +1,10 @@
 import numpy as np
 import pytest
+from model_data import piecewise_linear
 
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.model.io import model_bytes
 from aomitsuba.model.select import select_model
-
-from model_data import piecewise_linear
 
 
 @pytest.fixture(scope="module")

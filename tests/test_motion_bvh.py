@@ -3,12 +3,12 @@ import warnings
 
 import numpy as np
 import pytest
+from motion_cmu import cmu_bvh, rig_name
 
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.motion.bvh import Bvh, read_bvh, write_bvh
-from aomitsuba.motion.transfer import bvh_to_motion
 from aomitsuba.motion.jointmap import CMU_JOINTS
-from motion_cmu import cmu_bvh, rig_name
+from aomitsuba.motion.transfer import bvh_to_motion
 
 SMALL = """HIERARCHY
 ROOT Pelvis

@@ -11,8 +11,16 @@ import pytest
 
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.motion.bvh import Bvh, read_bvh, write_bvh
-from aomitsuba.motion.cmu import CREDIT, LIBRARY, cmu_library, convert_folder, label_class, \
-    label_subject, library_clips, read_library
+from aomitsuba.motion.cmu import (
+    CREDIT,
+    LIBRARY,
+    cmu_library,
+    convert_folder,
+    label_class,
+    label_subject,
+    library_clips,
+    read_library,
+)
 from aomitsuba.motion.jointmap import CMU_JOINTS
 from aomitsuba.motion.transfer import BUILTIN_TPOSES, bvh_to_motion, leading_tpose_frames
 from aomitsuba.validate.limbs import check_bvh, motion_turns, skin_turns, summarize, turn_errors

@@ -10,8 +10,15 @@ import pytest
 from aomitsuba.character import load_character
 from aomitsuba.character.kinematics import forward_kinematics
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.motion.deepmimic import (CLIPS, DEEPMIMIC, DM_TO_CANONICAL, N_VALUES, STANDING_ROOT,
-                                        mocap_library, read_deepmimic)
+from aomitsuba.motion.deepmimic import (
+    CLIPS,
+    DEEPMIMIC,
+    DM_TO_CANONICAL,
+    N_VALUES,
+    STANDING_ROOT,
+    mocap_library,
+    read_deepmimic,
+)
 from aomitsuba.motion.features import pose_features
 from aomitsuba.motion.jointmap import CMU_JOINTS
 from aomitsuba.motion.retarget import global_deltas, local_rotations, root_translation

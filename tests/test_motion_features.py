@@ -134,8 +134,9 @@ def test_cli_synth_info_import(tmp_path):
     p = _cli("info", str(out))
     assert p.returncode == 0 and "walk" in p.stdout
     # import: a BVH written by the library, with a label; bad input -> one line, exit 1.
-    from aomitsuba.motion.bvh import write_bvh
     from motion_cmu import cmu_bvh
+
+    from aomitsuba.motion.bvh import write_bvh
     write_bvh(cmu_bvh(n_frames=3), tmp_path / "t.bvh")
     p = _cli("import", str(tmp_path / "t.bvh"), "--out", str(tmp_path / "t.npz"), "--label", "pose",
              "--character", "procedural")

@@ -1,15 +1,15 @@
 import numpy as np
 import pytest
+from motion_cmu import UNIT, bvh_from_character, character_from_bvh, cmu_bvh, standing_frame
 
 from aomitsuba.character.kinematics import forward_kinematics
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.motion import Motion
 from aomitsuba.motion.bvh import Y_UP_TO_Z_UP, Bvh
-from aomitsuba.motion.transfer import bvh_to_motion
 from aomitsuba.motion.jointmap import LIMB_BONES
 from aomitsuba.motion.retarget import leg_length, local_rotations, root_translation, tpose_rotations
 from aomitsuba.motion.rotation import axis_rotation, minimal_rotation
-from motion_cmu import UNIT, bvh_from_character, character_from_bvh, cmu_bvh, standing_frame
+from aomitsuba.motion.transfer import bvh_to_motion
 
 C = Y_UP_TO_Z_UP
 

@@ -15,7 +15,6 @@ from types import SimpleNamespace
 import pytest
 
 
-
 def _script(name):
     """The library module behind ``scripts/<name>.py`` (the scripts are argparse shims)."""
     package = "aomitsuba.cli" if name == "validate_pipeline" else "aomitsuba.experiments"
@@ -32,9 +31,9 @@ def _fail_renames(monkeypatch):
 def table1_result(tmp_path_factory):
     """The Table 1 experiment's result on a tiny synthetic set (one grid point)."""
     import numpy as np
+    from model_data import smooth
 
     from aomitsuba.experiments import table1
-    from model_data import smooth
     d = tmp_path_factory.mktemp("t1w")
     x, ao, seq = smooth(f=300, v=30)
     paths = []

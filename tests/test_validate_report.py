@@ -118,8 +118,8 @@ def _check_refit_got_groups(model_path, ds_path, m):
     import numpy as np
 
     from aomitsuba.bake.dataset import Dataset
-    from aomitsuba.model import ClusteredAO
     from aomitsuba.export import load_model_file as load_model
+    from aomitsuba.model import ClusteredAO
     from aomitsuba.validate.stability import holdout_split
 
     ds = Dataset.open(ds_path)

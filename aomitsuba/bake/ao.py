@@ -24,7 +24,6 @@ from .estimator import EPSILON_SCALE, MAX_WAVEFRONT, estimate, replicate_rays
 from .integrator import register_integrator
 from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER, check_settings, hash_u32
 
-
 # -- variant ------------------------------------------------------------------------------
 
 def resolve_variant(variant: str | None = None) -> str:

@@ -21,14 +21,13 @@ from typing import Callable, Sequence, TypedDict
 import numpy as np
 
 from ..errors import AomitsubaError
+from ..motion.features import FEATURE_VERSION, pose_features
+from ..motion.retarget import skin
 from . import adaptive as ad
 from . import ao as ao_mod
 from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
 from .lock import store_lock
 from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER, check_settings
-from ..motion.features import FEATURE_VERSION, pose_features
-from ..motion.retarget import skin
-
 
 
 def parse_frames(spec: str | None, n_frames: int, where: str) -> np.ndarray:

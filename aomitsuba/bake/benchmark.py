@@ -24,8 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import ao, adaptive as ad
 from ..motion.retarget import skin
+from . import adaptive as ad
+from . import ao
 from .bake import bake
 from .crosscheck import compare, embree_ao
 from .sampling import DEFAULT_SAMPLER

@@ -53,10 +53,10 @@ import zarr
 
 from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
+from ..motion.features import FEATURE_VERSION
 from ..plain import versions
 from .chunks import ChunkMarkers
 from .motion_entries import MotionEntries
-from ..motion.features import FEATURE_VERSION
 
 FORMAT, VERSION = "aomitsuba-bake", 1
 DEFAULT_CHUNK_FRAMES = 16

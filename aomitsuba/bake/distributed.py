@@ -25,29 +25,29 @@ docs/distributed.md.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import os
+import socket
 import tempfile
 import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
-import socket
-import logging
 
 import numpy as np
 from distributed import WorkerPlugin
 
+from ..character import load_character
 from ..errors import AomitsubaError
+from ..motion.synth import synthesize
 from . import ao as ao_mod
 from .adaptive import Adaptive
 from .bake import Progress, Summary, bake, bake_chunk, bake_settings, make_scene, plan
 from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
 from .lock import store_lock
 from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER
-from ..character import load_character
-from ..motion.synth import synthesize
 
 DEFAULT_RETRIES = 2
 

@@ -20,9 +20,9 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
+from ..motion.retarget import skin
 from . import ao as ao_mod
 from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER, check_settings
-from ..motion.retarget import skin
 
 
 def mesh_scene(vertices, normals, faces, camera):

@@ -39,18 +39,18 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 
-from ..errors import AomitsubaError
-from .measurements import bench_cuda, fit_data, machine_info, peak_rss_mib, time_eval
-from .plan import FULL, GT_SAMPLER, QUICK
-from .report import markdown
 from ..bake import ao
 from ..bake.benchmark import LIBRARY_FRAMES, bench_adaptive, bench_noise, bench_rays, equivalent_fixed
 from ..character import load_character
+from ..errors import AomitsubaError
 from ..export.aoz import aoz_bytes, write_atomic
 from ..model import ClusteredAO
 from ..model.io import model_bytes
 from ..motion.features import pose_features
 from ..motion.synth import synthesize
+from .measurements import bench_cuda, fit_data, machine_info, peak_rss_mib, time_eval
+from .plan import FULL, GT_SAMPLER, QUICK
+from .report import markdown
 
 
 def run_bench(out, character: str = "makehuman", dataset=None, quick: bool = False,

@@ -19,14 +19,15 @@ from pathlib import Path
 import numpy as np
 import sklearn
 
-from ..errors import AomitsubaError
-from .plan import BenchPlan
-from ..bake.benchmark import cpu_model, LIBRARY_FRAMES, bench_rays
-from ..bake.ao import has_cuda_backend
-from ..model.evaluate import predict
-from ..bake.bake import bake
-from ..model.data import load_training_data
 from ..bake import ao
+from ..bake.ao import has_cuda_backend
+from ..bake.bake import bake
+from ..bake.benchmark import LIBRARY_FRAMES, bench_rays, cpu_model
+from ..errors import AomitsubaError
+from ..model.data import load_training_data
+from ..model.evaluate import predict
+from .plan import BenchPlan
+
 
 def peak_rss_mib() -> float:
     """Maximum resident set size of this process so far (MiB). Not of its children: a child's

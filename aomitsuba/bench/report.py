@@ -4,6 +4,7 @@ adaptive against fixed sampling, and the details (machine load, threads, data, s
 
 from __future__ import annotations
 
+
 def _m(x: float) -> str:
     return f"{x / 1e6:.1f} M"
 

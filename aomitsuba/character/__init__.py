@@ -15,8 +15,8 @@ from functools import cached_property
 import numpy as np
 
 from ..errors import AomitsubaError
-from .skeleton import Skeleton
 from .gltf_file import is_gltf
+from .skeleton import Skeleton
 
 CHARACTERS = ("makehuman", "procedural")
 

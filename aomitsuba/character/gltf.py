@@ -30,10 +30,10 @@ Morph targets are not applied (AO is baked on the base mesh). Animations are sam
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-import dataclasses
 
 import numpy as np
 

@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import AomitsubaError, file_error
+from ..tomlfile import read_toml
 from . import Character
 from .assets import asset_path
-from .skeleton import Skeleton
-from ..tomlfile import read_toml
 from .gltf import load_gltf_file
+from .skeleton import Skeleton
 
 OBJ = "3dobjs/base.obj"
 RIG = "rigs/standard/rig.cmu_mb.json"

@@ -25,8 +25,8 @@ from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
-from skimage.measure import marching_cubes
 from scipy.sparse.linalg import splu
+from skimage.measure import marching_cubes
 
 from . import Character
 from .skeleton import Skeleton

@@ -48,8 +48,7 @@ def bake_command(
 ) -> None:
     """Bake per-vertex ground-truth AO into a resumable dataset (optionally on Dask)."""
     from rich.console import Console
-    from rich.progress import (BarColumn, Progress, TextColumn, TimeElapsedColumn,
-                               TimeRemainingColumn)
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from ..bake.adaptive import sampling
     from ..bake.bake import bake

@@ -21,13 +21,11 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
            normalize_weights: bool = typer.Option(False, "--normalize-weights",
                                                   help="--into: also store skin weights normalized to sum 1")) -> None:
     """Compress and export a model: .aoz file, glTF 2.0 binary, or GLSL vertex shader."""
-    from ..errors import AomitsubaError
-    from ..export.exporter import error_increase
-    from ..export.exporter import export as run_export
-    from ..export import load_model_file as load_model
-
     from ..atomic import refuse_overwrite
-    from ..export.exporter import FORMATS
+    from ..errors import AomitsubaError
+    from ..export import load_model_file as load_model
+    from ..export.exporter import FORMATS, error_increase
+    from ..export.exporter import export as run_export
     if validate and fmt != "gltf":
         raise AomitsubaError("--validate checks glTF files; use it with --format gltf")
     if into is not None:

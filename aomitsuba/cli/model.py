@@ -51,11 +51,10 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         folds: int = typer.Option(3, help="--auto: cross-validation folds (by sequence)"),
         seed: int = typer.Option(0, help="k-means seed")) -> None:
     """Fit an AO model to a baked dataset."""
+    from ..atomic import refuse_overwrite
     from ..model.data import load_training_data, training_meta
     from ..model.io import model_bytes, save_model
     from ..model.select import select_model
-
-    from ..atomic import refuse_overwrite
     refuse_overwrite([out], [ds])
     features, ao, _, labels, sequence, meta = load_training_data(ds)
     p = features.shape[1]
@@ -124,9 +123,9 @@ def evaluate(model_path: Path = typer.Argument(..., metavar="MODEL", help="model
              as_json: bool = typer.Option(False, "--json", help="print JSON"),
              backend: str = typer.Option("drjit", help="drjit|numpy")) -> None:
     """Score a model against a dataset's AO."""
+    from ..export import load_model_file as load_model
     from ..model.data import check_character, load_training_data
     from ..model.evaluate import evaluate_model
-    from ..export import load_model_file as load_model
 
     model = load_model(model_path)
     features, ao, std_error, labels, _, meta = load_training_data(ds)

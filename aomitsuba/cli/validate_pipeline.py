@@ -41,16 +41,16 @@ def run(argv=None) -> int:
     ap.add_argument("--model-out", type=Path, help="model file (default DIR/model.npz)")
     args, validate_args = ap.parse_known_args(argv)
 
+    from ..bake.adaptive import scene_sampling
     from ..bake.bake import bake
     from ..bake.dataset import Dataset
     from ..character import load_character
-    from . import main as cli_main
     from ..model import ClusteredAO
     from ..model.data import training_meta
     from ..model.io import model_bytes, save_model
-    from ..bake.adaptive import scene_sampling
     from ..scene import load_motion, load_scene
     from ..validate.stability import holdout_split
+    from . import main as cli_main
 
     scene = load_scene(args.scene)
     out = args.out or Path("reports") / f"validate-{scene.name}"

@@ -23,9 +23,9 @@ import numpy as np
 from ..errors import AomitsubaError
 from ..export import glsl
 from ..export import quantize as qz
-from ..model import state as st
 from ..export.aoz import load_aoz, read_aoz, save_aoz
 from ..model import make_estimator
+from ..model import state as st
 from ..model.data import load_training_data
 from ..model.io import model_bytes
 from ..model.regions import dataset_regions

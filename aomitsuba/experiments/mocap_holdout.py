@@ -23,21 +23,21 @@ import time
 
 import numpy as np
 
+from ..bake.dataset import Dataset
+from ..camera import Camera
+from ..character import load_character
+from ..character.regions import BODY_REGIONS
 from ..errors import AomitsubaError
 from ..model import make_estimator
 from ..model.data import load_training_data
 from ..model.evaluate import predict
 from ..model.io import model_bytes
-from ..character.regions import BODY_REGIONS
 from ..model.regions import dataset_regions
-from .poses import nearest_pose_distance
-from ..bake.dataset import Dataset
-from ..camera import Camera
-from ..character import load_character
 from ..motion.retarget import skin
 from ..validate.inputs import motion_at
 from ..validate.metrics import save_figure
 from ..validate.raster import Rasterizer
+from .poses import nearest_pose_distance
 
 # name -> estimator given the body regions of the character ([V], or None: model skipped)
 MODELS = (("static", lambda r: make_estimator("static")),

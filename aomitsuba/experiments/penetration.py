@@ -20,8 +20,8 @@ import numpy as np
 from ..bake.dataset import Dataset
 from ..character import load_character
 from ..character.inside import NUDGE, entered_part, inside_skin
-from ..character.skinning import vertex_normals
 from ..character.regions import BODY_REGIONS, body_regions
+from ..character.skinning import vertex_normals
 from ..motion.retarget import skin
 
 ARMS = ("left upper arm", "right upper arm", "left forearm", "right forearm", "left hand", "right hand")

@@ -25,14 +25,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..character.regions import BODY_REGIONS, body_regions
+from ..export.proxy import dequantized_model, quantize
 from ..model import NearestClusterAO, StaticAO, make_estimator
 from ..model.data import load_training_data, skin_inputs_of
 from ..model.evaluate import seconds_per_frame
 from ..model.proxy import ProxyAO, proxy_bytes
-from ..character.regions import BODY_REGIONS, body_regions
 from ..model.spheres import ProxyRig
 from ..motion.cmu import label_class, label_subject
-from ..export.proxy import dequantized_model, quantize
 
 HANDS = ("left hand", "right hand")
 #: issue 14's targets on this protocol (mean abs error; bytes per vertex after u8 export)

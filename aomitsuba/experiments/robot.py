@@ -34,9 +34,9 @@ from ..model.baselines import GlobalLinearAO, StaticAO
 from ..model.data import training_meta
 from ..model.io import model_bytes, save_model
 from ..motion.gltf import gltf_motion
-from ..validate.stability import label_holdout
 from ..validate.inputs import load_inputs
 from ..validate.report import Settings, run_validation
+from ..validate.stability import label_holdout
 from ..validate.thresholds import load_thresholds
 
 TEST_ANIMATIONS = ("Walking", "Wave", "Yes")

@@ -10,8 +10,8 @@
 
 from pathlib import Path
 
-from .aoz import load_aoz
 from ..model.io import load_model
+from .aoz import load_aoz
 
 
 def load_model_file(path):

@@ -29,11 +29,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import pygltflib as g
 
+from ..character.kinematics import forward_kinematics
 from ..character.kinematics import quat_matrix as rotation_matrices  # [...,4] (x, y, z, w) -> [...,3,3]
+from ..character.skinning import top_influences
 from ..errors import AomitsubaError
 from ..motion.rotation import matrix_quaternion
-from ..character.kinematics import forward_kinematics
-from ..character.skinning import top_influences
 
 FLOAT = 5126
 _C = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], np.float64)   # Z up -> Y up, as gltf._Z_UP_TO_Y_UP

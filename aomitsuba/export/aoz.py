@@ -41,8 +41,8 @@ import numpy as np
 
 from .. import atomic
 from ..errors import file_error
-from . import quantize as qz
 from ..model import state as st
+from . import quantize as qz
 
 FORMAT = "aomitsuba-aoz"
 SCHEMA_VERSION = 3  # 2: clamp ranges y_lo_, y_hi_; 3: R regions (2 reads as R = 1)

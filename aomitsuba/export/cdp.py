@@ -12,6 +12,7 @@ allows it without a GPU), so timings measure a CPU rasterizer, not a graphics ca
 
 from __future__ import annotations
 
+import base64
 import json
 import os
 import queue
@@ -19,10 +20,9 @@ import subprocess
 import tempfile
 import threading
 import time
-import base64
 
-from ..errors import AomitsubaError
 from ..atomic import write_bytes
+from ..errors import AomitsubaError
 
 FLAGS = ("--headless", "--no-sandbox", "--disable-background-networking", "--disable-component-update",
          "--no-first-run", "--disable-sync", "--hide-scrollbars", "--mute-audio", "--disable-dev-shm-usage",

@@ -15,11 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import AomitsubaError
-from ..validate.metrics import mean_abs_error
-from . import quantize as qz, aoz, glsl, gltf, proxy
-from ..model import state as st
 from ..character import load_recorded_character
+from ..errors import AomitsubaError
+from ..model import state as st
+from ..validate.metrics import mean_abs_error
+from . import aoz, glsl, gltf, proxy
+from . import quantize as qz
 
 FORMATS = {"aoz": ".aoz", "gltf": ".glb", "glsl": ".glsl"}
 

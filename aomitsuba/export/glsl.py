@@ -11,15 +11,15 @@ CPU, then O(m D) per vertex on the GPU, from its region's m slots).
 
 from __future__ import annotations
 
-from importlib import resources
 import os
 import sys
+from importlib import resources
 
 import numpy as np
 
 from ..errors import AomitsubaError
-from . import quantize as qz
 from ..model import state as st
+from . import quantize as qz
 
 _FORMAT_CODE = {"f32": 0, "f16": 1, "u8": 2}
 _SCHEME_CODE = {"column": 0, "vertex_cluster": 1, "": 0}

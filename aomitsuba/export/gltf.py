@@ -32,12 +32,12 @@ from __future__ import annotations
 import numpy as np
 import pygltflib as g
 
+from ..character.skinning import top_influences, vertex_normals
 from ..errors import AomitsubaError, file_error
+from ..model import state as st
 from ..motion.rotation import matrix_quaternion
 from . import quantize as qz
-from ..model import state as st
 from .aoz import write_atomic
-from ..character.skinning import top_influences, vertex_normals
 
 SCHEMA_VERSION = 3  # 2: clamp ranges y_lo_, y_hi_; 3: R regions (2 reads as R = 1)
 READS = (2, 3)

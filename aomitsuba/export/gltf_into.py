@@ -30,12 +30,12 @@ import warnings
 import numpy as np
 import pygltflib as g
 
-from ..errors import AomitsubaError, file_error, Note
+from ..character.gltf import read_gltf
+from ..character.gltf_file import GltfFile, split_spec
+from ..errors import AomitsubaError, Note, file_error
+from ..model import state as st
 from . import gltf as gx
 from . import quantize as qz
-from ..model import state as st
-from ..character.gltf_file import GltfFile, split_spec
-from ..character.gltf import read_gltf
 
 INTO_KEY = "into"
 

@@ -20,10 +20,10 @@ from importlib import resources
 import numpy as np
 
 from ..errors import AomitsubaError, file_error
-from . import quantize as qz
-from .aoz import _BOUND_TEXT
 from ..model.proxy import ProxyAO
 from ..model.spheres import N_COEF, ProxyRig
+from . import quantize as qz
+from .aoz import _BOUND_TEXT
 from .glsl import run_shader
 from .gltf import _ENC, _Z_UP_TO_Y_UP, SCHEMA_VERSION
 

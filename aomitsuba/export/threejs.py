@@ -12,8 +12,8 @@ import os
 import subprocess
 from pathlib import Path
 
-from ..errors import AomitsubaError
 from ..cache import cache_dir
+from ..errors import AomitsubaError
 from .validator import npm_install
 
 THREE_VERSION = "0.187.0"

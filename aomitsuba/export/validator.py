@@ -7,8 +7,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from ..errors import AomitsubaError, file_error
 from ..cache import cache_dir
+from ..errors import AomitsubaError, file_error
 
 VERSION = "2.0.0-dev.3.10"
 _SCRIPT = """

@@ -26,25 +26,26 @@ its ground-truth AO for the GT and error views) or a Motion ``.npz``. ``frames``
 from __future__ import annotations
 
 import base64
+import dataclasses
 import json
 import os
 import shutil
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-import dataclasses
 
 import numpy as np
 
-from ..errors import AomitsubaError, file_error
-from . import animation as an, gltf
 from ..bake.bake import parse_frames
-from ..motion import retarget, Motion
 from ..bake.dataset import Dataset
-from ..motion.features import pose_features
-from ..character.kinematics import forward_kinematics, skinning_matrices
-from .glsl import frame_uniforms
 from ..camera import Camera
+from ..character.kinematics import forward_kinematics, skinning_matrices
+from ..errors import AomitsubaError, file_error
+from ..motion import Motion, retarget
+from ..motion.features import pose_features
+from . import animation as an
+from . import gltf
+from .glsl import frame_uniforms
 from .threejs import bundle, ensure_threejs
 
 ASSETS = ("index.html", "main.js", "ao.js", "example.html")

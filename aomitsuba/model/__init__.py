@@ -4,13 +4,13 @@ See :mod:`aomitsuba.model.clustered` for the method and :mod:`aomitsuba.model.bl
 exact blending formulas.
 """
 
+from ..character.regions import body_regions
 from .baselines import GlobalLinearAO, NearestClusterAO, StaticAO
 from .blending import blend_weights
 from .clustered import ClusteredAO
 from .methods import METHODS, make_estimator
 from .proxy import ProxyAO
 from .regional import RegionalAO
-from ..character.regions import body_regions
 
 ESTIMATORS = {c.__name__: c for c in (ClusteredAO, StaticAO, GlobalLinearAO, NearestClusterAO,
                                       RegionalAO, ProxyAO)}

@@ -77,12 +77,13 @@ from sklearn.base import BaseEstimator
 from sklearn.decomposition import PCA
 
 from ..errors import AomitsubaError, ParameterError
+
 # blend_weights stays importable from here: exported .glb files name it
 # aomitsuba.model.clustered.blend_weights (export.gltf._FORMULA)
 from .blending import blend_weights, cluster_distances, pose_clusters  # noqa: F401
 from .data import check_fit_input, check_groups, weighted_mean_std
-from .ridge import n_groups, ridge_fit
 from .evaluate import predict
+from .ridge import n_groups, ridge_fit
 
 FEATURE_STD_TOL = 1e-6   # below: a constant feature, scale 1
 RANK_RTOL = 1e-6         # PCA components with smaller relative singular value are dropped

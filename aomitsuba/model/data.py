@@ -20,10 +20,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import AomitsubaError, file_error
-from ..character import load_recorded_character
-from .spheres import skin_inputs
 from ..bake.dataset import Dataset
+from ..character import load_recorded_character
+from ..errors import AomitsubaError, file_error
+from .spheres import skin_inputs
 
 _KEYS = ("ao", "std_error", "features", "labels", "sequence", "frame_index")
 

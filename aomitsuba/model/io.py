@@ -57,9 +57,9 @@ import numpy as np
 from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
 from ..plain import json_safe
-from .state import FITTED, check_state, model_state
-from .spheres import N_COEF, ProxyRig
 from .proxy import proxy_bytes
+from .spheres import N_COEF, ProxyRig
+from .state import FITTED, check_state, model_state
 
 FORMAT, VERSION = "aomitsuba-model", 2
 _V1_MISSING = ("y_lo_", "y_hi_")  # added in version 2

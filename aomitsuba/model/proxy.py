@@ -27,7 +27,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from ..errors import AomitsubaError, ParameterError
-from .spheres import N_COEF, ProxyRig, _kernel, design, group_occlusion, _matrices
+from .spheres import N_COEF, ProxyRig, _kernel, _matrices, design, group_occlusion
 
 RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3)
 FOLDS = 5

@@ -34,9 +34,9 @@ import numpy as np
 from ..errors import ParameterError
 from .clustered import ClusteredAO
 from .data import check_fit_input, check_groups
-from .state import CLUSTER_ARRAYS, FITTED
-from .evaluate import predict_drjit, predict_numpy, check_backend
+from .evaluate import check_backend, predict_drjit, predict_numpy
 from .io import model_bytes
+from .state import CLUSTER_ARRAYS, FITTED
 
 #: ClusteredAO arrays stored per region (as ``region_<name>``, leading [R] axis)
 PER_REGION = CLUSTER_ARRAYS

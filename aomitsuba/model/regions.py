@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..character import load_recorded_character
 from ..character.regions import body_regions
 from ..errors import AomitsubaError
-from ..character import load_recorded_character
 
 
 def dataset_regions(meta: dict, path, n_vertices: int) -> np.ndarray | None:

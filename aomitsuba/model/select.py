@@ -21,11 +21,10 @@ the candidates at its own size (it is scored on the same folds, with its own inp
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-import warnings
-
 from sklearn.model_selection import GroupKFold, StratifiedGroupKFold
 
 from ..errors import AomitsubaError

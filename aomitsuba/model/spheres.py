@@ -35,10 +35,10 @@ from dataclasses import dataclass
 import numpy as np
 from sklearn.cluster import KMeans
 
-from ..errors import AomitsubaError
+from ..character.kinematics import forward_kinematics, skinning_matrices
 from ..character.regions import BODY_REGIONS
 from ..character.skinning import top_influences, vertex_normals
-from ..character.kinematics import forward_kinematics, skinning_matrices
+from ..errors import AomitsubaError
 from ..motion import Motion, retarget
 
 GROUPS = ("torso", "head", "left arm", "right arm", "left leg", "right leg", "adjacent")

@@ -20,18 +20,18 @@ the 60 fps source); ``rest_directions`` [J,3] f32; ``leg_length`` (cm); ``fps``;
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
-import csv
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import AomitsubaError, file_error
 from . import Motion
-from .rotation import matrix_quaternion, quaternion_matrix
 from .bvh import read_bvh
+from .rotation import matrix_quaternion, quaternion_matrix
 from .transfer import bvh_to_motion, leading_tpose_frames
-from ..atomic import atomic_path
 
 FORMAT, VERSION = "aomitsuba-cmu-library", 1
 LIBRARY = Path(__file__).parent / "data" / "cmu.npz"

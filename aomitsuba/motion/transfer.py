@@ -27,8 +27,16 @@ import numpy as np
 from ..errors import file_error
 from . import Motion
 from .bvh import Y_UP_TO_Z_UP, Bvh, read_bvh
-from .jointmap import BONE_CHILD, CMU_JOINTS, CMU_PARENTS, ancestor_in, check_joint_map, \
-    default_joint_map, load_joint_map, naming_of
+from .jointmap import (
+    BONE_CHILD,
+    CMU_JOINTS,
+    CMU_PARENTS,
+    ancestor_in,
+    check_joint_map,
+    default_joint_map,
+    load_joint_map,
+    naming_of,
+)
 from .rotation import rotation_angle
 
 DATA = Path(__file__).parent / "data"

@@ -21,19 +21,19 @@ from typing import Callable
 import numpy as np
 
 from ..atomic import atomic_path
-from ..bake.bake import RECORDED_DEFAULTS, make_scene
-from ..camera import Camera
-from ..errors import AomitsubaError, file_error
-from ..model.spheres import skin_inputs
 from ..bake.ao import mesh_epsilon, vertex_ao
-from ..motion.retarget import skin
-from ..bake.image import render_mesh_ao
+from ..bake.bake import RECORDED_DEFAULTS, make_scene
 from ..bake.dataset import Dataset
+from ..bake.image import render_mesh_ao
+from ..camera import Camera
 from ..character import load_recorded_character
-from ..model.data import check_character
-from ..export import load_model_file as load_model
-from ..scene import load_scene, character_scene
 from ..character.gltf_file import is_gltf
+from ..errors import AomitsubaError, file_error
+from ..export import load_model_file as load_model
+from ..model.data import check_character
+from ..model.spheres import skin_inputs
+from ..motion.retarget import skin
+from ..scene import character_scene, load_scene
 
 
 def purpose_seed(purpose: str, spp: int, avoid: int) -> int:

@@ -12,14 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..motion.retarget import skin
 from ..motion import Motion
 from ..motion.bvh import Y_UP_TO_Z_UP, Bvh, read_bvh
 from ..motion.jointmap import CMU_JOINTS
-from ..motion.retarget import global_deltas, rest_corrections, tpose_rotations
+from ..motion.retarget import global_deltas, rest_corrections, skin, tpose_rotations
 from ..motion.rotation import rotation_angle
-from ..motion.transfer import bvh_to_motion, leading_tpose_frames, reference_pose, resolve_mapping, \
-    resolve_tpose
+from ..motion.transfer import bvh_to_motion, leading_tpose_frames, reference_pose, resolve_mapping, resolve_tpose
 
 LIMBS = tuple(f"{side}{bone}" for side in ("Left", "Right")
               for bone in ("UpLeg", "Leg", "Foot", "Arm", "ForeArm", "Hand"))

@@ -18,8 +18,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
 import flip_evaluator
+import numpy as np
 from skimage.metrics import structural_similarity
 
 from ..atomic import atomic_path

@@ -50,13 +50,13 @@ from .. import atomic
 from ..errors import AomitsubaError
 from ..plain import json_safe, versions
 from . import stability
+from .browser import check_report, find_chromium
 from .page import error_regions, write_page
 from .settings import Settings
 from .steps import Run, accuracy, reference, speed_accuracy, views
 from .steps import stability as stability_step
 from .steps.context import NO_SPLIT
 from .thresholds import judge, load_thresholds
-from .browser import check_report, find_chromium
 
 __all__ = ["Settings", "error_regions", "run_validation"]
 

@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import fnmatch
 import math
-import warnings
 import time
+import warnings
 
 import numpy as np
-from sklearn.base import clone
 from scipy.stats import spearmanr
+from sklearn.base import clone
 
 from ..errors import AomitsubaError
 from ..model.blending import cluster_distances, standardize

@@ -10,10 +10,11 @@ import base64
 
 import numpy as np
 
-from ..export import animation as an, gltf, viewer
+from ..export import animation as an
+from ..export import gltf, viewer
+from .metrics import interior
 from .raster import Rasterizer
 from .srgb import to_srgb
-from .metrics import interior
 
 READY = "window.aomitsuba && (window.aomitsuba.ready || window.aomitsuba.error)"
 #: the AO-only screenshot's mean |browser - raster| (sRGB, 0..1, interior pixels) may reach:

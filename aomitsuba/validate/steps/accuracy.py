@@ -13,15 +13,15 @@ from pathlib import Path
 import numpy as np
 from sklearn.base import clone
 
+from ...camera import Camera
+from ...model import StaticAO
+from ...model.io import model_bytes
 from ...plain import json_safe
 from .. import plots, stability
 from ..metrics import heatmap_png, mean_abs_error, vertex_metrics
 from ..raster import Rasterizer
 from .context import Run, Step, label, shape
 from .reference import Reference
-from ...model import StaticAO
-from ...model.io import model_bytes
-from ...camera import Camera
 
 
 @dataclass(kw_only=True)

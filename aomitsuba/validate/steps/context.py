@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..settings import Settings
 from ...model import ClusteredAO
+from ..settings import Settings
 
 NO_SPLIT_WHY = "no class has two or more sequences, so none can be held out"
 NO_SPLIT = f"no training split ({NO_SPLIT_WHY})"

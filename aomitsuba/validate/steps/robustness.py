@@ -17,8 +17,8 @@ from ...motion.cmu import label_class
 from .. import plots
 from .. import stability as suite
 from ..html import fmt
-from .accuracy import Accuracy
 from ..metrics import mean_abs_error
+from .accuracy import Accuracy
 from .context import Run, Step, clustered_template, shape, spread
 from .reference import Reference
 from .speed import SpeedAccuracy

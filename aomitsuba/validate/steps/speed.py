@@ -8,15 +8,15 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+from ...model import GlobalLinearAO, NearestClusterAO, StaticAO
+from ...model.evaluate import seconds_per_frame
+from ...model.io import model_bytes
 from ...paper import TABLE1 as PAPER_TABLE1
 from .. import plots, stability
-from .accuracy import Accuracy
 from ..metrics import mean_abs_error
+from .accuracy import Accuracy
 from .context import Run, Step, clustered_template, label, shape
 from .reference import Reference
-from ...model.evaluate import seconds_per_frame
-from ...model import GlobalLinearAO, NearestClusterAO, StaticAO
-from ...model.io import model_bytes
 
 
 @dataclass(kw_only=True)
