@@ -7,9 +7,10 @@ from aomitsuba.character import load_character
 from aomitsuba.cli import main
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.motion import Motion
-from aomitsuba.motion.clearance import _widen, abduct, arm_penetration, axis_angle, clear_arms
+from aomitsuba.motion.clearance import _widen, abduct, arm_penetration, clear_arms
 from aomitsuba.motion.jointmap import CMU_JOINTS
 from aomitsuba.motion.retarget import skin
+from aomitsuba.motion.rotation import axis_angle
 
 
 @pytest.fixture(scope="module")

@@ -59,15 +59,10 @@ def _motion(path):
 
 def turned(original_test, cleared_test) -> dict:
     """Degrees each upper arm was turned on the test frames (the same frames in both)."""
-    _, a = _motion(original_test)
-    _, b = _motion(cleared_test)
-    out = []
-    for ma, mb in zip(a, b):
-        ga, gb = global_deltas(ma), global_deltas(mb)
-        for joint, _, _ in SIDES.values():
-            j = CMU_JOINTS.index(joint)
-            out.append(np.degrees(rotation_angle(gb[:, j] @ np.swapaxes(ga[:, j], -1, -2))))
-    deg = np.stack([np.concatenate(out[0::2]), np.concatenate(out[1::2])], axis=1)
+    arms = [CMU_JOINTS.index(joint) for joint, _, _ in SIDES.values()]
+    ga, gb = (np.concatenate([global_deltas(m) for m in Dataset.open(p).motions()])[:, arms]
+              for p in (original_test, cleared_test))
+    deg = np.degrees(rotation_angle(gb @ np.swapaxes(ga, -1, -2)))       # [F,2] left, right
     moved = (deg > 1e-3).any(axis=1)
     return {"frames_turned": float(moved.mean()), "mean_deg": float(deg.mean()),
             "mean_deg_where_turned": float(deg[moved].mean()) if moved.any() else 0.0,

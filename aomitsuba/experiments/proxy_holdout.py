@@ -48,7 +48,6 @@ class Holdout:
 
     x_train: np.ndarray
     ao_train: np.ndarray
-    labels_train: np.ndarray
     groups: np.ndarray
     meta_train: dict
     skin_train: np.ndarray
@@ -77,7 +76,7 @@ def load_holdout(train_path, test_path) -> Holdout:
     ktr, ch = skin_inputs_of(train_path, mtr)
     kte, _ = skin_inputs_of(test_path)
     regions = body_regions(ch.weights, ch.skeleton.names)
-    return Holdout(xtr, atr, ltr, seq, mtr, ktr, np.array([label_subject(c) for c in ltr]),
+    return Holdout(xtr, atr, seq, mtr, ktr, np.array([label_subject(c) for c in ltr]),
                    xte, ate, ste, lte, kte, np.array([label_subject(c) for c in lte]),
                    np.array([label_class(c) == "walk" for c in lte]), ProxyRig.of(ch), regions,
                    np.isin(regions, [list(BODY_REGIONS).index(h) for h in HANDS]))

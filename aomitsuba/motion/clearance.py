@@ -23,6 +23,7 @@ replay it, and a model fitted on it is fitted on poses the character can take.
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import maximum_filter1d, uniform_filter1d
 from scipy.spatial import cKDTree
 
 from ..character.inside import NUDGE, entered_part, inside_skin
@@ -31,6 +32,7 @@ from ..errors import AomitsubaError
 from . import Motion
 from .jointmap import CMU_JOINTS, CMU_PARENTS
 from .retarget import global_deltas, skin
+from .rotation import axis_angle
 
 #: side -> (the upper arm's canonical joint, the parts that must clear the body, abduction sign
 #: about -Y). The upper arm is not among them: its inside vertices sit at the armpit, where
@@ -43,17 +45,6 @@ CHEST = "Spine1"
 BATCH = 64   # frames posed at once during the search
 REACH = 0.2   # m: an arm vertex farther than this from every torso and thigh vertex is outside them
 MARGIN = 0.01  # m: in front of the nearest torso/thigh vertex's tangent plane by more is outside
-
-
-def axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """[F,3,3] rotations by ``angle`` [F] (radians, right-handed) about unit ``axis`` [F,3]."""
-    a = np.asarray(axis, np.float64)
-    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    t = np.asarray(angle, np.float64)[:, None, None]
-    k = np.zeros(a.shape[:-1] + (3, 3))
-    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -a[..., 2], a[..., 1], -a[..., 0]
-    k = k - np.swapaxes(k, -1, -2)
-    return np.eye(3) + np.sin(t) * k + (1 - np.cos(t)) * (k @ k)
 
 
 def abduct(motion: Motion, angles: np.ndarray) -> Motion:
@@ -166,13 +157,13 @@ def _search(character, motion: Motion, step: float, max_angle: float, log) -> np
 
 
 def _widen(values: np.ndarray, half: int) -> np.ndarray:
-    """Running maximum then running mean, both of half-width ``half`` frames, along axis 0."""
-    if half <= 0 or len(values) < 2:
+    """Running maximum then running mean, both of half-width ``half`` frames (edges repeated),
+    along axis 0."""
+    if half <= 0:
         return values
-    pad = np.pad(values, ((half, half), (0, 0)), mode="edge")
-    windows = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1, axis=0)
-    peak = np.pad(windows.max(axis=-1), ((half, half), (0, 0)), mode="edge")
-    return np.lib.stride_tricks.sliding_window_view(peak, 2 * half + 1, axis=0).mean(axis=-1)
+    size = 2 * half + 1
+    peak = maximum_filter1d(values, size, axis=0, mode="nearest")
+    return uniform_filter1d(peak, size, axis=0, mode="nearest")
 
 
 def clearance_angles(character, motion: Motion, step: float = 2.0, max_angle: float = 30.0,

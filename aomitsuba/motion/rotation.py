@@ -102,3 +102,11 @@ def matrix_quaternion(r: np.ndarray) -> np.ndarray:
     ``Rotation.from_matrix``; the sign is scipy's, not canonicalized)."""
     r = np.asarray(r, np.float64)
     return Rotation.from_matrix(r.reshape(-1, 3, 3)).as_quat().reshape(r.shape[:-2] + (4,))
+
+
+def axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """[F,3,3] rotations by ``angle`` [F] (radians, right-handed) about ``axis`` [F,3] (any
+    nonzero length; scipy's ``Rotation.from_rotvec``)."""
+    a = np.asarray(axis, np.float64)
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    return Rotation.from_rotvec(a * np.asarray(angle, np.float64)[:, None]).as_matrix()
