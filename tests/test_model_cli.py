@@ -146,6 +146,20 @@ def test_fit_proxy_from_a_bake_then_evaluate_export_and_auto(tmp_path, capsys):
     out = tmp_path / "p.npz"
     assert main(["fit", str(ds), "--method", "proxy", "--out", str(out)]) == 0
     assert "ProxyAO" in capsys.readouterr().out and type(load_model(out)).__name__ == "ProxyAO"
+    cut = tmp_path / "cut.npz"
+    assert main(["fit", str(ds), "--method", "proxy", "--sphere-share", "0.7", "--out", str(cut)]) == 0
+    said = capsys.readouterr().out
+    full_model, cut_model = load_model(out), load_model(cut)
+    assert cut_model.sphere_share == 0.7 and "per vertex" in said
+    assert cut_model.rig_.listed().mean() < full_model.rig_.listed().mean()
+    assert main(["export", str(cut), "--out", str(tmp_path / "cut.glsl"), "--format", "glsl",
+                 "--quantize", "u8", "--dataset", str(ds)]) == 0
+    capsys.readouterr()
+    for bad in (["--sphere-share", "1.5"], ["--sphere-share", "0.5", "--method", "static"]):
+        assert main(["fit", str(ds), "--method", "proxy", *bad, "--out", str(tmp_path / "bad.npz")]) == 1
+        err = capsys.readouterr().err
+        assert "--sphere-share" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "bad.npz").exists()
     assert main(["evaluate", str(out), str(ds), "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert 0 < rep["mean_abs_error"] < 0.2 and rep["frames"] == 60

@@ -135,3 +135,64 @@ def test_select_model_can_choose_the_proxy_model(rig_and_inputs):
     assert sel.best["method"] == "proxy" and isinstance(sel.model, ProxyAO)
     assert [(r["method"], r["status"]) for r in sel.table] == [("clustered", "over max_error"),
                                                                ("proxy", "meets")]
+
+
+def test_restrict_keeps_the_fewest_spheres_that_carry_the_share(rig_and_inputs):
+    from aomitsuba.model.spheres import restrict, sphere_relevance
+    _, rig, x, _ = rig_and_inputs
+    sums = sphere_relevance(rig, x[::6])
+    assert sums.shape == rig.sphere_group.shape and (sums[rig.sphere_group == IGNORED] == 0).all()
+    cut = restrict(rig, sums, 0.9)
+    assert restrict(rig, sums, 1.0) is rig
+    for j in np.unique(rig.vertex_bone):
+        kept = cut.sphere_group[j] != IGNORED
+        assert (cut.sphere_group[j][kept] == rig.sphere_group[j][kept]).all()
+        total = sums[j].sum()
+        assert sums[j][kept].sum() >= 0.9 * total * (1 - 1e-9)
+        # one sphere fewer (the smallest kept) falls short: the fewest that carry the share
+        assert sums[j][kept].sum() - sums[j][kept].min() < 0.9 * total
+        assert sums[j][~kept].max(initial=0) <= sums[j][kept].min()
+    with pytest.raises(AomitsubaError, match="share"):
+        restrict(rig, sums, 0.0)
+
+
+def test_cells_partition_the_vertices_and_cover_each_bones_list(rig_and_inputs):
+    from aomitsuba.model.sphere_kernel import cells
+    from aomitsuba.model.spheres import restrict, sphere_relevance
+    _, rig, x, _ = rig_and_inputs
+    assert len(cells(rig.sphere_group, rig.vertex_bone, IGNORED)) == 1     # the full rig: one kernel
+    cut = restrict(rig, sphere_relevance(rig, x[::6]), 0.7)
+    parts = cells(cut.sphere_group, cut.vertex_bone, IGNORED)
+    seen = np.concatenate([v for v, _ in parts])
+    assert np.array_equal(np.sort(seen), np.arange(len(rig.vertices)))
+    pairs = 0
+    for verts, spheres in parts:
+        for j in np.unique(cut.vertex_bone[verts]):
+            assert set(np.flatnonzero(cut.sphere_group[j] != IGNORED)) <= set(spheres.tolist())
+        pairs += len(verts) * len(spheres)
+    assert pairs < 0.8 * len(rig.vertices) * len(rig.sphere_bone)       # fewer pairs than every sphere
+
+
+def test_a_cut_model_evaluates_as_its_numpy_reference_and_round_trips(rig_and_inputs, tmp_path):
+    from aomitsuba.export.aoz import load_aoz, save_aoz
+    _, rig, x, _ = rig_and_inputs
+    g = design(group_occlusion(rig, x))
+    ao = np.clip(0.9 - 0.6 * g[..., 1:8].sum(-1), 0, 1).astype(np.float32)
+    m = ProxyAO(rig, ridge=1e-4, sphere_share=0.8).fit(x, ao)
+    assert m.rig is rig and (m.rig_.sphere_group == IGNORED).sum() > (rig.sphere_group == IGNORED).sum()
+    full = ProxyAO(rig, ridge=1e-4).fit(x, ao)
+    assert full.rig_ is rig
+    a, b = group_occlusion(m.rig_, x[:5], "numpy"), group_occlusion(m.rig_, x[:5], "drjit")
+    np.testing.assert_allclose(a, b, atol=2e-5)
+    pred = m.predict(x)
+    np.testing.assert_allclose(m.predict(x[:5], backend="numpy"), pred[:5], atol=2e-5)
+    assert np.abs(pred - ao).mean() < np.abs(ao - ao.mean(0)).mean()
+    back = load_model(save_model(m, tmp_path / "cut.npz"))
+    assert back.sphere_share == 0.8 and np.array_equal(back.rig_.sphere_group, m.rig_.sphere_group)
+    np.testing.assert_array_equal(back.predict(x[:5]), pred[:5])
+    save_aoz(m, tmp_path / "cut.aoz", "f32")
+    z = load_aoz(tmp_path / "cut.aoz")
+    assert z.sphere_share == 0.8 and np.array_equal(z.rig_.sphere_group, m.rig_.sphere_group)
+    np.testing.assert_allclose(z.predict(x[:5]), pred[:5], atol=1e-6)
+    with pytest.raises(AomitsubaError, match="sphere_share"):
+        ProxyAO(rig, sphere_share=1.5).fit(x, ao)

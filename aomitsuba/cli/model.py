@@ -49,6 +49,9 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         grid_clusters: str = typer.Option("2,5,10,15", help="--auto: clusters to try"),
         grid_dims: str = typer.Option("2,5,10,15", help="--auto: dims to try"),
         folds: int = typer.Option(3, help="--auto: cross-validation folds (by sequence)"),
+        sphere_share: float = typer.Option(None, help="proxy: per bone keep the fewest spheres that carry "
+                                                      "this share of its occlusion spread, in (0, 1] "
+                                                      "(1: every sphere; default ProxyAO's)"),
         seed: int = typer.Option(0, help="k-means seed")) -> None:
     """Fit an AO model to a baked dataset."""
     from ..atomic import refuse_overwrite
@@ -56,6 +59,8 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
     from ..model.io import model_bytes, save_model
     from ..model.select import select_model
     refuse_overwrite([out], [ds])
+    if sphere_share is not None and (method != "proxy" or auto or not 0.0 < sphere_share <= 1.0):
+        raise AomitsubaError("--sphere-share takes a number in (0, 1] and goes with --method proxy (not --auto)")
     features, ao, _, labels, sequence, meta = load_training_data(ds)
     p = features.shape[1]
     grid = tuple(d for d in _ints(grid_dims, "--grid-dims") if d <= p)  # --auto: beyond P is moot
@@ -92,7 +97,8 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         from ..model.proxy import ProxyAO
         from ..model.spheres import ProxyRig
         x, character = skin_inputs_of(ds, meta)
-        model = ProxyAO(ProxyRig.of(character)).fit(x, ao, groups=sequence)
+        share = {} if sphere_share is None else {"sphere_share": sphere_share}
+        model = ProxyAO(ProxyRig.of(character), **share).fit(x, ao, groups=sequence)
     else:
         # sequence ids: ridge lambdas cross-validated over whole sequences
         from ..model import make_estimator
@@ -100,11 +106,16 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
                                regions=regions).fit(features, ao, groups=sequence)
     model.meta_ = training_meta(ds, meta, ao.shape[1], len(ao), time.perf_counter() - t0)
     save_model(model, out)
-    shape = (f"{len(model.rig.sphere_bone)} spheres" if hasattr(model, "rig")
+    shape = (proxy_shape(model) if hasattr(model, "rig")
              else f"K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1}")
     print(f"{out}: {type(model).__name__} {shape} "
           f"{model_bytes(model):,} bytes, fitted on {len(ao)} frames x {ao.shape[1]} vertices "
           f"in {model.meta_['fit_seconds']:.1f} s")
+
+
+def proxy_shape(model) -> str:
+    """"95 spheres, 31 per vertex": a fitted ProxyAO's spheres and its mean per-vertex list."""
+    return f"{len(model.rig_.sphere_bone)} spheres, {model.rig_.listed().mean():.0f} per vertex"
 
 
 def _proxy_candidate(ds, meta):

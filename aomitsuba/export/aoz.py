@@ -95,7 +95,7 @@ def aoz_bytes(model, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) ->
         arrays, fields = proxy.aoz_arrays(model, format)
         meta = dict(getattr(model, "meta_", {}) or {})
         manifest = {"format": FORMAT, "schema_version": SCHEMA_VERSION, **fields,
-                    "model": {"class": type(model).__name__, "params": {"ridge": model.ridge}, "meta": meta},
+                    "model": {"class": type(model).__name__, "params": proxy.file_params(model), "meta": meta},
                     "character": {"name": meta.get("character"), "hash": meta.get("character_hash")},
                     "arrays": {}}
         return _zip(arrays, manifest)

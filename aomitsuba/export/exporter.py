@@ -56,7 +56,7 @@ def _encode(model, fmt: str, quant: str, scheme: str, character) -> dict[str, by
     if hasattr(model, "rig") and fmt != "gltf":      # ProxyAO
         blobs = {".aoz": aoz.aoz_bytes(model, quant)}
         if fmt == "glsl":
-            blobs = {".glsl": proxy.shader_source(proxy.quantize(model, quant), model.rig).encode(), **blobs}
+            blobs = {".glsl": proxy.shader_source(proxy.quantize(model, quant), model.rig_).encode(), **blobs}
         return blobs
     if fmt == "aoz":
         return {".aoz": aoz.aoz_bytes(model, quant, scheme)}

@@ -34,13 +34,17 @@ MIN_VERTEX_UNIFORM_COMPONENTS = 1024
 
 def quantize(model, fmt: str) -> qz.QuantizedCoef:
     """``coef_`` [V,9] as stored (K = 1, D = 8; u8 columns per dominant bone)."""
-    region = np.asarray(model.rig.vertex_bone) if fmt == "u8" else None
+    region = np.asarray(model.rig_.vertex_bone) if fmt == "u8" else None
     return qz.quantize(model.coef_[None], None, fmt, region=region, prune=False)
 
 
-def _fitted(rig, ridge, q: qz.QuantizedCoef, meta: dict, ridge_=None):
-    """A ProxyAO on ``rig`` predicting with the coefficients ``q`` stands for."""
-    out = ProxyAO(rig, ridge)
+def _fitted(rig, params: dict, q: qz.QuantizedCoef, meta: dict, ridge_=None):
+    """A ProxyAO on ``rig`` (its fitted, possibly cut, sphere lists) with the parameters
+    ``params`` (ridge, sphere_share; missing: the defaults) predicting with the coefficients
+    ``q`` stands for."""
+    params = params if isinstance(params, dict) else {}
+    out = ProxyAO(rig, params.get("ridge", "auto"), params.get("sphere_share", 1.0))
+    out.rig_ = rig
     out.coef_ = qz.dequantize(q)[0].astype(np.float32)
     out.ridge_ = np.zeros(len(out.coef_), np.float32) if ridge_ is None else ridge_
     out.meta_ = dict(meta or {})
@@ -65,15 +69,20 @@ def _stored(path, fmt: str, rig, data, scale=None, offset=None, s_scale=None, s_
 
 def dequantized_model(model, q: qz.QuantizedCoef):
     """A copy of ``model`` predicting with the coefficients ``q`` stands for."""
-    return _fitted(model.rig, model.ridge, q, getattr(model, "meta_", {}), getattr(model, "ridge_", None))
+    return _fitted(model.rig_, file_params(model), q, getattr(model, "meta_", {}), getattr(model, "ridge_", None))
+
+
+def file_params(model) -> dict:
+    """The parameters a proxy file records (the rig is stored as arrays)."""
+    return {"ridge": model.ridge, "sphere_share": model.sphere_share}
 
 
 def aoz_arrays(model, fmt: str) -> tuple[dict, dict]:
     """(arrays, manifest fields) of a proxy ``.aoz``."""
     q = quantize(model, fmt)
-    arrays = {f"rig.{k}": v for k, v in model.rig.arrays().items()}
+    arrays = {f"rig.{k}": v for k, v in model.rig_.arrays().items()}
     arrays.update({f"coef.{n}": a for n, a in q.arrays().items()})
-    rig = model.rig
+    rig = model.rig_
     fields = {"kind": KIND, "sizes": {"V": len(rig.vertices), "S": len(rig.sphere_bone), "J": rig.n_joints},
               "quantization": {"format": q.format, "scheme": q.scheme, "n_static": 0,
                                "error_bound": _BOUND_TEXT[q.format]}}
@@ -101,7 +110,7 @@ def read_arrays(path, manifest: dict, arr: dict):
     q = _stored(path, fmt, rig, arr["coef.data"], u8.get("scale"), u8.get("offset"),
                 u8.get("static_scale"), u8.get("static_offset"))
     params = manifest.get("model", {}).get("params", {})
-    model = _fitted(rig, params.get("ridge", "auto") if isinstance(params, dict) else "auto", q,
+    model = _fitted(rig, params, q,
                     manifest.get("model", {}).get("meta"))
     if not np.isfinite(model.coef_).all():
         raise file_error(path, "coefficients hold NaN or inf")
@@ -153,8 +162,8 @@ def frame_uniforms(rig, inputs) -> dict[str, np.ndarray]:
 def shader_agreement(model, q: qz.QuantizedCoef, inputs) -> dict:
     """Run the shader on skin inputs [F,12J]; compare with the same quantized model in
     Python and with the float32 ``model``."""
-    gpu = run_shader(shader_source(q, model.rig), shader_buffers(q, model.rig),
-                     frame_uniforms(model.rig, inputs), len(model.rig.vertices))
+    gpu = run_shader(shader_source(q, model.rig_), shader_buffers(q, model.rig_),
+                     frame_uniforms(model.rig_, inputs), len(model.rig_.vertices))
     py = dequantized_model(model, q).predict(inputs)
     f32 = model.predict(inputs)
     return {"frames": int(len(gpu)), "vertices": int(gpu.shape[1]),
@@ -167,7 +176,7 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character) -
     frame, as the engine's joint matrices move them), the group table, the dominant bone per
     vertex and, for u8, the per-bone dequantization; the mesh, its normals and its 4-influence
     skin are the primitive's own POSITION, NORMAL, JOINTS_0, WEIGHTS_0."""
-    rig = model.rig
+    rig = model.rig_
     arrays = {"sphere_bone": rig.sphere_bone, "sphere_center": (rig.sphere_center @ _Z_UP_TO_Y_UP.T.astype(np.float32)),
               "sphere_radius": rig.sphere_radius, "sphere_group": rig.sphere_group,
               "vertex_bone": rig.vertex_bone.astype(np.uint8)}
@@ -178,7 +187,7 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character) -
     meta = dict(getattr(model, "meta_", {}) or {})
     return {"aomitsuba": {
         "schema_version": SCHEMA_VERSION, "kind": KIND,
-        "model": {"class": type(model).__name__, "params": {"ridge": model.ridge}, "meta": meta},
+        "model": {"class": type(model).__name__, "params": file_params(model), "meta": meta},
         "character": {"name": character.name, "hash": character.content_hash},
         "sizes": {"V": len(rig.vertices), "S": len(rig.sphere_bone), "J": rig.n_joints},
         "formula": "AO = clamp(c0 + c1..c7 . g + c8 (g0+..+g5)^2, 0, 1), g the grouped sphere occlusion "
@@ -208,4 +217,4 @@ def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.nd
     flat = np.concatenate(cols, axis=1)[:, :N_COEF]
     data = (flat.view(np.float16) if fmt == "f16" else flat).reshape(len(rig.vertices), 1, N_COEF)
     q = _stored(path, fmt, rig, data, arrays.get("scale"), arrays.get("offset"))
-    return _fitted(rig, info["model"].get("params", {}).get("ridge", "auto"), q, info["model"].get("meta"))
+    return _fitted(rig, info["model"].get("params", {}), q, info["model"].get("meta"))

@@ -151,7 +151,7 @@ def model_inputs(model, character, vm: ViewMotion) -> np.ndarray:
 def frame_data(model, character, vm: ViewMotion, anim: an.Animation) -> tuple[dict, dict]:
     """(per-keyframe arrays, info) for the animation's extras (see :mod:`.animation`)."""
     if hasattr(model, "rig"):
-        rig = model.rig
+        rig = model.rig_
         rest = an._c4() @ character.skeleton.rest_matrices
         a = an.joint_matrices(character, anim) @ np.linalg.inv(rest)             # [F,J,4,4] Y up
         c = np.asarray(rig.sphere_center, np.float64) @ an._C.T                    # rest centres, Y up

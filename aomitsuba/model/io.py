@@ -35,8 +35,9 @@ same partition relabelled 0..R-1 in sorted order, so a refit gives the same mode
 
 A ``ProxyAO`` file (estimator "ProxyAO", :mod:`aomitsuba.model.proxy`) stores ``coef_`` [V,9]
 f32, ``ridge_`` [V] f32 and its rig as ``rig_<field>`` (:class:`~aomitsuba.model.spheres.ProxyRig`
-fields); ``params`` hold ``rig: null`` (loading constructs the ProxyAO with the rig rebuilt
-from those arrays).
+fields: the *fitted* rig ``rig_``, its sphere lists cut by ``sphere_share``); ``params`` hold
+``rig: null`` (loading constructs the ProxyAO with that rig as both ``rig`` and ``rig_``: a
+refit of a loaded share < 1 model ranks within the lists it was saved with).
 
 Loading constructs the estimator from the saved parameters (``cls(**params)``) and then sets
 only fitted state (names ending in ``_``) and ``meta_``.
@@ -94,7 +95,7 @@ def save_model(model, path) -> Path:
               "meta": np.array(json.dumps(json_safe(getattr(model, "meta_", {}))))}
     arrays.update({k: np.asarray(getattr(model, k), dt) for k, dt in _state_keys(name).items()})
     if name == "ProxyAO":
-        arrays.update({"rig_" + k: v for k, v in model.rig.arrays().items()})
+        arrays.update({"rig_" + k: v for k, v in model.rig_.arrays().items()})   # the fitted lists
     arrays["checksum"] = np.array(_checksum(arrays))
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
@@ -149,7 +150,7 @@ def _from_arrays(path, arrays: dict):
         params.setdefault("feature_scaling", "std")  # files from before the parameter z-scored
     if name == "ProxyAO":
         state = _proxy_state(path, arrays)
-        params["rig"] = state.pop("rig")     # saved as the rig_* arrays
+        params["rig"] = state["rig_"] = state.pop("rig")     # saved as the rig_* arrays (the fitted rig)
     else:
         state = {}
         for key, dt in _state_keys(name).items():

@@ -27,11 +27,13 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from ..errors import AomitsubaError, ParameterError
-from .spheres import N_COEF, ProxyRig, _kernel, _matrices, design, group_occlusion
+from . import sphere_kernel
+from .spheres import GROUPS, IGNORED, N_COEF, ProxyRig, _matrices, design, group_occlusion, restrict, sphere_relevance
 
 RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3)
 FOLDS = 5
 FRAMES_PER_PASS = 64
+SHARE_FRAMES = 32          # training frames (evenly spaced) that rank the spheres per bone
 
 
 class ProxyAO(BaseEstimator):
@@ -45,11 +47,19 @@ class ProxyAO(BaseEstimator):
     ridge : "auto" or float >= 0, default "auto"
         "auto": lambda per vertex from :data:`RIDGE_GRID` by group CV (or the grid's second
         value without ``groups``); a number fixes it.
+    sphere_share : float in (0, 1], default 1.0
+        per dominant bone, keep the fewest spheres that carry this share of the bone's
+        occlusion spread on :data:`SHARE_FRAMES` evenly spaced training frames
+        (:func:`~.spheres.sphere_relevance`, :func:`~.spheres.restrict`); the rest are left
+        out of the fit and the evaluation, so a vertex costs its bone's list (its cell's,
+        :func:`~.sphere_kernel.cells`), not every sphere. 1: every sphere.
 
     Attributes
     ----------
     coef_ : ndarray [V,9] float32
         per vertex: constant, the 7 group sums', the squared total's coefficients.
+    rig_ : ProxyRig
+        the rig evaluated: ``rig`` with the sphere lists cut (``rig`` itself at share 1).
     ridge_ : ndarray [V] float32
         the chosen lambdas.
     n_features_in_ : int
@@ -58,9 +68,10 @@ class ProxyAO(BaseEstimator):
 
     input_kind = "skin"
 
-    def __init__(self, rig: ProxyRig | None = None, ridge: str | float = "auto"):
+    def __init__(self, rig: ProxyRig | None = None, ridge: str | float = "auto", sphere_share: float = 1.0):
         self.rig = rig
         self.ridge = ridge
+        self.sphere_share = sphere_share
 
     @property
     def n_features_in_(self) -> int:
@@ -80,6 +91,12 @@ class ProxyAO(BaseEstimator):
         if w.shape != (f,) or not (np.isfinite(w).all() and (w >= 0).all() and w.sum() > 0):
             raise AomitsubaError("ProxyAO.fit: sample_weight must be [F], finite, >= 0, not all 0")
         lams = self._lambdas()
+        share = float(self.sphere_share)
+        if not 0.0 < share <= 1.0:
+            raise ParameterError(f"ProxyAO: sphere_share must be in (0, 1], got {self.sphere_share!r}")
+        rank = np.flatnonzero(w > 0)
+        rank = rank[np.unique(np.linspace(0, len(rank) - 1, min(SHARE_FRAMES, len(rank))).astype(int))]
+        rig = self.rig if share == 1.0 else restrict(self.rig, sphere_relevance(self.rig, x[rank]), share)
         fold = _folds(groups, f) if (groups is not None and len(lams) > 1) else np.zeros(f, int)
         n_fold = int(fold.max()) + 1
         v = a.shape[1]
@@ -88,7 +105,7 @@ class ProxyAO(BaseEstimator):
         yty = np.zeros((n_fold, v))
         wsum = np.zeros(n_fold)
         for s in range(0, f, FRAMES_PER_PASS):
-            d = design(group_occlusion(self.rig, x[s:s + FRAMES_PER_PASS])).astype(np.float64)
+            d = design(group_occlusion(rig, x[s:s + FRAMES_PER_PASS])).astype(np.float64)
             aa = a[s:s + FRAMES_PER_PASS].astype(np.float64)
             ww = w[s:s + FRAMES_PER_PASS]
             for k in np.unique(fold[s:s + FRAMES_PER_PASS]):
@@ -107,6 +124,7 @@ class ProxyAO(BaseEstimator):
             lam_v = np.full(v, lams[0] if len(lams) == 1 else RIDGE_GRID[1])
         self.coef_ = ridge_coef(xtx.sum(0), xty.sum(0), lam_v[:, None, None], wsum.sum()).astype(np.float32)
         self.ridge_ = lam_v.astype(np.float32)
+        self.rig_ = rig
         return self
 
     def _lambdas(self) -> tuple:
@@ -124,11 +142,12 @@ class ProxyAO(BaseEstimator):
         if not hasattr(self, "coef_"):
             raise AomitsubaError("ProxyAO is not fitted")
         if backend == "numpy":
-            d = design(group_occlusion(self.rig, inputs, "numpy"))
+            d = design(group_occlusion(self.rig_, inputs, "numpy"))
             return np.clip(np.einsum("fvi,vi->fv", d, self.coef_), 0.0, 1.0).astype(np.float32)
         if backend != "drjit":
             raise AomitsubaError(f"unknown backend {backend!r} (choose numpy or drjit)")
-        return _kernel(self.rig, _matrices(inputs, self.rig.n_joints), self.coef_)
+        return sphere_kernel.evaluate(self.rig_, _matrices(inputs, self.rig_.n_joints), self.coef_,
+                                      len(GROUPS), IGNORED)
 
 
 def _folds(groups, f: int) -> np.ndarray:
@@ -168,5 +187,5 @@ def _solve(xtx, xty, pen) -> np.ndarray:
 def proxy_bytes(model: ProxyAO) -> int:
     """Bytes a renderer needs beyond the mesh and its skin (float32): 9 coefficients per
     vertex, per sphere its bone, centre and radius, and the [J,S] u8 group table."""
-    v, s, j = len(model.rig.vertices), len(model.rig.sphere_bone), model.rig.n_joints
+    v, s, j = len(model.rig.vertices), len(model.rig.sphere_bone), model.rig.n_joints   # cut or not
     return 4 * N_COEF * v + 20 * s + j * s

@@ -22,6 +22,8 @@ vertex's own bone are left out, and those of the bones joined to it (parent and 
 through bones with no vertices) go to the extra group "adjacent").
 
 :func:`design` turns the group sums into the 9 regressors of :class:`~aomitsuba.model.proxy.ProxyAO`.
+:func:`restrict` cuts each bone's sphere list to the spheres whose occlusion varies most
+(:func:`sphere_relevance`); :mod:`.sphere_kernel` (Dr.Jit) then evaluates only the lists.
 
 Inputs: the per-frame skinning matrices relative to the root bone,
 :func:`skin_inputs` [F, 12 J] (the uniforms an engine's skinning shader already has), not the
@@ -30,7 +32,7 @@ pose features of the clustered models.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from sklearn.cluster import KMeans
@@ -40,11 +42,11 @@ from ..character.regions import BODY_REGIONS
 from ..character.skinning import top_influences, vertex_normals
 from ..errors import AomitsubaError
 from ..motion import Motion, retarget
+from . import sphere_kernel
 
 GROUPS = ("torso", "head", "left arm", "right arm", "left leg", "right leg", "adjacent")
 IGNORED = len(GROUPS)            # group id of a sphere a vertex does not see (its own bone's)
 N_COEF = len(GROUPS) + 2         # 1, the 7 group sums, the squared sum of the 6 part groups
-CHUNK_LANES = 1 << 21            # (frame, vertex) lanes per Dr.Jit launch
 
 
 def _part_of_bone(name: str) -> int:
@@ -162,6 +164,11 @@ class ProxyRig:
     def n_joints(self) -> int:
         return len(self.sphere_group)
 
+    def listed(self) -> np.ndarray:
+        """[V] i64: how many spheres each vertex's list holds (its bone's table row, not
+        :data:`IGNORED`)."""
+        return (self.sphere_group[self.vertex_bone] != IGNORED).sum(1)
+
     def sphere_centres(self, inputs: np.ndarray) -> np.ndarray:
         """[F,S,3] posed sphere centres from :func:`skin_inputs` rows [F,12J]."""
         m = _matrices(inputs, self.n_joints)[:, self.sphere_bone]      # [F,S,3,4]
@@ -216,7 +223,7 @@ def group_occlusion(rig: ProxyRig, inputs, backend: str = "drjit") -> np.ndarray
             if len(a) else np.zeros((0, len(rig.vertices), len(GROUPS)), np.float32)
     if backend != "drjit":
         raise AomitsubaError(f"unknown backend {backend!r} (choose numpy or drjit)")
-    return _kernel(rig, a, None)
+    return sphere_kernel.evaluate(rig, a, None, len(GROUPS), IGNORED)
 
 
 def design(groups: np.ndarray) -> np.ndarray:
@@ -226,7 +233,9 @@ def design(groups: np.ndarray) -> np.ndarray:
     return np.concatenate([np.ones_like(total), g, total * total], -1)
 
 
-def _groups_numpy(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
+def pair_occlusion(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
+    """[F,V,S] f64: each sphere's occlusion of each vertex (numpy, every pair, seen or not)
+    for skinning matrices ``a`` [F,J,3,4]."""
     a = a.astype(np.float64)
     m = np.einsum("vk,fvkrc->fvrc", rig.weights.astype(np.float64), a[:, rig.joints])
     p = np.einsum("fvrc,vc->fvr", m[..., :3], rig.vertices) + m[..., 3]
@@ -236,7 +245,11 @@ def _groups_numpy(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
     c = np.einsum("fsrc,sc->fsr", ab[..., :3], rig.sphere_center) + ab[..., 3]
     d = c[:, None] - p[:, :, None]                                       # [F,V,S,3]
     dd = np.maximum((d * d).sum(-1), 1e-12)
-    o = sphere_occlusion((d * n[:, :, None]).sum(-1) / np.sqrt(dd), rig.sphere_radius ** 2 / dd)
+    return sphere_occlusion((d * n[:, :, None]).sum(-1) / np.sqrt(dd), rig.sphere_radius ** 2 / dd)
+
+
+def _groups_numpy(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
+    o = pair_occlusion(rig, a)
     g = rig.sphere_group[rig.vertex_bone]                                # [V,S]
     out = np.zeros(a.shape[:1] + (len(rig.vertices), len(GROUPS)), np.float32)
     for k in range(len(GROUPS)):
@@ -244,96 +257,41 @@ def _groups_numpy(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
     return out
 
 
-def _kernel(rig: ProxyRig, a: np.ndarray, coef: np.ndarray | None) -> np.ndarray:
-    """Dr.Jit LLVM: the group sums [F,V,7] (``coef`` None) or the clamped AO [F,V] (``coef``
-    [V,9]), one lane per (frame, vertex), the sphere loop unrolled."""
-    import drjit as dr
-    from drjit.llvm import Array3f, Float, UInt32
-    f_all, v_n, s_n, j_n = len(a), len(rig.vertices), len(rig.sphere_bone), rig.n_joints
-    out = np.zeros((f_all, v_n) + (() if coef is not None else (len(GROUPS),)), np.float32)
-    if f_all == 0:
-        return out
-    step = max(1, CHUNK_LANES // v_n)
-    rest, nrm = Array3f(rig.vertices.T), Array3f(rig.normals.T)
-    joints = [UInt32(rig.joints[:, k].astype(np.uint32)) for k in range(4)]
-    weights = [Float(rig.weights[:, k]) for k in range(4)]
-    codes, values = _group_codes(rig)
-    words = [dr.gather(UInt32, UInt32(codes[:, w]), UInt32(rig.vertex_bone.astype(np.uint32)))
-             for w in range(codes.shape[1])]                                  # per vertex
-    r2 = (rig.sphere_radius.astype(np.float64) ** 2).tolist()
-    cf = Float(np.asarray(coef, np.float32).ravel()) if coef is not None else None
-    for f0 in range(0, f_all, step):
-        blk = a[f0:f0 + step]
-        nf = len(blk)
-        mats = Float(np.ascontiguousarray(blk, np.float32).ravel())
-        cs = rig.sphere_centres(blk.reshape(nf, -1))                      # [nf,S,3]
-        cbuf = Float(np.ascontiguousarray(cs, np.float32).ravel())
-        lane = dr.arange(UInt32, nf * v_n)
-        fr = lane // v_n
-        v = lane - fr * v_n
-        m = [Float(0.0) for _ in range(12)]
-        for k in range(4):
-            wk = dr.gather(Float, weights[k], v)
-            base = (fr * j_n + dr.gather(UInt32, joints[k], v)) * 12
-            for e in range(12):
-                m[e] = dr.fma(wk, dr.gather(Float, mats, base + e), m[e])
-        x0, n0 = dr.gather(Array3f, rest, v), dr.gather(Array3f, nrm, v)
-        p = Array3f(*[m[4 * r] * x0.x + m[4 * r + 1] * x0.y + m[4 * r + 2] * x0.z + m[4 * r + 3]
-                      for r in range(3)])
-        n = dr.normalize(Array3f(*[m[4 * r] * n0.x + m[4 * r + 1] * n0.y + m[4 * r + 2] * n0.z
-                                   for r in range(3)]))
-        acc = [Float(0.0) for _ in GROUPS]
-        lane_words = [dr.gather(UInt32, w, v) for w in words]
-        for s in range(s_n):
-            c = Array3f(*[dr.gather(Float, cbuf, (fr * s_n + s) * 3 + e) for e in range(3)])
-            d = c - p
-            inv2 = dr.rcp(dr.maximum(dr.squared_norm(d), 1e-12))
-            cos = dr.dot(d, n) * dr.sqrt(inv2)
-            o = _occlusion_dr(dr, cos, dr.minimum(r2[s] * inv2, 0.999))
-            code = (lane_words[s // 16] >> (2 * (s % 16))) & 3
-            for i, k in enumerate(values[s]):      # the few groups this sphere can be in
-                if k < len(GROUPS):
-                    acc[k] += dr.select(code == i, o, 0.0) if len(values[s]) > 1 else o
-        if coef is None:
-            dr.eval(acc)
-            out[f0:f0 + nf] = np.stack([np.asarray(x) for x in acc], -1).reshape(nf, v_n, len(GROUPS))
-        else:
-            total = acc[0] + acc[1] + acc[2] + acc[3] + acc[4] + acc[5]
-            regs = [Float(1.0)] + acc + [total * total]
-            ao = Float(0.0)
-            for k, x in enumerate(regs):
-                ao = dr.fma(dr.gather(Float, cf, v * N_COEF + k), x, ao)
-            ao = dr.clip(ao, 0.0, 1.0)
-            out[f0:f0 + nf] = np.asarray(ao).reshape(nf, v_n)
-    return out
+def sphere_relevance(rig: ProxyRig, inputs) -> np.ndarray:
+    """[J,S] f64: per dominant bone j and sphere s, the standard deviation over the frames of
+    ``inputs`` (:func:`skin_inputs` rows) of s's occlusion, summed over j's vertices; 0 where s
+    is not seen from j. The spread, not the mean: a sphere whose occlusion of a vertex does not
+    change is absorbed by the intercept (and, through the squared total, by the group
+    coefficients), so leaving it out loses only what it varies."""
+    a = _matrices(inputs, rig.n_joints)
+    s1 = np.zeros((len(rig.vertices), len(rig.sphere_bone)))
+    s2 = np.zeros_like(s1)
+    for i in range(0, len(a), 4):
+        o = pair_occlusion(rig, a[i:i + 4])
+        s1 += o.sum(0)
+        s2 += (o * o).sum(0)
+    n = max(len(a), 1)
+    spread = np.sqrt(np.maximum(s2 / n - (s1 / n) ** 2, 0.0))
+    onehot = np.zeros((rig.n_joints, len(rig.vertices)))
+    onehot[rig.vertex_bone, np.arange(len(rig.vertices))] = 1.0
+    return np.where(rig.sphere_group == IGNORED, 0.0, onehot @ spread)
 
 
-def _group_codes(rig: ProxyRig) -> tuple[np.ndarray, list[list[int]]]:
-    """The [J,S] group table packed 2 bits per sphere: ``codes`` [J, ceil(S/16)] u32 (code c of
-    sphere s for bone j at bits 2(s%16).. of word s//16) and ``values[s]``: the groups code c
-    stands for (the distinct groups of column s; a sphere is in at most 4: its body part,
-    "adjacent", not seen, ...). More than 4 distinct groups in a column: AomitsubaError."""
-    t = np.asarray(rig.sphere_group)
-    bones = np.unique(rig.vertex_bone)
-    s_n = t.shape[1]
-    codes = np.zeros((t.shape[0], (s_n + 15) // 16), np.uint32)
-    values = []
-    for s in range(s_n):
-        vals = sorted(set(t[bones, s].tolist()))
-        if len(vals) > 4:
-            raise AomitsubaError(f"proxy sphere {s} is in {len(vals)} groups across bones (at most 4)")
-        values.append(vals)
-        code = np.searchsorted(vals, np.minimum(t[:, s], max(vals)))
-        code = np.where(np.isin(t[:, s], vals), code, 0).astype(np.uint32)
-        codes[:, s // 16] |= code << np.uint32(2 * (s % 16))
-    return codes, values
-
-
-def _occlusion_dr(dr, cos, s):
-    """:func:`sphere_occlusion` in Dr.Jit (``s`` already clamped)."""
-    sin_t = dr.sqrt(dr.maximum(1.0 - cos * cos, 1e-12))
-    x = dr.sqrt(dr.rcp(s) - 1.0)
-    y = dr.clip(-x * cos / sin_t, -1.0, 1.0)
-    st = sin_t * dr.safe_sqrt(1.0 - y * y)
-    straddling = ((cos * dr.acos(y) - x * st) * s + dr.atan(st / x)) * (1.0 / np.pi)
-    return dr.select(cos * cos > s, s * dr.maximum(cos, 0.0), dr.maximum(straddling, 0.0))
+def restrict(rig: ProxyRig, sums: np.ndarray, share: float) -> ProxyRig:
+    """``rig`` with each bone's sphere list cut to the fewest spheres that carry at least
+    ``share`` of that bone's total ``sums`` [J,S] (:func:`sphere_relevance`; largest first,
+    ties by index); the others become :data:`IGNORED` for that bone. ``share`` 1 keeps
+    every sphere a bone sees, ``share`` in (0,1) at least one per bone that sees any."""
+    if not 0.0 < share <= 1.0:
+        raise AomitsubaError(f"sphere share must be in (0, 1], got {share!r}")
+    if share == 1.0:
+        return rig
+    g = rig.sphere_group.copy()
+    for j, row in enumerate(np.asarray(sums, np.float64)):
+        total = row.sum()
+        if total <= 0:
+            continue
+        order = np.argsort(-row, kind="stable")
+        keep = int(np.searchsorted(np.cumsum(row[order]) / total, share * (1 - 1e-12))) + 1
+        g[j, order[keep:]] = IGNORED
+    return replace(rig, sphere_group=g)

@@ -87,7 +87,7 @@ def shape(model) -> tuple[int | None, int | None]:
 def label(model) -> str:
     """The model's configuration in a few characters: ``K5 D5`` or ``proxy (S spheres)``."""
     k, d = shape(model)
-    return f"proxy ({len(model.rig.sphere_bone)} spheres)" if k is None else f"K{k} D{d}"
+    return f"proxy ({len(model.rig_.sphere_bone)} spheres)" if k is None else f"K{k} D{d}"
 
 
 def clustered_template(model):
