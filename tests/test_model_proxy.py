@@ -77,7 +77,7 @@ def test_fit_recovers_a_planted_linear_model_and_round_trips(rig_and_inputs, tmp
     coef[:, 0] = rng.uniform(0.7, 0.9, len(coef))
     coef[:, 1:] = rng.uniform(-0.5, 0.0, (len(coef), d.shape[-1] - 1))
     ao = np.clip(np.einsum("fvi,vi->fv", d, coef), 0, 1).astype(np.float32)
-    m = ProxyAO(rig, ridge=0.0).fit(x, ao)
+    m = ProxyAO(rig, ridge=0.0, sphere_share=1.0).fit(x, ao)
     pred = m.predict(x)
     assert np.abs(pred - ao).mean() < 1e-3
     tame = ProxyAO(rig, ridge=1e-4).fit(x, ao)     # moderate coefficients: backends to 1e-5
@@ -180,7 +180,7 @@ def test_a_cut_model_evaluates_as_its_numpy_reference_and_round_trips(rig_and_in
     ao = np.clip(0.9 - 0.6 * g[..., 1:8].sum(-1), 0, 1).astype(np.float32)
     m = ProxyAO(rig, ridge=1e-4, sphere_share=0.8).fit(x, ao)
     assert m.rig is rig and (m.rig_.sphere_group == IGNORED).sum() > (rig.sphere_group == IGNORED).sum()
-    full = ProxyAO(rig, ridge=1e-4).fit(x, ao)
+    full = ProxyAO(rig, ridge=1e-4, sphere_share=1.0).fit(x, ao)
     assert full.rig_ is rig
     a, b = group_occlusion(m.rig_, x[:5], "numpy"), group_occlusion(m.rig_, x[:5], "drjit")
     np.testing.assert_allclose(a, b, atol=2e-5)
@@ -189,10 +189,12 @@ def test_a_cut_model_evaluates_as_its_numpy_reference_and_round_trips(rig_and_in
     assert np.abs(pred - ao).mean() < np.abs(ao - ao.mean(0)).mean()
     back = load_model(save_model(m, tmp_path / "cut.npz"))
     assert back.sphere_share == 0.8 and np.array_equal(back.rig_.sphere_group, m.rig_.sphere_group)
+    assert np.array_equal(back.rig.sphere_group, rig.sphere_group)        # the parameter: uncut
     np.testing.assert_array_equal(back.predict(x[:5]), pred[:5])
     save_aoz(m, tmp_path / "cut.aoz", "f32")
     z = load_aoz(tmp_path / "cut.aoz")
     assert z.sphere_share == 0.8 and np.array_equal(z.rig_.sphere_group, m.rig_.sphere_group)
+    assert np.array_equal(z.rig.sphere_group, rig.sphere_group)
     np.testing.assert_allclose(z.predict(x[:5]), pred[:5], atol=1e-6)
     with pytest.raises(AomitsubaError, match="sphere_share"):
         ProxyAO(rig, sphere_share=1.5).fit(x, ao)

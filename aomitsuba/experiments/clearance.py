@@ -29,11 +29,16 @@ from .proxy_holdout import load_holdout, scores
 METHODS = ("static", "global-linear", "clustered(5,5)", "regional(5,5)", "proxy")
 
 
+#: the proxy model with every sphere, as this report was measured (before lists were cut per bone)
+EVERY_SPHERE = 1.0
+
+
 def _model(name, regions, rig):
     """The unfitted estimator of a :data:`METHODS` name (``method`` or ``method(k,d)``)."""
     method, _, grid = name.partition("(")
     clusters, dims = (int(v) for v in grid.rstrip(")").split(",")) if grid else (5, 5)
-    return make_estimator(method, clusters, dims, regions=regions, rig=rig)
+    extra = {"sphere_share": EVERY_SPHERE} if method == "proxy" else {}
+    return make_estimator(method, clusters, dims, regions=regions, rig=rig, **extra)
 
 
 def holdout(train_path, test_path, log=print) -> dict:

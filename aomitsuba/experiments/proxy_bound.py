@@ -27,18 +27,19 @@ from .proxy_holdout import load_holdout, scores
 
 FITS = ("held out", "subject seen", "fitted on the test frames")
 ORACLE_RIDGE = 1e-6
+EVERY_SPHERE = 1.0   # every sphere per vertex: the feature map's floor, as the report was measured
 
 
 def run(train_path, test_path, log=print) -> dict:
     """The three fits of the module docstring; returns the JSON-able result."""
     d = load_holdout(train_path, test_path)
     pred = {k: np.zeros(d.ao_test.shape, np.float32) for k in FITS}
-    pred["subject seen"] = ProxyAO(d.rig).fit(d.skin_train, d.ao_train, groups=d.groups).predict(d.skin_test)
+    pred["subject seen"] = ProxyAO(d.rig, sphere_share=EVERY_SPHERE).fit(d.skin_train, d.ao_train, groups=d.groups).predict(d.skin_test)
     for s in sorted(set(d.subjects_test)):
         tr, te = d.subjects_train != s, d.subjects_test == s
-        held = ProxyAO(d.rig).fit(d.skin_train[tr], d.ao_train[tr], groups=d.groups[tr])
+        held = ProxyAO(d.rig, sphere_share=EVERY_SPHERE).fit(d.skin_train[tr], d.ao_train[tr], groups=d.groups[tr])
         pred["held out"][te] = held.predict(d.skin_test[te])
-        own = ProxyAO(d.rig, ridge=ORACLE_RIDGE).fit(d.skin_test[te], d.ao_test[te])
+        own = ProxyAO(d.rig, ridge=ORACLE_RIDGE, sphere_share=EVERY_SPHERE).fit(d.skin_test[te], d.ao_test[te])
         pred["fitted on the test frames"][te] = own.predict(d.skin_test[te])
         log(f"subject {s}: " + ", ".join(f"{k} {np.abs(p[te] - d.ao_test[te]).mean():.4f}" for k, p in pred.items()))
     return {"train": str(train_path), "test": str(test_path), "frames": int(len(d.ao_test)),

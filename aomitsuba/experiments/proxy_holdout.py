@@ -7,7 +7,9 @@ groups and the squared sum, :mod:`aomitsuba.model.spheres`) was fixed after a pr
 scored four variants on this test set (6 part groups; + the adjacent-bone group; + 5 or 10
 whole-body pose PCA coordinates: 0.0296, 0.0254, 0.0256, 0.0258): the chosen design's
 figure is therefore not a clean held-out number to the third digit. Nothing else is chosen
-on test scores: the ridge lambda is cross-validated per vertex inside each training fold.
+on test scores: the ridge lambda is cross-validated per vertex inside each training fold, and
+each bone's sphere list is cut to ``ProxyAO``'s default share (0.9), which
+``reports/proxy_share_cmu`` chose by speed (>= 1100 frames/s) before its held-out scores.
 
 Measured per fold: the f32 model and its u8 export (per dominant bone and coefficient, 256
 levels: :func:`aomitsuba.export.proxy.quantize`, what the exporters write); errors per body part and on the hands,

@@ -21,6 +21,7 @@ from ..model.proxy import ProxyAO, normal_equations, ridge_coef
 from ..model.spheres import N_COEF, ProxyRig, design, group_occlusion
 from ..motion.cmu import label_subject
 
+EVERY_SPHERE = 1.0   # every sphere per vertex, as the report was measured (lists cut later: proxy_share)
 CANDIDATES = tuple((v, r) for v in (150, 300) for r in (0.9, 1.2))
 INNER_RIDGE = 1e-5
 CHUNK = 128
@@ -88,7 +89,7 @@ def run(train_path, test_path, log=print) -> dict:
         rig = ProxyRig.of(ch, vertices_per_sphere=cand[0], radius_scale=cand[1])
         for o in subjects:
             tr, te = s_tr != o, s_te == o
-            m = ProxyAO(rig).fit(xs_tr[tr], atr[tr], groups=seq[tr])
+            m = ProxyAO(rig, sphere_share=EVERY_SPHERE).fit(xs_tr[tr], atr[tr], groups=seq[tr])
             errors[str(cand)][te] = np.abs(m.predict(xs_te[te]) - ate[te]).mean(1)
             if chosen[o] == cand:
                 nested[te] = errors[str(cand)][te]

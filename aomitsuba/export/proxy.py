@@ -38,12 +38,14 @@ def quantize(model, fmt: str) -> qz.QuantizedCoef:
     return qz.quantize(model.coef_[None], None, fmt, region=region, prune=False)
 
 
-def _fitted(rig, params: dict, q: qz.QuantizedCoef, meta: dict, ridge_=None):
-    """A ProxyAO on ``rig`` (its fitted, possibly cut, sphere lists) with the parameters
-    ``params`` (ridge, sphere_share; missing: the defaults) predicting with the coefficients
-    ``q`` stands for."""
+def _fitted(rig, params: dict, q: qz.QuantizedCoef, meta: dict, ridge_=None, uncut=None, where="model"):
+    """A ProxyAO evaluating ``rig`` (its fitted, possibly cut, sphere lists: ``rig_``) with the
+    parameters ``params`` (ridge, sphere_share; missing: older files, every sphere) predicting
+    with the coefficients ``q`` stands for; ``uncut`` [J,S] u8: the group table before the cut
+    (the ``rig`` parameter's; None: ``rig``'s own), checked, errors naming ``where``."""
     params = params if isinstance(params, dict) else {}
-    out = ProxyAO(rig, params.get("ridge", "auto"), params.get("sphere_share", 1.0))
+    given = rig if uncut is None else ProxyRig.from_arrays({**rig.arrays(), "sphere_group": np.asarray(uncut)}, where)
+    out = ProxyAO(given, params.get("ridge", "auto"), params.get("sphere_share", 1.0))
     out.rig_ = rig
     out.coef_ = qz.dequantize(q)[0].astype(np.float32)
     out.ridge_ = np.zeros(len(out.coef_), np.float32) if ridge_ is None else ridge_
@@ -69,7 +71,8 @@ def _stored(path, fmt: str, rig, data, scale=None, offset=None, s_scale=None, s_
 
 def dequantized_model(model, q: qz.QuantizedCoef):
     """A copy of ``model`` predicting with the coefficients ``q`` stands for."""
-    return _fitted(model.rig_, file_params(model), q, getattr(model, "meta_", {}), getattr(model, "ridge_", None))
+    return _fitted(model.rig_, file_params(model), q, getattr(model, "meta_", {}), getattr(model, "ridge_", None),
+                   model.rig.sphere_group)
 
 
 def file_params(model) -> dict:
@@ -80,7 +83,8 @@ def file_params(model) -> dict:
 def aoz_arrays(model, fmt: str) -> tuple[dict, dict]:
     """(arrays, manifest fields) of a proxy ``.aoz``."""
     q = quantize(model, fmt)
-    arrays = {f"rig.{k}": v for k, v in model.rig_.arrays().items()}
+    arrays = {f"rig.{k}": v for k, v in model.rig_.arrays().items()}     # the cut lists: what renders
+    arrays["rig.sphere_group_uncut"] = model.rig.sphere_group            # the rig parameter's, for a refit
     arrays.update({f"coef.{n}": a for n, a in q.arrays().items()})
     rig = model.rig_
     fields = {"kind": KIND, "sizes": {"V": len(rig.vertices), "S": len(rig.sphere_bone), "J": rig.n_joints},
@@ -110,8 +114,8 @@ def read_arrays(path, manifest: dict, arr: dict):
     q = _stored(path, fmt, rig, arr["coef.data"], u8.get("scale"), u8.get("offset"),
                 u8.get("static_scale"), u8.get("static_offset"))
     params = manifest.get("model", {}).get("params", {})
-    model = _fitted(rig, params, q,
-                    manifest.get("model", {}).get("meta"))
+    model = _fitted(rig, params, q, manifest.get("model", {}).get("meta"), None,
+                    arr.get("rig.sphere_group_uncut"), path)
     if not np.isfinite(model.coef_).all():
         raise file_error(path, "coefficients hold NaN or inf")
     model.export_manifest_ = manifest
@@ -179,7 +183,7 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character) -
     rig = model.rig_
     arrays = {"sphere_bone": rig.sphere_bone, "sphere_center": (rig.sphere_center @ _Z_UP_TO_Y_UP.T.astype(np.float32)),
               "sphere_radius": rig.sphere_radius, "sphere_group": rig.sphere_group,
-              "vertex_bone": rig.vertex_bone.astype(np.uint8)}
+              "sphere_group_uncut": model.rig.sphere_group, "vertex_bone": rig.vertex_bone.astype(np.uint8)}
     if q.format == "u8":
         arrays["scale"], arrays["offset"] = q.scale, q.offset
     described = {n: {"bufferView": blob.view(np.ascontiguousarray(a)), "dtype": str(a.dtype), "shape": list(a.shape)}
@@ -217,4 +221,5 @@ def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.nd
     flat = np.concatenate(cols, axis=1)[:, :N_COEF]
     data = (flat.view(np.float16) if fmt == "f16" else flat).reshape(len(rig.vertices), 1, N_COEF)
     q = _stored(path, fmt, rig, data, arrays.get("scale"), arrays.get("offset"))
-    return _fitted(rig, info["model"].get("params", {}), q, info["model"].get("meta"))
+    return _fitted(rig, info["model"].get("params", {}), q, info["model"].get("meta"), None,
+                   arrays.get("sphere_group_uncut"), path)

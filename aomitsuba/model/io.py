@@ -35,9 +35,10 @@ same partition relabelled 0..R-1 in sorted order, so a refit gives the same mode
 
 A ``ProxyAO`` file (estimator "ProxyAO", :mod:`aomitsuba.model.proxy`) stores ``coef_`` [V,9]
 f32, ``ridge_`` [V] f32 and its rig as ``rig_<field>`` (:class:`~aomitsuba.model.spheres.ProxyRig`
-fields: the *fitted* rig ``rig_``, its sphere lists cut by ``sphere_share``); ``params`` hold
-``rig: null`` (loading constructs the ProxyAO with that rig as both ``rig`` and ``rig_``: a
-refit of a loaded share < 1 model ranks within the lists it was saved with).
+fields: the ``rig`` parameter) and ``sphere_group_`` [J,S] u8, the fitted group table (the
+sphere lists cut by ``sphere_share``; ``rig_`` is the rig with it; files without it: the rig's
+own); ``params`` hold ``rig: null`` (loading constructs the ProxyAO with the rig rebuilt from
+those arrays).
 
 Loading constructs the estimator from the saved parameters (``cls(**params)``) and then sets
 only fitted state (names ending in ``_``) and ``meta_``.
@@ -95,7 +96,8 @@ def save_model(model, path) -> Path:
               "meta": np.array(json.dumps(json_safe(getattr(model, "meta_", {}))))}
     arrays.update({k: np.asarray(getattr(model, k), dt) for k, dt in _state_keys(name).items()})
     if name == "ProxyAO":
-        arrays.update({"rig_" + k: v for k, v in model.rig_.arrays().items()})   # the fitted lists
+        arrays.update({"rig_" + k: v for k, v in model.rig.arrays().items()})   # the rig parameter
+        arrays["sphere_group_"] = model.rig_.sphere_group                          # its fitted (cut) table
     arrays["checksum"] = np.array(_checksum(arrays))
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
@@ -150,7 +152,7 @@ def _from_arrays(path, arrays: dict):
         params.setdefault("feature_scaling", "std")  # files from before the parameter z-scored
     if name == "ProxyAO":
         state = _proxy_state(path, arrays)
-        params["rig"] = state["rig_"] = state.pop("rig")     # saved as the rig_* arrays (the fitted rig)
+        params["rig"] = state.pop("rig")     # saved as the rig_* arrays; state["rig_"]: with the cut table
     else:
         state = {}
         for key, dt in _state_keys(name).items():
@@ -182,7 +184,10 @@ def _proxy_state(path, arrays) -> dict:
                if k not in arrays]
     if missing:
         raise file_error(path, f"model file lacks {missing[0]!r}")
-    state = {"rig": ProxyRig.from_arrays({f: arrays["rig_" + f] for f in ProxyRig.FIELDS}, path)}
+    rig_arrays = {f: arrays["rig_" + f] for f in ProxyRig.FIELDS}
+    state = {"rig": ProxyRig.from_arrays(rig_arrays, path)}
+    state["rig_"] = state["rig"] if "sphere_group_" not in arrays else \
+        ProxyRig.from_arrays({**rig_arrays, "sphere_group": arrays["sphere_group_"]}, path)
     v = len(state["rig"].vertices)
     for key, shape in (("coef_", (v, N_COEF)), ("ridge_", (v,))):
         a = arrays[key]

@@ -34,6 +34,7 @@ RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3)
 FOLDS = 5
 FRAMES_PER_PASS = 64
 SHARE_FRAMES = 32          # training frames (evenly spaced) that rank the spheres per bone
+DEFAULT_SHARE = 0.9        # reports/proxy_share_cmu.md (its protocol chose it)
 
 
 class ProxyAO(BaseEstimator):
@@ -47,12 +48,15 @@ class ProxyAO(BaseEstimator):
     ridge : "auto" or float >= 0, default "auto"
         "auto": lambda per vertex from :data:`RIDGE_GRID` by group CV (or the grid's second
         value without ``groups``); a number fixes it.
-    sphere_share : float in (0, 1], default 1.0
+    sphere_share : float in (0, 1], default :data:`DEFAULT_SHARE` (0.9)
         per dominant bone, keep the fewest spheres that carry this share of the bone's
         occlusion spread on :data:`SHARE_FRAMES` evenly spaced training frames
         (:func:`~.spheres.sphere_relevance`, :func:`~.spheres.restrict`); the rest are left
         out of the fit and the evaluation, so a vertex costs its bone's list (its cell's,
-        :func:`~.sphere_kernel.cells`), not every sphere. 1: every sphere.
+        :func:`~.sphere_kernel.cells`), not every sphere. 1: every sphere. The default is
+        what ``reports/proxy_share_cmu.md`` chose (the largest share evaluating >= 1100
+        frames/s on 2 cores: about 27 spheres per vertex, 2.1x every sphere's speed, +3 %
+        inner-CV error).
 
     Attributes
     ----------
@@ -68,7 +72,7 @@ class ProxyAO(BaseEstimator):
 
     input_kind = "skin"
 
-    def __init__(self, rig: ProxyRig | None = None, ridge: str | float = "auto", sphere_share: float = 1.0):
+    def __init__(self, rig: ProxyRig | None = None, ridge: str | float = "auto", sphere_share: float = DEFAULT_SHARE):
         self.rig = rig
         self.ridge = ridge
         self.sphere_share = sphere_share
