@@ -24,18 +24,12 @@ from aomitsuba.export import load_model_file as load_model
 from aomitsuba.model import ClusteredAO, StaticAO
 from aomitsuba.model.data import load_training_data, skin_inputs_of
 from aomitsuba.model.evaluate import seconds_per_frame
-from aomitsuba.model.sphere_kernel import cells
+from aomitsuba.model.sphere_kernel import pairs_per_vertex
 from aomitsuba.model.spheres import IGNORED
 
 
 def _fps(model, x) -> float:
     return 1.0 / seconds_per_frame(model, x)
-
-
-def _pairs(model) -> float:
-    """(vertex, sphere) pairs per vertex that the kernel evaluates (over its cells)."""
-    r = model.rig_
-    return sum(len(v) * len(s) for v, s in cells(r.sphere_group, r.vertex_bone, IGNORED)) / len(r.vertices)
 
 
 def with_spheres(model, n: int):
@@ -65,7 +59,7 @@ def main(argv=None) -> int:
     rows = []
     for n in sorted({0, 1, 12, 24, 48, s_all}):
         m = with_spheres(model, n) if n < s_all else model
-        rows.append({"spheres": n, "pairs_per_vertex": _pairs(m), "frames_per_s": _fps(m, skin)})
+        rows.append({"spheres": n, "pairs_per_vertex": pairs_per_vertex(m.rig_, IGNORED), "frames_per_s": _fps(m, skin)})
     peers = {"clustered(5,5)": _fps(ClusteredAO(5, 5).fit(x, ao), x), "static": _fps(StaticAO().fit(x, ao), x)}
     v = int(ao.shape[1])
     lo, hi = rows[1], rows[-1]

@@ -157,7 +157,7 @@ def test_restrict_keeps_the_fewest_spheres_that_carry_the_share(rig_and_inputs):
 
 
 def test_cells_partition_the_vertices_and_cover_each_bones_list(rig_and_inputs):
-    from aomitsuba.model.sphere_kernel import cells
+    from aomitsuba.model.sphere_kernel import cells, pairs_per_vertex
     from aomitsuba.model.spheres import restrict, sphere_relevance
     _, rig, x, _ = rig_and_inputs
     assert len(cells(rig.sphere_group, rig.vertex_bone, IGNORED)) == 1     # the full rig: one kernel
@@ -171,6 +171,7 @@ def test_cells_partition_the_vertices_and_cover_each_bones_list(rig_and_inputs):
             assert set(np.flatnonzero(cut.sphere_group[j] != IGNORED)) <= set(spheres.tolist())
         pairs += len(verts) * len(spheres)
     assert pairs < 0.8 * len(rig.vertices) * len(rig.sphere_bone)       # fewer pairs than every sphere
+    assert pairs_per_vertex(cut, IGNORED) == pytest.approx(pairs / len(rig.vertices))
 
 
 def test_a_cut_model_evaluates_as_its_numpy_reference_and_round_trips(rig_and_inputs, tmp_path):

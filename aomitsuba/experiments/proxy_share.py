@@ -24,7 +24,7 @@ import numpy as np
 
 from ..model.evaluate import seconds_per_frame
 from ..model.proxy import ProxyAO
-from ..model.sphere_kernel import cells
+from ..model.sphere_kernel import cells, pairs_per_vertex
 from ..model.spheres import IGNORED
 from . import protocol_markdown
 from .proxy_holdout import TARGETS, load_holdout, scores
@@ -33,12 +33,6 @@ SHARES = (1.0, 0.99, 0.98, 0.95, 0.9, 0.8)
 INNER_RIDGE = 1e-5
 TARGET_FPS = 1000.0
 MARGIN = 1.1
-
-
-def _pairs(model: ProxyAO) -> float:
-    """(vertex, sphere) pairs per vertex that the kernel's cells evaluate."""
-    r = model.rig_
-    return sum(len(v) * len(s) for v, s in cells(r.sphere_group, r.vertex_bone, IGNORED)) / len(r.vertices)
 
 
 def _listed(model: ProxyAO) -> float:
@@ -69,7 +63,7 @@ def run(train_path, test_path, shares=SHARES, log=print) -> dict:
         rows.append(row)
     for row in rows:     # timings last, one after another, nothing else fitted in between
         m = ProxyAO(d.rig, sphere_share=row["share"]).fit(d.skin_train, d.ao_train, groups=d.groups)
-        row.update(frames_per_s=1.0 / seconds_per_frame(m, d.skin_test), pairs_per_vertex=_pairs(m),
+        row.update(frames_per_s=1.0 / seconds_per_frame(m, d.skin_test), pairs_per_vertex=pairs_per_vertex(m.rig_, IGNORED),
                    listed_per_vertex=_listed(m),
                    cells=len(cells(m.rig_.sphere_group, m.rig_.vertex_bone, IGNORED)))
         log(f"share {row['share']}: {row['frames_per_s']:.0f} frames/s, {row['pairs_per_vertex']:.1f} pairs/vertex, "

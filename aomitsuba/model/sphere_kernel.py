@@ -53,6 +53,12 @@ def cells(table: np.ndarray, vertex_bone: np.ndarray, ignored: int) -> list[tupl
     return [(np.flatnonzero(np.isin(vertex_bone, c[0])), np.array(sorted(c[2]), np.int64)) for c in out]
 
 
+def pairs_per_vertex(rig, ignored: int) -> float:
+    """(vertex, sphere) pairs per vertex that :func:`evaluate` computes for ``rig`` (over its
+    cells: each cell's vertices times the union of its bones' lists)."""
+    return sum(len(v) * len(s) for v, s in cells(rig.sphere_group, rig.vertex_bone, ignored)) / len(rig.vertices)
+
+
 def group_codes(table: np.ndarray, bones: np.ndarray, spheres: np.ndarray) -> tuple[np.ndarray, list[list[int]]]:
     """The [J,S] group table's columns ``spheres`` packed 2 bits each for the rows ``bones``:
     ``codes`` [J, ceil(k/16)] u32 (code of the i-th listed sphere for bone j at bits 2(i%16).. of
