@@ -5,7 +5,7 @@ scores -- training subjects only -- of a first ranking by each sphere's mean occ
 seen, and led to ranking by its spread, :func:`aomitsuba.model.spheres.sphere_relevance`):
 the data and folds of :mod:`.subject_holdout`; ``ProxyAO(rig, sphere_share=x)`` for x in
 :data:`SHARES`.
-- Inner score (what may choose): leave one subject out over the five subjects' *training*
+- Inner score (training subjects only; it states the cost, the speed rule below chooses): leave one subject out over the five subjects' *training*
   frames (fit on four, ridge fixed at 1e-5, spheres ranked on their frames; mean abs error on
   the fifth's training frames, pooled). The test frames are other clips at 4096 spp.
 - Speed: each share's model fitted on all training frames, frames/s of its Dr.Jit kernel on
@@ -84,7 +84,7 @@ def markdown(res: dict, command: str) -> str:
            f"(4096 spp, GT noise {res['test']['gt_noise']:.4f}); {res['vertices']} vertices, {res['spheres']} spheres.",
            "", "## Protocol", "", protocol_markdown(__doc__), "", "## Results", "",
            "| share | spheres listed / vertex | pairs evaluated / vertex | cells | frames/s | x share 1 "
-           "| inner error (chooses) | held-out error | hands | walk clips |",
+           "| inner error (training subjects) | held-out error | hands | walk clips |",
            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in res["rows"]:
         h = r["held_out"]
@@ -103,5 +103,6 @@ def markdown(res: dict, command: str) -> str:
     out += ["", "Spheres listed: the mean length of a vertex's bone list; pairs evaluated: what the kernel "
             "computes, each cell of bones (`aomitsuba.model.sphere_kernel.cells`) running the union of its "
             "bones' lists. frames/s: Dr.Jit LLVM on this machine's CPU cores, all vertices, batch of every "
-            "test frame.", "", f"Regenerate: `{command}`.", ""]
+            "test frame.", "", "![error against frames/s per sphere share](proxy_share_cmu.png)", "",
+            f"Regenerate: `{command}`.", ""]
     return "\n".join(out)
