@@ -82,7 +82,9 @@ class ProxyAO(BaseEstimator):
         return 12 * self.rig.n_joints
 
     def fit(self, inputs, ao, sample_weight=None, groups=None) -> "ProxyAO":
-        """Fit on skin inputs [F,12J] and AO [F,V]; ``groups`` [F] sequence ids for the CV."""
+        """Fit on skin inputs [F,12J] and AO [F,V]; ``groups`` [F] sequence ids for the CV.
+        With ``sphere_share`` < 1 the sphere lists are cut first (``rig_``), ranked on up to
+        :data:`SHARE_FRAMES` evenly spaced frames of positive weight; the fit then uses only them."""
         if self.rig is None:
             raise ParameterError("ProxyAO needs a rig (ProxyRig.of(character))")
         x = np.asarray(inputs, np.float32)
