@@ -11,6 +11,7 @@ from aomitsuba.errors import AomitsubaError
 from aomitsuba.export import proxy
 from aomitsuba.export.aoz import load_aoz, save_aoz
 from aomitsuba.export.exporter import export
+from aomitsuba.export.glsl import run_shader
 from aomitsuba.model import ProxyAO
 from aomitsuba.model.spheres import ProxyRig, design, group_occlusion, skin_inputs
 from aomitsuba.motion.synth import synthesize
@@ -91,3 +92,29 @@ def test_a_corrupt_proxy_aoz_is_one_line(fitted, tmp_path):
             z.writestr(n, d)
     with pytest.raises(AomitsubaError, match="missing arrays rig.sphere_group"):
         load_aoz(bad)
+
+
+def test_shader_lists_are_the_tables_rows_and_every_sphere_lists_give_the_same_ao(fitted):
+    from aomitsuba.model.spheres import IGNORED
+    m, x, _ = fitted
+    t = m.rig_.sphere_group
+    lists, counts = proxy.sphere_lists(m.rig_)
+    assert lists.dtype == np.uint8 and counts.dtype == np.uint8 and lists.shape[0] == len(t)
+    for j in range(len(t)):
+        assert lists[j, :counts[j]].tolist() == np.flatnonzero(t[j] != IGNORED).tolist()
+    assert counts.max() < t.shape[1]                     # the default share cut something
+    every, n = proxy.sphere_lists(m.rig_, every_sphere=True)
+    assert (n == t.shape[1]).all() and (every == np.arange(t.shape[1])).all()
+    pytest.importorskip("moderngl")
+    q = proxy.quantize(m, "f32")
+    buffers = proxy.shader_buffers(q, m.rig_)
+    uniforms = proxy.frame_uniforms(m.rig_, x[:3])
+    try:
+        cut = run_shader(proxy.shader_source(q, m.rig_), buffers, uniforms, len(m.rig_.vertices))
+    except AomitsubaError as e:
+        if "OpenGL context" in str(e):
+            pytest.skip(str(e))
+        raise
+    full = run_shader(proxy.shader_source(q, m.rig_, every_sphere=True),
+                      proxy.shader_buffers(q, m.rig_, every_sphere=True), uniforms, len(m.rig_.vertices))
+    np.testing.assert_allclose(full, cut, atol=1e-6)

@@ -1,14 +1,16 @@
 #version 330 core
 // Proxy-sphere ambient occlusion of a skinned character (aomitsuba.model.proxy).
 // Per vertex: skin the rest position and normal with 4 bone influences, sum the analytic
-// occlusion of the AO_S proxy spheres in 7 groups (the group of sphere s for a vertex whose
-// dominant bone is b: ao_group[b * AO_S + s]; 7 = not seen), then
+// occlusion of the proxy spheres its dominant bone b lists (ao_count[b] of them, indices
+// ao_list[b * AO_L + i]; the fitted model cuts each bone's list to the spheres that matter)
+// in 7 groups (the group of sphere s for bone b: ao_group[b * AO_S + s]; 7 = not seen), then
 //   AO = clamp(c0 + c1..c7 . g + c8 (g0 + .. + g5)^2, 0, 1).
 // Per frame (uniforms): the AO_J skinning matrices (3 rows each, relative to the root bone,
 // as aomitsuba.model.spheres.skin_inputs) and the spheres (xyz centre in the same frame,
 // w radius^2; aomitsuba.export.proxy.frame_uniforms).
 // Per vertex (texture buffers by gl_VertexID): ao_rest, ao_normal (R32F, 3 per vertex),
-// ao_joint (R32I, 4), ao_weight (R32F, 4), ao_bone (R8UI), ao_coef (9 per vertex: R32F,
+// ao_joint (R32I, 4), ao_weight (R32F, 4), ao_bone (R8UI), per bone ao_count (R8UI) and
+// ao_list (R8UI, AO_L per bone), ao_coef (9 per vertex: R32F,
 // R16F or R8UI), ao_scale/ao_offset (8-bit: c = q * scale + offset, per dominant bone and
 // coefficient: texel bone * 9 + i).
 // AO_FORMAT: 0 float32, 1 float16, 2 8-bit.
@@ -20,6 +22,8 @@ uniform isamplerBuffer ao_joint;
 uniform samplerBuffer ao_weight;
 uniform usamplerBuffer ao_bone;
 uniform usamplerBuffer ao_group;
+uniform usamplerBuffer ao_count;
+uniform usamplerBuffer ao_list;
 #if AO_FORMAT == 2
 uniform usamplerBuffer ao_coef;
 uniform samplerBuffer ao_scale;
@@ -76,7 +80,9 @@ void main() {
     vec3 n = normalize(vec3(dot(r0.xyz, n0), dot(r1.xyz, n0), dot(r2.xyz, n0)));
     int bone = int(texelFetch(ao_bone, v).r);
     float g[7] = float[7](0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    for (int s = 0; s < AO_S; ++s) {
+    int listed = int(texelFetch(ao_count, bone).r);
+    for (int i = 0; i < listed; ++i) {
+        int s = int(texelFetch(ao_list, bone * AO_L + i).r);
         uint grp = texelFetch(ao_group, bone * AO_S + s).r;
         if (grp < 7u) {
             vec3 d = ao_spheres[s].xyz - p;

@@ -3,13 +3,15 @@
 ``.aoz`` (kind "proxy", the container of :mod:`.aoz`): manifest ``"kind": "proxy"``,
 ``sizes`` {V, S, J}, the rig as ``rig.<field>`` (:class:`~aomitsuba.model.spheres.ProxyRig`;
 the vertex fields are the mesh and its 4-influence skin, the rest the spheres and their
-[J,S] group table) and the coefficients ``coef_`` [V,9] quantized by :func:`quantize`
+[J,S] group table, as fitted: each bone's list cut; ``rig.sphere_group_uncut`` the table
+before the cut, the model's ``rig`` parameter) and the coefficients ``coef_`` [V,9] quantized by :func:`quantize`
 (``coef.*`` as in :mod:`.quantize`, K = 1, D = 8; u8: one scale/offset per dominant bone
 and coefficient, so a bone's vertices share a 256-level grid).
 
 GLSL: ``ao_proxy_vertex.glsl`` specialized by :func:`shader_source`; per frame the bone
 matrices and sphere centres (:func:`frame_uniforms`: 12 J + 4 S components, checked against
-the 1024 a GL 3.3 driver guarantees), per vertex its texture buffers (:func:`shader_buffers`).
+the 1024 a GL 3.3 driver guarantees), per vertex its texture buffers and per bone its sphere
+list (:func:`shader_buffers`, :func:`sphere_lists`): a vertex loops over its bone's list only.
 :func:`shader_agreement` runs it headless and compares with the Python model.
 """
 
@@ -21,7 +23,7 @@ import numpy as np
 
 from ..errors import AomitsubaError, file_error
 from ..model.proxy import ProxyAO
-from ..model.spheres import N_COEF, ProxyRig
+from ..model.spheres import IGNORED, N_COEF, ProxyRig
 from . import quantize as qz
 from .aoz import _BOUND_TEXT
 from .glsl import run_shader
@@ -127,8 +129,9 @@ def uniform_components(n_joints: int, n_spheres: int) -> int:
     return 12 * n_joints + 4 * n_spheres + 16
 
 
-def shader_source(q: qz.QuantizedCoef, rig) -> str:
-    """The shader for coefficients ``q`` of a model with proxy rig ``rig``."""
+def shader_source(q: qz.QuantizedCoef, rig, every_sphere: bool = False) -> str:
+    """The shader for coefficients ``q`` of a model with proxy rig ``rig`` (``every_sphere``:
+    sized for :func:`sphere_lists` ``every_sphere`` buffers, a timing peer)."""
     need = uniform_components(rig.n_joints, len(rig.sphere_bone))
     if need > MIN_VERTEX_UNIFORM_COMPONENTS:
         raise AomitsubaError(f"the proxy AO shader needs {need} vertex uniform components ({rig.n_joints} "
@@ -136,17 +139,37 @@ def shader_source(q: qz.QuantizedCoef, rig) -> str:
                              f"{MIN_VERTEX_UNIFORM_COMPONENTS} OpenGL 3.3 guarantees; fit with fewer spheres")
     src = resources.files(__package__).joinpath("ao_proxy_vertex.glsl").read_text()
     defines = "\n".join([f"#define AO_S {len(rig.sphere_bone)}", f"#define AO_J {rig.n_joints}",
+                         f"#define AO_L {sphere_lists(rig, every_sphere)[0].shape[1]}",
                          f"#define AO_FORMAT {_FORMAT_CODE[q.format]}"])
     return src.replace("// @DEFINES@", defines)
 
 
-def shader_buffers(q: qz.QuantizedCoef, rig) -> dict[str, tuple[np.ndarray, str]]:
-    """Texture buffer contents: name -> (flat array, GL internal format)."""
+def sphere_lists(rig, every_sphere: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Each bone's sphere list for the shader: ``lists`` [J,L] u8 (the spheres its table row
+    lists, in index order, zero-padded; L the longest list, at least 1) and ``counts`` [J] u8.
+    ``every_sphere``: every sphere for every bone (the loop before lists were cut; the table
+    still skips the unlisted ones). Fails for more than 255 spheres (u8 indices)."""
+    t = np.asarray(rig.sphere_group)
+    if t.shape[1] > 255:
+        raise AomitsubaError(f"the proxy AO shader indexes spheres with 8 bits: {t.shape[1]} spheres is too many")
+    rows = [np.arange(t.shape[1]) if every_sphere else np.flatnonzero(r != IGNORED) for r in t]
+    width = max(1, max(len(r) for r in rows))
+    lists = np.zeros((len(rows), width), np.uint8)
+    for j, r in enumerate(rows):
+        lists[j, :len(r)] = r
+    return lists, np.array([len(r) for r in rows], np.uint8)
+
+
+def shader_buffers(q: qz.QuantizedCoef, rig, every_sphere: bool = False) -> dict[str, tuple[np.ndarray, str]]:
+    """Texture buffer contents: name -> (flat array, GL internal format); ``every_sphere``: see
+    :func:`sphere_lists`."""
+    lists, counts = sphere_lists(rig, every_sphere)
     fmt = {"f32": "R32F", "f16": "R16F", "u8": "R8UI"}[q.format]
     out = {"ao_rest": (rig.vertices.ravel(), "R32F"), "ao_normal": (rig.normals.ravel(), "R32F"),
            "ao_joint": (rig.joints.astype(np.int32).ravel(), "R32I"), "ao_weight": (rig.weights.ravel(), "R32F"),
            "ao_bone": (rig.vertex_bone.astype(np.uint8), "R8UI"),
            "ao_group": (np.ascontiguousarray(rig.sphere_group).ravel(), "R8UI"),
+           "ao_count": (counts, "R8UI"), "ao_list": (lists.ravel(), "R8UI"),
            "ao_coef": (np.ascontiguousarray(q.data).ravel(), fmt)}
     if q.format == "u8":
         out["ao_scale"] = (np.ascontiguousarray(q.scale).ravel(), "R32F")
