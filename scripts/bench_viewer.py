@@ -98,7 +98,7 @@ def run(args) -> int:
     rows = parse_frames(args.frames, Dataset.open(args.dataset).n_frames, str(args.dataset))
     models = {"clustered (5,5)": _fit(args.dataset, rows, 5, 5, args.work),
               "clustered (10,10)": _fit(args.dataset, rows, 10, 10, args.work),
-              f"proxy ({len(proxy.rig.sphere_bone)} spheres)": proxy}
+              f"proxy ({len(proxy.rig_.sphere_bone)} spheres, {proxy.rig_.listed().mean():.0f} per vertex)": proxy}
     results, check = [], {}
     load_start = os.getloadavg()[0]
     with Browser(chromium, w, h) as b:
@@ -191,7 +191,7 @@ def _markdown(doc: dict) -> str:
               "machine's load moved the figures.)"]
     lines += ["", "AO off is the same MeshStandardMaterial without the AO code (plain shading); AO on adds, per "
               "vertex, the data-texture fetches and the dot products (clustered: m (D+1) coefficients; proxy: "
-              "the analytic occlusion of every sphere), and one multiply per fragment.", ""]
+              "the analytic occlusion of the spheres its bone lists), and one multiply per fragment.", ""]
     if doc["screenshot_check"]:
         lines += ["Screenshot check on this character (proxy model, f16): the browser's AO-only frame against the "
                   "project's raster (`aomitsuba.validate.raster`, float) of the same frame, camera and AO values, "
@@ -210,8 +210,10 @@ def _markdown(doc: dict) -> str:
               "from the GPU geometry (WebGL2 guarantees 16 vertex attributes; the (10,10) model has 28 of them).",
               "- u8 costs more than f16 here: each coefficient also fetches its column's scale/offset texel "
               "(SwiftShader's texture fetches are the expensive part on a CPU).",
-              "- The proxy model evaluates the analytic occlusion of every sphere per vertex on the GPU-skinned "
-              "position and normal (three.js's skinning), as `ao_proxy_vertex.glsl` does: its cost grows with S.",
+              "- The proxy model evaluates, per vertex, the analytic occlusion of the spheres its dominant bone "
+              "lists (the fitted model cuts each bone's list; the lists follow the group table in the same data "
+              "texture) on the GPU-skinned position and normal (three.js's skinning), as `ao_proxy_vertex.glsl` "
+              "does: its cost grows with the list length, not S.",
               "- The ms columns are wall time per frame: render + a 1-pixel `readPixels`, so they include three.js's "
               "CPU work (the same in both modes); the GPU-timer column is `EXT_disjoint_timer_query_webgl2` around "
               "the render call (on SwiftShader that \"GPU\" is the same CPU).", ""]

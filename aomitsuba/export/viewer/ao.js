@@ -128,7 +128,10 @@ float aoSphere(float c, float s) {
 float aoValue(int v, vec3 p, vec3 n) {
   int bone = int(aoBone + 0.5);
   float g[7] = float[7](0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-  for (int s = 0; s < AO_S; ++s) {
+  int list = AO_LIST0 + bone * (AO_L + 1);          // the bone's sphere list: count, indices
+  int listed = int(aoTableAt(list) + 0.5);
+  for (int i = 0; i < listed; ++i) {
+    int s = int(aoTableAt(list + 1 + i) + 0.5);
     int grp = int(aoTableAt(bone * AO_S + s) + 0.5);
     if (grp < 7) {
       vec3 d = aoSpheres[s].xyz - p;
@@ -193,12 +196,28 @@ export class AOModel {
     });
     const type = [THREE.FloatType, THREE.HalfFloatType, THREE.UnsignedByteType][enc];
     const defines = { AO_N: N, AO_ENC: enc };
-    // aoTable: proxy group table [J,S] first, then u8 scale/offset pairs per parameter row
+    // aoTable: proxy group table [J,S] first, then per bone its sphere list (count, then AO_L
+    // sphere indices: the spheres its table row lists, zero-padded), then u8 scale/offset pairs
+    // per parameter row
     const table = [];
     if (this.kind === 'proxy') {
       const grp = arrays.sphere_group;
       for (let i = 0; i < grp.data.length; i++) table.push(grp.data[i]);
-      defines.AO_S = info.sizes.S;
+      const S = info.sizes.S, J = grp.data.length / S;
+      const lists = [];
+      for (let j = 0; j < J; j++) {
+        const row = [];
+        for (let s = 0; s < S; s++) if (grp.data[j * S + s] < 7) row.push(s);
+        lists.push(row);
+      }
+      const L = Math.max(1, ...lists.map((r) => r.length));
+      defines.AO_LIST0 = table.length;
+      defines.AO_L = L;
+      for (const row of lists) {
+        table.push(row.length, ...row);
+        for (let i = row.length; i < L; i++) table.push(0);
+      }
+      defines.AO_S = S;
       const bone = arrays.vertex_bone.data;
       geom.setAttribute('aoBone', new THREE.BufferAttribute(Float32Array.from(bone), 1));
     } else {
