@@ -154,6 +154,11 @@ def test_restrict_keeps_the_fewest_spheres_that_carry_the_share(rig_and_inputs):
         assert sums[j][~kept].max(initial=0) <= sums[j][kept].min()
     with pytest.raises(AomitsubaError, match="share"):
         restrict(rig, sums, 0.0)
+    ref = sphere_relevance(rig, x[::6], "numpy")                  # the Dr.Jit moments = numpy's
+    np.testing.assert_allclose(sums, ref, rtol=1e-3, atol=1e-6 * ref.max())   # float32 occlusion
+    assert np.array_equal(restrict(rig, ref, 0.9).sphere_group, restrict(rig, sums, 0.9).sphere_group)
+    with pytest.raises(AomitsubaError, match="backend"):
+        sphere_relevance(rig, x[:2], "cuda")
 
 
 def test_cells_partition_the_vertices_and_cover_each_bones_list(rig_and_inputs):

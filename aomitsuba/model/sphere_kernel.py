@@ -18,6 +18,7 @@ from ..errors import AomitsubaError
 
 CHUNK_LANES = 1 << 21            # (frame, vertex) lanes per launch of the group sums (7 floats each)
 AO_CHUNK_LANES = 1 << 24         # ... of the AO (one float each: 64 MiB); tracing is paid per chunk
+MOMENT_LANES = 1 << 26           # (frame, vertex, sphere) outputs per launch of occlusion_moments (256 MiB)
 #: a bone joins a cell when that adds at most this share of the pairs the two would evaluate apart
 MERGE_SLACK = 0.15
 
@@ -105,6 +106,29 @@ def evaluate(rig, a: np.ndarray, coef: np.ndarray | None, n_groups: int, ignored
     return out
 
 
+def occlusion_moments(rig, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(sum, sum of squares) over the frames of ``a`` [F,J,3,4] of each sphere's occlusion of
+    each vertex: [V,S] f64 each, every pair, seen or not (what :func:`~.spheres.sphere_relevance`
+    ranks by; :func:`~.spheres.pair_occlusion` is the numpy reference)."""
+    import drjit as dr
+    v_n, s_n = len(rig.vertices), len(rig.sphere_bone)
+    s1, s2 = np.zeros((v_n, s_n)), np.zeros((v_n, s_n))
+    if len(a) == 0 or s_n == 0:
+        return s1, s2
+    cell = _Cell(rig, np.arange(v_n), np.arange(s_n), None)
+    centres = rig.sphere_centres(a.reshape(len(a), -1))
+    step = max(1, MOMENT_LANES // (v_n * s_n))
+    for f0 in range(0, len(a), step):
+        blk = a[f0:f0 + step]
+        o = cell.trace(blk, centres[f0:f0 + len(blk)], 0, per_sphere=True)
+        dr.eval(o)
+        for i, x in enumerate(o):
+            x = np.asarray(x, np.float64).reshape(len(blk), v_n)
+            s1[:, i] += x.sum(0)
+            s2[:, i] += (x * x).sum(0)
+    return s1, s2
+
+
 class _Cell:
     """One cell's per-vertex constants on the device and its trace (see :func:`cells`)."""
 
@@ -122,9 +146,10 @@ class _Cell:
         self.coef = Float(np.asarray(coef[verts], np.float32).ravel()) if coef is not None else None
         self.n_coef = None if coef is None else coef.shape[1]
 
-    def trace(self, blk, centres, n_groups):
+    def trace(self, blk, centres, n_groups, per_sphere=False):
         """The cell's group sums (a list of G arrays) or AO for frames ``blk`` [nf,J,3,4] with
-        posed sphere centres ``centres`` [nf,S,3], one lane per (frame, cell vertex)."""
+        posed sphere centres ``centres`` [nf,S,3], one lane per (frame, cell vertex);
+        ``per_sphere``: each listed sphere's occlusion instead (a list of k arrays, no groups)."""
         import drjit as dr
         from drjit.llvm import Array3f, Float, UInt32
         nf, c_n, j_n, k_n = len(blk), len(self.verts), self.rig.n_joints, len(self.spheres)
@@ -152,10 +177,15 @@ class _Cell:
             inv2 = dr.rcp(dr.maximum(dr.squared_norm(d), 1e-12))
             cos = dr.dot(d, n) * dr.sqrt(inv2)
             o = _occlusion_dr(dr, cos, dr.minimum(self.r2[i] * inv2, 0.999))
+            if per_sphere:
+                acc.append(o)
+                continue
             code = (lane_words[i // 16] >> (2 * (i % 16))) & 3
             for j, g in enumerate(self.values[i]):      # the few groups this sphere can be in
                 if g < n_groups:
                     acc[g] += dr.select(code == j, o, 0.0) if len(self.values[i]) > 1 else o
+        if per_sphere:
+            return acc[n_groups:]
         if self.coef is None:
             return acc
         total = acc[0]

@@ -257,19 +257,26 @@ def _groups_numpy(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
     return out
 
 
-def sphere_relevance(rig: ProxyRig, inputs) -> np.ndarray:
+def sphere_relevance(rig: ProxyRig, inputs, backend: str = "drjit") -> np.ndarray:
     """[J,S] f64: per dominant bone j and sphere s, the standard deviation over the frames of
     ``inputs`` (:func:`skin_inputs` rows) of s's occlusion, summed over j's vertices; 0 where s
     is not seen from j. The spread, not the mean: a sphere whose occlusion of a vertex does not
     change is absorbed by the intercept (and, through the squared total, by the group
-    coefficients), so leaving it out loses only what it varies."""
+    coefficients), so leaving it out loses only what it varies. ``backend`` "drjit": the
+    moments from :func:`~.sphere_kernel.occlusion_moments` (float32 occlusion, float64 sums);
+    "numpy": from :func:`pair_occlusion` (float64)."""
     a = _matrices(inputs, rig.n_joints)
-    s1 = np.zeros((len(rig.vertices), len(rig.sphere_bone)))
-    s2 = np.zeros_like(s1)
-    for i in range(0, len(a), 4):
-        o = pair_occlusion(rig, a[i:i + 4])
-        s1 += o.sum(0)
-        s2 += (o * o).sum(0)
+    if backend == "drjit":
+        s1, s2 = sphere_kernel.occlusion_moments(rig, a)
+    elif backend == "numpy":
+        s1 = np.zeros((len(rig.vertices), len(rig.sphere_bone)))
+        s2 = np.zeros_like(s1)
+        for i in range(0, len(a), 4):
+            o = pair_occlusion(rig, a[i:i + 4])
+            s1 += o.sum(0)
+            s2 += (o * o).sum(0)
+    else:
+        raise AomitsubaError(f"unknown backend {backend!r} (choose numpy or drjit)")
     n = max(len(a), 1)
     spread = np.sqrt(np.maximum(s2 / n - (s1 / n) ** 2, 0.0))
     onehot = np.zeros((rig.n_joints, len(rig.vertices)))
