@@ -98,7 +98,7 @@ def run(args) -> int:
     rows = parse_frames(args.frames, Dataset.open(args.dataset).n_frames, str(args.dataset))
     models = {"clustered (5,5)": _fit(args.dataset, rows, 5, 5, args.work),
               "clustered (10,10)": _fit(args.dataset, rows, 10, 10, args.work),
-              f"proxy ({len(proxy.rig_.sphere_bone)} spheres, {proxy.rig_.listed().mean():.0f} per vertex)": proxy}
+              f"proxy ({proxy.rig_.summary()})": proxy}
     results, check = [], {}
     load_start = os.getloadavg()[0]
     with Browser(chromium, w, h) as b:

@@ -106,16 +106,11 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
                                regions=regions).fit(features, ao, groups=sequence)
     model.meta_ = training_meta(ds, meta, ao.shape[1], len(ao), time.perf_counter() - t0)
     save_model(model, out)
-    shape = (proxy_shape(model) if hasattr(model, "rig")
+    shape = (model.rig_.summary() if hasattr(model, "rig")
              else f"K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1}")
     print(f"{out}: {type(model).__name__} {shape} "
           f"{model_bytes(model):,} bytes, fitted on {len(ao)} frames x {ao.shape[1]} vertices "
           f"in {model.meta_['fit_seconds']:.1f} s")
-
-
-def proxy_shape(model) -> str:
-    """"95 spheres, 31 per vertex": a fitted ProxyAO's spheres and its mean per-vertex list."""
-    return f"{len(model.rig_.sphere_bone)} spheres, {model.rig_.listed().mean():.0f} per vertex"
 
 
 def _proxy_candidate(ds, meta):

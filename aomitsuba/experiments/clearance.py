@@ -24,13 +24,9 @@ from ..motion.jointmap import CMU_JOINTS
 from ..motion.retarget import global_deltas
 from ..motion.rotation import rotation_angle
 from . import penetration, protocol_markdown
-from .proxy_holdout import load_holdout, scores
+from .proxy_holdout import EVERY_SPHERE, load_holdout, scores
 
 METHODS = ("static", "global-linear", "clustered(5,5)", "regional(5,5)", "proxy")
-
-
-#: the proxy model with every sphere, as this report was measured (before lists were cut per bone)
-EVERY_SPHERE = 1.0
 
 
 def _model(name, regions, rig):

@@ -23,11 +23,10 @@ import numpy as np
 
 from ..model.proxy import ProxyAO
 from . import protocol_markdown
-from .proxy_holdout import load_holdout, scores
+from .proxy_holdout import EVERY_SPHERE, load_holdout, scores
 
 FITS = ("held out", "subject seen", "fitted on the test frames")
 ORACLE_RIDGE = 1e-6
-EVERY_SPHERE = 1.0   # every sphere per vertex: the feature map's floor, as the report was measured
 
 
 def run(train_path, test_path, log=print) -> dict:

@@ -37,6 +37,9 @@ from ..model.spheres import ProxyRig
 from ..motion.cmu import label_class, label_subject
 
 HANDS = ("left hand", "right hand")
+#: ``sphere_share`` of the reports measured with every sphere per vertex (clearance, proxy_bound,
+#: proxy_select: before the lists were cut per bone), so their commands reproduce their figures
+EVERY_SPHERE = 1.0
 #: issue 14's targets on this protocol (mean abs error; bytes per vertex after u8 export)
 TARGETS = {"error": 0.020, "walk": 0.012, "hands": 0.04, "mocap": 0.030, "bytes_u8": 40.0}
 

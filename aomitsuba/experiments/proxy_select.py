@@ -20,8 +20,8 @@ from ..model.data import load_training_data, skin_inputs_of
 from ..model.proxy import ProxyAO, normal_equations, ridge_coef
 from ..model.spheres import N_COEF, ProxyRig, design, group_occlusion
 from ..motion.cmu import label_subject
+from .proxy_holdout import EVERY_SPHERE
 
-EVERY_SPHERE = 1.0   # every sphere per vertex, as the report was measured (lists cut later: proxy_share)
 CANDIDATES = tuple((v, r) for v in (150, 300) for r in (0.9, 1.2))
 INNER_RIDGE = 1e-5
 CHUNK = 128

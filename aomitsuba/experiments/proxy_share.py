@@ -35,11 +35,6 @@ TARGET_FPS = 1000.0
 MARGIN = 1.1
 
 
-def _listed(model: ProxyAO) -> float:
-    """Spheres per vertex in its bone's list (what a per-vertex loop would evaluate)."""
-    return float(model.rig_.listed().mean())
-
-
 def run(train_path, test_path, shares=SHARES, log=print) -> dict:
     """Inner scores, speed, the default and held-out errors per share (JSON-able)."""
     d = load_holdout(train_path, test_path)
@@ -64,7 +59,7 @@ def run(train_path, test_path, shares=SHARES, log=print) -> dict:
     for row in rows:     # timings last, one after another, nothing else fitted in between
         m = ProxyAO(d.rig, sphere_share=row["share"]).fit(d.skin_train, d.ao_train, groups=d.groups)
         row.update(frames_per_s=1.0 / seconds_per_frame(m, d.skin_test), pairs_per_vertex=pairs_per_vertex(m.rig_, IGNORED),
-                   listed_per_vertex=_listed(m),
+                   listed_per_vertex=float(m.rig_.listed().mean()),
                    cells=len(cells(m.rig_.sphere_group, m.rig_.vertex_bone, IGNORED)))
         log(f"share {row['share']}: {row['frames_per_s']:.0f} frames/s, {row['pairs_per_vertex']:.1f} pairs/vertex, "
             f"{row['cells']} cells")

@@ -27,8 +27,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from ..errors import AomitsubaError, ParameterError
-from . import sphere_kernel
-from .spheres import GROUPS, IGNORED, N_COEF, ProxyRig, _matrices, design, group_occlusion, restrict, sphere_relevance
+from .spheres import N_COEF, ProxyRig, clamped_ao, design, group_occlusion, restrict, sphere_relevance
 
 RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3)
 FOLDS = 5
@@ -152,8 +151,7 @@ class ProxyAO(BaseEstimator):
             return np.clip(np.einsum("fvi,vi->fv", d, self.coef_), 0.0, 1.0).astype(np.float32)
         if backend != "drjit":
             raise AomitsubaError(f"unknown backend {backend!r} (choose numpy or drjit)")
-        return sphere_kernel.evaluate(self.rig_, _matrices(inputs, self.rig_.n_joints), self.coef_,
-                                      len(GROUPS), IGNORED)
+        return clamped_ao(self.rig_, inputs, self.coef_)
 
 
 def _folds(groups, f: int) -> np.ndarray:

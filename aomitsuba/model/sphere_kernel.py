@@ -169,7 +169,7 @@ class _Cell:
                       for r in range(3)])
         n = dr.normalize(Array3f(*[m[4 * r] * n0.x + m[4 * r + 1] * n0.y + m[4 * r + 2] * n0.z
                                    for r in range(3)]))
-        acc = [Float(0.0) for _ in range(n_groups)]
+        acc, per = [Float(0.0) for _ in range(n_groups)], []
         lane_words = [dr.gather(UInt32, w, v) for w in self.words]
         for i in range(k_n):
             c = Array3f(*[dr.gather(Float, cbuf, (fr * k_n + i) * 3 + e) for e in range(3)])
@@ -178,14 +178,14 @@ class _Cell:
             cos = dr.dot(d, n) * dr.sqrt(inv2)
             o = _occlusion_dr(dr, cos, dr.minimum(self.r2[i] * inv2, 0.999))
             if per_sphere:
-                acc.append(o)
+                per.append(o)
                 continue
             code = (lane_words[i // 16] >> (2 * (i % 16))) & 3
             for j, g in enumerate(self.values[i]):      # the few groups this sphere can be in
                 if g < n_groups:
                     acc[g] += dr.select(code == j, o, 0.0) if len(self.values[i]) > 1 else o
         if per_sphere:
-            return acc[n_groups:]
+            return per
         if self.coef is None:
             return acc
         total = acc[0]

@@ -169,6 +169,10 @@ class ProxyRig:
         :data:`IGNORED`)."""
         return (self.sphere_group[self.vertex_bone] != IGNORED).sum(1)
 
+    def summary(self) -> str:
+        """"95 spheres, 28 per vertex": the spheres and the mean per-vertex list."""
+        return f"{len(self.sphere_bone)} spheres, {self.listed().mean():.0f} per vertex"
+
     def sphere_centres(self, inputs: np.ndarray) -> np.ndarray:
         """[F,S,3] posed sphere centres from :func:`skin_inputs` rows [F,12J]."""
         m = _matrices(inputs, self.n_joints)[:, self.sphere_bone]      # [F,S,3,4]
@@ -224,6 +228,12 @@ def group_occlusion(rig: ProxyRig, inputs, backend: str = "drjit") -> np.ndarray
     if backend != "drjit":
         raise AomitsubaError(f"unknown backend {backend!r} (choose numpy or drjit)")
     return sphere_kernel.evaluate(rig, a, None, len(GROUPS), IGNORED)
+
+
+def clamped_ao(rig: ProxyRig, inputs, coef: np.ndarray) -> np.ndarray:
+    """[F,V] f32: ``clamp(coef[v] . design(groups), 0, 1)`` for coefficients ``coef`` [V,9],
+    by the Dr.Jit kernel in one pass (the group sums never leave it)."""
+    return sphere_kernel.evaluate(rig, _matrices(inputs, rig.n_joints), coef, len(GROUPS), IGNORED)
 
 
 def design(groups: np.ndarray) -> np.ndarray:
