@@ -6,7 +6,7 @@ from aomitsuba.character.procedural import build_procedural
 from aomitsuba.experiments.proxy_select import INNER_RIDGE, _mae, _subject_stats
 from aomitsuba.model import ProxyAO
 from aomitsuba.model.proxy import _solve
-from aomitsuba.model.spheres import N_COEF, ProxyRig, design, group_occlusion, skin_inputs
+from aomitsuba.model.spheres import N_COEF, ProxyRig, design, features, skin_inputs
 from aomitsuba.motion.synth import synthesize
 
 
@@ -14,7 +14,7 @@ def test_pooled_subject_statistics_give_the_proxy_fit():
     ch = build_procedural()
     rig = ProxyRig.of(ch, vertices_per_sphere=80)
     x = skin_inputs(ch, synthesize(frames=30, seed=2))
-    g = group_occlusion(rig, x)
+    g = features(rig, x)
     rng = np.random.default_rng(0)
     ao = np.clip(0.9 - 0.5 * design(g)[..., 1:].sum(-1) + 0.02 * rng.normal(size=g.shape[:2]), 0, 1)
     ao = ao.astype(np.float32)

@@ -13,7 +13,7 @@ from aomitsuba.export.aoz import load_aoz, save_aoz
 from aomitsuba.export.exporter import export
 from aomitsuba.export.glsl import run_shader
 from aomitsuba.model import ProxyAO
-from aomitsuba.model.spheres import ProxyRig, design, group_occlusion, skin_inputs
+from aomitsuba.model.spheres import ProxyRig, design, features, skin_inputs
 from aomitsuba.motion.synth import synthesize
 
 
@@ -22,7 +22,7 @@ def fitted():
     ch = build_procedural()
     rig = ProxyRig.of(ch, vertices_per_sphere=60)
     x = skin_inputs(ch, synthesize(frames=40, seed=5))
-    g = design(group_occlusion(rig, x))
+    g = design(features(rig, x))
     ao = np.clip(0.95 - 0.7 * g[..., 1:8].sum(-1) - 0.3 * g[..., 8], 0, 1).astype(np.float32)
     return ProxyAO(rig).fit(x, ao, groups=np.arange(len(x)) // 8), x, ao
 

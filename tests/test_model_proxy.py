@@ -1,5 +1,7 @@
 """Proxy-sphere AO (aomitsuba.model.spheres, aomitsuba.model.proxy)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from sklearn.base import clone
@@ -10,7 +12,7 @@ from aomitsuba.export import load_model_file as load_model
 from aomitsuba.model import ProxyAO
 from aomitsuba.model.io import model_bytes, save_model
 from aomitsuba.model.select import select_model
-from aomitsuba.model.spheres import GROUPS, IGNORED, ProxyRig, design, group_occlusion, skin_inputs, sphere_occlusion
+from aomitsuba.model.spheres import FEATURES, GROUPS, IGNORED, ProxyRig, design, features, skin_inputs, sphere_occlusion
 from aomitsuba.motion.synth import synthesize
 
 
@@ -64,14 +66,49 @@ def test_skin_inputs_ignore_a_rigid_move_of_the_whole_body(rig_and_inputs):
 
 def test_drjit_and_numpy_agree(rig_and_inputs):
     _, rig, x, _ = rig_and_inputs
-    a, b = group_occlusion(rig, x[:6], "numpy"), group_occlusion(rig, x[:6], "drjit")
-    assert a.shape == (6, len(rig.vertices), len(GROUPS)) and a.max() > 0.01
+    a, b = features(rig, x[:6], "numpy"), features(rig, x[:6], "drjit")
+    assert a.shape == (6, len(rig.vertices), len(FEATURES)) and a.max() > 0.01
+    n = len(GROUPS)
+    assert a[..., n:n + 3].max() > 0.01 and np.abs(a[..., n + 3:]).max() > 0.05   # every block is used
     np.testing.assert_allclose(a, b, atol=2e-5)
+
+
+def test_penetration_and_bend_features_on_a_built_case(rig_and_inputs):
+    """The rest pose bends nothing; turning one bone by R (its parent fixed) bends its vertices
+    by R - I; a vertex at a listed sphere's centre adds 1 to h_in (0.75 of it within 2 radii)."""
+    from aomitsuba.model.spheres import PENETRATION
+    _, rig, _, _ = rig_and_inputs
+    j = rig.n_joints
+    rest = np.tile(np.eye(3, 4, dtype=np.float32)[None], (1, j, 1, 1))
+    f = features(rig, rest.reshape(1, -1), "numpy")[0]
+    n = len(GROUPS)
+    assert np.abs(f[:, n + 3:]).max() < 1e-6
+    b = int(np.bincount(rig.vertex_bone).argmax())
+    assert rig.bone_parent[b] != b
+    c, s = np.cos(0.4), np.sin(0.4)
+    turn = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], np.float32)
+    posed = rest.copy()
+    posed[0, b, :, :3] = turn
+    for backend in ("numpy", "drjit"):
+        g = features(rig, posed.reshape(1, -1), backend)[0]
+        np.testing.assert_allclose(g[rig.vertex_bone == b, n + 3:], np.tile((turn - np.eye(3)).ravel(),
+                                   ((rig.vertex_bone == b).sum(), 1)), atol=1e-5)
+    # one vertex moved onto a sphere its bone lists in a body part group: h_in gains 1, h_near 0.75
+    v = int(np.flatnonzero(rig.vertex_bone == b)[0])
+    sph = int(np.flatnonzero(rig.sphere_group[b] < GROUPS.index("adjacent"))[0])
+    moved = replace(rig, vertices=rig.vertices.copy())
+    moved.vertices[v] = rig.sphere_center[sph]
+    before = features(rig, rest.reshape(1, -1), "numpy")[0, v, n:n + 2]
+    after = features(moved, rest.reshape(1, -1), "numpy")[0, v, n:n + 2]
+    kernel = features(moved, rest.reshape(1, -1), "drjit")[0, v, n:n + 2]
+    assert PENETRATION[:2] == ("h_in", "h_near")
+    assert after[0] >= 1.0 - 1e-6 and after[1] >= 0.75 - 1e-6 and (after >= before).all()
+    np.testing.assert_allclose(kernel, after, atol=1e-5)
 
 
 def test_fit_recovers_a_planted_linear_model_and_round_trips(rig_and_inputs, tmp_path):
     _, rig, x, _ = rig_and_inputs
-    d = design(group_occlusion(rig, x)).astype(np.float64)
+    d = design(features(rig, x)).astype(np.float64)
     rng = np.random.default_rng(0)
     coef = np.zeros((len(rig.vertices), d.shape[-1]))
     coef[:, 0] = rng.uniform(0.7, 0.9, len(coef))
@@ -85,7 +122,7 @@ def test_fit_recovers_a_planted_linear_model_and_round_trips(rig_and_inputs, tmp
     path = save_model(m, tmp_path / "p.npz")
     back = load_model(path)
     np.testing.assert_array_equal(back.predict(x[:5]), pred[:5])
-    assert model_bytes(back) == 36 * len(rig.vertices) + 20 * len(rig.sphere_bone) + rig.sphere_group.size
+    assert model_bytes(back) == 84 * len(rig.vertices) + 20 * len(rig.sphere_bone) + rig.sphere_group.size + rig.n_joints
     again = clone(back).fit(x, ao)
     np.testing.assert_allclose(again.coef_, m.coef_, atol=1e-6)
 
@@ -93,7 +130,7 @@ def test_fit_recovers_a_planted_linear_model_and_round_trips(rig_and_inputs, tmp
 def test_auto_ridge_cross_validates_over_sequences(rig_and_inputs):
     _, rig, x, _ = rig_and_inputs
     rng = np.random.default_rng(1)
-    g = design(group_occlusion(rig, x))
+    g = design(features(rig, x))
     ao = np.clip(0.8 - 0.4 * g[..., 1:8].sum(-1) + 0.05 * rng.normal(size=g.shape[:2]), 0, 1)
     m = ProxyAO(rig).fit(x, ao.astype(np.float32), groups=np.arange(len(x)) // 10)
     from aomitsuba.model.proxy import RIDGE_GRID
@@ -128,7 +165,7 @@ def test_select_model_can_choose_the_proxy_model(rig_and_inputs):
     _, rig, x, motion = rig_and_inputs
     from aomitsuba.motion.features import pose_features
     feats = pose_features(motion)
-    g = design(group_occlusion(rig, x))
+    g = design(features(rig, x))
     ao = np.clip(0.9 - 0.6 * g[..., 1:8].sum(-1), 0, 1).astype(np.float32)
     seq = np.arange(len(x)) // 10
     sel = select_model(feats, ao, seq, max_error=0.01, clusters=(2,), dims=(2,), proxy=(rig, x))
@@ -182,13 +219,13 @@ def test_cells_partition_the_vertices_and_cover_each_bones_list(rig_and_inputs):
 def test_a_cut_model_evaluates_as_its_numpy_reference_and_round_trips(rig_and_inputs, tmp_path):
     from aomitsuba.export.aoz import load_aoz, save_aoz
     _, rig, x, _ = rig_and_inputs
-    g = design(group_occlusion(rig, x))
+    g = design(features(rig, x))
     ao = np.clip(0.9 - 0.6 * g[..., 1:8].sum(-1), 0, 1).astype(np.float32)
     m = ProxyAO(rig, ridge=1e-4, sphere_share=0.8).fit(x, ao)
     assert m.rig is rig and (m.rig_.sphere_group == IGNORED).sum() > (rig.sphere_group == IGNORED).sum()
     full = ProxyAO(rig, ridge=1e-4, sphere_share=1.0).fit(x, ao)
     assert full.rig_ is rig
-    a, b = group_occlusion(m.rig_, x[:5], "numpy"), group_occlusion(m.rig_, x[:5], "drjit")
+    a, b = features(m.rig_, x[:5], "numpy"), features(m.rig_, x[:5], "drjit")
     np.testing.assert_allclose(a, b, atol=2e-5)
     pred = m.predict(x)
     np.testing.assert_allclose(m.predict(x[:5], backend="numpy"), pred[:5], atol=2e-5)

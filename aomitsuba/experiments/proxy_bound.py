@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.proxy import ProxyAO
+from ..model.spheres import N_COEF
 from . import protocol_markdown
 from .proxy_holdout import EVERY_SPHERE, load_holdout, scores
 
@@ -43,7 +44,7 @@ def run(train_path, test_path, log=print) -> dict:
         log(f"subject {s}: " + ", ".join(f"{k} {np.abs(p[te] - d.ao_test[te]).mean():.4f}" for k, p in pred.items()))
     return {"train": str(train_path), "test": str(test_path), "frames": int(len(d.ao_test)),
             "frames_per_subject": {str(s): int((d.subjects_test == s).sum()) for s in sorted(set(d.subjects_test))},
-            "gt_noise": d.gt_noise, "rows": {k: scores(np.abs(p - d.ao_test), d) for k, p in pred.items()}}
+            "gt_noise": d.gt_noise, "n_coef": N_COEF, "rows": {k: scores(np.abs(p - d.ao_test), d) for k, p in pred.items()}}
 
 
 def markdown(r: dict, command: str, targets: dict | None = None) -> str:
@@ -55,7 +56,7 @@ def markdown(r: dict, command: str, targets: dict | None = None) -> str:
          protocol_markdown(__doc__, "Scored per set"), "",
          "## Mean abs AO error", "",
          "Test frames per subject: " + ", ".join(f"s{s} {n}" for s, n in r.get("frames_per_subject", {}).items())
-         + " (the fit on a subject's own test frames has 9 coefficients per vertex: on a few frames it "
+         + f" (the fit on a subject's own test frames has {r.get('n_coef', 9)} coefficients per vertex: on a few frames it "
          "fits them nearly exactly, a loose floor there).", "", "| fit | all | hands | walking clips | per subject |", "|---|---:|---:|---:|---|"]
     for k, x in r["rows"].items():
         subj = ", ".join(f"s{s} {e:.4f}" for s, e in x["per_subject"].items())

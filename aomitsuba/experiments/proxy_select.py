@@ -18,7 +18,7 @@ import numpy as np
 
 from ..model.data import load_training_data, skin_inputs_of
 from ..model.proxy import ProxyAO, normal_equations, ridge_coef
-from ..model.spheres import N_COEF, ProxyRig, design, group_occlusion
+from ..model.spheres import N_COEF, ProxyRig, design, features
 from ..motion.cmu import label_subject
 from .proxy_holdout import EVERY_SPHERE
 
@@ -28,7 +28,7 @@ CHUNK = 128
 
 
 def _subject_stats(g_all, a, subjects):
-    """Per subject: (X^T X [V,9,9], X^T a [V,9], frames) from the cached group sums."""
+    """Per subject: (X^T X [V,C,C], X^T a [V,C], frames) from the cached features."""
     out = {}
     for s in np.unique(subjects):
         rows = np.flatnonzero(subjects == s)
@@ -65,7 +65,7 @@ def run(train_path, test_path, log=print) -> dict:
     for cand in CANDIDATES:
         rig = ProxyRig.of(ch, vertices_per_sphere=cand[0], radius_scale=cand[1])
         spheres[str(cand)] = int(len(rig.sphere_bone))
-        g = group_occlusion(rig, xs_tr)                     # [F,V,7] for every train frame
+        g = features(rig, xs_tr)                           # [F,V,19] for every train frame
         stats = _subject_stats(g, atr, s_tr)
         for o in subjects:
             err, n = 0.0, 0

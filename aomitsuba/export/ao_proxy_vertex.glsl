@@ -3,16 +3,20 @@
 // Per vertex: skin the rest position and normal with 4 bone influences, sum the analytic
 // occlusion of the proxy spheres its dominant bone b lists (ao_count[b] of them, indices
 // ao_list[b * AO_L + i]; the fitted model cuts each bone's list to the spheres that matter)
-// in 7 groups (the group of sphere s for bone b: ao_group[b * AO_S + s]; 7 = not seen), then
-//   AO = clamp(c0 + c1..c7 . g + c8 (g0 + .. + g5)^2, 0, 1).
+// in 7 groups (the group of sphere s for bone b: ao_group[b * AO_S + s]; 7 = not seen; 6 =
+// adjacent) and 3 penetration sums (q = |c - p|^2 / r^2: h_in += max(0, 1 - q) and h_near +=
+// max(0, 1 - q/4) over the body part groups, h_adj += max(0, 1 - q) over the adjacent one),
+// the bend B = R_p^T R_b - I of the dominant bone b (p = ao_parent[b], R the rotation part of
+// the bone matrices), then
+//   AO = clamp(c0 + c1..c7 . g + c8 (g0 + .. + g5)^2 + c9..c11 . h + c12..c20 . B, 0, 1).
 // Per frame (uniforms): the AO_J skinning matrices (3 rows each, relative to the root bone,
 // as aomitsuba.model.spheres.skin_inputs) and the spheres (xyz centre in the same frame,
 // w radius^2; aomitsuba.export.proxy.frame_uniforms).
 // Per vertex (texture buffers by gl_VertexID): ao_rest, ao_normal (R32F, 3 per vertex),
 // ao_joint (R32I, 4), ao_weight (R32F, 4), ao_bone (R8UI), per bone ao_count (R8UI) and
-// ao_list (R8UI, AO_L per bone), ao_coef (9 per vertex: R32F,
+// ao_list (R8UI, AO_L per bone), ao_parent (R8UI), ao_coef (AO_C = 21 per vertex: R32F,
 // R16F or R8UI), ao_scale/ao_offset (8-bit: c = q * scale + offset, per dominant bone and
-// coefficient: texel bone * 9 + i).
+// coefficient: texel bone * AO_C + i).
 // AO_FORMAT: 0 float32, 1 float16, 2 8-bit.
 // @DEFINES@
 
@@ -24,6 +28,7 @@ uniform usamplerBuffer ao_bone;
 uniform usamplerBuffer ao_group;
 uniform usamplerBuffer ao_count;
 uniform usamplerBuffer ao_list;
+uniform usamplerBuffer ao_parent;
 #if AO_FORMAT == 2
 uniform usamplerBuffer ao_coef;
 uniform samplerBuffer ao_scale;
@@ -57,10 +62,10 @@ vec3 fetch3(samplerBuffer b, int v) {
 
 float coef(int v, int i, int bone) {
 #if AO_FORMAT == 2
-    return float(texelFetch(ao_coef, v * 9 + i).r) * texelFetch(ao_scale, bone * 9 + i).r
-        + texelFetch(ao_offset, bone * 9 + i).r;
+    return float(texelFetch(ao_coef, v * AO_C + i).r) * texelFetch(ao_scale, bone * AO_C + i).r
+        + texelFetch(ao_offset, bone * AO_C + i).r;
 #else
-    return texelFetch(ao_coef, v * 9 + i).r;
+    return texelFetch(ao_coef, v * AO_C + i).r;
 #endif
 }
 
@@ -80,6 +85,7 @@ void main() {
     vec3 n = normalize(vec3(dot(r0.xyz, n0), dot(r1.xyz, n0), dot(r2.xyz, n0)));
     int bone = int(texelFetch(ao_bone, v).r);
     float g[7] = float[7](0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    vec3 h = vec3(0.0);
     int listed = int(texelFetch(ao_count, bone).r);
     for (int i = 0; i < listed; ++i) {
         int s = int(texelFetch(ao_list, bone * AO_L + i).r);
@@ -88,11 +94,23 @@ void main() {
             vec3 d = ao_spheres[s].xyz - p;
             float dd = max(dot(d, d), 1e-12);
             g[grp] += sphere_occlusion(dot(d, n) * inversesqrt(dd), min(ao_spheres[s].w / dd, 0.999));
+            float q = dot(d, d) / ao_spheres[s].w;
+            if (grp == 6u) h.z += max(1.0 - q, 0.0);
+            else h.xy += max(vec2(1.0) - vec2(q, 0.25 * q), vec2(0.0));
         }
     }
+    int par = int(texelFetch(ao_parent, bone).r);
+    // mat3() takes columns, so these are R_b^T and R_p^T (the uniforms hold the matrix rows)
+    mat3 rbt = mat3(ao_bones[3 * bone].xyz, ao_bones[3 * bone + 1].xyz, ao_bones[3 * bone + 2].xyz);
+    mat3 rpt = mat3(ao_bones[3 * par].xyz, ao_bones[3 * par + 1].xyz, ao_bones[3 * par + 2].xyz);
+    mat3 bend = rpt * transpose(rbt);  // R_p^T R_b; entry (row i, column k) is bend[k][i]
     float t = g[0] + g[1] + g[2] + g[3] + g[4] + g[5];
     float ao = coef(v, 0, bone) + coef(v, 8, bone) * t * t;
     for (int i = 0; i < 7; ++i) ao += coef(v, i + 1, bone) * g[i];
+    for (int i = 0; i < 3; ++i) ao += coef(v, 9 + i, bone) * h[i];
+    for (int i = 0; i < 3; ++i)
+        for (int k = 0; k < 3; ++k)
+            ao += coef(v, 12 + 3 * i + k, bone) * (bend[k][i] - (i == k ? 1.0 : 0.0));
     v_ao = clamp(ao, 0.0, 1.0);
     gl_Position = ao_mvp * vec4(p, 1.0);
 }

@@ -4,8 +4,8 @@
 ``sizes`` {V, S, J}, the rig as ``rig.<field>`` (:class:`~aomitsuba.model.spheres.ProxyRig`;
 the vertex fields are the mesh and its 4-influence skin, the rest the spheres and their
 [J,S] group table, as fitted: each bone's list cut; ``rig.sphere_group_uncut`` the table
-before the cut, the model's ``rig`` parameter) and the coefficients ``coef_`` [V,9] quantized by :func:`quantize`
-(``coef.*`` as in :mod:`.quantize`, K = 1, D = 8; u8: one scale/offset per dominant bone
+before the cut, the model's ``rig`` parameter) and the coefficients ``coef_`` [V,21] quantized by :func:`quantize`
+(``coef.*`` as in :mod:`.quantize`, K = 1, D = 20; u8: one scale/offset per dominant bone
 and coefficient, so a bone's vertices share a 256-level grid).
 
 GLSL: ``ao_proxy_vertex.glsl`` specialized by :func:`shader_source`; per frame the bone
@@ -35,7 +35,7 @@ MIN_VERTEX_UNIFORM_COMPONENTS = 1024
 
 
 def quantize(model, fmt: str) -> qz.QuantizedCoef:
-    """``coef_`` [V,9] as stored (K = 1, D = 8; u8 columns per dominant bone)."""
+    """``coef_`` [V,21] as stored (K = 1, D = 20; u8 columns per dominant bone)."""
     region = np.asarray(model.rig_.vertex_bone) if fmt == "u8" else None
     return qz.quantize(model.coef_[None], None, fmt, region=region, prune=False)
 
@@ -140,7 +140,7 @@ def shader_source(q: qz.QuantizedCoef, rig, every_sphere: bool = False) -> str:
     src = resources.files(__package__).joinpath("ao_proxy_vertex.glsl").read_text()
     defines = "\n".join([f"#define AO_S {len(rig.sphere_bone)}", f"#define AO_J {rig.n_joints}",
                          f"#define AO_L {sphere_lists(rig, every_sphere)[0].shape[1]}",
-                         f"#define AO_FORMAT {_FORMAT_CODE[q.format]}"])
+                         f"#define AO_FORMAT {_FORMAT_CODE[q.format]}", f"#define AO_C {N_COEF}"])
     return src.replace("// @DEFINES@", defines)
 
 
@@ -170,6 +170,7 @@ def shader_buffers(q: qz.QuantizedCoef, rig, every_sphere: bool = False) -> dict
            "ao_bone": (rig.vertex_bone.astype(np.uint8), "R8UI"),
            "ao_group": (np.ascontiguousarray(rig.sphere_group).ravel(), "R8UI"),
            "ao_count": (counts, "R8UI"), "ao_list": (lists.ravel(), "R8UI"),
+           "ao_parent": (rig.bone_parent.astype(np.uint8), "R8UI"),
            "ao_coef": (np.ascontiguousarray(q.data).ravel(), fmt)}
     if q.format == "u8":
         out["ao_scale"] = (np.ascontiguousarray(q.scale).ravel(), "R32F")
@@ -206,7 +207,8 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character) -
     rig = model.rig_
     arrays = {"sphere_bone": rig.sphere_bone, "sphere_center": (rig.sphere_center @ _Z_UP_TO_Y_UP.T.astype(np.float32)),
               "sphere_radius": rig.sphere_radius, "sphere_group": rig.sphere_group,
-              "sphere_group_uncut": model.rig.sphere_group, "vertex_bone": rig.vertex_bone.astype(np.uint8)}
+              "sphere_group_uncut": model.rig.sphere_group, "vertex_bone": rig.vertex_bone.astype(np.uint8),
+              "bone_parent": rig.bone_parent.astype(np.uint8)}
     if q.format == "u8":
         arrays["scale"], arrays["offset"] = q.scale, q.offset
     described = {n: {"bufferView": blob.view(np.ascontiguousarray(a)), "dtype": str(a.dtype), "shape": list(a.shape)}
@@ -216,11 +218,12 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character) -
         "schema_version": SCHEMA_VERSION, "kind": KIND,
         "model": {"class": type(model).__name__, "params": file_params(model), "meta": meta},
         "character": {"name": character.name, "hash": character.content_hash},
-        "sizes": {"V": len(rig.vertices), "S": len(rig.sphere_bone), "J": rig.n_joints},
-        "formula": "AO = clamp(c0 + c1..c7 . g + c8 (g0+..+g5)^2, 0, 1), g the grouped sphere occlusion "
-                   "(aomitsuba.model.spheres); see ao_proxy_vertex.glsl",
+        "sizes": {"V": len(rig.vertices), "S": len(rig.sphere_bone), "J": rig.n_joints, "C": N_COEF},
+        "formula": "AO = clamp(c0 + c1..c7 . g + c8 (g0+..+g5)^2 + c9..c11 . h + c12..c20 . B, 0, 1), g the "
+                   "grouped sphere occlusion, h the penetration sums, B = R_p^T R_b - I the dominant bone's "
+                   "bend (p = bone_parent[b]) (aomitsuba.model.spheres); see ao_proxy_vertex.glsl",
         "coefficients": {"attributes": names, "encoding": _ENC[q.format],
-                         "layout": "per vertex the 9 coefficients, zero-padded to 12",
+                         "layout": f"per vertex the {N_COEF} coefficients, zero-padded to a multiple of 4",
                          "dequantize": {"f32": "c = value", "f16": "c = half(bits)",
                                         "u8": "c = round(n * 255) * scale[b,i] + offset[b,i], b the "
                                               "vertex's dominant bone (vertex_bone)"}[q.format]},
@@ -233,6 +236,13 @@ def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.nd
     fmt = {v: k for k, v in _ENC.items()}.get(info["coefficients"]["encoding"])
     if fmt is None:
         raise file_error(path, f"unknown coefficient encoding {info['coefficients']['encoding']!r}")
+    missing = [n for n in ("vertex_bone", "sphere_bone", "sphere_center", "sphere_radius", "sphere_group",
+                           "bone_parent") if n not in arrays]
+    if missing:
+        raise file_error(path, f"the proxy extras lack {', '.join(missing)} (written by an older aomitsuba? "
+                               "export the model again)")
+    if sum(col.shape[1] for col in cols) < N_COEF:
+        raise file_error(path, f"{sum(col.shape[1] for col in cols)} coefficients per vertex, expected {N_COEF}")
     c = _Z_UP_TO_Y_UP.astype(np.float32)          # v_y = C v_z, so a row v_z = v_y @ C
     rig = ProxyRig.from_arrays({
         "vertices": (attributes["POSITION"] @ c).astype(np.float32),
@@ -240,7 +250,8 @@ def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.nd
         "joints": attributes["JOINTS_0"].astype(np.int32), "weights": attributes["WEIGHTS_0"].astype(np.float32),
         "vertex_bone": arrays["vertex_bone"].astype(np.int32), "sphere_bone": arrays["sphere_bone"],
         "sphere_center": (arrays["sphere_center"] @ c).astype(np.float32),
-        "sphere_radius": arrays["sphere_radius"], "sphere_group": arrays["sphere_group"]}, path)
+        "sphere_radius": arrays["sphere_radius"], "sphere_group": arrays["sphere_group"],
+        "bone_parent": arrays["bone_parent"].astype(np.int32)}, path)
     flat = np.concatenate(cols, axis=1)[:, :N_COEF]
     data = (flat.view(np.float16) if fmt == "f16" else flat).reshape(len(rig.vertices), 1, N_COEF)
     q = _stored(path, fmt, rig, data, arrays.get("scale"), arrays.get("offset"))

@@ -106,7 +106,7 @@ def _infer_sequences(frame_index: np.ndarray, labels: np.ndarray) -> np.ndarray:
 def check_character(model, meta: dict, where) -> None:
     """Refuse to score/fit-compare a model on another character's data (hash or vertex count)."""
     mm = getattr(model, "meta_", {}) or {}
-    v = model.coef_.shape[-2]   # [K,V,D+1] (clustered family) or [V,9] (ProxyAO)
+    v = model.coef_.shape[-2]   # [K,V,D+1] (clustered family) or [V,21] (ProxyAO)
     if meta.get("n_vertices", v) != v:
         raise AomitsubaError(f"{where}: dataset has {meta['n_vertices']} vertices, the model {v}")
     a, b = mm.get("character_hash"), meta.get("character_hash")

@@ -33,7 +33,7 @@ A ``RegionalAO`` file (estimator "RegionalAO") stores
 ``region_`` is the region list: loading constructs the RegionalAO with ``regions=region_``, the
 same partition relabelled 0..R-1 in sorted order, so a refit gives the same model).
 
-A ``ProxyAO`` file (estimator "ProxyAO", :mod:`aomitsuba.model.proxy`) stores ``coef_`` [V,9]
+A ``ProxyAO`` file (estimator "ProxyAO", :mod:`aomitsuba.model.proxy`) stores ``coef_`` [V,21]
 f32, ``ridge_`` [V] f32 and its rig as ``rig_<field>`` (:class:`~aomitsuba.model.spheres.ProxyRig`
 fields: the ``rig`` parameter) and ``sphere_group_`` [J,S] u8, the fitted group table (the
 sphere lists cut by ``sphere_share``; ``rig_`` is the rig with it; files without it: the rig's

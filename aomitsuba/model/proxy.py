@@ -1,13 +1,14 @@
 """ProxyAO: per-vertex AO as a linear function of the analytic occlusion of proxy spheres.
 
 Method (geometry, not pose space; :mod:`.spheres` defines the spheres and their occlusion):
-per vertex v and frame, ``x = [1, g_0..g_6, (g_0+..+g_5)^2]`` (:func:`~.spheres.design` of
-the group sums :func:`~.spheres.group_occlusion`) and
+per vertex v and frame, ``x = [1, g_0..g_6, (g_0+..+g_5)^2, h_in, h_near, h_adj, bend_00..bend_22]``
+(:func:`~.spheres.design` of the :func:`~.spheres.features`: the grouped sphere occlusion, the
+penetration sums, the dominant bone's bend) and
 
-    AO(v) = clamp(coef_[v] . x, 0, 1)            coef_ [V,9] f32
+    AO(v) = clamp(coef_[v] . x, 0, 1)            coef_ [V,21] f32
 
 fitted per vertex by ridge least squares (the constant unpenalized; penalty
-``lambda * sum of weights`` on the other 8). ``ridge="auto"``: lambda per vertex from
+``lambda * sum of weights`` on the other 20). ``ridge="auto"``: lambda per vertex from
 :data:`RIDGE_GRID` by cross-validation over whole sequences when ``fit`` gets ``groups``
 (up to 5 folds, from per-fold sufficient statistics, so one pass over the frames), else the
 grid's second value; a number fixes it.
@@ -16,9 +17,9 @@ Inputs are :func:`~.spheres.skin_inputs` rows [F,12J] (``input_kind = "skin"``),
 features: the model carries its character's rest skin and spheres (``rig``, a
 :class:`~.spheres.ProxyRig`), as a renderer has the mesh and its skin weights.
 
-At run time (vertex shader): the skinned position and normal, a loop over the S spheres
-(centres and radii as per-frame uniforms, each sphere's group from a [J,S] table by the
-vertex's dominant bone), 9 multiply-adds.
+At run time (vertex shader): the skinned position and normal, a loop over the vertex's bone's
+sphere list (centres and radii as per-frame uniforms, each sphere's group from a [J,S] table
+by the vertex's dominant bone), the bend from two bone matrices, 21 multiply-adds.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from ..errors import AomitsubaError, ParameterError
-from .spheres import N_COEF, ProxyRig, clamped_ao, design, group_occlusion, restrict, sphere_relevance
+from .spheres import N_COEF, ProxyRig, clamped_ao, design, features, restrict, sphere_relevance
 
 RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3)
 FOLDS = 5
@@ -59,8 +60,9 @@ class ProxyAO(BaseEstimator):
 
     Attributes
     ----------
-    coef_ : ndarray [V,9] float32
-        per vertex: constant, the 7 group sums', the squared total's coefficients.
+    coef_ : ndarray [V,21] float32
+        per vertex: the coefficients of :func:`~.spheres.design`'s regressors (constant, the 7
+        group sums, the squared total, the 3 penetration sums, the 9 bend entries).
     rig_ : ProxyRig
         the rig evaluated: ``rig`` with the sphere lists cut (``rig`` itself at share 1).
     ridge_ : ndarray [V] float32
@@ -110,7 +112,7 @@ class ProxyAO(BaseEstimator):
         yty = np.zeros((n_fold, v))
         wsum = np.zeros(n_fold)
         for s in range(0, f, FRAMES_PER_PASS):
-            d = design(group_occlusion(rig, x[s:s + FRAMES_PER_PASS])).astype(np.float64)
+            d = design(features(rig, x[s:s + FRAMES_PER_PASS])).astype(np.float64)
             aa = a[s:s + FRAMES_PER_PASS].astype(np.float64)
             ww = w[s:s + FRAMES_PER_PASS]
             for k in np.unique(fold[s:s + FRAMES_PER_PASS]):
@@ -147,7 +149,7 @@ class ProxyAO(BaseEstimator):
         if not hasattr(self, "coef_"):
             raise AomitsubaError("ProxyAO is not fitted")
         if backend == "numpy":
-            d = design(group_occlusion(self.rig_, inputs, "numpy"))
+            d = design(features(self.rig_, inputs, "numpy"))
             return np.clip(np.einsum("fvi,vi->fv", d, self.coef_), 0.0, 1.0).astype(np.float32)
         if backend != "drjit":
             raise AomitsubaError(f"unknown backend {backend!r} (choose numpy or drjit)")
@@ -164,8 +166,8 @@ def _folds(groups, f: int) -> np.ndarray:
 
 
 def normal_equations(d: np.ndarray, a: np.ndarray, w: np.ndarray | None = None) -> tuple:
-    """Weighted sufficient statistics of per-vertex least squares: for regressors d [F,V,9]
-    (float64), AO a [F,V] and frame weights w [F] (default 1): X^T W X [V,9,9], X^T W a [V,9],
+    """Weighted sufficient statistics of per-vertex least squares: for regressors d [F,V,C]
+    (float64), AO a [F,V] and frame weights w [F] (default 1): X^T W X [V,C,C], X^T W a [V,C],
     a^T W a [V] and the weights' sum."""
     dw = d if w is None else d * w[:, None, None]
     ww = np.ones(len(d)) if w is None else w
@@ -174,22 +176,23 @@ def normal_equations(d: np.ndarray, a: np.ndarray, w: np.ndarray | None = None) 
 
 
 def ridge_coef(xtx, xty, lam, wsum: float) -> np.ndarray:
-    """[V,9] coefficients of the ridge problem with penalty ``lam * wsum`` on all but the
+    """[V,C] coefficients of the ridge problem with penalty ``lam * wsum`` on all but the
     constant (``lam`` a number or [V,1,1] per vertex)."""
-    pen = np.eye(N_COEF)
+    pen = np.eye(xtx.shape[-1])
     pen[0, 0] = 0.0
     return _solve(xtx, xty, lam * wsum * pen)
 
 
 def _solve(xtx, xty, pen) -> np.ndarray:
-    """Batched ridge solve [V,9,9] x [V,9] (-> [V,9]); a tiny jitter keeps unused regressors
+    """Batched ridge solve [V,C,C] x [V,C] (-> [V,C]); a tiny jitter keeps unused regressors
     (a group no sphere of a vertex belongs to) from making the system singular."""
     m = xtx + pen + 1e-12 * np.eye(xtx.shape[-1])
     return np.linalg.solve(m, xty[..., None])[..., 0]
 
 
 def proxy_bytes(model: ProxyAO) -> int:
-    """Bytes a renderer needs beyond the mesh and its skin (float32): 9 coefficients per
-    vertex, per sphere its bone, centre and radius, and the [J,S] u8 group table."""
+    """Bytes a renderer needs beyond the mesh and its skin (float32): 21 coefficients per
+    vertex, per sphere its bone, centre and radius, the [J,S] u8 group table and the [J] u8
+    parent table."""
     v, s, j = len(model.rig.vertices), len(model.rig.sphere_bone), model.rig.n_joints   # cut or not
-    return 4 * N_COEF * v + 20 * s + j * s
+    return 4 * N_COEF * v + 20 * s + j * s + j

@@ -2,7 +2,8 @@
 
 One lane per (frame, vertex); per lane the 4-influence skinning, then the sphere loop unrolled
 (each sphere's radius and group table column are literals of the compiled kernel; its posed
-centre is gathered per frame). Vertices are evaluated in *cells* (:func:`cells`): sets of
+centre is gathered per frame) accumulating the group and penetration sums, then the bend of
+the vertex's dominant bone (:data:`~.spheres.FEATURES`; the last group is "adjacent"). Vertices are evaluated in *cells* (:func:`cells`): sets of
 dominant bones whose visible spheres (table entries other than :data:`~.spheres.IGNORED`) are
 nearly the same, each cell one kernel over the union of its bones' visible spheres. A rig whose
 every bone sees nearly every sphere is one cell (the unrestricted rig: one kernel, as before);
@@ -16,7 +17,8 @@ import numpy as np
 
 from ..errors import AomitsubaError
 
-CHUNK_LANES = 1 << 21            # (frame, vertex) lanes per launch of the group sums (7 floats each)
+CHUNK_LANES = 1 << 20            # (frame, vertex) lanes per launch of the features (19 floats each)
+N_PENETRATION, N_BEND = 3, 9
 AO_CHUNK_LANES = 1 << 24         # ... of the AO (one float each: 64 MiB); tracing is paid per chunk
 MOMENT_LANES = 1 << 26           # (frame, vertex, sphere) outputs per launch of occlusion_moments (256 MiB)
 #: a bone joins a cell when that adds at most this share of the pairs the two would evaluate apart
@@ -81,12 +83,15 @@ def group_codes(table: np.ndarray, bones: np.ndarray, spheres: np.ndarray) -> tu
 
 
 def evaluate(rig, a: np.ndarray, coef: np.ndarray | None, n_groups: int, ignored: int) -> np.ndarray:
-    """The group sums [F,V,G] (``coef`` None) or the clamped AO [F,V] (``coef`` [V,G+2]) of
-    ``rig`` (a :class:`~.spheres.ProxyRig`) for skinning matrices ``a`` [F,J,3,4]. Every
-    cell of a chunk of frames is traced first and all are launched together (one wait)."""
+    """The features [F,V,G+12] (``coef`` None: G group sums, the 3 penetration sums, the 9
+    bend entries) or the clamped AO [F,V] (``coef`` [V,G+14], the regressors of
+    :func:`~.spheres.design`) of ``rig`` (a :class:`~.spheres.ProxyRig`) for skinning
+    matrices ``a`` [F,J,3,4]. Every cell of a chunk of frames is traced first and all are
+    launched together (one wait)."""
     import drjit as dr
     f_all, v_n = len(a), len(rig.vertices)
-    out = np.zeros((f_all, v_n) + (() if coef is not None else (n_groups,)), np.float32)
+    n_feat = n_groups + N_PENETRATION + N_BEND
+    out = np.zeros((f_all, v_n) + (() if coef is not None else (n_feat,)), np.float32)
     if f_all == 0:
         return out
     centres = rig.sphere_centres(a.reshape(f_all, -1))                  # [F,S,3]
@@ -100,7 +105,7 @@ def evaluate(rig, a: np.ndarray, coef: np.ndarray | None, n_groups: int, ignored
         for c, r in zip(parts, res):
             if coef is None:   # a group a cell never sees stays a literal 0
                 out[f0:f0 + nf, c.verts] = np.stack([np.broadcast_to(np.asarray(x), (nf * len(c.verts),))
-                                                     for x in r], -1).reshape(nf, len(c.verts), n_groups)
+                                                     for x in r], -1).reshape(nf, len(c.verts), n_feat)
             else:
                 out[f0:f0 + nf, c.verts] = np.asarray(r).reshape(nf, len(c.verts))
     return out
@@ -142,12 +147,13 @@ class _Cell:
         codes, self.values = group_codes(rig.sphere_group, np.unique(rig.vertex_bone[verts]), spheres)
         vb = UInt32(rig.vertex_bone[verts].astype(np.uint32))
         self.words = [dr.gather(UInt32, UInt32(codes[:, w]), vb) for w in range(codes.shape[1])]
+        self.bone, self.parent = vb, dr.gather(UInt32, UInt32(rig.bone_parent.astype(np.uint32)), vb)
         self.r2 = (rig.sphere_radius[spheres].astype(np.float64) ** 2).tolist()
         self.coef = Float(np.asarray(coef[verts], np.float32).ravel()) if coef is not None else None
         self.n_coef = None if coef is None else coef.shape[1]
 
     def trace(self, blk, centres, n_groups, per_sphere=False):
-        """The cell's group sums (a list of G arrays) or AO for frames ``blk`` [nf,J,3,4] with
+        """The cell's features (a list of G+12 arrays) or AO for frames ``blk`` [nf,J,3,4] with
         posed sphere centres ``centres`` [nf,S,3], one lane per (frame, cell vertex);
         ``per_sphere``: each listed sphere's occlusion instead (a list of k arrays, no groups)."""
         import drjit as dr
@@ -170,31 +176,60 @@ class _Cell:
         n = dr.normalize(Array3f(*[m[4 * r] * n0.x + m[4 * r + 1] * n0.y + m[4 * r + 2] * n0.z
                                    for r in range(3)]))
         acc, per = [Float(0.0) for _ in range(n_groups)], []
+        pen = [Float(0.0) for _ in range(N_PENETRATION)]            # h_in, h_near, h_adj
+        adjacent = n_groups - 1
         lane_words = [dr.gather(UInt32, w, v) for w in self.words]
         for i in range(k_n):
             c = Array3f(*[dr.gather(Float, cbuf, (fr * k_n + i) * 3 + e) for e in range(3)])
             d = c - p
-            inv2 = dr.rcp(dr.maximum(dr.squared_norm(d), 1e-12))
+            dd = dr.squared_norm(d)
+            inv2 = dr.rcp(dr.maximum(dd, 1e-12))
             cos = dr.dot(d, n) * dr.sqrt(inv2)
             o = _occlusion_dr(dr, cos, dr.minimum(self.r2[i] * inv2, 0.999))
             if per_sphere:
                 per.append(o)
                 continue
+            q = dd * (1.0 / self.r2[i])
+            inside = dr.maximum(1.0 - q, 0.0)
             code = (lane_words[i // 16] >> (2 * (i % 16))) & 3
             for j, g in enumerate(self.values[i]):      # the few groups this sphere can be in
-                if g < n_groups:
-                    acc[g] += dr.select(code == j, o, 0.0) if len(self.values[i]) > 1 else o
+                if g >= n_groups:
+                    continue
+                mask = (code == j) if len(self.values[i]) > 1 else None
+
+                def add(x, mask=mask):
+                    return x if mask is None else dr.select(mask, x, 0.0)
+                acc[g] += add(o)
+                if g == adjacent:
+                    pen[2] += add(inside)
+                else:
+                    pen[0] += add(inside)
+                    pen[1] += add(dr.maximum(1.0 - 0.25 * q, 0.0))
         if per_sphere:
             return per
+        feats = acc + pen + self._bend(mats, fr, v, j_n)
         if self.coef is None:
-            return acc
+            return feats
         total = acc[0]
         for x in acc[1:n_groups - 1]:
             total = total + x
         ao = Float(0.0)
-        for k, x in enumerate([Float(1.0)] + acc + [total * total]):
+        for k, x in enumerate([Float(1.0)] + acc + [total * total] + feats[n_groups:]):
             ao = dr.fma(dr.gather(Float, self.coef, v * self.n_coef + k), x, ao)
         return dr.clip(ao, 0.0, 1.0)
+
+    def _bend(self, mats, fr, v, j_n):
+        """The 9 entries of ``R_p^T R_b - I`` (row-major) per lane: b the vertex's dominant bone,
+        p its ``bone_parent``, R the rotation part of their skinning matrices."""
+        import drjit as dr
+        from drjit.llvm import Float, UInt32
+
+        def rot(bone):
+            base = (fr * j_n + dr.gather(UInt32, bone, v)) * 12
+            return [[dr.gather(Float, mats, base + 4 * r + c) for c in range(3)] for r in range(3)]
+        rb, rp = rot(self.bone), rot(self.parent)
+        return [rp[0][i] * rb[0][k] + rp[1][i] * rb[1][k] + rp[2][i] * rb[2][k] - (1.0 if i == k else 0.0)
+                for i in range(3) for k in range(3)]
 
 
 def _occlusion_dr(dr, cos, s):

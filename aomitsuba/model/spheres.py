@@ -21,7 +21,17 @@ groups by body part (:data:`GROUPS`: torso, head, each arm, each leg; the sphere
 vertex's own bone are left out, and those of the bones joined to it (parent and children,
 through bones with no vertices) go to the extra group "adjacent").
 
-:func:`design` turns the group sums into the 9 regressors of :class:`~aomitsuba.model.proxy.ProxyAO`.
+Besides the group sums, per vertex and frame (:data:`FEATURES`, chosen by cross-validation on
+training subjects, ``reports/proxy_features_cmu.md``): three *penetration sums* over the same
+listed spheres, with ``q = |c - p|^2 / r^2``: ``h_in`` = the sum of ``max(0, 1 - q)`` over the
+non-adjacent spheres (the vertex inside another part's proxy: skin buried in the body, whose
+AO is near 0 whatever the normal), ``h_near`` the same with ``max(0, 1 - q/4)`` (within two
+radii), ``h_adj`` that of the adjacent spheres (a joint folding on the vertex); and the
+*bend* of the vertex's dominant bone b: the 9 entries of ``R_p^T R_b - I``, R the rotation
+part of the skinning matrices, p b's nearest ancestor with skin (``bone_parent``), so 0 in
+the rest pose (creases that no sphere resolves).
+
+:func:`design` turns the 19 features into the 21 regressors of :class:`~aomitsuba.model.proxy.ProxyAO`.
 :func:`restrict` cuts each bone's sphere list to the spheres whose occlusion varies most
 (:func:`sphere_relevance`); :mod:`.sphere_kernel` (Dr.Jit) then evaluates only the lists.
 
@@ -46,7 +56,13 @@ from . import sphere_kernel
 
 GROUPS = ("torso", "head", "left arm", "right arm", "left leg", "right leg", "adjacent")
 IGNORED = len(GROUPS)            # group id of a sphere a vertex does not see (its own bone's)
-N_COEF = len(GROUPS) + 2         # 1, the 7 group sums, the squared sum of the 6 part groups
+PENETRATION = ("h_in", "h_near", "h_adj")
+BEND = tuple(f"bend_{i}{k}" for i in range(3) for k in range(3))
+#: the per-vertex features the kernel computes, in order: group sums, penetration sums, bend
+FEATURES = GROUPS + PENETRATION + BEND
+#: the regressors of :func:`design`: 1, the 7 group sums, the squared sum of the 6 part
+#: groups, the 3 penetration sums, the 9 bend entries
+N_COEF = len(FEATURES) + 2
 
 
 def _part_of_bone(name: str) -> int:
@@ -67,7 +83,9 @@ class ProxyRig:
     vertices [V,3], normals [V,3] f32 rest pose; joints [V,4] i32, weights [V,4] f32 (the 4
     largest skin weights, rows summing to 1); sphere_bone [S] i32; sphere_center [S,3] f32
     (rest pose); sphere_radius [S] f32; sphere_group [J,S] u8 (group of sphere s for a vertex
-    whose dominant bone is j; :data:`IGNORED` = left out); vertex_bone [V] i32 (dominant bone).
+    whose dominant bone is j; :data:`IGNORED` = left out); vertex_bone [V] i32 (dominant bone);
+    bone_parent [J] i32 (each bone's nearest ancestor with skin, itself where none: the bend
+    feature's reference).
     """
 
     vertices: np.ndarray
@@ -79,11 +97,12 @@ class ProxyRig:
     sphere_center: np.ndarray
     sphere_radius: np.ndarray
     sphere_group: np.ndarray
+    bone_parent: np.ndarray
 
     FIELDS = ("vertices", "normals", "joints", "weights", "vertex_bone", "sphere_bone",
-              "sphere_center", "sphere_radius", "sphere_group")
+              "sphere_center", "sphere_radius", "sphere_group", "bone_parent")
     DTYPES = (np.float32, np.float32, np.int32, np.float32, np.int32, np.int32, np.float32,
-              np.float32, np.uint8)
+              np.float32, np.uint8, np.int32)
 
     @classmethod
     def of(cls, character, vertices_per_sphere: int = 150, radius_scale: float = 0.9,
@@ -126,9 +145,10 @@ class ProxyRig:
         joints = np.pad(joints, ((0, 0), (0, pad)))
         top = np.pad(top / top.sum(1, keepdims=True), ((0, 0), (0, pad)))
         normals = vertex_normals(v[None].astype(np.float32), character.faces)[0]
+        parent = np.array([p if (p := skinned_parent(j)) >= 0 else j for j in range(len(names))], np.int32)
         return cls(v.astype(np.float32), normals.astype(np.float32), joints.astype(np.int32),
                    top.astype(np.float32), dom.astype(np.int32), bone.astype(np.int32),
-                   np.array(centre, np.float32), np.array(radius, np.float32), group)
+                   np.array(centre, np.float32), np.array(radius, np.float32), group, parent)
 
     def arrays(self) -> dict:
         """{field: array} for model files."""
@@ -146,7 +166,7 @@ class ProxyRig:
         v, s, j = len(a["vertices"]), len(a["sphere_bone"]), len(a["sphere_group"])
         want = {"vertices": (v, 3), "normals": (v, 3), "joints": (v, 4), "weights": (v, 4),
                 "vertex_bone": (v,), "sphere_center": (s, 3), "sphere_radius": (s,),
-                "sphere_group": (j, s)}
+                "sphere_group": (j, s), "bone_parent": (j,)}
         for f, shape in want.items():
             if a[f].shape != shape:
                 raise AomitsubaError(f"{where}: proxy {f} has shape {a[f].shape}, expected {shape}")
@@ -154,6 +174,7 @@ class ProxyRig:
                 or not (0 <= a["joints"]).all() or (a["joints"] >= j).any() \
                 or not ((0 <= a["vertex_bone"]) & (a["vertex_bone"] < j)).all() \
                 or not ((0 <= a["sphere_bone"]) & (a["sphere_bone"] < j)).all() \
+                or not ((0 <= a["bone_parent"]) & (a["bone_parent"] < j)).all() \
                 or not all(np.isfinite(a[f]).all() for f in ("vertices", "normals", "weights",
                                                               "sphere_center", "sphere_radius")) \
                 or not (a["sphere_radius"] > 0).all():
@@ -219,32 +240,35 @@ def sphere_occlusion(cos: np.ndarray, s: np.ndarray) -> np.ndarray:
     return np.where(cos * cos > s, s * np.maximum(cos, 0.0), np.maximum(straddling, 0.0))
 
 
-def group_occlusion(rig: ProxyRig, inputs, backend: str = "drjit") -> np.ndarray:
-    """[F,V,7] f32: per vertex the summed sphere occlusion of each of :data:`GROUPS`."""
+def features(rig: ProxyRig, inputs, backend: str = "drjit") -> np.ndarray:
+    """[F,V,19] f32: per vertex the :data:`FEATURES` (group sums, penetration sums, bend) for
+    skin inputs [F,12J]; ``backend`` "drjit" (the kernel) or "numpy" (the reference)."""
     a = _matrices(inputs, rig.n_joints)
     if backend == "numpy":
-        return np.concatenate([_groups_numpy(rig, a[i:i + 8]) for i in range(0, len(a), 8)]) \
-            if len(a) else np.zeros((0, len(rig.vertices), len(GROUPS)), np.float32)
+        return np.concatenate([_features_numpy(rig, a[i:i + 8]) for i in range(0, len(a), 8)]) \
+            if len(a) else np.zeros((0, len(rig.vertices), len(FEATURES)), np.float32)
     if backend != "drjit":
         raise AomitsubaError(f"unknown backend {backend!r} (choose numpy or drjit)")
     return sphere_kernel.evaluate(rig, a, None, len(GROUPS), IGNORED)
 
 
 def clamped_ao(rig: ProxyRig, inputs, coef: np.ndarray) -> np.ndarray:
-    """[F,V] f32: ``clamp(coef[v] . design(groups), 0, 1)`` for coefficients ``coef`` [V,9],
-    by the Dr.Jit kernel in one pass (the group sums never leave it)."""
+    """[F,V] f32: ``clamp(coef[v] . design(features), 0, 1)`` for coefficients ``coef``
+    [V,21], by the Dr.Jit kernel in one pass (the features never leave it)."""
     return sphere_kernel.evaluate(rig, _matrices(inputs, rig.n_joints), coef, len(GROUPS), IGNORED)
 
 
-def design(groups: np.ndarray) -> np.ndarray:
-    """[...,7] group sums -> [...,9] regressors ``[1, g_0..g_6, (g_0+..+g_5)^2]``."""
-    g = np.asarray(groups, np.float32)
-    total = g[..., :6].sum(-1, keepdims=True)
-    return np.concatenate([np.ones_like(total), g, total * total], -1)
+def design(feats: np.ndarray) -> np.ndarray:
+    """[...,19] :data:`FEATURES` -> [...,21] regressors ``[1, g_0..g_6, (g_0+..+g_5)^2,
+    h_in, h_near, h_adj, bend_00..bend_22]``."""
+    f = np.asarray(feats, np.float32)
+    n = len(GROUPS)
+    total = f[..., :n - 1].sum(-1, keepdims=True)
+    return np.concatenate([np.ones_like(total), f[..., :n], total * total, f[..., n:]], -1)
 
 
-def pair_occlusion(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
-    """[F,V,S] f64: each sphere's occlusion of each vertex (numpy, every pair, seen or not)
+def _posed(rig: ProxyRig, a: np.ndarray):
+    """Skinned positions and unit normals [F,V,3] and posed sphere centres [F,S,3] (float64)
     for skinning matrices ``a`` [F,J,3,4]."""
     a = a.astype(np.float64)
     m = np.einsum("vk,fvkrc->fvrc", rig.weights.astype(np.float64), a[:, rig.joints])
@@ -252,18 +276,45 @@ def pair_occlusion(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
     n = np.einsum("fvrc,vc->fvr", m[..., :3], rig.normals)
     n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
     ab = a[:, rig.sphere_bone]
-    c = np.einsum("fsrc,sc->fsr", ab[..., :3], rig.sphere_center) + ab[..., 3]
+    return p, n, np.einsum("fsrc,sc->fsr", ab[..., :3], rig.sphere_center) + ab[..., 3]
+
+
+def pair_occlusion(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
+    """[F,V,S] f64: each sphere's occlusion of each vertex (numpy, every pair, seen or not)
+    for skinning matrices ``a`` [F,J,3,4]."""
+    return _pairs(rig, a)[0]
+
+
+def _pairs(rig: ProxyRig, a: np.ndarray):
+    """(occlusion, q = |c - p|^2 / r^2) [F,V,S] f64 of every (vertex, sphere) pair."""
+    p, n, c = _posed(rig, a)
     d = c[:, None] - p[:, :, None]                                       # [F,V,S,3]
     dd = np.maximum((d * d).sum(-1), 1e-12)
-    return sphere_occlusion((d * n[:, :, None]).sum(-1) / np.sqrt(dd), rig.sphere_radius ** 2 / dd)
+    r2 = rig.sphere_radius.astype(np.float64) ** 2
+    return sphere_occlusion((d * n[:, :, None]).sum(-1) / np.sqrt(dd), r2 / dd), dd / r2
 
 
-def _groups_numpy(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
-    o = pair_occlusion(rig, a)
+def bend(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
+    """[F,V,9] f64: ``R_p^T R_b - I`` (row-major) for each vertex's dominant bone b and its
+    ``bone_parent`` p, R the rotation part of the skinning matrices ``a`` [F,J,3,4]."""
+    r = np.asarray(a, np.float64)[..., :3]
+    rel = np.einsum("fjmi,fjmk->fjik", r[:, rig.bone_parent], r) - np.eye(3)
+    return rel.reshape(len(r), rig.n_joints, 9)[:, rig.vertex_bone]
+
+
+def _features_numpy(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
+    o, q = _pairs(rig, a)
     g = rig.sphere_group[rig.vertex_bone]                                # [V,S]
-    out = np.zeros(a.shape[:1] + (len(rig.vertices), len(GROUPS)), np.float32)
+    out = np.zeros(a.shape[:1] + (len(rig.vertices), len(FEATURES)), np.float32)
     for k in range(len(GROUPS)):
         out[..., k] = np.where(g == k, o, 0.0).sum(-1)
+    adj = GROUPS.index("adjacent")
+    part = g < adj
+    n = len(GROUPS)
+    out[..., n] = np.where(part, np.maximum(0.0, 1.0 - q), 0.0).sum(-1)
+    out[..., n + 1] = np.where(part, np.maximum(0.0, 1.0 - 0.25 * q), 0.0).sum(-1)
+    out[..., n + 2] = np.where(g == adj, np.maximum(0.0, 1.0 - q), 0.0).sum(-1)
+    out[..., n + 3:] = bend(rig, a)
     return out
 
 

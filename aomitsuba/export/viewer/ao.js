@@ -15,7 +15,10 @@
 //     slots of the vertex's region (_AO_REGION).
 //   the proxy-sphere model: ao_spheres [F, S, 4] (posed centre in the glTF frame, radius^2);
 //     per vertex the grouped analytic occlusion of the spheres at the *skinned* position and
-//     normal, AO = clamp(c0 + c1..7 . g + c8 (g0+..+g5)^2, 0, 1) (aomitsuba.model.spheres).
+//     normal, its penetration sums h and the bend B = R_p^T R_b - I of its dominant bone b (p =
+//     bone_parent[b]; R from three.js's own bone matrices, turned back to the rig's Z-up frame),
+//     AO = clamp(c0 + c1..7 . g + c8 (g0+..+g5)^2 + c9..11 . h + c12..20 . B, 0, 1)
+//     (aomitsuba.model.spheres).
 // WebGL2 guarantees 16 vertex attributes, so the coefficients go into a data texture fetched
 // by vertex index (gl_VertexID); the _AO_COEF* attributes are dropped from the geometry.
 // Encodings: float32, float16 (half bits) and unorm8 (c = round(n*255) * scale + offset).
@@ -125,9 +128,14 @@ float aoSphere(float c, float s) {
   float st = sin_t * sqrt(max(1.0 - y * y, 0.0));
   return max(((c * acos(y) - x * st) * s + atan(st / x)) / AO_PI, 0.0);
 }
+// the rotation part of bone j's skinning matrix in the mesh frame (as skinning_vertex applies it)
+mat3 aoBoneRotation(int j) { return mat3(bindMatrixInverse * getBoneMatrix(float(j)) * bindMatrix); }
+// the glTF frame is the rig's turned Z up -> Y up: v_y = C v_z
+const mat3 AO_C = mat3(1.0, 0.0, 0.0,  0.0, 0.0, -1.0,  0.0, 1.0, 0.0);   // columns of C
 float aoValue(int v, vec3 p, vec3 n) {
   int bone = int(aoBone + 0.5);
   float g[7] = float[7](0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+  vec3 h = vec3(0.0);
   int list = AO_LIST0 + bone * (AO_L + 1);          // the bone's sphere list: count, indices
   int listed = int(aoTableAt(list) + 0.5);
   for (int i = 0; i < listed; ++i) {
@@ -137,11 +145,22 @@ float aoValue(int v, vec3 p, vec3 n) {
       vec3 d = aoSpheres[s].xyz - p;
       float dd = max(dot(d, d), 1e-12);
       g[grp] += aoSphere(dot(d, n) * inversesqrt(dd), min(aoSpheres[s].w / dd, 0.999));
+      float q = dot(d, d) / aoSpheres[s].w;
+      if (grp == 6) h.z += max(1.0 - q, 0.0);
+      else h.xy += max(vec2(1.0) - vec2(q, 0.25 * q), vec2(0.0));
     }
   }
+  int par = int(aoTableAt(AO_PARENT0 + bone) + 0.5);
+  // R_p^T R_b in the rig frame: C^T (C R_p C^T)^T (C R_b C^T) C
+  mat3 bend = transpose(AO_C) * transpose(aoBoneRotation(par)) * aoBoneRotation(bone) * AO_C;
   float t = g[0] + g[1] + g[2] + g[3] + g[4] + g[5];
-  float ao = aoCoefAt(v, 0, bone * 9) + aoCoefAt(v, 8, bone * 9 + 8) * t * t;
-  for (int i = 0; i < 7; ++i) ao += aoCoefAt(v, i + 1, bone * 9 + i + 1) * g[i];
+  int c = bone * AO_NCOEF;                              // the bone's u8 parameter rows
+  float ao = aoCoefAt(v, 0, c) + aoCoefAt(v, 8, c + 8) * t * t;
+  for (int i = 0; i < 7; ++i) ao += aoCoefAt(v, i + 1, c + i + 1) * g[i];
+  for (int i = 0; i < 3; ++i) ao += aoCoefAt(v, 9 + i, c + 9 + i) * h[i];
+  for (int i = 0; i < 3; ++i)
+    for (int k = 0; k < 3; ++k)    // GLSL indexes [column][row]
+      ao += aoCoefAt(v, 12 + 3 * i + k, c + 12 + 3 * i + k) * (bend[k][i] - (i == k ? 1.0 : 0.0));
   return clamp(ao, 0.0, 1.0);
 }
 `;
@@ -165,7 +184,8 @@ export class AOModel {
     let mesh = null;
     gltf.scene.traverse((o) => { if (o.isSkinnedMesh && !mesh) mesh = o; });
     if (!mesh) throw new Error('aomitsuba: no skinned mesh in this glTF');
-    const arrays = await readArrays(gltf.parser, info.arrays, ['scale', 'offset', 'sphere_group', 'vertex_bone']);
+    const arrays = await readArrays(gltf.parser, info.arrays, ['scale', 'offset', 'sphere_group', 'vertex_bone',
+                                                                   'bone_parent']);
     const animInfo = json.animations?.[0]?.extras?.aomitsuba || {};
     const frames = await readArrays(gltf.parser, animInfo.frames);
     return new AOModel(gltf, mesh, info, arrays, animInfo, frames);
@@ -197,8 +217,8 @@ export class AOModel {
     const type = [THREE.FloatType, THREE.HalfFloatType, THREE.UnsignedByteType][enc];
     const defines = { AO_N: N, AO_ENC: enc };
     // aoTable: proxy group table [J,S] first, then per bone its sphere list (count, then AO_L
-    // sphere indices: the spheres its table row lists, zero-padded), then u8 scale/offset pairs
-    // per parameter row
+    // sphere indices: the spheres its table row lists, zero-padded) and its bone_parent, then
+    // u8 scale/offset pairs per parameter row
     const table = [];
     if (this.kind === 'proxy') {
       const grp = arrays.sphere_group;
@@ -217,7 +237,11 @@ export class AOModel {
         table.push(row.length, ...row);
         for (let i = row.length; i < L; i++) table.push(0);
       }
+      defines.AO_PARENT0 = table.length;            // then each bone's bone_parent
+      if (!arrays.bone_parent) throw new Error('aomitsuba: the proxy extras lack bone_parent (export the model again)');
+      for (let j = 0; j < J; j++) table.push(arrays.bone_parent.data[j]);
       defines.AO_S = S;
+      defines.AO_NCOEF = info.sizes.C;                  // coefficients per vertex (u8 rows per bone)
       const bone = arrays.vertex_bone.data;
       geom.setAttribute('aoBone', new THREE.BufferAttribute(Float32Array.from(bone), 1));
     } else {
@@ -294,7 +318,7 @@ export class AOModel {
     material.onBeforeCompile = (shader) => {
       Object.assign(shader.uniforms, this.uniforms);
       shader.vertexShader = shader.vertexShader
-        .replace('#include <common>', `#include <common>\n${head}\n${body}`)
+        .replace('#include <skinning_pars_vertex>', `#include <skinning_pars_vertex>\n${head}\n${body}`)
         .replace('#include <skinning_vertex>', `#include <skinning_vertex>\n${eval_}`);
       let f = shader.fragmentShader.replace('#include <common>', `#include <common>\nvarying float vAO;\n` +
         (gt ? 'varying float vAOGT;\n' : '') + (display === 'error' ? GLSL_HEAT : ''));
