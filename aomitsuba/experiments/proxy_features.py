@@ -1,0 +1,302 @@
+"""Choosing the proxy model's feature map (its per-vertex regressors) by cross-validation on
+training frames only.
+
+Protocol (no test frame is read; the candidate list was built in three rounds of this same
+inner CV on 2026-12-15 -- round 1: base, fine, joint, fine+joint, sq; round 2: penetration
+sums; round 3: pair features; variants scored in those rounds and left out of the list below,
+fine+joint and one- or two-sum penetration variants, are not reported -- and none of them was
+scored on test frames):
+- Data: ``data/cmu_train128.zarr`` only (the CMU library, every 4th frame, 128 spp).
+- Spheres: ``ProxyRig.of`` the dataset's character, each bone's list cut once at ``ProxyAO``'s
+  default share (0.9), ranked on 32 evenly spaced frames of the whole training set
+  (``spheres.restrict(rig, spheres.sphere_relevance(rig, x[rank]), 0.9)``), shared by every
+  candidate.
+- Score: leave one CMU subject out over the training frames: fit per vertex by ridge least
+  squares on four subjects (constant unpenalized, penalty lambda * frames on the rest, lambda
+  1e-5); mean abs error of clamp(prediction, 0, 1) on the fifth subject's frames, pooled over
+  the five.
+- Candidates (per-vertex designs; K regressors). g: the 7 group sums of the vertex's listed
+  spheres' occlusion (``spheres.GROUPS``: torso, head, 2 arms, 2 legs, adjacent), T the sum of
+  the 6 part groups. R_j: the 3x3 rotation part of skinning matrix j (the skin inputs [F,12J]:
+  rows 0-2 of each 4x4, relative to the root). Penetration sums over the vertex's listed spheres, with
+  q = |c_s - p|^2 / r_s^2 (c_s the posed sphere centre, p the vertex skinned by its 4
+  influences): h_in = sum over the non-adjacent ones of max(0, 1 - q), h_near = the same with
+  max(0, 1 - q/4), h_adj = sum over the adjacent-group ones of max(0, 1 - q).
+- base (9): [1, g, T^2] (``ProxyAO``'s design).
+- fine (17): [1, the listed spheres summed per body region of their bone (the 14 of
+  ``BODY_REGIONS``) and the adjacent group, T'^2] with T' the sum of the 14 regions.
+- sq (15): base + the squares of the 6 part groups.
+- joint (18): base + the 9 entries of R_p^T R_b - I, b the vertex's dominant bone, p its nearest
+  ancestor that has skin (the root itself for the root).
+- base+in2 (12): base + h_in, h_near, h_adj.
+- joint+in2 (21): joint + the three.
+- pair+in2 (21): base + the 9 entries of R_j0^T R_j1 - I for the vertex's two largest skin
+  influences j0, j1 (a vertex with one influence: j1 is the empty slot of ``ProxyRig.joints``,
+  joint 0, the root) + the three.
+- joint2+in2 (30): joint + the pair entries + the three.
+- Choice: the lowest pooled inner error; candidates within 1e-4 of it go to the smallest K.
+- Reported per candidate: K, the pooled error, the walking clips (label class "walk"), the
+  hands (left and right hand regions), per subject, per body part.
+
+Every candidate is a choice of columns of one design (:data:`BLOCKS`), so one pass over the
+frames gives each subject's normal equations of all of them (:func:`subject_stats`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..character.regions import BODY_REGIONS, body_regions
+from ..errors import AomitsubaError
+from ..model.data import load_training_data, skin_inputs_of
+from ..model.proxy import DEFAULT_SHARE, SHARE_FRAMES, _solve, normal_equations
+from ..model.sphere_kernel import cells, evaluate
+from ..model.spheres import GROUPS, IGNORED, ProxyRig, design, restrict, sphere_relevance
+from ..motion.cmu import label_class, label_subject
+from . import protocol_markdown
+from .proxy_holdout import HANDS
+
+INNER_RIDGE = 1e-5
+TIE = 1e-4
+CHUNK = 64                       # frames per pass (a [64,V,52] f64 design: 360 MB at V = 13,380)
+N_REGIONS = len(BODY_REGIONS)
+ADJACENT = GROUPS.index("adjacent")
+#: the columns of the full design, in order: name -> width
+BLOCKS = {"one": 1, "groups": 8, "regions": N_REGIONS + 2, "squares": 6, "joint": 9, "pair": 9, "inside": 3}
+_BASE = ("one", "groups")
+CANDIDATES = {"base": _BASE, "fine": ("one", "regions"), "sq": _BASE + ("squares",), "joint": _BASE + ("joint",),
+              "base+in2": _BASE + ("inside",), "joint+in2": _BASE + ("joint", "inside"),
+              "pair+in2": _BASE + ("pair", "inside"), "joint2+in2": _BASE + ("joint", "pair", "inside")}
+
+
+def columns(blocks) -> np.ndarray:
+    """Indices into the full design of the blocks ``blocks`` (in that order; "one" first)."""
+    if blocks[0] != "one":
+        raise ValueError("a candidate's first block is the constant")
+    start = dict(zip(BLOCKS, np.cumsum([0] + list(BLOCKS.values()))))
+    return np.concatenate([np.arange(start[b], start[b] + BLOCKS[b]) for b in blocks])
+
+
+def skinned_parents(parents, vertex_bone) -> np.ndarray:
+    """[J] each bone's nearest ancestor that is some vertex's dominant bone (the root where
+    there is none: the root itself for the root)."""
+    parents = list(parents)
+    has = np.isin(np.arange(len(parents)), vertex_bone)
+    root = parents.index(-1)
+    out = np.empty(len(parents), np.int64)
+    for j in range(len(parents)):
+        p = parents[j]
+        while p >= 0 and not has[p]:
+            p = parents[p]
+        out[j] = p if p >= 0 else root
+    return out
+
+
+def relative_rotations(a: np.ndarray, first, second) -> np.ndarray:
+    """[F,n,9] f64: ``R_first^T R_second - I`` (row-major) per frame of skinning matrices ``a``
+    [F,J,3,4] for bone index arrays ``first``, ``second`` [n] (each distinct pair once)."""
+    pairs, inv = np.unique(np.stack([first, second], 1), axis=0, return_inverse=True)
+    r = np.asarray(a, np.float64)[..., :3]
+    rel = np.einsum("fpki,fpkl->fpil", r[:, pairs[:, 0]], r[:, pairs[:, 1]]) - np.eye(3)
+    return rel.reshape(len(r), len(pairs), 9)[:, inv.reshape(-1)]
+
+
+def skinned_positions(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
+    """[F,V,3] f32: the rig's vertices skinned by their 4 influences (as the kernel does)."""
+    m = np.einsum("vk,fvkrc->fvrc", rig.weights, np.asarray(a, np.float32)[:, rig.joints])
+    return np.einsum("fvrc,vc->fvr", m[..., :3], rig.vertices) + m[..., 3]
+
+
+def penetration_sums(rig: ProxyRig, a: np.ndarray, chunk: int = 16) -> np.ndarray:
+    """[F,V,3] f32 (h_in, h_near, h_adj) of the module docstring for skinning matrices ``a``
+    [F,J,3,4]: per kernel cell (:func:`~aomitsuba.model.sphere_kernel.cells`), over the
+    spheres its vertices list."""
+    f_n = len(a)
+    out = np.zeros((f_n, len(rig.vertices), 3), np.float32)
+    centres = rig.sphere_centres(np.asarray(a, np.float32).reshape(f_n, -1))       # [F,S,3]
+    r2 = rig.sphere_radius.astype(np.float32) ** 2
+    parts = []
+    for verts, sph in cells(rig.sphere_group, rig.vertex_bone, IGNORED):
+        tab = rig.sphere_group[rig.vertex_bone[verts]][:, sph]                     # [n,k]
+        parts.append((verts, sph, tab == ADJACENT, (tab != IGNORED) & (tab != ADJACENT)))
+    for f0 in range(0, f_n, chunk):
+        p = skinned_positions(rig, a[f0:f0 + chunk])
+        for verts, sph, adj, other in parts:
+            d = centres[f0:f0 + chunk, None, sph] - p[:, verts, None]                # [f,n,k,3]
+            q = (d * d).sum(-1) / r2[sph]
+            out[f0:f0 + chunk, verts, 0] = (np.maximum(0, 1 - q) * other).sum(-1)
+            out[f0:f0 + chunk, verts, 1] = (np.maximum(0, 1 - q / 4) * other).sum(-1)
+            out[f0:f0 + chunk, verts, 2] = (np.maximum(0, 1 - q) * adj).sum(-1)
+    return out
+
+
+def region_table(rig: ProxyRig, bone_names) -> np.ndarray:
+    """[J,S] u8 group table of "fine": a listed sphere's group is its bone's body region
+    (0..13), an adjacent one's 14, a sphere not listed 15."""
+    j = rig.n_joints
+    region = body_regions(np.eye(j)[rig.sphere_bone], bone_names)                   # [S]
+    tab = np.tile(region[None], (j, 1)).astype(np.uint8)
+    tab[rig.sphere_group == ADJACENT] = N_REGIONS
+    tab[rig.sphere_group == IGNORED] = N_REGIONS + 1
+    return tab
+
+
+@dataclass(frozen=True, eq=False)
+class Features:
+    """What the full design of a frame is made of: skinning matrices ``a`` [F,J,3,4], group sums
+    ``groups`` [F,V,7], region sums ``regions`` [F,V,15], penetration sums ``inside`` [F,V,3],
+    and per vertex the bone pairs of the relative rotations (``joint_pair``, ``skin_pair`` [2,V])."""
+
+    a: np.ndarray
+    groups: np.ndarray
+    regions: np.ndarray
+    inside: np.ndarray
+    joint_pair: np.ndarray
+    skin_pair: np.ndarray
+
+    @classmethod
+    def of(cls, rig: ProxyRig, skeleton, a: np.ndarray) -> "Features":
+        g = evaluate(rig, a, None, len(GROUPS), IGNORED)
+        fine = replace(rig, sphere_group=region_table(rig, skeleton.names))
+        r = evaluate(fine, a, None, N_REGIONS + 1, N_REGIONS + 1)
+        parent = skinned_parents(skeleton.parents, rig.vertex_bone)
+        return cls(a, g, r, penetration_sums(rig, a), np.stack([parent[rig.vertex_bone], rig.vertex_bone]),
+                   np.stack([rig.joints[:, 0], rig.joints[:, 1]]))
+
+    def design(self, rows) -> np.ndarray:
+        """[f,V,52] f64: every block of :data:`BLOCKS` for the frames ``rows``."""
+        base = design(self.groups[rows])                                            # [1, g, T^2]
+        fine = self.regions[rows]
+        t = fine[..., :N_REGIONS].sum(-1, keepdims=True)
+        a = self.a[rows]
+        parts = [base, fine, t * t, base[..., 1:7] ** 2, relative_rotations(a, *self.joint_pair),
+                 relative_rotations(a, *self.skin_pair), self.inside[rows]]
+        return np.concatenate([x.astype(np.float64) for x in parts], -1)
+
+
+def subject_stats(design_of, ao: np.ndarray, subjects: np.ndarray, chunk: int = CHUNK) -> dict:
+    """Per subject s: (X^T X [V,K,K], X^T a [V,K], frames) of the design ``design_of(rows)``
+    [f,V,K] against the AO [F,V] on s's frames."""
+    out = {}
+    for s in np.unique(subjects):
+        rows = np.flatnonzero(subjects == s)
+        xtx = xty = 0.0
+        for i in range(0, len(rows), chunk):
+            r = rows[i:i + chunk]
+            part = normal_equations(design_of(r), ao[r].astype(np.float64))
+            xtx, xty = xtx + part[0], xty + part[1]
+        out[s.item()] = (xtx, xty, len(rows))
+    return out
+
+
+def loso_coefs(stats: dict, candidates: dict, lam: float = INNER_RIDGE) -> dict:
+    """{candidate: {subject s: [V,k] coefficients}}: per candidate (its design columns, the
+    constant first), the ridge fit on every subject but s (the constant unpenalized, the rest
+    ``lam * frames``)."""
+    out = {c: {} for c in candidates}
+    for s in stats:
+        rest = [stats[k] for k in stats if k != s]
+        xtx, xty, n = sum(x[0] for x in rest), sum(x[1] for x in rest), sum(x[2] for x in rest)
+        for c, cols in candidates.items():
+            pen = lam * n * np.eye(len(cols))
+            pen[0, 0] = 0.0
+            out[c][s] = _solve(xtx[:, cols[:, None], cols], xty[:, cols], pen)
+    return out
+
+
+def loso_errors(design_of, ao: np.ndarray, subjects: np.ndarray, fits: dict, chunk: int = CHUNK) -> dict:
+    """{candidate: [F,V] f32 |clamp(prediction, 0, 1) - AO|}, each frame predicted by the fit
+    without its subject; ``fits``: {candidate: (columns, :func:`loso_coefs`)}."""
+    err = {c: np.zeros(ao.shape, np.float32) for c in fits}
+    for s in np.unique(subjects):
+        rows = np.flatnonzero(subjects == s)
+        for i in range(0, len(rows), chunk):
+            r = rows[i:i + chunk]
+            d = design_of(r)
+            for c, (cols, coef) in fits.items():
+                p = np.clip(np.einsum("fvi,vi->fv", d[..., cols], coef[s.item()]), 0, 1)
+                err[c][r] = np.abs(p - ao[r])
+    return err
+
+
+def scores(e: np.ndarray, subjects, walk, regions, hands) -> dict:
+    """Pooled, walking clips, hands, per subject and per body part mean abs error of ``e`` [F,V]."""
+    return {"inner": float(e.mean()), "walk": float(e[walk].mean()), "hands": float(e[:, hands].mean()),
+            "per_subject": {str(s): float(e[subjects == s].mean()) for s in np.unique(subjects)},
+            "per_part": {n: float(e[:, regions == i].mean()) for i, n in enumerate(BODY_REGIONS)}}
+
+
+def choose(rows: dict, tie: float = TIE) -> str:
+    """The candidate with the lowest pooled inner error; those within ``tie`` of it go to the
+    smallest K (then the lower error)."""
+    best = min(r["inner"] for r in rows.values())
+    near = [c for c, r in rows.items() if r["inner"] <= best + tie]
+    return min(near, key=lambda c: (rows[c]["K"], rows[c]["inner"]))
+
+
+def run(train_path, log=print) -> dict:
+    """Every candidate's inner scores and the choice (JSON-able)."""
+    _, ao, _, labels, _, meta = load_training_data(train_path)
+    x, ch = skin_inputs_of(train_path, meta)
+    missing = [c for c in labels if label_subject(c) is None]
+    if missing:
+        raise AomitsubaError(f"{train_path}: {len(missing)} frames have no CMU subject in their label "
+                             f"(e.g. {missing[0]!r})")
+    subjects = np.array([label_subject(c) for c in labels])
+    walk = np.array([label_class(c) == "walk" for c in labels])
+    regions = body_regions(ch.weights, ch.skeleton.names)
+    hands = np.isin(regions, [list(BODY_REGIONS).index(h) for h in HANDS])
+    full = ProxyRig.of(ch)
+    rank = np.unique(np.linspace(0, len(x) - 1, SHARE_FRAMES).astype(int))
+    rig = restrict(full, sphere_relevance(full, x[rank]), DEFAULT_SHARE)
+    log(f"{full.summary()} -> {rig.summary()} (share {DEFAULT_SHARE})")
+    feats = Features.of(rig, ch.skeleton, x.reshape(len(x), rig.n_joints, 3, 4))
+    log("features computed")
+    stats = subject_stats(feats.design, ao, subjects)
+    cols = {c: columns(b) for c, b in CANDIDATES.items()}
+    coefs = loso_coefs(stats, cols)
+    del stats
+    fits = {c: (cols[c], coefs[c]) for c in cols}
+    errs = loso_errors(feats.design, ao, subjects, fits)
+    rows = {}
+    for c, e in errs.items():
+        rows[c] = {"K": int(len(fits[c][0])), "blocks": list(CANDIDATES[c]),
+                   **scores(e, subjects, walk, regions, hands)}
+        log(f"{c} (K {rows[c]['K']}): inner {rows[c]['inner']:.5f}, walk {rows[c]['walk']:.5f}, "
+            f"hands {rows[c]['hands']:.5f}")
+    return {"train": {"path": str(train_path), "frames": int(len(ao)), "spp": meta.get("spp"),
+                      "frames_per_subject": {str(s): int((subjects == s).sum()) for s in np.unique(subjects)}},
+            "vertices": int(ao.shape[1]), "spheres": int(len(rig.sphere_bone)), "share": DEFAULT_SHARE,
+            "listed_per_vertex": float(rig.listed().mean()), "ridge": INNER_RIDGE, "tie": TIE,
+            "rows": rows, "chosen": choose(rows)}
+
+
+def markdown(res: dict, command: str) -> str:
+    """The report page of :func:`run`'s result."""
+    rows, chosen = res["rows"], res["chosen"]
+    subs = list(next(iter(rows.values()))["per_subject"])
+    base = rows["base"]["inner"]
+    out = ["# Proxy model: choosing the feature map by inner cross-validation (CMU training frames only)", "",
+           f"Train {res['train']['frames']} frames ({res['train']['spp']} spp; per subject "
+           + ", ".join(f"s{s} {n}" for s, n in res["train"]["frames_per_subject"].items())
+           + f"), {res['vertices']} vertices, {res['spheres']} spheres, {res['listed_per_vertex']:.1f} listed per "
+           f"vertex (share {res['share']}).", "", "## Protocol", "", protocol_markdown(__doc__), "",
+           "## Inner scores (leave one subject out, training frames)", "",
+           "| candidate | K | inner error | vs base | walk clips | hands | " + " | ".join(f"s{s}" for s in subs) + " |",
+           "|---|---:|---:|---:|---:|---:|" + "---:|" * len(subs)]
+    for c, r in rows.items():
+        m = "**" if c == chosen else ""
+        out.append(f"| {m}{c}{m} | {r['K']} | {m}{r['inner']:.4f}{m} | {100 * (r['inner'] / base - 1):+.1f} % "
+                   f"| {r['walk']:.4f} | {r['hands']:.4f} | "
+                   + " | ".join(f"{r['per_subject'][s]:.4f}" for s in subs) + " |")
+    ch = rows[chosen]
+    out += ["", f"**Chosen: {chosen}** (K {ch['K']}, blocks {' + '.join(ch['blocks'])}): inner error "
+            f"{ch['inner']:.4f} against base's {base:.4f} ({100 * (ch['inner'] / base - 1):+.1f} %).", "",
+            "## Per body part (inner error)", "", "| part | " + " | ".join(rows) + " |", "|---|" + "---:|" * len(rows)]
+    for part in BODY_REGIONS:
+        out.append(f"| {part} | " + " | ".join(f"{r['per_part'][part]:.4f}" for r in rows.values()) + " |")
+    out += ["", "These are inner (training-frame) scores at 128 spp: they choose; they are not held-out figures.", "",
+            f"Regenerate: `{command}`.", ""]
+    return "\n".join(out)
