@@ -26,7 +26,8 @@ def _rig():
                     weights=np.array([[1, 0, 0, 0], [0.5, 0.5, 0, 0]], np.float32),
                     vertex_bone=np.array([0, 0], np.int32), sphere_bone=np.array([1, 1, 2, 0], np.int32),
                     sphere_center=np.array([[0.5, 0, 0], [1.5, 0, 0], [0, 0.5, 0], [0, 0, 0]], np.float32),
-                    sphere_radius=np.ones(4, np.float32), sphere_group=table)
+                    sphere_radius=np.ones(4, np.float32), sphere_group=table,
+                    bone_parent=np.array([0, 0, 0], np.int32))
 
 
 def _frames():
@@ -67,6 +68,12 @@ def test_fine_group_sums_add_up_to_the_proxy_groups():
     np.testing.assert_allclose(f.regions[..., -1], f.groups[..., -1], rtol=1e-5, atol=1e-7)   # adjacent
     d = f.design(np.arange(2))
     assert d.shape == (2, len(rig.vertices), sum(pf.BLOCKS.values())) and np.isfinite(d).all()
+    # the chosen candidate is what ProxyAO fits: its columns are the model's design, reordered
+    from aomitsuba.model.spheres import design, features
+    chosen = d[..., pf.columns(pf.CANDIDATES["joint+in2"])]
+    model = design(features(rig, x[:2]))
+    np.testing.assert_allclose(model, np.concatenate([chosen[..., :9], chosen[..., 18:], chosen[..., 9:18]], -1),
+                               atol=2e-5)
 
 
 def test_relative_rotations_and_skinned_parents():

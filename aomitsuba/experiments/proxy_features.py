@@ -22,7 +22,7 @@ scored on test frames):
   q = |c_s - p|^2 / r_s^2 (c_s the posed sphere centre, p the vertex skinned by its 4
   influences): h_in = sum over the non-adjacent ones of max(0, 1 - q), h_near = the same with
   max(0, 1 - q/4), h_adj = sum over the adjacent-group ones of max(0, 1 - q).
-- base (9): [1, g, T^2] (``ProxyAO``'s design).
+- base (9): [1, g, T^2] (``ProxyAO``'s design before this report).
 - fine (17): [1, the listed spheres summed per body region of their bone (the 14 of
   ``BODY_REGIONS``) and the adjacent group, T'^2] with T' the sum of the 14 regions.
 - sq (15): base + the squares of the 6 part groups.
@@ -53,7 +53,7 @@ from ..errors import AomitsubaError
 from ..model.data import load_training_data, skin_inputs_of
 from ..model.proxy import DEFAULT_SHARE, SHARE_FRAMES, _solve, normal_equations
 from ..model.sphere_kernel import cells, evaluate
-from ..model.spheres import GROUPS, IGNORED, ProxyRig, design, restrict, sphere_relevance
+from ..model.spheres import GROUPS, IGNORED, ProxyRig, restrict, sphere_relevance
 from ..motion.cmu import label_class, label_subject
 from . import protocol_markdown
 from .proxy_holdout import HANDS
@@ -158,16 +158,18 @@ class Features:
 
     @classmethod
     def of(cls, rig: ProxyRig, skeleton, a: np.ndarray) -> "Features":
-        g = evaluate(rig, a, None, len(GROUPS), IGNORED)
+        g = evaluate(rig, a, None, len(GROUPS), IGNORED)[..., :len(GROUPS)]          # the group sums
         fine = replace(rig, sphere_group=region_table(rig, skeleton.names))
-        r = evaluate(fine, a, None, N_REGIONS + 1, N_REGIONS + 1)
+        r = evaluate(fine, a, None, N_REGIONS + 1, N_REGIONS + 1)[..., :N_REGIONS + 1]
         parent = skinned_parents(skeleton.parents, rig.vertex_bone)
         return cls(a, g, r, penetration_sums(rig, a), np.stack([parent[rig.vertex_bone], rig.vertex_bone]),
                    np.stack([rig.joints[:, 0], rig.joints[:, 1]]))
 
     def design(self, rows) -> np.ndarray:
         """[f,V,52] f64: every block of :data:`BLOCKS` for the frames ``rows``."""
-        base = design(self.groups[rows])                                            # [1, g, T^2]
+        g = self.groups[rows]
+        t6 = g[..., :ADJACENT].sum(-1, keepdims=True)
+        base = np.concatenate([np.ones_like(t6), g, t6 * t6], -1)                  # [1, g, T^2]
         fine = self.regions[rows]
         t = fine[..., :N_REGIONS].sum(-1, keepdims=True)
         a = self.a[rows]
