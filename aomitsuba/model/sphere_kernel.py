@@ -89,6 +89,7 @@ def evaluate(rig, a: np.ndarray, coef: np.ndarray | None, n_groups: int, ignored
     matrices ``a`` [F,J,3,4]. Every cell of a chunk of frames is traced first and all are
     launched together (one wait)."""
     import drjit as dr
+    from drjit.llvm import Float
     f_all, v_n = len(a), len(rig.vertices)
     n_feat = n_groups + N_PENETRATION + N_BEND
     out = np.zeros((f_all, v_n) + (() if coef is not None else (n_feat,)), np.float32)
@@ -100,7 +101,8 @@ def evaluate(rig, a: np.ndarray, coef: np.ndarray | None, n_groups: int, ignored
     for f0 in range(0, f_all, step):
         blk = a[f0:f0 + step]
         nf = len(blk)
-        res = [c.trace(blk, centres[f0:f0 + nf], n_groups) for c in parts]
+        bend = Float(np.ascontiguousarray(bone_bend(rig, blk)).ravel())
+        res = [c.trace(blk, centres[f0:f0 + nf], n_groups, bend=bend) for c in parts]
         dr.eval(res)
         for c, r in zip(parts, res):
             if coef is None:   # a group a cell never sees stays a literal 0
@@ -147,15 +149,16 @@ class _Cell:
         codes, self.values = group_codes(rig.sphere_group, np.unique(rig.vertex_bone[verts]), spheres)
         vb = UInt32(rig.vertex_bone[verts].astype(np.uint32))
         self.words = [dr.gather(UInt32, UInt32(codes[:, w]), vb) for w in range(codes.shape[1])]
-        self.bone, self.parent = vb, dr.gather(UInt32, UInt32(rig.bone_parent.astype(np.uint32)), vb)
+        self.bone = vb
         self.r2 = (rig.sphere_radius[spheres].astype(np.float64) ** 2).tolist()
         self.coef = Float(np.asarray(coef[verts], np.float32).ravel()) if coef is not None else None
         self.n_coef = None if coef is None else coef.shape[1]
 
-    def trace(self, blk, centres, n_groups, per_sphere=False):
+    def trace(self, blk, centres, n_groups, per_sphere=False, bend=None):
         """The cell's features (a list of G+12 arrays) or AO for frames ``blk`` [nf,J,3,4] with
         posed sphere centres ``centres`` [nf,S,3], one lane per (frame, cell vertex);
-        ``per_sphere``: each listed sphere's occlusion instead (a list of k arrays, no groups)."""
+        ``per_sphere``: each listed sphere's occlusion instead (a list of k arrays, no groups);
+        ``bend``: the frames' :func:`bone_bend` on the device (flattened; not for ``per_sphere``)."""
         import drjit as dr
         from drjit.llvm import Array3f, Float, UInt32
         nf, c_n, j_n, k_n = len(blk), len(self.verts), self.rig.n_joints, len(self.spheres)
@@ -207,7 +210,7 @@ class _Cell:
                     pen[1] += add(dr.maximum(1.0 - 0.25 * q, 0.0))
         if per_sphere:
             return per
-        feats = acc + pen + self._bend(mats, fr, v, j_n)
+        feats = acc + pen + self._bend(bend, fr, v, j_n)
         if self.coef is None:
             return feats
         total = acc[0]
@@ -218,18 +221,21 @@ class _Cell:
             ao = dr.fma(dr.gather(Float, self.coef, v * self.n_coef + k), x, ao)
         return dr.clip(ao, 0.0, 1.0)
 
-    def _bend(self, mats, fr, v, j_n):
-        """The 9 entries of ``R_p^T R_b - I`` (row-major) per lane: b the vertex's dominant bone,
-        p its ``bone_parent``, R the rotation part of their skinning matrices."""
+    def _bend(self, bend, fr, v, j_n):
+        """The 9 entries of ``R_p^T R_b - I`` per lane (b the vertex's dominant bone), gathered
+        from ``bend`` (:func:`bone_bend` of the frames, flattened)."""
         import drjit as dr
         from drjit.llvm import Float, UInt32
+        base = (fr * j_n + dr.gather(UInt32, self.bone, v)) * N_BEND
+        return [dr.gather(Float, bend, base + e) for e in range(N_BEND)]
 
-        def rot(bone):
-            base = (fr * j_n + dr.gather(UInt32, bone, v)) * 12
-            return [[dr.gather(Float, mats, base + 4 * r + c) for c in range(3)] for r in range(3)]
-        rb, rp = rot(self.bone), rot(self.parent)
-        return [rp[0][i] * rb[0][k] + rp[1][i] * rb[1][k] + rp[2][i] * rb[2][k] - (1.0 if i == k else 0.0)
-                for i in range(3) for k in range(3)]
+
+def bone_bend(rig, a: np.ndarray) -> np.ndarray:
+    """[F,J,9] f32: per frame and bone j the entries of ``R_p^T R_j - I`` (row-major), p its
+    ``bone_parent``, R the rotation part of the skinning matrices ``a`` [F,J,3,4]."""
+    r = np.asarray(a, np.float64)[..., :3]
+    rel = np.einsum("fjmi,fjmk->fjik", r[:, rig.bone_parent], r) - np.eye(3)
+    return rel.reshape(len(r), rig.n_joints, N_BEND).astype(np.float32)
 
 
 def _occlusion_dr(dr, cos, s):

@@ -295,11 +295,10 @@ def _pairs(rig: ProxyRig, a: np.ndarray):
 
 
 def bend(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
-    """[F,V,9] f64: ``R_p^T R_b - I`` (row-major) for each vertex's dominant bone b and its
-    ``bone_parent`` p, R the rotation part of the skinning matrices ``a`` [F,J,3,4]."""
-    r = np.asarray(a, np.float64)[..., :3]
-    rel = np.einsum("fjmi,fjmk->fjik", r[:, rig.bone_parent], r) - np.eye(3)
-    return rel.reshape(len(r), rig.n_joints, 9)[:, rig.vertex_bone]
+    """[F,V,9] f32: ``R_p^T R_b - I`` (row-major) for each vertex's dominant bone b and its
+    ``bone_parent`` p, R the rotation part of the skinning matrices ``a`` [F,J,3,4]
+    (:func:`~.sphere_kernel.bone_bend` per bone, which the kernel gathers)."""
+    return sphere_kernel.bone_bend(rig, a)[:, rig.vertex_bone]
 
 
 def _features_numpy(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
