@@ -24,7 +24,7 @@ from ..motion.jointmap import CMU_JOINTS
 from ..motion.retarget import global_deltas
 from ..motion.rotation import rotation_angle
 from . import penetration, protocol_markdown
-from .proxy_holdout import EVERY_SPHERE, load_holdout, scores
+from .proxy_holdout import load_holdout, scores
 
 METHODS = ("static", "global-linear", "clustered(5,5)", "regional(5,5)", "proxy")
 
@@ -33,8 +33,7 @@ def _model(name, regions, rig):
     """The unfitted estimator of a :data:`METHODS` name (``method`` or ``method(k,d)``)."""
     method, _, grid = name.partition("(")
     clusters, dims = (int(v) for v in grid.rstrip(")").split(",")) if grid else (5, 5)
-    extra = {"sphere_share": EVERY_SPHERE} if method == "proxy" else {}
-    return make_estimator(method, clusters, dims, regions=regions, rig=rig, **extra)
+    return make_estimator(method, clusters, dims, regions=regions, rig=rig)
 
 
 def holdout(train_path, test_path, log=print) -> dict:

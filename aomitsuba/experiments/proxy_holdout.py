@@ -37,7 +37,7 @@ from ..model.spheres import ProxyRig
 from ..motion.cmu import label_class, label_subject
 
 HANDS = ("left hand", "right hand")
-#: ``sphere_share`` of the reports measured with every sphere per vertex (clearance, proxy_bound,
+#: ``sphere_share`` of the reports measured with every sphere per vertex (proxy_bound,
 #: proxy_select: before the lists were cut per bone), so their commands reproduce their figures
 EVERY_SPHERE = 1.0
 #: issue 14's targets on this protocol (mean abs error; bytes per vertex after u8 export)
