@@ -6,7 +6,10 @@ second source, fitted on all five subjects), unchanged. The model's design (the 
 groups and the squared sum, :mod:`aomitsuba.model.spheres`) was fixed after a prototype
 scored four variants on this test set (6 part groups; + the adjacent-bone group; + 5 or 10
 whole-body pose PCA coordinates: 0.0296, 0.0254, 0.0256, 0.0258): the chosen design's
-figure is therefore not a clean held-out number to the third digit. Nothing else is chosen
+figure is therefore not a clean held-out number to the third digit. The penetration sums and
+the bend that complete today's 21 regressors were chosen by leave-one-subject-out CV on the
+training frames only (``reports/proxy_features_cmu``), before any test score of them (one
+fold's score, subject 5, was printed by a speed probe after the choice). Nothing else is chosen
 on test scores: the ridge lambda is cross-validated per vertex inside each training fold, and
 each bone's sphere list is cut to ``ProxyAO``'s default share (0.9), which
 ``reports/proxy_share_cmu`` chose by speed (>= 1100 frames/s) before its held-out scores.
