@@ -38,7 +38,11 @@ def _frames():
 
 
 def test_penetration_sums_on_a_hand_built_case():
-    h = pf.penetration_sums(_rig(), _frames())
+    """The "inside" block is the model's penetration sums (aomitsuba.model.spheres.features)."""
+    from aomitsuba.model.spheres import features
+    frames = _frames()
+    n = len(GROUPS)
+    h = features(_rig(), frames.reshape(len(frames), -1), "numpy")[..., n:n + 3]
     # vertex 0, rest: q = 0.25, 2.25 (torso), 0.25 (adjacent); the own-bone sphere at q = 0 is not listed
     np.testing.assert_allclose(h[0, 0], [0.75, (1 - 0.0625) + (1 - 0.5625), 0.75], atol=1e-6)
     # bone 1 moved: its spheres at q = 1 and 4
@@ -76,7 +80,7 @@ def test_fine_group_sums_add_up_to_the_proxy_groups():
                                atol=2e-5)
 
 
-def test_relative_rotations_and_skinned_parents():
+def test_relative_rotations():
     a = np.zeros((2, 3, 3, 4))
     for f, angles in enumerate([(0, 30, 75), (0, -10, 20)]):
         for j, deg in enumerate(angles):
@@ -86,9 +90,6 @@ def test_relative_rotations_and_skinned_parents():
     np.testing.assert_allclose(rel[0, 0], (_rot_z(45) - np.eye(3)).ravel(), atol=1e-12)
     np.testing.assert_allclose(rel[1, 2], (_rot_z(30) - np.eye(3)).ravel(), atol=1e-12)
     np.testing.assert_allclose(rel[:, [1, 3]], 0.0, atol=1e-12)       # a bone against itself
-    # bone 1 has no skin: bone 2 skips to the root; the root is its own
-    np.testing.assert_array_equal(pf.skinned_parents([-1, 0, 1, 2], [0, 2, 3]), [0, 0, 0, 2])
-    np.testing.assert_array_equal(pf.skinned_parents([1, -1, 1], [1]), [1, 1, 1])
 
 
 def test_candidates_are_column_sets_of_the_full_design():

@@ -55,6 +55,13 @@ def test_rig_groups_leave_out_the_own_bone(rig_and_inputs):
     assert (g[own] == IGNORED).all() and (g[~own] < len(GROUPS)).all()
     assert (rig.vertex_bone == np.asarray(ch.weights).argmax(1)).all()
     np.testing.assert_allclose(rig.weights.sum(1), 1, atol=1e-6)
+    # bone_parent: the nearest ancestor with skin (bones without skin skipped), itself where none
+    parents, skinned = list(ch.skeleton.parents), set(rig.vertex_bone.tolist())
+    for j in range(rig.n_joints):
+        p = parents[j]
+        while p >= 0 and p not in skinned:
+            p = parents[p]
+        assert rig.bone_parent[j] == (p if p >= 0 else j)
 
 
 def test_skin_inputs_ignore_a_rigid_move_of_the_whole_body(rig_and_inputs):

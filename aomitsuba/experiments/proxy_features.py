@@ -52,8 +52,8 @@ from ..character.regions import BODY_REGIONS, body_regions
 from ..errors import AomitsubaError
 from ..model.data import load_training_data, skin_inputs_of
 from ..model.proxy import DEFAULT_SHARE, SHARE_FRAMES, _solve, normal_equations
-from ..model.sphere_kernel import cells, evaluate
-from ..model.spheres import GROUPS, IGNORED, ProxyRig, restrict, sphere_relevance
+from ..model.sphere_kernel import evaluate
+from ..model.spheres import GROUPS, IGNORED, ProxyRig, bend, features, restrict, sphere_relevance
 from ..motion.cmu import label_class, label_subject
 from . import protocol_markdown
 from .proxy_holdout import HANDS
@@ -79,21 +79,6 @@ def columns(blocks) -> np.ndarray:
     return np.concatenate([np.arange(start[b], start[b] + BLOCKS[b]) for b in blocks])
 
 
-def skinned_parents(parents, vertex_bone) -> np.ndarray:
-    """[J] each bone's nearest ancestor that is some vertex's dominant bone (the root where
-    there is none: the root itself for the root)."""
-    parents = list(parents)
-    has = np.isin(np.arange(len(parents)), vertex_bone)
-    root = parents.index(-1)
-    out = np.empty(len(parents), np.int64)
-    for j in range(len(parents)):
-        p = parents[j]
-        while p >= 0 and not has[p]:
-            p = parents[p]
-        out[j] = p if p >= 0 else root
-    return out
-
-
 def relative_rotations(a: np.ndarray, first, second) -> np.ndarray:
     """[F,n,9] f64: ``R_first^T R_second - I`` (row-major) per frame of skinning matrices ``a``
     [F,J,3,4] for bone index arrays ``first``, ``second`` [n] (each distinct pair once)."""
@@ -101,35 +86,6 @@ def relative_rotations(a: np.ndarray, first, second) -> np.ndarray:
     r = np.asarray(a, np.float64)[..., :3]
     rel = np.einsum("fpki,fpkl->fpil", r[:, pairs[:, 0]], r[:, pairs[:, 1]]) - np.eye(3)
     return rel.reshape(len(r), len(pairs), 9)[:, inv.reshape(-1)]
-
-
-def skinned_positions(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
-    """[F,V,3] f32: the rig's vertices skinned by their 4 influences (as the kernel does)."""
-    m = np.einsum("vk,fvkrc->fvrc", rig.weights, np.asarray(a, np.float32)[:, rig.joints])
-    return np.einsum("fvrc,vc->fvr", m[..., :3], rig.vertices) + m[..., 3]
-
-
-def penetration_sums(rig: ProxyRig, a: np.ndarray, chunk: int = 16) -> np.ndarray:
-    """[F,V,3] f32 (h_in, h_near, h_adj) of the module docstring for skinning matrices ``a``
-    [F,J,3,4]: per kernel cell (:func:`~aomitsuba.model.sphere_kernel.cells`), over the
-    spheres its vertices list."""
-    f_n = len(a)
-    out = np.zeros((f_n, len(rig.vertices), 3), np.float32)
-    centres = rig.sphere_centres(np.asarray(a, np.float32).reshape(f_n, -1))       # [F,S,3]
-    r2 = rig.sphere_radius.astype(np.float32) ** 2
-    parts = []
-    for verts, sph in cells(rig.sphere_group, rig.vertex_bone, IGNORED):
-        tab = rig.sphere_group[rig.vertex_bone[verts]][:, sph]                     # [n,k]
-        parts.append((verts, sph, tab == ADJACENT, (tab != IGNORED) & (tab != ADJACENT)))
-    for f0 in range(0, f_n, chunk):
-        p = skinned_positions(rig, a[f0:f0 + chunk])
-        for verts, sph, adj, other in parts:
-            d = centres[f0:f0 + chunk, None, sph] - p[:, verts, None]                # [f,n,k,3]
-            q = (d * d).sum(-1) / r2[sph]
-            out[f0:f0 + chunk, verts, 0] = (np.maximum(0, 1 - q) * other).sum(-1)
-            out[f0:f0 + chunk, verts, 1] = (np.maximum(0, 1 - q / 4) * other).sum(-1)
-            out[f0:f0 + chunk, verts, 2] = (np.maximum(0, 1 - q) * adj).sum(-1)
-    return out
 
 
 def region_table(rig: ProxyRig, bone_names) -> np.ndarray:
@@ -146,24 +102,27 @@ def region_table(rig: ProxyRig, bone_names) -> np.ndarray:
 @dataclass(frozen=True, eq=False)
 class Features:
     """What the full design of a frame is made of: skinning matrices ``a`` [F,J,3,4], group sums
-    ``groups`` [F,V,7], region sums ``regions`` [F,V,15], penetration sums ``inside`` [F,V,3],
-    and per vertex the bone pairs of the relative rotations (``joint_pair``, ``skin_pair`` [2,V])."""
+    ``groups`` [F,V,7] and penetration sums ``inside`` [F,V,3] (the model's own,
+    :func:`~aomitsuba.model.spheres.features`), region sums ``regions`` [F,V,15], and per vertex
+    its two largest skin influences (``skin_pair`` [2,V], the "pair" rotation); the "joint"
+    block is the model's bend (:func:`~aomitsuba.model.spheres.bend`)."""
 
+    rig: ProxyRig
     a: np.ndarray
     groups: np.ndarray
     regions: np.ndarray
     inside: np.ndarray
-    joint_pair: np.ndarray
     skin_pair: np.ndarray
 
     @classmethod
     def of(cls, rig: ProxyRig, skeleton, a: np.ndarray) -> "Features":
-        g = evaluate(rig, a, None, len(GROUPS), IGNORED)[..., :len(GROUPS)]          # the group sums
+        n = len(GROUPS)
+        f = features(rig, a.reshape(len(a), -1))
+        g, inside = f[..., :n].copy(), f[..., n:n + 3].copy()
+        del f
         fine = replace(rig, sphere_group=region_table(rig, skeleton.names))
         r = evaluate(fine, a, None, N_REGIONS + 1, N_REGIONS + 1)[..., :N_REGIONS + 1]
-        parent = skinned_parents(skeleton.parents, rig.vertex_bone)
-        return cls(a, g, r, penetration_sums(rig, a), np.stack([parent[rig.vertex_bone], rig.vertex_bone]),
-                   np.stack([rig.joints[:, 0], rig.joints[:, 1]]))
+        return cls(rig, a, g, r, inside, np.stack([rig.joints[:, 0], rig.joints[:, 1]]))
 
     def design(self, rows) -> np.ndarray:
         """[f,V,52] f64: every block of :data:`BLOCKS` for the frames ``rows``."""
@@ -173,7 +132,7 @@ class Features:
         fine = self.regions[rows]
         t = fine[..., :N_REGIONS].sum(-1, keepdims=True)
         a = self.a[rows]
-        parts = [base, fine, t * t, base[..., 1:7] ** 2, relative_rotations(a, *self.joint_pair),
+        parts = [base, fine, t * t, base[..., 1:7] ** 2, bend(self.rig, a),
                  relative_rotations(a, *self.skin_pair), self.inside[rows]]
         return np.concatenate([x.astype(np.float64) for x in parts], -1)
 

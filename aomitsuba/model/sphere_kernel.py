@@ -3,8 +3,8 @@
 One lane per (frame, vertex); per lane the 4-influence skinning, then the sphere loop unrolled
 (each sphere's radius and group table column are literals of the compiled kernel; its posed
 centre is gathered per frame) accumulating the group and penetration sums, then the bend of
-the vertex's dominant bone (:data:`~.spheres.FEATURES`; the last group is "adjacent"). Vertices are evaluated in *cells* (:func:`cells`): sets of
-dominant bones whose visible spheres (table entries other than :data:`~.spheres.IGNORED`) are
+the vertex's dominant bone (:data:`~.spheres.FEATURES`; the last group is "adjacent").
+Vertices are evaluated in *cells* (:func:`cells`): sets of dominant bones whose visible spheres (table entries other than :data:`~.spheres.IGNORED`) are
 nearly the same, each cell one kernel over the union of its bones' visible spheres. A rig whose
 every bone sees nearly every sphere is one cell (the unrestricted rig: one kernel, as before);
 a rig restricted to short per-bone lists (:func:`~.spheres.restrict`) costs about its mean list
