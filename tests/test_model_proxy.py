@@ -11,6 +11,7 @@ from aomitsuba.errors import AomitsubaError
 from aomitsuba.export import load_model_file as load_model
 from aomitsuba.model import ProxyAO
 from aomitsuba.model.io import model_bytes, save_model
+from aomitsuba.model.proxy import SIGNED, monotone_coef, ridge_coef
 from aomitsuba.model.select import select_model
 from aomitsuba.model.spheres import FEATURES, GROUPS, IGNORED, ProxyRig, design, features, skin_inputs, sphere_occlusion
 from aomitsuba.motion.synth import synthesize
@@ -121,9 +122,11 @@ def test_fit_recovers_a_planted_linear_model_and_round_trips(rig_and_inputs, tmp
     coef[:, 0] = rng.uniform(0.7, 0.9, len(coef))
     coef[:, 1:] = rng.uniform(-0.5, 0.0, (len(coef), d.shape[-1] - 1))
     ao = np.clip(np.einsum("fvi,vi->fv", d, coef), 0, 1).astype(np.float32)
-    m = ProxyAO(rig, ridge=0.0, sphere_share=1.0).fit(x, ao)
+    m = ProxyAO(rig, ridge=0.0, sphere_share=1.0, monotone=False).fit(x, ao)
     pred = m.predict(x)
     assert np.abs(pred - ao).mean() < 1e-3
+    held = ProxyAO(rig, sphere_share=1.0).fit(x, ao)      # the default: ridge 1e-5, monotone
+    assert (held.coef_[:, SIGNED] <= 0).all() and np.abs(held.predict(x) - ao).mean() < 3e-3
     tame = ProxyAO(rig, ridge=1e-4).fit(x, ao)     # moderate coefficients: backends to 1e-5
     np.testing.assert_allclose(tame.predict(x[:5], backend="numpy"), tame.predict(x[:5]), atol=2e-5)
     path = save_model(m, tmp_path / "p.npz")
@@ -139,9 +142,11 @@ def test_auto_ridge_cross_validates_over_sequences(rig_and_inputs):
     rng = np.random.default_rng(1)
     g = design(features(rig, x))
     ao = np.clip(0.8 - 0.4 * g[..., 1:8].sum(-1) + 0.05 * rng.normal(size=g.shape[:2]), 0, 1)
-    m = ProxyAO(rig).fit(x, ao.astype(np.float32), groups=np.arange(len(x)) // 10)
-    from aomitsuba.model.proxy import RIDGE_GRID
+    m = ProxyAO(rig, ridge="auto").fit(x, ao.astype(np.float32), groups=np.arange(len(x)) // 10)
+    from aomitsuba.model.proxy import DEFAULT_RIDGE, RIDGE_GRID
     assert np.isin(m.ridge_, np.float32(RIDGE_GRID)).all() and len(np.unique(m.ridge_)) > 1
+    fixed = ProxyAO(rig).fit(x, ao.astype(np.float32), groups=np.arange(len(x)) // 10)
+    assert (fixed.ridge_ == np.float32(DEFAULT_RIDGE)).all()
 
 
 def test_bad_input_is_refused(rig_and_inputs, tmp_path):
@@ -248,3 +253,30 @@ def test_a_cut_model_evaluates_as_its_numpy_reference_and_round_trips(rig_and_in
     np.testing.assert_allclose(z.predict(x[:5]), pred[:5], atol=1e-6)
     with pytest.raises(AomitsubaError, match="sphere_share"):
         ProxyAO(rig, sphere_share=1.5).fit(x, ao)
+
+
+def test_monotone_coef_is_the_bounded_least_squares_minimizer():
+    """Against scipy's bounded least squares on the ridge-augmented system, per vertex; the
+    planted slopes are partly positive so the bounds bind."""
+    from scipy.optimize import lsq_linear
+    rng = np.random.default_rng(4)
+    v, f, c = 12, 80, 21
+    x = rng.normal(size=(v, f, c)) + 0.8 * rng.normal(size=(v, f, 1))     # correlated columns
+    x[..., 0] = 1.0
+    true = rng.normal(0.0, 0.5, (v, c))
+    y = np.einsum("vfi,vi->vf", x, true) + 0.1 * rng.normal(size=(v, f))
+    lam = 1e-3
+    xtx, xty = np.einsum("vfi,vfj->vij", x, x), np.einsum("vfi,vf->vi", x, y)
+    got = monotone_coef(xtx, xty, lam, f)
+    upper = np.full(c, np.inf)
+    upper[SIGNED] = 0.0
+    pen = np.sqrt(lam * f) * np.eye(c)[1:]
+    bound = 0
+    for i in range(v):
+        ref = lsq_linear(np.vstack([x[i], pen]), np.r_[y[i], np.zeros(c - 1)], bounds=(-np.inf, upper),
+                         tol=1e-12, lsmr_tol="auto").x
+        np.testing.assert_allclose(got[i], ref, atol=1e-6)
+        bound += int((ref[SIGNED] > -1e-9).sum())
+    assert bound >= v                                    # the bounds bind on most vertices
+    free = ridge_coef(xtx, xty, lam, f)
+    assert (free[:, SIGNED] > 1e-3).any() and (got[:, SIGNED] <= 0).all()

@@ -100,7 +100,7 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         share = {} if sphere_share is None else {"sphere_share": sphere_share}
         model = ProxyAO(ProxyRig.of(character), **share).fit(x, ao, groups=sequence)
     else:
-        # sequence ids: ridge lambdas cross-validated over whole sequences
+        # sequence ids: ridge lambdas cross-validated over whole sequences (ProxyAO: only with ridge="auto")
         from ..model import make_estimator
         model = make_estimator(method, clusters, dims, blend=blend, seed=seed, reduction=reduction,
                                regions=regions).fit(features, ao, groups=sequence)

@@ -10,7 +10,8 @@ figure is therefore not a clean held-out number to the third digit. The penetrat
 the bend that complete today's 21 regressors were chosen by leave-one-subject-out CV on the
 training frames only (``reports/proxy_features_cmu``), before any test score of them (one
 fold's score, subject 5, was printed by a speed probe after the choice). Nothing else is chosen
-on test scores: the ridge lambda is cross-validated per vertex inside each training fold, and
+on test scores: the fit (ridge 1e-5, the occlusion coefficients held <= 0) is what
+``reports/proxy_fit_cmu`` chose by inner CV on training subjects, and
 each bone's sphere list is cut to ``ProxyAO``'s default share (0.9), which
 ``reports/proxy_share_cmu`` chose by speed (>= 1100 frames/s) before its held-out scores.
 

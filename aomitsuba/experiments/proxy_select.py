@@ -7,7 +7,7 @@ frames/s on 2 cores needs, ``reports/bench_proxy.md``) x ``radius_scale`` in
 (0.9, 1.2). For each outer fold (test subject s), each candidate is scored by leave one
 subject out over the other four subjects' *training* frames (fit on three, mean abs error
 on the fourth's frames, pooled), with ridge fixed at 1e-5 for speed; the best candidate is
-refitted on all four (ridge cross-validated, as ``ProxyAO`` does) and scored on s's test
+refitted on all four (as ``ProxyAO`` fits by default) and scored on s's test
 frames. Headline: that nested figure, pooled over the folds. Each candidate's own outer
 score is reported too, for the sensitivity, and is used for nothing.
 """

@@ -14,7 +14,7 @@ the data and folds of :mod:`.subject_holdout`; ``ProxyAO(rig, sphere_share=x)`` 
 - Default: the largest share whose frames/s is at least 1100 in this run (issue 14's 1000 with
   a 10 % margin: one model's timing varies by about that much between runs on these
   machines); what that costs in inner score against share 1 is reported.
-- Held-out errors (the subject_holdout protocol: ridge cross-validated, scored on the test
+- Held-out errors (the subject_holdout protocol: ``ProxyAO``'s default fit, scored on the test
   frames of the subject left out) are reported for every share and choose nothing.
 """
 

@@ -6,7 +6,8 @@ Protocol (fixed before any score was seen, see ``scripts/bake_cmu_data.sh``):
   set: every 4th frame at 30 fps (7.5 fps) at 128 spp. Test set: every 30th frame, offset 1
   (1 fps; never a training frame) at >= 4096 spp.
 - Leave one subject out: for each subject s, every model is fitted on the train frames of the
-  other four subjects (ridge lambdas cross-validated over whole clips, ``groups`` = sequence)
+  other four subjects (ridge lambdas cross-validated over whole clips, ``groups`` = sequence;
+  the proxy model: its default fixed lambda, ``reports/proxy_fit_cmu``)
   and scored on s's test frames. A subject's clips are mostly one class (1 climbs, 5 dances,
   6 dribbles, 3 and 7 walk), so most folds also test a kind of motion never trained on.
 - Headline: mean abs AO error over every held-out test frame and vertex, pooled over the

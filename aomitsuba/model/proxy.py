@@ -8,10 +8,13 @@ penetration sums, the dominant bone's bend) and
     AO(v) = clamp(coef_[v] . x, 0, 1)            coef_ [V,21] f32
 
 fitted per vertex by ridge least squares (the constant unpenalized; penalty
-``lambda * sum of weights`` on the other 20). ``ridge="auto"``: lambda per vertex from
-:data:`RIDGE_GRID` by cross-validation over whole sequences when ``fit`` gets ``groups``
-(up to 5 folds, from per-fold sufficient statistics, so one pass over the frames), else the
-grid's second value; a number fixes it.
+``lambda * sum of weights`` on the other 20), by default lambda :data:`DEFAULT_RIDGE` and the
+coefficients of the 7 group sums and the 3 penetration sums held <= 0 (``monotone``: more
+occluder can only darken), the fit ``reports/proxy_fit_cmu.md`` chose by leave-one-subject-out
+CV on training frames (per-vertex lambdas by CV over clips, ``ridge="auto"``, did 2.5 % worse
+on unseen subjects). ``ridge="auto"``: lambda per vertex from :data:`RIDGE_GRID` by
+cross-validation over whole sequences when ``fit`` gets ``groups`` (up to 5 folds, from
+per-fold sufficient statistics, so one pass over the frames), else the grid's second value.
 
 Inputs are :func:`~.spheres.skin_inputs` rows [F,12J] (``input_kind = "skin"``), not pose
 features: the model carries its character's rest skin and spheres (``rig``, a
@@ -28,9 +31,13 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from ..errors import AomitsubaError, ParameterError
-from .spheres import N_COEF, ProxyRig, clamped_ao, design, features, restrict, sphere_relevance
+from .spheres import GROUPS, N_COEF, ProxyRig, clamped_ao, design, features, restrict, sphere_relevance
 
 RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3)
+DEFAULT_RIDGE = 1e-5       # reports/proxy_fit_cmu.md (its protocol chose it)
+#: the regressors ``monotone`` holds <= 0: the 7 group sums and the 3 penetration sums
+SIGNED = np.r_[1:1 + len(GROUPS), 2 + len(GROUPS):5 + len(GROUPS)]
+SWEEPS = 200               # most coordinate-descent sweeps of the monotone solve
 FOLDS = 5
 FRAMES_PER_PASS = 64
 SHARE_FRAMES = 32          # training frames (evenly spaced) that rank the spheres per bone
@@ -45,9 +52,9 @@ class ProxyAO(BaseEstimator):
     rig : ProxyRig or None, default None
         the character's rest skin and spheres, e.g. ``ProxyRig.of(character)`` (V vertices,
         S spheres, J bones; ``fit`` needs one).
-    ridge : "auto" or float >= 0, default "auto"
-        "auto": lambda per vertex from :data:`RIDGE_GRID` by group CV (or the grid's second
-        value without ``groups``); a number fixes it.
+    ridge : "auto" or float >= 0, default :data:`DEFAULT_RIDGE` (1e-5)
+        the penalty per frame weight; "auto": lambda per vertex from :data:`RIDGE_GRID` by
+        group CV (or the grid's second value without ``groups``).
     sphere_share : float in (0, 1], default :data:`DEFAULT_SHARE` (0.9)
         per dominant bone, keep the fewest spheres that carry this share of the bone's
         occlusion spread on :data:`SHARE_FRAMES` evenly spaced training frames
@@ -57,6 +64,9 @@ class ProxyAO(BaseEstimator):
         what ``reports/proxy_share_cmu.md`` chose (the largest share evaluating >= 1100
         frames/s on 2 cores: about 27 spheres per vertex, 2.1x every sphere's speed, +3 %
         inner-CV error).
+    monotone : bool, default True
+        hold the :data:`SIGNED` coefficients (group and penetration sums) <= 0
+        (:func:`monotone_coef`); False: plain ridge.
 
     Attributes
     ----------
@@ -73,10 +83,12 @@ class ProxyAO(BaseEstimator):
 
     input_kind = "skin"
 
-    def __init__(self, rig: ProxyRig | None = None, ridge: str | float = "auto", sphere_share: float = DEFAULT_SHARE):
+    def __init__(self, rig: ProxyRig | None = None, ridge: str | float = DEFAULT_RIDGE,
+                 sphere_share: float = DEFAULT_SHARE, monotone: bool = True):
         self.rig = rig
         self.ridge = ridge
         self.sphere_share = sphere_share
+        self.monotone = monotone
 
     @property
     def n_features_in_(self) -> int:
@@ -129,7 +141,8 @@ class ProxyAO(BaseEstimator):
             lam_v = np.asarray(lams)[sse.argmin(0)]
         else:
             lam_v = np.full(v, lams[0] if len(lams) == 1 else RIDGE_GRID[1])
-        self.coef_ = ridge_coef(xtx.sum(0), xty.sum(0), lam_v[:, None, None], wsum.sum()).astype(np.float32)
+        solve = monotone_coef if self.monotone else ridge_coef
+        self.coef_ = solve(xtx.sum(0), xty.sum(0), lam_v[:, None, None], wsum.sum()).astype(np.float32)
         self.ridge_ = lam_v.astype(np.float32)
         self.rig_ = rig
         return self
@@ -181,6 +194,43 @@ def ridge_coef(xtx, xty, lam, wsum: float) -> np.ndarray:
     pen = np.eye(xtx.shape[-1])
     pen[0, 0] = 0.0
     return _solve(xtx, xty, lam * wsum * pen)
+
+
+def monotone_coef(xtx, xty, lam, wsum: float, signed=SIGNED, sweeps: int = SWEEPS) -> np.ndarray:
+    """[V,C] minimizer of :func:`ridge_coef`'s objective with the coefficients ``signed`` held
+    <= 0, for all vertices at once: projected coordinate descent on the normal equations from
+    the unconstrained solution with those coefficients clipped (at most ``sweeps`` sweeps;
+    each lowers the convex objective), then polished: the system solved exactly with the
+    coefficients the descent left at 0 held there, kept per vertex where it is feasible and
+    lowers the objective (where the descent found the active set, the exact constrained
+    minimizer)."""
+    c = ridge_coef(xtx, xty, lam, wsum)
+    upper = np.full(xtx.shape[-1], np.inf)
+    upper[signed] = 0.0
+    c = np.minimum(c, upper)
+    pen = lam * wsum * np.eye(xtx.shape[-1])
+    pen[..., 0, 0] = 0.0
+    m = xtx + pen + 1e-12 * np.eye(xtx.shape[-1])
+    diag = np.einsum("vii->vi", m)
+    for _ in range(sweeps):
+        before = c.copy()
+        for k in range(m.shape[-1]):
+            g = np.einsum("vj,vj->v", m[:, k], c) - xty[:, k]
+            c[:, k] = np.minimum(c[:, k] - g / diag[:, k], upper[k])
+        if np.array_equal(before, c):
+            break
+    held = c >= 0.0
+    held[:, np.isinf(upper)] = False
+    eye = np.eye(m.shape[-1], dtype=bool)
+    keep = ~(held[:, :, None] | held[:, None, :])
+    exact = np.linalg.solve(np.where(keep, m, eye), np.where(held, 0.0, xty)[..., None])[..., 0]
+
+    def objective(x):
+        return 0.5 * np.einsum("vi,vij,vj->v", x, m, x) - np.einsum("vi,vi->v", x, xty)
+
+    better = (exact <= upper).all(1) & (objective(exact) <= objective(c))
+    c[better] = exact[better]
+    return c
 
 
 def _solve(xtx, xty, pen) -> np.ndarray:
