@@ -197,22 +197,48 @@ def choose(rows: dict, tie: float = TIE) -> str:
     return min(near, key=lambda c: (rows[c]["K"], rows[c]["inner"]))
 
 
-def run(train_path, log=print) -> dict:
-    """Every candidate's inner scores and the choice (JSON-able)."""
+@dataclass(frozen=True, eq=False)
+class Training:
+    """The CMU training set of the inner-CV experiments: AO ``ao`` [F,V], skin inputs ``x``
+    [F,12J], the character ``ch``, frame labels, the dataset's metadata, per frame its subject
+    and walking-clip mask, per vertex its body region and hand mask, and the rig with each
+    bone's list cut once at the default share (ranked on 32 evenly spaced frames)."""
+
+    ao: np.ndarray
+    x: np.ndarray
+    ch: object
+    labels: list
+    meta: dict
+    subjects: np.ndarray
+    walk: np.ndarray
+    regions: np.ndarray
+    hands: np.ndarray
+    rig: ProxyRig
+
+
+def load_training(train_path, log=print) -> Training:
+    """Load ``train_path`` as a :class:`Training` (every frame's label must name a CMU subject)."""
     _, ao, _, labels, _, meta = load_training_data(train_path)
     x, ch = skin_inputs_of(train_path, meta)
     missing = [c for c in labels if label_subject(c) is None]
     if missing:
         raise AomitsubaError(f"{train_path}: {len(missing)} frames have no CMU subject in their label "
                              f"(e.g. {missing[0]!r})")
-    subjects = np.array([label_subject(c) for c in labels])
-    walk = np.array([label_class(c) == "walk" for c in labels])
     regions = body_regions(ch.weights, ch.skeleton.names)
-    hands = np.isin(regions, [list(BODY_REGIONS).index(h) for h in HANDS])
     full = ProxyRig.of(ch)
     rank = np.unique(np.linspace(0, len(x) - 1, SHARE_FRAMES).astype(int))
     rig = restrict(full, sphere_relevance(full, x[rank]), DEFAULT_SHARE)
     log(f"{full.summary()} -> {rig.summary()} (share {DEFAULT_SHARE})")
+    return Training(ao, x, ch, list(labels), meta, np.array([label_subject(c) for c in labels]),
+                    np.array([label_class(c) == "walk" for c in labels]), regions,
+                    np.isin(regions, [list(BODY_REGIONS).index(h) for h in HANDS]), rig)
+
+
+def run(train_path, log=print) -> dict:
+    """Every candidate's inner scores and the choice (JSON-able)."""
+    t = load_training(train_path, log)
+    ao, x, ch, meta, subjects, walk, regions, hands, rig = t.ao, t.x, t.ch, t.meta, t.subjects, t.walk, \
+        t.regions, t.hands, t.rig
     feats = Features.of(rig, ch.skeleton, x.reshape(len(x), rig.n_joints, 3, 4))
     log("features computed")
     stats = subject_stats(feats.design, ao, subjects)

@@ -37,17 +37,23 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..character.regions import BODY_REGIONS, body_regions
-from ..errors import AomitsubaError
-from ..model.data import load_training_data, skin_inputs_of
-from ..model.proxy import DEFAULT_SHARE, RIDGE_GRID, SHARE_FRAMES, monotone_coef, normal_equations, ridge_coef
-from ..model.spheres import N_COEF, ProxyRig, design, features, restrict, sphere_relevance
-from ..motion.cmu import label_class, label_subject
+from ..model.proxy import DEFAULT_SHARE, RIDGE_GRID, monotone_coef, normal_equations, ridge_coef
+from ..model.spheres import N_COEF, design, features
 from . import protocol_markdown
-from .proxy_features import scores
-from .proxy_holdout import HANDS
+from .proxy_features import load_training, scores
 
 REFERENCE = 1e-5
+#: the candidate ``ProxyAO``'s default fits with (see :data:`ADOPTED_NOTE`)
+ADOPTED = "sign"
+ADOPTED_NOTE = (
+    "**What ProxyAO's default adopted: sign** (ridge 1e-5, `monotone=True`), not the rule's choice. "
+    "The default was set from this experiment's first run, whose solver (the coordinate descent without "
+    "the final exact solve on its active set) put sign just over 1e-4 under ridge(1e-05), outside the tie, "
+    "so the rule picked sign there. The final solver's run (this page) moved sign inside the tie (0.3 % "
+    "under, 0.98e-4), and the rule now picks ridge(1e-05). This was noticed after the held-out reports "
+    "had been rerun with the monotone default (chosen before any held-out score of it); it was kept, and "
+    "is said here, in the proxy model's docstring and in the README. The two fits differ by 0.3 % on "
+    "these inner scores; both are 2.2-2.5 % under the per-vertex CV lambdas of the previous default.")
 TIE = 1e-4
 CHUNK = 64
 SEQ_FOLDS = 5
@@ -132,21 +138,10 @@ def choose(rows: dict, tie: float = TIE) -> str:
 
 def run(train_path, log=print) -> dict:
     """Every candidate's inner scores and the choice (JSON-able)."""
-    _, ao, _, labels, _, meta = load_training_data(train_path)
-    x, ch = skin_inputs_of(train_path, meta)
-    missing = [c for c in labels if label_subject(c) is None]
-    if missing:
-        raise AomitsubaError(f"{train_path}: {len(missing)} frames have no CMU subject in their label "
-                             f"(e.g. {missing[0]!r})")
-    subjects = np.array([label_subject(c) for c in labels])
-    walk = np.array([label_class(c) == "walk" for c in labels])
-    _, clip = np.unique(np.asarray(labels), return_inverse=True)
-    regions = body_regions(ch.weights, ch.skeleton.names)
-    hands = np.isin(regions, [list(BODY_REGIONS).index(h) for h in HANDS])
-    full = ProxyRig.of(ch)
-    rank = np.unique(np.linspace(0, len(x) - 1, SHARE_FRAMES).astype(int))
-    rig = restrict(full, sphere_relevance(full, x[rank]), DEFAULT_SHARE)
-    log(f"{full.summary()} -> {rig.summary()} (share {DEFAULT_SHARE})")
+    t = load_training(train_path, log)
+    ao, x, ch, meta, subjects, walk, regions, hands, rig = t.ao, t.x, t.ch, t.meta, t.subjects, t.walk, \
+        t.regions, t.hands, t.rig
+    _, clip = np.unique(np.asarray(t.labels), return_inverse=True)
     feats = features(rig, x)
 
     def design_of(r):
@@ -199,7 +194,7 @@ def markdown(res: dict, command: str) -> str:
                    + " | ".join(f"{r['per_subject'][s]:.4f}" for s in subs) + " |")
     ch = rows[chosen]
     out += ["", f"**Chosen: {chosen}**: inner error {ch['inner']:.4f} against ridge(1e-05)'s {ref:.4f} "
-            f"({100 * (ch['inner'] / ref - 1):+.1f} %).", "",
+            f"({100 * (ch['inner'] / ref - 1):+.1f} %).", "", ADOPTED_NOTE, "",
             "These are inner (training-frame) scores at 128 spp: they choose; they are not held-out figures.", "",
             f"Regenerate: `{command}`.", ""]
     return "\n".join(out)

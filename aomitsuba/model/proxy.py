@@ -10,9 +10,10 @@ penetration sums, the dominant bone's bend) and
 fitted per vertex by ridge least squares (the constant unpenalized; penalty
 ``lambda * sum of weights`` on the other 20), by default lambda :data:`DEFAULT_RIDGE` and the
 coefficients of the 7 group sums and the 3 penetration sums held <= 0 (``monotone``: more
-occluder can only darken), the fit ``reports/proxy_fit_cmu.md`` chose by leave-one-subject-out
-CV on training frames (per-vertex lambdas by CV over clips, ``ridge="auto"``, did 2.5 % worse
-on unseen subjects). ``ridge="auto"``: lambda per vertex from :data:`RIDGE_GRID` by
+occluder can only darken): the best inner score of ``reports/proxy_fit_cmu.md``
+(leave-one-subject-out CV on training frames; per-vertex lambdas by CV over clips,
+``ridge="auto"``, did 2.5 % worse on unseen subjects). That report's tie rule prefers plain
+ridge 1e-5 (``monotone=False``), 0.3 % behind; the report says why the default differs. ``ridge="auto"``: lambda per vertex from :data:`RIDGE_GRID` by
 cross-validation over whole sequences when ``fit`` gets ``groups`` (up to 5 folds, from
 per-fold sufficient statistics, so one pass over the frames), else the grid's second value.
 
