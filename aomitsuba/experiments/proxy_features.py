@@ -137,18 +137,24 @@ class Features:
         return np.concatenate([x.astype(np.float64) for x in parts], -1)
 
 
+def row_stats(rows, design_of, ao: np.ndarray, chunk: int = CHUNK) -> tuple:
+    """(X^T X [V,K,K], X^T a [V,K], a^T a [V], frames) of the design ``design_of(r)`` [f,V,K]
+    against the AO [F,V] over the frames ``rows``, ``chunk`` frames at a time."""
+    xtx = xty = yty = 0.0
+    for i in range(0, len(rows), chunk):
+        r = rows[i:i + chunk]
+        part = normal_equations(design_of(r), ao[r].astype(np.float64))
+        xtx, xty, yty = xtx + part[0], xty + part[1], yty + part[2]
+    return xtx, xty, yty, len(rows)
+
+
 def subject_stats(design_of, ao: np.ndarray, subjects: np.ndarray, chunk: int = CHUNK) -> dict:
     """Per subject s: (X^T X [V,K,K], X^T a [V,K], frames) of the design ``design_of(rows)``
-    [f,V,K] against the AO [F,V] on s's frames."""
+    [f,V,K] against the AO [F,V] on s's frames (:func:`row_stats`)."""
     out = {}
     for s in np.unique(subjects):
-        rows = np.flatnonzero(subjects == s)
-        xtx = xty = 0.0
-        for i in range(0, len(rows), chunk):
-            r = rows[i:i + chunk]
-            part = normal_equations(design_of(r), ao[r].astype(np.float64))
-            xtx, xty = xtx + part[0], xty + part[1]
-        out[s.item()] = (xtx, xty, len(rows))
+        xtx, xty, _, n = row_stats(np.flatnonzero(subjects == s), design_of, ao, chunk)
+        out[s.item()] = (xtx, xty, n)
     return out
 
 

@@ -37,10 +37,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..model.proxy import DEFAULT_SHARE, RIDGE_GRID, monotone_coef, normal_equations, ridge_coef
+from ..model.proxy import DEFAULT_SHARE, fold_lambdas, monotone_coef, ridge_coef
 from ..model.spheres import N_COEF, design, features
 from . import protocol_markdown
-from .proxy_features import load_training, scores
+from .proxy_features import CHUNK, load_training, row_stats, scores
 
 REFERENCE = 1e-5
 #: the candidate ``ProxyAO``'s default fits with (see :data:`ADOPTED_NOTE`)
@@ -55,7 +55,6 @@ ADOPTED_NOTE = (
     "is said here, in the proxy model's docstring and in the README. The two fits differ by 0.3 % on "
     "these inner scores; both are 2.2-2.5 % under the per-vertex CV lambdas of the previous default.")
 TIE = 1e-4
-CHUNK = 64
 SEQ_FOLDS = 5
 CANDIDATES = ("ridge(1e-06)", "ridge(1e-05)", "ridge(0.0001)", "ridge(0.001)", "ridge(0.01)", "auto-clip",
               "auto-subject", "pool(1)", "pool(3)", "pool(10)", "sign", "sign+pool(3)")
@@ -83,30 +82,6 @@ def diffuse(stat: np.ndarray, mean: sp.csr_matrix, rounds: int) -> np.ndarray:
     return flat.reshape(stat.shape)
 
 
-def _stats(rows, design_of, ao, chunk=CHUNK):
-    xtx = xty = yty = 0.0
-    for i in range(0, len(rows), chunk):
-        r = rows[i:i + chunk]
-        part = normal_equations(design_of(r), ao[r].astype(np.float64))
-        xtx, xty, yty = xtx + part[0], xty + part[1], yty + part[2]
-    return xtx, xty, yty, len(rows)
-
-
-def _sse(c, st):
-    xtx, xty, yty, _ = st
-    return yty - 2 * np.einsum("vi,vi->v", c, xty) + np.einsum("vi,vij,vj->v", c, xtx, c)
-
-
-def _cv_lambda(blocks) -> np.ndarray:
-    """[V] per-vertex lambda from RIDGE_GRID leaving each block (X^T X, X^T a, a^T a, n) out."""
-    tot = [sum(b[i] for b in blocks) for i in range(4)]
-    sse = np.zeros((len(RIDGE_GRID), len(tot[2])))
-    for i, lam in enumerate(RIDGE_GRID):
-        for b in blocks:
-            sse[i] += _sse(ridge_coef(tot[0] - b[0], tot[1] - b[1], lam, tot[3] - b[3]), b)
-    return np.asarray(RIDGE_GRID)[sse.argmin(0)]
-
-
 def fit_candidates(cells: dict, held, mean) -> dict:
     """{candidate: [V,21]} fitted on every (subject, clip fold) cell of ``cells`` whose subject
     is not ``held``."""
@@ -120,7 +95,8 @@ def fit_candidates(cells: dict, held, mean) -> dict:
     subs = [tuple(sum(v[i] for k, v in train.items() if k[0] == s) for i in range(4))
             for s in sorted({k[0] for k in train})]
     for name, blocks in (("auto-clip", folds), ("auto-subject", subs)):
-        out[name] = ridge_coef(xtx, xty, _cv_lambda(blocks)[:, None, None], n)
+        lam = fold_lambdas(*(np.stack([b[i] for b in blocks]) for i in range(4)))
+        out[name] = ridge_coef(xtx, xty, lam[:, None, None], n)
     pooled = {}
     for r in (1, 3, 10):
         pooled[r] = (diffuse(xtx, mean, r), diffuse(xty, mean, r))
@@ -152,7 +128,7 @@ def run(train_path, log=print) -> dict:
         for f in range(SEQ_FOLDS):
             rows = np.flatnonzero((subjects == s) & (clip % SEQ_FOLDS == f))
             if len(rows):
-                cells[(s.item(), f)] = _stats(rows, design_of, ao)
+                cells[(s.item(), f)] = row_stats(rows, design_of, ao)
     log("normal equations per (subject, clip fold) done")
     mean = edge_mean(np.asarray(ch.faces), ao.shape[1])
     err = {c: np.zeros(ao.shape, np.float32) for c in CANDIDATES}
@@ -171,7 +147,7 @@ def run(train_path, log=print) -> dict:
     return {"train": {"path": str(train_path), "frames": int(len(ao)), "spp": meta.get("spp"),
                       "frames_per_subject": {str(s): int((subjects == s).sum()) for s in np.unique(subjects)}},
             "vertices": int(ao.shape[1]), "spheres": int(len(rig.sphere_bone)), "share": DEFAULT_SHARE,
-            "coefficients": N_COEF, "tie": TIE, "rows": rows, "chosen": choose(rows)}
+            "coefficients": N_COEF, "tie": TIE, "rows": rows, "chosen": choose(rows), "adopted": ADOPTED}
 
 
 def markdown(res: dict, command: str) -> str:

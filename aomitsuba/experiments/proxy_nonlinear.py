@@ -62,8 +62,7 @@ def run(train_path, test_path, log=print) -> dict:
     seen = {FITS[0]: np.abs(m.predict(d.skin_train)[:, vs] - d.ao_train[:, vs]).mean(),
             FITS[1]: np.abs(_trees(f_all, d.ao_train[:, vs], f_all) - d.ao_train[:, vs]).mean()}
     reg = d.regions[vs]
-    hands, arms = np.isin(reg, [list(BODY_REGIONS).index(h) for h in ("left hand", "right hand")]), \
-        np.isin(reg, [list(BODY_REGIONS).index(h) for h in UPPER_ARMS])
+    hands, arms = d.hands[vs], np.isin(reg, [list(BODY_REGIONS).index(h) for h in UPPER_ARMS])
     rows = {}
     for k, p in pred.items():
         e = np.abs(p - truth)

@@ -13,9 +13,10 @@ coefficients of the 7 group sums and the 3 penetration sums held <= 0 (``monoton
 occluder can only darken): the best inner score of ``reports/proxy_fit_cmu.md``
 (leave-one-subject-out CV on training frames; per-vertex lambdas by CV over clips,
 ``ridge="auto"``, did 2.5 % worse on unseen subjects). That report's tie rule prefers plain
-ridge 1e-5 (``monotone=False``), 0.3 % behind; the report says why the default differs. ``ridge="auto"``: lambda per vertex from :data:`RIDGE_GRID` by
-cross-validation over whole sequences when ``fit`` gets ``groups`` (up to 5 folds, from
-per-fold sufficient statistics, so one pass over the frames), else the grid's second value.
+ridge 1e-5 (``monotone=False``), 0.3 % behind; the report says why the default differs.
+``ridge="auto"``: lambda per vertex from :data:`RIDGE_GRID` by cross-validation over whole
+sequences when ``fit`` gets ``groups`` (up to 5 folds, from per-fold sufficient statistics,
+so one pass over the frames; :func:`fold_lambdas`), else the grid's second value.
 
 Inputs are :func:`~.spheres.skin_inputs` rows [F,12J] (``input_kind = "skin"``), not pose
 features: the model carries its character's rest skin and spheres (``rig``, a
@@ -35,7 +36,7 @@ from ..errors import AomitsubaError, ParameterError
 from .spheres import GROUPS, N_COEF, ProxyRig, clamped_ao, design, features, restrict, sphere_relevance
 
 RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3)
-DEFAULT_RIDGE = 1e-5       # reports/proxy_fit_cmu.md (its protocol chose it)
+DEFAULT_RIDGE = 1e-5       # reports/proxy_fit_cmu.md
 #: the regressors ``monotone`` holds <= 0: the 7 group sums and the 3 penetration sums
 SIGNED = np.r_[1:1 + len(GROUPS), 2 + len(GROUPS):5 + len(GROUPS)]
 SWEEPS = 200               # most coordinate-descent sweeps of the monotone solve
@@ -133,13 +134,7 @@ class ProxyAO(BaseEstimator):
                 for acc, part in zip((xtx, xty, yty, wsum), normal_equations(d[sel], aa[sel], ww[sel])):
                     acc[k] += part
         if n_fold > 1:
-            sse = np.zeros((len(lams), v))
-            for i, lam in enumerate(lams):
-                for k in range(n_fold):
-                    c = ridge_coef(xtx.sum(0) - xtx[k], xty.sum(0) - xty[k], lam, wsum.sum() - wsum[k])
-                    sse[i] += yty[k] - 2 * np.einsum("vi,vi->v", c, xty[k]) \
-                        + np.einsum("vi,vij,vj->v", c, xtx[k], c)
-            lam_v = np.asarray(lams)[sse.argmin(0)]
+            lam_v = fold_lambdas(xtx, xty, yty, wsum, lams)
         else:
             lam_v = np.full(v, lams[0] if len(lams) == 1 else RIDGE_GRID[1])
         solve = monotone_coef if self.monotone else ridge_coef
@@ -197,6 +192,19 @@ def ridge_coef(xtx, xty, lam, wsum: float) -> np.ndarray:
     return _solve(xtx, xty, lam * wsum * pen)
 
 
+def fold_lambdas(xtx, xty, yty, wsum, grid=RIDGE_GRID) -> np.ndarray:
+    """[V] per vertex the lambda of ``grid`` with the least held-out squared error, leaving
+    each of K folds out in turn, from the folds' sufficient statistics (:func:`normal_equations`
+    stacked: X^T X [K,V,C,C], X^T a [K,V,C], a^T a [K,V], weight sums [K])."""
+    tot_xtx, tot_xty, tot_w = xtx.sum(0), xty.sum(0), np.sum(wsum)
+    sse = np.zeros((len(grid), xty.shape[1]))
+    for i, lam in enumerate(grid):
+        for k in range(len(xtx)):
+            c = ridge_coef(tot_xtx - xtx[k], tot_xty - xty[k], lam, tot_w - wsum[k])
+            sse[i] += yty[k] - 2 * np.einsum("vi,vi->v", c, xty[k]) + np.einsum("vi,vij,vj->v", c, xtx[k], c)
+    return np.asarray(grid)[sse.argmin(0)]
+
+
 def monotone_coef(xtx, xty, lam, wsum: float, signed=SIGNED, sweeps: int = SWEEPS) -> np.ndarray:
     """[V,C] minimizer of :func:`ridge_coef`'s objective with the coefficients ``signed`` held
     <= 0, for all vertices at once: projected coordinate descent on the normal equations from
@@ -205,13 +213,12 @@ def monotone_coef(xtx, xty, lam, wsum: float, signed=SIGNED, sweeps: int = SWEEP
     coefficients the descent left at 0 held there, kept per vertex where it is feasible and
     lowers the objective (where the descent found the active set, the exact constrained
     minimizer)."""
-    c = ridge_coef(xtx, xty, lam, wsum)
-    upper = np.full(xtx.shape[-1], np.inf)
-    upper[signed] = 0.0
-    c = np.minimum(c, upper)
     pen = lam * wsum * np.eye(xtx.shape[-1])
     pen[..., 0, 0] = 0.0
-    m = xtx + pen + 1e-12 * np.eye(xtx.shape[-1])
+    m = xtx + pen + 1e-12 * np.eye(xtx.shape[-1])             # _solve's system
+    upper = np.full(xtx.shape[-1], np.inf)
+    upper[signed] = 0.0
+    c = np.minimum(np.linalg.solve(m, xty[..., None])[..., 0], upper)
     diag = np.einsum("vii->vi", m)
     for _ in range(sweeps):
         before = c.copy()
