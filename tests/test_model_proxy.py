@@ -122,12 +122,13 @@ def test_fit_recovers_a_planted_linear_model_and_round_trips(rig_and_inputs, tmp
     coef[:, 0] = rng.uniform(0.7, 0.9, len(coef))
     coef[:, 1:] = rng.uniform(-0.5, 0.0, (len(coef), d.shape[-1] - 1))
     ao = np.clip(np.einsum("fvi,vi->fv", d, coef), 0, 1).astype(np.float32)
-    m = ProxyAO(rig, ridge=0.0, sphere_share=1.0, monotone=False).fit(x, ao)
+    # the planted coefficients are not left-right symmetric: no mirror frames
+    m = ProxyAO(rig, ridge=0.0, sphere_share=1.0, monotone=False, mirror=False).fit(x, ao)
     pred = m.predict(x)
     assert np.abs(pred - ao).mean() < 1e-3
-    held = ProxyAO(rig, sphere_share=1.0).fit(x, ao)      # the default: ridge 1e-5, monotone
+    held = ProxyAO(rig, sphere_share=1.0, mirror=False).fit(x, ao)      # the default ridge 1e-5, monotone
     assert (held.coef_[:, SIGNED] <= 0).all() and np.abs(held.predict(x) - ao).mean() < 3e-3
-    tame = ProxyAO(rig, ridge=1e-4).fit(x, ao)     # moderate coefficients: backends to 1e-5
+    tame = ProxyAO(rig, ridge=1e-4, mirror=False).fit(x, ao)     # moderate coefficients: backends to 1e-5
     np.testing.assert_allclose(tame.predict(x[:5], backend="numpy"), tame.predict(x[:5]), atol=2e-5)
     path = save_model(m, tmp_path / "p.npz")
     back = load_model(path)

@@ -8,7 +8,7 @@ spp). Three fits of :class:`~aomitsuba.model.proxy.ProxyAO`, each scored on the 
 - *subject seen*: fitted on every subject's training frames, the test subject's included
   (other frames of the same clips: 1/30 s from a test frame at the nearest);
 - *fitted on the test frames*: per subject, fitted on that subject's test frames themselves
-  (ridge 1e-6, no sign constraint: least squares), scored on them. No per-vertex linear map of these features
+  (ridge 1e-6, no sign constraint, no mirror frames: least squares), scored on them. No per-vertex linear map of these features
   has less squared error on those frames, so (up to the difference between squared and
   absolute error, and the clamp to [0,1]) this is a floor on what any training data or
   regularization can reach with the model's feature map; where it sits near or above a
@@ -39,7 +39,8 @@ def run(train_path, test_path, log=print) -> dict:
         tr, te = d.subjects_train != s, d.subjects_test == s
         held = ProxyAO(d.rig, sphere_share=EVERY_SPHERE).fit(d.skin_train[tr], d.ao_train[tr], groups=d.groups[tr])
         pred["held out"][te] = held.predict(d.skin_test[te])
-        own = ProxyAO(d.rig, ridge=ORACLE_RIDGE, sphere_share=EVERY_SPHERE, monotone=False).fit(d.skin_test[te], d.ao_test[te])
+        own = ProxyAO(d.rig, ridge=ORACLE_RIDGE, sphere_share=EVERY_SPHERE, monotone=False,
+                      mirror=False).fit(d.skin_test[te], d.ao_test[te])
         pred["fitted on the test frames"][te] = own.predict(d.skin_test[te])
         log(f"subject {s}: " + ", ".join(f"{k} {np.abs(p[te] - d.ao_test[te]).mean():.4f}" for k, p in pred.items()))
     return {"train": str(train_path), "test": str(test_path), "frames": int(len(d.ao_test)),

@@ -6,8 +6,9 @@ seen, and led to ranking by its spread, :func:`aomitsuba.model.spheres.sphere_re
 the data and folds of :mod:`.subject_holdout`; ``ProxyAO(rig, sphere_share=x)`` for x in
 :data:`SHARES`.
 - Inner score (training subjects only; it states the cost, the speed rule below chooses): leave one subject out over the five subjects' *training*
-  frames (fit on four, ridge fixed at 1e-5 -- since 2026-12-15 ``ProxyAO``'s default fit, the
-  occlusion coefficients held <= 0 --, spheres ranked on their frames; mean abs error on
+  frames (fit on four, ridge fixed at 1e-5 -- ``ProxyAO``'s default fit: the occlusion
+  coefficients held <= 0 and, since 2026-12-15, the frames' mirror poses too --, spheres ranked
+  on their frames; mean abs error on
   the fifth's training frames, pooled). The test frames are other clips at 4096 spp.
 - Speed: each share's model fitted on all training frames, frames/s of its Dr.Jit kernel on
   the test frames' skin inputs (best of 3, this run; share 1 is the peer), and the (vertex,

@@ -151,6 +151,7 @@ def _from_arrays(path, arrays: dict):
     if "feature_scaling" in ESTIMATORS[name]._get_param_names():
         params.setdefault("feature_scaling", "std")  # files from before the parameter z-scored
     if name == "ProxyAO":
+        params.setdefault("mirror", False)   # files from before the parameter: fitted without
         state = _proxy_state(path, arrays)
         params["rig"] = state.pop("rig")     # saved as the rig_* arrays; state["rig_"]: with the cut table
     else:

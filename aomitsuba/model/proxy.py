@@ -14,6 +14,9 @@ occluder can only darken): the best inner score of ``reports/proxy_fit_cmu.md``
 (leave-one-subject-out CV on training frames; per-vertex lambdas by CV over clips,
 ``ridge="auto"``, did 2.5 % worse on unseen subjects). That report's tie rule prefers plain
 ridge 1e-5 (``monotone=False``), 0.3 % behind; the report says why the default differs.
+A left-right symmetric character's fit sees every training frame twice, as baked and as its
+mirror pose (``mirror``, :mod:`.mirror`): ``reports/proxy_mirror_cmu.md`` chose that by the
+same inner CV.
 ``ridge="auto"``: lambda per vertex from :data:`RIDGE_GRID` by cross-validation over whole
 sequences when ``fit`` gets ``groups`` (up to 5 folds, from per-fold sufficient statistics,
 so one pass over the frames; :func:`fold_lambdas`), else the grid's second value.
@@ -33,6 +36,8 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from ..errors import AomitsubaError, ParameterError
+from .mirror import TOLERANCE as MIRROR_TOLERANCE
+from .mirror import Mirror
 from .spheres import GROUPS, N_COEF, ProxyRig, clamped_ao, design, features, restrict, sphere_relevance
 
 RIDGE_GRID = (1e-6, 1e-5, 1e-4, 1e-3)
@@ -69,6 +74,13 @@ class ProxyAO(BaseEstimator):
     monotone : bool, default True
         hold the :data:`SIGNED` coefficients (group and penetration sums) <= 0
         (:func:`monotone_coef`); False: plain ridge.
+    mirror : "auto", True or False, default "auto"
+        fit on every training frame and its mirror pose too (:class:`~.mirror.Mirror`: the
+        same motion on the other side of the body, its AO the mirror vertices', no bake):
+        ``reports/proxy_mirror_cmu.md`` chose it by inner CV. "auto": when the rig is
+        left-right symmetric (:meth:`Mirror.of` and :meth:`Mirror.error` on the ranking frames
+        within :data:`~.mirror.TOLERANCE`), else not; True: AomitsubaError when it is not.
+        Evaluation is unchanged (only the fit sees the mirror frames).
 
     Attributes
     ----------
@@ -79,6 +91,8 @@ class ProxyAO(BaseEstimator):
         the rig evaluated: ``rig`` with the sphere lists cut (``rig`` itself at share 1).
     ridge_ : ndarray [V] float32
         the chosen lambdas.
+    mirrored_ : bool
+        whether the fit used the mirror frames.
     n_features_in_ : int
         12 J, the skin inputs' width (a property of the rig).
     """
@@ -86,11 +100,12 @@ class ProxyAO(BaseEstimator):
     input_kind = "skin"
 
     def __init__(self, rig: ProxyRig | None = None, ridge: str | float = DEFAULT_RIDGE,
-                 sphere_share: float = DEFAULT_SHARE, monotone: bool = True):
+                 sphere_share: float = DEFAULT_SHARE, monotone: bool = True, mirror: str | bool = "auto"):
         self.rig = rig
         self.ridge = ridge
         self.sphere_share = sphere_share
         self.monotone = monotone
+        self.mirror = mirror
 
     @property
     def n_features_in_(self) -> int:
@@ -119,6 +134,11 @@ class ProxyAO(BaseEstimator):
         rank = rank[np.unique(np.linspace(0, len(rank) - 1, min(SHARE_FRAMES, len(rank))).astype(int))]
         rig = self.rig if share == 1.0 else restrict(self.rig, sphere_relevance(self.rig, x[rank]), share)
         fold = _folds(groups, f) if (groups is not None and len(lams) > 1) else np.zeros(f, int)
+        mirror = self._mirror(x[rank])
+        if mirror is not None:     # each frame's mirror pose, in its frame's fold
+            x, a, w, fold = np.concatenate([x, mirror.inputs(x)]), np.concatenate([a, mirror.ao(a)]), \
+                np.concatenate([w, w]), np.concatenate([fold, fold])
+            f = len(a)
         n_fold = int(fold.max()) + 1
         v = a.shape[1]
         xtx = np.zeros((n_fold, v, N_COEF, N_COEF))
@@ -141,7 +161,26 @@ class ProxyAO(BaseEstimator):
         self.coef_ = solve(xtx.sum(0), xty.sum(0), lam_v[:, None, None], wsum.sum()).astype(np.float32)
         self.ridge_ = lam_v.astype(np.float32)
         self.rig_ = rig
+        self.mirrored_ = mirror is not None
         return self
+
+    def _mirror(self, x_rank) -> Mirror | None:
+        """The rig's :class:`~.mirror.Mirror` when the fit uses it (see ``mirror``), else None."""
+        if self.mirror not in ("auto", True, False):
+            raise ParameterError(f"ProxyAO: mirror must be 'auto', True or False, got {self.mirror!r}")
+        if not self.mirror:
+            return None
+        try:
+            m = Mirror.of(self.rig)
+            gap = m.error(self.rig, x_rank)
+            if gap > MIRROR_TOLERANCE:
+                raise AomitsubaError(f"mirror: the posed skin of the mirror poses is {gap:.2g} of the character's size "
+                                     f"from the mirror image (skin weights not symmetric; tolerance {MIRROR_TOLERANCE:g})")
+        except AomitsubaError:
+            if self.mirror is True:
+                raise
+            return None
+        return m
 
     def _lambdas(self) -> tuple:
         if isinstance(self.ridge, str):

@@ -267,6 +267,11 @@ def design(feats: np.ndarray) -> np.ndarray:
     return np.concatenate([np.ones_like(total), f[..., :n], total * total, f[..., n:]], -1)
 
 
+def posed_vertices(rig: ProxyRig, inputs) -> np.ndarray:
+    """[F,V,3] f64: the skin posed by skin inputs [F,12J] (the 4 largest weights, as evaluated)."""
+    return _posed(rig, _matrices(inputs, rig.n_joints))[0]
+
+
 def _posed(rig: ProxyRig, a: np.ndarray):
     """Skinned positions and unit normals [F,V,3] and posed sphere centres [F,S,3] (float64)
     for skinning matrices ``a`` [F,J,3,4]."""
