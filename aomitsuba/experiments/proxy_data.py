@@ -154,5 +154,7 @@ def markdown(r: dict, command: str) -> str:
     L.append(f"| target (issue 14) | | {t['error']:.3f} | {t['hands']:.3f} | {t['walk']:.3f} |" + " |" * len(subs))
     q = r["doubling_ratio"]
     L += ["", f"One doubling of the subjects (half of them -> all) multiplies the held-out error by **{q['subjects']:.3f}**; "
-          f"one doubling of the frames of the same four subjects by **{q['frames']:.3f}**.", ""]
+          f"one doubling of the frames of the same four subjects by **{q['frames']:.3f}**.", "",
+          "Reading (written with the protocol, before the scores): "
+          + " ".join(__doc__.split("Reading:", 1)[1].split()), ""]
     return "\n".join(L)

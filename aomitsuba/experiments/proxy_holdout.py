@@ -11,7 +11,9 @@ the bend that complete today's 21 regressors were chosen by leave-one-subject-ou
 training frames only (``reports/proxy_features_cmu``), before any test score of them (one
 fold's score, subject 5, was printed by a speed probe after the choice). Nothing else is chosen
 on test scores: the fit (ridge 1e-5, the occlusion coefficients held <= 0) is what
-``reports/proxy_fit_cmu`` chose by inner CV on training subjects, and
+``reports/proxy_fit_cmu`` chose by inner CV on training subjects, its training frames' mirror
+poses fitted too what ``reports/proxy_mirror_cmu`` chose the same way (since 2026-12-15: the
+held-out error moved from 0.0243 to 0.0230), and
 each bone's sphere list is cut to ``ProxyAO``'s default share (0.9), which
 ``reports/proxy_share_cmu`` chose by speed (>= 1100 frames/s) before its held-out scores.
 

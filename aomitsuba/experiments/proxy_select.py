@@ -6,7 +6,8 @@ Protocol (fixed before any score of these candidates was seen): the folds of
 frames/s on 2 cores needs, ``reports/bench_proxy.md``) x ``radius_scale`` in
 (0.9, 1.2). For each outer fold (test subject s), each candidate is scored by leave one
 subject out over the other four subjects' *training* frames (fit on three, mean abs error
-on the fourth's frames, pooled), with ridge fixed at 1e-5 for speed; the best candidate is
+on the fourth's frames, pooled), with ridge fixed at 1e-5 for speed (plain ridge on the frames
+as baked: no sign constraint, no mirror frames); the best candidate is
 refitted on all four (as ``ProxyAO`` fits by default) and scored on s's test
 frames. Headline: that nested figure, pooled over the folds. Each candidate's own outer
 score is reported too, for the sensitivity, and is used for nothing.
