@@ -13,19 +13,9 @@ def test_markdown_lists_every_fit_and_the_targets():
     assert "Protocol" in page and "least squares" in page
 
 
-def test_run_scores_each_subject_held_out_seen_and_on_its_own_frames(tmp_path):
-    import numpy as np
-
-    from aomitsuba.bake.bake import bake
-    from aomitsuba.character import load_character
+def test_run_scores_each_subject_held_out_seen_and_on_its_own_frames(three_subjects):
     from aomitsuba.experiments.proxy_bound import run
-    from aomitsuba.motion.synth import synthesize
-    character = load_character("procedural")
-    m = synthesize(frames=96, seed=4, classes=("walk", "crouch", "reach"))
-    m.labels = np.array([f"{c}:s{1 + int(q) % 3}" for c, q in zip(m.labels, m.sequence)])
-    bake(character, [m.subset(slice(0, 96, 2))], tmp_path / "train.zarr", spp=4, replicates=2)
-    bake(character, [m.subset(slice(1, 96, 2))], tmp_path / "test.zarr", spp=4, replicates=2)
-    r = run(tmp_path / "train.zarr", tmp_path / "test.zarr", log=lambda s: None)
+    r = run(*three_subjects, log=lambda s: None)
     assert r["frames"] == 48 and set(r["rows"]) == {"held out", "subject seen", "fitted on the test frames"}
     held, own = r["rows"]["held out"], r["rows"]["fitted on the test frames"]
     assert set(held["per_subject"]) == {"1", "2", "3"}

@@ -53,17 +53,13 @@ def test_fit_cells_is_proxyao_default_fit_with_every_sphere(procedural):
     np.testing.assert_allclose(pd.fit_cells(both), ProxyAO(rig, sphere_share=1.0).fit(x, ao).coef_, atol=2e-5)
 
 
-def test_run_scores_every_training_set_and_writes_its_page(tmp_path):
+def test_run_scores_every_training_set_and_writes_its_page(three_subjects, tmp_path):
     from aomitsuba.bake.bake import bake
     from aomitsuba.character import load_character
     from aomitsuba.motion.synth import synthesize
-    character = load_character("procedural")
-    m = synthesize(frames=96, seed=4, classes=("walk", "crouch", "reach"))
-    m.labels = np.array([f"{c}:s{1 + int(q) % 3}" for c, q in zip(m.labels, m.sequence)])
-    bake(character, [m.subset(slice(0, 96, 2))], tmp_path / "train.zarr", spp=4, replicates=2)
-    bake(character, [m.subset(slice(1, 96, 2))], tmp_path / "test.zarr", spp=4, replicates=2)
-    bake(character, [synthesize(frames=12, seed=9, classes=("walk",))], tmp_path / "mocap.zarr", spp=4, replicates=2)
-    r = pd.run(tmp_path / "train.zarr", tmp_path / "test.zarr", tmp_path / "mocap.zarr", log=lambda s: None)
+    bake(load_character("procedural"), [synthesize(frames=12, seed=9, classes=("walk",))], tmp_path / "mocap.zarr",
+         spp=4, replicates=2)
+    r = pd.run(*three_subjects, tmp_path / "mocap.zarr", log=lambda s: None)
     assert list(r["rows"]) == list(pd.training_sets([1, 2, 3], 1))
     rows = r["rows"]
     assert rows["2 subjects + DeepMimic"]["frames"] == rows["2 subjects"]["frames"] + 12

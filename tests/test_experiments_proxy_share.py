@@ -1,21 +1,11 @@
 """The sphere-share report (aomitsuba.experiments.proxy_share): its run and its page."""
 
-import numpy as np
-
 from aomitsuba.experiments import proxy_share
 
 
-def test_run_scores_every_share_and_the_page_marks_the_default(tmp_path, monkeypatch):
-    from aomitsuba.bake.bake import bake
-    from aomitsuba.character import load_character
-    from aomitsuba.motion.synth import synthesize
-    character = load_character("procedural")
-    m = synthesize(frames=72, seed=4, classes=("walk", "crouch", "reach"))
-    m.labels = np.array([f"{c}:s{1 + int(q) % 3}" for c, q in zip(m.labels, m.sequence)])
-    bake(character, [m.subset(slice(0, 72, 2))], tmp_path / "train.zarr", spp=4, replicates=2)
-    bake(character, [m.subset(slice(1, 72, 2))], tmp_path / "test.zarr", spp=4, replicates=2)
+def test_run_scores_every_share_and_the_page_marks_the_default(three_subjects, monkeypatch):
     monkeypatch.setattr(proxy_share, "TARGET_FPS", 0.0)        # every share "fast": the largest wins
-    r = proxy_share.run(tmp_path / "train.zarr", tmp_path / "test.zarr", shares=(1.0, 0.7), log=lambda s: None)
+    r = proxy_share.run(*three_subjects, shares=(1.0, 0.7), log=lambda s: None)
     full, cut = r["rows"]
     assert r["default"] == 1.0 and full["share"] == 1.0 and cut["share"] == 0.7
     assert cut["listed_per_vertex"] < full["listed_per_vertex"] and cut["pairs_per_vertex"] < full["pairs_per_vertex"]
