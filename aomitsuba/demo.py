@@ -181,7 +181,7 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
                                 f"label_holdout({plan.hold_out!r}): the other subjects' sequences")
     model_path = out / "model.npz"
     save_model(model, model_path)
-    shape = (model.rig_.summary() if hasattr(model, "rig")
+    shape = (model.summary() if hasattr(model, "rig")
              else f"K={model.n_clusters} D={model.n_dims}")
     console.print(f"{model_path}: {type(model).__name__} {shape}, {model_bytes(model):,} bytes")
 

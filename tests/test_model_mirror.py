@@ -100,3 +100,21 @@ def test_files_record_the_mirror_parameter(setup, tmp_path):
     arrays["checksum"] = np.array(_checksum({k: v for k, v in arrays.items() if k != "checksum"}))
     np.savez(tmp_path / "old.npz", **arrays)
     assert load_model_file(tmp_path / "old.npz").mirror is False
+
+
+def test_skin_weights_that_break_the_symmetry_are_caught_on_the_posed_skin(setup, monkeypatch):
+    from aomitsuba.model import mirror as mirror_module
+    _, rig, x = setup
+    monkeypatch.setattr(mirror_module.Mirror, "error", lambda self, rig, x: 0.01)   # 1 % of its size off
+    ao = _ao(rig, x)
+    assert not ProxyAO(rig, sphere_share=1.0).fit(x, ao).mirrored_
+    with pytest.raises(AomitsubaError, match="skin weights not symmetric"):
+        ProxyAO(rig, sphere_share=1.0, mirror=True).fit(x, ao)
+
+
+def test_the_summary_says_whether_the_fit_used_mirror_frames(setup):
+    _, rig, x = setup
+    ao = _ao(rig, x)
+    assert ProxyAO(rig, sphere_share=1.0).fit(x, ao).summary().endswith(", with mirror frames")
+    plain = ProxyAO(rig, sphere_share=1.0, mirror=False).fit(x, ao)
+    assert plain.summary() == rig.summary()

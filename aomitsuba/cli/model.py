@@ -106,8 +106,8 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
                                regions=regions).fit(features, ao, groups=sequence)
     model.meta_ = training_meta(ds, meta, ao.shape[1], len(ao), time.perf_counter() - t0)
     save_model(model, out)
-    shape = (model.rig_.summary() + (", with mirror frames" if getattr(model, "mirrored_", False) else "")
-             if hasattr(model, "rig") else f"K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1}")
+    shape = (model.summary() if hasattr(model, "rig")
+             else f"K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1}")
     print(f"{out}: {type(model).__name__} {shape} "
           f"{model_bytes(model):,} bytes, fitted on {len(ao)} frames x {ao.shape[1]} vertices "
           f"in {model.meta_['fit_seconds']:.1f} s")

@@ -164,6 +164,10 @@ class ProxyAO(BaseEstimator):
         self.mirrored_ = mirror is not None
         return self
 
+    def summary(self) -> str:
+        """"95 spheres, 28 per vertex, with mirror frames": the fitted rig and how it was fitted."""
+        return self.rig_.summary() + (", with mirror frames" if getattr(self, "mirrored_", False) else "")
+
     def _mirror(self, x_rank) -> Mirror | None:
         """The rig's :class:`~.mirror.Mirror` when the fit uses it (see ``mirror``), else None."""
         if self.mirror not in ("auto", True, False):
