@@ -36,9 +36,8 @@ def procedural():
 
 
 def test_fit_cells_is_proxyao_default_fit_with_every_sphere(procedural):
-    from aomitsuba.experiments.proxy_features import row_stats
+    from aomitsuba.experiments.proxy_features import row_stats, skin_design
     from aomitsuba.model.proxy import ProxyAO
-    from aomitsuba.model.spheres import design, features
     rig, x = procedural
     ao = np.random.default_rng(0).uniform(0.2, 0.9, size=(len(x), len(rig.vertices))).astype(np.float32)
     from aomitsuba.model.mirror import Mirror
@@ -46,7 +45,7 @@ def test_fit_cells_is_proxyao_default_fit_with_every_sphere(procedural):
     m = Mirror.of(rig)
 
     def cells(x, ao):
-        return [row_stats(r, lambda r: design(features(rig, x[r])).astype(np.float64), ao) for r in (rows[:15], rows[15:])]
+        return [row_stats(r, skin_design(rig, x), ao) for r in (rows[:15], rows[15:])]
     baked = cells(x, ao)
     np.testing.assert_allclose(pd.fit_cells(baked), ProxyAO(rig, sphere_share=1.0, mirror=False).fit(x, ao).coef_, atol=2e-5)
     both = baked + cells(m.inputs(x), m.ao(ao))

@@ -1,10 +1,11 @@
 """The mirror-frame choice (aomitsuba.experiments.proxy_mirror): its rule and its page."""
 
+from aomitsuba.character.regions import BODY_REGIONS
 from aomitsuba.experiments import proxy_mirror as pm
 
 
 def _rows(a, b):
-    part = {p: 0.02 for p in __import__("aomitsuba.character.regions", fromlist=["BODY_REGIONS"]).BODY_REGIONS}
+    part = {p: 0.02 for p in BODY_REGIONS}
     return {c: {"inner": e, "walk": e, "hands": 2 * e, "per_subject": {"1": e, "3": e}, "per_part": part}
             for c, e in zip(pm.CANDIDATES, (a, b))}
 

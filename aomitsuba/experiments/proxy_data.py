@@ -43,7 +43,7 @@ from ..model.mirror import Mirror
 from ..model.proxy import DEFAULT_RIDGE, monotone_coef
 from ..model.spheres import design, features
 from . import protocol_markdown
-from .proxy_features import row_stats
+from .proxy_features import row_stats, skin_design
 from .proxy_holdout import TARGETS, load_holdout, scores
 
 PHASES = 4                   # frame phases within a clip: 1/2 = phases 0, 2; 1/4 = phase 0
@@ -97,23 +97,19 @@ def run(train_path, test_path, mocap_path, log=print) -> dict:
         raise AomitsubaError(f"{mocap_path}: {am.shape[1]} vertices / {xm.shape[1]} skin inputs, the CMU "
                              f"sets {d.ao_train.shape[1]} / {d.skin_train.shape[1]} (another character)")
     rig = d.rig
-
-    def design_of(x):
-        return lambda r: design(features(rig, x[r])).astype(np.float64)
     mirror = Mirror.of(rig)
 
-    def both(rows, x, ao):   # the frames' normal equations and their mirror frames'
-        a, b = row_stats(rows, design_of(x), ao), row_stats(rows, design_of(mirror.inputs(x)), mirror.ao(ao))
-        return tuple(u + v for u, v in zip(a, b))
+    def both(x, ao):   # rows -> the frames' normal equations plus their mirror frames' (mirrored once)
+        plain, flip = (skin_design(rig, x), ao), (skin_design(rig, mirror.inputs(x)), mirror.ao(ao))
+        return lambda rows: tuple(u + v for u, v in zip(row_stats(rows, *plain), row_stats(rows, *flip)))
     phase = clip_positions(d.groups) % PHASES
     subjects = sorted(set(d.subjects_train.tolist()))
-    cells = {}
-    for s in subjects:
-        for p in range(PHASES):
-            cells[(s, p)] = both(np.flatnonzero((d.subjects_train == s) & (phase == p)), d.skin_train, d.ao_train)
-    cells[MOCAP] = both(np.arange(len(am)), xm, am)
+    cmu = both(d.skin_train, d.ao_train)
+    cells = {(s, p): cmu(np.flatnonzero((d.subjects_train == s) & (phase == p)))
+             for s in subjects for p in range(PHASES)}
+    cells[MOCAP] = both(xm, am)(np.arange(len(am)))
     log("normal equations done")
-    test_design = design(features(rig, d.skin_test))                      # [F,V,21] f32
+    test_design = design(features(rig, d.skin_test))                      # [F,V,21] f32 (not f64: 370 MB)
     names = list(training_sets(subjects, subjects[0]))
     err = {k: np.zeros(d.ao_test.shape, np.float32) for k in names}
     frames = {k: [] for k in names}

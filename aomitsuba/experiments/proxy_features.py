@@ -53,7 +53,7 @@ from ..errors import AomitsubaError
 from ..model.data import load_training_data, skin_inputs_of
 from ..model.proxy import DEFAULT_SHARE, SHARE_FRAMES, _solve, normal_equations
 from ..model.sphere_kernel import evaluate
-from ..model.spheres import GROUPS, IGNORED, ProxyRig, bend, features, restrict, sphere_relevance
+from ..model.spheres import GROUPS, IGNORED, ProxyRig, bend, design, features, restrict, sphere_relevance
 from ..motion.cmu import label_class, label_subject
 from . import protocol_markdown
 from .proxy_holdout import HANDS
@@ -135,6 +135,12 @@ class Features:
         parts = [base, fine, t * t, base[..., 1:7] ** 2, bend(self.rig, a),
                  relative_rotations(a, *self.skin_pair), self.inside[rows]]
         return np.concatenate([x.astype(np.float64) for x in parts], -1)
+
+
+def skin_design(rig: ProxyRig, inputs: np.ndarray):
+    """``design_of`` for :func:`row_stats`: rows -> [f,V,21] f64, the model's regressors
+    (:func:`~aomitsuba.model.spheres.design` of its features) of skin inputs ``inputs[rows]``."""
+    return lambda rows: design(features(rig, inputs[rows])).astype(np.float64)
 
 
 def row_stats(rows, design_of, ao: np.ndarray, chunk: int = CHUNK) -> tuple:

@@ -33,7 +33,7 @@ from ..model.proxy import SHARE_FRAMES
 from ..model.spheres import design, features
 from . import protocol_markdown
 from .proxy_data import fit_cells
-from .proxy_features import TIE, load_training, row_stats, scores
+from .proxy_features import CHUNK, TIE, load_training, row_stats, scores, skin_design
 
 CANDIDATES = ("as baked", "with mirror frames")
 
@@ -52,21 +52,18 @@ def run(train_path, log=print) -> dict:
     rank = np.unique(np.linspace(0, len(x) - 1, SHARE_FRAMES).astype(int))
     gap = mirror.error(rig, x[rank])
     xm, am = mirror.inputs(x), mirror.ao(ao)
-
-    def design_of(inputs):
-        return lambda r: design(features(rig, inputs[r])).astype(np.float64)
     cells = {}
     for s in np.unique(subjects):
         rows = np.flatnonzero(subjects == s)
-        cells[s] = (row_stats(rows, design_of(x), ao), row_stats(rows, design_of(xm), am))
+        cells[s] = (row_stats(rows, skin_design(rig, x), ao), row_stats(rows, skin_design(rig, xm), am))
     log("normal equations done")
     err = {c: np.zeros(ao.shape, np.float32) for c in CANDIDATES}
     for s in cells:
         rows = np.flatnonzero(subjects == s)
         baked = [cells[k][0] for k in cells if k != s]
         coefs = {CANDIDATES[0]: fit_cells(baked), CANDIDATES[1]: fit_cells(baked + [cells[k][1] for k in cells if k != s])}
-        for i in range(0, len(rows), 64):
-            r = rows[i:i + 64]
+        for i in range(0, len(rows), CHUNK):
+            r = rows[i:i + CHUNK]
             d = design(features(rig, x[r]))
             for c, coef in coefs.items():
                 err[c][r] = np.abs(np.clip(np.einsum("fvi,vi->fv", d, coef), 0.0, 1.0) - ao[r])

@@ -132,9 +132,9 @@ class ProxyAO(BaseEstimator):
             raise ParameterError(f"ProxyAO: sphere_share must be in (0, 1], got {self.sphere_share!r}")
         rank = np.flatnonzero(w > 0)
         rank = rank[np.unique(np.linspace(0, len(rank) - 1, min(SHARE_FRAMES, len(rank))).astype(int))]
+        mirror = self._mirror(x[rank])
         rig = self.rig if share == 1.0 else restrict(self.rig, sphere_relevance(self.rig, x[rank]), share)
         fold = _folds(groups, f) if (groups is not None and len(lams) > 1) else np.zeros(f, int)
-        mirror = self._mirror(x[rank])
         if mirror is not None:     # each frame's mirror pose, in its frame's fold
             x, a, w, fold = np.concatenate([x, mirror.inputs(x)]), np.concatenate([a, mirror.ao(a)]), \
                 np.concatenate([w, w]), np.concatenate([fold, fold])
