@@ -1,0 +1,36 @@
+#!/usr/bin/env python
+"""Surface discs as occluders beside the proxy spheres: inner CV on training subjects.
+
+    python scripts/proxy_discs_cmu.py --train data/cmu_train128.zarr [--out reports/proxy_discs_cmu]
+
+Protocol: :mod:`aomitsuba.experiments.proxy_discs` (written into the report); no test frame is read. Writes OUT.md and OUT.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.experiments import proxy_discs, write_report
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    ap.add_argument("--train", required=True, type=Path)
+    ap.add_argument("--out", type=Path, default=Path("reports/proxy_discs_cmu"))
+    args = ap.parse_args(argv)
+    command = " ".join(["python", "scripts/proxy_discs_cmu.py"] + (sys.argv[1:] if argv is None else list(argv)))
+    try:
+        res = proxy_discs.run(args.train, log=lambda s: print(s, file=sys.stderr, flush=True))
+        res["command"] = command
+        print(f"wrote {write_report(args.out, res, proxy_discs.markdown(res, command))}")
+    except AomitsubaError as e:
+        print(f"proxy_discs_cmu: error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
