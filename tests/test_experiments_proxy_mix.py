@@ -59,3 +59,22 @@ def test_run_scores_both_fits_and_writes_its_page(three_subjects, tmp_path):
     page = pmx.markdown(res, "python scripts/proxy_mix_cmu.py --train t.zarr --mix m.zarr")
     assert "## Protocol" in page and f"**Chosen: {res['chosen']}.**" in page
     assert "Regenerate: `python scripts/proxy_mix_cmu.py --train t.zarr --mix m.zarr`." in page
+
+
+def test_frames_without_a_subject_join_every_fold(three_subjects, tmp_path):
+    from aomitsuba.bake.bake import bake
+    from aomitsuba.character import load_character
+    from aomitsuba.experiments import proxy_synthetic
+    from aomitsuba.motion.synth import synthesize
+    extra = tmp_path / "synth.zarr"
+    bake(load_character("procedural"), [synthesize(frames=20, seed=8, classes=("walk", "reach"))], extra,
+         spp=4, replicates=2)
+    res = proxy_synthetic.run(three_subjects[0], extra, log=lambda s: None)
+    assert set(res["rows"]) == {"real", "real + synthetic"} and "upper" not in res
+    for s in ("1", "2", "3"):       # every held-out subject's fit saw the synthetic frames
+        assert res["rows"]["real"]["per_subject"][s] != res["rows"]["real + synthetic"]["per_subject"][s]
+    plain = pmx.run(three_subjects[0], extra, log=lambda s: None, name="synthetic")
+    assert plain["rows"] == res["rows"]
+    page = proxy_synthetic.markdown(res, "python scripts/proxy_synthetic_cmu.py --train t.zarr --synth s.zarr")
+    assert page.startswith("# Proxy model: the synthetic library as extra training frames")
+    assert "20 synthetic frames" in page and "in every fold" in page

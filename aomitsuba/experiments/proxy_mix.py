@@ -41,6 +41,7 @@ from .proxy_data import fit_cells
 from .proxy_features import CHUNK, TIE, load_training, row_stats, scores, skin_design
 
 CANDIDATES = ("real", "real + recombined")
+NAME = "recombined"
 SPLIT = "LowerBack"
 
 
@@ -79,50 +80,57 @@ def recombine(motion: Motion, seed: int = 0) -> Motion:
                   f"recombined (seed {seed}) {motion.source}", motion.leg_length, motion.rest_directions)
 
 
-def run(train_path, mix_path, log=print) -> dict:
-    """Both candidates' inner scores and the choice (JSON-able)."""
+def run(train_path, mix_path, log=print, name: str = NAME) -> dict:
+    """Both candidates' inner scores and the choice (JSON-able): the fits on the real frames and
+    on those and the frames of ``mix_path``, whose frames labelled with a subject join that
+    subject's fold and the others every fold (``name``: the second candidate's "real + name")."""
     t = load_training(train_path, log)
     rig, x, ao, subjects = t.rig, t.x, t.ao, t.subjects
     _, mao, _, mlabels, _, mmeta = load_training_data(mix_path)
     mx, _ = skin_inputs_of(mix_path, mmeta)
-    msub = np.array([label_subject(c) for c in mlabels])
-    if mao.shape[1] != ao.shape[1] or set(msub.tolist()) - set(subjects.tolist()):
-        raise AomitsubaError(f"{mix_path}: not a recombined twin of {train_path} (vertices or subjects differ)")
+    msub = np.array([label_subject(c) or 0 for c in mlabels])       # 0: no subject, every fold
+    if mao.shape[1] != ao.shape[1] or set(msub.tolist()) - set(subjects.tolist()) - {0}:
+        raise AomitsubaError(f"{mix_path}: its vertices or subjects are not those of {train_path}")
+    names = (CANDIDATES[0], f"real + {name}")
     mirror = Mirror.of(rig)
     sets = [(x, ao, subjects), (mx, mao, msub)]
     sets = [(skin_design(rig, xi), ai, si, skin_design(rig, mirror.inputs(xi)), mirror.ao(ai)) for xi, ai, si in sets]
     cells = {s: [[row_stats(rows, d, a), row_stats(rows, dm, am)] for d, a, sub, dm, am in sets
-                 for rows in [np.flatnonzero(sub == s)]] for s in np.unique(subjects)}
+                 for rows in [np.flatnonzero(sub == s)]] for s in np.unique(np.r_[subjects, msub])}
     log("normal equations done")
-    err = {c: np.zeros(ao.shape, np.float32) for c in CANDIDATES}
-    for s in cells:
+    err = {c: np.zeros(ao.shape, np.float32) for c in names}
+    for s in np.unique(subjects):
         real = [c for k in cells if k != s for c in cells[k][0]]
         mixed = [c for k in cells if k != s for c in cells[k][1]]
-        coefs = {CANDIDATES[0]: fit_cells(real), CANDIDATES[1]: fit_cells(real + mixed)}
+        coefs = {names[0]: fit_cells(real), names[1]: fit_cells(real + mixed)}
         rows = np.flatnonzero(subjects == s)
         for i in range(0, len(rows), CHUNK):
             r = rows[i:i + CHUNK]
             d = design(features(rig, x[r]))
             for c, coef in coefs.items():
                 err[c][r] = np.abs(np.clip(np.einsum("fvi,vi->fv", d, coef), 0.0, 1.0) - ao[r])
-        log(f"subject {s}: " + ", ".join(f"{c} {err[c][rows].mean():.5f}" for c in CANDIDATES))
+        log(f"subject {s}: " + ", ".join(f"{c} {err[c][rows].mean():.5f}" for c in names))
     res = {c: scores(e, subjects, t.walk, t.regions, t.hands) for c, e in err.items()}
-    a, b = (res[c]["inner"] for c in CANDIDATES)
+    a, b = (res[c]["inner"] for c in names)
     return {"train": {"path": str(train_path), "frames": int(len(ao)), "spp": t.meta.get("spp")},
             "mix": {"path": str(mix_path), "frames": int(len(mao)), "spp": mmeta.get("spp")},
             "vertices": int(ao.shape[1]), "upper": list(UPPER), "tie": TIE, "rows": res,
-            "chosen": CANDIDATES[1] if b < a - TIE else CANDIDATES[0]}
+            "chosen": names[1] if b < a - TIE else names[0]}
 
 
-def markdown(res: dict, command: str) -> str:
-    """The report page of :func:`run`'s result."""
+def markdown(res: dict, command: str, title: str = "recombined poses", doc: str = __doc__, name: str = NAME,
+             note: str | None = None) -> str:
+    """The report page of :func:`run`'s result (``title``, the protocol ``doc``, the extra
+    frames' ``name``, ``note`` after the data line: by default the recombined upper body)."""
     rows, chosen = res["rows"], res["chosen"]
-    subs = list(rows[CANDIDATES[0]]["per_subject"])
-    base = rows[CANDIDATES[0]]["inner"]
-    out = ["# Proxy model: recombined poses as extra training frames, by inner cross-validation (CMU training frames only)", "",
-           f"Train {res['train']['frames']} frames ({res['train']['spp']} spp) and {res['mix']['frames']} recombined "
-           f"frames ({res['mix']['spp']} spp), {res['vertices']} vertices; the upper body: {', '.join(res['upper'])}.",
-           "", "## Protocol", "", protocol_markdown(__doc__), "",
+    names = list(rows)
+    subs = list(rows[names[0]]["per_subject"])
+    base = rows[names[0]]["inner"]
+    note = f"; the upper body: {', '.join(res['upper'])}" if note is None else note
+    out = [f"# Proxy model: {title} as extra training frames, by inner cross-validation (CMU training frames only)", "",
+           f"Train {res['train']['frames']} frames ({res['train']['spp']} spp) and {res['mix']['frames']} {name} "
+           f"frames ({res['mix']['spp']} spp), {res['vertices']} vertices{note}.",
+           "", "## Protocol", "", protocol_markdown(doc), "",
            "## Inner scores (leave one subject out, real training frames)", "",
            "| fit | inner error | vs real | walk clips | hands | " + " | ".join(f"s{s}" for s in subs) + " |",
            "|---|---:|---:|---:|---:|" + "---:|" * len(subs)]
@@ -131,9 +139,9 @@ def markdown(res: dict, command: str) -> str:
         out.append(f"| {b}{c}{b} | {b}{r['inner']:.4f}{b} | {100 * (r['inner'] / base - 1):+.1f} % | {r['walk']:.4f} | "
                    f"{r['hands']:.4f} | " + " | ".join(f"{r['per_subject'][s]:.4f}" for s in subs) + " |")
     out += ["", f"**Chosen: {chosen}.**", "", "## Per body part (inner error)", "",
-            "| part | " + " | ".join(CANDIDATES) + " |", "|---|" + "---:|" * len(CANDIDATES)]
+            "| part | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
     for part in BODY_REGIONS:
-        out.append(f"| {part} | " + " | ".join(f"{rows[c]['per_part'][part]:.4f}" for c in CANDIDATES) + " |")
+        out.append(f"| {part} | " + " | ".join(f"{rows[c]['per_part'][part]:.4f}" for c in names) + " |")
     out += ["", "These are inner (training-frame) scores at 128 spp: they choose; they are not held-out figures.", "",
             f"Regenerate: `{command}`.", ""]
     return "\n".join(out)

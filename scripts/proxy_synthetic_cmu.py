@@ -1,0 +1,39 @@
+#!/usr/bin/env python
+"""The synthetic library as extra training frames beside real motion: inner CV on training subjects.
+
+    python scripts/proxy_synthetic_cmu.py --train data/cmu_train128.zarr --synth data/mh_synth_train128.zarr [--out reports/proxy_synthetic_cmu]
+
+Data: `aomitsuba motion synth --out data/synth2454.npz --frames 2454 --classes walk,run,skip,reach,crouch,rom`,
+then `aomitsuba bake --character makehuman --motion data/synth2454.npz --spp 128 --out data/mh_synth_train128.zarr`.
+Protocol: :mod:`aomitsuba.experiments.proxy_synthetic` (written into the report); no test frame is read. Writes OUT.md and OUT.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.experiments import proxy_synthetic, write_report
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    ap.add_argument("--train", required=True, type=Path)
+    ap.add_argument("--synth", required=True, type=Path)
+    ap.add_argument("--out", type=Path, default=Path("reports/proxy_synthetic_cmu"))
+    args = ap.parse_args(argv)
+    command = " ".join(["python", "scripts/proxy_synthetic_cmu.py"] + (sys.argv[1:] if argv is None else list(argv)))
+    try:
+        res = proxy_synthetic.run(args.train, args.synth, log=lambda s: print(s, file=sys.stderr, flush=True))
+        res["command"] = command
+        print(f"wrote {write_report(args.out, res, proxy_synthetic.markdown(res, command))}")
+    except AomitsubaError as e:
+        print(f"proxy_synthetic_cmu: error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
