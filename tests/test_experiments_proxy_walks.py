@@ -15,10 +15,10 @@ def walkers(tmp_path_factory):
     from aomitsuba.character import load_character
     from aomitsuba.motion.synth import synthesize
     d = tmp_path_factory.mktemp("walkers")
-    m = synthesize(frames=360, seed=5, classes=("walk", "reach"))
-    walk_seq = sorted(set(m.sequence[m.labels == "walk"].tolist()))
-    subject = {q: 1 + i % 2 for i, q in enumerate(walk_seq)}
-    m.labels = np.array([f"{c}:s{subject.get(int(q), 1 + int(q) % 2)}" for c, q in zip(m.labels, m.sequence)])
+    m = synthesize(frames=240, seed=5, classes=("walk", "reach"))
+    walk = m.labels == "walk"
+    half = np.cumsum(walk) > walk.sum() // 2          # the walks' second half: subject 2
+    m.labels = np.array([f"{c}:s{1 + int(h if w else q % 2)}" for c, q, w, h in zip(m.labels, m.sequence, walk, half)])
     ch = load_character("procedural")
     bake(ch, [m.subset(slice(0, None, 2))], d / "train.zarr", spp=4, replicates=2)
     bake(ch, [m.subset(slice(1, None, 2))], d / "test.zarr", spp=4, replicates=2)

@@ -44,7 +44,7 @@ def run(train_path, test_path, log=print) -> dict:
     d = load_holdout(train_path, test_path)
     walk_train = np.array([label_class(c) == "walk" for c in load_training_data(train_path)[3]])
     walkers = sorted(set(d.subjects_test[d.walk]))
-    short = [s for s in walkers if (walk_train & (d.subjects_train != s)).sum() < 2]
+    short = [int(s) for s in walkers if (walk_train & (d.subjects_train != s)).sum() < 2]
     if not walkers or short:
         raise AomitsubaError(f"{train_path}: the walks-only fits need walking test frames and, for each walker, "
                              f"walking training frames of another subject (none for {short or 'any subject'})")
