@@ -201,6 +201,30 @@ def scores(e: np.ndarray, subjects, walk, regions, hands) -> dict:
             "per_part": {n: float(e[:, regions == i].mean()) for i, n in enumerate(BODY_REGIONS)}}
 
 
+def score_table(rows: dict, bold: str | None = None, error: str = "inner error") -> list[str]:
+    """Markdown lines of a two-or-more-fit comparison: per fit (``rows``: name -> :func:`scores`)
+    the pooled ``error``, its change against the first fit, the walking clips, the hands, per
+    subject; the fit ``bold`` in bold."""
+    names = list(rows)
+    subs = list(rows[names[0]]["per_subject"])
+    base = rows[names[0]]["inner"]
+    out = [f"| fit | {error} | vs {names[0]} | walk clips | hands | " + " | ".join(f"s{s}" for s in subs) + " |",
+           "|---|---:|---:|---:|---:|" + "---:|" * len(subs)]
+    for c, r in rows.items():
+        b = "**" if c == bold else ""
+        out.append(f"| {b}{c}{b} | {b}{r['inner']:.4f}{b} | {100 * (r['inner'] / base - 1):+.1f} % | {r['walk']:.4f} | "
+                   f"{r['hands']:.4f} | " + " | ".join(f"{r['per_subject'].get(s, float('nan')):.4f}" for s in subs) + " |")
+    return out
+
+
+def part_table(rows: dict) -> list[str]:
+    """Markdown lines: per body part, each fit's error (``rows``: name -> :func:`scores`)."""
+    out = ["| part | " + " | ".join(rows) + " |", "|---|" + "---:|" * len(rows)]
+    for part in BODY_REGIONS:
+        out.append(f"| {part} | " + " | ".join(f"{r['per_part'][part]:.4f}" for r in rows.values()) + " |")
+    return out
+
+
 def choose(rows: dict, tie: float = TIE) -> str:
     """The candidate with the lowest pooled inner error; those within ``tie`` of it go to the
     smallest K (then the lower error)."""

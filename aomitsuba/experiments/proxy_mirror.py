@@ -27,13 +27,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..character.regions import BODY_REGIONS
 from ..model.mirror import Mirror
 from ..model.proxy import SHARE_FRAMES
 from ..model.spheres import design, features
 from . import protocol_markdown
 from .proxy_data import fit_cells
-from .proxy_features import CHUNK, TIE, load_training, row_stats, scores, skin_design
+from .proxy_features import CHUNK, TIE, load_training, part_table, row_stats, score_table, scores, skin_design
 
 CANDIDATES = ("as baked", "with mirror frames")
 
@@ -79,25 +78,14 @@ def run(train_path, log=print) -> dict:
 def markdown(res: dict, command: str) -> str:
     """The report page of :func:`run`'s result."""
     rows, chosen = res["rows"], res["chosen"]
-    subs = list(rows[CANDIDATES[0]]["per_subject"])
     m = res["mirror"]
-    base = rows[CANDIDATES[0]]["inner"]
     out = ["# Proxy model: fitting on mirror frames too, chosen by inner cross-validation (CMU training frames only)", "",
            f"Train {res['train']['frames']} frames ({res['train']['spp']} spp), {res['vertices']} vertices, "
            f"{res['spheres']} spheres. Mirror: axis {'xyz'[m['axis']]}, {m['bone_pairs']} bone pairs; the mirror poses' "
            f"posed skin lies {m['posed_gap']:.1e} of the character's size (mean) from the mirror image of the posed skin.",
            "", "## Protocol", "", protocol_markdown(__doc__), "",
-           "## Inner scores (leave one subject out, training frames)", "",
-           "| fit | inner error | vs as baked | walk clips | hands | " + " | ".join(f"s{s}" for s in subs) + " |",
-           "|---|---:|---:|---:|---:|" + "---:|" * len(subs)]
-    for c, r in rows.items():
-        b = "**" if c == chosen else ""
-        out.append(f"| {b}{c}{b} | {b}{r['inner']:.4f}{b} | {100 * (r['inner'] / base - 1):+.1f} % | {r['walk']:.4f} | "
-                   f"{r['hands']:.4f} | " + " | ".join(f"{r['per_subject'][s]:.4f}" for s in subs) + " |")
-    out += ["", f"**Chosen: {chosen}.**", "", "## Per body part (inner error)", "",
-            "| part | " + " | ".join(CANDIDATES) + " |", "|---|" + "---:|" * len(CANDIDATES)]
-    for part in BODY_REGIONS:
-        out.append(f"| {part} | " + " | ".join(f"{rows[c]['per_part'][part]:.4f}" for c in CANDIDATES) + " |")
+           "## Inner scores (leave one subject out, training frames)", "", *score_table(rows, chosen),
+           "", f"**Chosen: {chosen}.**", "", "## Per body part (inner error)", "", *part_table(rows)]
     out += ["", "These are inner (training-frame) scores at 128 spp: they choose; they are not held-out figures.", "",
             f"Regenerate: `{command}`.", ""]
     return "\n".join(out)

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..character.regions import BODY_REGIONS
 from ..errors import AomitsubaError
 from ..model.data import load_training_data, skin_inputs_of
 from ..model.mirror import Mirror
@@ -38,7 +37,7 @@ from ..motion.cmu import label_subject
 from ..motion.jointmap import CMU_JOINTS, CMU_PARENTS
 from . import protocol_markdown
 from .proxy_data import fit_cells
-from .proxy_features import CHUNK, TIE, load_training, row_stats, scores, skin_design
+from .proxy_features import CHUNK, TIE, load_training, part_table, row_stats, score_table, scores, skin_design
 
 CANDIDATES = ("real", "real + recombined")
 NAME = "recombined"
@@ -123,25 +122,13 @@ def markdown(res: dict, command: str, title: str = "recombined poses", doc: str 
     """The report page of :func:`run`'s result (``title``, the protocol ``doc``, the extra
     frames' ``name``, ``note`` after the data line: by default the recombined upper body)."""
     rows, chosen = res["rows"], res["chosen"]
-    names = list(rows)
-    subs = list(rows[names[0]]["per_subject"])
-    base = rows[names[0]]["inner"]
     note = f"; the upper body: {', '.join(res['upper'])}" if note is None else note
     out = [f"# Proxy model: {title} as extra training frames, by inner cross-validation (CMU training frames only)", "",
            f"Train {res['train']['frames']} frames ({res['train']['spp']} spp) and {res['mix']['frames']} {name} "
            f"frames ({res['mix']['spp']} spp), {res['vertices']} vertices{note}.",
            "", "## Protocol", "", protocol_markdown(doc), "",
-           "## Inner scores (leave one subject out, real training frames)", "",
-           "| fit | inner error | vs real | walk clips | hands | " + " | ".join(f"s{s}" for s in subs) + " |",
-           "|---|---:|---:|---:|---:|" + "---:|" * len(subs)]
-    for c, r in rows.items():
-        b = "**" if c == chosen else ""
-        out.append(f"| {b}{c}{b} | {b}{r['inner']:.4f}{b} | {100 * (r['inner'] / base - 1):+.1f} % | {r['walk']:.4f} | "
-                   f"{r['hands']:.4f} | " + " | ".join(f"{r['per_subject'][s]:.4f}" for s in subs) + " |")
-    out += ["", f"**Chosen: {chosen}.**", "", "## Per body part (inner error)", "",
-            "| part | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
-    for part in BODY_REGIONS:
-        out.append(f"| {part} | " + " | ".join(f"{rows[c]['per_part'][part]:.4f}" for c in names) + " |")
+           "## Inner scores (leave one subject out, real training frames)", "", *score_table(rows, chosen),
+           "", f"**Chosen: {chosen}.**", "", "## Per body part (inner error)", "", *part_table(rows)]
     out += ["", "These are inner (training-frame) scores at 128 spp: they choose; they are not held-out figures.", "",
             f"Regenerate: `{command}`.", ""]
     return "\n".join(out)
