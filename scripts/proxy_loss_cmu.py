@@ -1,0 +1,37 @@
+#!/usr/bin/env python
+"""The proxy model fitted to squared or absolute error: inner CV on training subjects.
+
+    python scripts/proxy_loss_cmu.py --train data/cmu_train128.zarr [--test data/cmu_test4096.zarr] [--out reports/proxy_loss_cmu]
+
+Protocol: :mod:`aomitsuba.experiments.proxy_loss` (written into the report); without --test no test frame is read. Writes OUT.md and OUT.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.experiments import proxy_loss, write_report
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    ap.add_argument("--train", required=True, type=Path)
+    ap.add_argument("--test", type=Path, help="also score both fits held out on these test frames")
+    ap.add_argument("--out", type=Path, default=Path("reports/proxy_loss_cmu"))
+    args = ap.parse_args(argv)
+    command = " ".join(["python", "scripts/proxy_loss_cmu.py"] + (sys.argv[1:] if argv is None else list(argv)))
+    try:
+        res = proxy_loss.run(args.train, log=lambda s: print(s, file=sys.stderr, flush=True), test_path=args.test)
+        res["command"] = command
+        print(f"wrote {write_report(args.out, res, proxy_loss.markdown(res, command))}")
+    except AomitsubaError as e:
+        print(f"proxy_loss_cmu: error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
