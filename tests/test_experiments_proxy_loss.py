@@ -58,3 +58,23 @@ def test_squared_is_proxyao_default_solve():
     d, a, _ = _problem(0.05)
     xtx, xty, yty, n = normal_equations(d.astype(np.float64), a.astype(np.float64))
     np.testing.assert_allclose(pl.fit(d, a, np.arange(len(d)), "squared"), fit_cells([(xtx, xty, yty, n)]), atol=1e-5)
+
+
+def test_proxyao_absolute_loss_is_this_reports_fit():
+    from aomitsuba.character import load_character
+    from aomitsuba.model.proxy import ProxyAO
+    from aomitsuba.model.spheres import ProxyRig, design, features, skin_inputs
+    from aomitsuba.motion.synth import synthesize
+    ch = load_character("procedural")
+    rig = ProxyRig.of(ch)
+    x = skin_inputs(ch, synthesize(frames=40, seed=2, classes=("walk", "reach")))
+    d = design(features(rig, x))
+    rng = np.random.default_rng(1)
+    ao = np.clip(0.8 - 2.0 * d[..., 1:8].sum(-1) + rng.normal(0, 0.01, d.shape[:2]), 0, 1).astype(np.float32)
+    ao[rng.random(ao.shape) < 0.05] = 0.0                      # outliers
+    rows = np.arange(len(x))
+    for loss in pl.CANDIDATES:
+        m = ProxyAO(rig, sphere_share=1.0, mirror=False, loss=loss).fit(x, ao)
+        np.testing.assert_allclose(m.coef_, pl.fit(d, ao, rows, loss), atol=2e-4)
+    with pytest.raises(Exception, match="loss must be one of"):
+        ProxyAO(rig, loss="huber").fit(x, ao)

@@ -159,7 +159,15 @@ def test_fit_proxy_from_a_bake_then_evaluate_export_and_auto(tmp_path, capsys):
         assert main(["fit", str(ds), "--method", "proxy", *bad, "--out", str(tmp_path / "bad.npz")]) == 1
         err = capsys.readouterr().err
         assert "--sphere-share" in err and len(err.strip().splitlines()) == 1
+    for bad in (["--loss", "huber"], ["--loss", "absolute", "--method", "static"]):
+        assert main(["fit", str(ds), "--method", "proxy", *bad, "--out", str(tmp_path / "bad.npz")]) == 1
+        err = capsys.readouterr().err
+        assert "--loss" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "bad.npz").exists()
+    l1 = tmp_path / "l1.npz"
+    assert main(["fit", str(ds), "--method", "proxy", "--loss", "absolute", "--out", str(l1)]) == 0
+    capsys.readouterr()
+    assert load_model(l1).loss == "absolute"
     assert main(["evaluate", str(out), str(ds), "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert 0 < rep["mean_abs_error"] < 0.2 and rep["frames"] == 60

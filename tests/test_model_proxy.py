@@ -281,3 +281,22 @@ def test_monotone_coef_is_the_bounded_least_squares_minimizer():
     assert bound >= v                                    # the bounds bind on most vertices
     free = ridge_coef(xtx, xty, lam, f)
     assert (free[:, SIGNED] > 1e-3).any() and (got[:, SIGNED] <= 0).all()
+
+
+def test_absolute_loss_resists_buried_frames_and_is_kept_in_the_file(rig_and_inputs, tmp_path):
+    _, rig, x, _ = rig_and_inputs
+    d = design(features(rig, x)).astype(np.float64)
+    rng = np.random.default_rng(3)
+    coef = np.zeros((len(rig.vertices), d.shape[-1]))
+    coef[:, 0] = 0.8
+    coef[:, SIGNED] = -rng.uniform(0.0, 0.3, (len(coef), len(SIGNED)))
+    clean = np.clip(np.einsum("fvi,vi->fv", d, coef), 0, 1)
+    ao = clean.copy()
+    ao[rng.random(ao.shape) < 0.05] = 0.0                      # a few frames' skin buried: AO 0
+    ao = ao.astype(np.float32)
+    sq = ProxyAO(rig, sphere_share=1.0, mirror=False).fit(x, ao)
+    ab = ProxyAO(rig, sphere_share=1.0, mirror=False, loss="absolute").fit(x, ao)
+    assert np.abs(ab.predict(x) - clean).mean() < 0.5 * np.abs(sq.predict(x) - clean).mean()
+    back = load_model(save_model(ab, tmp_path / "a.npz"))
+    assert back.loss == "absolute"
+    np.testing.assert_array_equal(back.predict(x[:3]), ab.predict(x[:3]))

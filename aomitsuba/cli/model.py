@@ -52,6 +52,8 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         sphere_share: float = typer.Option(None, help="proxy: per bone keep the fewest spheres that carry "
                                                       "this share of its occlusion spread, in (0, 1] "
                                                       "(1: every sphere; default ProxyAO's)"),
+        loss: str = typer.Option(None, help="proxy: the error the fit minimizes: squared (default) | "
+                                            "absolute (reports/proxy_loss_cmu.md)"),
         seed: int = typer.Option(0, help="k-means seed")) -> None:
     """Fit an AO model to a baked dataset."""
     from ..atomic import refuse_overwrite
@@ -61,6 +63,8 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
     refuse_overwrite([out], [ds])
     if sphere_share is not None and (method != "proxy" or auto or not 0.0 < sphere_share <= 1.0):
         raise AomitsubaError("--sphere-share takes a number in (0, 1] and goes with --method proxy (not --auto)")
+    if loss is not None and (method != "proxy" or auto or loss not in ("squared", "absolute")):
+        raise AomitsubaError("--loss takes squared or absolute and goes with --method proxy (not --auto)")
     features, ao, _, labels, sequence, meta = load_training_data(ds)
     p = features.shape[1]
     grid = tuple(d for d in _ints(grid_dims, "--grid-dims") if d <= p)  # --auto: beyond P is moot
@@ -97,8 +101,8 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         from ..model.proxy import ProxyAO
         from ..model.spheres import ProxyRig
         x, character = skin_inputs_of(ds, meta)
-        share = {} if sphere_share is None else {"sphere_share": sphere_share}
-        model = ProxyAO(ProxyRig.of(character), **share).fit(x, ao, groups=sequence)
+        opts = {k: v for k, v in (("sphere_share", sphere_share), ("loss", loss)) if v is not None}
+        model = ProxyAO(ProxyRig.of(character), **opts).fit(x, ao, groups=sequence)
     else:
         # sequence ids: ridge lambdas cross-validated over whole sequences (ProxyAO: only with ridge="auto")
         from ..model import make_estimator

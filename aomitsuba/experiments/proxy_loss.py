@@ -17,7 +17,8 @@ Protocol (fixed before any score was seen, the held-out step last below excepted
   (frame, vertex) weights ``1 / max(|r|, DELTA)``, r the residual of the previous step's
   (unclamped) prediction, the penalty 1e-5 times that vertex's weight sum (so that a frame
   weighs alike in both fits when every residual is DELTA). :data:`DELTA` 0.01 is about the
-  training AO's per-vertex noise at 128 spp, below which residuals are noise.
+  training AO's per-vertex noise at 128 spp, below which residuals are noise. (Since this
+  report, ``ProxyAO(loss="absolute")`` is this fit, tested equal; the default stays "squared".)
 - Score: leave one CMU subject out over the training frames (the fits on the other four
   subjects' frames and their mirror poses); mean abs error of clamp(prediction, 0, 1) on the
   fifth subject's frames as baked, pooled over the five.
@@ -38,33 +39,35 @@ import numpy as np
 
 from ..model.data import load_training_data, skin_inputs_of
 from ..model.mirror import Mirror
-from ..model.proxy import DEFAULT_RIDGE, monotone_coef
+from ..model.proxy import (
+    ABSOLUTE_DELTA,
+    ABSOLUTE_STEPS,
+    DEFAULT_RIDGE,
+    absolute_weights,
+    monotone_coef,
+    weighted_normal_equations,
+)
 from ..model.spheres import design, features
 from ..motion.cmu import label_class, label_subject
 from . import protocol_markdown
 from .proxy_features import CHUNK, TIE, load_training, part_table, score_table, scores
 
 CANDIDATES = ("squared", "absolute")
-STEPS = 3
-DELTA = 0.01
+STEPS = ABSOLUTE_STEPS
+DELTA = ABSOLUTE_DELTA
 
 
 def _stats(d_all, a_all, rows, coef=None, delta: float = DELTA):
     """Weighted normal equations (X^T W X [V,K,K], X^T W a [V,K], weight sums [V]) over ``rows``
     of the cached designs ``d_all`` [F,V,K] f32 and AO ``a_all`` [F,V]; weights 1 where ``coef``
     is None, else ``1 / max(|d . coef - a|, delta)``."""
-    v, k = d_all.shape[1:]
-    xtx, xty, wsum = np.zeros((v, k, k)), np.zeros((v, k)), np.zeros(v)
+    acc = [0.0, 0.0, 0.0]
     for i in range(0, len(rows), CHUNK):
         r = rows[i:i + CHUNK]
         d, a = d_all[r].astype(np.float64), a_all[r].astype(np.float64)
-        w = np.ones(a.shape) if coef is None else \
-            1.0 / np.maximum(np.abs(np.einsum("fvi,vi->fv", d, coef) - a), delta)
-        dw = d * w[..., None]
-        xtx += np.einsum("fvi,fvj->vij", dw, d, optimize=True)
-        xty += np.einsum("fvi,fv->vi", dw, a, optimize=True)
-        wsum += w.sum(0)
-    return xtx, xty, wsum
+        w = np.ones(a.shape) if coef is None else absolute_weights(d, a, coef, delta)
+        acc = [t + u for t, u in zip(acc, weighted_normal_equations(d, a, w))]
+    return tuple(acc)
 
 
 def fit(d_all, a_all, rows, loss: str, steps: int = STEPS, delta: float = DELTA) -> np.ndarray:

@@ -42,14 +42,14 @@ def quantize(model, fmt: str) -> qz.QuantizedCoef:
 
 def _fitted(rig, params: dict, q: qz.QuantizedCoef, meta: dict, ridge_=None, uncut=None, where="model"):
     """A ProxyAO evaluating ``rig`` (its fitted, possibly cut, sphere lists: ``rig_``) with the
-    parameters ``params`` (ridge, sphere_share, monotone, mirror; missing: older files' "auto",
-    every sphere, False, False) predicting
+    parameters ``params`` (ridge, sphere_share, monotone, mirror, loss; missing: older files'
+    "auto", every sphere, False, False, "squared") predicting
     with the coefficients ``q`` stands for; ``uncut`` [J,S] u8: the group table before the cut
     (the ``rig`` parameter's; None: ``rig``'s own), checked, errors naming ``where``."""
     params = params if isinstance(params, dict) else {}
     given = rig if uncut is None else ProxyRig.from_arrays({**rig.arrays(), "sphere_group": np.asarray(uncut)}, where)
     out = ProxyAO(given, params.get("ridge", "auto"), params.get("sphere_share", 1.0), params.get("monotone", False),
-                  params.get("mirror", False))
+                  params.get("mirror", False), params.get("loss", "squared"))
     out.rig_ = rig
     out.coef_ = qz.dequantize(q)[0].astype(np.float32)
     out.ridge_ = np.zeros(len(out.coef_), np.float32) if ridge_ is None else ridge_
@@ -82,7 +82,7 @@ def dequantized_model(model, q: qz.QuantizedCoef):
 def file_params(model) -> dict:
     """The parameters a proxy file records (the rig is stored as arrays)."""
     return {"ridge": model.ridge, "sphere_share": model.sphere_share, "monotone": bool(model.monotone),
-            "mirror": model.mirror if model.mirror == "auto" else bool(model.mirror)}
+            "mirror": model.mirror if model.mirror == "auto" else bool(model.mirror), "loss": str(model.loss)}
 
 
 def aoz_arrays(model, fmt: str) -> tuple[dict, dict]:

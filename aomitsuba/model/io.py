@@ -152,6 +152,7 @@ def _from_arrays(path, arrays: dict):
         params.setdefault("feature_scaling", "std")  # files from before the parameter z-scored
     if name == "ProxyAO":
         params.setdefault("mirror", False)   # files from before the parameter: fitted without
+        params.setdefault("loss", "squared")   # ... and least squares
         state = _proxy_state(path, arrays)
         params["rig"] = state.pop("rig")     # saved as the rig_* arrays; state["rig_"]: with the cut table
     else:

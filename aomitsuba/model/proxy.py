@@ -49,6 +49,9 @@ FOLDS = 5
 FRAMES_PER_PASS = 64
 SHARE_FRAMES = 32          # training frames (evenly spaced) that rank the spheres per bone
 DEFAULT_SHARE = 0.9        # reports/proxy_share_cmu.md (its protocol chose it)
+LOSSES = ("squared", "absolute")
+ABSOLUTE_STEPS = 3         # reweighting steps of loss="absolute" (reports/proxy_loss_cmu.md)
+ABSOLUTE_DELTA = 0.01      # residuals below this weigh as this: ~ the 128-spp training AO's noise
 
 
 class ProxyAO(BaseEstimator):
@@ -74,6 +77,14 @@ class ProxyAO(BaseEstimator):
     monotone : bool, default True
         hold the :data:`SIGNED` coefficients (group and penetration sums) <= 0
         (:func:`monotone_coef`); False: plain ridge.
+    loss : "squared" or "absolute", default "squared"
+        the error the fit minimizes: least squares, or mean absolute error by
+        :data:`ABSOLUTE_STEPS` reweighting steps from the least-squares solution (each re-solves
+        the same penalized, sign-constrained problem with per frame and vertex weights
+        ``1 / max(|residual|, ABSOLUTE_DELTA)``, the penalty scaled by each vertex's weight sum;
+        :func:`absolute_weights`). ``reports/proxy_loss_cmu.md`` chose "absolute" by inner CV
+        (-2.3 %; held out -4.1 %); the default stays "squared" until the reports measured with
+        it are rerun. "absolute" passes over the frames ``1 + ABSOLUTE_STEPS`` times.
     mirror : "auto", True or False, default "auto"
         fit on every training frame and its mirror pose too (:class:`~.mirror.Mirror`: the
         same motion on the other side of the body, its AO the mirror vertices', no bake):
@@ -100,12 +111,14 @@ class ProxyAO(BaseEstimator):
     input_kind = "skin"
 
     def __init__(self, rig: ProxyRig | None = None, ridge: str | float = DEFAULT_RIDGE,
-                 sphere_share: float = DEFAULT_SHARE, monotone: bool = True, mirror: str | bool = "auto"):
+                 sphere_share: float = DEFAULT_SHARE, monotone: bool = True, mirror: str | bool = "auto",
+                 loss: str = "squared"):
         self.rig = rig
         self.ridge = ridge
         self.sphere_share = sphere_share
         self.monotone = monotone
         self.mirror = mirror
+        self.loss = loss
 
     @property
     def n_features_in_(self) -> int:
@@ -127,6 +140,8 @@ class ProxyAO(BaseEstimator):
         if w.shape != (f,) or not (np.isfinite(w).all() and (w >= 0).all() and w.sum() > 0):
             raise AomitsubaError("ProxyAO.fit: sample_weight must be [F], finite, >= 0, not all 0")
         lams = self._lambdas()
+        if self.loss not in LOSSES:
+            raise ParameterError(f"ProxyAO: loss must be one of {', '.join(LOSSES)}, got {self.loss!r}")
         share = float(self.sphere_share)
         if not 0.0 < share <= 1.0:
             raise ParameterError(f"ProxyAO: sphere_share must be in (0, 1], got {self.sphere_share!r}")
@@ -158,7 +173,16 @@ class ProxyAO(BaseEstimator):
         else:
             lam_v = np.full(v, lams[0] if len(lams) == 1 else RIDGE_GRID[1])
         solve = monotone_coef if self.monotone else ridge_coef
-        self.coef_ = solve(xtx.sum(0), xty.sum(0), lam_v[:, None, None], wsum.sum()).astype(np.float32)
+        coef = solve(xtx.sum(0), xty.sum(0), lam_v[:, None, None], wsum.sum())
+        for _ in range(ABSOLUTE_STEPS if self.loss == "absolute" else 0):
+            acc = [0.0, 0.0, 0.0]
+            for s in range(0, f, FRAMES_PER_PASS):
+                d = design(features(rig, x[s:s + FRAMES_PER_PASS])).astype(np.float64)
+                aa = a[s:s + FRAMES_PER_PASS].astype(np.float64)
+                ww = w[s:s + FRAMES_PER_PASS, None] * absolute_weights(d, aa, coef)
+                acc = [t + u for t, u in zip(acc, weighted_normal_equations(d, aa, ww))]
+            coef = solve(acc[0], acc[1], (lam_v * acc[2])[:, None, None], 1.0)
+        self.coef_ = coef.astype(np.float32)
         self.ridge_ = lam_v.astype(np.float32)
         self.rig_ = rig
         self.mirrored_ = mirror is not None
@@ -225,6 +249,20 @@ def normal_equations(d: np.ndarray, a: np.ndarray, w: np.ndarray | None = None) 
     ww = np.ones(len(d)) if w is None else w
     return (np.einsum("fvi,fvj->vij", dw, d, optimize=True), np.einsum("fvi,fv->vi", dw, a, optimize=True),
             np.einsum("f,fv->v", ww, a ** 2), float(ww.sum()))
+
+
+def absolute_weights(d: np.ndarray, a: np.ndarray, coef: np.ndarray, delta: float = ABSOLUTE_DELTA) -> np.ndarray:
+    """[F,V] ``1 / max(|d . coef - a|, delta)``: the weights under which a weighted least-squares
+    step of regressors d [F,V,C], AO a [F,V] and coefficients coef [V,C] lowers absolute error."""
+    return 1.0 / np.maximum(np.abs(np.einsum("fvi,vi->fv", d, coef) - a), delta)
+
+
+def weighted_normal_equations(d: np.ndarray, a: np.ndarray, w: np.ndarray) -> tuple:
+    """X^T W X [V,C,C], X^T W a [V,C] and the weight sums [V] of regressors d [F,V,C], AO a
+    [F,V] and per frame and vertex weights w [F,V]."""
+    dw = d * w[..., None]
+    return (np.einsum("fvi,fvj->vij", dw, d, optimize=True), np.einsum("fvi,fv->vi", dw, a, optimize=True),
+            w.sum(0))
 
 
 def ridge_coef(xtx, xty, lam, wsum: float) -> np.ndarray:
