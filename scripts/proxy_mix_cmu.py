@@ -15,14 +15,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from aomitsuba.bake.bake import parse_frames
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.experiments import proxy_mix, write_report
 from aomitsuba.motion import Motion
-
-
-def _frames(text: str) -> slice:
-    parts = [int(p) if p else None for p in text.split(":")]
-    return slice(*parts)
 
 
 def main(argv=None) -> int:
@@ -38,7 +34,8 @@ def main(argv=None) -> int:
         if args.recombine is not None:
             if args.out is None:
                 raise AomitsubaError("--recombine needs --out (the recombined motion's .npz)")
-            m = proxy_mix.recombine(Motion.load(args.recombine).subset(_frames(args.frames)))
+            motion = Motion.load(args.recombine)
+            m = proxy_mix.recombine(motion.subset(parse_frames(args.frames, motion.n_frames, str(args.recombine))))
             m.save(args.out)
             print(f"wrote {args.out}: {m.n_frames} frames")
             return 0

@@ -63,7 +63,8 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
     refuse_overwrite([out], [ds])
     if sphere_share is not None and (method != "proxy" or auto or not 0.0 < sphere_share <= 1.0):
         raise AomitsubaError("--sphere-share takes a number in (0, 1] and goes with --method proxy (not --auto)")
-    if loss is not None and (method != "proxy" or auto or loss not in ("squared", "absolute")):
+    from ..model.proxy import LOSSES
+    if loss is not None and (method != "proxy" or auto or loss not in LOSSES):
         raise AomitsubaError("--loss takes squared or absolute and goes with --method proxy (not --auto)")
     features, ao, _, labels, sequence, meta = load_training_data(ds)
     p = features.shape[1]

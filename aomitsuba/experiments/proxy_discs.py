@@ -41,13 +41,12 @@ from dataclasses import dataclass
 import numpy as np
 from sklearn.cluster import KMeans
 
-from ..character.regions import BODY_REGIONS
 from ..character.skinning import vertex_normals
 from ..model.proxy import DEFAULT_RIDGE, monotone_coef
 from ..model.spheres import GROUPS, IGNORED, N_COEF, ProxyRig, design, features
 from ..model.spheres import _posed as posed_skin
 from . import protocol_markdown
-from .proxy_features import CHUNK, TIE, load_training, row_stats, scores
+from .proxy_features import CHUNK, TIE, load_training, part_table, row_stats, scores
 
 VERTICES_PER_DISC = 60
 NORMAL_SCALE = 0.05              # metres per unit of normal difference in the patch clustering
@@ -120,12 +119,13 @@ def disc_sums(discs: DiscRig, rig: ProxyRig, a: np.ndarray) -> np.ndarray:
     from drjit.llvm import Array3f, Float, UInt32
     f_n, v_n, d_n = len(a), len(rig.vertices), len(discs.bone)
     out = np.zeros((f_n, v_n, N_GROUPS), np.float32)
-    part = [int(max(g for g in set(discs.group[:, i].tolist()) if g < ADJACENT)) if
-            (discs.group[:, i] < ADJACENT).any() else ADJACENT for i in range(d_n)]
+    # a disc's own body part: its column's entry for the viewers that see it as a part
+    part = [int(col[col < ADJACENT].max()) if (col < ADJACENT).any() else ADJACENT for col in discs.group.T]
     code = np.where(discs.group == IGNORED, 2, np.where(discs.group == ADJACENT, 1, 0)).astype(np.uint32)
     table = UInt32(code.ravel())
     area = discs.area.tolist()
     unit = discs.area_vector / np.maximum(discs.area, 1e-30)[:, None]
+    bones = UInt32(rig.vertex_bone.astype(np.uint32))
     step = max(1, (1 << 20) // v_n)
     for f0 in range(0, f_n, step):
         blk = np.asarray(a[f0:f0 + step], np.float64)
@@ -136,7 +136,7 @@ def disc_sums(discs: DiscRig, rig: ProxyRig, a: np.ndarray) -> np.ndarray:
         m = np.einsum("fdrc,dc->fdr", rb[..., :3], unit)
         lane = dr.arange(UInt32, nf * v_n)
         fr = lane // v_n
-        vb = dr.gather(UInt32, UInt32(rig.vertex_bone.astype(np.uint32)), lane - fr * v_n)
+        vb = dr.gather(UInt32, bones, lane - fr * v_n)
         pp = Array3f(*[Float(p[..., e].ravel().astype(np.float32)) for e in range(3)])
         nn = Array3f(*[Float(n[..., e].ravel().astype(np.float32)) for e in range(3)])
         cbuf, mbuf = Float(c.astype(np.float32).ravel()), Float(m.astype(np.float32).ravel())
@@ -232,10 +232,7 @@ def markdown(res: dict, command: str) -> str:
     cost = "" if chosen == "spheres" else (f" It errs {100 * (ch['inner'] / base - 1):+.1f} % against the spheres alone, "
                                            f"with {ch['K']} coefficients per vertex against 21 and {pv['discs']:.0f} "
                                            f"discs per vertex beside its {pv['spheres listed']:.0f} listed spheres.")
-    out += ["", f"**Chosen: {chosen}.**{cost}", "", "## Per body part (inner error)", "",
-            "| part | " + " | ".join(rows) + " |", "|---|" + "---:|" * len(rows)]
-    for part in BODY_REGIONS:
-        out.append(f"| {part} | " + " | ".join(f"{rows[c]['per_part'][part]:.4f}" for c in rows) + " |")
+    out += ["", f"**Chosen: {chosen}.**{cost}", "", "## Per body part (inner error)", "", *part_table(rows)]
     out += ["", "These are inner (training-frame) scores at 128 spp: they choose; they are not held-out figures.", "",
             f"Regenerate: `{command}`.", ""]
     return "\n".join(out)

@@ -70,17 +70,23 @@ def _stats(d_all, a_all, rows, coef=None, delta: float = DELTA):
     return tuple(acc)
 
 
+def fits(d_all, a_all, rows, steps: int = STEPS, delta: float = DELTA) -> dict:
+    """{candidate: [V,K] coefficients} on ``rows``: "squared", and "absolute" reweighted from it."""
+    xtx, xty, wsum = _stats(d_all, a_all, rows)
+    out = {"squared": monotone_coef(xtx, xty, (DEFAULT_RIDGE * wsum)[:, None, None], 1.0)}
+    coef = out["squared"]
+    for _ in range(steps):
+        xtx, xty, wsum = _stats(d_all, a_all, rows, coef, delta)
+        coef = monotone_coef(xtx, xty, (DEFAULT_RIDGE * wsum)[:, None, None], 1.0)
+    out["absolute"] = coef
+    return out
+
+
 def fit(d_all, a_all, rows, loss: str, steps: int = STEPS, delta: float = DELTA) -> np.ndarray:
     """[V,K] coefficients of the candidate ``loss`` ("squared" or "absolute") on ``rows``."""
-    xtx, xty, wsum = _stats(d_all, a_all, rows)
-    coef = monotone_coef(xtx, xty, (DEFAULT_RIDGE * wsum)[:, None, None], 1.0)
-    if loss == "absolute":
-        for _ in range(steps):
-            xtx, xty, wsum = _stats(d_all, a_all, rows, coef, delta)
-            coef = monotone_coef(xtx, xty, (DEFAULT_RIDGE * wsum)[:, None, None], 1.0)
-    elif loss != "squared":
+    if loss not in CANDIDATES:
         raise ValueError(f"unknown loss {loss!r}")
-    return coef
+    return fits(d_all, a_all, rows, steps if loss == "absolute" else 0, delta)[loss]
 
 
 def run(train_path, log=print, test_path=None) -> dict:
@@ -97,8 +103,7 @@ def run(train_path, log=print, test_path=None) -> dict:
     err = {c: np.zeros(ao.shape, np.float32) for c in CANDIDATES}
     for s in np.unique(subjects):
         train, test = np.flatnonzero(sub2 != s), np.flatnonzero(subjects == s)
-        for c in CANDIDATES:
-            coef = fit(d_all, a_all, train, c)
+        for c, coef in fits(d_all, a_all, train).items():
             for i in range(0, len(test), CHUNK):
                 r = test[i:i + CHUNK]
                 err[c][r] = np.abs(np.clip(np.einsum("fvi,vi->fv", d_all[r], coef), 0.0, 1.0) - ao[r])
@@ -123,8 +128,7 @@ def _held_out(t, d_all, a_all, sub2, test_path, log) -> dict:
     for s in np.unique(s_te):
         te = np.flatnonzero(s_te == s)
         d = design(features(t.rig, x_te[te]))
-        for c in CANDIDATES:
-            coef = fit(d_all, a_all, np.flatnonzero(sub2 != s), c)
+        for c, coef in fits(d_all, a_all, np.flatnonzero(sub2 != s)).items():
             err[c][te] = np.abs(np.clip(np.einsum("fvi,vi->fv", d, coef), 0.0, 1.0) - ao_te[te])
         log(f"held out, subject {s}: " + ", ".join(f"{c} {err[c][te].mean():.5f}" for c in CANDIDATES))
     return {"path": str(test_path), "frames": int(len(ao_te)), "spp": meta.get("spp"),

@@ -52,11 +52,14 @@ def run(train_path, test_path, log=print) -> dict:
     for share_name, share in SHARES.items():
         err = {f: [] for f in FITS}
         frames = {f: [] for f in FITS}
+        def fitted(tr):
+            return ProxyAO(d.rig, sphere_share=share).fit(d.skin_train[tr], d.ao_train[tr], groups=d.groups[tr])
+        seen = fitted(walk_train)            # "subject seen" trains on the same frames in every fold
         for s in walkers:
             te = d.walk & (d.subjects_test == s)
             other = d.subjects_train != s
             for f, tr in zip(FITS, (other, other & walk_train, walk_train)):
-                m = ProxyAO(d.rig, sphere_share=share).fit(d.skin_train[tr], d.ao_train[tr], groups=d.groups[tr])
+                m = seen if tr is walk_train else fitted(tr)
                 err[f].append(np.abs(m.predict(d.skin_test[te]) - d.ao_test[te]))
                 frames[f].append(int(tr.sum()))
             log(f"{share_name}, subject {s}: " + ", ".join(f"{f} {err[f][-1].mean():.4f}" for f in FITS))
