@@ -2,7 +2,7 @@
 """The proxy-sphere model's floor on real motion: held out, subject seen, fitted on the test frames.
 
     python scripts/proxy_bound_cmu.py --train data/cmu_train128.zarr --test data/cmu_test4096.zarr \
-        [--out reports/proxy_bound_cmu]
+        [--loss squared|absolute] [--out reports/proxy_bound_cmu]
 
 See :mod:`aomitsuba.experiments.proxy_bound`. Writes OUT.json and OUT.md.
 """
@@ -12,16 +12,19 @@ import sys
 from pathlib import Path
 
 from aomitsuba.experiments import proxy_bound, write_report
-from aomitsuba.experiments.proxy_holdout import TARGETS
+from aomitsuba.experiments.proxy_holdout import LEAST_SQUARES, TARGETS
+from aomitsuba.model.proxy import LOSSES
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--train", required=True, type=Path)
     ap.add_argument("--test", required=True, type=Path)
+    ap.add_argument("--loss", choices=LOSSES, default=LEAST_SQUARES,
+                    help="the fits' loss (default: least squares, the committed report's)")
     ap.add_argument("--out", type=Path, default=Path("reports/proxy_bound_cmu"))
     args = ap.parse_args(argv)
-    res = proxy_bound.run(args.train, args.test, log=lambda s: print(s, file=sys.stderr))
+    res = proxy_bound.run(args.train, args.test, loss=args.loss, log=lambda s: print(s, file=sys.stderr))
     cmd = " ".join(["python", "scripts/proxy_bound_cmu.py"] + (sys.argv[1:] if argv is None else list(argv)))
     res["command"] = cmd
     print(f"wrote {write_report(args.out, res, proxy_bound.markdown(res, cmd, TARGETS))}")

@@ -47,9 +47,9 @@ def test_fit_cells_is_proxyao_default_fit_with_every_sphere(procedural):
     def cells(x, ao):
         return [row_stats(r, skin_design(rig, x), ao) for r in (rows[:15], rows[15:])]
     baked = cells(x, ao)
-    np.testing.assert_allclose(pd.fit_cells(baked), ProxyAO(rig, sphere_share=1.0, mirror=False).fit(x, ao).coef_, atol=2e-5)
+    np.testing.assert_allclose(pd.fit_cells(baked), ProxyAO(rig, sphere_share=1.0, mirror=False, loss="squared").fit(x, ao).coef_, atol=2e-5)
     both = baked + cells(m.inputs(x), m.ao(ao))
-    np.testing.assert_allclose(pd.fit_cells(both), ProxyAO(rig, sphere_share=1.0).fit(x, ao).coef_, atol=2e-5)
+    np.testing.assert_allclose(pd.fit_cells(both), ProxyAO(rig, sphere_share=1.0, loss="squared").fit(x, ao).coef_, atol=2e-5)
 
 
 def test_run_scores_every_training_set_and_writes_its_page(three_subjects, tmp_path):

@@ -26,7 +26,8 @@ def test_pooled_subject_statistics_give_the_proxy_fit():
     pen = np.eye(N_COEF)
     pen[0, 0] = 0
     coef = _solve(xtx, xty, INNER_RIDGE * keep.sum() * pen)
-    ref = ProxyAO(rig, ridge=INNER_RIDGE, sphere_share=1.0, monotone=False, mirror=False).fit(x[keep], ao[keep])
+    ref = ProxyAO(rig, ridge=INNER_RIDGE, sphere_share=1.0, monotone=False, mirror=False,
+                  loss="squared").fit(x[keep], ao[keep])
     np.testing.assert_allclose(coef, ref.coef_, atol=1e-4)
     want = np.abs(ref.predict(x[~keep]) - ao[~keep]).mean()
     assert abs(_mae(coef, g[~keep], ao[~keep]) - want) < 1e-4

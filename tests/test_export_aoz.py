@@ -249,7 +249,8 @@ def test_schema_2_file_still_loads():
     expect = np.load(data / "schema2_u8_expect.npz")
     assert type(model) is ClusteredAO and model.export_manifest_["schema_version"] == 2
     assert model.centers_.shape == (3, 12) and model.pca_components_.shape == (3, 2, 12)
-    assert np.array_equal(model.predict(expect["features"]), expect["ao"])
+    # to float32 rounding: the recorded AO came from another CPU (BLAS kernels differ by 1 ulp)
+    np.testing.assert_allclose(model.predict(expect["features"]), expect["ao"], rtol=0, atol=1e-6)
 
 
 @pytest.fixture

@@ -294,8 +294,9 @@ def test_absolute_loss_resists_buried_frames_and_is_kept_in_the_file(rig_and_inp
     ao = clean.copy()
     ao[rng.random(ao.shape) < 0.05] = 0.0                      # a few frames' skin buried: AO 0
     ao = ao.astype(np.float32)
-    sq = ProxyAO(rig, sphere_share=1.0, mirror=False).fit(x, ao)
-    ab = ProxyAO(rig, sphere_share=1.0, mirror=False, loss="absolute").fit(x, ao)
+    sq = ProxyAO(rig, sphere_share=1.0, mirror=False, loss="squared").fit(x, ao)
+    ab = ProxyAO(rig, sphere_share=1.0, mirror=False).fit(x, ao)          # the default: absolute
+    assert ab.loss == "absolute"
     assert np.abs(ab.predict(x) - clean).mean() < 0.5 * np.abs(sq.predict(x) - clean).mean()
     back = load_model(save_model(ab, tmp_path / "a.npz"))
     assert back.loss == "absolute"

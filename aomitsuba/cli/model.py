@@ -52,8 +52,8 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         sphere_share: float = typer.Option(None, help="proxy: per bone keep the fewest spheres that carry "
                                                       "this share of its occlusion spread, in (0, 1] "
                                                       "(1: every sphere; default ProxyAO's)"),
-        loss: str = typer.Option(None, help="proxy: the error the fit minimizes: squared (default) | "
-                                            "absolute (reports/proxy_loss_cmu.md)"),
+        loss: str = typer.Option(None, help="proxy: the error the fit minimizes: squared | "
+                                            "absolute (default; reports/proxy_loss_cmu.md)"),
         seed: int = typer.Option(0, help="k-means seed")) -> None:
     """Fit an AO model to a baked dataset."""
     from ..atomic import refuse_overwrite

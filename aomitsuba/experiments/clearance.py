@@ -7,7 +7,8 @@ retargeted (``scripts/bake_cmu_data.sh``'s datasets) and on the same frames afte
 ``aomitsuba motion clear-arms`` with its defaults (2 deg grid up to 30 deg, searched every 3rd
 frame, 0.2 s smoothing; chosen before any bake). Each model is trained and tested within one
 version of the motion. Methods: static, global linear, the paper's clustered (5,5), regional
-(5,5) and the proxy-sphere model, each as fitted by default. Also per version: forearm and hand
+(5,5) and the proxy-sphere model, each as fitted by default (the proxy model's least-squares
+fit, ``loss="squared"``, its default until 2026-12-24). Also per version: forearm and hand
 vertices inside the torso or a thigh per test frame (the clearance's own criterion), the
 inside test's totals (:mod:`.penetration`), and how far the arms were turned on the test frames.
 """
@@ -24,7 +25,7 @@ from ..motion.jointmap import CMU_JOINTS
 from ..motion.retarget import global_deltas
 from ..motion.rotation import rotation_angle
 from . import penetration, protocol_markdown
-from .proxy_holdout import load_holdout, scores
+from .proxy_holdout import LEAST_SQUARES, load_holdout, scores
 
 METHODS = ("static", "global-linear", "clustered(5,5)", "regional(5,5)", "proxy")
 
@@ -33,7 +34,8 @@ def _model(name, regions, rig):
     """The unfitted estimator of a :data:`METHODS` name (``method`` or ``method(k,d)``)."""
     method, _, grid = name.partition("(")
     clusters, dims = (int(v) for v in grid.rstrip(")").split(",")) if grid else (5, 5)
-    return make_estimator(method, clusters, dims, regions=regions, rig=rig)
+    params = {"loss": LEAST_SQUARES} if method == "proxy" else {}
+    return make_estimator(method, clusters, dims, regions=regions, rig=rig, **params)
 
 
 def holdout(train_path, test_path, log=print) -> dict:

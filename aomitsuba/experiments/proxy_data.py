@@ -4,7 +4,7 @@ second source.
 Protocol (fixed before any score was seen; it chooses nothing): the data and folds of
 :mod:`.proxy_holdout` (train every 4th frame of the CMU library at 128 spp, test every 30th,
 offset 1, at 4096 spp; leave one subject out, scored on the held-out subject's test frames,
-pooled over the five folds). The model is ``ProxyAO``'s default fit (ridge 1e-5, the occlusion
+pooled over the five folds). The model is ``ProxyAO``'s least-squares fit (``loss="squared"``, its default until 2026-12-24; ridge 1e-5, the occlusion
 coefficients held <= 0, every training frame's mirror pose too: ``reports/proxy_mirror_cmu``)
 with every sphere (``sphere_share`` 1, so that no sphere ranking depends on the training set:
 what ``reports/proxy_bound_cmu`` holds out as well), fitted from per-cell normal equations (one
@@ -61,7 +61,7 @@ def clip_positions(groups: np.ndarray) -> np.ndarray:
 
 
 def fit_cells(cells: list) -> np.ndarray:
-    """[V,K] f32 coefficients of ``ProxyAO``'s default fit from the normal equations ``cells``
+    """[V,K] f32 coefficients of ``ProxyAO``'s least-squares fit from the normal equations ``cells``
     [(X^T X [V,K,K], X^T a [V,K], a^T a [V], frames)] summed."""
     xtx, xty, n = sum(c[0] for c in cells), sum(c[1] for c in cells), sum(c[3] for c in cells)
     return monotone_coef(xtx, xty, np.full((len(xty), 1, 1), DEFAULT_RIDGE), float(n)).astype(np.float32)

@@ -21,7 +21,7 @@ Protocol (fixed before any score was seen; no test frame is read):
   (:func:`~aomitsuba.model.spheres.design`); "discs" (21): the same with the 7 sphere group
   sums and their part total replaced by the disc ones; "spheres+discs" (28): "spheres" and the 7
   disc group sums.
-- Score: leave one CMU subject out over the training frames: ``ProxyAO``'s default solve (ridge
+- Score: leave one CMU subject out over the training frames: ``ProxyAO``'s least-squares solve (ridge
   1e-5, the constant unpenalized; every occlusion and penetration sum's coefficient held <= 0)
   on four subjects' frames as baked (no mirror frames, for speed: every candidate alike); mean
   abs error of clamp(prediction, 0, 1) on the fifth subject's frames, pooled over the five.

@@ -13,7 +13,11 @@ fold's score, subject 5, was printed by a speed probe after the choice). Nothing
 on test scores: the fit (ridge 1e-5, the occlusion coefficients held <= 0) is what
 ``reports/proxy_fit_cmu`` chose by inner CV on training subjects, its training frames' mirror
 poses fitted too what ``reports/proxy_mirror_cmu`` chose the same way (since 2026-12-15: the
-held-out error moved from 0.0243 to 0.0230), and
+held-out error moved from 0.0243 to 0.0230), minimizing mean absolute error instead of
+squared error (``loss="absolute"``) what ``reports/proxy_loss_cmu`` chose the same way (since
+2026-12-24: the held-out error moved from 0.0230 to 0.0222, the walks from 0.0198 to
+0.0176; that report's held-out rows, on a sphere ranking shared by all folds, were seen
+before this rerun), and
 each bone's sphere list is cut to ``ProxyAO``'s default share (0.9), which
 ``reports/proxy_share_cmu`` chose by speed (>= 1100 frames/s) before its held-out scores.
 
@@ -22,7 +26,7 @@ levels: :func:`aomitsuba.export.proxy.quantize`, what the exporters write); erro
 on the walking clips (the locomotion the paper's library is made of); the frames with the
 largest error. Evaluation time: every method, fitted on all train frames, timed on the test
 frames in this run (Dr.Jit, best of 3; the proxy model's skinning is the renderer's and not
-counted, its inputs are the skinning matrices); pose-space errors come from
+counted, its inputs are the skinning matrices; the fit is timed per fold and on all train frames); pose-space errors come from
 ``reports/table1_cmu.json`` (the same protocol, data and folds).
 """
 
@@ -46,6 +50,10 @@ HANDS = ("left hand", "right hand")
 #: ``sphere_share`` of the reports measured with every sphere per vertex (proxy_bound,
 #: proxy_select: before the lists were cut per bone), so their commands reproduce their figures
 EVERY_SPHERE = 1.0
+#: ``loss`` of the reports measured with least squares (ProxyAO's default before 2026-12-24:
+#: proxy_bound, proxy_select, proxy_share, proxy_walks, proxy_nonlinear, clearance), so their commands
+#: reproduce their figures
+LEAST_SQUARES = "squared"
 #: issue 14's targets on this protocol (mean abs error; bytes per vertex after u8 export)
 TARGETS = {"error": 0.020, "walk": 0.012, "hands": 0.04, "mocap": 0.030, "bytes_u8": 40.0}
 
@@ -159,7 +167,9 @@ def run(train_path, test_path, mocap_path=None, table1=None, log=print) -> dict:
     worst = np.argsort(-frame)[:3]
     res["worst_frames"] = [{"row": int(i), "label": str(lte[i]), "error": float(frame[i])} for i in worst]
     # evaluation time of every method, fitted on all train frames, in this run
+    t0 = time.perf_counter()
     full = ProxyAO(rig).fit(str_skin, atr, groups=seq)
+    res["fit_seconds_all"] = time.perf_counter() - t0      # the whole library (issue 14's <= 5 min)
     timing = {"proxy": seconds_per_frame(full, ste_skin), "proxy-u8": seconds_per_frame(quantized(full)[0], ste_skin)}
     for row in (table1 or {}).get("rows", []):
         key = row["method"] if row["clusters"] is None else f"{row['method']}({row['clusters']},{row['dims']})"

@@ -10,7 +10,7 @@ Protocol (fixed before any score was seen, the held-out step last below excepted
 - Data: ``data/cmu_train128.zarr`` only (the CMU library, every 4th frame, 128 spp), the
   spheres of ``proxy_features`` (each bone's list cut once at the default share, ranked on 32
   evenly spaced training frames); every frame's mirror pose too (``ProxyAO``'s default).
-- "squared": ``ProxyAO``'s default solve (ridge 1e-5 times the frames, the constant
+- "squared": ``ProxyAO``'s least-squares solve (ridge 1e-5 times the frames, the constant
   unpenalized, the occlusion and penetration coefficients held <= 0).
 - "absolute": iteratively reweighted least squares from the "squared" solution,
   :data:`STEPS` steps; each step re-solves the same constrained ridge problem with per
@@ -18,7 +18,7 @@ Protocol (fixed before any score was seen, the held-out step last below excepted
   (unclamped) prediction, the penalty 1e-5 times that vertex's weight sum (so that a frame
   weighs alike in both fits when every residual is DELTA). :data:`DELTA` 0.01 is about the
   training AO's per-vertex noise at 128 spp, below which residuals are noise. (Since this
-  report, ``ProxyAO(loss="absolute")`` is this fit, tested equal; the default stays "squared".)
+  report, ``ProxyAO(loss="absolute")`` is this fit, tested equal, and since 2026-12-24 the default.)
 - Score: leave one CMU subject out over the training frames (the fits on the other four
   subjects' frames and their mirror poses); mean abs error of clamp(prediction, 0, 1) on the
   fifth subject's frames as baked, pooled over the five.

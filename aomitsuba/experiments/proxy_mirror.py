@@ -12,7 +12,7 @@ this module pairs them by the reflected centroids of each bone's skin, the same 
 - Mirror frames: :class:`aomitsuba.model.mirror.Mirror` of the rig (the reflection, the vertex
   and bone maps); each training frame's mirror pose (``Mirror.inputs``) with its AO taken at the
   mirror vertices (``Mirror.ao``), no bake.
-- Score: leave one CMU subject out over the training frames: ``ProxyAO``'s default fit (ridge
+- Score: leave one CMU subject out over the training frames: ``ProxyAO``'s least-squares fit (ridge
   1e-5, the occlusion coefficients held <= 0) on four subjects' frames, as baked ("as baked") or
   with their mirror frames too ("with mirror frames"; the held-out subject's mirror frames
   are never in a fit); mean abs error of clamp(prediction, 0, 1) on the fifth subject's frames

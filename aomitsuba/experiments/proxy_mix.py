@@ -14,7 +14,7 @@ Protocol (fixed before any score was seen; no test frame is read):
   same subject's training frames; labelled ``mix:s<subject>``), baked the same way (128 spp).
   The spheres of ``proxy_features`` (each bone's list cut once at the default share, ranked on
   32 evenly spaced frames of the real training set).
-- Score: leave one CMU subject out over the real training frames: ``ProxyAO``'s default fit
+- Score: leave one CMU subject out over the real training frames: ``ProxyAO``'s least-squares fit
   (ridge 1e-5, the occlusion coefficients held <= 0, every frame's mirror pose too) on the other
   four subjects' real frames ("real") or on those and the same four subjects' recombined frames
   ("real + recombined"; a recombined frame is made from one subject's frames, so it is in that

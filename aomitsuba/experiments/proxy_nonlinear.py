@@ -4,7 +4,7 @@ same features, held out by subject on real motion.
 Protocol (fixed before any score was seen; it chooses nothing): the data and folds of
 :mod:`.proxy_holdout` (train every 4th frame of the CMU library at 128 spp, test every 30th,
 offset 1, at 4096 spp, leave one subject out, pooled). Per fold, ``ProxyAO`` as fitted by
-default on the frames as baked (its sphere lists cut on the fold's training frames; since the
+default then (least squares, the default until 2026-12-24) on the frames as baked (its sphere lists cut on the fold's training frames; since the
 default also fits mirror frames, ``reports/proxy_mirror_cmu``, this report pins ``mirror=False``
 so both regressors see the same frames: its figures are the as-baked fit's); then, on a random sample of
 :data:`SAMPLE` vertices (seed 0, uniform over the skin), per vertex a gradient-boosted tree
@@ -29,7 +29,7 @@ from ..character.regions import BODY_REGIONS
 from ..model.proxy import ProxyAO
 from ..model.spheres import FEATURES, features
 from . import protocol_markdown
-from .proxy_holdout import load_holdout
+from .proxy_holdout import LEAST_SQUARES, load_holdout
 
 SAMPLE = 400
 GBR = {"max_iter": 150, "learning_rate": 0.1, "max_leaf_nodes": 15, "min_samples_leaf": 20}
@@ -54,12 +54,12 @@ def run(train_path, test_path, log=print) -> dict:
     pred = {k: np.zeros(truth.shape, np.float32) for k in FITS}
     for s in sorted(set(d.subjects_test)):
         tr, te = d.subjects_train != s, d.subjects_test == s
-        m = ProxyAO(d.rig, mirror=False).fit(d.skin_train[tr], d.ao_train[tr], groups=d.groups[tr])
+        m = ProxyAO(d.rig, mirror=False, loss=LEAST_SQUARES).fit(d.skin_train[tr], d.ao_train[tr], groups=d.groups[tr])
         pred[FITS[0]][te] = m.predict(d.skin_test[te])[:, vs]
         f_tr = features(m.rig_, d.skin_train[tr])[:, vs]
         pred[FITS[1]][te] = _trees(f_tr, d.ao_train[tr][:, vs], features(m.rig_, d.skin_test[te])[:, vs])
         log(f"subject {s}: " + ", ".join(f"{k} {np.abs(p[te] - truth[te]).mean():.4f}" for k, p in pred.items()))
-    m = ProxyAO(d.rig, mirror=False).fit(d.skin_train, d.ao_train, groups=d.groups)
+    m = ProxyAO(d.rig, mirror=False, loss=LEAST_SQUARES).fit(d.skin_train, d.ao_train, groups=d.groups)
     f_all = features(m.rig_, d.skin_train)[:, vs]
     seen = {FITS[0]: np.abs(m.predict(d.skin_train)[:, vs] - d.ao_train[:, vs]).mean(),
             FITS[1]: np.abs(_trees(f_all, d.ao_train[:, vs], f_all) - d.ao_train[:, vs]).mean()}

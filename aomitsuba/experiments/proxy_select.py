@@ -8,7 +8,7 @@ frames/s on 2 cores needs, ``reports/bench_proxy.md``) x ``radius_scale`` in
 subject out over the other four subjects' *training* frames (fit on three, mean abs error
 on the fourth's frames, pooled), with ridge fixed at 1e-5 for speed (plain ridge on the frames
 as baked: no sign constraint, no mirror frames); the best candidate is
-refitted on all four (as ``ProxyAO`` fits by default) and scored on s's test
+refitted on all four (as ``ProxyAO`` fitted by default then: least squares) and scored on s's test
 frames. Headline: that nested figure, pooled over the folds. Each candidate's own outer
 score is reported too, for the sensitivity, and is used for nothing.
 """
@@ -21,7 +21,7 @@ from ..model.data import load_training_data, skin_inputs_of
 from ..model.proxy import ProxyAO, normal_equations, ridge_coef
 from ..model.spheres import N_COEF, ProxyRig, design, features
 from ..motion.cmu import label_subject
-from .proxy_holdout import EVERY_SPHERE
+from .proxy_holdout import EVERY_SPHERE, LEAST_SQUARES
 
 CANDIDATES = tuple((v, r) for v in (150, 300) for r in (0.9, 1.2))
 INNER_RIDGE = 1e-5
@@ -90,7 +90,7 @@ def run(train_path, test_path, log=print) -> dict:
         rig = ProxyRig.of(ch, vertices_per_sphere=cand[0], radius_scale=cand[1])
         for o in subjects:
             tr, te = s_tr != o, s_te == o
-            m = ProxyAO(rig, sphere_share=EVERY_SPHERE).fit(xs_tr[tr], atr[tr], groups=seq[tr])
+            m = ProxyAO(rig, sphere_share=EVERY_SPHERE, loss=LEAST_SQUARES).fit(xs_tr[tr], atr[tr], groups=seq[tr])
             errors[str(cand)][te] = np.abs(m.predict(xs_te[te]) - ate[te]).mean(1)
             if chosen[o] == cand:
                 nested[te] = errors[str(cand)][te]

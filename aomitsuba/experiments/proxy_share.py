@@ -6,7 +6,7 @@ seen, and led to ranking by its spread, :func:`aomitsuba.model.spheres.sphere_re
 the data and folds of :mod:`.subject_holdout`; ``ProxyAO(rig, sphere_share=x)`` for x in
 :data:`SHARES`.
 - Inner score (training subjects only; it states the cost, the speed rule below chooses): leave one subject out over the five subjects' *training*
-  frames (fit on four, ridge fixed at 1e-5 -- ``ProxyAO``'s default fit: the occlusion
+  frames (fit on four, ridge fixed at 1e-5 -- ``ProxyAO``'s least-squares fit: the occlusion
   coefficients held <= 0 and, since 2026-12-15, the frames' mirror poses too --, spheres ranked
   on their frames; mean abs error on
   the fifth's training frames, pooled). The test frames are other clips at 4096 spp.
@@ -16,7 +16,7 @@ the data and folds of :mod:`.subject_holdout`; ``ProxyAO(rig, sphere_share=x)`` 
 - Default: the largest share whose frames/s is at least 1100 in this run (issue 14's 1000 with
   a 10 % margin: one model's timing varies by about that much between runs on these
   machines); what that costs in inner score against share 1 is reported.
-- Held-out errors (the subject_holdout protocol: ``ProxyAO``'s default fit, scored on the test
+- Held-out errors (the subject_holdout protocol: ``ProxyAO``'s least-squares fit, scored on the test
   frames of the subject left out) are reported for every share and choose nothing.
 """
 
@@ -29,7 +29,7 @@ from ..model.proxy import ProxyAO
 from ..model.sphere_kernel import cells, pairs_per_vertex
 from ..model.spheres import IGNORED
 from . import protocol_markdown
-from .proxy_holdout import TARGETS, load_holdout, scores
+from .proxy_holdout import LEAST_SQUARES, TARGETS, load_holdout, scores
 
 SHARES = (1.0, 0.99, 0.98, 0.95, 0.9, 0.8)
 INNER_RIDGE = 1e-5
@@ -47,19 +47,19 @@ def run(train_path, test_path, shares=SHARES, log=print) -> dict:
         inner = 0.0
         for s in subjects:
             fit, val = d.subjects_train != s, d.subjects_train == s
-            m = ProxyAO(d.rig, ridge=INNER_RIDGE, sphere_share=x).fit(d.skin_train[fit], d.ao_train[fit])
+            m = ProxyAO(d.rig, ridge=INNER_RIDGE, sphere_share=x, loss=LEAST_SQUARES).fit(d.skin_train[fit], d.ao_train[fit])
             inner += float(np.abs(m.predict(d.skin_train[val]) - d.ao_train[val]).sum())
         row["inner"] = inner / d.ao_train.size
         e = np.zeros(d.ao_test.shape, np.float32)
         for s in subjects:
             tr, te = d.subjects_train != s, d.subjects_test == s
-            m = ProxyAO(d.rig, sphere_share=x).fit(d.skin_train[tr], d.ao_train[tr], groups=d.groups[tr])
+            m = ProxyAO(d.rig, sphere_share=x, loss=LEAST_SQUARES).fit(d.skin_train[tr], d.ao_train[tr], groups=d.groups[tr])
             e[te] = np.abs(m.predict(d.skin_test[te]) - d.ao_test[te])
         row["held_out"] = scores(e, d)
         log(f"share {x}: inner {row['inner']:.4f}, held out {row['held_out']['mean_abs_error']:.4f}")
         rows.append(row)
     for row in rows:     # timings last, one after another, nothing else fitted in between
-        m = ProxyAO(d.rig, sphere_share=row["share"]).fit(d.skin_train, d.ao_train, groups=d.groups)
+        m = ProxyAO(d.rig, sphere_share=row["share"], loss=LEAST_SQUARES).fit(d.skin_train, d.ao_train, groups=d.groups)
         row.update(frames_per_s=1.0 / seconds_per_frame(m, d.skin_test), pairs_per_vertex=pairs_per_vertex(m.rig_, IGNORED),
                    listed_per_vertex=float(m.rig_.listed().mean()),
                    cells=len(cells(m.rig_.sphere_group, m.rig_.vertex_bone, IGNORED)))

@@ -12,7 +12,7 @@ Protocol (fixed before any score was seen; no test frame is read):
   walk,run,skip,reach,crouch,rom --seed 0`` (as many frames as the real set, six classes alike),
   baked on the same character at 128 spp. The spheres of ``proxy_features`` (each bone's list
   cut once at the default share, ranked on 32 evenly spaced frames of the real training set).
-- Score: leave one CMU subject out over the real training frames: ``ProxyAO``'s default fit
+- Score: leave one CMU subject out over the real training frames: ``ProxyAO``'s least-squares fit
   (ridge 1e-5, the occlusion coefficients held <= 0, every frame's mirror pose too) on the other
   four subjects' real frames ("real") or on those and every synthetic frame ("real + synthetic":
   no actor's, so in every fold); mean abs error of clamp(prediction, 0, 1) on the held-out

@@ -10,12 +10,12 @@ this model family's reach with this library's walks, whatever the training set's
 Protocol (fixed before any score was seen; it chooses nothing): the data and folds of
 :mod:`.proxy_holdout` (train every 4th frame of the CMU library at 128 spp, test every 30th,
 offset 1, at 4096 spp). Scored on the walking clips' test frames (label class "walk") of each
-subject that has one, the fit leaving that subject out, pooled. Fits, each ``ProxyAO``'s default
-(ridge 1e-5, the occlusion coefficients held <= 0, mirror frames), at the default sphere share
+subject that has one, the fit leaving that subject out, pooled. Fits, each ``ProxyAO``'s least-squares
+fit (its default until 2026-12-24; ridge 1e-5, the occlusion coefficients held <= 0, mirror frames), at the default sphere share
 and with every sphere:
 
 - *all motion, held out*: every training frame of the other subjects (at the default share,
-  ``reports/accuracy_cmu``'s fold model; with every sphere, ``reports/proxy_bound_cmu``'s);
+  ``reports/accuracy_cmu``'s fold model before its fit became absolute-error; with every sphere, ``reports/proxy_bound_cmu``'s);
 - *walks only, held out*: the other subjects' walking training frames only;
 - *walks only, subject seen*: every subject's walking training frames, the test subject's
   included (other frames of the same clips).
@@ -33,7 +33,7 @@ from ..model.data import load_training_data
 from ..model.proxy import DEFAULT_SHARE, ProxyAO
 from ..motion.cmu import label_class
 from . import protocol_markdown
-from .proxy_holdout import EVERY_SPHERE, TARGETS, load_holdout
+from .proxy_holdout import EVERY_SPHERE, LEAST_SQUARES, TARGETS, load_holdout
 
 FITS = ("all motion, held out", "walks only, held out", "walks only, subject seen")
 SHARES = {"default share": DEFAULT_SHARE, "every sphere": EVERY_SPHERE}
@@ -53,7 +53,7 @@ def run(train_path, test_path, log=print) -> dict:
         err = {f: [] for f in FITS}
         frames = {f: [] for f in FITS}
         def fitted(tr):
-            return ProxyAO(d.rig, sphere_share=share).fit(d.skin_train[tr], d.ao_train[tr], groups=d.groups[tr])
+            return ProxyAO(d.rig, sphere_share=share, loss=LEAST_SQUARES).fit(d.skin_train[tr], d.ao_train[tr], groups=d.groups[tr])
         seen = fitted(walk_train)            # "subject seen" trains on the same frames in every fold
         for s in walkers:
             te = d.walk & (d.subjects_test == s)

@@ -25,7 +25,7 @@ def make_estimator(method: str, clusters: int = 5, dims: int = 5, *, blend: int 
       ``reduction`` is not passed); ``regions`` [V] (the body region of each vertex) required;
     - ``global-linear``, ``static``: the baselines (``clusters``, ``dims``, ``blend``, ``seed``,
       ``reduction`` do not apply);
-    - ``proxy``: ``ProxyAO(rig)``; ``rig`` (a :class:`~aomitsuba.model.spheres.ProxyRig`) required.
+    - ``proxy``: ``ProxyAO(rig)`` (absolute-error fit by default); ``rig`` (a :class:`~aomitsuba.model.spheres.ProxyRig`) required.
 
     ``params``: further hyper-parameters passed to the estimator as they are (e.g. ``ridge``,
     ``y_margin``). An unknown method, or a missing ``regions``/``rig``, is an

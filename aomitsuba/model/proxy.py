@@ -14,6 +14,9 @@ occluder can only darken): the best inner score of ``reports/proxy_fit_cmu.md``
 (leave-one-subject-out CV on training frames; per-vertex lambdas by CV over clips,
 ``ridge="auto"``, did 2.5 % worse on unseen subjects). That report's tie rule prefers plain
 ridge 1e-5 (``monotone=False``), 0.3 % behind; the report says why the default differs.
+The default fit then minimizes mean absolute error instead (``loss="absolute"``: a few
+reweighted re-solves of the same problem), what every score here measures:
+``reports/proxy_loss_cmu.md`` chose it by the same inner CV.
 A left-right symmetric character's fit sees every training frame twice, as baked and as its
 mirror pose (``mirror``, :mod:`.mirror`): ``reports/proxy_mirror_cmu.md`` chose that by the
 same inner CV.
@@ -77,14 +80,14 @@ class ProxyAO(BaseEstimator):
     monotone : bool, default True
         hold the :data:`SIGNED` coefficients (group and penetration sums) <= 0
         (:func:`monotone_coef`); False: plain ridge.
-    loss : "squared" or "absolute", default "squared"
+    loss : "squared" or "absolute", default "absolute"
         the error the fit minimizes: least squares, or mean absolute error by
         :data:`ABSOLUTE_STEPS` reweighting steps from the least-squares solution (each re-solves
         the same penalized, sign-constrained problem with per frame and vertex weights
         ``1 / max(|residual|, ABSOLUTE_DELTA)``, the penalty scaled by each vertex's weight sum;
         :func:`absolute_weights`). ``reports/proxy_loss_cmu.md`` chose "absolute" by inner CV
-        (-2.3 %; held out -4.1 %); the default stays "squared" until the reports measured with
-        it are rerun. "absolute" passes over the frames ``1 + ABSOLUTE_STEPS`` times.
+        (-2.3 %; held out -4.1 %), the default since 2026-12-24 (before: "squared"). "absolute"
+        passes over the frames ``1 + ABSOLUTE_STEPS`` times.
     mirror : "auto", True or False, default "auto"
         fit on every training frame and its mirror pose too (:class:`~.mirror.Mirror`: the
         same motion on the other side of the body, its AO the mirror vertices', no bake):
@@ -112,7 +115,7 @@ class ProxyAO(BaseEstimator):
 
     def __init__(self, rig: ProxyRig | None = None, ridge: str | float = DEFAULT_RIDGE,
                  sphere_share: float = DEFAULT_SHARE, monotone: bool = True, mirror: str | bool = "auto",
-                 loss: str = "squared"):
+                 loss: str = "absolute"):
         self.rig = rig
         self.ridge = ridge
         self.sphere_share = sphere_share
