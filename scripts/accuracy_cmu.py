@@ -85,9 +85,8 @@ def markdown(res: dict, table1: dict, command: str) -> str:
               (">= 2.5x better than the paper's (5,5)", paper["mean_abs_error"] / p["mean_abs_error"],
                paper["mean_abs_error"] / p["mean_abs_error"] >= 2.5),
               (">= 1000 frames/s", 1 / ms["proxy"], 1 / ms["proxy"] >= 1000),
-              ("fit <= 5 min (one fold here)", res["fit_seconds"], res["fit_seconds"] <= 300)]
-    if "fit_seconds_all" in res:   # timed since 2026-12-24
-        checks.append(("fit of the whole library <= 5 min", res["fit_seconds_all"], res["fit_seconds_all"] <= 300))
+              ("fit <= 5 min (one fold here)", res["fit_seconds"], res["fit_seconds"] <= 300),
+              ("fit of the whole library <= 5 min", res["fit_seconds_all"], res["fit_seconds_all"] <= 300)]
     out += [f"| {n} | {v:.4g} | {'yes' if ok else '**no**'} |" for n, v, ok in checks]
     out += ["", "## Per body part", "", "| part | static | proxy | proxy u8 |", "|---|---:|---:|---:|"]
     out += [f"| {n} | {st['per_part'][n]:.4f} | {p['per_part'][n]:.4f} | {q['per_part'][n]:.4f} |"

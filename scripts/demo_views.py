@@ -21,6 +21,9 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
+from aomitsuba.atomic import atomic_path
+from aomitsuba.errors import AomitsubaError, file_error
+
 PANELS = ("reference", "gt", "model", "model_vs_gt")
 GAP = 4
 
@@ -29,19 +32,21 @@ def _read(path: Path) -> np.ndarray:
     """RGB float image [H,W,3] in [0,1]."""
     buf = oiio.ImageBuf(str(path))
     if buf.has_error or buf.spec().width == 0:
-        raise SystemExit(f"{path}: cannot read image ({buf.geterror() or 'empty'})")
+        raise file_error(path, f"cannot read image ({buf.geterror() or 'empty'})")
     px = buf.get_pixels(oiio.FLOAT)
     return np.repeat(px, 3, axis=2) if px.shape[2] == 1 else px[..., :3]
 
 
-def _row(images: list[np.ndarray]) -> np.ndarray:
-    """Images side by side on white, top-aligned, GAP pixels apart."""
-    h = max(im.shape[0] for im in images)
-    w = sum(im.shape[1] for im in images) + GAP * (len(images) - 1)
-    out, x = np.ones((h, w, 3), np.float32), 0
+def _stack(images: list[np.ndarray], axis: int) -> np.ndarray:
+    """[H,W,3] images on white, GAP pixels apart along ``axis`` (1: side by side, 0: one above the other), top-left aligned."""
+    size = [max(im.shape[k] for im in images) for k in (0, 1)]
+    size[axis] = sum(im.shape[axis] for im in images) + GAP * (len(images) - 1)
+    out, at = np.ones((*size, 3), np.float32), 0
     for im in images:
-        out[:im.shape[0], x:x + im.shape[1]] = im
-        x += im.shape[1] + GAP
+        where = [slice(0, im.shape[0]), slice(0, im.shape[1])]
+        where[axis] = slice(at, at + im.shape[axis])
+        out[tuple(where)] = im
+        at += im.shape[axis] + GAP
     return out
 
 
@@ -60,29 +65,22 @@ def main(argv=None) -> int:
     mae = {(v["frame"], v["camera"]): v["metrics"]["model_vs_gt"]["mae"] for v in per_view}
     frames = sorted({f for f, _ in mae})
     views = args.views or [f"{frames[0]}:armpit", f"{frames[-1]}:knee"]
-    rows = []
-    for view in views:
-        frame, _, camera = view.partition(":")
-        if not frame.isdigit() or (int(frame), camera) not in mae:
-            print(f"{view}: not a view of {metrics_path} ({', '.join(f'{f}:{c}' for f, c in mae)})", file=sys.stderr)
-            return 1
-        try:
-            rows.append(_row([_read(args.report / "img" / f"f{frame}_{camera}_{p}.png") for p in PANELS]))
-        except SystemExit as e:
-            print(e, file=sys.stderr)
-            return 1
-        print(f"{view}: mean abs image error, model vs GT, {mae[int(frame), camera]:.4f}")
-    width = max(r.shape[1] for r in rows)
-    sheet = np.ones((sum(r.shape[0] for r in rows) + GAP * (len(rows) - 1), width, 3), np.float32)
-    y = 0
-    for r in rows:
-        sheet[y:y + r.shape[0], :r.shape[1]] = r
-        y += r.shape[0] + GAP
-    out = oiio.ImageBuf(oiio.ImageSpec(width, sheet.shape[0], 3, oiio.UINT8))
-    out.set_pixels(oiio.ROI(), sheet)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    if not out.write(str(args.out)):
-        print(f"{args.out}: cannot write ({out.geterror()})", file=sys.stderr)
+    try:
+        rows = []
+        for view in views:
+            frame, _, camera = view.partition(":")
+            if not frame.isdigit() or (int(frame), camera) not in mae:
+                raise AomitsubaError(f"{view}: not a view of {metrics_path} ({', '.join(f'{f}:{c}' for f, c in mae)})")
+            rows.append(_stack([_read(args.report / "img" / f"f{frame}_{camera}_{p}.png") for p in PANELS], axis=1))
+            print(f"{view}: mean abs image error, model vs GT, {mae[int(frame), camera]:.4f}")
+        sheet = _stack(rows, axis=0)
+        out = oiio.ImageBuf(oiio.ImageSpec(sheet.shape[1], sheet.shape[0], 3, oiio.UINT8))
+        out.set_pixels(oiio.ROI(), sheet)
+        with atomic_path(args.out) as tmp:
+            if not out.write(str(tmp)):
+                raise file_error(args.out, f"cannot write ({out.geterror()})")
+    except AomitsubaError as e:
+        print(e, file=sys.stderr)
         return 1
     print(f"wrote {args.out}")
     return 0
