@@ -148,7 +148,7 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     t0 = time.perf_counter()
     regions = None
     if plan.method == "regional":
-        regions = body_regions(char.weights, char.skeleton.names)
+        regions = body_regions(char)
     proxy = None
     if plan.proxy:   # the proxy-sphere model joins the search, on the frames' skinning matrices
         proxy = (ProxyRig.of(char), skin_inputs(char, ds.motions())[train])

@@ -88,12 +88,14 @@ class CameraSpec:
             target = 0.5 * (np.min(vertices, 0) + np.max(vertices, 0))
         else:
             names = character.skeleton.names
-            missing = [b for b in self.target if b not in names]
+            # a bone of the rig, or a canonical joint that one of its bones plays
+            bones = [b if b in names else character.humanoid.bone(b) for b in self.target]
+            missing = [t for t, b in zip(self.target, bones) if b is None]
             if missing:
                 raise AomitsubaError(f"camera {self.name!r}: character {character.name!r} has no "
                                      f"bone {', '.join(missing)}")
             g = forward_kinematics(character.skeleton, *retarget.pose(character, m))[0]
-            target = np.mean([g[names.index(b), :3, 3] for b in self.target], axis=0)
+            target = np.mean([g[names.index(b), :3, 3] for b in bones], axis=0)
         target = target + heading @ np.asarray(self.offset, float)
         d = heading @ np.asarray(self.direction, float)
         eye = target + self.distance * d / np.linalg.norm(d)

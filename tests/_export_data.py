@@ -50,6 +50,6 @@ def fitted_body_regions(character="procedural", n_clusters=5, n_dims=5):
     from aomitsuba.model import RegionalAO, body_regions
     ch = load_character(character)
     x, ao = synthetic(n_vertices=ch.n_vertices, n_static=ch.n_vertices // 7)
-    model = RegionalAO(regions=body_regions(ch.weights, ch.skeleton.names), n_clusters=n_clusters,
+    model = RegionalAO(regions=body_regions(ch), n_clusters=n_clusters,
                        n_dims=n_dims, n_init=2).fit(x, ao)
     return model, x, ao

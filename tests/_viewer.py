@@ -52,7 +52,7 @@ def model(kind: str):
         if kind == "nearest":                  # a baseline: one cluster blended (m = 1)
             out = NearestClusterAO(n_clusters=3)
         elif kind == "regional":
-            out = RegionalAO(regions=body_regions(ch.weights, ch.skeleton.names), n_clusters=3, n_dims=2,
+            out = RegionalAO(regions=body_regions(ch), n_clusters=3, n_dims=2,
                              n_init=1)
         else:
             out = ClusteredAO(n_clusters=3, n_dims=3, n_init=2)

@@ -100,7 +100,7 @@ def fitted_models(rig):
     rng = np.random.default_rng(0)
     ao = np.clip(0.6 + np.tanh(x @ rng.normal(size=(x.shape[1], 3)) / 4) @ rng.normal(size=(3, ch.n_vertices)) * 0.1,
                  0, 1).astype(np.float32)
-    regions = np.unique(body_regions(ch.weights, ch.skeleton.names), return_inverse=True)[1].reshape(-1)
+    regions = np.unique(body_regions(ch), return_inverse=True)[1].reshape(-1)
     out = {}
     for method in METHODS:
         est = make_estimator(method, 3, 2, blend=2, seed=1, regions=regions, rig=rig, ridge=1e-4)

@@ -1,5 +1,7 @@
 """RegionalAO: the clustered model with one reduction per vertex region."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from model_data import piecewise_linear
@@ -107,14 +109,16 @@ def test_body_regions_of_the_procedural_character():
     from aomitsuba.character.procedural import build_procedural
     from aomitsuba.character.regions import BODY_REGIONS
     ch = build_procedural()
-    reg = body_regions(ch.weights, ch.skeleton.names)
+    reg = body_regions(ch)
     assert reg.shape == (len(ch.vertices),) and reg.min() >= 0 and reg.max() < len(BODY_REGIONS)
     names = list(BODY_REGIONS)
     dominant = np.asarray(ch.skeleton.names)[ch.weights.argmax(1)]
     assert all(b in BODY_REGIONS[names[r]] for b, r in zip(dominant, reg))
     assert len(np.unique(reg)) >= 10
-    with pytest.raises(AomitsubaError, match="not CMU bones"):
-        body_regions(ch.weights, ["Bone%d" % i for i in range(ch.weights.shape[1])])
+    # bones with names that say nothing: the regions come from the skeleton's topology, the same
+    renamed = replace(ch, skeleton=replace(ch.skeleton, names=tuple(f"Bone{i}" for i in range(len(ch.skeleton)))))
+    assert renamed.humanoid.naming == "topology"
+    np.testing.assert_array_equal(body_regions(renamed), reg)
 
 
 def test_evaluate_reports_a_regional_model():

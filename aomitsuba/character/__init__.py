@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import AomitsubaError
 from .gltf_file import is_gltf
+from .humanoid import recognise
 from .skeleton import Skeleton
 
 CHARACTERS = ("makehuman", "procedural")
@@ -35,8 +36,8 @@ class Character:
             that take the bind pose to the T-pose (identity where the bind pose is one).
         source_indices: [V] int64, each vertex's index in the source asset (OBJ order),
             so per-vertex data maps back onto the original file.
-        joint_map: {bone name: canonical joint name} for bones not named after the canonical
-            (CMU) joints, so canonical motions drive them (None: the bones' own names).
+        joint_map: a user's {bone name: canonical joint name} (a character TOML's
+            ``[joint_map]``), overriding rig recognition (None: recognised, see :attr:`humanoid`).
     """
 
     name: str
@@ -51,6 +52,12 @@ class Character:
     @property
     def n_vertices(self) -> int:
         return len(self.vertices)
+
+    @cached_property
+    def humanoid(self):
+        """The :class:`~aomitsuba.character.humanoid.Humanoid` mapping of the rig: bone ->
+        canonical joint, recognised from names or topology, or ``joint_map`` when given."""
+        return recognise(self.skeleton, self.weights, self.joint_map)
 
     @cached_property
     def content_hash(self) -> str:

@@ -22,7 +22,9 @@ has more than one) gives a :class:`~aomitsuba.character.Character`:
   Rest frame ``Rest_j``: the rotation of its world matrix at rest (scale divided out; a
   non-uniform scale is refused) and its origin as the head; the tail lies along the frame's +Y
   (glTF exporters point bones along +Y) at the distance of the farthest child joint along it.
-  ``tpose`` is identity: the file's rest pose is the character's T-pose reference.
+  ``tpose`` (:func:`load_gltf`): identity for a rig at rest in a T-pose, else the A-pose's
+  limbs turned onto the T-pose (:func:`~aomitsuba.character.humanoid.rest_tpose`); canonical
+  motions start from it, the file's own animations from the rest pose.
 
 Morph targets are not applied (AO is baked on the base mesh). Animations are sampled by
 :mod:`.gltf_anim` (used by :mod:`aomitsuba.motion.gltf` and a character TOML's ``tpose``).
@@ -41,6 +43,7 @@ from ..errors import AomitsubaError, Note, file_error
 from . import Character
 from .gltf_anim import tpose_from_frame
 from .gltf_file import Y_UP_TO_Z_UP, Y_UP_TO_Z_UP4, GltfFile, split_spec, world_matrices
+from .humanoid import CMU_JOINTS, rest_tpose
 from .skeleton import Skeleton
 
 WELD_TOL = 1e-6      # of the rest bounding-box diagonal
@@ -226,8 +229,10 @@ def read_gltf(spec) -> tuple[Character, Layout]:
 
 
 def load_gltf(spec) -> Character:
-    """:func:`read_gltf`'s character."""
-    return read_gltf(spec)[0]
+    """:func:`read_gltf`'s character, its ``tpose`` the T-pose of its recognised rig
+    (:func:`~aomitsuba.character.humanoid.rest_tpose`: an A-pose's limbs brought onto the T-pose)."""
+    ch = read_gltf(spec)[0]
+    return dataclasses.replace(ch, tpose=rest_tpose(ch.skeleton, ch.humanoid))
 
 
 def load_gltf_file(toml_path, spec: dict) -> Character:
@@ -251,13 +256,17 @@ def load_gltf_file(toml_path, spec: dict) -> Character:
         if not isinstance(jm, dict) or not all(isinstance(v, str) for v in jm.values()):
             raise file_error(toml_path, "joint_map must be a table of bone = \"CanonicalJoint\"")
         bad = [k for k in jm if k not in ch.skeleton.names]
-        if bad:  # the canonical names are checked where motions are retargeted
+        if bad:
             raise file_error(toml_path, f"joint_map: {bad[0]!r} is not a bone of {gpath}")
-    tpose = ch.tpose
+        bad = sorted(set(jm.values()) - set(CMU_JOINTS))
+        if bad:
+            raise file_error(toml_path, f"joint_map names {bad[0]!r}, which is not a canonical (CMU) joint")
+    ch = dataclasses.replace(ch, joint_map=dict(jm) if jm else None)
+    tpose = rest_tpose(ch.skeleton, ch.humanoid)
     if "tpose" in spec:
         anim, _, key = str(spec["tpose"]).rpartition(":")
         if not anim or not key.isdigit():
             raise file_error(toml_path, f"tpose must be \"ANIMATION:KEY\", got {spec['tpose']!r}")
         f = GltfFile(split_spec(source)[0])
         tpose = tpose_from_frame(f, f.scene_roots(scene), ch.skeleton, layout.joints, anim, int(key))
-    return dataclasses.replace(ch, name=str(toml_path), tpose=tpose, joint_map=dict(jm) if jm else None)
+    return dataclasses.replace(ch, name=str(toml_path), tpose=tpose)

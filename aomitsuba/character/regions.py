@@ -2,9 +2,9 @@
 inside test's attribution, the arm-clearance retarget).
 
 A vertex belongs to the region of its dominant skin bone (largest weight). The regions
-group the CMU MotionBuilder bones (the names every character here uses, see
-:mod:`aomitsuba.character`) into 14 parts that move as a unit and occlude alike: head and
-neck, torso (hips, spine, shoulders, hip joints), and per side upper arm, forearm, hand
+group the canonical joints (CMU MotionBuilder names, which any recognised rig's bones play:
+:mod:`aomitsuba.character.humanoid`) into 14 parts that move as a unit and occlude alike: head
+and neck, torso (hips, spine, shoulders, hip joints), and per side upper arm, forearm, hand
 (with fingers and thumb), thigh, shin, foot (with toes).
 """
 
@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import AomitsubaError
 
-#: region name -> CMU bone names (every CMU joint appears exactly once)
+#: region name -> canonical joints (every canonical joint appears exactly once)
 BODY_REGIONS: dict[str, tuple[str, ...]] = {
     "head": ("Neck", "Neck1", "Head"),
     "torso": ("Hips", "LowerBack", "Spine", "Spine1", "LeftShoulder", "RightShoulder",
@@ -29,21 +29,49 @@ BODY_REGIONS: dict[str, tuple[str, ...]] = {
 }
 
 
-def body_regions(weights: np.ndarray, bone_names) -> np.ndarray:
-    """Region index [V] int32 (into ``list(BODY_REGIONS)``) of each vertex's dominant bone.
+def bone_regions(character) -> np.ndarray:
+    """Region index [J] int32 (into ``list(BODY_REGIONS)``) of each bone of ``character``.
 
-    Args:
-        weights: [V,J] skinning weights; bone_names: [J] the skeleton's bone names.
-    """
-    w = np.asarray(weights)
-    names = list(bone_names)
-    if w.ndim != 2 or w.shape[1] != len(names):
-        raise AomitsubaError(f"body_regions: weights {w.shape} do not match {len(names)} bones")
-    of_bone = {b: i for i, bones in enumerate(BODY_REGIONS.values()) for b in bones}
-    dominant = np.unique(w.argmax(axis=1))
-    unknown = [names[j] for j in dominant if names[j] not in of_bone]
-    if unknown:
-        raise AomitsubaError(f"body_regions: bone(s) {', '.join(unknown)} are not CMU bones "
-                             "of any body region")
-    lookup = np.array([of_bone.get(n, -1) for n in names], np.int32)
-    return lookup[w.argmax(axis=1)]
+    A bone's region is its canonical joint's (``character.humanoid``, recognised from names or
+    topology, or the character's ``joint_map``); a bone that plays none (fingers, twist
+    helpers, end bones) takes its nearest mapped ancestor's, else its nearest mapped
+    descendant's (a root above the hips: torso). A rig with no mapped bone at all is one
+    region, "torso" (the body-part models then see the whole skin as one part)."""
+    skel = character.skeleton
+    parents = np.asarray(skel.parents)
+    of_joint = {b: i for i, bones in enumerate(BODY_REGIONS.values()) for b in bones}
+    canon = character.humanoid.joint_map
+    out = np.array([of_joint.get(canon.get(n), -1) for n in skel.names], np.int32)
+    if (out < 0).all():
+        return np.full(len(out), list(BODY_REGIONS).index("torso"), np.int32)
+    mapped = out.copy()
+    for j in range(len(out)):              # parents come first: ancestors are resolved
+        if out[j] < 0 and parents[j] >= 0:
+            out[j] = out[parents[j]]
+    for j in np.flatnonzero(out < 0):      # above every mapped bone: the nearest one below
+        frontier, seen = [j], {j}
+        while frontier and out[j] < 0:
+            nxt = []
+            for k in frontier:
+                for c in np.flatnonzero(parents == k):
+                    if mapped[c] >= 0:
+                        out[j] = mapped[c]
+                        break
+                    if c not in seen:
+                        seen.add(c)
+                        nxt.append(c)
+                if out[j] >= 0:
+                    break
+            frontier = nxt
+    out[out < 0] = list(BODY_REGIONS).index("torso")
+    return out
+
+
+def body_regions(character) -> np.ndarray:
+    """Region index [V] int32 (into ``list(BODY_REGIONS)``) of each vertex: its dominant
+    bone's (:func:`bone_regions`)."""
+    w = np.asarray(character.weights)
+    if w.ndim != 2 or w.shape[1] != len(character.skeleton.names):
+        raise AomitsubaError(f"body_regions: weights {w.shape} do not match "
+                             f"{len(character.skeleton.names)} bones")
+    return bone_regions(character)[w.argmax(axis=1)]

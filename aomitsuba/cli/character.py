@@ -1,4 +1,4 @@
-"""CLI commands of the character stage: ``assets fetch``, ``pose``, ``preview``."""
+"""CLI commands of the character stage: ``assets fetch``, ``character info``, ``pose``, ``preview``."""
 
 from __future__ import annotations
 
@@ -93,8 +93,56 @@ def preview(character: str = typer.Option("procedural", help=CHARACTER_HELP),
     print(f"{len(selected)} PNGs in {out}")
 
 
+character_app = typer.Typer(no_args_is_help=True, help="What aomitsuba makes of a character.")
+
+
+@character_app.command("info")
+def info(character: str = typer.Argument(..., help=CHARACTER_HELP),
+         as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
+    """The humanoid mapping found in the rig (bone -> canonical joint), what it ignores and why,
+    the rest-pose kind, and whether canonical motions (the CMU library, BVH) can drive it."""
+    import json
+
+    from ..character import load_character
+    from ..character.regions import BODY_REGIONS, bone_regions
+    char = load_character(character)
+    h = char.humanoid
+    regions = list(BODY_REGIONS)
+    region = bone_regions(char)
+    if as_json:
+        print(json.dumps({"character": char.name, "vertices": char.n_vertices, "bones": len(char.skeleton),
+                          "naming": h.naming, "rest": h.rest, "arm_angle_deg": h.arm_angle,
+                          "joint_map": h.joint_map, "ignored": h.ignored, "missing": list(h.missing),
+                          "problems": list(h.problems), "drivable": not (h.missing or h.problems),
+                          "regions": {n: regions[r] for n, r in zip(char.skeleton.names, region)}}, indent=2))
+        return
+    print(f"{char.name}: {char.n_vertices:,} vertices, {len(char.faces):,} triangles, {len(char.skeleton)} bones")
+    angle = "" if h.arm_angle is None else f" (upper arms {h.arm_angle:+.0f} deg below the horizontal)"
+    print(f"rig: {h.naming} naming, rest pose {h.rest}{angle}"
+          + ("; canonical motions start from its T-pose (limbs turned at load)" if h.rest == "A-pose" else ""))
+    print(f"humanoid mapping ({len(h.joint_map)} bones):")
+    for bone in char.skeleton.names:
+        if bone in h.joint_map:
+            print(f"  {bone:<32} -> {h.joint_map[bone]:<18} [{regions[region[char.skeleton.index(bone)]]}]")
+    by_why: dict[str, list[str]] = {}
+    for bone, why in h.ignored.items():
+        by_why.setdefault(why, []).append(bone)
+    if by_why:
+        print("ignored (they follow their parent):")
+        for why, bones in by_why.items():
+            print(f"  {why} ({len(bones)}): {', '.join(bones)}")
+    if h.missing:
+        print(f"not a recognised humanoid: no bone for {', '.join(h.missing)}; canonical motions cannot "
+              "drive it (its own animations can; a character TOML [joint_map] overrides)")
+    elif h.problems:
+        print("canonical motions cannot drive it: " + "; ".join(h.problems) + " (its own animations can)")
+    else:
+        print("canonical motions (the CMU library, BVH files) drive it")
+
+
 def register(app: typer.Typer) -> None:
     """Add this stage's commands to the main app."""
     app.add_typer(assets_app, name="assets")
+    app.add_typer(character_app, name="character")
     app.command()(pose)
     app.command()(preview)

@@ -33,9 +33,12 @@ def _print_table(rows: list[dict]) -> None:
 
 def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `dataset export`)"),
         out: Path = typer.Option(..., "--out", help="model file to write (.npz)"),
-        method: str = typer.Option("clustered", help="clustered|global-linear|static|nearest-cluster|"
-                                                    "regional (one clustered model per body region)|proxy "
-                                                    "(proxy-sphere occlusion; needs the zarr dataset)"),
+        method: str = typer.Option(None, help="proxy (the default for a zarr dataset: proxy-sphere "
+                                              "occlusion, the most accurate on motion it never saw, "
+                                              "reports/accuracy_cmu.md) | clustered (the paper's; the "
+                                              "default for an .npz export, which has no motions) | "
+                                              "regional (one clustered model per body region) | "
+                                              "global-linear | static | nearest-cluster"),
         clusters: int = typer.Option(5, help="k-means clusters K"),
         dims: int = typer.Option(5, help="PCA dims per cluster D"),
         blend: int = typer.Option(3, help="clusters blended per pose (clustered only)"),
@@ -55,12 +58,17 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         loss: str = typer.Option(None, help="proxy: the error the fit minimizes: squared | "
                                             "absolute (default; reports/proxy_loss_cmu.md)"),
         seed: int = typer.Option(0, help="k-means seed")) -> None:
-    """Fit an AO model to a baked dataset."""
+    """Fit an AO model to a baked dataset: by default the model the project recommends, the
+    proxy-sphere model (needs the zarr dataset, whose motions give the skinning matrices; an .npz
+    export gets the paper's clustered model, and says so). --auto searches a family for the
+    smallest model within a budget."""
     from ..atomic import refuse_overwrite
     from ..model.data import load_training_data, training_meta
     from ..model.io import model_bytes, save_model
     from ..model.select import select_model
     refuse_overwrite([out], [ds])
+    if method is None:
+        method = default_method(ds, auto)
     if sphere_share is not None and (method != "proxy" or auto or not 0.0 < sphere_share <= 1.0):
         raise AomitsubaError("--sphere-share takes a number in (0, 1] and goes with --method proxy (not --auto)")
     from ..model.proxy import LOSSES
@@ -116,6 +124,17 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
     print(f"{out}: {type(model).__name__} {shape} "
           f"{model_bytes(model):,} bytes, fitted on {len(ao)} frames x {ao.shape[1]} vertices "
           f"in {model.meta_['fit_seconds']:.1f} s")
+
+
+def default_method(ds, auto: bool) -> str:
+    """The method ``fit`` uses when none is given: the proxy model on a zarr dataset (--auto:
+    the regional family, with the proxy model among its candidates), the clustered model on an
+    .npz export (it has no motions for the proxy model's inputs; said on stdout)."""
+    if Path(ds).suffix == ".npz":
+        print(f"{ds}: an .npz export has no motions, so not the proxy model: fitting the paper's "
+              "clustered model (--method clustered)")
+        return "clustered"
+    return "regional" if auto else "proxy"
 
 
 def _proxy_candidate(ds, meta):

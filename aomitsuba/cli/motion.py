@@ -56,7 +56,8 @@ def import_bvh(bvh: Path = typer.Argument(..., help="BVH file, a DeepMimic clip 
                                                    "file (.glb/.gltf[#SCENE]: its own animations)"),
                out: Path = typer.Option(..., "--out", help="motion file to write (.npz)"),
                character: str = typer.Option(None, help="check the motion drives this character "
-                                                        "(makehuman or procedural)"),
+                                                        "(makehuman, procedural, a character TOML or "
+                                                        "a glTF humanoid: its rig is recognised)"),
                joint_map: Path = typer.Option(None, "--joint-map",
                                               help="JSON/TOML {bvh_name: rig_name} for names the "
                                                    "built-in maps (CMU, Character Creator) lack"),
@@ -102,12 +103,14 @@ def import_bvh(bvh: Path = typer.Argument(..., help="BVH file, a DeepMimic clip 
         typer.echo(f"aomitsuba: warning: {w.message}", err=True)
     if character is not None:
         from ..character import load_character
-        from ..motion.retarget import local_rotations
+        from ..motion.retarget import check_drivable, local_rotations
         rig = load_character(character)
-        missing = [n for n in motion.joints if n not in rig.skeleton.names]
+        check_drivable(rig)   # a rig whose legs or arms no bone plays is refused, not left still
+        played = set(rig.humanoid.joint_map.values())
+        missing = [n for n in motion.joints if n not in played]
         if missing:
-            typer.echo(f"aomitsuba: warning: character {character} has no bones for "
-                       f"{', '.join(missing)}; they pass their rotation to the bones below", err=True)
+            typer.echo(f"aomitsuba: note: no bone of {character} plays {', '.join(missing)}; "
+                       "their turn passes to the bones below", err=True)
         if not np.isfinite(local_rotations(rig, motion)).all():
             raise AomitsubaError(f"{bvh}: retargeting onto {character} gives non-finite rotations")
     motion.save(out)

@@ -92,7 +92,8 @@ def region_table(rig: ProxyRig, bone_names) -> np.ndarray:
     """[J,S] u8 group table of "fine": a listed sphere's group is its bone's body region
     (0..13), an adjacent one's 14, a sphere not listed 15."""
     j = rig.n_joints
-    region = body_regions(np.eye(j)[rig.sphere_bone], bone_names)                   # [S]
+    of_joint = {b: i for i, bones in enumerate(BODY_REGIONS.values()) for b in bones}
+    region = np.array([of_joint[bone_names[b]] for b in rig.sphere_bone], np.int32)   # [S]
     tab = np.tile(region[None], (j, 1)).astype(np.uint8)
     tab[rig.sphere_group == ADJACENT] = N_REGIONS
     tab[rig.sphere_group == IGNORED] = N_REGIONS + 1
@@ -260,7 +261,7 @@ def load_training(train_path, log=print) -> Training:
     if missing:
         raise AomitsubaError(f"{train_path}: {len(missing)} frames have no CMU subject in their label "
                              f"(e.g. {missing[0]!r})")
-    regions = body_regions(ch.weights, ch.skeleton.names)
+    regions = body_regions(ch)
     full = ProxyRig.of(ch)
     rank = np.unique(np.linspace(0, len(x) - 1, SHARE_FRAMES).astype(int))
     rig = restrict(full, sphere_relevance(full, x[rank]), DEFAULT_SHARE)

@@ -94,7 +94,7 @@ def load_holdout(train_path, test_path) -> Holdout:
     xte, ate, ste, lte, _, _ = load_training_data(test_path)
     ktr, ch = skin_inputs_of(train_path, mtr)
     kte, _ = skin_inputs_of(test_path)
-    regions = body_regions(ch.weights, ch.skeleton.names)
+    regions = body_regions(ch)
     return Holdout(xtr, atr, seq, mtr, ktr, np.array([label_subject(c) for c in ltr]),
                    xte, ate, ste, lte, kte, np.array([label_subject(c) for c in lte]),
                    np.array([label_class(c) == "walk" for c in lte]), ProxyRig.of(ch), regions,

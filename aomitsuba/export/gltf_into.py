@@ -19,8 +19,13 @@ extensions):
 
 New data is appended to the file's one binary buffer, 4-byte aligned. A mesh used by two nodes
 that load as different vertices would need two attribute sets and is refused, as are files
-with more than one buffer or external buffers, and the proxy model (its sphere rig is tied to
-the canonical bones). :func:`read_into` rebuilds the model from such a file.
+with more than one buffer or external buffers. :func:`read_into` rebuilds the model from such a file.
+
+The proxy model (kind "proxy", :mod:`.proxy`'s extras) adds its sphere rig: the spheres, their
+[J,S] group table, each merged vertex's dominant bone, and the merged skin it was fitted on
+(``vertices``, ``normals`` in Y up, ``joints``, ``weights``: 4 influences, bone indices in
+skeleton order); ``into.joint_nodes`` gives each skeleton bone's glTF node, so an engine finds
+the joint matrices a sphere (``sphere_bone``) follows.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from ..character.gltf_file import GltfFile, split_spec
 from ..errors import AomitsubaError, Note, file_error
 from ..model import state as st
 from . import gltf as gx
+from . import proxy as px
 from . import quantize as qz
 
 INTO_KEY = "into"
@@ -69,25 +75,26 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
     ``normalize_weights``: also replace skin weights that do not sum to 1 (as the loader
     normalizes them) by normalized float copies, so the validator has nothing to say."""
     path = split_spec(source)[0]
-    if hasattr(model, "rig"):
-        raise AomitsubaError("--into writes the pose-space models (clustered, regional, baselines); "
-                             "the proxy model's sphere rig has no place in a user's file")
+    proxy = hasattr(model, "rig")          # ProxyAO: its own extras (aomitsuba.export.proxy)
     if format == "u8" and scheme != "column":
         raise AomitsubaError("glTF export stores 8-bit coefficients with per-column parameters only "
                              "(scheme 'column')")
     with warnings.catch_warnings():  # the loader's notes were given when the character was loaded
         warnings.simplefilter("ignore", Note)
         character, layout = read_gltf(source)
-    state = st.model_state(model)
-    size = st.check_state(state, "model")
+    if proxy:
+        size = {"V": int(np.shape(model.coef_)[0]), "R": 1}
+    else:
+        state = st.model_state(model)
+        size = st.check_state(state, "model")
     if size["V"] != character.n_vertices:
         raise AomitsubaError(f"the model has {size['V']} vertices, {source} loads as "
                              f"{character.n_vertices}")
     gl = g.GLTF2().load(str(path))
     if len(gl.buffers) != 1 or gl.buffers[0].uri is not None:
         raise file_error(path, "--into needs a .glb with its one binary buffer (no external buffers)")
-    q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme, prune=False,
-                    region=state["region_"])
+    q = px.quantize(model, format) if proxy else \
+        qz.quantize(state["coef_"], state["static_mask_"], format, scheme, prune=False, region=state["region_"])
     cols = gx.coefficient_columns(q, format)
     blob = gx._Blob(gl)
     blob.data = bytearray(gl.binary_blob() or b"")
@@ -117,11 +124,21 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
     if normalize_weights:
         _normalize_weights(gl, blob, done)
     vmap = np.concatenate(list(done.values())).astype(np.uint32)
-    info = gx._clustered_extras(model, state, size, q, names, format, character, blob)["aomitsuba"]
+    if proxy:
+        info = px.gltf_extras(model, q, names, blob, character)["aomitsuba"]
+        c = gx._Z_UP_TO_Y_UP.astype(np.float32)
+        rig = model.rig_   # the merged skin the spheres were fitted to (the file's own is per primitive)
+        for name, a in (("vertices", rig.vertices @ c.T), ("normals", rig.normals @ c.T),
+                        ("joints", rig.joints.astype(np.uint16)), ("weights", rig.weights)):
+            a = np.ascontiguousarray(a)
+            info["arrays"][name] = {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
+    else:
+        info = gx._clustered_extras(model, state, size, q, names, format, character, blob)["aomitsuba"]
     info[INTO_KEY] = {"primitives": [[int(m), int(k)] for (m, k) in done],
                       "vertex_map": {"bufferView": blob.view(vmap), "dtype": "uint32",
                                      "shape": [int(len(vmap))]},
-                      "joints": list(character.skeleton.names)}
+                      "joints": list(character.skeleton.names),
+                      "joint_nodes": [int(n) for n in layout.joints]}
     extras = gl.extras if isinstance(gl.extras, dict) else {}
     gl.extras = {**extras, "aomitsuba": info}
     gl.buffers[0].byteLength = len(blob.data)
@@ -148,6 +165,7 @@ def read_into(path):
                   .astype(d["dtype"]).reshape(d["shape"]) for n, d in info["arrays"].items()}
         vmap = np.frombuffer(gx._view(gl, blob, into["vertex_map"]["bufferView"]), "<u4").astype(np.int64)
         V, R = int(info["sizes"]["V"]), int(info["sizes"].get("R", 1))
+        proxy = info.get("kind") == px.KIND
         names = info["coefficients"]["attributes"]
         flat, region, offset = None, np.zeros(V, np.int32), 0
         for mesh, prim in into["primitives"]:
@@ -158,7 +176,7 @@ def read_into(path):
             if flat is None:
                 flat = np.zeros((V, cols.shape[1]), cols.dtype)
             flat[welded] = cols
-            if R > 1:
+            if R > 1 and not proxy:
                 acc = gl.accessors[getattr(p.attributes, gx.REGION_ATTRIBUTE)]
                 raw = np.frombuffer(gx._view(gl, blob, acc.bufferView), np.uint8)
                 region[welded] = raw[::gl.bufferViews[acc.bufferView].byteStride or 1][:len(cols)]
@@ -166,4 +184,8 @@ def read_into(path):
         raise
     except Exception as e:  # not written by save_into, or damaged
         raise file_error(path, f"holds no aomitsuba model written with --into ({type(e).__name__}: {e})") from None
+    if proxy:
+        attributes = {"POSITION": arrays["vertices"], "NORMAL": arrays["normals"],
+                      "JOINTS_0": arrays["joints"], "WEIGHTS_0": arrays["weights"]}
+        return px.read_gltf(path, info, arrays, attributes, [flat])
     return gx.model_from_parts(path, info, arrays, flat, region)

@@ -20,4 +20,4 @@ def dataset_regions(meta: dict, path, n_vertices: int) -> np.ndarray | None:
     ch = load_recorded_character(name, meta.get("character_hash"), path)
     if len(ch.vertices) != n_vertices:
         raise AomitsubaError(f"{path}: {n_vertices} vertices, character {name!r} has {len(ch.vertices)}")
-    return body_regions(ch.weights, ch.skeleton.names)
+    return body_regions(ch)

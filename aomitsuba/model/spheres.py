@@ -48,7 +48,7 @@ import numpy as np
 from sklearn.cluster import KMeans
 
 from ..character.kinematics import forward_kinematics, skinning_matrices
-from ..character.regions import BODY_REGIONS
+from ..character.regions import BODY_REGIONS, bone_regions
 from ..character.skinning import top_influences, vertex_normals
 from ..errors import AomitsubaError
 from ..motion import Motion, retarget
@@ -65,15 +65,13 @@ FEATURES = GROUPS + PENETRATION + BEND
 N_COEF = len(FEATURES) + 2
 
 
-def _part_of_bone(name: str) -> int:
-    for region, bones in BODY_REGIONS.items():
-        if name in bones:
-            if region in ("torso", "head"):
-                return GROUPS.index(region)
-            side = region.split()[0]
-            limb = "arm" if ("arm" in region or "hand" in region) else "leg"
-            return GROUPS.index(f"{side} {limb}")
-    raise AomitsubaError(f"proxy spheres: bone {name!r} is in no body region")
+def _group_of_region(region: str) -> int:
+    """The sphere group (:data:`GROUPS`) of a body region (:data:`~aomitsuba.character.regions.BODY_REGIONS`)."""
+    if region in ("torso", "head"):
+        return GROUPS.index(region)
+    side = region.split()[0]
+    limb = "arm" if ("arm" in region or "hand" in region) else "leg"
+    return GROUPS.index(f"{side} {limb}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,7 +123,8 @@ class ProxyRig:
                 centre.append(c)
                 radius.append(radius_scale * np.sqrt(((q - c) ** 2).sum(1).mean()))
         bone = np.array(bone)
-        part = np.array([_part_of_bone(names[b]) for b in bone])
+        group_of_bone = [_group_of_region(r) for r in np.asarray(list(BODY_REGIONS))[bone_regions(character)]]
+        part = np.array([group_of_bone[b] for b in bone])
         has_skin = np.isin(np.arange(len(names)), dom)
 
         def skinned_parent(j):

@@ -80,7 +80,7 @@ class _Parts:
     """Vertex sets of a character for the search: each arm's parts, the body parts."""
 
     def __init__(self, character):
-        self.regions = body_regions(character.weights, character.skeleton.names)
+        self.regions = body_regions(character)
         names = list(BODY_REGIONS)
         self.arm_parts = [[names.index(p) for p in parts] for _, parts, _ in SIDES.values()]
         self.body = np.array([names.index(b) for b in BODY])

@@ -1,4 +1,5 @@
-"""The canonical joint set (CMU MotionBuilder names) and user joint maps.
+"""The canonical joint set (CMU MotionBuilder names, :mod:`aomitsuba.character.humanoid`) and the
+joint maps of motion sources (BVH files).
 
 Motions name their joints after the 31 bones of MakeHuman's ``cmu_mb`` rig, which are the
 joint names of the CMU MotionBuilder-style BVH conversions, except that the BVH's
@@ -13,31 +14,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ..character.humanoid import CHARACTER_CREATOR_MAP, CMU_JOINTS, CMU_PARENTS
 from ..errors import file_error
 
 try:
     import tomllib
 except ImportError:  # Python 3.10
     import tomli as tomllib
-
-# Depth-first order of the CMU MotionBuilder BVH hierarchy; every parent precedes its children.
-_HIERARCHY = (
-    ("Hips", None),
-    ("LHipJoint", "Hips"), ("LeftUpLeg", "LHipJoint"), ("LeftLeg", "LeftUpLeg"),
-    ("LeftFoot", "LeftLeg"), ("LeftToeBase", "LeftFoot"),
-    ("RHipJoint", "Hips"), ("RightUpLeg", "RHipJoint"), ("RightLeg", "RightUpLeg"),
-    ("RightFoot", "RightLeg"), ("RightToeBase", "RightFoot"),
-    ("LowerBack", "Hips"), ("Spine", "LowerBack"), ("Spine1", "Spine"),
-    ("Neck", "Spine1"), ("Neck1", "Neck"), ("Head", "Neck1"),
-    ("LeftShoulder", "Spine1"), ("LeftArm", "LeftShoulder"), ("LeftForeArm", "LeftArm"),
-    ("LeftHand", "LeftForeArm"), ("LeftFingerBase", "LeftHand"),
-    ("LeftHandFinger1", "LeftFingerBase"), ("LThumb", "LeftHand"),
-    ("RightShoulder", "Spine1"), ("RightArm", "RightShoulder"), ("RightForeArm", "RightArm"),
-    ("RightHand", "RightForeArm"), ("RightFingerBase", "RightHand"),
-    ("RightHandFinger1", "RightFingerBase"), ("RThumb", "RightHand"),
-)
-CMU_JOINTS: tuple[str, ...] = tuple(n for n, _ in _HIERARCHY)
-CMU_PARENTS: tuple[int, ...] = tuple(-1 if p is None else CMU_JOINTS.index(p) for _, p in _HIERARCHY)
 
 # The joint each canonical bone points to (head -> tail), where a joint has several children:
 # the one that continues the chain, as in the rigs (MakeHuman's Spine1 ends at the Neck, a
@@ -59,21 +42,10 @@ LIMB_BONES = tuple(f"{side}{bone}" for side in ("Left", "Right")
 # BVH names that differ from the canonical (rig) names.
 BVH_RENAMES = {"LeftHandIndex1": "LeftHandFinger1", "RightHandIndex1": "RightHandFinger1"}
 
-# Character Creator / iClone names (``CC_Base_*``, e.g. the CMU clips of ``motion cmu``) of the
-# main chain. Everything else is left out on purpose: the twist and share bones are leaf
-# helpers (no main-chain joint below them), and face, toes and fingers 2-3 have no canonical
-# joint; CC_Base_Pelvis (between the hip and the thighs) does not rotate in these files. The
-# middle finger stands for the canonical finger bone (the rigs have one bone per hand).
-_CC_SIDED = {"Thigh": "UpLeg", "Calf": "Leg", "Foot": "Foot", "ToeBase": "ToeBase",
-             "Clavicle": "Shoulder", "Upperarm": "Arm", "Forearm": "ForeArm", "Hand": "Hand",
-             "Mid1": "HandFinger1"}
-CHARACTER_CREATOR_MAP = {
-    "CC_Base_Hip": "Hips", "CC_Base_Waist": "LowerBack", "CC_Base_Spine01": "Spine",
-    "CC_Base_Spine02": "Spine1", "CC_Base_NeckTwist01": "Neck", "CC_Base_NeckTwist02": "Neck1",
-    "CC_Base_Head": "Head", "CC_Base_L_Thumb1": "LThumb", "CC_Base_R_Thumb1": "RThumb",
-    **{f"CC_Base_{s}_{cc}": f"{side}{canon}" for s, side in (("L", "Left"), ("R", "Right"))
-       for cc, canon in _CC_SIDED.items()},
-}
+__all__ = ["CMU_JOINTS", "CMU_PARENTS", "CHARACTER_CREATOR_MAP", "BONE_CHILD", "LIMB_BONES",
+           "BVH_RENAMES", "NAMINGS", "naming_of", "default_joint_map", "load_joint_map",
+           "check_joint_map", "ancestor_in"]
+
 NAMINGS = ("cmu-motionbuilder", "character-creator")
 
 

@@ -50,9 +50,10 @@ def _deltas(motion: Motion) -> tuple[tuple[str, ...], np.ndarray]:
     return motion.joints, out
 
 
-def canonical_name(character, bone: str) -> str:
-    """The canonical joint a rig bone plays (``character.joint_map``, else its own name)."""
-    return (getattr(character, "joint_map", None) or {}).get(bone, bone)
+def canonical_name(character, bone: str) -> str | None:
+    """The canonical joint a rig bone plays (``character.humanoid``: recognised, or the
+    character's ``joint_map``), None for a bone that plays none (it follows its parent)."""
+    return character.humanoid.joint_map.get(bone)
 
 
 def global_deltas(motion: Motion) -> np.ndarray:
@@ -73,6 +74,12 @@ def global_deltas(motion: Motion) -> np.ndarray:
 def tpose_rotations(character) -> np.ndarray:
     """[J,3,3] world rotation of each rig bone's frame in the character's T-pose."""
     return forward_kinematics(character.skeleton, character.tpose[None])[0, :, :3, :3]
+
+
+def check_drivable(character) -> None:
+    """AomitsubaError (one line) unless canonical motions can drive ``character``'s legs and
+    arms: every :data:`~aomitsuba.character.humanoid.REQUIRED` joint has a bone, on its chain."""
+    character.humanoid.require(f"character {character.name!r}")
 
 
 def rest_corrections(character, motion: Motion) -> np.ndarray:
@@ -116,11 +123,11 @@ def _pose(character, motion: Motion):
     skel = character.skeleton
     names, g_all = _deltas(motion)
     index = {n: k for k, n in enumerate(names)}
-    bad = sorted(set((getattr(character, "joint_map", None) or {}).values()) - set(CMU_JOINTS))
-    if bad and not motion.native:
-        raise AomitsubaError(f"character {character.name!r}: joint_map names {bad[0]!r}, which is "
-                             "not a canonical (CMU) joint")
-    tpose = tpose_rotations(character)
+    if motion.native:   # deltas from the rest pose, whatever T-pose canonical motions use
+        tpose = np.asarray(skel.rest_rotations, np.float64)
+    else:
+        check_drivable(character)
+        tpose = tpose_rotations(character)
     offset = rest_corrections(character, motion)
     rest = skel.rest_rotations
     f, j = motion.n_frames, len(skel)
@@ -173,13 +180,17 @@ def pose(character, motion: Motion):
 
 def leg_length(character) -> float:
     """Hip-to-ankle length (m) along the bones: LeftUpLeg head -> LeftLeg head -> LeftFoot head
-    (the right side where the left is missing; bones by their canonical names)."""
+    (the shin's tail where no bone plays the foot; the right side where the left is missing;
+    bones by their canonical joints, ``character.humanoid``)."""
     skel = character.skeleton
-    bone = {canonical_name(character, n): n for n in skel.names}   # canonical -> rig bone
+    bone = {c: b for b, c in character.humanoid.joint_map.items()}   # canonical -> rig bone
     for side in ("Left", "Right"):
-        chain = [f"{side}UpLeg", f"{side}Leg", f"{side}Foot"]
+        chain = [f"{side}UpLeg", f"{side}Leg"]
         if all(n in bone for n in chain):
             heads = skel.heads[[skel.index(bone[n]) for n in chain]]
+            foot = bone.get(f"{side}Foot")
+            end = skel.heads[skel.index(foot)] if foot else skel.tails[skel.index(bone[chain[1]])]
+            heads = np.vstack([heads, end])
             return float(np.linalg.norm(np.diff(heads, axis=0), axis=1).sum())
     raise AomitsubaError(f"character {character.name!r} has no UpLeg/Leg/Foot bones to measure "
                          "its leg length")

@@ -60,8 +60,11 @@ def skin_turns(character, motion: Motion, bones=LIMBS + (REFERENCE,),
     p0 = skin(character, rest, backend="numpy")[0][0]
     p = skin(character, motion, backend="numpy")[0]
     out = {}
-    for name in bones:
-        group = [b for b in SKIN_OF.get(name, (name,)) if b in character.skeleton.names]
+    rig = character.humanoid
+    for name in bones:   # canonical joints, played by the rig's bones
+        group = [rig.bone(b) for b in SKIN_OF.get(name, (name,)) if rig.bone(b) is not None]
+        if not group:
+            continue
         wcol = character.weights[:, [character.skeleton.index(b) for b in group]].sum(axis=1)
         idx = np.flatnonzero(wcol >= min_weight)
         if len(idx) < 20:
@@ -114,9 +117,10 @@ def direction_errors(character, motion: Motion, skin: dict[str, np.ndarray], bvh
     pos = pos[frames]
     out = {}
     for name, child in POINTS_TO.items():
-        if name not in skin or name not in inverse or child not in inverse:
+        if name not in skin or name not in inverse or child not in inverse \
+                or character.humanoid.bone(name) is None:
             continue
-        b = character.skeleton.index(name)
+        b = character.skeleton.index(character.humanoid.bone(name))
         d_skin = np.einsum("fij,j->fi", skin[name], (fix[b] @ tpose[b])[:, 1])
         d_skin = np.einsum("fji,fj->fi", skin[reference], d_skin)
         d_mocap = (pos[:, bvh.names.index(inverse[child])] - pos[:, bvh.names.index(inverse[name])]) \
