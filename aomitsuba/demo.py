@@ -20,6 +20,7 @@ paper's single clustering instead, ``DemoPlan(proxy=False)`` leaves the proxy mo
 
 from __future__ import annotations
 
+import glob
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +32,7 @@ from .bake.bake import bake
 from .bake.dataset import Dataset
 from .character import load_character
 from .character.assets import fetch_assets
+from .character.gltf_file import is_gltf, split_spec
 from .character.regions import body_regions
 from .errors import AomitsubaError
 from .export.exporter import export
@@ -40,6 +42,8 @@ from .model.io import model_bytes, save_model
 from .model.select import cv_folds, select_model
 from .model.spheres import ProxyRig, skin_inputs
 from .motion.cmu import CREDIT, cmu_library
+from .motion.retarget import check_drivable
+from .scene import load_motion
 from .validate.inputs import load_inputs
 from .validate.report import Settings, run_validation
 from .validate.stability import label_holdout
@@ -93,14 +97,52 @@ def static_cv_error(x, ao, sequence, labels, n_folds: int = 3) -> float:
     return total / ao.size
 
 
+def held_out_animations(names) -> tuple[str, ...]:
+    """The animations a demo on a character's own animations validates on: ``ceil(n / 5)`` of the
+    ``n`` names (at least one; n >= 2), spread evenly over the file's order (fixed before any
+    score: the rest train)."""
+    names = list(dict.fromkeys(names))
+    if len(names) < 2:
+        raise AomitsubaError(f"a demo on the character's own animations needs at least 2 of them "
+                             f"(one to hold out), got {len(names)}")
+    k = -(-len(names) // 5)
+    return tuple(names[int((i + 0.5) * len(names) / k)] for i in range(k))
+
+
+def _motions(console, char, motion: str | None, plan: DemoPlan):
+    """(motions to bake, hold-out label globs, what they are) for the demo's character."""
+    if motion is None:   # the shipped CMU library, retargeted
+        check_drivable(char)
+        train = cmu_library(plan.train_subjects, fps=plan.train_fps)
+        test = cmu_library((plan.test_subject,), fps=plan.test_fps)
+        n_clips = len(np.unique(train.sequence)) + len(np.unique(test.sequence))
+        console.print(f"real motion: {n_clips} CMU clips, training subjects {plan.train_subjects} at "
+                      f"{plan.train_fps:g} fps ({train.n_frames} frames {train.classes()}), test subject "
+                      f"{plan.test_subject} at {plan.test_fps:g} fps ({test.n_frames} frames {test.classes()})")
+        console.print(f"[dim]{CREDIT}[/]")
+        what = (f"cmu-s{''.join(map(str, plan.train_subjects))}-{plan.train_fps:g}fps-"
+                f"s{plan.test_subject}-{plan.test_fps:g}fps")
+        return [train, test], (plan.hold_out,), what
+    own = load_motion(motion, where="--motion")
+    if own.native and own.joints != tuple(char.skeleton.names):
+        raise AomitsubaError(f"--motion {motion}: its joints are not the bones of {char.name} "
+                             "(give the character's own file)")
+    held = held_out_animations(own.labels)
+    console.print(f"own animations: {len(set(own.labels))} of {motion} ({own.n_frames} frames at "
+                  f"{own.fps:g} fps); held out for validation: {', '.join(held)}")
+    return [own], tuple(glob.escape(h) for h in held), f"{Path(str(motion)).stem}-own"
+
+
 def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(),
-             data: Path = Path("data/demo"), browser: bool = True) -> Path:
-    """Run every stage; returns the path of report.html."""
+             data: Path = Path("data/demo"), browser: bool = True, motion: str | None = None) -> Path:
+    """Run every stage; returns the path of report.html. ``character``: a name, character TOML or
+    glTF file (default MakeHuman or procedural); ``motion``: None (the shipped CMU library,
+    retargeted; validated on a subject never trained on) or the character's own animations
+    (``model.glb``, a motion ``.npz``; validated on :func:`held_out_animations`). A glTF
+    character also gets the AO written into a copy of its file and a viewer folder."""
     console = Console(stderr=True)
     t_start = time.perf_counter()
     out, data = Path(out), Path(data)
-    out.mkdir(parents=True, exist_ok=True)
-    data.mkdir(parents=True, exist_ok=True)
 
     def step(n: int, text: str) -> None:
         console.rule(f"[bold]{n}/6 {text}[/]  ({time.perf_counter() - t_start:.0f} s)")
@@ -108,32 +150,28 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     step(1, "character and motion")
     name = pick_character(console, character)
     char = load_character(name)
-    train_motion = cmu_library(plan.train_subjects, fps=plan.train_fps)
-    test_motion = cmu_library((plan.test_subject,), fps=plan.test_fps)
-    n_clips = len(np.unique(train_motion.sequence)) + len(np.unique(test_motion.sequence))
-    console.print(f"{name}: {char.n_vertices:,} vertices, {len(char.faces):,} triangles; real motion: "
-                  f"{n_clips} CMU clips, training subjects {plan.train_subjects} at {plan.train_fps:g} fps "
-                  f"({train_motion.n_frames} frames {train_motion.classes()}), test subject "
-                  f"{plan.test_subject} at {plan.test_fps:g} fps ({test_motion.n_frames} frames "
-                  f"{test_motion.classes()})")
-    console.print(f"[dim]{CREDIT}[/]")
+    h = char.humanoid
+    console.print(f"{name}: {char.n_vertices:,} vertices, {len(char.faces):,} triangles, {len(char.skeleton)} bones; "
+                  f"rig {h.naming}, rest {h.rest} ({len(h.joint_map)} bones play canonical joints)")
+    motions, hold_out, what = _motions(console, char, motion, plan)
+    out.mkdir(parents=True, exist_ok=True)    # after the checks: a refused run writes nothing
+    data.mkdir(parents=True, exist_ok=True)
 
     step(2, f"bake ground truth ({plan.spp} spp, Mitsuba)")
-    ds_path = data / (f"{name}-cmu-s{''.join(map(str, plan.train_subjects))}-{plan.train_fps:g}fps-"
-                      f"s{plan.test_subject}-{plan.test_fps:g}fps-{plan.spp}spp.zarr")
+    ds_path = data / f"{Path(name).stem}-{what}-{plan.spp}spp.zarr"
     with console.status("baking") as status:
         def progress(p):
             s = max(p.seconds, 1e-9)
             status.update(f"baking {p.frames_done}/{p.frames_total} frames, "
                           f"{p.rays_this_run / s / 1e6:.1f} M rays/s")
-        summary = bake(char, [train_motion, test_motion], ds_path, plan.spp, progress=progress)
+        summary = bake(char, motions, ds_path, plan.spp, progress=progress)
     console.print(f"{ds_path}: {summary.frames_total} frames ({summary.frames_baked} baked now, "
                   f"{summary.rays_per_second / 1e6:.1f} M rays/s)")
 
     step(3, "fit: smallest model within the error budget")
     ds = Dataset.open(ds_path)
     labels, sequence = ds.labels, ds.sequence  # each property reads the store: read once
-    test = label_holdout(labels, (plan.hold_out,))
+    test = label_holdout(labels, hold_out)
     train = ~test
     x, ao = ds.features[train], ds.ao[train]
     # CV scores against the noisy training GT: independent errors add in quadrature, so a model
@@ -178,7 +216,7 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
         console.print(f"budget met by {what} (CV {sel.best['cv_mean_abs_error']:.4f} <= {budget:.4f})")
     model.meta_ = training_meta(ds_path, ds.attrs, ds.attrs["n_vertices"], train.sum(),
                                 time.perf_counter() - t0,
-                                f"label_holdout({plan.hold_out!r}): the other subjects' sequences")
+                                f"label_holdout({hold_out!r}): the other sequences")
     model_path = out / "model.npz"
     save_model(model, model_path)
     shape = (model.summary() if hasattr(model, "rig")
@@ -192,12 +230,13 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
             console.print(f"  {path}: {size:,} bytes ({size / res.n_vertices:.1f} B/vertex)")
 
     step(5, "validate: images, metrics, stability")
-    settings = Settings(hold_out=(plan.hold_out,), image_frames=2, ref_frames=8,
-                        image_scale=0.75, cameras=("front", "armpit", "knee"),
+    cameras = ("front", "armpit", "knee") if h.bone("LeftArm") and h.bone("LeftLeg") else ("front", "side")
+    settings = Settings(hold_out=hold_out, image_frames=2, ref_frames=8,
+                        image_scale=0.75, cameras=cameras,
                         bake_spps=(16, 64, 256), noise_spps=(64, 256, 1024), noise_frames=60,
                         grid_clusters=plan.grid_clusters, grid_dims=plan.grid_dims,
                         tiny_multiples=(1, 2, 4), timing_repeats=2, browser=browser)
-    inputs = load_inputs(model_path, ds_path, name, work=out / "_work")
+    inputs = load_inputs(model_path, ds_path, work=out / "_work")   # the character's own scene, or the default
     limits = load_thresholds(REAL_MOTION_THRESHOLDS)
     console.print(f"thresholds: {REAL_MOTION_THRESHOLDS.name} (absolute limits from the real-motion "
                   "protocol's own figures, relative ones unchanged)")
@@ -206,6 +245,28 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     step(6, "done")
     report = out / "report.html"
     verdict = "PASS" if metrics["passed"] else "FAIL (see the report's threshold table)"
+    if is_gltf(name):
+        _into_users_file(console, model, char, out, ds_path, labels, test)
     console.print(f"validation {verdict}; {time.perf_counter() - t_start:.0f} s in all")
     print(report)
     return report
+
+
+def _into_users_file(console, model, char, out: Path, ds_path: Path, labels, test) -> None:
+    """A glTF character's own deliverables: the AO in a copy of its file (``out/<stem>-ao.glb``,
+    f16) and a viewer folder (``out/viewer``) playing the first held-out sequence."""
+    from .export.gltf_into import read_into, save_into
+    from .export.viewer import build_viewer
+    glb = out / f"{Path(split_spec(char.name)[0]).stem}-ao.glb"
+    n = save_into(model, char.name, glb, "f16")
+    read_into(glb)
+    console.print(f"the AO in a copy of your file: {glb} ({n:,} bytes)")
+    rows = np.flatnonzero(test)
+    first = rows[labels[rows] == labels[rows[0]]]
+    try:
+        res = build_viewer(model, char, ds_path, out / "viewer", "f16",
+                           f"{first[0]}:{first[-1] + 1}")
+    except AomitsubaError as e:   # e.g. three.js not installed: the rest of the demo stands
+        console.print(f"[yellow]viewer not written: {e}[/]")
+        return
+    console.print(f"viewer ({res['frames']} frames of {labels[rows[0]]}): {out / 'viewer' / 'index.html'}")

@@ -129,10 +129,18 @@ class Scene:
 def character_scene(character) -> Scene:
     """The scene of a character that has no scene file (a user's glTF): its whole body from the
     front, the side and three-quarters ("bbox" cameras as in ``procedural.toml``), at twice its
-    rest height (the built-in scenes' 3.4 m for a 1.7 m body)."""
+    rest height (the built-in scenes' 3.4 m for a 1.7 m body); a recognised humanoid also the
+    ``armpit`` and ``knee`` close-ups of ``makehuman.toml`` (targets by canonical joint, distances
+    scaled by its height over 1.7 m)."""
     height = float(np.ptp(np.asarray(character.vertices)[:, 2])) or 1.0
     views = {"front": (0.0, -1.0, 0.08), "side": (1.0, 0.0, 0.08), "three_quarter": (0.7, -0.7, 0.25)}
     cameras = {n: CameraSpec(n, ("bbox",), d, 2.0 * height, width=256, height=384) for n, d in views.items()}
+    h = character.humanoid   # a humanoid also gets the close-ups of makehuman.toml, scaled to its height
+    if h.bone("LeftArm") and h.bone("LeftLeg"):
+        k = height / 1.7
+        cameras["armpit"] = CameraSpec("armpit", ("LeftArm",), (0.45, -1.0, -0.35), 0.55 * k,
+                                       (-0.03 * k, 0.0, -0.12 * k), 40.0)
+        cameras["knee"] = CameraSpec("knee", ("LeftLeg",), (0.35, 1.0, 0.15), 0.7 * k, fov_deg=40.0)
     return Scene(Path(character.name).stem, Path(character.name), character.name, (), dict(DEFAULT_BAKE), cameras)
 
 

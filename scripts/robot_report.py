@@ -36,11 +36,18 @@ def _md(f: dict, command: str, images: list[str]) -> str:
     bake = (f"{f['bake_seconds']} s on this machine's 2 shared cores" if f["frames_baked_this_run"] == f["frames"]
             else "resumed from an earlier run (no bake time measured here)")
     st, gl_, cl = (s[k]["test_mae"] for k in ("static", "global linear", "clustered K=5 D=5"))
+    px = s.get("proxy (the default)")
     reading = (f"\n**Reading.** On three animations it never saw, the clustered model removes "
                f"{100 * (1 - cl / st):.0f} % of static AO's error (global linear {100 * (1 - gl_ / st):.0f} %); on "
                f"its training animations it errs {s['clustered K=5 D=5']['train_mae']:.4f}. Eleven clips "
                "of one robot are little pose data, and the held-out clips (walking, waving, nodding) "
                "hold poses the others do not. ")
+    if px:
+        reading += (f"The proxy-sphere model (`aomitsuba fit`'s default; {px['summary']}; its body parts from "
+                    f"the rig's recognised Blender-style names, `aomitsuba character info`) errs "
+                    f"{px['test_mae']:.4f}, {px['test_mae'] / st:.2f}x static: its inputs are the body's "
+                    "geometry, which the held-out clips share with the training ones, not the joint angles, "
+                    "which they do not. It is the model exported and validated below. ")
     val = f.get("validation")
     vtext = ""
     if val:
@@ -60,7 +67,7 @@ def _md(f: dict, command: str, images: list[str]) -> str:
 `{os.path.relpath(f['file'], ROOT)}` ({f['file_bytes']:,} bytes, CC0): {f['primitives']} triangle primitives,
 {f['source_vertices']:,} vertices, welded into one skin of **{f['vertices']:,} vertices** and
 {f['triangles']:,} triangles over {f['joints']} joints (rigid parts skinned to the joint they hang under,
-weights normalized). Its {len(f['animations'])} animations as native motions at {f['fps']:g} fps:
+weights normalized; bones mapped by name, see `aomitsuba character info`). Its {len(f['animations'])} animations as native motions at {f['fps']:g} fps:
 **{f['frames']} frames** ({anims}); pose features: {f['features']} numbers per frame (6D rotations and
 head offsets of the 42 non-root joints).
 

@@ -185,3 +185,46 @@ def add_tpose_animation(src, character, out, name: str = "TPose") -> None:
     gl.buffers[0].byteLength = len(blob)
     gl.set_binary_blob(bytes(blob))
     gl.save_binary(str(out))
+
+
+def add_turn_animations(src, out, turns) -> None:
+    """Copy the glb ``src`` with one animation per ``turns`` entry ``(name, node name, axis [3],
+    degrees)``: that node turns from its rest rotation by 0 -> degrees -> 0 about ``axis`` (its
+    local frame) over 1 s (keys at 0, 0.5, 1 s, LINEAR)."""
+    import pygltflib as g
+
+    from aomitsuba.motion.rotation import matrix_quaternion
+    gl = g.GLTF2().load(str(src))
+    blob = bytearray(gl.binary_blob())
+
+    def acc(a, atype):
+        a = np.ascontiguousarray(a, np.float32)
+        blob.extend(b"\0" * (-len(blob) % 4))
+        gl.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=a.nbytes))
+        blob.extend(a.tobytes())
+        extra = {"min": [float(a.min())], "max": [float(a.max())]} if atype == "SCALAR" else {}
+        gl.accessors.append(g.Accessor(bufferView=len(gl.bufferViews) - 1, componentType=5126,
+                                       count=len(a), type=atype, **extra))
+        return len(gl.accessors) - 1
+
+    names = [n.name for n in gl.nodes]
+    for name, node, axis, degrees in turns:
+        j = names.index(node)
+        rest = gl.nodes[j].rotation or [0.0, 0.0, 0.0, 1.0]
+        x, y, z, w = rest
+        r0 = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                       [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                       [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        keys = []
+        for a in (0.0, np.radians(degrees), 0.0):
+            u = np.asarray(axis, float) / np.linalg.norm(axis)
+            k = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
+            turn = np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * k @ k
+            keys.append(matrix_quaternion(r0 @ turn))
+        t = acc(np.array([[0.0], [0.5], [1.0]]), "SCALAR")
+        sampler = g.AnimationSampler(input=t, output=acc(np.array(keys), "VEC4"))
+        gl.animations.append(g.Animation(name=name, samplers=[sampler], channels=[
+            g.AnimationChannel(sampler=0, target=g.AnimationChannelTarget(node=j, path="rotation"))]))
+    gl.buffers[0].byteLength = len(blob)
+    gl.set_binary_blob(bytes(blob))
+    gl.save_binary(str(out))

@@ -34,6 +34,10 @@ def test_quick_bench_writes_all_figures(tmp_path):
     assert r["bake_vs_embreex"] == pytest.approx(r["bake_rays_per_s"] / r["embreex_rays_per_s"])
     assert r["eval_drjit_vs_numpy"] == pytest.approx(r["eval_frames_per_s"] / r["eval_frames_per_s_numpy"])
     assert r["eval"]["max_abs_diff_drjit_vs_numpy"] < 1e-5
+    d = r["default_model"]   # aomitsuba fit's default, measured beside the paper's model
+    assert d["model"].startswith("ProxyAO") and d["fit_seconds"] > 0 and d["eval_frames_per_s"] > 0
+    assert d["eval"]["max_abs_diff_drjit_vs_numpy"] < 1e-4
+    assert d["eval_vs_clustered"] == pytest.approx(d["eval_frames_per_s"] / r["eval_frames_per_s"])
     assert r["rays"]["occlusion_agreement_mitsuba_vs_embreex"] > 0.999
     # noise falls with spp for both samplers; Owen-scrambled Sobol' beats independent samples
     for sampler, by_spp in r["gt_mae_by_spp"].items():
@@ -60,7 +64,7 @@ def test_quick_bench_writes_all_figures(tmp_path):
     assert m["cores"] >= 1 and len(m["load_before"]) == 3 and len(m["load_after"]) == 3 and m["mitsuba"]
     md = (out / "bench.md").read_text()
     assert f"`aomitsuba bench --out {out} --character procedural --quick`" in md
-    assert "Load average" in md and "shared" in md and "Adaptive sampling against fixed spp" in md
+    assert "the default, same data" in md and "Load average" in md and "shared" in md and "Adaptive sampling against fixed spp" in md
 
 
 def test_missing_dataset_is_one_line_error(tmp_path, capsys):

@@ -9,7 +9,9 @@ same run (interleaved where both are timed repeatedly), because the machine may 
   (:func:`aomitsuba.bake.benchmark.bench_noise`);
 - adaptive sampling against fixed spp on the same frames: rays at equal mean abs error
   (:func:`aomitsuba.bake.benchmark.bench_adaptive`; the full study is ``scripts/bench_adaptive.py``);
-- fit time of ``ClusteredAO(5, 5)``: on the dataset given (e.g. the 4130-frame training bake),
+- fit time of ``ClusteredAO(5, 5)`` (the paper's model) and of ``ProxyAO`` (``aomitsuba fit``'s
+  default, the most accurate on unseen motion; its evaluation frames/s and size too, each
+  against the paper's model in the same run): on the dataset given (e.g. the 4130-frame training bake),
   else on a small bake made here (frames spread over the synthetic library, low spp; the frame
   count is reported, nothing is replicated to look bigger);
 - evaluation frames/s, Dr.Jit and numpy on the same frames, and one GT bake frame at the GT spp
@@ -44,8 +46,10 @@ from ..bake.benchmark import LIBRARY_FRAMES, bench_adaptive, bench_noise, bench_
 from ..character import load_character
 from ..errors import AomitsubaError
 from ..export.aoz import aoz_bytes, write_atomic
-from ..model import ClusteredAO
+from ..model import ClusteredAO, ProxyAO
+from ..model.data import skin_inputs_of
 from ..model.io import model_bytes
+from ..model.spheres import ProxyRig
 from ..motion.features import pose_features
 from ..motion.synth import synthesize
 from .measurements import bench_cuda, fit_data, machine_info, peak_rss_mib, time_eval
@@ -119,13 +123,18 @@ def run_bench(out, character: str = "makehuman", dataset=None, quick: bool = Fal
                           "fixed for its mean abs error: " + ("out of range" if eq is None else f"{eq / 1e6:.1f} M"))
     done(tag)
 
-    tag = section("fit", "fit ClusteredAO(5, 5)")
+    tag = section("fit", "fit ClusteredAO(5, 5) (the paper's) and ProxyAO (the default)")
     with tempfile.TemporaryDirectory(prefix="aomitsuba-bench-") as work:
         x, a, seq, data = fit_data(char, motion, dataset, plan, Path(work))
+        skin = skin_inputs_of(dataset or Path(work) / "fit")[0]
     t, c = time.perf_counter(), time.process_time()
     model = ClusteredAO(n_clusters=5, n_dims=5).fit(x, a, groups=seq)
     fit_s, fit_cpu = time.perf_counter() - t, time.process_time() - c
     console.print(f"{data['frames']} frames x {a.shape[1]:,} vertices ({data['source']}): {fit_s:.2f} s")
+    t, c = time.perf_counter(), time.process_time()
+    proxy = ProxyAO(ProxyRig.of(char)).fit(skin, a, groups=seq)
+    proxy_fit_s, proxy_fit_cpu = time.perf_counter() - t, time.process_time() - c
+    console.print(f"ProxyAO ({proxy.summary()}): {proxy_fit_s:.2f} s")
     del a
     done(tag)
 
@@ -142,6 +151,17 @@ def run_bench(out, character: str = "makehuman", dataset=None, quick: bool = Fal
                   f"({plan.gt_spp} spp) = {gt_frame_s * fps:,.0f} model frames")
     mb = model_bytes(model)
     u8 = len(aoz_bytes(model, "u8"))
+    rows = np.linspace(0, len(skin) - 1, min(plan.eval_frames, len(skin))).round().astype(int)
+    pev = time_eval(proxy, np.ascontiguousarray(skin[rows], np.float32), plan.eval_repeats)
+    console.print(f"ProxyAO: Dr.Jit {pev['frames_per_s']['drjit']:,.0f} frames/s, numpy "
+                  f"{pev['frames_per_s']['numpy']:,.0f} frames/s")
+    default = {"model": f"ProxyAO ({proxy.summary()})", "why": "aomitsuba fit's default: the most accurate "
+               "model on motion it never saw (reports/accuracy_cmu.md)", "fit_seconds": proxy_fit_s,
+               "fit_cpu_seconds": proxy_fit_cpu, "eval": pev,
+               "eval_frames_per_s": pev["frames_per_s"]["drjit"], "model_bytes": model_bytes(proxy),
+               "aoz_u8_bytes": len(aoz_bytes(proxy, "u8")),
+               "fit_vs_clustered": proxy_fit_s / fit_s,
+               "eval_vs_clustered": pev["frames_per_s"]["drjit"] / fps}
     done(tag)
 
     tag = section("dask", f"Dask: {plan.dask_workers}-worker LocalCluster vs one process")
@@ -171,6 +191,7 @@ def run_bench(out, character: str = "makehuman", dataset=None, quick: bool = Fal
         "fit": {"model": "ClusteredAO(n_clusters=5, n_dims=5)", "frames": data["frames"], "vertices": V,
                 "data": data["source"], "data_spp": data["spp"], "data_bake_seconds": data["bake_seconds"],
                 "groups": int(len(np.unique(seq)))},
+        "default_model": default,
         "eval_frames_per_s": fps, "eval_frames_per_s_numpy": fps_np, "eval_drjit_vs_numpy": fps / fps_np,
         "eval": ev,
         "gt_frame_seconds": gt_frame_s, "gt_frame_spp": plan.gt_spp,

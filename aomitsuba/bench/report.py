@@ -9,6 +9,21 @@ def _m(x: float) -> str:
     return f"{x / 1e6:.1f} M"
 
 
+def _default_rows(r: dict) -> list[str]:
+    """The default model's rows (reports written before it was measured have none)."""
+    d = r.get("default_model")
+    if not d:
+        return []
+    return [f"| fit {d['model']}, the default, same data | {d['fit_seconds']:.2f} s "
+            f"({d['fit_cpu_seconds']:.2f} CPU s) | ClusteredAO(5, 5): {r['fit_seconds']:.2f} s | "
+            f"{d['fit_vs_clustered']:.2f}x |",
+            f"| default model evaluation, Dr.Jit (LLVM) | {d['eval_frames_per_s']:,.0f} frames/s | "
+            f"ClusteredAO(5, 5): {r['eval_frames_per_s']:,.0f} frames/s | {d['eval_vs_clustered']:.2f}x |",
+            f"| default model size, `.aoz` u8 file | {d['aoz_u8_bytes'] / r['character']['vertices']:.1f} B/vertex | "
+            f"ClusteredAO(5, 5): {r['aoz_u8_bytes_per_vertex']:.1f} B/vertex | "
+            f"{d['aoz_u8_bytes'] / r['aoz_u8_bytes']:.2f}x |"]
+
+
 def markdown(r: dict) -> str:
     """bench.md from the report dict."""
     m, ry, ch, fit, ev, dk = r["machine"], r["rays"], r["character"], r["fit"], r["eval"], r["dask"]
@@ -28,6 +43,7 @@ def markdown(r: dict) -> str:
          f"{ry['ratio_trace_vs_embreex']:.2f}x |",
          f"| fit ClusteredAO(5, 5), {fit['frames']:,} frames x {fit['vertices']:,} vertices | "
          f"{r['fit_seconds']:.2f} s ({r['fit_cpu_seconds']:.2f} CPU s) | | |",
+         *_default_rows(r),
          f"| model evaluation, Dr.Jit (LLVM) | {r['eval_frames_per_s']:,.0f} frames/s | numpy: "
          f"{r['eval_frames_per_s_numpy']:,.0f} frames/s | {r['eval_drjit_vs_numpy']:.2f}x |",
          f"| one GT bake frame ({r['gt_frame_spp']} spp, AO only) vs one model frame (Dr.Jit) | "

@@ -8,12 +8,19 @@ import typer
 
 def demo(out: Path = typer.Option(Path("reports/demo"), help="report folder"),
          character: Optional[str] = typer.Option(None, help="makehuman|procedural (default: MakeHuman "
-                                                            "if its assets can be fetched)"),
+                                                            "if its assets can be fetched), a character "
+                                                            "TOML, or your skinned glTF humanoid "
+                                                            "model.glb (its rig is recognised)"),
+         motion: Optional[str] = typer.Option(None, help="default: the shipped CMU library, retargeted "
+                                                         "(validated on a subject it never saw); or the "
+                                                         "character's own animations, model.glb (validated "
+                                                         "on animations it never saw)"),
          data: Path = typer.Option(Path("data/demo"), help="where the baked dataset goes"),
          browser: bool = typer.Option(True, help="check the report in headless Chromium")) -> None:
-    """The whole pipeline on the embedded default: synthesize, bake, fit, export, validate."""
+    """The whole pipeline on real motion: bake, fit, export, validate (and, for your glTF
+    character, the AO written into a copy of your file plus a viewer folder)."""
     from ..demo import run_demo
-    run_demo(out, character, data=data, browser=browser)
+    run_demo(out, character, data=data, browser=browser, motion=motion)
 
 
 def bench(out: Path = typer.Option(Path("reports/bench"), help="writes OUT/bench.json and OUT/bench.md"),

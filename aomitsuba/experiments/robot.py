@@ -9,7 +9,10 @@ Protocol (fixed before any score was seen):
 - split by animation: the test set is every frame of :data:`TEST_ANIMATIONS` (three clips the
   models never see), the training set the other eleven;
 - models fitted on the training frames (``groups`` = one sequence per animation): static AO,
-  global linear, and the clustered model with the library defaults (K = 5, D = 5);
+  global linear, the clustered model with the library defaults (K = 5, D = 5) and (added in
+  session 15, after the first three had been scored; the split unchanged) the proxy-sphere model
+  with its defaults, the body parts from the rig's recognised names (``aomitsuba fit``'s default;
+  the one exported and validated);
 - scored by mean absolute per-vertex error on the test frames against the bake, then validated
   (:func:`aomitsuba.validate.report.run_validation`, hold-out = the test animations, reference
   bake and Mitsuba images of the test frames), and exported into a copy of the file
@@ -26,13 +29,15 @@ import pygltflib
 
 from ..bake.bake import bake
 from ..bake.dataset import Dataset
+from ..character import load_character
 from ..character.gltf import read_gltf
 from ..export.gltf_into import read_into, save_into
 from ..export.validator import installed, summary, validate_glb
-from ..model import ClusteredAO
+from ..model import ClusteredAO, ProxyAO
 from ..model.baselines import GlobalLinearAO, StaticAO
 from ..model.data import training_meta
 from ..model.io import model_bytes, save_model
+from ..model.spheres import ProxyRig, skin_inputs
 from ..motion.gltf import gltf_motion
 from ..validate.inputs import load_inputs
 from ..validate.report import Settings, run_validation
@@ -40,6 +45,7 @@ from ..validate.stability import label_holdout
 from ..validate.thresholds import load_thresholds
 
 TEST_ANIMATIONS = ("Walking", "Wave", "Yes")
+DEFAULT = "proxy (the default)"
 
 
 def run(robot: Path, out: Path, work: Path, spp: int = 256, fps: float = 30.0,
@@ -56,19 +62,25 @@ def run(robot: Path, out: Path, work: Path, spp: int = 256, fps: float = 30.0,
     test = label_holdout(labels, TEST_ANIMATIONS)
     train = ~test
     split = f"test = animations {', '.join(TEST_ANIMATIONS)}; train = the other {len(set(labels[train]))}"
+    loaded = load_character(str(robot))     # as every command loads it (its recognised rig)
+    skin = skin_inputs(loaded, ds.motions())
     models = {"static": StaticAO(), "global linear": GlobalLinearAO(),
-              "clustered K=5 D=5": ClusteredAO(n_clusters=5, n_dims=5)}
+              "clustered K=5 D=5": ClusteredAO(n_clusters=5, n_dims=5),
+              DEFAULT: ProxyAO(ProxyRig.of(loaded))}
     scores = {}
     for name, m in models.items():
+        inputs = skin if name == DEFAULT else x
         t = time.perf_counter()
-        m.fit(x[train], ao[train], groups=seq[train])
+        m.fit(inputs[train], ao[train], groups=seq[train])
         seconds = time.perf_counter() - t
         m.meta_ = training_meta(ds_path, ds.attrs, ds.attrs["n_vertices"], int(train.sum()), seconds, split)
-        scores[name] = {"test_mae": float(np.abs(m.predict(x[test]) - ao[test]).mean()),
-                        "train_mae": float(np.abs(m.predict(x[train]) - ao[train]).mean()),
+        scores[name] = {"test_mae": float(np.abs(m.predict(inputs[test]) - ao[test]).mean()),
+                        "train_mae": float(np.abs(m.predict(inputs[train]) - ao[train]).mean()),
                         "model_bytes": int(model_bytes(m)), "fit_seconds": round(seconds, 2)}
-    model = models["clustered K=5 D=5"]
-    model_path = work / "robot_clustered.npz"
+    scores[DEFAULT]["summary"] = models[DEFAULT].summary()
+    model = models[DEFAULT]
+    x = skin
+    model_path = work / "robot_proxy.npz"
     save_model(model, model_path)
     exports = {}
     for quant, norm in (("u8", False), ("f16", True)):

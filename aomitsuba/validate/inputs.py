@@ -27,13 +27,12 @@ from ..bake.dataset import Dataset
 from ..bake.image import render_mesh_ao
 from ..camera import Camera
 from ..character import load_recorded_character
-from ..character.gltf_file import is_gltf
 from ..errors import AomitsubaError, file_error
 from ..export import load_model_file as load_model
 from ..model.data import check_character
 from ..model.spheres import skin_inputs
 from ..motion.retarget import skin
-from ..scene import character_scene, load_scene
+from ..scene import SCENES_DIR, character_scene, load_scene
 
 
 def purpose_seed(purpose: str, spp: int, avoid: int) -> int:
@@ -266,8 +265,9 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
     character = load_recorded_character(a["character"], a["character_hash"], dataset_path)
     check_character(model, {"n_vertices": a["n_vertices"], "character_hash": a["character_hash"]}, dataset_path)
     motions = ds.motions()
-    sc = character_scene(character) if scene is None and is_gltf(a["character"]) \
-        else load_scene(scene or a["character"])
+    # a character with no scene file of its own (a glTF file, a character TOML) gets the default one
+    own = scene is not None or (SCENES_DIR / f"{a['character']}.toml").is_file()
+    sc = load_scene(scene or a["character"]) if own else character_scene(character)
     if sc.character != a["character"]:
         raise file_error(sc.path, f"scene is for character {sc.character!r}, the dataset for {a['character']!r}")
     if not sc.cameras:
