@@ -176,3 +176,35 @@ def test_proxy_model_into_a_users_glb(rv, native, motion, tmp_path):
     np.testing.assert_allclose(back.predict(x), model.predict(x), atol=1e-5)
     if installed():
         assert not validate_glb(out)["issues"]["numErrors"]
+
+
+def _sided_names(left_right):
+    out = {}
+    for canon, (left, right) in left_right.items():
+        out["L" + canon if canon in ("HipJoint", "Thumb") else "Left" + canon] = left
+        out["R" + canon if canon in ("HipJoint", "Thumb") else "Right" + canon] = right
+    return out
+
+
+BIPED = {"Hips": "Bip01 Pelvis", "LowerBack": "Bip01 Spine", "Spine": "Bip01 Spine1", "Spine1": "Bip01 Spine2",
+         "Neck": "Bip01 Neck", "Neck1": "Bip01 Neck1", "Head": "Bip01 Head", **_sided_names({
+             k: (f"Bip01 L {v}", f"Bip01 R {v}") for k, v in (
+                 ("HipJoint", "HipJoint"), ("UpLeg", "Thigh"), ("Leg", "Calf"), ("Foot", "Foot"), ("ToeBase", "Toe0"),
+                 ("Shoulder", "Clavicle"), ("Arm", "UpperArm"), ("ForeArm", "Forearm"), ("Hand", "Hand"))})}
+DAZ = {"Hips": "hip", "LowerBack": "abdomenLower", "Spine": "abdomenUpper", "Spine1": "chestUpper",
+       "Neck": "neckLower", "Neck1": "neckUpper", "Head": "head", **_sided_names({
+           k: (f"l{v}", f"r{v}") for k, v in (
+               ("HipJoint", "Pelvis"), ("UpLeg", "ThighBend"), ("Leg", "Shin"), ("Foot", "Foot"), ("ToeBase", "Toe"),
+               ("Shoulder", "Collar"), ("Arm", "ShldrBend"), ("ForeArm", "ForearmBend"), ("Hand", "Hand"))})}
+
+
+@pytest.mark.parametrize("names", [BIPED, DAZ], ids=["3ds-max-biped", "daz-genesis"])
+def test_more_namings_by_their_tokens(native, names):
+    """Namings with no table of their own (3ds Max Biped, DAZ Genesis) map by their tokens; DAZ's
+    per-side pelvis bones above the thighs are left to follow the hip."""
+    sk = native.skeleton
+    h = recognise(dataclasses.replace(sk, names=tuple(names.get(n, n) for n in sk.names)), native.weights)
+    assert not h.missing and not h.problems, (h.missing, h.problems)
+    for joint in ("Hips", "LowerBack", "Spine", "Spine1", "Neck", "Head", "LeftUpLeg", "RightLeg", "LeftFoot",
+                  "RightShoulder", "LeftArm", "RightForeArm", "LeftHand", "RightToeBase"):
+        assert h.joint_map[names[joint]] == joint, joint

@@ -227,6 +227,21 @@ def test_makehuman_round_trip(makehuman, tmp_path):
 
 
 @needs_robot
+def test_robot_is_recognised_but_the_library_cannot_drive_its_ik_feet():
+    from aomitsuba.character import load_character
+    from aomitsuba.motion.cmu import cmu_library
+    from aomitsuba.motion.retarget import skin
+    with pytest.warns(Note):
+        ch = load_character(str(ROBOT))
+    h = ch.humanoid
+    assert h.naming == "blender" and h.rest == "A-pose" and not h.missing
+    assert h.joint_map["UpperLeg.L"] == "LeftUpLeg" and h.joint_map["Body"] == "Hips"
+    assert h.ignored["PoleTarget.L"] == "IK/control" and any("Foot.L" in p for p in h.problems)
+    with pytest.raises(AomitsubaError, match="Foot"):
+        skin(ch, cmu_library((3,), fps=1).subset(slice(0, 2)))
+
+
+@needs_robot
 def test_robot_loads_and_poses_like_its_file():
     from aomitsuba.character.gltf import read_gltf
     from aomitsuba.motion.gltf import gltf_motion
@@ -252,6 +267,7 @@ def test_robot_end_to_end_on_a_few_frames(tmp_path):
     assert f["vertices"] == 1820 and f["joints"] == 43 and len(f["animations"]) == 14
     assert f["test_frames"] == sum(f["animations"][a] for a in TEST_ANIMATIONS)
     assert f["frames"] == f["test_frames"] + f["train_frames"] == f["frames_baked_this_run"]
+    assert set(f["models"]) == {"static", "global linear", "clustered K=5 D=5", "proxy (the default)"}
     for e in f["exports"].values():
         assert e["kept"]["animations"] == 14 and e["kept"]["skins"] == 2 and e["morph_targets"] == 9
     if installed():

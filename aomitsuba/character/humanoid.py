@@ -92,17 +92,18 @@ CHARACTER_CREATOR_MAP = {
 SYNONYMS = {
     **dict.fromkeys(("hips", "hip", "pelvis"), "Hips"),
     **dict.fromkeys(("spine", "abdomen", "chest", "upperchest", "torso", "waist", "back",
-                     "lowerback", "belly", "stomach"), "trunk"),
-    **dict.fromkeys(("neck", "necktwist"), "neck"),
+                     "lowerback", "belly", "stomach", "abdomenlower", "abdomenupper", "chestlower",
+                     "chestupper"), "trunk"),
+    **dict.fromkeys(("neck", "necktwist", "necklower", "neckupper"), "neck"),
     "head": "Head",
     "hipjoint": "HipJoint",
-    **dict.fromkeys(("upleg", "upperleg", "thigh", "femur", "legupper"), "UpLeg"),
+    **dict.fromkeys(("upleg", "upperleg", "thigh", "femur", "legupper", "thighbend"), "UpLeg"),
     **dict.fromkeys(("leg", "lowerleg", "shin", "calf", "knee", "leglower", "crus"), "Leg"),
     **dict.fromkeys(("foot", "ankle"), "Foot"),
     **dict.fromkeys(("toebase", "toe", "toes", "ball"), "ToeBase"),
     **dict.fromkeys(("shoulder", "clavicle", "collar", "collarbone"), "Shoulder"),
-    **dict.fromkeys(("arm", "upperarm", "uparm", "humerus", "armupper"), "Arm"),
-    **dict.fromkeys(("forearm", "lowerarm", "elbow", "armlower"), "ForeArm"),
+    **dict.fromkeys(("arm", "upperarm", "uparm", "humerus", "armupper", "shldr", "shldrbend"), "Arm"),
+    **dict.fromkeys(("forearm", "lowerarm", "elbow", "armlower", "forearmbend"), "ForeArm"),
     **dict.fromkeys(("hand", "wrist", "palm"), "Hand"),
     "fingerbase": "FingerBase",
     **dict.fromkeys(("thumb", "handthumb", "fingerthumb", "thumbfinger"), "Thumb"),
@@ -175,7 +176,7 @@ def _by_name(names) -> tuple[dict, dict, str]:
         reason = next((r for r, toks in IGNORE_WHY.items() if sets & toks and r not in ("finger", "root")), None)
         if stem in ("Thumb", "HandFinger1") and number not in (None, 0, 1):
             stem, reason = None, "finger"
-        if reason is not None and stem not in ("Hips",):
+        if reason is not None and stem is None:   # a synonym wins: DAZ's lThighBend is the thigh
             why[n] = reason
             continue
         if stem is None:
@@ -320,16 +321,6 @@ def _resolve_chains(skeleton, mapping: dict) -> dict:
             if j != keep:
                 out.pop(names[j], None)
     legs = [idx[b] for b, c in out.items() if c in ("LeftUpLeg", "RightUpLeg")]
-    hips = inv.get("Hips", [])
-    if len(legs) == 2:
-        top = _lca(parents, *legs)
-        named = [h for h in hips if h == top or top in _ancestors(parents, h) or h in _ancestors(parents, top)]
-        hip = top if top >= 0 else (named[0] if named else -1)
-    else:
-        hip = min(hips, key=lambda j: len(_ancestors(parents, j))) if hips else -1
-    if hip < 0:
-        return out
-    out[names[hip]] = "Hips"
     arms = [idx[b] for b, c in out.items() if c in ("LeftArm", "RightArm", "LeftShoulder", "RightShoulder")]
     heads = [idx[b] for b, c in mapping.items() if c == "Head"]
     ends = arms + heads[:1]
@@ -338,6 +329,16 @@ def _resolve_chains(skeleton, mapping: dict) -> dict:
         chest = ends[0]
         for e in ends[1:]:
             chest = _lca(parents, chest, e)
+    hips = inv.get("Hips", [])
+    if len(legs) == 2:   # the hips: where legs and trunk part (a pelvis bone above the thighs only follows)
+        hip = _lca(parents, *legs)
+        if chest >= 0 and hip >= 0:
+            hip = _lca(parents, hip, chest)
+    else:
+        hip = min(hips, key=lambda j: len(_ancestors(parents, j))) if hips else -1
+    if hip < 0:
+        return out
+    out[names[hip]] = "Hips"
     if chest >= 0 and (chain := _path(parents, hip, chest)) is not None and chain:
         for b, c in zip(reversed(chain), ("Spine1", "Spine", "LowerBack")):
             out[names[b]] = c
