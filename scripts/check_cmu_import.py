@@ -43,7 +43,9 @@ for path in sorted(args.src.glob("*.bvh")):
           f"{'' if r['passed'] else '  FAIL'}")
 med = [r["median"] for r in clips.values()]
 mx = [r["max"] for r in clips.values()]
-summary = {"command": "python scripts/check_cmu_import.py", "character": args.character,
+command = "python scripts/check_cmu_import.py" + (
+    f" --character {args.character} --out {args.out}" if args.character != "makehuman" else "")
+summary = {"command": command, "character": args.character,
            "frames_per_clip": args.frames, "clips": clips, "n_clips": len(clips),
            "passed": all(r["passed"] for r in clips.values()),
            "median_of_medians": float(np.median(med)), "worst_median": float(max(med)),

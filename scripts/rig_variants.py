@@ -5,9 +5,10 @@ characters for rig recognition (``tests/test_character_humanoid.py``, ``scripts/
     python scripts/rig_variants.py --character makehuman --naming mixamo [--apose] --out mh-mixamo.glb
 
 Namings (:data:`RENAMES`): each canonical joint gets the name that rig style gives the bone that
-plays it; where the style has no such bone (Mixamo has no hip joints or finger base), a name in
-its style that recognition maps to the nearest thing it has or leaves to follow its parent, as
-such a rig's helper would. Each naming also adds the end bones and helpers its files carry
+plays it. A palm bone that the style does not have is folded into the hand (:data:`MERGE`:
+its skin goes to the hand, the fingers hang from the hand, as in Mixamo's rigs); other bones the
+style lacks (Mixamo's hip joints) get a name in its style that recognition maps to the nearest
+thing it has or leaves to follow its parent, as such a rig's helper would. Each naming also adds the end bones and helpers its files carry
 (:data:`EXTRA`). ``mixamo`` is written in centimetres under a 0.01 armature scale, as Mixamo's
 files are. ``--apose``: the rest pose written is the character's own bind pose when it is an
 A-pose (MakeHuman's), else its T-pose with the upper arms turned 45 degrees down about the
@@ -38,7 +39,7 @@ def _mixamo(p="mixamorig:"):
     s = {k: (f"{p}Left{v}", f"{p}Right{v}") for k, v in (
         ("UpLeg", "UpLeg"), ("Leg", "Leg"), ("Foot", "Foot"), ("ToeBase", "ToeBase"),
         ("Shoulder", "Shoulder"), ("Arm", "Arm"), ("ForeArm", "ForeArm"), ("Hand", "Hand"),
-        ("FingerBase", "HandMiddle1"), ("HandFinger1", "HandMiddle2"), ("Thumb", "HandThumb1"),
+        ("HandFinger1", "HandMiddle1"), ("Thumb", "HandThumb1"),
         ("HipJoint", "HipJoint"))}
     return {"Hips": f"{p}Hips", "LowerBack": f"{p}Spine", "Spine": f"{p}Spine1", "Spine1": f"{p}Spine2",
             "Neck": f"{p}Neck", "Neck1": f"{p}Neck1", "Head": f"{p}Head", **_sided(s)}
@@ -57,7 +58,7 @@ def _vrm():
     s = {k: (f"J_Bip_L_{v}", f"J_Bip_R_{v}") for k, v in (
         ("UpLeg", "UpperLeg"), ("Leg", "LowerLeg"), ("Foot", "Foot"), ("ToeBase", "ToeBase"),
         ("Shoulder", "Shoulder"), ("Arm", "UpperArm"), ("ForeArm", "LowerArm"), ("Hand", "Hand"),
-        ("FingerBase", "Middle1"), ("HandFinger1", "Middle2"), ("Thumb", "Thumb1"))}
+        ("HandFinger1", "Middle1"), ("Thumb", "Thumb1"))}
     s["HipJoint"] = ("J_Adj_L_Hip", "J_Adj_R_Hip")
     return {"Hips": "J_Bip_C_Hips", "LowerBack": "J_Bip_C_Spine", "Spine": "J_Bip_C_Chest",
             "Spine1": "J_Bip_C_UpperChest", "Neck": "J_Bip_C_Neck", "Neck1": "J_Adj_C_Neck",
@@ -67,8 +68,8 @@ def _vrm():
 def _cc():
     s = {k: (f"CC_Base_L_{v}", f"CC_Base_R_{v}") for k, v in (
         ("UpLeg", "Thigh"), ("Leg", "Calf"), ("Foot", "Foot"), ("ToeBase", "ToeBase"), ("Shoulder", "Clavicle"),
-        ("Arm", "Upperarm"), ("ForeArm", "Forearm"), ("Hand", "Hand"), ("FingerBase", "Mid1"),
-        ("HandFinger1", "Mid2"), ("Thumb", "Thumb1"), ("HipJoint", "Pelvis"))}
+        ("Arm", "Upperarm"), ("ForeArm", "Forearm"), ("Hand", "Hand"),
+        ("HandFinger1", "Mid1"), ("Thumb", "Thumb1"), ("HipJoint", "Pelvis"))}
     return {"Hips": "CC_Base_Hip", "LowerBack": "CC_Base_Waist", "Spine": "CC_Base_Spine01",
             "Spine1": "CC_Base_Spine02", "Neck": "CC_Base_NeckTwist01", "Neck1": "CC_Base_NeckTwist02",
             "Head": "CC_Base_Head", **_sided(s)}
@@ -77,8 +78,8 @@ def _cc():
 def _blender():
     s = {k: (f"{v}.L", f"{v}.R") for k, v in (
         ("UpLeg", "UpperLeg"), ("Leg", "LowerLeg"), ("Foot", "Foot"), ("ToeBase", "Toe"), ("Shoulder", "Shoulder"),
-        ("Arm", "UpperArm"), ("ForeArm", "LowerArm"), ("Hand", "Hand"), ("FingerBase", "Middle1"),
-        ("HandFinger1", "Middle2"), ("Thumb", "Thumb1"), ("HipJoint", "Pelvis"))}
+        ("Arm", "UpperArm"), ("ForeArm", "LowerArm"), ("Hand", "Hand"),
+        ("HandFinger1", "Middle1"), ("Thumb", "Thumb1"), ("HipJoint", "Pelvis"))}
     return {"Hips": "Hips", "LowerBack": "Spine", "Spine": "Chest", "Spine1": "UpperChest",
             "Neck": "Neck", "Neck1": "Neck.001", "Head": "Head", **_sided(s)}
 
@@ -87,15 +88,16 @@ def _blender():
 RENAMES = {"mixamo": _mixamo(), "mixamo-unprefixed": _mixamo(""), "unreal": _unreal(), "vrm": _vrm(),
            "character-creator": _cc(), "blender": _blender()}
 #: naming -> the canonical joints its rig does not play one to one
-DIFFERS = {"mixamo": ("LeftFingerBase", "RightFingerBase", "LeftHandFinger1", "RightHandFinger1"),
-           "mixamo-unprefixed": ("LeftFingerBase", "RightFingerBase", "LeftHandFinger1", "RightHandFinger1"),
+DIFFERS = {"mixamo": ("LeftFingerBase", "RightFingerBase"),
+           "mixamo-unprefixed": ("LeftFingerBase", "RightFingerBase"),
            "unreal": ("LHipJoint", "RHipJoint", "LeftFingerBase", "RightFingerBase"),
-           "vrm": ("LHipJoint", "RHipJoint", "Neck1", "LeftFingerBase", "RightFingerBase", "LeftHandFinger1",
-                   "RightHandFinger1"),
-           "character-creator": ("LHipJoint", "RHipJoint", "LeftFingerBase", "RightFingerBase", "LeftHandFinger1",
-                                 "RightHandFinger1"),
-           "blender": ("LHipJoint", "RHipJoint", "LeftFingerBase", "RightFingerBase", "LeftHandFinger1",
-                       "RightHandFinger1")}
+           "vrm": ("LHipJoint", "RHipJoint", "Neck1", "LeftFingerBase", "RightFingerBase"),
+           "character-creator": ("LHipJoint", "RHipJoint", "LeftFingerBase", "RightFingerBase"),
+           "blender": ("LHipJoint", "RHipJoint", "LeftFingerBase", "RightFingerBase")}
+#: naming -> the canonical bones its rig has none of: folded into their parent (the palm into
+#: the hand: these rigs' fingers hang from the hand bone)
+MERGE = {n: ("LeftFingerBase", "RightFingerBase") for n in ("mixamo", "mixamo-unprefixed", "vrm",
+                                                            "character-creator", "blender")}
 #: naming -> [(name, parent joint, offset m)]: end bones and helpers with no skin
 EXTRA = {"mixamo": [("mixamorig:HeadTop_End", "Head", (0.0, 0.0, 0.2)),
                     ("mixamorig:LeftToe_End", "LeftToeBase", (0.0, -0.05, 0.0)),
@@ -136,7 +138,8 @@ def variant_glb(character, naming: str, a_pose: bool = False) -> bytes:
     names = {b: RENAMES[naming].get(b, b) for b in character.skeleton.names}
     extra = [(n, p, o) for n, p, o in EXTRA[naming] if p in character.skeleton.names]
     pose = apose(character) if a_pose else character.tpose
-    return rig_glb_bytes(character, names, pose, UNIT_SCALE.get(naming, 1.0), extra)
+    merge = [b for b in MERGE.get(naming, ()) if b in character.skeleton.names]
+    return rig_glb_bytes(character, names, pose, UNIT_SCALE.get(naming, 1.0), extra, merge)
 
 
 def main(argv=None) -> int:

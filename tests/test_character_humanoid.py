@@ -208,3 +208,22 @@ def test_more_namings_by_their_tokens(native, names):
     for joint in ("Hips", "LowerBack", "Spine", "Spine1", "Neck", "Head", "LeftUpLeg", "RightLeg", "LeftFoot",
                   "RightShoulder", "LeftArm", "RightForeArm", "LeftHand", "RightToeBase"):
         assert h.joint_map[names[joint]] == joint, joint
+
+
+def test_a_bone_folded_into_its_parent(native, motion, tmp_path):
+    """export.rig's ``merge``: a rig with fewer bones (Mixamo's hand has no palm bone) poses as the
+    original wherever the folded bone holds still, and its skin follows the parent."""
+    from aomitsuba.export.rig import rig_glb_bytes
+    ch = _load(tmp_path, rig_glb_bytes(native, merge=["LHipJoint", "RightToeBase"]))
+    assert "LHipJoint" not in ch.skeleton.names and "RightToeBase" not in ch.skeleton.names
+    assert ch.skeleton.parents[ch.skeleton.index("LeftUpLeg")] == ch.skeleton.index("Hips")
+    for parent, folded in (("Hips", "LHipJoint"), ("RightFoot", "RightToeBase")):
+        both = [native.skeleton.index(n) for n in (parent, folded)]
+        np.testing.assert_allclose(ch.weights[:, ch.skeleton.index(parent)], native.weights[:, both].sum(1),
+                                   atol=1e-6)
+    m = _still(motion, ["LHipJoint", "RightToeBase"])
+    assert np.abs(skin(ch, m, backend="numpy")[0] - skin(native, m, backend="numpy")[0]).max() <= 1e-5
+    with pytest.raises(AomitsubaError, match="no bones named"):
+        rig_glb_bytes(native, merge=["NoSuchBone"])
+    with pytest.raises(AomitsubaError, match="root"):
+        rig_glb_bytes(native, merge=["Hips"])

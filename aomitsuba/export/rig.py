@@ -2,7 +2,7 @@
 another tool would hand it over (renamed bones, another rest pose, centimetres under a scaled
 armature), for checking that a user's file loads as the character it came from.
 
-``rig_glb_bytes(character, names, pose, unit_scale, extra_bones)``:
+``rig_glb_bytes(character, names, pose, unit_scale, extra_bones, merge)``:
 
 - ``pose`` [J,3,3] (rig-local rotations, e.g. ``character.tpose``) is baked in as the file's
   rest (bind) pose: the skin posed by it (linear blend skinning) is the mesh, the posed bone
@@ -12,7 +12,10 @@ armature), for checking that a user's file loads as the character it came from.
   node ``Armature`` scaled by ``unit_scale`` (0.01: centimetres, as Mixamo's files are), so
   what loads is metres again;
 - ``extra_bones`` [(name, parent name, offset [3] m in Z up)]: joints with no skin weight added
-  below a bone (end bones, helpers), as many rigs carry them.
+  below a bone (end bones, helpers), as many rigs carry them;
+- ``merge`` (bone names): bones folded into their parent, as a rig with fewer bones has them (a
+  hand with no palm bone): their skin weight goes to the nearest kept ancestor, their children
+  hang from it, and the mesh is the same.
 
 One primitive: POSITION, NORMAL, JOINTS_0/WEIGHTS_0 (the 4 largest influences, renormalized),
 triangle indices; glTF is Y up, the file turned as :mod:`.gltf` turns it.
@@ -31,7 +34,7 @@ from .gltf import _Z_UP_TO_Y_UP, ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, UBYT
 
 
 def rig_glb_bytes(character, names: dict | None = None, pose: np.ndarray | None = None,
-                  unit_scale: float = 1.0, extra_bones=()) -> bytes:
+                  unit_scale: float = 1.0, extra_bones=(), merge=()) -> bytes:
     """The ``.glb`` of ``character`` (see the module docstring)."""
     sk = character.skeleton
     J = len(sk)
@@ -41,9 +44,18 @@ def rig_glb_bytes(character, names: dict | None = None, pose: np.ndarray | None 
     G = forward_kinematics(sk, rot)[0]                                         # [J,4,4] posed frames
     verts = lbs_numpy(character.vertices, character.weights, skinning_matrices(sk, G[None]))[0]
     names = dict(names or {})
-    bone_names = [names.get(n, n) for n in sk.names]
-    parents = list(sk.parents)
-    worlds = list(G)
+    weights_in = np.array(character.weights, np.float64)
+    kept = _kept(sk, merge)                                    # [J] nearest kept ancestor-or-self
+    for j in range(J):
+        if kept[j] != j:
+            weights_in[:, kept[j]] += weights_in[:, j]
+            weights_in[:, j] = 0.0
+    order = [j for j in range(J) if kept[j] == j]
+    new = {j: k for k, j in enumerate(order)}
+    bone_names = [names.get(sk.names[j], sk.names[j]) for j in order]
+    parents = [-1 if sk.parents[j] < 0 else new[kept[sk.parents[j]]] for j in order]
+    worlds = [G[j] for j in order]
+    weights_in = weights_in[:, order]
     for name, parent, offset in extra_bones:
         p = bone_names.index(names.get(parent, parent))
         m = worlds[p].copy()
@@ -62,7 +74,7 @@ def rig_glb_bytes(character, names: dict | None = None, pose: np.ndarray | None 
     nrm = vertex_normals(verts[None].astype(np.float32), character.faces)[0].astype(np.float64)
     nrm[np.linalg.norm(nrm, axis=1) < 0.5] = (0, 0, 1)
     nrm = (nrm @ _Z_UP_TO_Y_UP.T).astype(np.float32)
-    joints, weights = top_influences(character.weights, 4)
+    joints, weights = top_influences(weights_in, 4)
     joints = np.pad(joints, ((0, 0), (0, 4 - joints.shape[1])))
     weights = np.pad(weights, ((0, 0), (0, 4 - weights.shape[1])))
     weights = (weights / weights.sum(1, keepdims=True)).astype(np.float32)
@@ -98,3 +110,20 @@ def rig_glb_bytes(character, names: dict | None = None, pose: np.ndarray | None 
     gl.buffers.append(g.Buffer(byteLength=len(blob.data)))
     gl.set_binary_blob(bytes(blob.data))
     return b"".join(gl.save_to_bytes())
+
+
+def _kept(sk, merge) -> list[int]:
+    """[J] each bone's nearest ancestor-or-self not in ``merge`` (-1: none, a merged root)."""
+    merge = set(merge)
+    unknown = merge - set(sk.names)
+    if unknown:
+        raise AomitsubaError(f"merge: no bones named {sorted(unknown)}")
+    out = []
+    for j, name in enumerate(sk.names):
+        k = j
+        while k >= 0 and sk.names[k] in merge:
+            k = sk.parents[k]
+        out.append(k)
+    if any(k < 0 for k in out):
+        raise AomitsubaError("merge: a root bone cannot be merged")
+    return out
