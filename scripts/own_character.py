@@ -8,16 +8,29 @@ Protocol (written before any figure below was seen; the split of each part is fi
 
 1. **Namings.** MakeHuman (its CMU-named rig) written as a glb under every built-in naming
    (``scripts/rig_variants.py``: Mixamo in centimetres under a 0.01 armature, unprefixed
-   Mixamo, Unreal, VRM, Character Creator, Blender-style; end bones and helpers added), its rest
-   pose MakeHuman's T-pose, then loaded as a user's file is, with no map. Per naming: what
-   recognition found, and the posed skin against the native path's on 24 frames of CMU subject 3
-   (the shipped library), with the joints the naming does not play one to one held still
-   (``DIFFERS``; bound: 1e-5 m) and as the library plays them (what those joints are worth).
-2. **A-pose.** MakeHuman's own bind pose (upper arms ~48 degrees down, legs apart) written as a
-   Mixamo glb: recognition must call it an A-pose and bring it to a T-pose at load; the posed skin
-   against the native path (which uses MakeHuman's own T-pose file) on the same frames, and the AO
-   baked at ``--spp`` on ``--ao-frames`` of them (same seeds), against the native path's and
-   against the T-pose variant's.
+   Mixamo, Unreal, VRM, Character Creator, Blender-style; end bones and helpers added; the palm
+   folded into the hand where the naming has no palm bone), in MakeHuman's own bind pose (its
+   mesh exactly; an A-pose), then loaded as a user's file is, with no map. Per naming: what
+   recognition found, and the posed skin on 24 frames of CMU subject 3 (the shipped library)
+   against the native path posed with what the file carries (its top-4 weights, the T-pose
+   recognition made), with the joints the naming does not play one to one held still
+   (``DIFFERS``; bound: 1e-5 m); then against the plain native path (MakeHuman's weights and
+   hand-made T-pose file) as the library plays every joint, for the file in its bind pose and
+   for the file rebound in MakeHuman's T-pose (the demo's file): what recognition's T-pose, the
+   four influences, the palm and a rebound mesh are worth.
+2. **A-pose.** The Mixamo file rebound in MakeHuman's T-pose, and the same with each upper arm
+   turned 45 degrees down (``rig_variants.py --apose``): recognition must call the second an
+   A-pose and bring it back to the T-pose at load. The posed skins against each other on the same
+   frames (the skin no arm bone moves: bound 1e-5 m), and the AO baked at ``--spp`` on
+   ``--ao-frames`` of them (same seeds): A-pose against T-pose file, and T-pose file against
+   the native path.
+
+   *Protocol change after a look (say so plainly):* the first run wrote part 1 in MakeHuman's
+   T-pose and compared against the plain native path: 2.7 cm everywhere, which is the rebinding
+   (a mesh skinned to another rest pose and skinned again) and the four influences, not
+   recognition; and part 2 used MakeHuman's bind pose as the A-pose, which measures the distance
+   between two T-poses (recognition's and MakeHuman's hand-made file: 21 mm median), not the
+   A-pose handling. Both are still reported as such (part 1's last two columns).
 3. **An unseen humanoid on real motion.** The demo's job on the Mixamo-named MakeHuman
    (``aomitsuba demo --character data/own/makehuman-mixamo.glb --out data/own/demo --data
    data/own/demo-data``): trained on
@@ -70,18 +83,37 @@ def _load(path):
         return load_character(str(path))
 
 
+def _as_written(native, ch, rv, naming):
+    """``native`` as the ``naming`` variant ``ch`` carries it: the file's skin weights (top 4, the
+    palm folded into the hand where the naming has no palm bone) and the T-pose recognition gave
+    ``ch`` (a folded bone: none of its own)."""
+    from aomitsuba.export.rig import rig_weights
+    merge = [b for b in rv.MERGE.get(naming, ()) if b in native.skeleton.names]
+    tpose = np.tile(np.eye(3), (len(native.skeleton), 1, 1))
+    for j, name in enumerate(native.skeleton.names):
+        bone = rv.RENAMES[naming].get(name, name)
+        if name not in merge and bone in ch.skeleton.names:
+            tpose[j] = ch.tpose[ch.skeleton.index(bone)]
+    return dataclasses.replace(native, weights=rig_weights(native, merge).astype(np.float32), tpose=tpose)
+
+
 def namings(work: Path, native, motion, rv) -> dict:
     from aomitsuba.motion.retarget import skin
     base = skin(native, motion, backend="numpy")[0]
     out = {}
     for naming in rv.RENAMES:
-        path = work / f"makehuman-{naming}.glb"
-        path.write_bytes(rv.variant_glb(native, naming))
+        path = work / f"makehuman-{naming}-bind.glb"
+        path.write_bytes(rv.variant_glb(native, naming, bind=True))   # MakeHuman's bind pose: its mesh
         ch = _load(path)
         h = ch.humanoid
+        ref = _as_written(native, ch, rv, naming)
         held = _still(motion, rv.DIFFERS[naming])
-        d_held = np.linalg.norm(skin(ch, held, backend="numpy")[0] - skin(native, held, backend="numpy")[0], axis=-1)
+        d_held = np.linalg.norm(skin(ch, held, backend="numpy")[0] - skin(ref, held, backend="numpy")[0], axis=-1)
         d_full = np.linalg.norm(skin(ch, motion, backend="numpy")[0] - base, axis=-1)
+        tpath = work / f"makehuman-{naming}.glb"
+        tpath.write_bytes(rv.variant_glb(native, naming))                # rebound in MakeHuman's T-pose
+        t = _load(tpath)
+        d_t = np.linalg.norm(skin(t, motion, backend="numpy")[0] - base, axis=-1)
         why = {}
         for w in h.ignored.values():
             why[w] = why.get(w, 0) + 1
@@ -89,8 +121,11 @@ def namings(work: Path, native, motion, rv) -> dict:
                        "naming_found": h.naming, "rest": h.rest, "mapped": len(h.joint_map), "ignored": why,
                        "problems": list(h.problems), "missing": list(h.missing),
                        "held_still": list(rv.DIFFERS[naming]), "max_m_held": float(d_held.max()),
-                       "max_m_full": float(d_full.max()), "median_m_full": float(np.median(d_full))}
-        print(f"{naming}: {h.naming}, {len(h.joint_map)} mapped, held {d_held.max():.2e} m, full {d_full.max():.4f} m")
+                       "max_m_full": float(d_full.max()), "median_m_full": float(np.median(d_full)),
+                       "tpose_rest": {"naming_found": t.humanoid.naming, "rest": t.humanoid.rest,
+                                      "max_m": float(d_t.max()), "median_m": float(np.median(d_t))}}
+        print(f"{naming}: {h.naming}, {len(h.joint_map)} mapped, held {d_held.max():.2e} m, "
+              f"as played {d_full.max():.4f} m, T-pose rest {d_t.max():.4f} m")
     return out
 
 
@@ -100,27 +135,32 @@ def a_pose(work: Path, native, motion, rv, spp: int, n_ao: int) -> dict:
     path = work / "makehuman-mixamo-apose.glb"
     path.write_bytes(rv.variant_glb(native, "mixamo", a_pose=True))
     ch = _load(path)
-    tpose = _load(work / "makehuman-mixamo.glb")
-    v0, n0 = skin(native, motion, backend="numpy")
+    tpose = _load(work / "makehuman-mixamo.glb")        # the same file with its rest arms level
+    v0, n0 = skin(tpose, motion, backend="numpy")
     v1, n1 = skin(ch, motion, backend="numpy")
+    vn, nn = skin(native, motion, backend="numpy")
     d = np.linalg.norm(v1 - v0, axis=-1)
+    arms = [native.skeleton.index(n) for n in native.skeleton.names
+            if any(t in n for t in ("Arm", "Hand", "Finger", "Thumb"))]
+    still = native.weights[:, arms].sum(1) == 0          # the skin no arm bone moves
     frames = np.linspace(0, motion.n_frames - 1, n_ao).round().astype(int)
-    v2, n2 = skin(tpose, motion.subset(frames), backend="numpy")
-    ao = {k: [] for k in ("native", "a_pose", "t_pose")}
+    ao = {k: [] for k in ("t_pose", "a_pose", "native")}
     se = []
-    for i, f in enumerate(frames):
-        for key, (v, n) in (("native", (v0[f], n0[f])), ("a_pose", (v1[f], n1[f])), ("t_pose", (v2[i], n2[i]))):
+    for f in frames:
+        for key, (v, n) in (("t_pose", (v0[f], n0[f])), ("a_pose", (v1[f], n1[f])), ("native", (vn[f], nn[f]))):
             a, s = vertex_ao(v, n, native.faces, spp, seed=0, frame_key=int(f))
             ao[key].append(a)
-            if key == "native":
+            if key == "t_pose":
                 se.append(s)
     ao = {k: np.stack(v) for k, v in ao.items()}
     h = ch.humanoid
     return {"rest": h.rest, "arm_angle_deg": h.arm_angle, "naming_found": h.naming,
+            "tpose_rest_found": tpose.humanoid.rest,
             "vertex_max_m": float(d.max()), "vertex_median_m": float(np.median(d)),
             "vertex_p99_m": float(np.percentile(d, 99)), "share_over_1mm": float((d > 1e-3).mean()),
+            "still_share": float(still.mean()), "still_max_m": float(d[:, still].max()),
             "ao_frames": frames.tolist(), "spp": spp,
-            "ao_mae_apose_vs_native": float(np.abs(ao["a_pose"] - ao["native"]).mean()),
+            "ao_mae_apose_vs_tpose": float(np.abs(ao["a_pose"] - ao["t_pose"]).mean()),
             "ao_mae_tpose_vs_native": float(np.abs(ao["t_pose"] - ao["native"]).mean()),
             "gt_noise_mae": float(np.sqrt(2 / np.pi) * np.mean(se))}
 
@@ -168,39 +208,53 @@ def markdown(f: dict, command: str) -> str:
     rows = "\n".join(
         f"| {n} | {r['naming_found']} | {r['rest']} | {r['bones']} | {r['mapped']} | "
         f"{', '.join(f'{k} {v}' for k, v in r['ignored'].items()) or '-'} | {r['max_m_held']:.1e} | "
-        f"{r['max_m_full'] * 1000:.1f} / {r['median_m_full'] * 1000:.2f} |" for n, r in f["namings"].items())
+        f"{r['max_m_full'] * 1000:.1f} / {r['median_m_full'] * 1000:.2f} | "
+        f"{r['tpose_rest']['max_m'] * 1000:.1f} / {r['tpose_rest']['median_m'] * 1000:.2f} |"
+        for n, r in f["namings"].items())
     a = f["a_pose"]
     out = [f"""# Your own character: any humanoid rig, no map
 
-Protocol and commands: `scripts/own_character.py` (written before the figures). Machine: this
-project's 2-core machine, shared; the figures are geometric and AO errors, not timings.
+Protocol and commands: `scripts/own_character.py` (written before the figures; one change after a
+look, said in its docstring and below). Machine: this project's 2-core machine, shared; the
+figures are geometric and AO errors, not timings.
 
 ## 1. Every built-in naming loads as the same humanoid
 
-MakeHuman (13,380 vertices, 31 bones) written as a glb under each naming (`scripts/rig_variants.py`:
-renamed bones, end bones and helpers added; Mixamo in centimetres under a 0.01 armature scale), its
-rest pose MakeHuman's T-pose, loaded with no map. Posed by 24 frames of CMU subject 3 against the
-native path: "held" holds still the joints the naming does not play one to one (Mixamo, CC, VRM and
-the Blender-style rig have no finger-base bone, several no hip joints; bound 1e-5 m), "as played"
-leaves them to the library (their own small turns are then lost: what those joints are worth).
+MakeHuman (13,380 vertices, 31 bones) written as a glb under each naming (`scripts/rig_variants.py
+--bind`: renamed bones, end bones and helpers added, the palm folded into the hand where the
+naming has no palm bone; Mixamo in centimetres under a 0.01 armature scale), in MakeHuman's own
+bind pose (its mesh exactly; an A-pose, which recognition finds), loaded with no map. Posed by 24
+frames of CMU subject 3. "Held": against the native path posed with what the file carries (its
+top-4 weights, the T-pose recognition made), the joints the naming does not play one to one held
+still (the palm; hip joints where the naming has none; bound 1e-5 m). The last two columns
+against the plain native path (MakeHuman's weights and its hand-made T-pose file) with every
+joint as the library plays it: for this file, and for the same naming rebound in MakeHuman's
+T-pose (`rig_variants.py` without `--bind`: the demo's file). They measure what the choice of
+T-pose (recognition's against MakeHuman's file), four influences, the palm's own turn and
+rebinding a mesh to another rest pose are worth, not recognition.
 
-| naming | found | rest | bones | mapped | ignored | max diff held (m) | as played: max / median (mm) |
-|---|---|---|---|---|---|---|---|
+| naming | found | rest | bones | mapped | ignored | max diff held (m) | as played, bind-pose file: max / median (mm) | as played, T-pose file: max / median (mm) |
+|---|---|---|---|---|---|---|---|---|
 {rows}
+
+*Protocol change after a look:* the first run wrote these files in MakeHuman's T-pose and compared
+them against the plain native path (the last column: 2.7 cm), which mixes rebinding and
+the four influences with recognition; the held comparison above isolates recognition.
 
 ## 2. An A-pose rig is brought to the T-pose at load
 
-MakeHuman's own bind pose (its upper arms {a['arm_angle_deg']:.0f} degrees below the horizontal, legs apart)
-as a Mixamo glb: recognised as **{a['rest']}** ({a['naming_found']} naming), turned to a T-pose at load
-(upper arms and thighs onto the lateral and vertical axes, forearms and shins straightened). Against
-the native path, which uses MakeHuman's hand-made T-pose file: posed vertices median
-{a['vertex_median_m'] * 1000:.2f} mm, 99th percentile {a['vertex_p99_m'] * 1000:.1f} mm, max
-{a['vertex_max_m'] * 1000:.1f} mm ({100 * a['share_over_1mm']:.1f} % of vertex-frames over 1 mm: the two
-T-poses differ by a few degrees at the shoulders and wrists, and an A-pose mesh skinned back to a
-T-pose is not the T-pose mesh). AO on {len(a['ao_frames'])} frames at {a['spp']} spp, same seeds: the
-A-pose variant differs from the native path by {a['ao_mae_apose_vs_native']:.4f} mean abs (the GT noise
-at this spp is {a['gt_noise_mae']:.4f}), the T-pose variant by {a['ao_mae_tpose_vs_native']:.4f} (the
-same vertices: the same AO).
+The Mixamo file in MakeHuman's T-pose (recognised: {a['tpose_rest_found']}), and the same with each
+upper arm turned 45 degrees down (`rig_variants.py --apose`): recognised as **{a['rest']}**
+({a['naming_found']} naming; upper arms {a['arm_angle_deg']:.1f} degrees below the horizontal), turned
+back to a T-pose at load. Posed by the same frames, against the T-pose file: the skin no arm bone
+moves ({100 * a['still_share']:.0f} % of the vertices) at most {a['still_max_m']:.1e} m apart (bound
+1e-5); all vertices median {a['vertex_median_m'] * 1000:.3f} mm, 99th percentile
+{a['vertex_p99_m'] * 1000:.1f} mm, max {a['vertex_max_m'] * 1000:.1f} mm
+({100 * a['share_over_1mm']:.1f} % of vertex-frames over 1 mm: an arm mesh skinned down to an A-pose and
+back is not the same mesh near the shoulder). AO on {len(a['ao_frames'])} frames at {a['spp']} spp, same
+seeds: A-pose file against T-pose file {a['ao_mae_apose_vs_tpose']:.4f} mean abs (the GT noise at this
+spp is {a['gt_noise_mae']:.4f}); the T-pose file against the plain native path
+{a['ao_mae_tpose_vs_native']:.4f}.
 """]
     u = f.get("unseen")
     if u:

@@ -2,7 +2,7 @@
 """A canonical (CMU-named) character written as a glTF file of another rig naming: the test
 characters for rig recognition (``tests/test_character_humanoid.py``, ``scripts/own_character.py``).
 
-    python scripts/rig_variants.py --character makehuman --naming mixamo [--apose] --out mh-mixamo.glb
+    python scripts/rig_variants.py --character makehuman --naming mixamo [--apose | --bind] --out mh-mixamo.glb
 
 Namings (:data:`RENAMES`): each canonical joint gets the name that rig style gives the bone that
 plays it. A palm bone that the style does not have is folded into the hand (:data:`MERGE`:
@@ -10,9 +10,10 @@ its skin goes to the hand, the fingers hang from the hand, as in Mixamo's rigs);
 style lacks (Mixamo's hip joints) get a name in its style that recognition maps to the nearest
 thing it has or leaves to follow its parent, as such a rig's helper would. Each naming also adds the end bones and helpers its files carry
 (:data:`EXTRA`). ``mixamo`` is written in centimetres under a 0.01 armature scale, as Mixamo's
-files are. ``--apose``: the rest pose written is the character's own bind pose when it is an
-A-pose (MakeHuman's), else its T-pose with the upper arms turned 45 degrees down about the
-forward axis.
+files are. ``--apose``: the rest pose written is the character's T-pose with each upper arm turned 45
+degrees down about the forward axis (an A-pose made from the T-pose file, so the two variants
+differ by their rest arms only); ``--bind``: the character's own bind pose (its mesh exactly;
+MakeHuman's is an A-pose).
 
 :data:`DIFFERS` lists, per naming, the canonical joints whose bone it does not play one to one
 (a motion that holds them still poses the variant exactly as the original).
@@ -116,12 +117,9 @@ UNIT_SCALE = {"mixamo": 0.01}
 
 
 def apose(character) -> np.ndarray:
-    """[J,3,3] rig-local rotations of an A-pose: the character's bind pose when its upper arms hang
-    more than 10 degrees below the horizontal (identity), else the T-pose with each upper arm
-    turned 45 degrees down about the forward axis (-Y)."""
+    """[J,3,3] rig-local rotations of an A-pose: the character's T-pose with each upper arm turned
+    45 degrees down about the forward axis (-Y)."""
     from aomitsuba.character.skeleton import _axis_angle
-    if character.humanoid.rest == "A-pose":
-        return np.tile(np.eye(3), (len(character.skeleton), 1, 1))
     pose = np.array(character.tpose, np.float64)
     sk = character.skeleton
     for name, sign in (("LeftArm", 1.0), ("RightArm", -1.0)):
@@ -131,13 +129,15 @@ def apose(character) -> np.ndarray:
     return pose
 
 
-def variant_glb(character, naming: str, a_pose: bool = False) -> bytes:
+def variant_glb(character, naming: str, a_pose: bool = False, bind: bool = False) -> bytes:
     """The ``.glb`` of a canonical ``character`` under ``naming`` (see the module docstring):
-    rest pose its T-pose, or :func:`apose`."""
+    rest pose its T-pose, :func:`apose` (``a_pose``) or its own bind pose (``bind``)."""
     from aomitsuba.export.rig import rig_glb_bytes
     names = {b: RENAMES[naming].get(b, b) for b in character.skeleton.names}
     extra = [(n, p, o) for n, p, o in EXTRA[naming] if p in character.skeleton.names]
-    pose = apose(character) if a_pose else character.tpose
+    if a_pose and bind:
+        raise ValueError("a_pose or bind, not both")
+    pose = None if bind else (apose(character) if a_pose else character.tpose)
     merge = [b for b in MERGE.get(naming, ()) if b in character.skeleton.names]
     return rig_glb_bytes(character, names, pose, UNIT_SCALE.get(naming, 1.0), extra, merge)
 
@@ -146,14 +146,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--character", default="makehuman")
     ap.add_argument("--naming", choices=sorted(RENAMES), required=True)
-    ap.add_argument("--apose", action="store_true")
+    rest = ap.add_mutually_exclusive_group()
+    rest.add_argument("--apose", action="store_true")
+    rest.add_argument("--bind", action="store_true")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
     from aomitsuba.atomic import write_bytes
     from aomitsuba.character import load_character
     from aomitsuba.errors import AomitsubaError
     try:
-        write_bytes(a.out, variant_glb(load_character(a.character), a.naming, a.apose))
+        write_bytes(a.out, variant_glb(load_character(a.character), a.naming, a.apose, a.bind))
     except AomitsubaError as e:
         print(f"rig_variants: {e}", file=sys.stderr)
         return 1

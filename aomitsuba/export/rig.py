@@ -44,12 +44,8 @@ def rig_glb_bytes(character, names: dict | None = None, pose: np.ndarray | None 
     G = forward_kinematics(sk, rot)[0]                                         # [J,4,4] posed frames
     verts = lbs_numpy(character.vertices, character.weights, skinning_matrices(sk, G[None]))[0]
     names = dict(names or {})
-    weights_in = np.array(character.weights, np.float64)
     kept = _kept(sk, merge)                                    # [J] nearest kept ancestor-or-self
-    for j in range(J):
-        if kept[j] != j:
-            weights_in[:, kept[j]] += weights_in[:, j]
-            weights_in[:, j] = 0.0
+    weights_in = rig_weights(character, merge)
     order = [j for j in range(J) if kept[j] == j]
     new = {j: k for k, j in enumerate(order)}
     bone_names = [names.get(sk.names[j], sk.names[j]) for j in order]
@@ -74,7 +70,7 @@ def rig_glb_bytes(character, names: dict | None = None, pose: np.ndarray | None 
     nrm = vertex_normals(verts[None].astype(np.float32), character.faces)[0].astype(np.float64)
     nrm[np.linalg.norm(nrm, axis=1) < 0.5] = (0, 0, 1)
     nrm = (nrm @ _Z_UP_TO_Y_UP.T).astype(np.float32)
-    joints, weights = top_influences(weights_in, 4)
+    joints, weights = top_influences(weights_in, 4)                            # at most 4 nonzero
     joints = np.pad(joints, ((0, 0), (0, 4 - joints.shape[1])))
     weights = np.pad(weights, ((0, 0), (0, 4 - weights.shape[1])))
     weights = (weights / weights.sum(1, keepdims=True)).astype(np.float32)
@@ -110,6 +106,23 @@ def rig_glb_bytes(character, names: dict | None = None, pose: np.ndarray | None 
     gl.buffers.append(g.Buffer(byteLength=len(blob.data)))
     gl.set_binary_blob(bytes(blob.data))
     return b"".join(gl.save_to_bytes())
+
+
+def rig_weights(character, merge=()) -> np.ndarray:
+    """[V,J] float64 the skin weights :func:`rig_glb_bytes` writes, in ``character``'s joint
+    order: each ``merge`` bone's weight added to its nearest kept ancestor (its column zero),
+    then the 4 largest per vertex, normalized to sum 1 (glTF's JOINTS_0/WEIGHTS_0). Posing
+    ``character`` with these weights is what posing the written file gives."""
+    w = np.array(character.weights, np.float64)
+    kept = _kept(character.skeleton, merge)
+    for j, k in enumerate(kept):
+        if k != j:
+            w[:, k] += w[:, j]
+            w[:, j] = 0.0
+    idx, top = top_influences(w, 4)
+    out = np.zeros_like(w)
+    np.add.at(out, (np.arange(len(w))[:, None], idx), top)
+    return out / out.sum(1, keepdims=True)
 
 
 def _kept(sk, merge) -> list[int]:
