@@ -15,12 +15,15 @@ pose-space model on real motion held out by subject in ``reports/table1_cmu``) a
 proxy-sphere model (:class:`~aomitsuba.model.ProxyAO`, the best of all in
 ``reports/accuracy_cmu``), tried smallest first; ``DemoPlan(method="clustered")`` searches the
 paper's single clustering instead, ``DemoPlan(proxy=False)`` leaves the proxy model out. Validation uses the real-motion thresholds
-(``aomitsuba/validate/real_motion.toml``).
+(``aomitsuba/validate/real_motion.toml``). ``OUT/demo.json`` records the verdict and when each
+stage began (seconds; ``total_s``, ``cpus``): the figures the README's timings come from.
 """
 
 from __future__ import annotations
 
 import glob
+import json
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +31,7 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 
+from .atomic import write_text
 from .bake.bake import bake
 from .bake.dataset import Dataset
 from .character import load_character
@@ -143,8 +147,10 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     console = Console(stderr=True)
     t_start = time.perf_counter()
     out, data = Path(out), Path(data)
+    stages: dict[str, float] = {}   # stage -> seconds since the start when it began
 
     def step(n: int, text: str) -> None:
+        stages[text.split(" (")[0].split(":")[0]] = round(time.perf_counter() - t_start, 1)
         console.rule(f"[bold]{n}/6 {text}[/]  ({time.perf_counter() - t_start:.0f} s)")
 
     step(1, "character and motion")
@@ -247,7 +253,12 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
     verdict = "PASS" if metrics["passed"] else "FAIL (see the report's threshold table)"
     if is_gltf(name):
         _into_users_file(console, model, char, out, ds_path, labels, test)
-    console.print(f"validation {verdict}; {time.perf_counter() - t_start:.0f} s in all")
+    total = time.perf_counter() - t_start
+    console.print(f"validation {verdict}; {total:.0f} s in all")
+    write_text(out / "demo.json", json.dumps(
+        {"character": name, "vertices": char.n_vertices, "passed": bool(metrics["passed"]),
+         "stage_start_s": stages, "total_s": round(total, 1), "cpus": os.cpu_count()},
+        indent=1) + "\n")
     print(report)
     return report
 

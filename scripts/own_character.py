@@ -196,7 +196,9 @@ def unseen(demo: Path, demo_data: Path) -> dict | None:
                       "model_bytes": int(model_bytes(m))}
     st = rows["static"]["test_mae"]
     dflt = next(iter(rows.values()))["test_mae"]
+    run = json.loads((demo / "demo.json").read_text()) if (demo / "demo.json").is_file() else None
     return {"dataset": str(sets[0]), "train_frames": int(train.sum()), "test_frames": int(test.sum()),
+            "demo_run": run,
             "spp": ds.attrs.get("spp"), "models": rows, "default_vs_static": dflt / st,
             "global_linear_vs_default": rows["global linear"]["test_mae"] / dflt,
             "validation": {"passed": metrics.get("passed"),
@@ -263,6 +265,13 @@ spp is {a['gt_noise_mae']:.4f}); the T-pose file against the plain native path
         th = "\n".join(f"| {n} | {'-' if t['value'] is None else format(t['value'], '.4g')} | {t['limit']} | "
                        f"{'skipped' if t['passed'] is None else ('pass' if t['passed'] else 'FAIL')} |"
                        for n, t in u["validation"]["thresholds"].items())
+        d = u.get("demo_run")
+        timing = "" if not d else (
+            f"\n\nThe demo's run ({d['vertices']:,} vertices, `demo.json`): {d['total_s'] / 60:.1f} minutes on "
+            f"{d['cpus']} cores, of which " + ", ".join(
+                f"{k} {(b - a):.0f} s" for (k, a), b in zip(d["stage_start_s"].items(),
+                                                          list(d["stage_start_s"].values())[1:] + [d["total_s"]]))
+            + ".")
         out.append(f"""
 ## 3. An unseen humanoid on real motion (the demo on the Mixamo-named file)
 
@@ -277,7 +286,7 @@ against that bake, every model fitted on the same training frames:
 
 The default model errs **{u['default_vs_static']:.2f}x static** (target <= 0.35) and global linear errs
 **{u['global_linear_vs_default']:.2f}x** the default's (target >= 1.8). The demo's validation, against its
-4096-spp reference frames: **{'PASS' if u['validation']['passed'] else 'FAIL'}**.
+4096-spp reference frames: **{'PASS' if u['validation']['passed'] else 'FAIL'}**.{timing}
 
 | threshold | value | limit | |
 |---|---|---|---|

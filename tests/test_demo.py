@@ -36,6 +36,10 @@ def test_demo_runs_end_to_end_on_a_users_glb(tmp_path):
     assert m["model"]["estimator"] in ("ProxyAO", "RegionalAO")
     assert {p.suffix for p in (tmp_path / "out").iterdir()} >= {".aoz", ".glb", ".glsl", ".npz", ".html"}
     assert isinstance(m["passed"], bool)
+    run = json.loads((tmp_path / "out" / "demo.json").read_text())
+    assert run["passed"] == m["passed"] and list(run["stage_start_s"]) == [
+        "character and motion", "bake ground truth", "fit", "export .aoz, .glb, .glsl", "validate", "done"]
+    assert 0 < run["stage_start_s"]["done"] <= run["total_s"]
     into = tmp_path / "out" / "hero-ao.glb"
     assert into.is_file() and type(read_into(into)).__name__ == m["model"]["estimator"]
     from aomitsuba.export.threejs import installed
