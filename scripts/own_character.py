@@ -68,14 +68,6 @@ def _rig_variants():
     return mod
 
 
-def _still(motion, joints):
-    rot = np.array(motion.rotations)
-    for j in joints:
-        if j in motion.joints:
-            rot[:, motion.joints.index(j)] = np.eye(3)
-    return dataclasses.replace(motion, rotations=rot)
-
-
 def _load(path):
     from aomitsuba.character import load_character
     with warnings.catch_warnings():
@@ -107,7 +99,7 @@ def namings(work: Path, native, motion, rv) -> dict:
         ch = _load(path)
         h = ch.humanoid
         ref = _as_written(native, ch, rv, naming)
-        held = _still(motion, rv.DIFFERS[naming])
+        held = rv.hold_still(motion, rv.DIFFERS[naming])
         d_held = np.linalg.norm(skin(ch, held, backend="numpy")[0] - skin(ref, held, backend="numpy")[0], axis=-1)
         d_full = np.linalg.norm(skin(ch, motion, backend="numpy")[0] - base, axis=-1)
         tpath = work / f"makehuman-{naming}.glb"

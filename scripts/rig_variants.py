@@ -129,6 +129,17 @@ def apose(character) -> np.ndarray:
     return pose
 
 
+def hold_still(motion, joints):
+    """``motion`` with ``joints`` (those it has) held at their zero pose: how a variant is
+    compared with the original where it does not play :data:`DIFFERS` one to one."""
+    import dataclasses
+    rot = np.array(motion.rotations)
+    for j in joints:
+        if j in motion.joints:
+            rot[:, motion.joints.index(j)] = np.eye(3)
+    return dataclasses.replace(motion, rotations=rot)
+
+
 def variant_glb(character, naming: str, a_pose: bool = False, bind: bool = False) -> bytes:
     """The ``.glb`` of a canonical ``character`` under ``naming`` (see the module docstring):
     rest pose its T-pose, :func:`apose` (``a_pose``) or its own bind pose (``bind``)."""

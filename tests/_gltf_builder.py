@@ -163,16 +163,7 @@ def add_tpose_animation(src, character, out, name: str = "TPose") -> None:
     c4[:3, :3] = _Z_UP_TO_Y_UP
     rest = c4 @ character.skeleton.rest_matrices
     blob = bytearray(gl.binary_blob())
-
-    def acc(a, atype):
-        a = np.ascontiguousarray(a, np.float32)
-        blob.extend(b"\0" * (-len(blob) % 4))
-        gl.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=a.nbytes))
-        blob.extend(a.tobytes())
-        extra = {"min": [0.0], "max": [0.0]} if atype == "SCALAR" else {}
-        gl.accessors.append(g.Accessor(bufferView=len(gl.bufferViews) - 1, componentType=5126,
-                                       count=len(a), type=atype, **extra))
-        return len(gl.accessors) - 1
+    acc = _float_accessors(gl, blob)
 
     t = acc(np.zeros((1, 1)), "SCALAR")
     samplers, chans = [], []
@@ -196,16 +187,7 @@ def add_turn_animations(src, out, turns) -> None:
     from aomitsuba.motion.rotation import matrix_quaternion
     gl = g.GLTF2().load(str(src))
     blob = bytearray(gl.binary_blob())
-
-    def acc(a, atype):
-        a = np.ascontiguousarray(a, np.float32)
-        blob.extend(b"\0" * (-len(blob) % 4))
-        gl.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=a.nbytes))
-        blob.extend(a.tobytes())
-        extra = {"min": [float(a.min())], "max": [float(a.max())]} if atype == "SCALAR" else {}
-        gl.accessors.append(g.Accessor(bufferView=len(gl.bufferViews) - 1, componentType=5126,
-                                       count=len(a), type=atype, **extra))
-        return len(gl.accessors) - 1
+    acc = _float_accessors(gl, blob)
 
     names = [n.name for n in gl.nodes]
     for name, node, axis, degrees in turns:
@@ -228,3 +210,21 @@ def add_turn_animations(src, out, turns) -> None:
     gl.buffers[0].byteLength = len(blob)
     gl.set_binary_blob(bytes(blob))
     gl.save_binary(str(out))
+
+
+def _float_accessors(gl, blob: bytearray):
+    """``acc(array, type) -> accessor index``: appends float32 data to ``blob`` (the document's
+    binary buffer, 4-byte aligned) as a bufferView and accessor of ``gl`` (SCALAR ones with the
+    min/max glTF requires of animation inputs)."""
+    import pygltflib as g
+
+    def acc(a, atype):
+        a = np.ascontiguousarray(a, np.float32)
+        blob.extend(b"\0" * (-len(blob) % 4))
+        gl.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=a.nbytes))
+        blob.extend(a.tobytes())
+        extra = {"min": [float(a.min())], "max": [float(a.max())]} if atype == "SCALAR" else {}
+        gl.accessors.append(g.Accessor(bufferView=len(gl.bufferViews) - 1, componentType=5126,
+                                       count=len(a), type=atype, **extra))
+        return len(gl.accessors) - 1
+    return acc

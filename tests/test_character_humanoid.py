@@ -43,15 +43,6 @@ def motion():
     return cmu_library((3,), fps=3).subset(slice(0, 12))
 
 
-def _still(motion, joints):
-    """``motion`` with ``joints`` held at their zero pose."""
-    rot = np.array(motion.rotations)
-    for j in joints:
-        if j in motion.joints:
-            rot[:, motion.joints.index(j)] = np.eye(3)
-    return dataclasses.replace(motion, rotations=rot)
-
-
 def _load(tmp_path, data, name="c.glb"):
     path = tmp_path / name
     path.write_bytes(data)
@@ -83,7 +74,7 @@ def test_every_naming_loads_as_the_same_humanoid(rv, native, motion, tmp_path, n
             assert extra not in h.joint_map and extra in h.ignored
     # the same skin, the same regions and proxy groups, the same pose under the CMU library
     np.testing.assert_array_equal(body_regions(ch), body_regions(native))
-    m = _still(motion, rv.DIFFERS[naming])
+    m = rv.hold_still(motion, rv.DIFFERS[naming])
     two = m.subset(slice(0, 2))
     f_native = features(ProxyRig.of(native), skin_inputs(native, two), backend="numpy")
     f_variant = features(ProxyRig.of(ch), skin_inputs(ch, two), backend="numpy")
@@ -96,7 +87,7 @@ def test_every_naming_loads_as_the_same_humanoid(rv, native, motion, tmp_path, n
 def test_a_pose_is_brought_to_the_t_pose(rv, native, motion, tmp_path):
     ch = _load(tmp_path, rv.variant_glb(native, "mixamo", a_pose=True))
     assert ch.humanoid.rest == "A-pose" and ch.humanoid.arm_angle == pytest.approx(45.0, abs=0.5)
-    m = _still(motion, rv.DIFFERS["mixamo"])
+    m = rv.hold_still(motion, rv.DIFFERS["mixamo"])
     err = np.linalg.norm(skin(ch, m, backend="numpy")[0] - skin(native, m, backend="numpy")[0], axis=-1)
     # the skin that no arm bone moves is exact; the arms differ only by skinning the A-pose mesh
     arms = [native.skeleton.index(n) for n in native.skeleton.names if "Arm" in n or "Hand" in n]
@@ -210,7 +201,7 @@ def test_more_namings_by_their_tokens(native, names):
         assert h.joint_map[names[joint]] == joint, joint
 
 
-def test_a_bone_folded_into_its_parent(native, motion, tmp_path):
+def test_a_bone_folded_into_its_parent(rv, native, motion, tmp_path):
     """export.rig's ``merge``: a rig with fewer bones (Mixamo's hand has no palm bone) poses as the
     original wherever the folded bone holds still, and its skin follows the parent."""
     from aomitsuba.export.rig import rig_glb_bytes
@@ -221,7 +212,7 @@ def test_a_bone_folded_into_its_parent(native, motion, tmp_path):
         both = [native.skeleton.index(n) for n in (parent, folded)]
         np.testing.assert_allclose(ch.weights[:, ch.skeleton.index(parent)], native.weights[:, both].sum(1),
                                    atol=1e-6)
-    m = _still(motion, ["LHipJoint", "RightToeBase"])
+    m = rv.hold_still(motion, ["LHipJoint", "RightToeBase"])
     assert np.abs(skin(ch, m, backend="numpy")[0] - skin(native, m, backend="numpy")[0]).max() <= 1e-5
     with pytest.raises(AomitsubaError, match="no bones named"):
         rig_glb_bytes(native, merge=["NoSuchBone"])
