@@ -40,6 +40,8 @@ from .character.gltf_file import is_gltf, split_spec
 from .character.regions import body_regions
 from .errors import AomitsubaError
 from .export.exporter import export
+from .export.gltf_into import read_into, save_into
+from .export.viewer import build_viewer
 from .model import ClusteredAO, ProxyAO, RegionalAO, StaticAO
 from .model.data import training_meta
 from .model.io import model_bytes, save_model
@@ -266,8 +268,6 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
 def _into_users_file(console, model, char, out: Path, ds_path: Path, labels, test) -> None:
     """A glTF character's own deliverables: the AO in a copy of its file (``out/<stem>-ao.glb``,
     f16) and a viewer folder (``out/viewer``) playing the first held-out sequence."""
-    from .export.gltf_into import read_into, save_into
-    from .export.viewer import build_viewer
     glb = out / f"{Path(split_spec(char.name)[0]).stem}-ao.glb"
     n = save_into(model, char.name, glb, "f16")
     read_into(glb)

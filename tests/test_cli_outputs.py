@@ -66,7 +66,7 @@ def test_a_bake_the_character_cannot_play_writes_nothing(tmp_path):
     from aomitsuba.errors import AomitsubaError
     from aomitsuba.motion.synth import synthesize
     out = tmp_path / "ds.zarr"
-    with pytest.raises(AomitsubaError, match="no UpLeg/Leg/Foot bones"):
+    with pytest.raises(AomitsubaError, match="not a recognised humanoid rig"):
         bake(load_character(str(_write_character(tmp_path))), [synthesize(frames=5, seed=0)], out, spp=8)
     assert not out.exists()
 

@@ -39,11 +39,13 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
                                               "default for an .npz export, which has no motions) | "
                                               "regional (one clustered model per body region) | "
                                               "global-linear | static | nearest-cluster"),
-        clusters: int = typer.Option(5, help="k-means clusters K"),
-        dims: int = typer.Option(5, help="PCA dims per cluster D"),
-        blend: int = typer.Option(3, help="clusters blended per pose (clustered only)"),
-        reduction: str = typer.Option("pca", help="per-cluster reduction: pca (the paper's) | rrr "
-                                                  "(reduced-rank regression)"),
+        clusters: int = typer.Option(None, help="k-means clusters K (default 5; given alone: "
+                                                "--method clustered)"),
+        dims: int = typer.Option(None, help="PCA dims per cluster D (default 5; given alone: "
+                                            "--method clustered)"),
+        blend: int = typer.Option(None, help="clusters blended per pose (clustered only; default 3)"),
+        reduction: str = typer.Option(None, help="per-cluster reduction: pca (the paper's; default) | "
+                                                 "rrr (reduced-rank regression)"),
         auto: bool = typer.Option(False, "--auto", help="search clusters x dims of --method clustered "
                                                          "or regional, and the proxy model (zarr datasets), "
                                                          "for the smallest that meets --max-error"),
@@ -60,15 +62,22 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
         seed: int = typer.Option(0, help="k-means seed")) -> None:
     """Fit an AO model to a baked dataset: by default the model the project recommends, the
     proxy-sphere model (needs the zarr dataset, whose motions give the skinning matrices; an .npz
-    export gets the paper's clustered model, and says so). --auto searches a family for the
+    export gets the paper's clustered model, and says so). --clusters/--dims/--blend/--reduction
+    with no --method mean the paper's clustered model. --auto searches a family for the
     smallest model within a budget."""
     from ..atomic import refuse_overwrite
     from ..model.data import load_training_data, training_meta
     from ..model.io import model_bytes, save_model
     from ..model.select import select_model
     refuse_overwrite([out], [ds])
+    shaped = [f"--{n}" for n, v in (("clusters", clusters), ("dims", dims), ("blend", blend),
+                                    ("reduction", reduction)) if v is not None]
     if method is None:
-        method = default_method(ds, auto)
+        method = "clustered" if shaped and not auto else default_method(ds, auto)
+    if shaped and method in ("proxy", "static", "global-linear"):
+        raise AomitsubaError(f"{', '.join(shaped)} shape the clustered and regional models, not --method {method}")
+    clusters, dims = 5 if clusters is None else clusters, 5 if dims is None else dims
+    blend, reduction = 3 if blend is None else blend, "pca" if reduction is None else reduction
     if sphere_share is not None and (method != "proxy" or auto or not 0.0 < sphere_share <= 1.0):
         raise AomitsubaError("--sphere-share takes a number in (0, 1] and goes with --method proxy (not --auto)")
     from ..model.proxy import LOSSES
