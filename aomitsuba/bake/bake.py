@@ -25,9 +25,9 @@ from ..motion.features import FEATURE_VERSION, pose_features
 from ..motion.retarget import skin
 from . import adaptive as ad
 from . import ao as ao_mod
-from .dataset import DEFAULT_CHUNK_FRAMES, Dataset
+from .dataset import DEFAULT_CHUNK_FRAMES, Dataset, check_chunk_frames
 from .lock import store_lock
-from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER, check_settings
+from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER, check_seed, check_settings
 
 
 def parse_frames(spec: str | None, n_frames: int, where: str) -> np.ndarray:
@@ -114,6 +114,7 @@ def bake_settings(character, spp: "int | ad.Adaptive", seed: int = 0, sampler: s
     elif not isinstance(spp, int) or isinstance(spp, bool):
         raise AomitsubaError(f"spp must be an integer or adaptive settings, got {spp!r}")
     check_settings(spp, sampler, replicates)
+    seed = check_seed(seed)
     if not max_distance > 0:
         raise AomitsubaError(f"max_distance must be positive, got {max_distance}")
     return BakeSettings(**{"spp": int(spp), "sampler": sampler, "replicates": int(replicates), "seed": int(seed),
@@ -308,6 +309,7 @@ def bake(character, motions: Sequence, out, spp: "int | ad.Adaptive", seed: int 
     by many processes of one distributed bake, see ``bake.distributed``).
     """
     settings = bake_settings(character, spp, seed, sampler, replicates, variant, max_distance, ground)
+    chunk_frames = check_chunk_frames(chunk_frames)
     with store_lock(out):
         return _bake_locked(character, motions, out, settings, frames, chunk_frames, progress)
 

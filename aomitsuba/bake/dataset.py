@@ -60,6 +60,7 @@ from .motion_entries import MotionEntries
 
 FORMAT, VERSION = "aomitsuba-bake", 1
 DEFAULT_CHUNK_FRAMES = 16
+MAX_CHUNK_FRAMES = 1024  # a chunk is posed and held in memory at once
 AO_DTYPE = "float16"
 SETTINGS = ("spp", "sampler", "replicates", "seed", "variant", "epsilon", "max_distance", "ground",
             "feature_version", "target_error", "min_spp", "max_spp")
@@ -74,6 +75,14 @@ NATIVE_ARRAYS = ("translations",)  # [F,J,3] f32: datasets of native motions (at
 def _frame_arrays(attrs) -> tuple[str, ...]:
     return (_FRAME_ARRAYS + (("sample_count",) if attrs.get("target_error") is not None else ())
             + (NATIVE_ARRAYS if "parents" in attrs else ()))
+
+
+def check_chunk_frames(chunk_frames) -> int:
+    """``chunk_frames`` as an int in [1, ``MAX_CHUNK_FRAMES``]; AomitsubaError otherwise."""
+    if isinstance(chunk_frames, bool) or not isinstance(chunk_frames, int) \
+            or not 1 <= chunk_frames <= MAX_CHUNK_FRAMES:
+        raise AomitsubaError(f"chunk_frames must be an integer in [1, {MAX_CHUNK_FRAMES}], got {chunk_frames!r}")
+    return int(chunk_frames)
 
 
 class Dataset(ChunkMarkers, MotionEntries):
@@ -99,8 +108,7 @@ class Dataset(ChunkMarkers, MotionEntries):
         path = Path(path)
         if path.exists():
             raise file_error(path, "already exists")
-        if chunk_frames <= 0:
-            raise AomitsubaError(f"chunk_frames must be positive, got {chunk_frames}")
+        check_chunk_frames(chunk_frames)
         settings = {k: None for k in ADAPTIVE_SETTINGS} | dict(settings)
         missing = [k for k in SETTINGS if k not in settings]
         if missing:
@@ -178,6 +186,9 @@ class Dataset(ChunkMarkers, MotionEntries):
         for key, lo in (("n_frames", 0), ("chunk_frames", 1), ("n_vertices", 1), ("feature_dim", 1)):
             if not is_int(a.get(key), lo):
                 raise file_error(self.path, f"attribute {key!r} must be an integer >= {lo}, got {a.get(key)!r}")
+        if a["chunk_frames"] > MAX_CHUNK_FRAMES:
+            raise file_error(self.path, f"attribute 'chunk_frames' must be at most {MAX_CHUNK_FRAMES}, "
+                                        f"got {a['chunk_frames']}")
         if not isinstance(a.get("classes"), list) or not all(isinstance(c, str) for c in a["classes"]) \
                 or (a["n_frames"] > 0 and not a["classes"]):
             raise file_error(self.path, f"attribute 'classes' must list the class names, got {a.get('classes')!r}")

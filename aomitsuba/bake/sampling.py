@@ -27,14 +27,31 @@ DEFAULT_SAMPLER = "sobol"
 DEFAULT_REPLICATES = 4
 
 
+MAX_SPP = 1 << 20          # samples per vertex of one bake: ~1e-4 standard error, hours per frame
+MAX_REPLICATES = 1024
+MAX_SEED = 2**32 - 1       # sample keys hash the seed as an unsigned 32-bit integer
+
+
+def check_seed(seed) -> int:
+    """``seed`` as an int in [0, 2**32 - 1]; AomitsubaError otherwise (a negative or larger seed
+    would wrap around and silently repeat another seed's samples)."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise AomitsubaError(f"seed must be an integer in [0, {MAX_SEED}], got {seed!r}")
+    return int(seed)
+
+
 def check_settings(spp: int, sampler: str, replicates: int) -> None:
-    """Raise AomitsubaError for impossible sampling settings."""
+    """Raise AomitsubaError for impossible sampling settings (spp at most ``MAX_SPP``,
+    replicates in [2, ``MAX_REPLICATES``])."""
     if sampler not in SAMPLERS:
         raise AomitsubaError(f"unknown sampler {sampler!r} (choose from {', '.join(SAMPLERS)})")
-    if replicates < 2:
-        raise AomitsubaError(f"replicates must be >= 2 for a standard error, got {replicates}")
+    if not 2 <= replicates <= MAX_REPLICATES:
+        raise AomitsubaError(f"replicates must be in [2, {MAX_REPLICATES}] (2 for a standard error), "
+                             f"got {replicates}")
     if spp <= 0 or spp % replicates:
         raise AomitsubaError(f"spp must be a positive multiple of {replicates} (the replicates), got {spp}")
+    if spp > MAX_SPP:
+        raise AomitsubaError(f"spp must be at most {MAX_SPP}, got {spp}")
 
 
 def _fmix(x):

@@ -50,10 +50,13 @@ def bake_command(
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+    from ..atomic import refuse_overwrite
     from ..bake.adaptive import sampling
     from ..bake.bake import bake
     from ..character import load_character
     from ..scene import load_motion
+    from .inputs import character_files, motion_files
+    refuse_overwrite([out], [*character_files(character), *(f for m in motion for f in motion_files(m))])
     samples = sampling(spp, target_error, min_spp, max_spp)
     char = load_character(character)
     motions = [load_motion(m, where=f"--motion {m}") for m in motion]
@@ -190,12 +193,19 @@ def render_command(
 ) -> None:
     """Render a reference per-pixel AO image of the posed character (EXR: Y = AO, NaN and A = 0
     on the background)."""
+    from ..atomic import refuse_overwrite
     from ..bake.image import render_ao_image, write_ao_exr, write_ao_png
     from ..character import load_character
     from ..character.gltf_file import is_gltf
     from ..scene import character_scene, load_motion, load_scene
+    from .inputs import character_files, motion_files
     if out.suffix.lower() != ".exr":
         raise AomitsubaError(f"{out}: --out must end in .exr")
+    refuse_overwrite([out, out.with_suffix(".png")], [*character_files(character), *motion_files(motion)])
+    from ..bake.sampling import MAX_SPP, check_seed
+    check_seed(seed)
+    if not 1 <= spp <= MAX_SPP:
+        raise AomitsubaError(f"--spp must be in [1, {MAX_SPP}], got {spp}")
     char = load_character(character)
     m = load_motion(motion, where=f"--motion {motion}")
     sc = character_scene(char) if scene is None and is_gltf(character) else load_scene(scene or character)

@@ -48,7 +48,10 @@ def pose(character: str = typer.Option("procedural", help=CHARACTER_HELP),
          frame: int = typer.Option(0, help="Frame of the motion (0-based)."),
          out: Path = typer.Option(..., help="Output mesh, .obj or .ply (metres, Z up).")) -> None:
     """Write the skinned mesh of one frame (MakeHuman keeps base.obj's vertex order)."""
+    from ..atomic import refuse_overwrite
     from ..character.meshio import write_mesh
+    from .inputs import character_files
+    refuse_overwrite([out], [motion, *character_files(character)])
     char, verts, normals = _posed(character, motion, [frame])
     print(write_mesh(out, verts[0], char.faces, normals[0]))
 

@@ -21,19 +21,28 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
            normalize_weights: bool = typer.Option(False, "--normalize-weights",
                                                   help="--into: also store skin weights normalized to sum 1")) -> None:
     """Compress and export a model: .aoz file, glTF 2.0 binary, or GLSL vertex shader."""
-    from ..atomic import refuse_overwrite
+    from ..atomic import all_or_nothing, refuse_overwrite
     from ..errors import AomitsubaError
-    from ..export import load_model_file as load_model
-    from ..export.exporter import FORMATS, error_increase
-    from ..export.exporter import export as run_export
+    from ..export.exporter import FORMATS
     if validate and fmt != "gltf":
         raise AomitsubaError("--validate checks glTF files; use it with --format gltf")
     if into is not None:
         return _export_into(model_path, out, fmt, quantize, scheme, into, validate, max_bytes, character,
                             normalize_weights)
+    outputs = [out]
     if fmt in FORMATS:  # a glsl export also writes its .aoz beside it
-        refuse_overwrite([out.with_suffix(FORMATS[fmt])] + ([out.with_suffix(".aoz")] if fmt == "glsl" else []),
-                         [model_path, dataset])
+        outputs = [out.with_suffix(FORMATS[fmt])] + ([out.with_suffix(".aoz")] if fmt == "glsl" else [])
+        refuse_overwrite(outputs, [model_path, dataset])
+    with all_or_nothing(outputs):  # a refused run (a failed check after writing) leaves nothing
+        _export(model_path, out, fmt, quantize, dataset, max_bytes, character, scheme, validate)
+
+
+def _export(model_path: Path, out: Path, fmt: str, quantize: str, dataset, max_bytes, character, scheme,
+            validate: bool) -> None:
+    from ..errors import AomitsubaError
+    from ..export import load_model_file as load_model
+    from ..export.exporter import error_increase
+    from ..export.exporter import export as run_export
     model = load_model(model_path)
     data = None
     if dataset is not None:  # read (and check) before anything is written
@@ -66,17 +75,25 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
 
 def _export_into(model_path: Path, out: Path, fmt: str, quantize: str, scheme: str, into: str,
                  validate: bool, max_bytes, character, normalize_weights: bool) -> None:
-    from ..atomic import refuse_overwrite
-    from ..character import load_recorded_character
+    from ..atomic import all_or_nothing, refuse_overwrite
     from ..character.gltf_file import split_spec
     from ..errors import AomitsubaError
-    from ..export import load_model_file
-    from ..export.gltf_into import read_into, save_into
     if fmt != "gltf" or out.suffix.lower() != ".glb":
         raise AomitsubaError("--into writes a .glb: use --format gltf --out NAME.glb")
     if max_bytes is not None or character is not None:
         raise AomitsubaError("--into takes the character from the --into file; drop --max-bytes/--character")
     refuse_overwrite([out], [model_path, split_spec(into)[0]])
+    with all_or_nothing([out]):
+        _write_into(model_path, out, quantize, scheme, into, validate, normalize_weights)
+
+
+def _write_into(model_path: Path, out: Path, quantize: str, scheme: str, into: str, validate: bool,
+                normalize_weights: bool) -> None:
+    from ..character import load_recorded_character
+    from ..character.gltf_file import split_spec
+    from ..errors import AomitsubaError
+    from ..export import load_model_file
+    from ..export.gltf_into import read_into, save_into
     model = load_model_file(model_path)
     meta = getattr(model, "meta_", {}) or {}
     load_recorded_character(into, meta.get("character_hash"), f"--into {into}", "the model was fitted on")

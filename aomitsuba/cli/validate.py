@@ -79,10 +79,11 @@ def validate(
                                                        "reports of other models on the same dataset can share it"),
 ) -> None:
     """Validate a model against a dataset: HTML report, metrics.json; exit 1 when a threshold fails."""
+    from ..atomic import refuse_overwrite
     from ..validate.inputs import load_inputs
     from ..validate.report import Settings, run_validation
     from ..validate.thresholds import load_thresholds
-
+    refuse_overwrite([out] + ([work] if work else []), [model, ds, thresholds])
     limits = load_thresholds(thresholds)
     settings = Settings(test_fraction=test_fraction, image_frames=image_frames, image_spp=image_spp,
                         image_scale=image_scale, ref_spp=ref_spp, ref_frames=ref_frames,

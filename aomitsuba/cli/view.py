@@ -20,8 +20,9 @@ def view(model_path: Path = typer.Argument(..., metavar="MODEL", help="model fil
     from ..errors import AomitsubaError
     from ..export import load_model_file
     from ..export.viewer import build_viewer
+    from .inputs import character_files
 
-    refuse_overwrite([out], [model_path, motion])
+    refuse_overwrite([], [model_path, motion, *character_files(character)], replaces=[out])
     model = load_model_file(model_path)
     meta = getattr(model, "meta_", {}) or {}
     name = character or meta.get("character")
