@@ -14,6 +14,9 @@ from ..errors import file_error
 from .gltf_file import Y_UP_TO_Z_UP4, GltfFile, node_trs, trs_matrix, world_matrices
 
 PATHS = ("translation", "rotation", "scale")
+WIDTHS = {"translation": 3, "rotation": 4, "scale": 3}
+INTERPOLATIONS = ("LINEAR", "STEP", "CUBICSPLINE")
+MAX_KEY_TIME = 3600.0  # seconds: an animation longer than an hour is a broken file, not a clip
 
 
 def _slerp(a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -71,15 +74,38 @@ def find_animation(f: GltfFile, name: str):
 
 
 def channels(f: GltfFile, anim) -> list:
-    """(node, path, key times [K], values, interpolation) of each of an animation's channels."""
+    """(node, path, key times [K], values, interpolation) of each of an animation's channels.
+
+    Checked (one-line AomitsubaError naming the file): the sampler and node exist, key times
+    are finite, in [0, ``MAX_KEY_TIME``] and non-decreasing, the interpolation is glTF's,
+    values are finite and there are as many as the keys need (three per key for CUBICSPLINE)."""
     out = []
-    try:
-        for c in anim.channels:
-            s = anim.samplers[c.sampler]
-            out.append((c.target.node, c.target.path, f.accessor(s.input).ravel(),
-                        f.accessor(s.output), s.interpolation or "LINEAR"))
-    except IndexError:
-        raise file_error(f.path, f"animation {anim.name!r} names a sampler it lacks") from None
+    n_nodes = len(f.doc.nodes or [])
+    for c in anim.channels or []:
+        where = f"animation {anim.name!r}"
+        if not isinstance(c.sampler, int) or not 0 <= c.sampler < len(anim.samplers or []):
+            raise file_error(f.path, f"{where} names a sampler it lacks ({c.sampler!r})")
+        s = anim.samplers[c.sampler]
+        node, kind, interp = c.target.node, c.target.path, s.interpolation or "LINEAR"
+        if node is not None and (not isinstance(node, int) or not 0 <= node < n_nodes):
+            raise file_error(f.path, f"{where} animates node {node!r}, not a node of the {n_nodes}")
+        if interp not in INTERPOLATIONS:
+            raise file_error(f.path, f"{where}: unknown interpolation {interp!r}")
+        keys, values = f.accessor(s.input).ravel(), f.accessor(s.output)
+        if keys.dtype.kind != "f" or not np.isfinite(keys).all() or (len(keys) and not (
+                0 <= keys.min() and keys.max() <= MAX_KEY_TIME)) or np.any(np.diff(keys) < 0):
+            raise file_error(f.path, f"{where}: keyframe times must be finite, increasing seconds in "
+                                     f"[0, {MAX_KEY_TIME:g}]")
+        if values.dtype.kind == "f" and not np.isfinite(values).all():
+            raise file_error(f.path, f"{where}: a {kind} channel holds NaN or infinite values")
+        per_key = 3 if interp == "CUBICSPLINE" else 1
+        if kind in PATHS and (values.shape[-1] != WIDTHS[kind] or len(values) != per_key * len(keys)):
+            raise file_error(f.path, f"{where}: a {kind} channel has {len(values)} values of width "
+                                     f"{values.shape[-1]} for {len(keys)} keys ({interp})")
+        rot = values.reshape(len(keys), 3, -1)[:, 1] if interp == "CUBICSPLINE" else values
+        if kind == "rotation" and len(rot) and np.linalg.norm(rot, axis=-1).min() < 1e-6:
+            raise file_error(f.path, f"{where}: a rotation key is a zero quaternion")
+        out.append((node, kind, keys, values, interp))
     return out
 
 

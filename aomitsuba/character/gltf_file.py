@@ -6,6 +6,13 @@ decoded accessors, its scenes and the node graph's rest transforms.
   (:data:`UNREADABLE`) are refused, as is anything pygltflib cannot parse (one line).
 - :meth:`GltfFile.accessor` decodes an accessor to [count, n] (sparse accessors applied,
   normalized integers as floats, MAT4 as [count,4,4] row-major).
+- Untrusted files are read bounded: the file is a regular file; a buffer ``uri`` is a
+  ``data:`` URI or a relative path to a regular file inside the glTF file's folder (no absolute
+  paths, ``..``, devices or FIFOs), at least ``byteLength`` long, of which ``byteLength`` bytes
+  are read; every accessor lies inside its bufferView and every bufferView inside its buffer
+  (checked before anything is allocated); an accessor without a bufferView (zeros) declares
+  at most :func:`aomitsuba.bounded.max_bytes`; the node graph is a forest (child indices in
+  range, one parent each, no cycle).
 - :func:`world_matrices`: every node's world matrix below the scene's roots, in glTF's Y-up
   axes (:data:`Y_UP_TO_Z_UP`, ``(x, y, z)_gltf -> (x, -z, y)``, and its 4x4 form
   :data:`Y_UP_TO_Z_UP4` turn them into the project's Z up).
@@ -17,13 +24,16 @@ motion importer (:mod:`aomitsuba.motion.gltf`) and ``export --into``.
 from __future__ import annotations
 
 import base64
+import binascii
+import urllib.parse
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pygltflib as g
 
-from ..errors import file_error
+from ..bounded import max_bytes, regular_file
+from ..errors import AomitsubaError, file_error
 from .kinematics import quat_matrix
 
 Y_UP_TO_Z_UP = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], np.float64)  # (x,y,z) -> (x,-z,y)
@@ -53,8 +63,7 @@ class GltfFile:
 
     def __init__(self, path):
         self.path = Path(path)
-        if not self.path.is_file():
-            raise file_error(self.path, "no such glTF file")
+        regular_file(self.path, "glTF file")   # not a FIFO or device (pygltflib would hang on it)
         try:
             with warnings.catch_warnings():  # pygltflib warns about what we report below
                 warnings.simplefilter("ignore")
@@ -68,29 +77,138 @@ class GltfFile:
             raise file_error(self.path, f"requires {', '.join(compressed)}, which aomitsuba cannot decode "
                                         "(export without mesh compression)")
         self._buffers: dict[int, bytes] = {}
+        self._check_nodes()
+
+    def _check_nodes(self) -> None:
+        """The node graph must be a forest: children in range, one parent each, no cycle."""
+        nodes = self.doc.nodes or []
+        seen: dict[int, int] = {}
+        for p, node in enumerate(nodes):
+            for c in node.children or []:
+                if not isinstance(c, int) or isinstance(c, bool) or not 0 <= c < len(nodes):
+                    raise file_error(self.path, f"node {p} has child {c!r}, not a node of the {len(nodes)}")
+                if c == p or c in seen:
+                    raise file_error(self.path, f"node {c} has two parents ({seen.get(c, p)} and {p}) "
+                                                "or is its own child: the node graph must be a tree")
+                seen[c] = p
+        for start in range(len(nodes)):   # one parent each: a cycle is a parent chain that comes back
+            n, steps = start, 0
+            while n in seen:
+                n, steps = seen[n], steps + 1
+                if steps > len(nodes):
+                    raise file_error(self.path, f"node {start} is its own ancestor: the node graph has a cycle")
+        for s, scene in enumerate(self.doc.scenes or []):
+            for r in scene.nodes or []:
+                if not isinstance(r, int) or isinstance(r, bool) or not 0 <= r < len(nodes):
+                    raise file_error(self.path, f"scene {s} names node {r!r}, not a node of the {len(nodes)}")
+
+    def _external(self, i: int, uri: str, length: int) -> bytes:
+        """The first ``length`` bytes of buffer ``i``'s external file ``uri`` (checked: relative,
+        inside the glTF file's folder, a regular file at least that long)."""
+        rel = urllib.parse.unquote(uri)
+        p = Path(rel)
+        if "://" in uri or p.is_absolute() or ".." in p.parts or rel.startswith(("/", "\\")) \
+                or (len(rel) > 1 and rel[1] == ":"):
+            raise file_error(self.path, f"buffer {i} uri {uri!r} must be a relative path inside "
+                                        f"{self.path.parent} (no absolute path, URL or '..')")
+        full = self.path.parent / p
+        folder = self.path.parent.resolve()
+        if folder not in full.resolve().parents:
+            raise file_error(self.path, f"buffer {i} uri {uri!r} leads outside {self.path.parent}")
+        size = regular_file(full, f"buffer {i} file")
+        if size < length:
+            raise file_error(full, f"holds {size:,} bytes; buffer {i} of {self.path.name} declares {length:,}")
+        with open(full, "rb") as fh:
+            return fh.read(length)
 
     def buffer(self, i: int) -> bytes:
+        """Buffer ``i``'s bytes (exactly its ``byteLength``; the GLB chunk may pad); one-line
+        errors for a missing, short, unsafe or oversized buffer."""
         if i not in self._buffers:
-            uri = self.doc.buffers[i].uri
+            buffers = self.doc.buffers or []
+            if not isinstance(i, int) or not 0 <= i < len(buffers):
+                raise file_error(self.path, f"buffer {i!r} does not exist (the file has {len(buffers)})")
+            b = buffers[i]
+            length = b.byteLength
+            if not isinstance(length, int) or isinstance(length, bool) or not 0 <= length <= max_bytes():
+                raise file_error(self.path, f"buffer {i} declares byteLength {length!r}, not in "
+                                            f"[0, {max_bytes():,}]")
+            uri = b.uri
             if uri is None:
-                self._buffers[i] = self.doc.binary_blob() or b""
+                data = self.doc.binary_blob() or b""
+            elif not isinstance(uri, str):
+                raise file_error(self.path, f"buffer {i} uri must be a string, got {uri!r}")
             elif uri.startswith("data:"):
-                self._buffers[i] = base64.b64decode(uri.split(",", 1)[1])
+                text = uri.split(",", 1)[1] if "," in uri else ""
+                if len(text) > 4 * (length // 3 + 2) + 4:
+                    raise file_error(self.path, f"buffer {i}'s data URI is longer than its byteLength {length:,}")
+                try:
+                    data = base64.b64decode(text)
+                except (binascii.Error, ValueError) as e:
+                    raise file_error(self.path, f"buffer {i}'s data URI is not base64 ({e})") from None
             else:
-                self._buffers[i] = (self.path.parent / uri).read_bytes()
+                data = self._external(i, uri, length)
+            if len(data) < length:
+                raise file_error(self.path, f"buffer {i} holds {len(data):,} bytes, declares {length:,}")
+            self._buffers[i] = data[:length]
         return self._buffers[i]
+
+    def _view(self, index, what: str):
+        """bufferView ``index`` (checked: inside its buffer) and its buffer's bytes."""
+        views = self.doc.bufferViews or []
+        if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(views):
+            raise ValueError(f"{what} names bufferView {index!r} (the file has {len(views)})")
+        bv = views[index]
+        raw = self.buffer(bv.buffer)
+        off, length = bv.byteOffset or 0, bv.byteLength
+        if not all(isinstance(x, int) and x >= 0 for x in (off, length)) or off + length > len(raw):
+            raise ValueError(f"bufferView {index} (offset {off!r}, length {length!r}) lies outside its "
+                             f"buffer of {len(raw):,} bytes")
+        return bv, raw
+
+    def _check_accessor(self, acc, dtype, n: int) -> None:
+        """Before anything is allocated: a plausible count, the data inside its bufferView."""
+        count = acc.count
+        if not isinstance(count, int) or isinstance(count, bool) or count < 0:
+            raise ValueError(f"count {count!r} is not a non-negative integer")
+        elem = dtype.itemsize * n
+        if acc.bufferView is None:
+            if count * elem > max_bytes():
+                raise ValueError(f"count {count:,} without a bufferView declares {count * elem:,} bytes of "
+                                 f"zeros, over the limit of {max_bytes():,}")
+        else:
+            bv, _ = self._view(acc.bufferView, "the accessor")
+            stride = bv.byteStride or elem
+            off = acc.byteOffset or 0
+            if not (isinstance(stride, int) and stride >= elem and isinstance(off, int) and off >= 0):
+                raise ValueError(f"byteStride {bv.byteStride!r} / byteOffset {acc.byteOffset!r} are not valid")
+            end = off + (stride * (count - 1) + elem if count else 0)
+            if end > bv.byteLength:
+                raise ValueError(f"{count:,} elements of {elem} bytes (stride {stride}) from offset {off} "
+                                 f"need {end:,} bytes; its bufferView has {bv.byteLength:,}")
+        if acc.sparse is not None:
+            s = acc.sparse
+            if not isinstance(s.count, int) or not 0 < s.count <= count:
+                raise ValueError(f"sparse count {s.count!r} is not in [1, {count}]")
+            for part, size in ((s.indices, np.dtype(_DTYPES[s.indices.componentType]).itemsize),
+                               (s.values, elem)):
+                bv, _ = self._view(part.bufferView, "the sparse accessor")
+                if (part.byteOffset or 0) + s.count * size > bv.byteLength:
+                    raise ValueError(f"sparse data of {s.count} elements lies outside bufferView {part.bufferView}")
 
     def accessor(self, i: int) -> np.ndarray:
         """Accessor ``i`` as [count, n] (normalized integers as floats in [0,1]/[-1,1];
         MAT4 as [count,4,4] row-major, i.e. transposed from glTF's column-major)."""
         try:
+            if not isinstance(i, int) or isinstance(i, bool) or i < 0:
+                raise IndexError(f"accessor index {i!r}")
             acc = self.doc.accessors[i]
             dtype = np.dtype(_DTYPES[acc.componentType]).newbyteorder("<")
             n = _WIDTH[acc.type]
+            self._check_accessor(acc, dtype, n)
             out = np.zeros((acc.count, n), dtype)
             if acc.bufferView is not None:
-                bv = self.doc.bufferViews[acc.bufferView]
-                raw = self.buffer(bv.buffer)
+                bv, raw = self._view(acc.bufferView, "the accessor")
                 start = (bv.byteOffset or 0) + (acc.byteOffset or 0)
                 stride = bv.byteStride or dtype.itemsize * n
                 rows = np.ndarray((acc.count, n), dtype, raw, start, (stride, dtype.itemsize))
@@ -103,6 +221,8 @@ class GltfFile:
                 out[idx.astype(np.int64)] = np.frombuffer(
                     self.buffer(vb.buffer), dtype, s.count * n,
                     (vb.byteOffset or 0) + (s.values.byteOffset or 0)).reshape(-1, n)
+        except AomitsubaError:
+            raise
         except Exception as e:
             raise file_error(self.path, f"accessor {i} cannot be read ({type(e).__name__}: {e})") from None
         if acc.normalized and dtype.kind in "iu":

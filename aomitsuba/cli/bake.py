@@ -53,11 +53,17 @@ def bake_command(
     from ..atomic import refuse_overwrite
     from ..bake.adaptive import sampling
     from ..bake.bake import bake
+    from ..bake.dataset import check_chunk_frames
+    from ..bake.sampling import check_seed, check_settings
     from ..character import load_character
     from ..scene import load_motion
     from .inputs import character_files, motion_files
     refuse_overwrite([out], [*character_files(character), *(f for m in motion for f in motion_files(m))])
     samples = sampling(spp, target_error, min_spp, max_spp)
+    # the settings' ranges before anything is loaded (bake() checks them all again)
+    check_seed(seed), check_chunk_frames(chunk_frames)
+    if spp is not None:
+        check_settings(spp, sampler, replicates)
     char = load_character(character)
     motions = [load_motion(m, where=f"--motion {m}") for m in motion]
     console = Console(stderr=True)

@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import atomic
+from ..bounded import check_npy_header, check_zip, regular_file
 from ..errors import file_error
 from ..model import state as st
 from . import quantize as qz
@@ -147,11 +148,19 @@ def save_aoz(model, path, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEM
     return len(data)
 
 
+MAX_MANIFEST = 1 << 20  # bytes; a manifest is a few kB
+
+
 def _manifest(z: zipfile.ZipFile, path) -> dict:
     try:
+        if z.getinfo(MANIFEST).file_size > MAX_MANIFEST:
+            raise file_error(path, f"{MANIFEST} declares {z.getinfo(MANIFEST).file_size:,} bytes, over "
+                                   f"{MAX_MANIFEST:,}; refused")
         m = json.loads(z.read(MANIFEST))
     except KeyError:
         raise file_error(path, f"not an .aoz file (no {MANIFEST})") from None
+    except RecursionError:
+        raise file_error(path, f"{MANIFEST} is nested too deeply") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise file_error(path, f"{MANIFEST} is not valid JSON ({e})") from None
     if not isinstance(m, dict) or m.get("format") != FORMAT:
@@ -170,7 +179,10 @@ def _array(z: zipfile.ZipFile, m: dict, name: str, path) -> np.ndarray:
     if not isinstance(info, dict) or not {"file", "dtype", "shape", "sha256"} <= info.keys():
         raise file_error(path, f"manifest does not describe array {name!r}")
     try:
-        data = z.read(info["file"])
+        member = z.getinfo(str(info["file"]))
+        with z.open(member) as fh:   # the header's declared size must be what the member holds
+            check_npy_header(fh, member.file_size, f"{path}: array {name!r}")
+        data = z.read(member)
     except KeyError:
         raise file_error(path, f"array {name!r} is missing ({info['file']})") from None
     if hashlib.sha256(data).hexdigest() != info["sha256"]:
@@ -188,8 +200,10 @@ def _array(z: zipfile.ZipFile, m: dict, name: str, path) -> np.ndarray:
 def read_aoz(path) -> Aoz:
     """Read and validate an ``.aoz``: zip integrity, manifest, version, checksums, dtypes,
     shapes and their consistency. Any problem raises a one-line AomitsubaError naming the file."""
+    regular_file(path, "file")
     try:
         with zipfile.ZipFile(path) as z:
+            check_zip(z, path)
             m = _manifest(z, path)
             arr = {n: _array(z, m, n, path) for n in m["arrays"]}
     except FileNotFoundError:

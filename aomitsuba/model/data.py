@@ -21,6 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..bake.dataset import Dataset
+from ..bounded import check_npz
 from ..character import load_recorded_character
 from ..errors import AomitsubaError, file_error
 from .spheres import skin_inputs
@@ -75,6 +76,7 @@ def load_training_data(path) -> TrainingData:
 
 
 def _read_npz(path: Path):
+    check_npz(path, "dataset .npz")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}

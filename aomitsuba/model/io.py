@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_path
+from ..bounded import check_npz
 from ..errors import AomitsubaError, file_error
 from ..plain import json_safe
 from .proxy import proxy_bytes
@@ -111,8 +112,7 @@ def load_model(path):
     path = Path(path)
     if path.suffix == ".aoz":   # the export stage's format: aomitsuba.export.load_model_file opens both
         raise file_error(path, "an .aoz model opens with aomitsuba.export.load_model_file")
-    if not path.is_file():
-        raise file_error(path, "no such model file")
+    check_npz(path, "model file")   # a regular file whose declared sizes are what it holds
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}

@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_path
+from ..bounded import check_npz
 from ..errors import AomitsubaError, file_error
 
 FORMAT, VERSION = "aomitsuba-motion", 1
@@ -146,8 +147,7 @@ class Motion:
     @classmethod
     def load(cls, path) -> "Motion":
         path = Path(path)
-        if not path.exists():
-            raise file_error(path, "no such motion file")
+        check_npz(path, "motion file", "corrupt motion file")   # a regular file whose declared sizes are what it holds
         try:
             with np.load(path, allow_pickle=False) as z:
                 if str(z["format"]) != FORMAT:

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_path
+from ..bounded import check_npz
 from ..errors import AomitsubaError, file_error
 from . import Motion
 from .bvh import read_bvh
@@ -78,6 +79,7 @@ def read_library(path=LIBRARY) -> dict:
     path = Path(path)
     if not path.exists():
         raise file_error(path, "no such CMU library file")
+    check_npz(path, "CMU library file", "corrupt CMU library")
     try:
         with np.load(path, allow_pickle=False) as z:
             if str(z["format"]) != FORMAT or int(z["version"]) != VERSION:
