@@ -24,3 +24,5 @@ def read_toml(path: Path, text: str | None = None) -> dict:
         raise file_error(path, f"cannot read ({e.strerror})") from None
     except UnicodeDecodeError as e:
         raise file_error(path, f"not UTF-8 text (byte {e.start})") from None
+    except RecursionError:
+        raise file_error(path, "invalid TOML: nested too deeply") from None

@@ -47,7 +47,9 @@ class ChunkMarkers:
         try:
             with open(self._marker(chunk)) as f:
                 m = json.load(f)
-        except (FileNotFoundError, ValueError):
+        except (OSError, ValueError, RecursionError):
+            return None
+        if not isinstance(m, dict):   # valid JSON, but not a marker
             return None
         return m if [m.get("start"), m.get("stop")] == list(self.chunk_range(chunk)) else None
 

@@ -87,6 +87,8 @@ def _read_json(path: Path):
         raise file_error(path, f"invalid JSON: {e.msg}", e.lineno)
     except UnicodeDecodeError as e:
         raise file_error(path, f"not UTF-8 text ({e.reason})")
+    except RecursionError:
+        raise file_error(path, "invalid JSON: nested too deeply") from None
 
 
 def read_rig(path: Path) -> Skeleton:

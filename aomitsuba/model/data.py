@@ -86,7 +86,7 @@ def _read_npz(path: Path):
     if "attrs" in arrays:
         try:
             attrs = json.loads(str(arrays.pop("attrs")))
-        except ValueError as e:
+        except (ValueError, RecursionError) as e:
             raise file_error(path, f"attrs is not JSON ({e})") from None
     return arrays, attrs
 

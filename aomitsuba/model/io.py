@@ -144,8 +144,8 @@ def _from_arrays(path, arrays: dict):
     try:
         params = json.loads(str(need("params")))
         meta = json.loads(str(need("meta")))
-    except ValueError as e:
-        raise file_error(path, f"bad estimator parameters ({e})") from None
+    except (ValueError, RecursionError) as e:
+        raise file_error(path, f"bad estimator parameters ({type(e).__name__}: {e})") from None
     if not isinstance(params, dict):
         raise file_error(path, "bad estimator parameters (not a JSON object)")
     if "feature_scaling" in ESTIMATORS[name]._get_param_names():

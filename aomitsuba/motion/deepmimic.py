@@ -116,6 +116,8 @@ def read_deepmimic(path, label: str | None = None) -> Motion:
         raise file_error(path, f"invalid JSON: {e.msg}", e.lineno) from None
     except UnicodeDecodeError:
         raise file_error(path, "not a text file") from None
+    except RecursionError:
+        raise file_error(path, "invalid JSON: nested too deeply") from None
     frames = data.get("Frames") if isinstance(data, dict) else None
     if not isinstance(frames, list) or not frames:
         raise file_error(path, 'not a DeepMimic clip (no non-empty "Frames" list)')
