@@ -265,7 +265,9 @@ _GLTF_SPEC = re.compile(r"\.(glb|gltf)(#[^:]*)?(:|$)", re.IGNORECASE)  # model.g
 
 
 def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
-    """A Motion from a scene table ({synth|file|bvh: ...}) or a command-line string.
+    """A Motion from a scene table ({synth|file|bvh: ...}) or a command-line string, checked
+    (:meth:`~aomitsuba.motion.Motion.check`: one line naming ``where`` for a motion that
+    cannot be posed: no frames, bad fps, non-rotations, absurd translations, ...).
 
     Strings: ``synth`` (the default 4130-frame library), ``synth:FRAMES`` or
     ``synth:FRAMES:SEED``, ``cmu`` or ``cmu:FPS`` (the shipped CMU library), a path to a
@@ -274,6 +276,10 @@ def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
     ``{synth = {frames, seed, classes}}``, ``{cmu = {subjects, clips, fps}}``, ``{file = PATH}``,
     ``{bvh = PATH, joint_map, label, tpose}``, ``{gltf = PATH, animations, fps}``.
     """
+    return _load_motion(spec, base_dir, where).check(where)
+
+
+def _load_motion(spec, base_dir: Path | None, where: str):
     if isinstance(spec, str):
         if spec == "cmu" or spec.startswith("cmu:"):
             try:

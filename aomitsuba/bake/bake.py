@@ -158,6 +158,7 @@ def plan(character, motions: Sequence, out, settings: dict, frames: str | None =
         raise AomitsubaError("no motion to bake")
     selected = []
     for m in motions:
+        m.check()   # never bake NaN, scaled or zero rotations, absurd fps or translations
         idx = parse_frames(frames, m.n_frames, f"motion {m.source!r}")
         selected.append(m.subset(idx))
         if len(idx):  # pose one frame first: a character the motion cannot drive writes nothing
@@ -310,6 +311,8 @@ def bake(character, motions: Sequence, out, spp: "int | ad.Adaptive", seed: int 
     """
     settings = bake_settings(character, spp, seed, sampler, replicates, variant, max_distance, ground)
     chunk_frames = check_chunk_frames(chunk_frames)
+    for m in motions:   # before the lock file is made: a refused bake leaves nothing
+        m.check()
     with store_lock(out):
         return _bake_locked(character, motions, out, settings, frames, chunk_frames, progress)
 

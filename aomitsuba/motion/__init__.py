@@ -51,6 +51,11 @@ FORMAT, VERSION = "aomitsuba-motion", 1
 
 #: leg length (m) of a motion that does not say (the synthetic library's skeleton)
 DEFAULT_LEG_LENGTH = 0.85
+#: what :meth:`Motion.check` accepts: frame rates, |R^T R - I| of a rotation, how far (in leg
+#: lengths) the root and native joints may move from their rest positions
+FPS_RANGE = (1e-3, 1e4)
+ROTATION_TOLERANCE = 1e-3
+MAX_TRANSLATION = 1e4
 
 
 @dataclass(eq=False)
@@ -117,6 +122,51 @@ class Motion:
     def n_frames(self) -> int:
         return len(self.rotations)
 
+    def check(self, where=None) -> "Motion":
+        """The motion itself (for chaining) when it can be posed and baked; AomitsubaError naming
+        ``where`` (default: the motion's source) with the first problem otherwise.
+
+        Refused: no frame; fps not in ``FPS_RANGE`` (0, NaN, inf, a BVH ``Frame Time`` of
+        1e-300); empty or duplicate joint names; rotations that are not rotation matrices
+        (NaN/inf, all zero, scaled, reflected: |R^T R - I| > ``ROTATION_TOLERANCE`` or det <= 0);
+        a non-finite or non-positive leg length; root (and native joint) translations that are
+        not finite or farther than ``MAX_TRANSLATION`` leg lengths; parents that are not earlier
+        joints (checked on construction). Shapes are checked on construction.
+        """
+        where = where or f"motion {self.source!r}"
+        if self.n_frames == 0:
+            raise AomitsubaError(f"{where}: has no frames")
+        lo, hi = FPS_RANGE
+        if not (isinstance(self.fps, (int, float, np.floating)) and lo <= self.fps <= hi):
+            raise AomitsubaError(f"{where}: fps must be in [{lo:g}, {hi:g}], got {self.fps!r}")
+        if len(self.joints) == 0 or any(not isinstance(n, str) or not n for n in self.joints):
+            raise AomitsubaError(f"{where}: joint names must be non-empty strings")
+        if len(set(self.joints)) != len(self.joints):
+            dup = sorted({n for n in self.joints if self.joints.count(n) > 1})
+            raise AomitsubaError(f"{where}: duplicate joint names {', '.join(dup)}")
+        if not (np.isfinite(self.leg_length) and self.leg_length > 0):
+            raise AomitsubaError(f"{where}: leg_length must be positive, got {self.leg_length!r}")
+        r = self.rotations.astype(np.float64)
+        if not np.isfinite(r).all():
+            f, j = np.argwhere(~np.isfinite(r).all(axis=(2, 3)))[0]
+            raise AomitsubaError(f"{where}: frame {f} joint {self.joints[j]!r}: rotation holds NaN/inf")
+        err = np.abs(np.swapaxes(r, -1, -2) @ r - np.eye(3)).max(axis=(2, 3))
+        bad = (err > ROTATION_TOLERANCE) | (np.linalg.det(r) <= 0)
+        if bad.any():
+            f, j = np.argwhere(bad)[0]
+            raise AomitsubaError(f"{where}: frame {f} joint {self.joints[j]!r}: not a rotation matrix "
+                                 f"(|R^T R - I| = {err[f, j]:.3g}, det {np.linalg.det(r[f, j]):.3g})")
+        limit = MAX_TRANSLATION * self.leg_length
+        for name, t in (("root_translation", self.root_translation), ("translations", self.translations)):
+            if t is None:
+                continue
+            ok = np.isfinite(t) & (np.abs(t) <= limit)
+            if not ok.all():
+                f = int(np.argwhere(~ok.reshape(len(t), -1).all(axis=1))[0, 0])
+                raise AomitsubaError(f"{where}: frame {f}: {name} is not finite or beyond "
+                                     f"{MAX_TRANSLATION:g} leg lengths")
+        return self
+
     def subset(self, frames) -> "Motion":
         """The motion restricted to ``frames`` (indices, slice or boolean mask)."""
         idx = np.arange(self.n_frames)[frames]
@@ -130,8 +180,10 @@ class Motion:
         return {str(n): int(c) for n, c in zip(names, counts)}
 
     def save(self, path) -> None:
-        """Write atomically (temp file, then rename), so a crash never leaves half a file."""
+        """Write atomically (temp file, then rename), so a crash never leaves half a file; a
+        motion that fails :meth:`check` is refused (nothing written): imports never save one."""
         path = Path(path)
+        self.check()
         optional = {} if self.rest_directions is None else {"rest_directions": self.rest_directions}
         if self.parents is not None:
             optional["parents"] = np.asarray(self.parents, np.int32)
@@ -154,13 +206,16 @@ class Motion:
                     raise file_error(path, f"not an aomitsuba motion (format {z['format']})")
                 if int(z["version"]) != VERSION:
                     raise file_error(path, f"motion format version {int(z['version'])} unsupported")
-                return cls(tuple(str(s) for s in z["joints"]), z["rotations"], z["root_translation"],
+                m = cls(tuple(str(s) for s in z["joints"]), z["rotations"], z["root_translation"],
                            float(z["fps"]), z["labels"], z["sequence"], z["frame_index"],
-                           str(z["source"]), float(z["leg_length"]),
-                           z["rest_directions"] if "rest_directions" in z.files else None,
-                           tuple(z["parents"].tolist()) if "parents" in z.files else None,
-                           z["translations"] if "translations" in z.files else None)
-        except AomitsubaError:
-            raise
+                        str(z["source"]), float(z["leg_length"]),
+                        z["rest_directions"] if "rest_directions" in z.files else None,
+                        tuple(z["parents"].tolist()) if "parents" in z.files else None,
+                        z["translations"] if "translations" in z.files else None)
+        except AomitsubaError as e:
+            if str(e).startswith(str(path)):
+                raise
+            raise file_error(path, str(e)) from None
         except Exception as e:  # zip/npy corruption, missing keys
             raise file_error(path, f"corrupt motion file ({type(e).__name__}: {e})") from None
+        return m.check(str(path))

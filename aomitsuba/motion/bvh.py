@@ -155,6 +155,7 @@ class _Tokens:
 
 MAX_DEPTH = 256        # joints nested deeper than any skeleton (CMU files: ~12)
 MAX_VALUE = 1e6        # |channel value| beyond this is no pose (degrees, or file units)
+MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-4, 10.0   # seconds per frame: 10 kHz to 0.1 Hz
 
 
 def _parse_joint(tk: _Tokens, name: str, parent: int, out: dict, depth: int = 0) -> None:
@@ -255,8 +256,9 @@ def _parse_motion_header(path, lines, motion_at):
     if n_frames < 0:
         raise file_error(path, f"negative frame count {n_frames}", n1 + 1)
     frame_time = _header_value(path, n2, l2, "Frame Time:", "seconds", float, "frame time", "a number")
-    if not frame_time > 0 or not np.isfinite(frame_time):
-        raise file_error(path, f"frame time must be positive, got {frame_time}", n2 + 1)
+    if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:   # also NaN and inf
+        raise file_error(path, f"frame time must be in [{MIN_FRAME_TIME:g}, {MAX_FRAME_TIME:g}] seconds, "
+                               f"got {frame_time}", n2 + 1)
     return n_frames, frame_time, n
 
 
