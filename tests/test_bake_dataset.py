@@ -234,7 +234,7 @@ def test_old_feature_version_is_recomputed_and_upgraded(tmp_path, character, mot
     arr = ds._group["features"]
     arr.resize((arr.shape[0], v1.shape[1]))
     arr[:6] = v1
-    ds._group.attrs.update({"feature_version": 1, "feature_dim": v1.shape[1]})
+    ds._update_attrs({"feature_version": 1, "feature_dim": v1.shape[1]})
     np.testing.assert_array_equal(Dataset.open(out).features, current)
     with pytest.raises(AomitsubaError, match="feature_version=1 here, 2 asked.*dataset upgrade"):
         bake(character, [motions[0], motions[1]], out, spp=16, frames="0:6", chunk_frames=4)

@@ -100,7 +100,7 @@ def test_old_dataset_rebuilds_with_defaults_and_a_rerun_records_the_keys(tmp_pat
     for e in entries:  # as written before the keys existed
         for k in ("rest_directions", "leg_length", "fps"):
             del e[k]
-    ds._group.attrs.update({"motions": entries})
+    ds._update_attrs({"motions": entries})
     old = Dataset.open(out).motions()[0]
     assert old.rest_directions is None and old.leg_length == 0.85
     s = bake(character, [cmu_motion], out, spp=4, replicates=2, chunk_frames=8, frames="0:3")

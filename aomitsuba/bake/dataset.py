@@ -52,15 +52,17 @@ import numpy as np
 import zarr
 
 from ..atomic import atomic_path
+from ..bounded import regular_file
 from ..errors import AomitsubaError, file_error
 from ..motion.features import FEATURE_VERSION
 from ..plain import versions
-from .chunks import ChunkMarkers
+from .chunks import DIGEST_KEY, ChunkMarkers, attrs_digest
 from .motion_entries import MotionEntries
 
 FORMAT, VERSION = "aomitsuba-bake", 1
 DEFAULT_CHUNK_FRAMES = 16
 MAX_CHUNK_FRAMES = 1024  # a chunk is posed and held in memory at once
+MAX_METADATA = 64 << 20  # bytes of zarr.json: a store's attributes are a few MB at most
 AO_DTYPE = "float16"
 SETTINGS = ("spp", "sampler", "replicates", "seed", "variant", "epsilon", "max_distance", "ground",
             "feature_version", "target_error", "min_spp", "max_spp")
@@ -140,7 +142,7 @@ class Dataset(ChunkMarkers, MotionEntries):
                  "chunk_frames": int(c), "ao_dtype": AO_DTYPE, "versions": versions()}
         if parents is not None:
             attrs["parents"] = [int(p) for p in parents]
-        g.attrs.update(attrs)
+        g.attrs.update({**attrs, DIGEST_KEY: attrs_digest(attrs)})
         try:
             os.rename(tmp, path)
         except OSError:  # someone else created it meanwhile
@@ -154,6 +156,8 @@ class Dataset(ChunkMarkers, MotionEntries):
         path = Path(path)
         if not (path / "zarr.json").is_file():
             raise file_error(path, "no such dataset (expected a zarr v3 group from `aomitsuba bake`)")
+        if regular_file(path / "zarr.json") > MAX_METADATA:
+            raise file_error(path / "zarr.json", f"holds over {MAX_METADATA:,} bytes of metadata; refused")
         try:
             g = zarr.open_group(str(path), mode=mode, zarr_format=3)
             fmt, ver = g.attrs.get("format"), g.attrs.get("version")
@@ -170,7 +174,8 @@ class Dataset(ChunkMarkers, MotionEntries):
         if missing:
             raise file_error(path, f"dataset lacks arrays {', '.join(missing)}")
         ds = cls(path, g, mode != "r")
-        ds._check_structure()
+        ds._check_structure()   # specific messages first; any other edit fails the checksum
+        ds.check_attrs()
         return ds
 
     def _check_structure(self) -> None:
@@ -372,7 +377,7 @@ class Dataset(ChunkMarkers, MotionEntries):
         full[:self.n_frames][done] = new
         arr.resize((arr.shape[0], p))
         arr[...] = full
-        self._group.attrs.update({"feature_version": FEATURE_VERSION, "feature_dim": int(p)})
+        self._update_attrs({"feature_version": FEATURE_VERSION, "feature_dim": int(p)})
         return True
 
     def export_npz(self, out) -> Path:

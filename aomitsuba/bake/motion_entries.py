@@ -83,7 +83,7 @@ class MotionEntries:
         for name in self.arrays:
             arr = self._group[name]
             arr.resize((n, *arr.shape[1:]))
-        self._group.attrs.update({"motions": entries + [entry], "classes": classes, "n_frames": n})
+        self._update_attrs({"motions": entries + [entry], "classes": classes, "n_frames": n})
         return entry
 
     def set_posing(self, index: int, rest_directions, leg_length: float, fps: float) -> None:
@@ -91,12 +91,12 @@ class MotionEntries:
         self._need_writable()
         entries = self.attrs["motions"]
         entries[index].update(_posing(rest_directions, leg_length, fps))
-        self._group.attrs.update({"motions": entries})
+        self._update_attrs({"motions": entries})
 
     def set_sequence_count(self, index: int, n_sequences: int) -> None:
         entries = self.attrs["motions"]
         entries[index]["n_sequences"] = int(n_sequences)
-        self._group.attrs.update({"motions": entries})
+        self._update_attrs({"motions": entries})
 
     def motions(self) -> list:
         """The finished frames as Motions that re-pose them: one per run of frames of one motion

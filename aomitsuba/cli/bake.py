@@ -163,11 +163,15 @@ def dataset_export(ds: Path = typer.Argument(..., help="dataset directory"),
 @dataset_app.command("verify")
 def dataset_verify(ds: Path = typer.Argument(..., help="dataset directory")) -> None:
     """Check every finished chunk against its checksums (exit 1 naming the bad ones)."""
+    from ..bake.chunks import DIGEST_KEY
     from ..bake.dataset import Dataset
-    d = Dataset.open(ds)
-    d.require_intact()
+    d = Dataset.open(ds)   # attributes: their checksum
+    d.require_intact()     # chunks: checksums, identities, markers, lost markers
+    pending = d.pending_chunks()
     typer.echo(f"{ds}: {sum(d.chunk_done(c) for c in range(d.n_chunks))} finished chunks intact "
-               f"({int(d.done_mask().sum())} frames)")
+               f"({int(d.done_mask().sum())} frames)"
+               + (f"; {len(pending)} unfinished (rerun the bake to finish them)" if pending else "")
+               + ("" if DIGEST_KEY in d.attrs else "; no attribute checksum (baked before it existed)"))
 
 
 @dataset_app.command("upgrade")
