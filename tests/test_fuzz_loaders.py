@@ -134,3 +134,89 @@ def test_model_and_aoz_loaders(model_files, muts, kind):
     from aomitsuba.model.io import load_model
     data = model_files[0] if kind == "npz" else model_files[1]
     _fuzz_file(load_model, "m." + kind, data, muts)
+
+
+# -- issue 34: declared sizes in glTF files and .npy headers inside .npz ---------------------------
+
+SMALL_FUZZ = settings(max_examples=40, deadline=None, derandomize=True,
+                      suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+
+_ODD = st.one_of(st.integers(-3, 40), st.sampled_from([10**9, 2**63, -(2**40), None, 1.5, "x", [], True]))
+_FIELDS = st.sampled_from([
+    ("accessors", "count"), ("accessors", "byteOffset"), ("accessors", "bufferView"),
+    ("accessors", "componentType"), ("accessors", "type"),
+    ("bufferViews", "byteOffset"), ("bufferViews", "byteLength"), ("bufferViews", "byteStride"),
+    ("bufferViews", "buffer"), ("buffers", "byteLength"), ("buffers", "uri"),
+    ("nodes", "children"), ("nodes", "mesh"), ("nodes", "skin"), ("skins", "joints"),
+    ("skins", "inverseBindMatrices"), ("scenes", "nodes"), ("meshes", "primitives"),
+])
+_URIS = st.sampled_from(["/dev/zero", "../outside.bin", "data.bin", "sub", "%2e%2e/outside.bin", "", "data:,",
+                         "data:application/octet-stream;base64,AAAA", "http://example.com/x.bin"])
+
+
+@pytest.fixture(scope="module")
+def gltf_doc(tmp_path_factory):
+    import pygltflib as g
+    from _gltf_builder import build
+    d = tmp_path_factory.mktemp("fuzz_gltf")
+    build(d / "c.glb")
+    gl = g.GLTF2().load(str(d / "c.glb"))
+    blob = gl.binary_blob()
+    gl.buffers[0].uri = "data.bin"
+    gl._glb_data = None
+    gl.save_json(str(d / "c.gltf"))
+    return json.loads((d / "c.gltf").read_text()), blob
+
+
+@SMALL_FUZZ
+@given(st.lists(st.tuples(_FIELDS, st.integers(0, 50), st.one_of(_ODD, _URIS, st.lists(st.integers(-2, 9),
+                                                                                          max_size=4))),
+                min_size=1, max_size=3))
+def test_gltf_declared_sizes_and_graphs(gltf_doc, edits):
+    """Edited accessors, bufferViews, buffers (sizes, URIs), nodes (children: cycles, bad
+    indices), skins and scenes: the character and its animation load or raise AomitsubaError."""
+    from aomitsuba.character.gltf import load_gltf
+    from aomitsuba.motion.gltf import gltf_motion
+    doc, blob = json.loads(json.dumps(gltf_doc[0])), gltf_doc[1]
+    for (key, field), index, value in edits:
+        items = doc.get(key) or []
+        if items:
+            items[index % len(items)][field] = value
+    top = Path(tempfile.mkdtemp())
+    d = top / "in"
+    try:
+        (d / "sub").mkdir(parents=True)
+        (d / "data.bin").write_bytes(blob)
+        (top / "outside.bin").write_bytes(blob)   # what "../outside.bin" would reach
+        (d / "c.gltf").write_text(json.dumps(doc))
+        _check(load_gltf, str(d / "c.gltf"))
+        _check(lambda p: gltf_motion(str(p)), d / "c.gltf")
+    finally:
+        shutil.rmtree(top, ignore_errors=True)
+
+
+@SMALL_FUZZ
+@given(st.lists(st.integers(-2, 10**12), max_size=3), st.sampled_from(["<f4", "<f8", "|u1", ">i2", "|O", "V8", "<c16"]),
+       st.integers(0, 64), st.sampled_from(["rotations.npy", "fps.npy", "format.npy"]))
+def test_npy_headers_inside_npz(tmp_path_factory, shape, descr, n_bytes, member):
+    """A member whose .npy header declares any shape and dtype over any bytes: the motion and
+    model loaders load it or raise AomitsubaError, and never allocate what it declares."""
+    import io
+    import zipfile
+
+    from aomitsuba.model.io import load_model
+    from aomitsuba.motion import Motion
+    buf = io.BytesIO()
+    try:
+        np.lib.format.write_array_header_1_0(buf, {"descr": descr, "fortran_order": False, "shape": tuple(shape)})
+    except ValueError:
+        return
+    d = Path(tempfile.mkdtemp())
+    try:
+        with zipfile.ZipFile(d / "m.npz", "w") as z:
+            z.writestr("format.npy" if member != "format.npy" else "other.npy", b"")
+            z.writestr(member, buf.getvalue() + b"\x01" * n_bytes)
+        _check(Motion.load, d / "m.npz")
+        _check(load_model, d / "m.npz")
+    finally:
+        shutil.rmtree(d, ignore_errors=True)

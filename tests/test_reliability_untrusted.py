@@ -153,14 +153,24 @@ def test_buffer_uris_stay_inside_the_folder_and_are_regular_files(tmp_path, uri,
     assert "\n" not in str(e.value)
 
 
+def _prim0(gl, **fields):
+    """Set ``fields`` on every attribute accessor of mesh 0's primitive 0 (they share a count)."""
+    for a in vars(gl.meshes[0].primitives[0].attributes).values():
+        if a is not None:
+            for k, v in fields.items():
+                setattr(gl.accessors[a], k, v)
+
+
 @pytest.mark.parametrize("edit, problem", [
-    (lambda gl: setattr(gl.accessors[0], "bufferView", None) or setattr(gl.accessors[0], "count", 10**9),
-     "without a bufferView declares"),
-    (lambda gl: setattr(gl.accessors[0], "count", 10**9), "need 12,000,000,000 bytes"),
-    (lambda gl: setattr(gl.accessors[0], "count", -3), "not a non-negative integer"),
+    (lambda gl: _prim0(gl, count=10**9, bufferView=None), "without a bufferView declares"),
+    (lambda gl: _prim0(gl, count=10**9), "need [0-9,]+ bytes; its bufferView has"),
+    (lambda gl: _prim0(gl, count=-3), "not a non-negative integer"),
+    (lambda gl: setattr(gl.accessors[1], "count", 7), "attributes disagree on the vertex count"),
+    (lambda gl: setattr(gl.skins[0], "joints", []), "joints must be a non-empty list"),
+    (lambda gl: setattr(gl.nodes[5], "skin", 4), "node 5's skin is 4"),
     (lambda gl: setattr(gl.accessors[0], "byteOffset", 10**6), "bytes; its bufferView has"),
     (lambda gl: setattr(gl.bufferViews[0], "byteLength", 10**9), "lies outside its buffer"),
-    (lambda gl: setattr(gl.accessors[0], "bufferView", 999), "names bufferView 999"),
+    (lambda gl: setattr(gl.accessors[0], "bufferView", 999), "accessor 0.s bufferView is 999"),
     (lambda gl: setattr(gl.buffers[0], "byteLength", 10**15), "declares byteLength"),
     (lambda gl: gl.nodes[3].children.append(1), "two parents|cycle"),
     (lambda gl: setattr(gl.nodes[3], "children", [4, 0]) or setattr(gl.scenes[0], "nodes", [5]), "cycle|two parents"),

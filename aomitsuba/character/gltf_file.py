@@ -78,6 +78,7 @@ class GltfFile:
                                         "(export without mesh compression)")
         self._buffers: dict[int, bytes] = {}
         self._check_nodes()
+        self._check_references()
 
     def _check_nodes(self) -> None:
         """The node graph must be a forest: children in range, one parent each, no cycle."""
@@ -101,6 +102,49 @@ class GltfFile:
             for r in scene.nodes or []:
                 if not isinstance(r, int) or isinstance(r, bool) or not 0 <= r < len(nodes):
                     raise file_error(self.path, f"scene {s} names node {r!r}, not a node of the {len(nodes)}")
+
+    def _check_references(self) -> None:
+        """Every index the document holds names an existing object of the right kind, and a
+        primitive's attributes agree on their vertex count (before anything is decoded)."""
+        d = self.doc
+        n_acc, n_nodes = len(d.accessors or []), len(d.nodes or [])
+
+        def index(value, count, what, optional=True):
+            if value is None and optional:
+                return
+            if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value < count:
+                raise file_error(self.path, f"{what} is {value!r}, not an index below {count}")
+        for i, a in enumerate(d.accessors or []):   # (component types are checked when decoded)
+            index(a.bufferView, len(d.bufferViews or []), f"accessor {i}'s bufferView")
+        for i, v in enumerate(d.bufferViews or []):
+            index(v.buffer, len(d.buffers or []), f"bufferView {i}'s buffer", optional=False)
+        for i, n in enumerate(d.nodes or []):
+            index(n.mesh, len(d.meshes or []), f"node {i}'s mesh")
+            index(n.skin, len(d.skins or []), f"node {i}'s skin")
+        for i, s in enumerate(d.skins or []):
+            if not isinstance(s.joints, list) or not s.joints or len(set(map(repr, s.joints))) != len(s.joints):
+                raise file_error(self.path, f"skin {i}'s joints must be a non-empty list of distinct nodes")
+            for j in s.joints:
+                index(j, n_nodes, f"a joint of skin {i}", optional=False)
+            index(s.inverseBindMatrices, n_acc, f"skin {i}'s inverseBindMatrices")
+            index(s.skeleton, n_nodes, f"skin {i}'s skeleton")
+            if s.inverseBindMatrices is not None and d.accessors[s.inverseBindMatrices].count != len(s.joints):
+                raise file_error(self.path, f"skin {i} has {len(s.joints)} joints but "
+                                            f"{d.accessors[s.inverseBindMatrices].count} inverse bind matrices")
+        for i, m in enumerate(d.meshes or []):
+            if not isinstance(m.primitives, list) or not m.primitives:
+                raise file_error(self.path, f"mesh {i} has no primitives")
+            for k, p in enumerate(m.primitives):
+                if not isinstance(p, g.Primitive) or p.attributes is None:
+                    raise file_error(self.path, f"mesh {i} primitive {k} is not a primitive")
+                attrs = {name: a for name, a in vars(p.attributes).items() if a is not None}
+                for name, a in attrs.items():
+                    index(a, n_acc, f"mesh {i} primitive {k}'s {name}", optional=False)
+                index(p.indices, n_acc, f"mesh {i} primitive {k}'s indices")
+                counts = {d.accessors[a].count for a in attrs.values()}
+                if len(counts) > 1:
+                    raise file_error(self.path, f"mesh {i} primitive {k}'s attributes disagree on the vertex "
+                                                f"count ({', '.join(f'{n} {d.accessors[a].count}' for n, a in attrs.items())})")
 
     def _external(self, i: int, uri: str, length: int) -> bytes:
         """The first ``length`` bytes of buffer ``i``'s external file ``uri`` (checked: relative,
