@@ -220,3 +220,34 @@ def test_npy_headers_inside_npz(tmp_path_factory, shape, descr, n_bytes, member)
         _check(load_model, d / "m.npz")
     finally:
         shutil.rmtree(d, ignore_errors=True)
+
+
+_ANIM_FIELDS = st.sampled_from([("samplers", "input"), ("samplers", "output"), ("samplers", "interpolation"),
+                                ("channels", "sampler"), ("channels", "target")])
+_ANIM_VALUES = st.one_of(st.integers(-2, 30), st.sampled_from([None, "STEP", "CUBICSPLINE", "SPLINE", 2**40,
+                                                               {"node": 99, "path": "rotation"},
+                                                               {"node": 2, "path": "scale"},
+                                                               {"node": 0, "path": "weights"}]))
+
+
+@SMALL_FUZZ
+@given(st.lists(st.tuples(_ANIM_FIELDS, st.integers(0, 5), _ANIM_VALUES), min_size=1, max_size=3),
+       st.binary(min_size=4, max_size=4), st.integers(0, 10**6))
+def test_gltf_animations(gltf_doc, edits, word, at):
+    """Edited animation samplers and channels, and a 4-byte word of the buffer overwritten
+    (key times, values, matrices): the animation imports or raises AomitsubaError."""
+    from aomitsuba.motion.gltf import gltf_motion
+    doc, blob = json.loads(json.dumps(gltf_doc[0])), bytearray(gltf_doc[1])
+    anim = doc["animations"][0]
+    for (key, field), index, value in edits:
+        items = anim[key]
+        items[index % len(items)][field] = value
+    i = (at % (len(blob) // 4)) * 4
+    blob[i:i + 4] = word
+    d = Path(tempfile.mkdtemp())
+    try:
+        (d / "data.bin").write_bytes(bytes(blob))
+        (d / "c.gltf").write_text(json.dumps(doc))
+        _check(lambda p: gltf_motion(str(p)), d / "c.gltf")
+    finally:
+        shutil.rmtree(d, ignore_errors=True)

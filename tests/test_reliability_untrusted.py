@@ -195,7 +195,7 @@ def _times(values):
     return edit
 
 
-@pytest.mark.parametrize("times, problem", [([0.0, 1e6], "keyframe times"), ([0.0, np.nan], "keyframe times"),
+@pytest.mark.parametrize("times, problem", [([0.0, 1e6], "keyframe times"), ([0.0, np.nan], "NaN or infinite"),
                                             ([-1.0, 1.0], "keyframe times"), ([1.0, 0.0], "keyframe times")])
 def test_animation_key_times_are_finite_and_bounded(tmp_path, times, problem):
     from aomitsuba.scene import load_motion
@@ -203,6 +203,16 @@ def test_animation_key_times_are_finite_and_bounded(tmp_path, times, problem):
     with pytest.raises(AomitsubaError, match=problem) as e:
         load_motion(f"{path}:Bend")
     assert "\n" not in str(e.value)
+
+
+def test_nan_positions_are_refused(tmp_path):
+    def edit(gl, folder):
+        blob = bytearray((folder / "data.bin").read_bytes())
+        bv = gl.bufferViews[gl.accessors[gl.meshes[0].primitives[0].attributes.POSITION].bufferView]
+        blob[bv.byteOffset:bv.byteOffset + 4] = np.float32(np.nan).tobytes()
+        (folder / "data.bin").write_bytes(bytes(blob))
+    with pytest.raises(AomitsubaError, match="accessor 0 holds NaN or infinite values"):
+        _load(_edited(tmp_path, edit))
 
 
 def test_animation_values_and_targets_are_checked(tmp_path):

@@ -242,7 +242,8 @@ class GltfFile:
 
     def accessor(self, i: int) -> np.ndarray:
         """Accessor ``i`` as [count, n] (normalized integers as floats in [0,1]/[-1,1];
-        MAT4 as [count,4,4] row-major, i.e. transposed from glTF's column-major)."""
+        MAT4 as [count,4,4] row-major, i.e. transposed from glTF's column-major). Float data
+        must be finite (NaN positions, weights, key times or matrices are one-line errors)."""
         try:
             if not isinstance(i, int) or isinstance(i, bool) or i < 0:
                 raise IndexError(f"accessor index {i!r}")
@@ -269,6 +270,8 @@ class GltfFile:
             raise
         except Exception as e:
             raise file_error(self.path, f"accessor {i} cannot be read ({type(e).__name__}: {e})") from None
+        if dtype.kind == "f" and not np.isfinite(out).all():   # glTF 2.0 forbids them
+            raise file_error(self.path, f"accessor {i} holds NaN or infinite values")
         if acc.normalized and dtype.kind in "iu":
             info = np.iinfo(dtype)
             return np.maximum(out.astype(np.float64) / info.max, -1.0)
