@@ -12,4 +12,4 @@ def test_sweep_subset_is_clean(tmp_path):
     p = subprocess.run([sys.executable, str(ROOT / "scripts" / "reliability_sweep.py"), "--work", str(tmp_path),
                         "--only", "dataset verify"], capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-2000:]
-    assert "{'clean': 17}" in p.stdout
+    assert "{'clean': 26}" in p.stdout

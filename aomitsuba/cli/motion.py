@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import warnings
 from pathlib import Path
 from typing import List, Optional
@@ -215,7 +216,10 @@ def _bvh_info(path: Path, as_json: bool) -> None:
 
 
 def _is_json(path: Path) -> bool:
+    import stat
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return False   # a FIFO would block open(); the BVH reader refuses it
         with open(path, "rb") as f:
             return f.read(4096).lstrip()[:1] == b"{"
     except OSError:
