@@ -3,6 +3,11 @@ anything is allocated.
 
 - :func:`regular_file`: the path is a regular file (not a FIFO, device or folder, which would
   hang a reader or stream forever).
+- :func:`open_regular` / :func:`read_text`: the one way text inputs (joint maps, thresholds,
+  scene and character TOML, rig, weight and pose JSON, OBJ, BVH, DeepMimic clips) are opened:
+  without blocking on a FIFO, refused unless the open file is a regular file (checked on the
+  file itself, so a path swapped after a check cannot slip through) of at most
+  ``MAX_TEXT_BYTES`` (and :func:`max_bytes`).
 - :func:`check_zip`: every zip member's declared (uncompressed) size is at most
   :func:`max_bytes` (``$AOMITSUBA_MAX_BYTES``, default 4 GiB) in all, and a compressed member
   holds no more than ``MAX_RATIO`` times its compressed size once it is large (a zip bomb).
@@ -24,6 +29,7 @@ import stat
 import zipfile
 import zlib
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -33,6 +39,7 @@ DEFAULT_MAX_BYTES = 4 << 30   # what one file may expand to in memory
 MAX_RATIO = 200               # compressed members larger than RATIO_FROM may expand this much
 RATIO_FROM = 64 << 20
 MAX_HEADER = 10000           # numpy's own limit (it writes headers of a few hundred bytes)
+MAX_TEXT_BYTES = 1 << 30     # a text input is parsed in memory (MakeHuman's largest: ~20 MB)
 
 
 def max_bytes() -> int:
@@ -49,6 +56,13 @@ def max_bytes() -> int:
     return DEFAULT_MAX_BYTES
 
 
+def _require_regular(st: os.stat_result, path, what: str) -> int:
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file (a device, FIFO or socket)"
+        raise file_error(path, f"is {kind}; expected a {what}")
+    return st.st_size
+
+
 def regular_file(path, what: str = "file") -> int:
     """The size of ``path`` in bytes; AomitsubaError unless it is a regular file (symlinks to
     one are fine)."""
@@ -58,10 +72,42 @@ def regular_file(path, what: str = "file") -> int:
         raise file_error(path, f"no such {what}") from None
     except OSError as e:
         raise file_error(path, f"cannot read ({e.strerror or e})") from None
-    if not stat.S_ISREG(st.st_mode):
-        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file (a device, FIFO or socket)"
-        raise file_error(path, f"is {kind}; expected a {what}")
-    return st.st_size
+    return _require_regular(st, path, what)
+
+
+def open_regular(path, what: str = "file", limit: int | None = MAX_TEXT_BYTES) -> BinaryIO:
+    """``path`` opened for reading (binary), or AomitsubaError naming it: missing, not a
+    regular file (a FIFO is opened without blocking and refused; so are devices, sockets and
+    folders) or over ``limit`` bytes (None: any size; else at most :func:`max_bytes` too)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise file_error(path, f"no such {what}") from None
+    except OSError as e:
+        raise file_error(path, f"cannot read ({e.strerror or e})") from None
+    try:
+        size = _require_regular(os.fstat(fd), path, what)
+        if limit is not None and size > min(limit, max_bytes()):
+            raise file_error(path, f"holds {size:,} bytes, over the {min(limit, max_bytes()):,} a {what} "
+                                   "may have; refused")
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def read_text(path, what: str = "file", encoding: str = "utf-8", limit: int = MAX_TEXT_BYTES) -> str:
+    """The text of ``path`` (:func:`open_regular`; newlines translated as ``Path.read_text``
+    does), or AomitsubaError naming it, also for text that is not ``encoding``."""
+    with open_regular(path, what, limit) as f:
+        data = f.read(min(limit, max_bytes()) + 1)   # a file growing meanwhile stays bounded
+    if len(data) > min(limit, max_bytes()):
+        raise file_error(path, f"grew past {min(limit, max_bytes()):,} bytes while read; refused")
+    try:
+        text = data.decode(encoding)
+    except UnicodeDecodeError as e:
+        raise file_error(path, f"not UTF-8 text (byte {e.start})") from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
 def check_zip(z: zipfile.ZipFile, path) -> int:

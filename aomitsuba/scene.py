@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from .bake.bake import DEFAULT_BAKE
+from .bounded import read_text
 from .camera import Camera
 from .character.kinematics import forward_kinematics
 from .errors import AomitsubaError, file_error
@@ -145,10 +146,10 @@ def scene_path(name_or_path) -> Path:
 def load_scene(name_or_path) -> Scene:
     """Read and validate a scene file by name ("makehuman", "procedural") or path."""
     path = scene_path(name_or_path)
-    if not path.is_file():
+    if not path.exists():
         known = sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
         raise file_error(path, f"no such scene file (known scenes: {', '.join(known)})")
-    text = path.read_text()
+    text = read_text(path, "scene file")   # a folder, FIFO or device is refused, never read
     data = read_toml(path, text)
 
     def fail(problem, key=None):

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_path
+from ..bounded import read_text
 from ..errors import AomitsubaError, file_error
 
 DIGEST_KEY = "attrs_sha256"
@@ -100,9 +101,8 @@ class ChunkMarkers:
         if not path.exists():
             return None
         try:
-            with open(path) as f:
-                m = json.load(f)
-        except (OSError, ValueError, RecursionError):
+            m = json.loads(read_text(path, "chunk marker"))   # a FIFO is refused, never read
+        except (AomitsubaError, ValueError, RecursionError):
             return "its marker is not valid JSON"
         start, stop = self.chunk_range(chunk)
         if not isinstance(m, dict):
@@ -135,9 +135,8 @@ class ChunkMarkers:
     def _finished_marker(self, chunk: int) -> dict | None:
         """The chunk's marker if it exists, parses and covers the chunk's current frames."""
         try:
-            with open(self._marker(chunk)) as f:
-                m = json.load(f)
-        except (OSError, ValueError, RecursionError):
+            m = json.loads(read_text(self._marker(chunk), "chunk marker"))
+        except (AomitsubaError, ValueError, RecursionError):
             return None
         if not isinstance(m, dict):   # valid JSON, but not a marker
             return None

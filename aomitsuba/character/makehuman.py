@@ -15,14 +15,15 @@ Coordinates: ``(x, y, z)_rig = 0.1 (x, -z, y)_obj`` (a proper rotation, so windi
 
 from __future__ import annotations
 
-import json
+import io
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
+from ..bounded import open_regular
 from ..errors import AomitsubaError, file_error
-from ..tomlfile import read_toml
+from ..tomlfile import read_json, read_toml
 from . import Character
 from .assets import asset_path
 from .gltf import load_gltf_file
@@ -45,7 +46,7 @@ def read_obj_group(path: Path, group: str) -> tuple[np.ndarray, np.ndarray]:
     verts: list[tuple[float, float, float]] = []
     faces: list[tuple[int, int, int]] = []
     current, seen_group = None, False
-    with open(path, encoding="utf-8", errors="replace") as f:
+    with io.TextIOWrapper(open_regular(path, "OBJ file"), encoding="utf-8", errors="replace") as f:
         for lineno, line in enumerate(f, 1):
             parts = line.split()
             if not parts or parts[0].startswith("#"):
@@ -80,15 +81,7 @@ def read_obj_group(path: Path, group: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _read_json(path: Path):
-    try:
-        with open(path, encoding="utf-8") as f:
-            return json.load(f)
-    except json.JSONDecodeError as e:
-        raise file_error(path, f"invalid JSON: {e.msg}", e.lineno)
-    except UnicodeDecodeError as e:
-        raise file_error(path, f"not UTF-8 text ({e.reason})")
-    except RecursionError:
-        raise file_error(path, "invalid JSON: nested too deeply") from None
+    return read_json(path, "MakeHuman JSON file")
 
 
 def read_rig(path: Path) -> Skeleton:
@@ -236,7 +229,7 @@ def load_character_file(path) -> Character:
     (:func:`aomitsuba.character.gltf.load_gltf_file`).
     """
     path = Path(path)
-    spec = read_toml(path)
+    spec = read_toml(path, what="character file")
     if "gltf" in spec:  # a skinned glTF with its T-pose and joint map
         return load_gltf_file(path, spec)
     missing = [k for k in ("obj", "rig", "weights") if k not in spec]

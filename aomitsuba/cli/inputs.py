@@ -11,13 +11,15 @@ _CHARACTER_KEYS = ("obj", "rig", "weights", "tpose", "gltf")
 
 def _gltf_files(path: Path) -> list[Path]:
     """A glTF file and, for a ``.gltf``, the external files its buffers and images name."""
+    from ..bounded import read_text
+    from ..errors import AomitsubaError
     files = [path]
     if path.suffix.lower() == ".gltf" and path.is_file():
         try:
-            doc = json.loads(path.read_text(encoding="utf-8"))
+            doc = json.loads(read_text(path, "glTF file"))
             uris = [x.get("uri") for key in ("buffers", "images") for x in doc.get(key) or []
                     if isinstance(x, dict)]
-        except (OSError, ValueError, RecursionError, AttributeError, TypeError):
+        except (AomitsubaError, OSError, ValueError, RecursionError, AttributeError, TypeError):
             return files  # the loader reports the broken file itself
         files += [path.parent / u for u in uris if isinstance(u, str) and not u.startswith("data:")]
     return files

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import warnings
 from pathlib import Path
 from typing import List, Optional
@@ -216,14 +215,12 @@ def _bvh_info(path: Path, as_json: bool) -> None:
 
 
 def _is_json(path: Path) -> bool:
-    import stat
+    from ..bounded import open_regular
     try:
-        if not stat.S_ISREG(os.stat(path).st_mode):
-            return False   # a FIFO would block open(); the BVH reader refuses it
-        with open(path, "rb") as f:
+        with open_regular(path, limit=None) as f:   # a FIFO is not opened blocking
             return f.read(4096).lstrip()[:1] == b"{"
-    except OSError:
-        return False  # the BVH reader reports the missing file
+    except (AomitsubaError, OSError):
+        return False  # the BVH reader reports the missing file, the FIFO, the device
 
 
 def _summary(motion, out: Path) -> None:

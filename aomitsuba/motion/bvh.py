@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_path
-from ..bounded import regular_file
+from ..bounded import read_text
 from ..errors import AomitsubaError, file_error
 from .rotation import axis_rotation
 
@@ -157,7 +157,6 @@ class _Tokens:
 MAX_DEPTH = 256        # joints nested deeper than any skeleton (CMU files: ~12)
 MAX_VALUE = 1e6        # |channel value| beyond this is no pose (degrees, or file units)
 MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-4, 10.0   # seconds per frame: 10 kHz to 0.1 Hz
-MAX_BVH_BYTES = 1 << 30   # a BVH is parsed as text in memory
 
 
 def _parse_joint(tk: _Tokens, name: str, parent: int, out: dict, depth: int = 0) -> None:
@@ -211,12 +210,8 @@ def _parse_joint(tk: _Tokens, name: str, parent: int, out: dict, depth: int = 0)
 def read_bvh(path) -> Bvh:
     """Read a BVH file. Malformed input raises AomitsubaError naming the file and line."""
     path = Path(path)
-    if regular_file(path, "BVH file") > MAX_BVH_BYTES:   # not a FIFO or device; bounded
-        raise file_error(path, f"is over {MAX_BVH_BYTES:,} bytes; refused")
-    try:
-        lines = path.read_text(encoding="utf-8-sig").splitlines()  # a leading BOM is fine
-    except UnicodeDecodeError:
-        raise file_error(path, "not a text file") from None
+    # not a FIFO or device, bounded; a leading BOM is fine
+    lines = read_text(path, "BVH file", encoding="utf-8-sig").splitlines()
     motion_at = next((n for n, line in enumerate(lines) if line.strip() == "MOTION"), None)
     if motion_at is None:
         raise file_error(path, "no MOTION section (file truncated?)", max(len(lines), 1))

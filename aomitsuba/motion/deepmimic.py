@@ -23,13 +23,13 @@ source rotation.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ..cache import PinnedWheel
 from ..errors import AomitsubaError, file_error
+from ..tomlfile import read_json
 from . import Motion
 from .jointmap import CMU_JOINTS, CMU_PARENTS
 from .rotation import axis_rotation, quaternion_matrix
@@ -108,16 +108,7 @@ def read_deepmimic(path, label: str | None = None) -> Motion:
         list, a frame of the wrong length, non-finite values, zero quaternions or ``dt <= 0``.
     """
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise file_error(path, "no such DeepMimic clip") from None
-    except json.JSONDecodeError as e:
-        raise file_error(path, f"invalid JSON: {e.msg}", e.lineno) from None
-    except UnicodeDecodeError:
-        raise file_error(path, "not a text file") from None
-    except RecursionError:
-        raise file_error(path, "invalid JSON: nested too deeply") from None
+    data = read_json(path, "DeepMimic clip")   # a FIFO or device is refused, never read
     frames = data.get("Frames") if isinstance(data, dict) else None
     if not isinstance(frames, list) or not frames:
         raise file_error(path, 'not a DeepMimic clip (no non-empty "Frames" list)')

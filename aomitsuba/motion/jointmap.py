@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ..bounded import read_text
 from ..errors import file_error
 
 try:
@@ -104,22 +105,18 @@ def load_joint_map(path) -> dict[str, str]:
     that are not canonical joints, and two BVH joints mapped onto one target.
     """
     path = Path(path)
-    if not path.exists():
-        raise file_error(path, "no such joint map file")
     suffix = path.suffix.lower()
+    if suffix not in (".json", ".toml") and path.exists():
+        raise file_error(path, "joint map must be a .json or .toml file")
+    text = read_text(path, "joint map file")   # a FIFO or device is refused, never read
     try:
-        if suffix == ".json":
-            data = json.loads(path.read_text())
-        elif suffix == ".toml":
-            data = tomllib.loads(path.read_text())
-        else:
-            raise file_error(path, "joint map must be a .json or .toml file")
+        data = json.loads(text) if suffix == ".json" else tomllib.loads(text)
     except json.JSONDecodeError as e:
         raise file_error(path, f"invalid JSON: {e.msg}", e.lineno) from None
     except tomllib.TOMLDecodeError as e:
         raise file_error(path, f"invalid TOML: {e}") from None
-    except UnicodeDecodeError:
-        raise file_error(path, "not a text file") from None
+    except RecursionError:
+        raise file_error(path, f"invalid {suffix[1:].upper()}: nested too deeply") from None
     return check_joint_map(data, path)
 
 

@@ -56,6 +56,7 @@ try:
 except ImportError:  # Python 3.10
     import tomli as tomllib
 
+from ..bounded import read_text
 from ..errors import file_error
 
 #: The real-motion profile (a thresholds file): absolute limits by the same rule as the
@@ -84,14 +85,14 @@ def load_thresholds(path: Path | None) -> dict[str, float]:
     if path is None:
         return limits
     path = Path(path)
-    if not path.exists():
-        raise file_error(path, "no such thresholds file")
-    text = path.read_text(encoding="utf-8")
+    text = read_text(path, "thresholds file")   # a FIFO or device is refused, never read
     try:
         if path.suffix == ".json":
             data = json.loads(text)
         else:
             data = tomllib.loads(text)
+    except RecursionError:
+        raise file_error(path, f"not valid {'JSON' if path.suffix == '.json' else 'TOML'} (nested too deeply)") from None
     except Exception as e:  # TOMLDecodeError / JSONDecodeError carry line numbers in the message
         line = getattr(e, "lineno", None)  # JSON; tomllib only says "(at line N, ...)"
         if line is None:
