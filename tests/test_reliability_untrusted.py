@@ -215,6 +215,51 @@ def test_nan_positions_are_refused(tmp_path):
         _load(_edited(tmp_path, edit))
 
 
+def _overwrite(accessor, row, values):
+    """An edit writing float32 ``values`` over element ``row`` of accessor ``accessor(gl)``."""
+    def edit(gl, folder):
+        blob = bytearray((folder / "data.bin").read_bytes())
+        acc = gl.accessors[accessor(gl)]
+        bv = gl.bufferViews[acc.bufferView]
+        width = {"VEC4": 4, "MAT4": 16}[acc.type]
+        raw = np.asarray(values, np.float32).ravel().tobytes()
+        at = bv.byteOffset + (acc.byteOffset or 0) + (bv.byteStride or 4 * width) * row
+        blob[at:at + len(raw)] = raw
+        (folder / "data.bin").write_bytes(bytes(blob))
+    return edit
+
+
+def _weights(gl):
+    return gl.meshes[0].primitives[0].attributes.WEIGHTS_0
+
+
+def _ibm(gl):
+    return gl.skins[0].inverseBindMatrices
+
+
+def _matrix(m):
+    return np.asarray(m, np.float32).T   # glTF stores matrices column by column
+
+
+@pytest.mark.parametrize("edit, problem", [
+    (_overwrite(_weights, 0, [1.5, -0.5]), "WEIGHTS_0 holds 1 negative weights .down to -0.5.; glTF requires"),
+    (_overwrite(_ibm, 1, _matrix(np.diag([1, 1, 0, 1]))), "inverse bind matrix of joint 1 .'Middle'. is singular"),
+    (_overwrite(_ibm, 0, np.zeros(16)), "inverse bind matrix of joint 0 .'Base'. is not affine"),
+    (_overwrite(_ibm, 0, _matrix(np.diag([1e-9, 1, 1, 1]))), "joint 0 .'Base'. is singular"),
+    (_overwrite(_ibm, 1, [np.nan] * 16), "accessor [0-9]+ holds NaN or infinite values"),
+])
+def test_negative_weights_and_bad_inverse_bind_matrices_are_refused(tmp_path, edit, problem):
+    with pytest.raises(AomitsubaError, match=problem) as e:
+        _load(_edited(tmp_path, edit))
+    assert str(e.value).startswith(str(tmp_path / "in" / "c.gltf")) and "\n" not in str(e.value)
+
+
+def test_a_singular_inverse_bind_matrix_of_an_unweighted_joint_changes_nothing(tmp_path):
+    good = _load(_edited(tmp_path, lambda gl, f: None))
+    ch = _load(_edited(tmp_path, _overwrite(_ibm, 2, np.zeros(16))))   # joint 2 (Tip) carries no weight
+    np.testing.assert_array_equal(ch.vertices, good.vertices)
+
+
 def test_animation_values_and_targets_are_checked(tmp_path):
     from aomitsuba.scene import load_motion
 

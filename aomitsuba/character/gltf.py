@@ -12,7 +12,10 @@ has more than one) gives a :class:`~aomitsuba.character.Character`:
   says). Meshes without a skin that hang under a joint node are skinned rigidly (weight 1) to
   their nearest joint ancestor; meshes under no joint are left out (and the loader says so).
 - Weights (``JOINTS_n``/``WEIGHTS_n``) are normalized to sum 1 per vertex, as three.js does;
-  the loader says so once when some did not.
+  the loader says so once when some did not. Negative weights are refused (glTF forbids them),
+  and so is a joint that vertices are weighted to whose inverse bind matrix is singular or not
+  affine (:func:`bad_inverse_bind`; non-finite matrices are refused as every non-finite float
+  accessor is). Such a matrix on a joint no vertex is weighted to changes nothing and is let be.
 - Vertices that coincide (within ``1e-6`` of the rest bounding-box diagonal) and carry the same
   weights are welded, so UV and normal seams, and primitives that meet, do not leak light;
   faces that collapse are dropped. ``source_indices[v]`` is the welded vertex's first source
@@ -45,6 +48,8 @@ from .skeleton import Skeleton
 
 WELD_TOL = 1e-6      # of the rest bounding-box diagonal
 WEIGHT_TOL = 1e-4    # welded vertices must agree on every weight to this
+SINGULAR_TOL = 1e-6  # an inverse bind matrix whose 3x3 part has s_min <= this * s_max is singular
+AFFINE_TOL = 1e-3    # its bottom row must be (0, 0, 0, 1) to this (exporters leave ~1e-7 of noise)
 
 
 @dataclass
@@ -113,6 +118,17 @@ def _skeleton(f: GltfFile, roots, world: dict) -> tuple[Skeleton, list[int]]:
     return Skeleton(tuple(names), par, heads, tails, rest[:, :3, :3]), order
 
 
+def bad_inverse_bind(ibm: np.ndarray) -> list:
+    """Per inverse bind matrix [Js,4,4]: why it is invalid (glTF 2.0: the inverse of an affine
+    bind transform), or None: a bottom row other than (0, 0, 0, 1), or a singular 3x3 part
+    (a joint that would collapse its vertices to a plane, a line or a point)."""
+    row = np.abs(ibm[:, 3, :] - [0, 0, 0, 1]).max(1)
+    s = np.linalg.svd(ibm[:, :3, :3], compute_uv=False)
+    return [f"is not affine (bottom row {np.round(m[3], 6).tolist()})" if r > AFFINE_TOL else
+            "is singular (it cannot invert a bind transform)" if not sv[-1] > SINGULAR_TOL * sv[0] else None
+            for m, r, sv in zip(ibm, row, s)]
+
+
 def _primitives(f: GltfFile, world: dict, joint_index: dict):
     """Per triangle primitive of the scene: (node, mesh, prim, positions [n,3] world Y-up,
     weights [n,J], faces [t,3] local). Also the nodes left out."""
@@ -148,14 +164,19 @@ def _primitives(f: GltfFile, world: dict, joint_index: dict):
                 nodes = np.array([joint_index[j] for j in skin.joints])
                 ibm = (f.accessor(skin.inverseBindMatrices) if skin.inverseBindMatrices is not None
                        else np.tile(np.eye(4), (len(nodes), 1, 1)))
-                s = 0
+                s, used = 0, np.zeros(len(nodes), bool)
                 while getattr(prim.attributes, f"JOINTS_{s}", None) is not None:
                     jj = f.accessor(getattr(prim.attributes, f"JOINTS_{s}"))
                     ww = f.accessor(getattr(prim.attributes, f"WEIGHTS_{s}"))
                     if jj.max(initial=0) >= len(nodes):
                         raise file_error(f.path, f"mesh {nd.mesh} JOINTS_{s} names joint {jj.max()} "
                                                  f"of a skin with {len(nodes)}")
+                    if (ww < 0).any():   # glTF 2.0: ACCESSOR_WEIGHTS_NEGATIVE, an error
+                        raise file_error(f.path, f"mesh {nd.mesh} primitive {k} WEIGHTS_{s} holds "
+                                                 f"{int((ww < 0).sum())} negative weights (down to "
+                                                 f"{ww.min():.3g}); glTF requires weights >= 0")
                     np.add.at(w, (np.arange(n)[:, None], nodes[jj]), ww)
+                    used[np.unique(jj[ww > 0])] = True
                     s += 1
                 if s == 0:
                     raise file_error(f.path, f"mesh {nd.mesh} of skinned node {nd.name or node!r} "
@@ -164,6 +185,11 @@ def _primitives(f: GltfFile, world: dict, joint_index: dict):
                 if (total <= 0).any():
                     raise file_error(f.path, f"mesh {nd.mesh}: {int((total <= 0).sum())} vertices "
                                              "have no skin weight")
+                for i, why in enumerate(bad_inverse_bind(ibm)):   # unused joints' matrices do nothing
+                    if why and used[i]:
+                        raise file_error(f.path, f"skin {nd.skin}: the inverse bind matrix of joint {i} "
+                                                 f"({f.doc.nodes[skin.joints[i]].name or skin.joints[i]!r}) "
+                                                 f"{why}; mesh {nd.mesh} is weighted to it")
                 mats = np.stack([world[j] for j in skin.joints]) @ ibm       # [Js,4,4]
                 full = np.zeros((J, 4, 4))
                 full[nodes] = mats
