@@ -153,6 +153,9 @@ def plan(character, motions: Sequence, out, settings: dict, frames: str | None =
     """Create ``out`` or open it (refusing another character or settings); add new motions.
 
     A motion already in the dataset (same content over the same frames) is resumed, not added.
+    A bake finishes every unfinished chunk, so it must be given every motion those chunks hold
+    (:func:`_refuse_unresumable`): otherwise it is refused before the store changes, and the
+    bake that left them can still resume.
     """
     if not motions:
         raise AomitsubaError("no motion to bake")
@@ -168,6 +171,7 @@ def plan(character, motions: Sequence, out, settings: dict, frames: str | None =
         ds = Dataset.open(out, "r+")
         ds.check_compatible(character, settings)
         corrupt = tuple(ds.verify())   # damaged finished chunks are baked again, not trusted
+        _refuse_unresumable(ds, selected, corrupt)
         ds.forget_chunks(corrupt)
     elif out.exists() and any(out.iterdir()):
         raise AomitsubaError(f"{out}: exists and is not an aomitsuba dataset")
@@ -190,6 +194,29 @@ def plan(character, motions: Sequence, out, settings: dict, frames: str | None =
             ds.set_posing(entry["index"], m.rest_directions, m.leg_length, m.fps)
         by_entry[entry["index"]] = m
     return Plan(ds, by_entry, corrupt)
+
+
+def _refuse_unresumable(ds: Dataset, selected, corrupt) -> None:
+    """AomitsubaError, before anything is written, when chunks this bake would have to bake
+    (unfinished, corrupt, or the last one if it is partial and motions are added) hold frames
+    of a motion entry that is not among ``selected``: planning on would leave a dataset that
+    neither this bake nor the one that started those chunks can finish."""
+    given = {motion_hash(m) for m in selected}
+    entries = ds.attrs["motions"]
+    todo = set(ds.pending_chunks()) | set(corrupt)
+    if ds.n_frames % ds.chunk_frames and any(ds.find_motion(k) is None for k in given):
+        todo.add(ds.n_chunks - 1)   # appended frames grow the last chunk: it is baked again
+    missing = {}
+    for c in sorted(todo):
+        start, stop = ds.chunk_range(c)
+        for e in entries:
+            if e["offset"] < stop and e["offset"] + e["count"] > start and e.get("hash") not in given:
+                missing.setdefault(e["index"], (e, c))
+    if missing:
+        shown = "; ".join(f"{e.get('source')!r} (frames {e.get('frames', ':')}, in chunk {c})" for e, c in missing.values())
+        raise AomitsubaError(f"{ds.path}: this bake would have to bake chunks (unfinished ones, or the partial "
+                             f"last one that new motions extend) holding frames of motions not given: {shown}; "
+                             "give those motions too; nothing was changed")
 
 
 def bake_chunk(dataset: Dataset, chunk: int, character, motions: dict, scene=None) -> dict:
@@ -313,11 +340,11 @@ def bake(character, motions: Sequence, out, spp: "int | ad.Adaptive", seed: int 
     chunk_frames = check_chunk_frames(chunk_frames)
     for m in motions:   # before the lock file is made: a refused bake leaves nothing
         m.check()
-    with store_lock(out):
-        return _bake_locked(character, motions, out, settings, frames, chunk_frames, progress)
+    with store_lock(out) as lock:
+        return _bake_locked(character, motions, out, settings, frames, chunk_frames, progress, lock)
 
 
-def _bake_locked(character, motions, out, settings, frames, chunk_frames, progress) -> Summary:
+def _bake_locked(character, motions, out, settings, frames, chunk_frames, progress, lock) -> Summary:
     p = plan(character, motions, out, settings, frames, chunk_frames)
     ds = p.dataset
     pending = ds.pending_chunks()
@@ -328,6 +355,7 @@ def _bake_locked(character, motions, out, settings, frames, chunk_frames, progre
     if progress is not None:
         progress(Progress(done, ds.n_frames, 0, 0, 0.0))
     for c in pending:
+        lock.check()   # the lock file still ours: no second bake took a new one
         stats = bake_chunk(ds, c, character, p.motions, scene)
         frames_run += stats["frames"]
         rays += stats["rays"]

@@ -177,13 +177,13 @@ def distributed_bake(character, motions: Sequence, out, spp: "int | Adaptive", s
     if retries < 0:
         raise AomitsubaError(f"retries must be >= 0, got {retries}")
     settings = bake_settings(character, spp, seed, sampler, replicates, variant, max_distance, ground)
-    with store_lock(out):   # the driver plans and owns the store; its workers write chunks
+    with store_lock(out) as lock:   # the driver plans and owns the store; its workers write chunks
         return _bake_locked(character, motions, out, settings, frames, chunk_frames, client,
-                            retries, progress)
+                            retries, progress, lock)
 
 
 def _bake_locked(character, motions, out, settings, frames, chunk_frames, client, retries,
-                 progress) -> DistributedSummary:
+                 progress, lock) -> DistributedSummary:
     from distributed import as_completed
     p = plan(character, motions, Path(out).resolve(), settings, frames, chunk_frames)
     ds = p.dataset
@@ -199,6 +199,7 @@ def _bake_locked(character, motions, out, settings, frames, chunk_frames, client
         return DistributedSummary(str(ds.path), ds.n_frames, 0, 0, 0, 0.0, p.corrupt, n_workers, failed)
     # The motions enter the graph as a task's argument rather than by scatter: the scheduler
     # can then recompute them if every worker holding a copy dies.
+    lock.check()
     run = uuid.uuid4().hex[:8]
     motions_f = client.submit(_motions, p.motions, key=f"aomitsuba-bake-{run}-motions", pure=False)
     futures = {client.submit(bake_chunk_task, str(ds.path), c, character.name, motions_f,
@@ -206,6 +207,7 @@ def _bake_locked(character, motions, out, settings, frames, chunk_frames, client
                for c in pending}
     try:
         for f in as_completed(futures):
+            lock.check()   # lost (the lock file removed or replaced): the unstarted tasks are cancelled
             c = futures[f]
             if f.status == "finished":
                 stats = f.result()
