@@ -46,7 +46,7 @@ def read_obj_group(path: Path, group: str) -> tuple[np.ndarray, np.ndarray]:
     verts: list[tuple[float, float, float]] = []
     faces: list[tuple[int, int, int]] = []
     current, seen_group = None, False
-    with io.TextIOWrapper(open_regular(path, "OBJ file"), encoding="utf-8", errors="replace") as f:
+    with io.TextIOWrapper(open_regular(path, "mesh (.obj) file"), encoding="utf-8", errors="replace") as f:
         for lineno, line in enumerate(f, 1):
             parts = line.split()
             if not parts or parts[0].startswith("#"):
