@@ -1,5 +1,5 @@
 """The bad-input sweep script runs and its cases stay clean (a subset: the full sweep is
-`python scripts/reliability_sweep.py`, about 3 minutes, reports/reliability_sweep.md)."""
+`python scripts/reliability_sweep.py`, about 7 minutes on 2 busy cores, reports/reliability_sweep.md)."""
 
 import subprocess
 import sys
