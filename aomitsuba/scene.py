@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from .bake.bake import DEFAULT_BAKE
+from .bounded import read_text
 from .camera import Camera
 from .character.kinematics import forward_kinematics
 from .errors import AomitsubaError, file_error
@@ -155,10 +156,10 @@ def scene_path(name_or_path) -> Path:
 def load_scene(name_or_path) -> Scene:
     """Read and validate a scene file by name ("makehuman", "procedural") or path."""
     path = scene_path(name_or_path)
-    if not path.is_file():
+    if not path.exists():
         known = sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
         raise file_error(path, f"no such scene file (known scenes: {', '.join(known)})")
-    text = path.read_text()
+    text = read_text(path, "scene file")   # a folder, FIFO or device is refused, never read
     data = read_toml(path, text)
 
     def fail(problem, key=None):
@@ -275,7 +276,9 @@ _GLTF_SPEC = re.compile(r"\.(glb|gltf)(#[^:]*)?(:|$)", re.IGNORECASE)  # model.g
 
 
 def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
-    """A Motion from a scene table ({synth|file|bvh: ...}) or a command-line string.
+    """A Motion from a scene table ({synth|file|bvh: ...}) or a command-line string, checked
+    (:meth:`~aomitsuba.motion.Motion.check`: one line naming ``where`` for a motion that
+    cannot be posed: no frames, bad fps, non-rotations, absurd translations, ...).
 
     Strings: ``synth`` (the default 4130-frame library), ``synth:FRAMES`` or
     ``synth:FRAMES:SEED``, ``cmu`` or ``cmu:FPS`` (the shipped CMU library), a path to a
@@ -284,6 +287,10 @@ def load_motion(spec, base_dir: Path | None = None, where: str = "motion"):
     ``{synth = {frames, seed, classes}}``, ``{cmu = {subjects, clips, fps}}``, ``{file = PATH}``,
     ``{bvh = PATH, joint_map, label, tpose}``, ``{gltf = PATH, animations, fps}``.
     """
+    return _load_motion(spec, base_dir, where).check(where)
+
+
+def _load_motion(spec, base_dir: Path | None, where: str):
     if isinstance(spec, str):
         if spec == "cmu" or spec.startswith("cmu:"):
             try:

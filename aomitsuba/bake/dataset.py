@@ -52,14 +52,17 @@ import numpy as np
 import zarr
 
 from ..atomic import atomic_path
+from ..bounded import regular_file
 from ..errors import AomitsubaError, file_error
 from ..motion.features import FEATURE_VERSION
 from ..plain import versions
-from .chunks import ChunkMarkers
+from .chunks import DIGEST_KEY, ChunkMarkers, attrs_digest
 from .motion_entries import MotionEntries
 
 FORMAT, VERSION = "aomitsuba-bake", 1
 DEFAULT_CHUNK_FRAMES = 16
+MAX_CHUNK_FRAMES = 1024  # a chunk is posed and held in memory at once
+MAX_METADATA = 64 << 20  # bytes of zarr.json: a store's attributes are a few MB at most
 AO_DTYPE = "float16"
 SETTINGS = ("spp", "sampler", "replicates", "seed", "variant", "epsilon", "max_distance", "ground",
             "feature_version", "target_error", "min_spp", "max_spp")
@@ -74,6 +77,14 @@ NATIVE_ARRAYS = ("translations",)  # [F,J,3] f32: datasets of native motions (at
 def _frame_arrays(attrs) -> tuple[str, ...]:
     return (_FRAME_ARRAYS + (("sample_count",) if attrs.get("target_error") is not None else ())
             + (NATIVE_ARRAYS if "parents" in attrs else ()))
+
+
+def check_chunk_frames(chunk_frames) -> int:
+    """``chunk_frames`` as an int in [1, ``MAX_CHUNK_FRAMES``]; AomitsubaError otherwise."""
+    if isinstance(chunk_frames, bool) or not isinstance(chunk_frames, int) \
+            or not 1 <= chunk_frames <= MAX_CHUNK_FRAMES:
+        raise AomitsubaError(f"chunk_frames must be an integer in [1, {MAX_CHUNK_FRAMES}], got {chunk_frames!r}")
+    return int(chunk_frames)
 
 
 class Dataset(ChunkMarkers, MotionEntries):
@@ -99,8 +110,7 @@ class Dataset(ChunkMarkers, MotionEntries):
         path = Path(path)
         if path.exists():
             raise file_error(path, "already exists")
-        if chunk_frames <= 0:
-            raise AomitsubaError(f"chunk_frames must be positive, got {chunk_frames}")
+        check_chunk_frames(chunk_frames)
         settings = {k: None for k in ADAPTIVE_SETTINGS} | dict(settings)
         missing = [k for k in SETTINGS if k not in settings]
         if missing:
@@ -132,7 +142,7 @@ class Dataset(ChunkMarkers, MotionEntries):
                  "chunk_frames": int(c), "ao_dtype": AO_DTYPE, "versions": versions()}
         if parents is not None:
             attrs["parents"] = [int(p) for p in parents]
-        g.attrs.update(attrs)
+        g.attrs.update({**attrs, DIGEST_KEY: attrs_digest(attrs)})
         try:
             os.rename(tmp, path)
         except OSError:  # someone else created it meanwhile
@@ -146,6 +156,8 @@ class Dataset(ChunkMarkers, MotionEntries):
         path = Path(path)
         if not (path / "zarr.json").is_file():
             raise file_error(path, "no such dataset (expected a zarr v3 group from `aomitsuba bake`)")
+        if regular_file(path / "zarr.json") > MAX_METADATA:
+            raise file_error(path / "zarr.json", f"holds over {MAX_METADATA:,} bytes of metadata; refused")
         try:
             g = zarr.open_group(str(path), mode=mode, zarr_format=3)
             fmt, ver = g.attrs.get("format"), g.attrs.get("version")
@@ -162,7 +174,8 @@ class Dataset(ChunkMarkers, MotionEntries):
         if missing:
             raise file_error(path, f"dataset lacks arrays {', '.join(missing)}")
         ds = cls(path, g, mode != "r")
-        ds._check_structure()
+        ds._check_structure()   # specific messages first; any other edit fails the checksum
+        ds.check_attrs()
         return ds
 
     def _check_structure(self) -> None:
@@ -178,6 +191,9 @@ class Dataset(ChunkMarkers, MotionEntries):
         for key, lo in (("n_frames", 0), ("chunk_frames", 1), ("n_vertices", 1), ("feature_dim", 1)):
             if not is_int(a.get(key), lo):
                 raise file_error(self.path, f"attribute {key!r} must be an integer >= {lo}, got {a.get(key)!r}")
+        if a["chunk_frames"] > MAX_CHUNK_FRAMES:
+            raise file_error(self.path, f"attribute 'chunk_frames' must be at most {MAX_CHUNK_FRAMES}, "
+                                        f"got {a['chunk_frames']}")
         if not isinstance(a.get("classes"), list) or not all(isinstance(c, str) for c in a["classes"]) \
                 or (a["n_frames"] > 0 and not a["classes"]):
             raise file_error(self.path, f"attribute 'classes' must list the class names, got {a.get('classes')!r}")
@@ -361,7 +377,7 @@ class Dataset(ChunkMarkers, MotionEntries):
         full[:self.n_frames][done] = new
         arr.resize((arr.shape[0], p))
         arr[...] = full
-        self._group.attrs.update({"feature_version": FEATURE_VERSION, "feature_dim": int(p)})
+        self._update_attrs({"feature_version": FEATURE_VERSION, "feature_dim": int(p)})
         return True
 
     def export_npz(self, out) -> Path:

@@ -218,11 +218,12 @@ def _bvh_info(path: Path, as_json: bool) -> None:
 
 
 def _is_json(path: Path) -> bool:
+    from ..bounded import open_regular
     try:
-        with open(path, "rb") as f:
+        with open_regular(path, limit=None) as f:   # a FIFO is not opened blocking
             return f.read(4096).lstrip()[:1] == b"{"
-    except OSError:
-        return False  # the BVH reader reports the missing file
+    except (AomitsubaError, OSError):
+        return False  # the BVH reader reports the missing file, the FIFO, the device
 
 
 def _summary(motion, out: Path) -> None:

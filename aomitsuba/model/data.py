@@ -21,6 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..bake.dataset import Dataset
+from ..bounded import check_npz
 from ..character import load_recorded_character
 from ..errors import AomitsubaError, file_error
 from .spheres import skin_inputs
@@ -75,6 +76,7 @@ def load_training_data(path) -> TrainingData:
 
 
 def _read_npz(path: Path):
+    check_npz(path, "dataset .npz")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -84,7 +86,7 @@ def _read_npz(path: Path):
     if "attrs" in arrays:
         try:
             attrs = json.loads(str(arrays.pop("attrs")))
-        except ValueError as e:
+        except (ValueError, RecursionError) as e:
             raise file_error(path, f"attrs is not JSON ({e})") from None
     return arrays, attrs
 

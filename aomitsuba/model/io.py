@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_path
+from ..bounded import check_npz
 from ..errors import AomitsubaError, file_error
 from ..plain import json_safe
 from .proxy import proxy_bytes
@@ -111,8 +112,7 @@ def load_model(path):
     path = Path(path)
     if path.suffix == ".aoz":   # the export stage's format: aomitsuba.export.load_model_file opens both
         raise file_error(path, "an .aoz model opens with aomitsuba.export.load_model_file")
-    if not path.is_file():
-        raise file_error(path, "no such model file")
+    check_npz(path, "model file")   # a regular file whose declared sizes are what it holds
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -144,8 +144,8 @@ def _from_arrays(path, arrays: dict):
     try:
         params = json.loads(str(need("params")))
         meta = json.loads(str(need("meta")))
-    except ValueError as e:
-        raise file_error(path, f"bad estimator parameters ({e})") from None
+    except (ValueError, RecursionError) as e:
+        raise file_error(path, f"bad estimator parameters ({type(e).__name__}: {e})") from None
     if not isinstance(params, dict):
         raise file_error(path, "bad estimator parameters (not a JSON object)")
     if "feature_scaling" in ESTIMATORS[name]._get_param_names():

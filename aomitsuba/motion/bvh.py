@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_path
+from ..bounded import read_text
 from ..errors import AomitsubaError, file_error
 from .rotation import axis_rotation
 
@@ -155,6 +156,7 @@ class _Tokens:
 
 MAX_DEPTH = 256        # joints nested deeper than any skeleton (CMU files: ~12)
 MAX_VALUE = 1e6        # |channel value| beyond this is no pose (degrees, or file units)
+MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-4, 10.0   # seconds per frame: 10 kHz to 0.1 Hz
 
 
 def _parse_joint(tk: _Tokens, name: str, parent: int, out: dict, depth: int = 0) -> None:
@@ -208,12 +210,8 @@ def _parse_joint(tk: _Tokens, name: str, parent: int, out: dict, depth: int = 0)
 def read_bvh(path) -> Bvh:
     """Read a BVH file. Malformed input raises AomitsubaError naming the file and line."""
     path = Path(path)
-    if not path.exists():
-        raise file_error(path, "no such BVH file")
-    try:
-        lines = path.read_text(encoding="utf-8-sig").splitlines()  # a leading BOM is fine
-    except UnicodeDecodeError:
-        raise file_error(path, "not a text file") from None
+    # not a FIFO or device, bounded; a leading BOM is fine
+    lines = read_text(path, "BVH file", encoding="utf-8-sig").splitlines()
     motion_at = next((n for n, line in enumerate(lines) if line.strip() == "MOTION"), None)
     if motion_at is None:
         raise file_error(path, "no MOTION section (file truncated?)", max(len(lines), 1))
@@ -255,8 +253,9 @@ def _parse_motion_header(path, lines, motion_at):
     if n_frames < 0:
         raise file_error(path, f"negative frame count {n_frames}", n1 + 1)
     frame_time = _header_value(path, n2, l2, "Frame Time:", "seconds", float, "frame time", "a number")
-    if not frame_time > 0 or not np.isfinite(frame_time):
-        raise file_error(path, f"frame time must be positive, got {frame_time}", n2 + 1)
+    if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:   # also NaN and inf
+        raise file_error(path, f"frame time must be in [{MIN_FRAME_TIME:g}, {MAX_FRAME_TIME:g}] seconds, "
+                               f"got {frame_time}", n2 + 1)
     return n_frames, frame_time, n
 
 
