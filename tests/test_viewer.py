@@ -138,6 +138,8 @@ def test_bench_mode_times_ao_on_and_off(tmp_path, browser, motion_file):
     browser.open((out / "index.html").as_uri() + "?bench=8")
     browser.wait_for(vw.READY, timeout=120)
     r = browser.evaluate("window.aomitsuba.bench")
+    step = r.pop("step")                 # the per-frame step against three.js's own posing
+    assert step["kind"] == "proxy" and step["update_ms"] > 0 and step["mixer_ms"] > 0, step
     assert set(r) == {"shaded:off", "shaded:on"}
     assert all(v["frames"] == 8 and v["median_ms"] > 0 for v in r.values()), r
     assert all(v["gpu_median_ms"] is None or v["gpu_median_ms"] > 0 for v in r.values()), r

@@ -36,6 +36,7 @@ from ..character.skinning import top_influences, vertex_normals
 from ..errors import AomitsubaError, file_error
 from ..model import state as st
 from ..motion.rotation import matrix_quaternion
+from . import host as hst
 from . import quantize as qz
 from .aoz import write_atomic
 
@@ -99,9 +100,11 @@ class _Blob:
 
 
 def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME,
-              animation=None) -> bytes:
+              animation=None, host_motion=None) -> bytes:
     """Encode the character's skinned rest mesh and ``model`` as a ``.glb``; ``animation``
-    (:class:`.animation.Animation`, optional) adds the motion and its per-frame AO data."""
+    (:class:`.animation.Animation` or a list of them, optional) adds the motions as glTF
+    animations; ``host_motion``: the reference motion of the clustered host layout
+    (:func:`.host.layout`)."""
     if format == "u8" and scheme != "column":
         raise AomitsubaError("glTF export stores 8-bit coefficients with per-column parameters "
                              "only (scheme 'column')")
@@ -160,7 +163,7 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     if proxy:
         extras = px.gltf_extras(model, q, names, blob, character)
     else:
-        extras = _clustered_extras(model, state, size, q, names, format, character, blob)
+        extras = _clustered_extras(model, state, size, q, names, format, character, blob, host_motion)
 
     prim = g.Primitive(attributes=g.Attributes(**{k: v for k, v in attrs.items() if not k.startswith("_")}),
                        indices=blob.accessor(faces.astype(idx_dtype).reshape(-1), idx_type, "SCALAR",
@@ -189,14 +192,14 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     gl.nodes.append(g.Node(name=character.name, mesh=0, skin=0))
     gl.scenes.append(g.Scene(nodes=roots + [J]))
     gl.scene = 0
-    if animation is not None:
-        animation.write(gl, blob)
+    for anim in [] if animation is None else animation if isinstance(animation, (list, tuple)) else [animation]:
+        anim.write(gl, blob)
     gl.buffers.append(g.Buffer(byteLength=len(blob.data)))
     gl.set_binary_blob(bytes(blob.data))
     return b"".join(gl.save_to_bytes())
 
 
-def _clustered_extras(model, state, size, q, names, format, character, blob) -> dict:
+def _clustered_extras(model, state, size, q, names, format, character, blob, host_motion=None) -> dict:
     """``meshes[0].extras`` of a clustered-family model (schema in the module docstring)."""
     K = q.shape[0]
     arrays = {n: state[n] for n in st.CLUSTER_ARRAYS}
@@ -205,6 +208,15 @@ def _clustered_extras(model, state, size, q, names, format, character, blob) -> 
         arrays["scale"], arrays["offset"] = q.scale, q.offset
     described = {n: {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
                  for n, a in arrays.items()}
+    try:
+        lay = hst.layout(model, character, host_motion)
+    except AomitsubaError:    # features that are no pose of this character: no live step
+        lay = None
+    host = None if lay is None else {
+        "features": "native" if lay["native"] else "canonical", "with_root": bool(lay["with_root"]),
+        "step": "aomitsuba.export.host_step (layout of aomitsuba.export.host)",
+        "arrays": {n: {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
+                   for n, a in hst.gltf_arrays(lay).items()}}
     return {"aomitsuba": {
         "schema_version": SCHEMA_VERSION, "model": {"class": type(model).__name__, "params": st.model_params(model),
                                                  "meta": st.model_meta(model)},
@@ -213,6 +225,7 @@ def _clustered_extras(model, state, size, q, names, format, character, blob) -> 
         "formula": _FORMULA,
         "regions": {"layout": "cluster arrays [R, ...]: row r is region r's",
                     **({"attribute": REGION_ATTRIBUTE} if size["R"] > 1 else {})},
+        **({"host": host} if host else {}),
         "coefficients": {"attributes": names, "encoding": _ENC[format],
                          "layout": "per vertex [K, D+1] cluster-major, zero-padded to a multiple of 4",
                          "dequantize": {"f32": "c = value", "f16": "c = half(bits)",

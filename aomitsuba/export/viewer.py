@@ -1,26 +1,27 @@
-"""``aomitsuba view``: a static web viewer (WebGL2, three.js) playing a motion with the model's AO.
+"""``aomitsuba view``: a static web viewer (WebGL2, three.js) playing motions with the model's AO.
 
 :func:`build_viewer` writes a folder that opens from ``file://`` or any static server:
 
-- ``index.html`` + ``viewer.js`` (``viewer/main.js`` and ``viewer/ao.js`` bundled with three.js
-  by esbuild, :mod:`.threejs`: one classic script, since browsers refuse ES-module imports of
-  local files) + ``data.js`` (``window.AOMITSUBA_VIEW``: the meta JSON, the ``.glb`` and the
-  ground truth as base64).
-- ``character.glb``: the skinned character with the AO model (:mod:`.gltf`) and the motion as
-  ``animations[0]`` (:mod:`.animation`), whose extras carry the per-frame AO inputs, so the same
-  file plays in any glTF viewer and, with ``aomitsuba-ao.js`` (the three.js shader chunk,
-  ``viewer/ao.js``), in a user's own three.js scene (``example.html``, served over HTTP, uses
-  the copy of three.js under ``three/``).
+- ``index.html`` + ``viewer.js`` (``viewer/main.js``, ``viewer/ao.js`` and
+  ``viewer/aomitsuba-step.js`` bundled with three.js by esbuild, :mod:`.threejs`: one classic
+  script, since browsers refuse ES-module imports of local files) + ``data.js``
+  (``window.AOMITSUBA_VIEW``: the meta JSON, the ``.glb`` and the ground truth as base64).
+- ``character.glb``: the skinned character with the AO model (:mod:`.gltf`, with the clustered
+  models' host layout, :mod:`.host`) and the played rows as glTF animations, one per sequence
+  (:mod:`.animation`, named by the sequence's label), so the same file plays in any glTF viewer
+  and, with ``aomitsuba-ao.js`` + ``aomitsuba-step.js`` (the three.js shader chunk and the
+  per-frame step), in a user's own three.js scene (``example.html``, served over HTTP, uses the
+  copy of three.js under ``three/``).
 
-Per-frame inputs are precomputed here, per keyframe, because they come from the motion in
-Python (pose features and the clustered model's blending, :func:`aomitsuba.model.blend_weights`;
-the proxy model's sphere centres from the posed bones); in the browser a frame is then a
-uniform upload and the vertex shader's dot products (or sphere sums). The clustered model's
-uniforms are ``R m (D+2)`` floats per frame packed in vec4s, the proxy's ``4 S``.
+Nothing per frame is precomputed: the page poses the skeleton with three.js's
+``AnimationMixer`` (a clip, or a cross-fade of two) and ``AOModel.update`` computes the shader's
+inputs from the bones every frame (the clustered model's pose features and blending, the proxy
+model's sphere centres), so any pose plays with its AO. The clustered model's uniforms are
+``R m (D+2)`` floats per frame packed in vec4s, the proxy's ``4 S``.
 
-Motions: a bake dataset (zarr; its rows re-posed by ``Dataset.motions()``, its features, and
-its ground-truth AO for the GT and error views) or a Motion ``.npz``. ``frames`` selects rows
-(``A:B:S``; default: the rows of the first sequence).
+Motions: a bake dataset (zarr; its rows re-posed by ``Dataset.motions()``, and its ground-truth
+AO for the GT and error views, shown at the nearest keyframe) or a Motion ``.npz``. ``frames``
+selects rows (``A:B:S``; default: the rows of the first sequence).
 """
 
 from __future__ import annotations
@@ -39,16 +40,15 @@ import numpy as np
 from ..bake.bake import parse_frames
 from ..bake.dataset import Dataset
 from ..camera import Camera
-from ..character.kinematics import forward_kinematics, skinning_matrices
 from ..errors import AomitsubaError, file_error
 from ..motion import Motion, retarget
 from ..motion.features import pose_features
 from . import animation as an
-from . import gltf
-from .glsl import frame_uniforms
+from . import gltf, host
+from . import host_step as hs
 from .threejs import bundle, ensure_threejs
 
-ASSETS = ("index.html", "main.js", "ao.js", "example.html")
+ASSETS = ("index.html", "main.js", "ao.js", "aomitsuba-step.js", "example.html")
 THREE_FILES = ("build/three.module.js", "build/three.core.js", "examples/jsm/loaders/GLTFLoader.js",
                "examples/jsm/utils/BufferGeometryUtils.js", "examples/jsm/utils/SkeletonUtils.js",
                "examples/jsm/controls/OrbitControls.js", "LICENSE")
@@ -71,6 +71,8 @@ class ViewMotion:
     rows: np.ndarray
     source: str
     local_translations: np.ndarray | None = None   # [F,J,3] bone head offsets (native motions)
+    sequence: np.ndarray | None = None             # [F] the rows' sequence ids (one clip each)
+    reference: Motion | None = None                # the host layout's reference motion (the first row's)
 
 
 def _rows(spec, sequence: np.ndarray, where) -> np.ndarray:
@@ -111,7 +113,8 @@ def load_view_motion(path, character, frames: str | None = None) -> ViewMotion:
         moved = None if all(d is None for d in tr) else np.concatenate(
             [np.zeros((len(r), len(character.skeleton), 3)) if d is None else d for r, d in zip(rot, tr)])
         return ViewMotion(np.concatenate(rot), np.concatenate(root), fps.pop(), np.asarray(ds.features[rows]),
-                          gt, np.asarray(ds.labels[rows]).astype(str), rows, str(path), moved)
+                          gt, np.asarray(ds.labels[rows]).astype(str), rows, str(path), moved, sequence[rows],
+                          motions[which[0]])
     try:
         motion = Motion.load(path)
     except AomitsubaError:
@@ -121,7 +124,8 @@ def load_view_motion(path, character, frames: str | None = None) -> ViewMotion:
     rows = _rows(frames, np.asarray(motion.sequence), path)
     m = motion.subset(rows)
     rot, root, moved = retarget.pose(character, m)
-    return ViewMotion(rot, root, m.fps, None, None, np.asarray(m.labels).astype(str), rows, str(path), moved)
+    return ViewMotion(rot, root, m.fps, None, None, np.asarray(m.labels).astype(str), rows, str(path), moved,
+                      np.asarray(m.sequence), m)
 
 
 def _pose_features(model, motion_path, rows) -> np.ndarray:
@@ -136,33 +140,30 @@ def _pose_features(model, motion_path, rows) -> np.ndarray:
 
 
 def model_inputs(model, character, vm: ViewMotion) -> np.ndarray:
-    """What ``model.predict`` takes for the frames: pose features [F,P] or, for the proxy
-    model, :func:`~aomitsuba.model.spheres.skin_inputs` rows [F,12J] (relative to the root)."""
-    if not hasattr(model, "rig"):
-        return vm.features
-    skel = character.skeleton
-    root = int(np.flatnonzero(np.asarray(skel.parents) < 0)[0])
-    a = skinning_matrices(skel, forward_kinematics(skel, vm.local_rotations,
-                                                   local_translations=vm.local_translations))
-    a = np.linalg.inv(a[:, root:root + 1]) @ a
-    return a[:, :, :3, :].reshape(len(a), -1).astype(np.float32)
+    """What ``model.predict`` takes for the frames as the page's live step reads them off the
+    posed bones (:mod:`.host_step` on the keyframes' bone matrices): skin inputs [F,12J] for
+    the proxy model, the pose features [F,P] otherwise (a canonical joint the rig has no bone
+    for is held at the training mean there, :mod:`.host`)."""
+    anim = an.character_animation(character, vm.local_rotations, vm.root_translation, vm.fps,
+                                  local_translations=vm.local_translations)
+    lay = host.layout(model, character, vm.reference)
+    step = hs.proxy_step if lay["kind"] == "proxy" else hs.pose_features
+    key = "skin_inputs" if lay["kind"] == "proxy" else None
+    out = [step(lay, b) for b in host.bone_matrices(character, anim)]
+    return np.stack([o[key] if key else o for o in out])
 
 
-def frame_data(model, character, vm: ViewMotion, anim: an.Animation) -> tuple[dict, dict]:
-    """(per-keyframe arrays, info) for the animation's extras (see :mod:`.animation`)."""
-    if hasattr(model, "rig"):
-        rig = model.rig_
-        rest = an._c4() @ character.skeleton.rest_matrices
-        a = an.joint_matrices(character, anim) @ np.linalg.inv(rest)             # [F,J,4,4] Y up
-        c = np.asarray(rig.sphere_center, np.float64) @ an._C.T                    # rest centres, Y up
-        m = a[:, rig.sphere_bone]                                                  # [F,S,4,4]
-        centres = np.einsum("fsrc,sc->fsr", m[..., :3, :3], c) + m[..., :3, 3]
-        r2 = np.broadcast_to(np.asarray(rig.sphere_radius, np.float64)[None, :, None] ** 2, centres.shape[:2] + (1,))
-        spheres = np.concatenate([centres, r2], -1).astype(np.float32)
-        return {"ao_spheres": spheres}, {"kind": "proxy", "ao_spheres": "[F,S,4] posed centre (glTF mesh frame), radius^2"}
-    u = frame_uniforms(model, vm.features)
-    return u, {"kind": "clustered", "ao_cluster": "[F,R*m] clusters blended, per region",
-               "ao_weight": "[F,R*m] their weights", "ao_y": "[F,R*m*D] reduced coordinates"}
+def clips(vm: ViewMotion) -> list[tuple[str, np.ndarray]]:
+    """The played rows as clips: (name, indices into the rows) per run of one sequence, named
+    by its first row's label (a repeated name gets " 2", " 3", ...)."""
+    seq = np.zeros(len(vm.rows), int) if vm.sequence is None else np.asarray(vm.sequence)
+    cut = np.flatnonzero(np.diff(seq) != 0) + 1
+    out, seen = [], {}
+    for part in np.split(np.arange(len(seq)), cut):
+        base = str(vm.labels[part[0]]) or "motion"
+        seen[base] = seen.get(base, 0) + 1
+        out.append((base if seen[base] == 1 else f"{base} {seen[base]}", part))
+    return out
 
 
 def default_camera(vertices_zup: np.ndarray, width: int = 480, height: int = 640, fov: float = 30.0):
@@ -231,16 +232,28 @@ def build_viewer(model, character, motion_path, out, encoding: str = "f16", fram
                                       f"{model.n_features_in_}")
     if vm.gt is not None and vm.gt.shape[1] != V:
         raise file_error(motion_path, f"its AO has {vm.gt.shape[1]} vertices, the character {V}")
+    kind = "proxy" if hasattr(model, "rig") else "clustered"
+    if kind == "clustered":
+        host.layout(model, character, vm.reference)          # the live step must exist: say why not here
     anim = an.character_animation(character, vm.local_rotations, vm.root_translation, vm.fps,
                                   local_translations=vm.local_translations)
-    data, info = frame_data(model, character, vm, anim)
-    anim.frame_data, anim.info = data, {**info, "source": vm.source, "rows": [int(vm.rows[0]), int(vm.rows[-1])]}
-    glb = gltf.glb_bytes(model, character, encoding, "column", animation=anim)
+    parts = clips(vm)
+    anims = []
+    for name, idx in parts:
+        a = an.character_animation(character, vm.local_rotations[idx], vm.root_translation[idx], vm.fps,
+                                   local_translations=None if vm.local_translations is None
+                                   else vm.local_translations[idx], info={"source": vm.source,
+                                   "rows": [int(vm.rows[idx[0]]), int(vm.rows[idx[-1]])]})
+        a.name = name
+        anims.append(a)
+    glb = gltf.glb_bytes(model, character, encoding, "column", animation=anims, host_motion=vm.reference)
     verts = an.skin_keyframes(character, anim) @ an._C                       # back to Z up
     cam = default_camera(verts)
+    root = int(np.flatnonzero(np.asarray(character.skeleton.parents) < 0)[0])
     meta = {"title": title or f"{character.name} · {Path(str(vm.source)).name}", "frames": int(anim.n_frames),
-            "fps": anim.fps, "encoding": encoding, "kind": info["kind"], "camera": camera_json(cam),
-            "follow": [[float(x) for x in an._C @ o] for o in follow_offsets(vm.root_translation)],
+            "fps": anim.fps, "encoding": encoding, "kind": kind, "camera": camera_json(cam),
+            "clips": [{"name": n, "start": int(i[0]), "frames": int(len(i))} for n, i in parts],
+            "root_bone": root, "follow0": [float(v) for v in an.joint_matrices(character, anim)[0, root, :3, 3]],
             "labels": [str(s) for s in vm.labels], "rows": [int(r) for r in vm.rows], "has_gt": vm.gt is not None}
     payload = {"meta": meta, "glb": base64.b64encode(glb).decode(),
                "gt": base64.b64encode(vm.gt.astype("<f2").tobytes()).decode() if vm.gt is not None else None}
@@ -255,6 +268,7 @@ def build_viewer(model, character, motion_path, out, encoding: str = "f16", fram
         (tmp / "index.html").write_bytes(_asset("index.html"))
         (tmp / "example.html").write_bytes(_asset("example.html"))
         (tmp / "aomitsuba-ao.js").write_bytes(_asset("ao.js"))
+        (tmp / "aomitsuba-step.js").write_bytes(_asset("aomitsuba-step.js"))
         shutil.rmtree(tmp / "src")
         (tmp / "data.js").write_text("window.AOMITSUBA_VIEW = " + json.dumps(payload) + ";\n", encoding="utf-8")
         (tmp / "character.glb").write_bytes(glb)
@@ -269,5 +283,5 @@ def build_viewer(model, character, motion_path, out, encoding: str = "f16", fram
         tmp.rename(out)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    return {"files": files, "frames": int(anim.n_frames), "kind": info["kind"], "camera": cam, "animation": anim,
-            "view_motion": vm}
+    return {"files": files, "frames": int(anim.n_frames), "kind": kind, "camera": cam, "animation": anim,
+            "clips": anims, "view_motion": vm}

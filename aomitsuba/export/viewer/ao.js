@@ -1,21 +1,23 @@
-// aomitsuba AO for three.js: play the precomputed ambient occlusion of an aomitsuba .glb.
+// aomitsuba AO for three.js: the ambient occlusion of an aomitsuba .glb, from the live pose.
 //
-//   import { AOModel } from './aomitsuba-ao.js';
+//   import { AOModel } from './aomitsuba-ao.js';        // (imports ./aomitsuba-step.js)
 //   const gltf = await new GLTFLoader().loadAsync('character.glb');
-//   const ao = await AOModel.fromGLTF(gltf);          // the skinned mesh, coefficients, per-frame data
+//   const ao = await AOModel.fromGLTF(gltf);          // the skinned mesh, coefficients, host layout
 //   ao.patch(ao.mesh.material);                        // AO darkens the material's ambient (indirect) light
-//   ... each frame: action.time = f / ao.fps; mixer.update(0); ao.setFrame(f);
+//   ... each frame: mixer.update(dt); ao.update(); renderer.render(scene, camera);
 //
-// The .glb (aomitsuba view / aomitsuba.export.gltf + .animation) holds the skin, the motion as
-// animations[0], the per-vertex coefficients (_AO_COEF* attributes) and, in the animation's
-// extras, the per-frame inputs the shader needs (precomputed offline per keyframe):
-//   clustered / regional models: ao_cluster, ao_weight [F, R*m], ao_y [F, R*m*D] (the blend
-//     weights and reduced pose coordinates of aomitsuba.model.blend_weights), sent as vec4
-//     uniforms; per vertex AO = clamp(sum_i w_i (c[k_i,0] + c[k_i,1:] . y_i), 0, 1) over the m
-//     slots of the vertex's region (_AO_REGION).
-//   the proxy-sphere model: ao_spheres [F, S, 4] (posed centre in the glTF frame, radius^2);
-//     per vertex the grouped analytic occlusion of the spheres at the *skinned* position and
-//     normal, its penetration sums h and the bend B = R_p^T R_b - I of its dominant bone b (p =
+// The .glb (aomitsuba view / aomitsuba.export.gltf) holds the skin, the per-vertex coefficients
+// (_AO_COEF* attributes) and the model (meshes[0].extras.aomitsuba); nothing per frame. update()
+// reads the skeleton's current bone matrices, whatever posed them (AnimationMixer clips and
+// cross-fades, times between keys, IK, your own code), and sets the shader's uniforms
+// (aomitsuba-step.js, the port of aomitsuba/export/host_step.py):
+//   clustered / regional models: aoCluster, aoWeight [R*m], aoY [R*m*D] (the blend weights and
+//     reduced pose coordinates of aomitsuba.model.blend_weights of the pose features), sent as
+//     vec4 uniforms; per vertex AO = clamp(sum_i w_i (c[k_i,0] + c[k_i,1:] . y_i), 0, 1) over
+//     the m slots of the vertex's region (_AO_REGION).
+//   the proxy-sphere model: aoSpheres [S] (posed centre in the mesh frame, radius^2); per vertex
+//     the grouped analytic occlusion of the spheres at the *skinned* position and normal, its
+//     penetration sums h and the bend B = R_p^T R_b - I of its dominant bone b (p =
 //     bone_parent[b]; R from three.js's own bone matrices, turned back to the rig's Z-up frame),
 //     AO = clamp(c0 + c1..7 . g + c8 (g0+..+g5)^2 + c9..11 . h + c12..20 . B, 0, 1)
 //     (aomitsuba.model.spheres).
@@ -23,6 +25,7 @@
 // by vertex index (gl_VertexID); the _AO_COEF* attributes are dropped from the geometry.
 // Encodings: float32, float16 (half bits) and unorm8 (c = round(n*255) * scale + offset).
 import * as THREE from 'three';
+import { ClusteredStep, ProxyStep } from './aomitsuba-step.js';
 
 const WIDTH = 2048;                          // data texture width (WebGL2 guarantees 2048)
 const ENC = { float32: 0, float16: 1, unorm8: 2 };
@@ -59,11 +62,6 @@ async function readArrays(parser, described, names) {
 }
 
 const vec4Count = (n) => Math.max(1, Math.ceil(n / 4));
-function asFloat32(a, length) {
-  const out = new Float32Array(4 * vec4Count(length));
-  for (let i = 0; i < length; i++) out[i] = a[i];
-  return out;
-}
 
 const GLSL_COMMON = /* glsl */`
 uniform highp sampler2D aoCoef;   // per vertex N texels of coefficients, texel v*N+i
@@ -184,21 +182,18 @@ export class AOModel {
     let mesh = null;
     gltf.scene.traverse((o) => { if (o.isSkinnedMesh && !mesh) mesh = o; });
     if (!mesh) throw new Error('aomitsuba: no skinned mesh in this glTF');
-    const arrays = await readArrays(gltf.parser, info.arrays, ['scale', 'offset', 'sphere_group', 'vertex_bone',
-                                                                   'bone_parent']);
-    const animInfo = json.animations?.[0]?.extras?.aomitsuba || {};
-    const frames = await readArrays(gltf.parser, animInfo.frames);
-    return new AOModel(gltf, mesh, info, arrays, animInfo, frames);
+    const arrays = await readArrays(gltf.parser, info.arrays);
+    const host = info.host ? await readArrays(gltf.parser, info.host.arrays) : null;
+    return new AOModel(gltf, mesh, info, arrays, host);
   }
 
-  constructor(gltf, mesh, info, arrays, animInfo, frames) {
+  constructor(gltf, mesh, info, arrays, host) {
     this.gltf = gltf;
     this.mesh = mesh;
     this.info = info;
     this.kind = info.kind === 'proxy' ? 'proxy' : 'clustered';
-    this.fps = animInfo.fps || 30;
-    this.clip = gltf.animations[0] || null;
-    this.frame = 0;
+    this.clips = gltf.animations;
+    this.fps = gltf.parser.json.animations?.[0]?.extras?.aomitsuba?.fps || 30;
     mesh.frustumCulled = false;    // the bounding sphere is the rest pose's, the skin moves
     const geom = mesh.geometry;
     const enc = ENC[info.coefficients.encoding];
@@ -258,8 +253,6 @@ export class AOModel {
       for (let i = 0; i < sc.length; i++) table.push(sc[i], off[i]);
     }
     this.defines = defines;
-    this.frames = frames;
-    this.nFrames = Object.values(frames)[0]?.shape[0] || 0;
     this.uniforms = {
       aoCoef: { value: dataTexture(packed, type, V * N) },
       aoTable: { value: dataTexture(Float32Array.from(table.length ? table : [0]), THREE.FloatType,
@@ -273,26 +266,24 @@ export class AOModel {
       this.uniforms.aoWeight = { value: new Float32Array(4 * defines.AO_NC) };
       this.uniforms.aoY = { value: new Float32Array(4 * defines.AO_NY) };
     }
-    if (this.nFrames) this.setFrame(0);
+    if (this.kind === 'proxy') this.step = new ProxyStep(mesh, arrays, this.uniforms);
+    else if (host) this.step = new ClusteredStep(gltf.scene, host, arrays, info, this.uniforms);
+    else this.step = null;   // a model whose features are no pose of this rig (info.host absent)
+    if (this.step) this.update();
+    this.frame = 0;          // update() calls since
   }
 
-  /** Use keyframe f's per-frame data (pose the skeleton at f / fps too). */
-  setFrame(f) {
-    if (!(f >= 0 && f < this.nFrames)) throw new Error(`aomitsuba: frame ${f} outside 0..${this.nFrames - 1}`);
-    this.frame = f;
-    const row = (name) => {
-      const a = this.frames[name];
-      const n = a.shape.slice(1).reduce((x, y) => x * y, 1);
-      return a.data.subarray(f * n, (f + 1) * n);
-    };
-    if (this.kind === 'proxy') {
-      this.uniforms.aoSpheres.value.set(row('ao_spheres'));
-    } else {
-      const rm = this.info.sizes.R * this.info.n_blend;
-      this.uniforms.aoCluster.value.set(asFloat32(row('ao_cluster'), rm));
-      this.uniforms.aoWeight.value.set(asFloat32(row('ao_weight'), rm));
-      if (this.info.sizes.D > 0) this.uniforms.aoY.value.set(asFloat32(row('ao_y'), rm * this.info.sizes.D));
-    }
+  /** Set the AO uniforms from the skeleton's current pose (default: the mesh's). Call it after
+   *  posing (mixer.update, IK, ...) and before rendering; it refreshes the world matrices of the
+   *  object tree the mesh is in first, as renderer.render does. */
+  update(skeleton = this.mesh.skeleton) {
+    if (!this.step) throw new Error('aomitsuba: this .glb has no host layout (meshes[0].extras.aomitsuba.host): '
+                                    + "the model's features are not a pose of this rig");
+    let top = this.mesh;
+    while (top.parent) top = top.parent;
+    top.updateMatrixWorld();
+    this.step.update(skeleton);
+    this.frame++;
   }
 
   /** Patch a three.js material (MeshStandardMaterial, MeshLambertMaterial, MeshBasicMaterial, ...)

@@ -1,8 +1,14 @@
 // The aomitsuba web viewer (written by `aomitsuba view`; bundled with three.js into viewer.js).
 // Data: window.AOMITSUBA_VIEW from data.js = { meta, glb (base64), gt (base64 float16 [F,V] or null) }.
+// The glb's animations (one per played sequence) play live through three.js's AnimationMixer:
+// clip A, optionally cross-faded with clip B (a weight slider, or a timed crossFadeTo), and the
+// AO follows the skeleton's current pose every frame (AOModel.update). A "frame" is a played row:
+// clip A = the row's clip at its keyframe time (shot mode, the GT and error views: the nearest
+// keyframe of clip A).
 // URL parameters: frame=N (start frame), view=shaded|ao|gt|error, ao=0|1 (shaded view: AO on/off),
 //   paused=1, shot=1 (render the frame once at the meta camera's size, no UI, then expose
-//   window.aomitsuba.pixels: base64 RGBA rows bottom-up), bench=N (time N frames AO on vs off).
+//   window.aomitsuba.pixels: base64 RGBA rows bottom-up), bench=N (time N frames AO on vs off,
+//   and the per-frame step: AOModel.update against AnimationMixer.update).
 // window.aomitsuba.ready / .error tell a driver (aomitsuba.export.cdp) where the page stands.
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
@@ -37,7 +43,7 @@ async function main() {
   const ao = await AOModel.fromGLTF(gltf);
   const mesh = ao.mesh;
   const V = mesh.geometry.attributes.position.count;
-  const F = ao.nFrames;
+  const F = meta.frames;
   let gt = null;
   if (data.gt) {
     const raw = decode(data.gt);
@@ -68,8 +74,17 @@ async function main() {
   camera.lookAt(new THREE.Vector3().fromArray(cam.target));
 
   const mixer = new THREE.AnimationMixer(gltf.scene);
-  const action = ao.clip ? mixer.clipAction(ao.clip) : null;
-  if (action) action.play();
+  const clips = meta.clips;                      // [{name, start, frames}] in row order, = gltf.animations
+  const actions = gltf.animations.map((c) => { const x = mixer.clipAction(c); x.play(); x.setEffectiveWeight(0); return x; });
+  let clipA = 0, clipB = clips.length > 1 ? 1 : 0, fadeB = 0;
+  function weigh() {
+    actions.forEach((x, i) => {
+      x.enabled = true;                 // a finished crossFadeTo disables the action it faded out
+      x.setEffectiveWeight(i === clipA ? (clipB === clipA ? 1 : 1 - fadeB) : i === clipB ? fadeB : 0);
+    });
+  }
+  weigh();
+  let fading = null;                  // a running crossFadeTo: { from, to, until } (mixer seconds)
 
   // one material per (display, source): 'off' is plain shading without the AO shader
   const base = mesh.material;
@@ -97,27 +112,47 @@ async function main() {
   let aoOn = params.get('ao') !== '0';
   let playing = !shot && !bench && params.get('paused') !== '1';
 
-  // follow: the camera moves with the root's horizontal travel (meta.follow [F][3], glTF frame)
+  // follow: the camera moves with the root bone's horizontal travel since the first row
   let follow = params.get('follow') !== '0';
   let shift = new THREE.Vector3();
+  const follow0 = new THREE.Vector3().fromArray(meta.follow0);
+  const rootBone = mesh.skeleton.bones[meta.root_bone];
   function moveCamera() {
-    const want = follow ? new THREE.Vector3().fromArray(meta.follow[frame]) : new THREE.Vector3();
+    const want = new THREE.Vector3();
+    if (follow) { want.setFromMatrixPosition(rootBone.matrixWorld).sub(follow0); want.y = 0; }
     const d = want.clone().sub(shift);
     camera.position.add(d);
     if (state.controls) state.controls.target.add(d);
     shift = want;
   }
 
-  function setFrame(f) {
-    frame = ((f % F) + F) % F;
+  // the row clip A shows now (its nearest keyframe), for the frame readout and the GT views
+  const rowNow = () => clips[clipA].start + Math.min(clips[clipA].frames - 1,
+    Math.round(actions[clipA].time * ao.fps));
+  function showGT() {
+    if (!gt) return;
+    const row = rowNow();
+    const a = mesh.geometry.attributes.aoGT;
+    for (let v = 0; v < V; v++) a.array[v] = THREE.DataUtils.fromHalfFloat(gt[row * V + v]);
+    a.needsUpdate = true;
+  }
+  function pose(dt) {                 // advance the mixer (dt seconds), then the AO from the pose
+    mixer.update(dt);
+    ao.update();
+    frame = rowNow();
     moveCamera();
-    if (action) { action.time = frame / ao.fps; mixer.update(0); }
-    ao.setFrame(frame);
-    if (gt) {
-      const a = mesh.geometry.attributes.aoGT;
-      for (let v = 0; v < V; v++) a.array[v] = THREE.DataUtils.fromHalfFloat(gt[frame * V + v]);
-      a.needsUpdate = true;
+    showGT();
+  }
+  function setFrame(f) {              // row f: its clip as A at its keyframe (every clip in step)
+    f = ((f % F) + F) % F;
+    const c = clips.findIndex((x) => f >= x.start && f < x.start + x.frames);
+    if (c !== clipA) {
+      if (clipB === clipA) clipB = c;
+      clipA = c;
+      weigh();
     }
+    for (const x of actions) x.time = (f - clips[c].start) / ao.fps;
+    pose(0);
   }
 
   const pixel = new Uint8Array(4);
@@ -173,6 +208,23 @@ async function main() {
     return out;
   }
 
+  // the per-frame step's cost: ms per AOModel.update (the AO inputs from the bones) and per
+  // AnimationMixer.update (three.js posing the same skeleton), over n frames at new times,
+  // each timed over a batch of calls (the browser's clock is coarse); medians over the frames
+  function timeStep(n) {
+    const batch = 20, med = (a) => { const s = [...a].sort((x, y) => x - y); return s[Math.floor(s.length / 2)]; };
+    const up = [], mix = [];
+    for (let i = 0; i < n; i++) {
+      let t0 = performance.now();
+      for (let j = 0; j < batch; j++) mixer.update(0.37 / ao.fps);
+      mix.push((performance.now() - t0) / batch);
+      t0 = performance.now();
+      for (let j = 0; j < batch; j++) ao.update();
+      up.push((performance.now() - t0) / batch);
+    }
+    return { update_ms: med(up), mixer_ms: med(mix), frames: n, batch, kind: ao.kind };
+  }
+
   setFrame(frame);
   mesh.material = material(view, aoOn);
 
@@ -191,6 +243,7 @@ async function main() {
   }
   if (bench) {
     state.bench = await timeModes(bench, ['shaded:off', 'shaded:on']);
+    state.bench.step = timeStep(Math.max(bench, 50));
     state.ready = true;
     return;
   }
@@ -214,6 +267,23 @@ async function main() {
   const apply = () => { mesh.material = material(view, aoOn); };
   $('view').onchange = (e) => { view = e.target.value; apply(); };
   $('aoOn').onchange = (e) => { aoOn = e.target.checked; apply(); };
+  for (const id of ['clipA', 'clipB']) {
+    clips.forEach((c, i) => $(id).add(new Option(`${c.name} (${c.frames} frames)`, String(i))));
+  }
+  $('clipA').value = String(clipA);
+  $('clipB').value = String(clipB);
+  const fade = $('fade');
+  $('clipA').onchange = (e) => { clipA = parseInt(e.target.value, 10); fading = null; weigh(); pose(0); };
+  $('clipB').onchange = (e) => { clipB = parseInt(e.target.value, 10); fading = null; weigh(); pose(0); };
+  fade.oninput = () => { fadeB = parseFloat(fade.value); fading = null; weigh(); pose(0); };
+  $('xfade').onclick = () => {        // three.js's own cross-fade, A -> B over 1 s, then B is A
+    if (clipB === clipA) return;
+    fadeB = 0;
+    weigh();
+    actions[clipA].crossFadeTo(actions[clipB], 1.0, false);
+    fading = { from: clipA, to: clipB, until: mixer.time + 1.0 };
+    if (!playing) $('play').click();
+  };
   $('play').onclick = () => { playing = !playing; $('play').textContent = playing ? 'pause' : 'play'; };
   $('play').textContent = playing ? 'pause' : 'play';
   $('prev').onclick = () => { playing = false; $('play').textContent = 'play'; setFrame(frame - 1); };
@@ -237,21 +307,28 @@ async function main() {
     camera.updateProjectionMatrix();
     renderer.setSize(window.innerWidth, window.innerHeight);
   });
-  let last = performance.now(), acc = 0, recent = [];
+  let last = performance.now(), recent = [];
   function tick(now) {
     requestAnimationFrame(tick);
-    if (playing) {
-      acc += (now - last) / 1000;
-      const steps = Math.floor(acc * ao.fps);
-      if (steps > 0) { acc -= steps / ao.fps; setFrame(frame + steps); }
+    if (playing) pose(Math.min((now - last) / 1000, 0.1));
+    if (fading && mixer.time >= fading.until) {   // the fade is over: B plays alone, as A
+      [clipA, clipB] = [fading.to, fading.from];
+      fading = null;
+      fadeB = 0;
+      weigh();
+      $('clipA').value = String(clipA);
+      $('clipB').value = String(clipB);
     }
+    fade.value = String(fading ? actions[fading.to].getEffectiveWeight() : fadeB);
     last = now;
     controls.update();
     recent.push(renderSynced());
     if (recent.length > 30) recent.shift();
     const ms = recent.reduce((a, b) => a + b, 0) / recent.length;
     scrub.value = String(frame);
-    $('frame').textContent = `frame ${frame + 1}/${F}` + (meta.labels ? ` ${meta.labels[frame]}` : '');
+    const w = fading ? actions[fading.to].getEffectiveWeight() : clipB === clipA ? 0 : fadeB;
+    $('frame').textContent = `frame ${frame + 1}/${F}` + (meta.labels ? ` ${meta.labels[frame]}` : '') +
+      ` t=${actions[clipA].time.toFixed(2)} s` + (w > 0 ? ` + ${Math.round(100 * w)}% ${clips[fading ? fading.to : clipB].name}` : '');
     $('ms').textContent = `${ms.toFixed(2)} ms/frame (render + GPU wait, ${view}${view === 'shaded' ? (aoOn ? ', AO on' : ', AO off') : ''})`;
   }
   state.ready = true;

@@ -1,0 +1,197 @@
+// aomitsuba per-frame step for three.js: the AO shader's inputs from the skeleton's live pose.
+// The same step as aomitsuba/export/host_step.py (the reference to port; its docstring has the
+// layout), here on three.js objects: imported by aomitsuba-ao.js (AOModel.update) and, with it,
+// bundled into the viewer. One class per model family, each with update(skeleton):
+//   ProxyStep: each proxy sphere's centre = its bone's skinning matrix (in the skinned mesh's
+//     frame, as three.js skins: bindMatrixInverse * bone.matrixWorld * boneInverse * bindMatrix)
+//     times its rest centre -> uniform aoSpheres [S] (xyz, radius^2). The bend input needs
+//     nothing here: the shader reads the bone matrices three.js uploads for skinning.
+//   ClusteredStep (clustered, regional and the baselines): the pose features from the bones'
+//     world rotations in the glTF scene's frame (H_b = U_b E_b; blocks: rotations relative to
+//     the parent, the root's tilt, head offsets, the root's height, constants), then per region
+//     the standardized pose's distances to the K clusters, the m nearest, their MLS weights and
+//     the clipped PCA coordinates -> uniforms aoCluster, aoWeight, aoY (aomitsuba.model.blending).
+import * as THREE from 'three';
+
+const ROTATION = 0, ROOT_TILT = 1, OFFSET = 2, HEIGHT = 3, CONSTANT = 4;
+
+export class ProxyStep {
+  /** arrays: sphere_bone [S], sphere_center [S,3] (rest, glTF frame), sphere_radius [S]. */
+  constructor(mesh, arrays, uniforms) {
+    this.mesh = mesh;
+    this.out = uniforms.aoSpheres.value;
+    this.bone = Int32Array.from(arrays.sphere_bone.data);
+    const S = this.bone.length;
+    const bind = mesh.bindMatrix, inv = mesh.skeleton.boneInverses;
+    this.rest = new Float64Array(4 * S);       // boneInverse * bindMatrix * centre: constant
+    const v = new THREE.Vector3();
+    for (let s = 0; s < S; s++) {
+      const c = arrays.sphere_center.data;
+      v.set(c[3 * s], c[3 * s + 1], c[3 * s + 2]).applyMatrix4(bind).applyMatrix4(inv[this.bone[s]]);
+      this.rest.set([v.x, v.y, v.z], 4 * s);
+      const r = arrays.sphere_radius.data[s];
+      this.out[4 * s + 3] = r * r;
+    }
+    this.m = new THREE.Matrix4();
+  }
+
+  update(skeleton) {
+    const bones = skeleton.bones, S = this.bone.length, out = this.out, rest = this.rest;
+    const m = this.m.elements;
+    let last = -1;
+    for (let s = 0; s < S; s++) {
+      const b = this.bone[s];
+      if (b !== last) { this.m.multiplyMatrices(this.mesh.bindMatrixInverse, bones[b].matrixWorld); last = b; }
+      const x = rest[4 * s], y = rest[4 * s + 1], z = rest[4 * s + 2];
+      out[4 * s] = m[0] * x + m[4] * y + m[8] * z + m[12];
+      out[4 * s + 1] = m[1] * x + m[5] * y + m[9] * z + m[13];
+      out[4 * s + 2] = m[2] * x + m[6] * y + m[10] * z + m[14];
+    }
+  }
+}
+
+// R_z(-yaw) g for a row-major 3x3 g (host_step.without_heading)
+function withoutHeading(g, out) {
+  const w2 = Math.max(0, 1 + g[0] + g[4] + g[8]) / 4, z2 = Math.max(0, 1 - g[0] - g[4] + g[8]) / 4;
+  const wz = (g[3] - g[1]) / 4;
+  let w, z;
+  if (w2 >= z2) { w = Math.sqrt(w2); z = wz / Math.sqrt(Math.max(w2, 1e-300)); }
+  else { z = Math.sqrt(z2); w = wz / Math.sqrt(Math.max(z2, 1e-300)); }
+  const yaw = 2 * Math.atan2(z, w), c = Math.cos(yaw), s = Math.sin(yaw);
+  for (let k = 0; k < 3; k++) {
+    const a = g[k], b = g[3 + k];
+    out[k] = c * a + s * b;
+    out[3 + k] = -s * a + c * b;
+    out[6 + k] = g[6 + k];
+  }
+  return out;
+}
+
+export class ClusteredStep {
+  /** host: frames [J,3,3], blocks [B,5], block_vec [B,3], block_scale [B], constant [P];
+   *  model: the cluster arrays [R,...] of meshes[0].extras.aomitsuba (feature_mean_, ...). */
+  constructor(root, host, model, info, uniforms) {
+    this.root = root;                                   // the glTF scene: the features' frame
+    const s = info.sizes;
+    Object.assign(this, { R: s.R, K: s.K, D: s.D, P: s.P, M: Math.min(info.n_blend, s.K) });
+    this.frames = Float64Array.from(host.frames.data);
+    this.blocks = Int32Array.from(host.blocks.data);
+    this.vec = Float64Array.from(host.block_vec.data);
+    this.scale = Float64Array.from(host.block_scale.data);
+    this.constant = Float64Array.from(host.constant.data);
+    const f64 = (n) => Float64Array.from(model[n].data);
+    this.mean = f64('feature_mean_'); this.fscale = f64('feature_scale_'); this.centers = f64('centers_');
+    this.cscale = f64('cluster_scale_'); this.comps = f64('pca_components_');
+    this.ylo = f64('y_lo_'); this.yhi = f64('y_hi_');
+    const pm = f64('pca_mean_'), { R, K, D, P } = this;
+    this.yoff = new Float64Array(R * K * D);            // comps @ pca_mean: y = comps @ z - yoff
+    for (let i = 0; i < R * K * D; i++) {
+      let a = 0;
+      const c = i * P, q = Math.floor(i / D) * P;
+      for (let p = 0; p < P; p++) a += this.comps[c + p] * pm[q + p];
+      this.yoff[i] = a;
+    }
+    const J = this.frames.length / 9;
+    this.used = [...new Set(Array.from({ length: this.blocks.length / 5 }, (_, i) => [this.blocks[5 * i + 1],
+      this.blocks[5 * i + 2]]).flat().filter((b) => b >= 0))];
+    this.H = new Float64Array(9 * J);
+    this.pos = new Float64Array(3 * J);
+    this.x = new Float64Array(P);
+    this.z = new Float64Array(P);
+    this.d = new Float64Array(K);
+    this.g = new Float64Array(9);
+    this.t = new Float64Array(9);
+    this.order = new Int32Array(K);
+    this.phi = new Float64Array(K);
+    this.inv = new THREE.Matrix4();
+    this.w = new THREE.Matrix4();
+    this.u = { cluster: uniforms.aoCluster.value, weight: uniforms.aoWeight.value, y: uniforms.aoY.value };
+  }
+
+  /** The pose features [P] of the skeleton's current pose (host_step.pose_features). */
+  features(skeleton) {
+    const { H, pos, frames, x } = this, bones = skeleton.bones;
+    this.inv.copy(this.root.matrixWorld).invert();
+    for (const b of this.used) {
+      const e = this.w.multiplyMatrices(this.inv, bones[b].matrixWorld).elements;
+      const s = Math.hypot(e[0], e[1], e[2]);
+      for (let r = 0; r < 3; r++) {
+        for (let c = 0; c < 3; c++) {   // H = (U / s) E, U[r][c] = e[4c + r]
+          H[9 * b + 3 * r + c] = (e[r] * frames[9 * b + c] + e[4 + r] * frames[9 * b + 3 + c]
+                                  + e[8 + r] * frames[9 * b + 6 + c]) / s;
+        }
+        pos[3 * b + r] = e[12 + r];
+      }
+    }
+    x.set(this.constant);
+    const { blocks, vec, scale, g, t } = this;
+    for (let i = 0; i < blocks.length / 5; i++) {
+      const kind = blocks[5 * i], b = 9 * blocks[5 * i + 1], a = 9 * blocks[5 * i + 2], col = blocks[5 * i + 3];
+      if (kind === ROTATION || kind === ROOT_TILT) {
+        for (let r = 0; r < 3; r++) {
+          for (let c = 0; c < 2; c++) {     // only columns 0, 1 are features
+            g[3 * r + c] = a < 0 || kind === ROOT_TILT   // to_rig: (x, y, z) -> (x, -z, y)
+              ? (r === 0 ? H[b + c] : r === 1 ? -H[b + 6 + c] : H[b + 3 + c])
+              : H[a + r] * H[b + c] + H[a + 3 + r] * H[b + 3 + c] + H[a + 6 + r] * H[b + 6 + c];
+          }
+        }
+        let m = g;
+        if (kind === ROOT_TILT) {
+          for (let r = 0; r < 3; r++) g[3 * r + 2] = r === 0 ? H[b + 2] : r === 1 ? -H[b + 8] : H[b + 5];
+          m = withoutHeading(g, t);
+        }
+        x[col] = m[0]; x[col + 1] = m[3]; x[col + 2] = m[6]; x[col + 3] = m[1]; x[col + 4] = m[4]; x[col + 5] = m[7];
+      } else if (kind === OFFSET) {
+        const pb = b / 3, pa = a / 3;
+        for (let r = 0; r < 3; r++) {
+          let v = 0;
+          for (let k = 0; k < 3; k++) v += H[a + 3 * k + r] * (pos[pb + k] - pos[pa + k]);
+          x[col + r] = (v - vec[3 * i + r]) * scale[i];
+        }
+      } else if (kind === HEIGHT) {
+        x[col] = (pos[b / 3 + 1] - vec[3 * i]) * scale[i];
+      }
+    }
+    return x;
+  }
+
+  update(skeleton) {
+    const x = this.features(skeleton);
+    const { R, K, D, P, M, z, d, order } = this;
+    for (let r = 0; r < R; r++) {
+      for (let p = 0; p < P; p++) z[p] = (x[p] - this.mean[r * P + p]) / this.fscale[r * P + p];
+      for (let k = 0; k < K; k++) {
+        let s = 0;
+        const c = (r * K + k) * P;
+        for (let p = 0; p < P; p++) { const e = z[p] - this.centers[c + p]; s += e * e; }
+        d[k] = Math.sqrt(s) / this.cscale[r * K + k];
+      }
+      const n = Math.min(M + 1, K);                   // the n nearest, ties to the lower index
+      for (let i = 0; i < n; i++) {
+        let best = -1;
+        for (let k = 0; k < K; k++) {
+          let taken = false;
+          for (let j = 0; j < i; j++) if (order[j] === k) taken = true;
+          if (!taken && (best < 0 || d[k] < d[best])) best = k;
+        }
+        order[i] = best;
+      }
+      const d0 = d[order[0]];
+      const b = Math.max(Math.min((K > M ? d[order[M]] : Infinity) - d0, 1), 1e-12);
+      let sum = 0;
+      const phi = this.phi;
+      for (let i = 0; i < M; i++) { const q = (d[order[i]] - d0) / b; phi[i] = q < 1 ? (1 - q * q) ** 2 : 0; sum += phi[i]; }
+      for (let i = 0; i < M; i++) {
+        const k = order[i], slot = r * M + i;
+        this.u.cluster[slot] = k;
+        this.u.weight[slot] = phi[i] / sum;
+        for (let j = 0; j < D; j++) {
+          const row = ((r * K + k) * D + j);
+          let y = -this.yoff[row];
+          for (let p = 0; p < P; p++) y += this.comps[row * P + p] * z[p];
+          this.u.y[slot * D + j] = Math.min(Math.max(y, this.ylo[row]), this.yhi[row]);
+        }
+      }
+    }
+  }
+}
