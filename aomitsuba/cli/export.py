@@ -24,25 +24,28 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
     from ..atomic import refuse_overwrite
     from ..errors import AomitsubaError
     from ..export import load_model_file as load_model
-    from ..export.exporter import FORMATS, error_increase
+    from ..export.exporter import FORMATS, GLSL_EXTRA, error_increase, export_path, reference_motion
     from ..export.exporter import export as run_export
     if validate and fmt != "gltf":
         raise AomitsubaError("--validate checks glTF files; use it with --format gltf")
     if into is not None:
         return _export_into(model_path, out, fmt, quantize, scheme, into, validate, max_bytes, character,
                             normalize_weights)
-    if fmt in FORMATS:  # a glsl export also writes its .aoz beside it
-        refuse_overwrite([out.with_suffix(FORMATS[fmt])] + ([out.with_suffix(".aoz")] if fmt == "glsl" else []),
-                         [model_path, dataset])
+    if fmt in FORMATS:  # a glsl export also writes its .aoz and host step beside it
+        refuse_overwrite([out.with_suffix(FORMATS[fmt])] + ([export_path(out, k) for k in GLSL_EXTRA]
+                                                            if fmt == "glsl" else []), [model_path, dataset])
     model = load_model(model_path)
     data = None
     if dataset is not None:  # read (and check) before anything is written
         from ..model.data import check_character, load_training_data
         data = load_training_data(dataset)
         check_character(model, data.meta, dataset)
-    res = run_export(model, out, fmt, quantize, scheme, max_bytes, character)
+    reference = reference_motion(model, dataset) if fmt == "glsl" else None
+    res = run_export(model, out, fmt, quantize, scheme, max_bytes, character, reference)
     for step in res.trim_steps:
         print(f"trimmed: {step}")
+    for note in res.notes:
+        print(note)
     for path, n in res.files.items():
         print(f"{path}: {n:,} bytes")
     print(f"total {res.size:,} bytes, {res.bytes_per_vertex:.2f} bytes/vertex ({res.n_vertices:,} vertices, "

@@ -1,8 +1,13 @@
 """One export: trim (optional), quantize, write ``.aoz`` / ``.glb`` / ``.glsl``, and measure.
 
 ``--format glsl`` writes the specialized shader ``PATH`` (``.glsl``) and, next to it, the
-``.aoz`` its texture buffers and per-frame uniforms come from (the ``coef.data`` array is
-the ``ao_coef`` buffer texel for texel, ``region`` the ``ao_region`` buffer).
+``.aoz`` its texture buffers come from (the ``coef.data`` array is the ``ao_coef`` buffer texel
+for texel, ``region`` the ``ao_region`` buffer) and the per-frame host step that feeds its
+uniforms from the skeleton's bone matrices: ``NAME_host.py`` (:mod:`.host_step`) with its layout
+``NAME.host.npz`` (:mod:`.host`; needs the model's character, and for a clustered model fitted on
+canonical motions the reference motion's rest directions: :func:`reference_motion`). A model
+whose character is unknown or whose inputs are no pose of it gets no host step, and the result
+says why (``ExportResult.notes``).
 
 Every step takes a ``ClusteredAO`` (or baseline) and a ``RegionalAO`` alike (:mod:`.state`:
 a ClusteredAO is one region); ``max_bytes`` trims every region at once.
@@ -15,14 +20,17 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bake.dataset import Dataset
 from ..character import load_recorded_character
 from ..errors import AomitsubaError
 from ..model import state as st
 from ..validate.metrics import mean_abs_error
-from . import aoz, glsl, gltf, proxy
+from . import aoz, glsl, gltf, host, proxy
 from . import quantize as qz
 
 FORMATS = {"aoz": ".aoz", "gltf": ".glb", "glsl": ".glsl"}
+#: what a glsl export writes beside the shader (:func:`export_path` keys)
+GLSL_EXTRA = (".aoz", ".host.npz", "_host.py")
 
 
 @dataclass
@@ -34,6 +42,7 @@ class ExportResult:
     model: object
     n_vertices: int
     trim_steps: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def size(self) -> int:
@@ -52,6 +61,34 @@ def _character(model, name: str | None):
     return load_recorded_character(name, meta.get("character_hash"), "export", "the model was fitted on")
 
 
+def reference_motion(model, dataset=None):
+    """The motion whose rest directions the host step assumes (:mod:`.host`): the first motion
+    of the bake dataset ``dataset``, else of the model's training dataset (``meta_``) when that
+    is a bake folder here, else None (canonical motions without rest directions: the synthetic
+    library's convention)."""
+    meta = getattr(model, "meta_", {}) or {}
+    for path in (dataset, meta.get("train_dataset")):
+        if path is not None and Path(path).is_dir():
+            motions = Dataset.open(path).motions()
+            if motions:
+                return motions[0]
+    return None
+
+
+def _host(model, character, reference) -> tuple[dict[str, bytes], list[str]]:
+    """The host step's files (:mod:`.host`) or, where it cannot be had, a note saying why."""
+    try:
+        lay = host.layout(model, _character(model, character), reference)
+    except AomitsubaError as e:
+        return {}, [f"no host step written: {e}"]
+    return {".host.npz": host.save_layout(lay, None), "_host.py": host.host_source()}, []
+
+
+def export_path(out: Path, key: str) -> Path:
+    """Where an export's file ``key`` goes: a suffix (``.aoz``) or a name tail (``_host.py``)."""
+    return out.with_name(out.stem + key) if key.startswith("_") else out.with_suffix(key)
+
+
 def _encode(model, fmt: str, quant: str, scheme: str, character) -> dict[str, bytes]:
     if hasattr(model, "rig") and fmt != "gltf":      # ProxyAO
         blobs = {".aoz": aoz.aoz_bytes(model, quant)}
@@ -68,9 +105,10 @@ def _encode(model, fmt: str, quant: str, scheme: str, character) -> dict[str, by
 
 
 def export(model, out, format: str, quantize: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME,
-           max_bytes: int | None = None, character: str | None = None) -> ExportResult:
+           max_bytes: int | None = None, character: str | None = None, reference=None) -> ExportResult:
     """Export ``model`` to ``out`` (see the module docstring); ``max_bytes`` trims the model
-    (:func:`~.quantize.trim_to_budget`) until everything written fits."""
+    (:func:`~.quantize.trim_to_budget`) until everything written fits; ``reference``: the host
+    step's reference motion (glsl; default :func:`reference_motion` of the model)."""
     out = Path(out)
     if format not in FORMATS:
         raise AomitsubaError(f"unknown export format {format!r} (choose from {', '.join(FORMATS)})")
@@ -87,13 +125,17 @@ def export(model, out, format: str, quantize: str = "f32", scheme: str = qz.DEFA
         size = lambda m: sum(len(b) for b in _encode(m, format, quantize, scheme, ch).values())
         model, steps = qz.trim_to_budget(model, int(max_bytes), size)
     blobs = _encode(model, format, quantize, scheme, ch)
+    notes = []
+    if format == "glsl":
+        extra, notes = _host(model, character, reference if reference is not None else reference_motion(model))
+        blobs.update(extra)
     files = {}
     for suffix, data in blobs.items():
-        path = out.with_suffix(suffix)
+        path = export_path(out, suffix)
         aoz.write_atomic(path, data)
         files[str(path)] = len(data)
     loaded = gltf.read_glb(out) if format == "gltf" else aoz.load_aoz(out.with_suffix(".aoz"))
-    return ExportResult(files, loaded, int(np.shape(model.coef_)[-2]), steps)
+    return ExportResult(files, loaded, int(np.shape(model.coef_)[-2]), steps, notes)
 
 
 def error_increase(reference, exported, features, ao) -> dict:
