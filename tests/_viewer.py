@@ -99,3 +99,4 @@ def serve(folder):
     finally:
         server.shutdown()
         server.server_close()
+

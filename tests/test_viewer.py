@@ -3,7 +3,6 @@ raster, the interactive page's toggles, the .glb through three.js's own GLTFLoad
 drop-in example, the Khronos validator, and bad input."""
 
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -15,29 +14,7 @@ import pytest
 from aomitsuba.export import validator
 from aomitsuba.export.viewer import build_viewer
 
-
-@pytest.fixture(scope="module")
-def chromium():
-    from aomitsuba.validate.browser import find_chromium
-    path = find_chromium()
-    if path is None:
-        pytest.skip("chromium not installed (Debian: apt-get install chromium)")
-    if shutil.which("node") is None or shutil.which("npm") is None:
-        pytest.skip("node/npm not installed: cannot install three.js")
-    from aomitsuba.errors import AomitsubaError
-    from aomitsuba.export.threejs import ensure_threejs
-    try:
-        ensure_threejs()
-    except AomitsubaError as e:  # e.g. no network on first install (as the validator's tests)
-        pytest.skip(f"three.js unavailable: {e}")
-    return path
-
-
-@pytest.fixture(scope="module")
-def browser(chromium):
-    from aomitsuba.export.cdp import Browser
-    with Browser(chromium, 640, 720) as b:
-        yield b
+pytest_plugins = ["_browser"]   # the chromium and browser fixtures, the console-error check
 
 
 @pytest.fixture(scope="module")
@@ -50,19 +27,6 @@ def motion_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("viewer") / "motion.npz"
     vw.motion().save(path)
     return path
-
-
-@pytest.fixture(autouse=True)
-def _no_console_errors(request):
-    """Every test that used the browser fails on a console error or uncaught exception."""
-    if "browser" not in request.fixturenames:
-        yield
-        return
-    b = request.getfixturevalue("browser")
-    start = len(b.messages)
-    yield
-    errors = [m for m in b.messages[start:] if m["level"] == "error"]
-    assert not errors, errors
 
 
 @pytest.mark.parametrize("kind,encoding", [("clustered", "f16"), ("clustered", "u8"), ("nearest", "f32"), ("regional", "u8"),

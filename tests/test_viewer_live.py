@@ -1,0 +1,169 @@
+"""The AO from the live pose in the browser (headless Chromium, three.js's own AnimationMixer):
+a cross-fade of two clips at 50 % and a time between keyframes, posed by three.js; the page's
+per-vertex AO (AOModel.update + the patched shader, read back from a float target, one pixel
+per vertex) equals the Python model's prediction on the page's own bone matrices."""
+
+import _viewer as vw
+import numpy as np
+import pygltflib
+import pytest
+
+from aomitsuba.export import gltf, host
+from aomitsuba.export import host_step as hs
+from aomitsuba.export.viewer import build_viewer
+
+pytest_plugins = ["_browser"]   # the chromium and browser fixtures, the console-error check
+
+BOUND = 2e-3        # the issue's bound in f32 (8-bit output rounding is 2e-3)
+
+# the test page: the folder's aomitsuba-ao.js in a bare three.js scene; pose(spec) poses the
+# skeleton with the mixer, runs ao.update() and renders the AO of every vertex into pixel v of
+# a float target (a SkinnedMesh drawn as points, the patched material's vAO as its colour)
+PAGE = """<!doctype html><link rel="icon" href="data:,"><script type="importmap">
+{"imports": {"three": "./three/build/three.module.js", "three/addons/": "./three/examples/jsm/"}}
+</script><script type="module">
+import * as THREE from 'three';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { AOModel } from './aomitsuba-ao.js';
+const renderer = new THREE.WebGLRenderer();
+const gltf = await new GLTFLoader().loadAsync('character.glb');
+const scene = new THREE.Scene();
+scene.add(gltf.scene);
+const ao = await AOModel.fromGLTF(gltf);
+const mesh = ao.mesh, V = mesh.geometry.attributes.position.count, W = 256, H = Math.ceil(V / W);
+const mat = ao.patch(new THREE.MeshBasicMaterial({ color: 0xffffff }), { display: 'value' });
+const patched = mat.onBeforeCompile;
+mat.onBeforeCompile = (shader) => {
+  patched(shader);
+  shader.vertexShader = shader.vertexShader.replace(/}\\s*$/, `  gl_Position = vec4((float(gl_VertexID % ${W}) + 0.5)
+    / ${W}.0 * 2.0 - 1.0, (float(gl_VertexID / ${W}) + 0.5) / ${H}.0 * 2.0 - 1.0, 0.0, 1.0);\\n  gl_PointSize = 1.0;\\n}`);
+  shader.fragmentShader = shader.fragmentShader.replace(/}\\s*$/, '  gl_FragColor = vec4(vAO, 0.0, 0.0, 1.0);\\n}');
+};
+mat.customProgramCacheKey = () => 'aomitsuba-live-test';
+mat.blending = THREE.NoBlending;
+mat.depthTest = false;
+const points = new THREE.SkinnedMesh(mesh.geometry, mat);
+points.isMesh = false;
+points.isPoints = true;                      // drawn as points: one per vertex
+points.frustumCulled = false;
+points.bind(mesh.skeleton, mesh.bindMatrix);
+mesh.parent.add(points);
+mesh.visible = false;
+const target = new THREE.WebGLRenderTarget(W, H, { type: THREE.FloatType });
+const camera = new THREE.Camera();
+const mixer = new THREE.AnimationMixer(gltf.scene);
+const actions = gltf.animations.map((c) => mixer.clipAction(c));
+window.live = {
+  clips: gltf.animations.map((c) => c.name),
+  fps: gltf.parser.json.animations[0].extras.aomitsuba.fps,
+  pose({ a, ta, b = null, tb = 0, fade = 0 }) {
+    mixer.stopAllAction();
+    actions[a].reset().play();
+    if (b !== null) {
+      actions[b].reset().play();
+      actions[a].crossFadeTo(actions[b], fade, false);   // 1 -> 0 and 0 -> 1 over fade seconds
+      actions[b].time = tb;
+    }
+    actions[a].time = ta;
+    mixer.update(fade / 2);                              // half the fade: 50 % each
+    ao.update();
+    renderer.setRenderTarget(target);
+    renderer.render(scene, camera);
+    const px = new Float32Array(W * H * 4);
+    renderer.readRenderTargetPixels(target, 0, 0, W, H, px);
+    renderer.setRenderTarget(null);
+    const u = ao.uniforms;
+    return { ao: Array.from({ length: V }, (_, v) => px[4 * v]),
+             bones: mesh.skeleton.bones.map((x) => Array.from(x.matrixWorld.elements)),
+             weights: actions.map((x) => x.getEffectiveWeight()), times: actions.map((x) => x.time),
+             uniforms: u.aoWeight ? { w: Array.from(u.aoWeight.value), k: Array.from(u.aoCluster.value),
+                                      y: Array.from(u.aoY.value) } : null };
+  },
+};
+</script>"""
+
+
+def _bones(r) -> np.ndarray:
+    """[J,4,4] the page's bone world matrices (three.js's column-major elements)."""
+    return np.asarray(r["bones"], np.float64).reshape(-1, 4, 4).transpose(0, 2, 1)
+
+
+@pytest.fixture(scope="module")
+def motion_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("live") / "motion.npz"
+    vw.motion().save(path)                   # 5 sequences: walk, run, skip, reach, crouch
+    return path
+
+
+@pytest.mark.parametrize("kind,encoding", [("proxy", "f32"), ("clustered", "f32"), ("regional", "f32"),
+                                           ("proxy", "u8")])
+def test_live_pose_ao_equals_the_python_model(tmp_path, browser, motion_file, kind, encoding):
+    ch, m = vw.character(), vw.motion()
+    out = tmp_path / "view"
+    build_viewer(vw.model(kind), ch, motion_file, out, encoding, frames="0:48")
+    (out / "live.html").write_text(PAGE)
+    doc = pygltflib.GLTF2().load_binary(str(out / "character.glb"))
+    assert len(doc.animations) == 5                       # one clip per sequence, nothing per frame:
+    assert not any(a.extras["aomitsuba"].get("frames") for a in doc.animations)
+    model = gltf.read_glb(out / "character.glb")          # the file's model (u8: as dequantized)
+    lay = host.layout(model, ch, m)
+
+    def predict(bones):
+        step = hs.step(lay, bones)
+        x = step["skin_inputs"] if kind == "proxy" else step["features"]
+        return model.predict(x[None])[0], step
+
+    with vw.serve(out) as url:
+        browser.open(f"{url}/live.html")
+        browser.wait_for("window.live", timeout=60)
+        clips, fps = browser.evaluate("window.live.clips"), browser.evaluate("window.live.fps")
+        assert clips == ["walk", "run", "skip", "reach", "crouch"]
+        walk, crouch = clips.index("walk"), clips.index("crouch")
+        # a cross-fade walk -> crouch at 50 %, both clips between keyframes
+        fade = browser.evaluate(f"window.live.pose({{a: {walk}, ta: {1.5 / fps}, b: {crouch}, tb: {2.25 / fps}, "
+                                f"fade: {6 / fps}}})")
+        between = browser.evaluate(f"window.live.pose({{a: {walk}, ta: {4.5 / fps}}})")
+        key = browser.evaluate(f"window.live.pose({{a: {crouch}, ta: 0}})")
+    assert fade["weights"][walk] == pytest.approx(0.5) and fade["weights"][crouch] == pytest.approx(0.5)
+    assert fade["times"][walk] * fps == pytest.approx(4.5) and fade["times"][crouch] * fps == pytest.approx(5.25)
+    got = {}
+    for name, r in (("fade", fade), ("between", between), ("key", key)):
+        want, step = predict(_bones(r))
+        page = np.asarray(r["ao"])
+        err = np.abs(page - want).max()
+        got[name] = (page, want)
+        assert err <= BOUND, (name, err)
+        print(f"{kind} {encoding} {name}: max |page - python| = {err:.2e}")
+        if r["uniforms"] is not None:                     # the page's blend is the reference step's
+            assert np.array_equal(np.asarray(r["uniforms"]["k"])[:len(step["ao_cluster"])], step["ao_cluster"])
+            assert np.abs(np.asarray(r["uniforms"]["w"])[:len(step["ao_weight"])] - step["ao_weight"]).max() < 1e-5
+            assert np.abs(np.asarray(r["uniforms"]["y"])[:len(step["ao_y"])] - step["ao_y"]).max() < 1e-4
+    # the poses differ, and so does their AO: the previous pose's AO (stale) fails the bound
+    assert np.abs(got["fade"][0] - got["key"][1]).max() > 3 * BOUND
+    assert np.abs(got["fade"][0] - got["between"][1]).max() > 3 * BOUND
+    assert np.abs(_bones(fade) - _bones(between)).max() > 0.05
+    if encoding == "u8":                                  # the file's model is the quantized one
+        f32 = vw.model(kind).predict(hs.step(lay, _bones(fade))["skin_inputs"][None])[0]
+        assert np.abs(got["fade"][0] - f32).max() > 1e-4
+
+
+def test_viewer_page_blends_and_cross_fades_two_clips(tmp_path, browser, motion_file):
+    """The viewer's page: one clip per sequence in its menus, a weight of clip B that the pose
+    and AO follow, and three.js's crossFadeTo, after which clip B plays alone as clip A."""
+    from aomitsuba.validate.viewer_check import READY
+    out = tmp_path / "view"
+    build_viewer(vw.model("clustered"), vw.character(), motion_file, out, "f16", frames="0:48")
+    browser.open((out / "index.html").as_uri())
+    browser.wait_for(READY, timeout=120)
+    assert browser.evaluate("window.aomitsuba.error") is None
+    names = browser.evaluate("[...document.getElementById('clipA').options].map((o) => o.text)")
+    assert names == ["walk (10 frames)", "run (10 frames)", "skip (10 frames)", "reach (9 frames)", "crouch (9 frames)"]
+    set_value = "(() => {{ const s = document.getElementById('{0}'); s.value = '{1}'; s.dispatchEvent(new Event('{2}')); }})()"
+    browser.evaluate(set_value.format("clipB", 4, "change"))
+    browser.evaluate(set_value.format("fade", 0.5, "input"))
+    browser.wait_for("document.getElementById('frame').textContent.includes('+ 50% crouch')", timeout=30)
+    browser.evaluate("document.getElementById('xfade').click()")
+    browser.wait_for("document.getElementById('clipA').value === '4' && "
+                     "document.getElementById('clipB').value === '0'", timeout=30)
+    assert "crouch" in browser.evaluate("document.getElementById('frame').textContent")
+    assert browser.evaluate("window.aomitsuba.error") is None
