@@ -200,11 +200,12 @@ def _markdown(doc: dict) -> str:
             lines.append(f"| {f} | {c['mae']:.5f} | {c['pixels']:,} | {c['silhouette']:.5f} |")
         lines += ["", "(8-bit output alone gives a mean of 1/1020 = 0.00098; the tests' bound is 0.003.)", ""]
     lines += ["How the viewer evaluates the AO (`aomitsuba/export/viewer/ao.js`, `aomitsuba/export/viewer.py`):", "",
-              "- Per-frame inputs are precomputed offline, one row per keyframe, and shipped in the `.glb`'s "
-              "`animations[0].extras` (clustered: the blend weights, clusters and clamped reduced coordinates of "
-              "`aomitsuba.model.blend_weights`, R m (D+2) floats a frame as vec4 uniforms; proxy: the posed sphere "
-              "centres and radii, 4 S floats). They come from the pose in Python (retargeting, pose features), so "
-              "the browser needs no model code: a frame is one small uniform upload and the per-vertex work.",
+              "- Nothing per frame is precomputed: three.js's `AnimationMixer` poses the skeleton (a clip or a "
+              "cross-fade of two, any time between keys) and `AOModel.update()` (`aomitsuba-step.js`, the port of "
+              "`aomitsuba/export/host_step.py`) computes the shader's inputs from the bones every frame "
+              "(clustered: the pose features, the distances to the clusters, the blend weights and clamped "
+              "reduced coordinates, R m (D+2) floats as vec4 uniforms; proxy: the posed sphere centres and radii, "
+              "4 S floats). Its cost is below (`reports/viewer_step.md`).",
               "- The coefficients always go into a data texture (RGBA32F / RGBA16F / RGBA8, 2048 wide) read by "
               "`gl_VertexID`; the `_AO_COEF*` attributes stay in the file for other consumers but are dropped "
               "from the GPU geometry (WebGL2 guarantees 16 vertex attributes; the (10,10) model has 28 of them).",
@@ -220,10 +221,25 @@ def _markdown(doc: dict) -> str:
     lines += ["What plays (each checked by `tests/test_viewer.py` against the raster): `ClusteredAO` and its "
               "baselines (e.g. `NearestClusterAO`, m = 1), `RegionalAO` (the vertex's region from `_AO_REGION`) "
               "and `ProxyAO`; coefficients f32, f16 and u8 (u8 with per-column parameters, the only scheme the "
-              "`.glb` stores). Limits: the viewer plays keyframes (the AO inputs are per keyframe; a glTF viewer "
-              "interpolating between keyframes has no AO anyway); rows of several sequences play back to back "
-              "(the pose jumps between them); `data.js` embeds the `.glb` and the ground truth (2 bytes per "
-              "vertex and frame), so long motions make large pages.", ""]
+              "`.glb` stores). The played rows are one glTF animation per sequence; the page plays them live "
+              "(a clip menu, a blend weight of a second clip, three.js's `crossFadeTo`), and "
+              "`tests/test_viewer_live.py` checks the AO of a 50 % cross-fade and of times between keyframes "
+              "against the Python model on the page's own bone matrices. Limits: the ground-truth and error views "
+              "show clip A's nearest baked keyframe (there is no ground truth between keyframes or in a blend); "
+              "`data.js` embeds the `.glb` and the ground truth (2 bytes per vertex and frame), so long motions "
+              "make large pages.", ""]
+    step = Path(__file__).resolve().parents[1] / "reports" / "viewer_step.json"
+    if step.is_file():
+        from bench_viewer_step import table
+        sd = json.loads(step.read_text())
+        worst = max(r["update"]["median_ms"] for r in sd["results"])
+        lines += ["## The per-frame step", "",
+                  f"`reports/viewer_step.md` (`{sd['command']}`): `AOModel.update` on {sd['character']} "
+                  f"({sd['results'][0]['bones']} bones) under a 50 % AnimationMixer cross-fade of two CMU clips, "
+                  "JavaScript in headless Chromium, median us per call:", ""] + table(sd) + [
+                  "", f"The slowest is {worst * 1e3:.0f} us per character per frame (target 200 us), "
+                  f"{min(r['ao_ms'] for r in doc['results']) / worst:.0f}x less than the cheapest AO shader "
+                  "cost above: the step does not limit the frame rate.", ""]
     lines += [f"Regenerate: `{doc['command']}`.", ""]
     return "\n".join(lines)
 
