@@ -179,3 +179,21 @@ def test_glsl_export_without_a_character_says_why_no_host_step(tmp_path):
     res = export(model, tmp_path / "s.glsl", "glsl", "f32")
     assert len(res.notes) == 1 and "no host step written" in res.notes[0] and "character" in res.notes[0]
     assert not (tmp_path / "s.host.npz").exists() and (tmp_path / "s.glsl").is_file()
+
+
+def test_a_model_whose_features_are_no_pose_of_the_rig_gets_no_layout():
+    """Features of another size than the rig's canonical or own joints give: a one-line error
+    naming the sizes, and a .glb without the host block (the page then says why it cannot update)."""
+    import pygltflib
+    from _export_data import fitted
+
+    from aomitsuba.errors import AomitsubaError
+    from aomitsuba.export import gltf
+    ch = vw.character()
+    model = fitted(n_vertices=ch.n_vertices)[0]
+    with pytest.raises(AomitsubaError, match=r"pose features are neither canonical \(180 or 187\)"):
+        host.layout(model, ch)
+    doc = pygltflib.GLTF2().load_from_bytes(gltf.glb_bytes(model, ch, "f16"))
+    assert "host" not in doc.meshes[0].extras["aomitsuba"]
+    good = pygltflib.GLTF2().load_from_bytes(gltf.glb_bytes(vw.model("clustered"), ch, "f16"))
+    assert set(good.meshes[0].extras["aomitsuba"]["host"]["arrays"]) == set(host.GLTF_ARRAYS)

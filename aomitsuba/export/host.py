@@ -72,14 +72,15 @@ def _proxy(model, character) -> dict:
 
 def feature_kind(character, n_features: int, motion=None) -> tuple[bool, bool]:
     """(native, with_root) of a model taking ``n_features`` pose features on ``character``:
-    the reference motion's kind when given, else the one whose size is ``n_features``."""
+    the reference motion's kind when given, else the one whose size is ``n_features`` (both:
+    canonical, unless canonical motions cannot drive the rig)."""
     skel = character.skeleton
     canon = list(motion.joints) if motion is not None and not motion.native else list(CMU_JOINTS)
     plain = 6 * (len(canon) - ("Hips" in canon))
     roots = int((np.asarray(skel.parents if motion is None or not motion.native else motion.parents) < 0).sum())
     n = (len(skel) if motion is None or not motion.native else len(motion.joints)) - roots
-    moves = motion is None or motion.translations is not None
-    native = {9 * n if moves else 6 * n: False, (9 * n if moves else 6 * n) + 7: True}
+    per = [9, 6] if motion is None else [9 if motion.translations is not None else 6]   # with head offsets or not
+    native = {**{q * n: False for q in per}, **{q * n + 7: True for q in per}}
     canonical = {plain: False, 6 * len(canon) + 1: True}
     if motion is not None:
         table = native if motion.native else canonical
@@ -87,7 +88,7 @@ def feature_kind(character, n_features: int, motion=None) -> tuple[bool, bool]:
             raise AomitsubaError(f"the model takes {n_features} pose features, the motion gives "
                                  f"{' or '.join(map(str, table))}")
         return bool(motion.native), table[n_features]
-    if n_features in canonical:
+    if n_features in canonical and (n_features not in native or character.humanoid.recognised):
         return False, canonical[n_features]
     if n_features in native:
         return True, native[n_features]
@@ -133,6 +134,7 @@ def _clustered(model, character, motion) -> dict:
                 else:
                     col = add(hs.CONSTANT, -1, -1, col, 3)
     else:
+        retarget.check_drivable(character)                 # a rig canonical motions cannot pose: no features
         joints = list(motion.joints) if motion is not None else list(CMU_JOINTS)
         frames = np.swapaxes(retarget.tpose_rotations(character), -1, -2)
         if motion is not None:
