@@ -3,6 +3,8 @@ a cross-fade of two clips at 50 % and a time between keyframes, posed by three.j
 per-vertex AO (AOModel.update + the patched shader, read back from a float target, one pixel
 per vertex) equals the Python model's prediction on the page's own bone matrices."""
 
+from functools import lru_cache
+
 import _viewer as vw
 import numpy as np
 import pygltflib
@@ -76,6 +78,7 @@ window.live = {
     return { ao: Array.from({ length: V }, (_, v) => px[4 * v]),
              bones: mesh.skeleton.bones.map((x) => Array.from(x.matrixWorld.elements)),
              weights: actions.map((x) => x.getEffectiveWeight()), times: actions.map((x) => x.time),
+             features: ao.step.x ? Array.from(ao.step.x) : null,
              uniforms: u.aoWeight ? { w: Array.from(u.aoWeight.value), k: Array.from(u.aoCluster.value),
                                       y: Array.from(u.aoY.value) } : null };
   },
@@ -95,12 +98,25 @@ def motion_file(tmp_path_factory):
     return path
 
 
+@lru_cache(maxsize=None)
+def _ground_model():
+    """A clustered model of a scene with a ground: its features carry the root's tilt and height."""
+    from aomitsuba.model import ClusteredAO
+    from aomitsuba.motion.features import pose_features
+    ch, m = vw.character(), vw.motion()
+    x = pose_features(m, with_root=True)
+    model = ClusteredAO(n_clusters=3, n_dims=3, n_init=2).fit(x, vw.fake_ao(x, ch.n_vertices))
+    model.meta_ = {"character": ch.name, "character_hash": ch.content_hash}
+    return model
+
+
 @pytest.mark.parametrize("kind,encoding", [("proxy", "f32"), ("clustered", "f32"), ("regional", "f32"),
-                                           ("proxy", "u8")])
+                                           ("proxy", "u8"), ("ground", "f32")])
 def test_live_pose_ao_equals_the_python_model(tmp_path, browser, motion_file, kind, encoding):
     ch, m = vw.character(), vw.motion()
     out = tmp_path / "view"
-    build_viewer(vw.model(kind), ch, motion_file, out, encoding, frames="0:48")
+    build_viewer(_ground_model() if kind == "ground" else vw.model(kind), ch, motion_file, out, encoding,
+                 frames="0:48")
     (out / "live.html").write_text(PAGE)
     doc = pygltflib.GLTF2().load_binary(str(out / "character.glb"))
     assert len(doc.animations) == 5                       # one clip per sequence, nothing per frame:
@@ -134,6 +150,8 @@ def test_live_pose_ao_equals_the_python_model(tmp_path, browser, motion_file, ki
         got[name] = (page, want)
         assert err <= BOUND, (name, err)
         print(f"{kind} {encoding} {name}: max |page - python| = {err:.2e}")
+        if r["features"] is not None:                     # the page's pose features are the reference step's
+            assert np.abs(np.asarray(r["features"]) - step["features"]).max() < 1e-5
         if r["uniforms"] is not None:                     # the page's blend is the reference step's
             assert np.array_equal(np.asarray(r["uniforms"]["k"])[:len(step["ao_cluster"])], step["ao_cluster"])
             assert np.abs(np.asarray(r["uniforms"]["w"])[:len(step["ao_weight"])] - step["ao_weight"]).max() < 1e-5
@@ -167,3 +185,42 @@ def test_viewer_page_blends_and_cross_fades_two_clips(tmp_path, browser, motion_
                      "document.getElementById('clipB').value === '0'", timeout=30)
     assert "crouch" in browser.evaluate("document.getElementById('frame').textContent")
     assert browser.evaluate("window.aomitsuba.error") is None
+
+
+def test_live_pose_of_a_gltf_characters_own_clip(tmp_path, browser):
+    """A glTF character over its own clip (native features: rotations and the head offsets of
+    joints that translate), posed by the mixer between keyframes: the page's features and AO are
+    the reference step's and the Python model's."""
+    import warnings
+
+    from _gltf_builder import build
+
+    from aomitsuba.character import load_character
+    from aomitsuba.model import ClusteredAO
+    from aomitsuba.motion.features import pose_features
+    from aomitsuba.motion.gltf import gltf_motion
+    build(tmp_path / "tube.glb")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # the weights-normalized note
+        ch = load_character(str(tmp_path / "tube.glb"))
+    m = gltf_motion(str(tmp_path / "tube.glb"), fps=8)
+    m.save(tmp_path / "clip.npz")
+    x = pose_features(m)
+    z = ch.vertices[:, 2]
+    ao = np.clip(0.3 + 0.5 * (z - z.min()) / np.ptp(z) + 0.2 * np.tanh(3 * x[:, -3:-2]), 0, 1).astype(np.float32)
+    model = ClusteredAO(n_clusters=2, n_dims=2, n_init=1).fit(x, ao)
+    model.meta_ = {"character": ch.name, "character_hash": ch.content_hash}
+    out = tmp_path / "view"
+    build_viewer(model, ch, tmp_path / "clip.npz", out, "f32")
+    (out / "live.html").write_text(PAGE)
+    lay = host.layout(gltf.read_glb(out / "character.glb"), ch, m)
+    assert (lay["blocks"][:, 0] == hs.OFFSET).any()
+    with vw.serve(out) as url:
+        browser.open(f"{url}/live.html")
+        browser.wait_for("window.live", timeout=60)
+        rs = [browser.evaluate(f"window.live.pose({{a: 0, ta: {t / m.fps}}})") for t in (0.5, m.n_frames - 1.5)]
+    for r in rs:
+        step = hs.clustered_step(lay, _bones(r))
+        assert np.abs(np.asarray(r["features"]) - step["features"]).max() < 1e-5
+        assert np.abs(np.asarray(r["ao"]) - model.predict(step["features"][None])[0]).max() <= BOUND
+    assert np.abs(np.asarray(rs[0]["features"]) - rs[1]["features"]).max() > 0.1     # the tip slid
