@@ -110,13 +110,12 @@ def run(args) -> int:
                 r = b.evaluate("window.aomitsuba.bench")
                 on, off = r["shaded:on"]["median_ms"], r["shaded:off"]["median_ms"]
                 pairs = np.array(r["shaded:on"]["block_median_ms"]) / np.array(r["shaded:off"]["block_median_ms"])
-                info = json.loads(json.dumps(res["animation"].info))
                 row = {"model": name, "encoding": enc, "on_ms": on, "off_ms": off, "ratio": on / off,
                        "ao_ms": on - off, "gpu_on_ms": r["shaded:on"]["gpu_median_ms"],
                        "gpu_off_ms": r["shaded:off"]["gpu_median_ms"], "block_ratio_p25": float(np.percentile(pairs, 25)),
                        "block_ratio_p75": float(np.percentile(pairs, 75)), "blocks": len(pairs), "on_mean_ms": r["shaded:on"]["mean_ms"],
                        "off_mean_ms": r["shaded:off"]["mean_ms"], "frames_timed": r["shaded:on"]["frames"],
-                       "glb_bytes": res["files"]["character.glb"], "kind": info["kind"]}
+                       "glb_bytes": res["files"]["character.glb"], "kind": res["kind"]}
                 print(f"{name} {enc}: AO on {on:.1f} ms, off {off:.1f} ms, x{on / off:.2f} "
                       f"(blocks {np.percentile(pairs, 25):.2f}-{np.percentile(pairs, 75):.2f})", flush=True)
                 results.append(row)
