@@ -212,11 +212,11 @@ async function main() {
   // AnimationMixer.update (three.js posing the same skeleton), over n frames at new times,
   // each timed over a batch of calls (the browser's clock is coarse); medians over the frames
   function timeStep(n) {
-    const batch = 20, med = (a) => { const s = [...a].sort((x, y) => x - y); return s[Math.floor(s.length / 2)]; };
+    const batch = 500, med = (a) => { const s = [...a].sort((x, y) => x - y); return s[Math.floor(s.length / 2)]; };
     const up = [], mix = [];
     for (let i = 0; i < n; i++) {
       let t0 = performance.now();
-      for (let j = 0; j < batch; j++) mixer.update(0.37 / ao.fps);
+      for (let j = 0; j < batch; j++) mixer.update(0.37 / ao.fps / batch);
       mix.push((performance.now() - t0) / batch);
       t0 = performance.now();
       for (let j = 0; j < batch; j++) ao.update();
