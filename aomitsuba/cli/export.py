@@ -23,15 +23,16 @@ def export(model_path: Path = typer.Argument(..., metavar="MODEL", help="model f
     """Compress and export a model: .aoz file, glTF 2.0 binary, or GLSL vertex shader."""
     from ..atomic import all_or_nothing, refuse_overwrite
     from ..errors import AomitsubaError
-    from ..export.exporter import FORMATS
+    from ..export.exporter import FORMATS, GLSL_EXTRA, export_path
     if validate and fmt != "gltf":
         raise AomitsubaError("--validate checks glTF files; use it with --format gltf")
     if into is not None:
         return _export_into(model_path, out, fmt, quantize, scheme, into, validate, max_bytes, character,
                             normalize_weights)
     outputs = [out]
-    if fmt in FORMATS:  # a glsl export also writes its .aoz beside it
-        outputs = [out.with_suffix(FORMATS[fmt])] + ([out.with_suffix(".aoz")] if fmt == "glsl" else [])
+    if fmt in FORMATS:  # a glsl export also writes its .aoz and host step beside it
+        outputs = [out.with_suffix(FORMATS[fmt])] + ([export_path(out, k) for k in GLSL_EXTRA]
+                                                     if fmt == "glsl" else [])
         refuse_overwrite(outputs, [model_path, dataset])
     with all_or_nothing(outputs):  # a refused run (a failed check after writing) leaves nothing
         _export(model_path, out, fmt, quantize, dataset, max_bytes, character, scheme, validate)
@@ -41,7 +42,7 @@ def _export(model_path: Path, out: Path, fmt: str, quantize: str, dataset, max_b
             validate: bool) -> None:
     from ..errors import AomitsubaError
     from ..export import load_model_file as load_model
-    from ..export.exporter import error_increase
+    from ..export.exporter import error_increase, reference_motion
     from ..export.exporter import export as run_export
     model = load_model(model_path)
     data = None
@@ -49,9 +50,12 @@ def _export(model_path: Path, out: Path, fmt: str, quantize: str, dataset, max_b
         from ..model.data import check_character, load_training_data
         data = load_training_data(dataset)
         check_character(model, data.meta, dataset)
-    res = run_export(model, out, fmt, quantize, scheme, max_bytes, character)
+    reference = reference_motion(model, dataset) if fmt == "glsl" else None
+    res = run_export(model, out, fmt, quantize, scheme, max_bytes, character, reference)
     for step in res.trim_steps:
         print(f"trimmed: {step}")
+    for note in res.notes:
+        print(note)
     for path, n in res.files.items():
         print(f"{path}: {n:,} bytes")
     print(f"total {res.size:,} bytes, {res.bytes_per_vertex:.2f} bytes/vertex ({res.n_vertices:,} vertices, "
