@@ -11,6 +11,7 @@ demo: setup
 
 test: setup
 	$(VENV)/bin/ruff check aomitsuba scripts tests
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict   # the docs site into site/; fails on a broken link
 	$(VENV)/bin/python -m pytest -q
 
 bench: setup
