@@ -1,5 +1,5 @@
 """The web viewer (aomitsuba view) in headless Chromium: the AO-only frame against the project's
-raster, the interactive page's toggles, the .glb through three.js's own GLTFLoader, the README's
+raster, the interactive page's toggles, the .glb through three.js's own GLTFLoader, the docs'
 drop-in example, the Khronos validator, and bad input."""
 
 import json
@@ -175,15 +175,15 @@ window.result = { bones: mesh.skeleton.bones.length, clips: g.animations.length,
 
 
 def test_readme_example_runs_as_written(tmp_path, browser, motion_file):
-    """example.html (the README's drop-in example, verbatim) over a static server: the user's
-    own scene loads the .glb, patches its material with aomitsuba-ao.js and plays."""
+    """example.html (the drop-in example of docs/tutorials/renderer.md, verbatim) over a static
+    server: the user's own scene loads the .glb, patches its material with aomitsuba-ao.js and plays."""
     from pathlib import Path
     out = tmp_path / "view"
     build_viewer(vw.model("clustered"), vw.character(), motion_file, out, "f16", frames="0:10")
     example = (out / "example.html").read_text()
     script = example.split('<script type="module">')[1].split("</script>")[0].strip()
-    readme = (Path(__file__).parents[1] / "README.md").read_text()
-    assert script in readme, "README's three.js example is not example.html's script"
+    tutorial = (Path(__file__).parents[1] / "docs" / "tutorials" / "renderer.md").read_text()
+    assert script in tutorial, "docs/tutorials/renderer.md's three.js example is not example.html's script"
     with vw.serve(out) as url:
         browser.open(f"{url}/example.html")
         browser.wait_for("window.ao && window.ao.frame > 0", timeout=60)
