@@ -43,6 +43,7 @@ def test_readme_is_a_short_front_page():
     assert re.search(r"!\[[^\]]*\]\(reports/[^)]+\.png\)", text), "the README shows a picture from reports/"
     missing = [t for t in _links(text) if not (ROOT / t).exists()]
     assert not missing, f"README links to missing files: {missing}"
+    assert not re.search(r"\[\[[^\]]*\]\([^)]*\)\]\(", text), "a link nested in a link"
 
 
 def _named_report_paths(text: str) -> set[str]:
