@@ -163,7 +163,7 @@ def test_scrambled_net_stays_stratified():
     (dict(spp=0), "spp must be a positive multiple"),
     (dict(spp=30), "spp must be a positive multiple"),
     (dict(spp=64, sampler="halton"), "unknown sampler"),
-    (dict(spp=64, replicates=1), "replicates must be >= 2"),
+    (dict(spp=64, replicates=1), r"replicates must be in \[2, "),
 ])
 def test_bad_settings_raise(kw, match):
     v, n, f = bumpy()

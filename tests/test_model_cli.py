@@ -24,7 +24,8 @@ def _dataset(path, v=300, character_hash="00ff", with_sequence=True):
 def test_fit_then_evaluate_json(tmp_path, capsys, method):
     ds = _dataset(tmp_path / "ds.npz")
     out = tmp_path / "m.npz"
-    assert main(["fit", str(ds), "--method", method, "--clusters", "3", "--dims", "2", "--out", str(out)]) == 0
+    shape = ["--clusters", "3", "--dims", "2"] if method in ("clustered", "nearest-cluster") else []
+    assert main(["fit", str(ds), "--method", method, *shape, "--out", str(out)]) == 0
     model = load_model(out)
     assert model.meta_["character_hash"] == "00ff" and model.meta_["train_spp"] == 4096
     capsys.readouterr()
