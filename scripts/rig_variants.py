@@ -119,12 +119,12 @@ UNIT_SCALE = {"mixamo": 0.01}
 def apose(character) -> np.ndarray:
     """[J,3,3] rig-local rotations of an A-pose: the character's T-pose with each upper arm turned
     45 degrees down about the forward axis (-Y)."""
-    from aomitsuba.character.skeleton import _axis_angle
+    from aomitsuba.character.skeleton import axis_angle_matrix
     pose = np.array(character.tpose, np.float64)
     sk = character.skeleton
     for name, sign in (("LeftArm", 1.0), ("RightArm", -1.0)):
         j = sk.index(name)
-        q = _axis_angle(np.array([0.0, 1.0, 0.0]), sign * np.radians(45.0))
+        q = axis_angle_matrix(np.array([0.0, 1.0, 0.0]), sign * np.radians(45.0))
         pose[j] = sk.rest_rotations[j].T @ q @ sk.rest_rotations[j] @ pose[j]
     return pose
 

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import AomitsubaError
-from .skeleton import _axis_angle
+from .skeleton import axis_angle_matrix
 
 # Depth-first order of the CMU MotionBuilder hierarchy; every parent precedes its children.
 _HIERARCHY = (
@@ -514,7 +514,7 @@ def _turn(a, b) -> np.ndarray:
     s, c = np.linalg.norm(axis), float(a @ b)
     if s < 1e-12:
         return np.eye(3)
-    return _axis_angle(axis / s, np.arctan2(s, c))
+    return axis_angle_matrix(axis / s, np.arctan2(s, c))
 
 
 def rest_tpose(skeleton, humanoid: Humanoid) -> np.ndarray:

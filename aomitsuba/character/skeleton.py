@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+def axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rotation matrix [3,3] for a right-handed rotation by ``angle`` about unit ``axis``."""
     x, y, z = axis
     c, s, t = np.cos(angle), np.sin(angle), 1.0 - np.cos(angle)
@@ -30,8 +30,8 @@ def bone_rest_rotation(head: np.ndarray, tail: np.ndarray, roll: float) -> np.nd
     if s < 1e-12:  # parallel or anti-parallel to +Y
         align = np.eye(3) if c > 0 else np.diag([-1.0, -1.0, 1.0])
     else:
-        align = _axis_angle(axis / s, np.arctan2(s, c))
-    return align @ _axis_angle(np.array([0.0, 1.0, 0.0]), roll)
+        align = axis_angle_matrix(axis / s, np.arctan2(s, c))
+    return align @ axis_angle_matrix(np.array([0.0, 1.0, 0.0]), roll)
 
 
 @dataclass(frozen=True, eq=False)
