@@ -177,7 +177,7 @@ def lock_deleted(w: Path) -> dict:
               and rerun.returncode == 0 and verify.returncode == 0)
         return {"first_rc": first.returncode, "second_rc": second.returncode, "store_unchanged": unchanged,
                 "rerun_rc": rerun.returncode, "verify_rc": verify.returncode, "ok": ok,
-                "stderr": [err1[0][-200:], second.stderr.strip()[-200:]]}
+                "stderr": [e.replace(f"{d}/", "")[-200:] for e in (err1[0], second.stderr.strip())]}
     finally:
         shutil.rmtree(d, ignore_errors=True)
 
