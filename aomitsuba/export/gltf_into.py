@@ -26,20 +26,32 @@ The proxy model (kind "proxy", :mod:`.proxy`'s extras) adds its sphere rig: the 
 (``vertices``, ``normals`` in Y up, ``joints``, ``weights``: 4 influences, bone indices in
 skeleton order); ``into.joint_nodes`` gives each skeleton bone's glTF node, so an engine finds
 the joint matrices a sphere (``sphere_bone``) follows.
+
+The live step's layout (:mod:`.host`, as in a viewer ``.glb``) is the model block's ``host``:
+for a proxy model ``inverse_bind`` (the inverse of each bone's world matrix at the file's rest,
+its scale included: a Mixamo file's centimetres under a 0.01 armature) and ``root``; for a
+clustered one the feature blocks of the file's own rig (its rest T-pose,
+:func:`~aomitsuba.character.humanoid.rest_tpose`). Bone ``j`` of these arrays, of ``sphere_bone``
+and ``vertex_bone`` is the skeleton's, node ``into.joint_nodes[j]``: an engine maps it to its
+skin's joint order. :func:`read_layout` reads the layout back for :mod:`.host_step`;
+``AOModel.fromGLTF`` (``aomitsuba-ao.js``) drives every carrying primitive from it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
 import pygltflib as g
 
 from ..character.gltf import read_gltf
-from ..character.gltf_file import GltfFile, split_spec
+from ..character.gltf_file import GltfFile, split_spec, world_matrices
+from ..character.humanoid import rest_tpose
 from ..errors import AomitsubaError, Note, file_error
 from ..model import state as st
 from . import gltf as gx
+from . import host as hst
 from . import proxy as px
 from . import quantize as qz
 
@@ -125,7 +137,7 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
         _normalize_weights(gl, blob, done)
     vmap = np.concatenate(list(done.values())).astype(np.uint32)
     if proxy:
-        info = px.gltf_extras(model, q, names, blob, character)["aomitsuba"]
+        info = px.gltf_extras(model, q, names, blob, character, rest_world(source, layout.joints))["aomitsuba"]
         c = gx._Z_UP_TO_Y_UP.astype(np.float32)
         rig = model.rig_   # the merged skin the spheres were fitted to (the file's own is per primitive)
         for name, a in (("vertices", rig.vertices @ c.T), ("normals", rig.normals @ c.T),
@@ -133,7 +145,8 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
             a = np.ascontiguousarray(a)
             info["arrays"][name] = {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
     else:
-        info = gx._clustered_extras(model, state, size, q, names, format, character, blob)["aomitsuba"]
+        posed = dataclasses.replace(character, tpose=rest_tpose(character.skeleton, character.humanoid))
+        info = gx._clustered_extras(model, state, size, q, names, format, posed, blob)["aomitsuba"]
     info[INTO_KEY] = {"primitives": [[int(m), int(k)] for (m, k) in done],
                       "vertex_map": {"bufferView": blob.view(vmap), "dtype": "uint32",
                                      "shape": [int(len(vmap))]},
@@ -144,6 +157,16 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
     gl.buffers[0].byteLength = len(blob.data)
     gl.set_binary_blob(bytes(blob.data))
     return b"".join(gl.save_to_bytes())
+
+
+def rest_world(source, joints) -> np.ndarray:
+    """[J,4,4] the world matrices (glTF Y up, the file's units and scales) of the joint nodes
+    ``joints`` at the rest pose of the file ``source`` (``#SCENE`` allowed): what the live
+    step's proxy ``inverse_bind`` inverts."""
+    path, scene = split_spec(source)
+    f = GltfFile(path)
+    world = world_matrices(f, f.scene_roots(scene))
+    return np.stack([world[n] for n in joints])
 
 
 def save_into(model, source, out, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME,
@@ -189,3 +212,40 @@ def read_into(path):
                       "JOINTS_0": arrays["joints"], "WEIGHTS_0": arrays["weights"]}
         return px.read_gltf(path, info, arrays, attributes, [flat])
     return gx.model_from_parts(path, info, arrays, flat, region)
+
+
+_LAYOUT_NAMES = {"feature_mean_": "feature_mean", "feature_scale_": "feature_scale", "centers_": "centers",
+                 "cluster_scale_": "cluster_scale", "pca_mean_": "pca_mean", "pca_components_": "pca_components",
+                 "y_lo_": "y_lo", "y_hi_": "y_hi"}
+
+
+def read_layout(path) -> dict:
+    """The live step's layout (:mod:`.host_step`) stored in an aomitsuba ``.glb``: a file
+    written by :func:`save_into` (the document's ``extras``) or a viewer / export ``.glb``
+    (``meshes[0].extras``). Bone ``j`` is the skeleton's (``bone_names``; a --into file's
+    ``joint_nodes[j]``); one-line errors naming ``path`` for a file without one."""
+    try:
+        gl = g.GLTF2().load_binary(str(path))
+        blob = gl.binary_blob()
+        doc = gl.extras.get("aomitsuba") if isinstance(gl.extras, dict) else None
+        info = doc if doc is not None else gl.meshes[0].extras["aomitsuba"]
+
+        def read(described):
+            return {n: np.frombuffer(gx._view(gl, blob, d["bufferView"]), np.dtype(d["dtype"]).newbyteorder("<"))
+                    .astype(d["dtype"]).reshape(d["shape"]) for n, d in described.items()}
+        arrays, host = read(info["arrays"]), read(info["host"]["arrays"])
+        joints = info[INTO_KEY]["joints"] if INTO_KEY in info else [gl.nodes[n].name for n in gl.skins[0].joints]
+    except Exception as e:  # no aomitsuba model, or one without a live step
+        raise file_error(path, f"holds no aomitsuba host layout ({type(e).__name__}: {e})") from None
+    out = {"bone_names": np.array(joints), "to_rig": hst.TO_RIG.copy(),
+           **{n: a.astype(np.int32 if a.dtype.kind in "iu" else np.float64) for n, a in host.items()}}
+    if info.get("kind") == px.KIND:
+        c = gx._Z_UP_TO_Y_UP
+        out.update(kind="proxy", root=np.int32(out["root"].reshape(-1)[0]),
+                   sphere_bone=arrays["sphere_bone"].astype(np.int32),
+                   sphere_center=arrays["sphere_center"].astype(np.float64) @ c,   # Y up -> the rig's Z up
+                   sphere_radius=arrays["sphere_radius"].astype(np.float64))
+    else:
+        out.update(kind="clustered", n_blend=np.int32(info["n_blend"]),
+                   **{new: arrays[old] for old, new in _LAYOUT_NAMES.items()})
+    return out

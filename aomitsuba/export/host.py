@@ -47,24 +47,39 @@ from .glsl import n_active
 TO_RIG = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], np.float64)
 #: the layout arrays the .glb carries for a clustered model (its cluster arrays are there already)
 GLTF_ARRAYS = ("frames", "blocks", "block_vec", "block_scale", "constant")
+#: the layout arrays the .glb carries for a proxy model (its spheres are in the model's arrays)
+PROXY_GLTF_ARRAYS = ("inverse_bind", "root")
 
 
-def layout(model, character, motion=None) -> dict:
+def layout(model, character, motion=None, rest_world=None) -> dict:
     """The host step's layout for ``model`` on ``character`` (module docstring); ``motion``:
-    the reference motion (its kind, rest directions and leg length), optional."""
+    the reference motion (its kind, rest directions and leg length), optional. ``rest_world``
+    [J,4,4] (proxy models): each bone's world matrix at rest in the glTF file the engine plays,
+    scale included (a user's file: its joint nodes', e.g. centimetres under a 0.01 armature);
+    default the rest frames :mod:`.gltf` writes, ``C @ Rest_j`` (metres, no scale). Its inverse
+    is the layout's ``inverse_bind``: the skinning matrices are the bones' turns from rest."""
     base = {"bone_names": np.array(character.skeleton.names), "to_rig": TO_RIG.copy()}
     if hasattr(model, "rig"):
-        return {**base, **_proxy(model, character)}
+        return {**base, **_proxy(model, character, rest_world)}
     return {**base, **_clustered(model, character, motion)}
 
 
-def _proxy(model, character) -> dict:
+def rest_frames(character) -> np.ndarray:
+    """[J,4,4] the bones' rest world matrices in a glTF file's Y-up frame, as :mod:`.gltf`
+    writes them (``C @ Rest_j``, C the Z-up to Y-up turn)."""
+    c4 = np.eye(4)
+    c4[:3, :3] = TO_RIG.T
+    return c4 @ character.skeleton.rest_matrices
+
+
+def _proxy(model, character, rest_world=None) -> dict:
     rig, skel = model.rig_, character.skeleton
     if rig.n_joints != len(skel):
         raise AomitsubaError(f"the proxy model has {rig.n_joints} bones, character {character.name!r} {len(skel)}")
-    c4 = np.eye(4)
-    c4[:3, :3] = TO_RIG.T
-    return {"kind": "proxy", "inverse_bind": np.linalg.inv(c4 @ skel.rest_matrices),
+    rest = rest_frames(character) if rest_world is None else np.asarray(rest_world, np.float64)
+    if rest.shape != (len(skel), 4, 4):
+        raise AomitsubaError(f"rest_world must be [{len(skel)},4,4], got {list(rest.shape)}")
+    return {"kind": "proxy", "inverse_bind": np.linalg.inv(rest),
             "root": np.int32(np.flatnonzero(np.asarray(skel.parents) < 0)[0]),
             "sphere_bone": rig.sphere_bone.astype(np.int32), "sphere_center": rig.sphere_center.astype(np.float64),
             "sphere_radius": rig.sphere_radius.astype(np.float64)}
@@ -186,8 +201,12 @@ def save_layout(lay: dict, path) -> bytes:
 
 
 def gltf_arrays(lay: dict) -> dict:
-    """The clustered layout's arrays a ``.glb`` carries (:data:`GLTF_ARRAYS`, float32/int32)."""
-    return {n: np.ascontiguousarray(lay[n], np.int32 if n == "blocks" else np.float32) for n in GLTF_ARRAYS}
+    """The layout's arrays a ``.glb`` carries for ``aomitsuba-step.js``: a clustered layout's
+    :data:`GLTF_ARRAYS` (its cluster arrays are the model's, there already), a proxy layout's
+    :data:`PROXY_GLTF_ARRAYS` (``inverse_bind`` [J,4,4] row-major, column-vector form; the
+    spheres are the model's); float32 / int32."""
+    names = PROXY_GLTF_ARRAYS if lay["kind"] == "proxy" else GLTF_ARRAYS
+    return {n: np.ascontiguousarray(lay[n], np.int32 if n in ("blocks", "root") else np.float32) for n in names}
 
 
 def host_source() -> bytes:

@@ -24,6 +24,7 @@ import numpy as np
 from ..errors import AomitsubaError, file_error
 from ..model.proxy import ProxyAO
 from ..model.spheres import IGNORED, N_COEF, ProxyRig
+from . import host as hst
 from . import quantize as qz
 from .aoz import _BOUND_TEXT
 from .glsl import run_shader
@@ -202,11 +203,13 @@ def shader_agreement(model, q: qz.QuantizedCoef, inputs) -> dict:
             "max_abs_vs_f32": float(np.abs(gpu.astype(np.float64) - f32).max())}
 
 
-def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character) -> dict:
+def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character, rest_world=None) -> dict:
     """``meshes[0].extras`` of a proxy ``.glb``: the spheres (centres in the glTF's Y-up rest
     frame, as the engine's joint matrices move them), the group table, the dominant bone per
     vertex and, for u8, the per-bone dequantization; the mesh, its normals and its 4-influence
-    skin are the primitive's own POSITION, NORMAL, JOINTS_0, WEIGHTS_0."""
+    skin are the primitive's own POSITION, NORMAL, JOINTS_0, WEIGHTS_0. ``host``: the live
+    step's layout (:func:`.host.gltf_arrays`: ``inverse_bind``, the inverse of each bone's rest
+    world matrix ``rest_world``, default :func:`.host.rest_frames`; ``root``)."""
     rig = model.rig_
     arrays = {"sphere_bone": rig.sphere_bone, "sphere_center": (rig.sphere_center @ _Z_UP_TO_Y_UP.T.astype(np.float32)),
               "sphere_radius": rig.sphere_radius, "sphere_group": rig.sphere_group,
@@ -217,8 +220,12 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character) -
     described = {n: {"bufferView": blob.view(np.ascontiguousarray(a)), "dtype": str(a.dtype), "shape": list(a.shape)}
                  for n, a in arrays.items()}
     meta = dict(getattr(model, "meta_", {}) or {})
+    lay = hst.layout(model, character, rest_world=rest_world)
+    host = {"step": "aomitsuba.export.host_step (layout of aomitsuba.export.host)",
+            "arrays": {n: {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
+                       for n, a in hst.gltf_arrays(lay).items()}}
     return {"aomitsuba": {
-        "schema_version": SCHEMA_VERSION, "kind": KIND,
+        "schema_version": SCHEMA_VERSION, "kind": KIND, "host": host,
         "model": {"class": type(model).__name__, "params": file_params(model), "meta": meta},
         "character": {"name": character.name, "hash": character.content_hash},
         "sizes": {"V": len(rig.vertices), "S": len(rig.sphere_bone), "J": rig.n_joints, "C": N_COEF},

@@ -7,7 +7,14 @@
 //   ... each frame: mixer.update(dt); ao.update(); renderer.render(scene, camera);
 //
 // The .glb (aomitsuba view / aomitsuba.export.gltf) holds the skin, the per-vertex coefficients
-// (_AO_COEF* attributes) and the model (meshes[0].extras.aomitsuba); nothing per frame. update()
+// (_AO_COEF* attributes) and the model (meshes[0].extras.aomitsuba); nothing per frame. A user's
+// own file written by `aomitsuba export MODEL --format gltf --into user.glb --out user_ao.glb`
+// holds the same under the document's extras.aomitsuba, the coefficients on every primitive of
+// its skin: the same call reads it, ao.meshes are the carrying meshes (one per primitive) and
+// ao.patchAll(options) patches each one's material; the model's bones (into.joint_nodes) are
+// mapped to each skin's joints, and the file's units, armature scale and node frames are read
+// at load (build the AOModel before posing; mesh nodes must not move relative to the scene,
+// bones may). update()
 // reads the skeleton's current bone matrices, whatever posed them (AnimationMixer clips and
 // cross-fades, times between keys, IK, your own code), and sets the shader's uniforms
 // (aomitsuba-step.js, the port of aomitsuba/export/host_step.py):
@@ -43,9 +50,12 @@ function dataTexture(data, type, texels) {
   return t;
 }
 
+const type = (enc) => [THREE.FloatType, THREE.HalfFloatType, THREE.UnsignedByteType][enc];
+
 function typedArray(buffer, dtype, shape) {
   const n = shape.reduce((a, b) => a * b, 1);
   const Ctor = { float64: Float64Array, float32: Float32Array, int32: Int32Array, uint8: Uint8Array, uint16: Uint16Array,
+                 uint32: Uint32Array,
                  float16: Uint16Array }[dtype];
   if (!Ctor) throw new Error(`aomitsuba: unsupported array dtype ${dtype}`);
   return new Ctor(buffer.slice(0), 0, n);
@@ -126,10 +136,12 @@ float aoSphere(float c, float s) {
   float st = sin_t * sqrt(max(1.0 - y * y, 0.0));
   return max(((c * acos(y) - x * st) * s + atan(st / x)) / AO_PI, 0.0);
 }
-// the rotation part of bone j's skinning matrix in the mesh frame (as skinning_vertex applies it)
-mat3 aoBoneRotation(int j) { return mat3(bindMatrixInverse * getBoneMatrix(float(j)) * bindMatrix); }
-// the glTF frame is the rig's turned Z up -> Y up: v_y = C v_z
-const mat3 AO_C = mat3(1.0, 0.0, 0.0,  0.0, 0.0, -1.0,  0.0, 1.0, 0.0);   // columns of C
+uniform mat3 aoFrame;              // F: the mesh frame's skinning -> the rig's Z-up frame
+// the linear part of model bone j's skinning matrix in the mesh frame (as skinning_vertex
+// applies it); the table maps the model's bone to the mesh skeleton's
+mat3 aoBoneRotation(int j) {
+  return mat3(bindMatrixInverse * getBoneMatrix(aoTableAt(AO_SKIN0 + j)) * bindMatrix);
+}
 float aoValue(int v, vec3 p, vec3 n) {
   int bone = int(aoBone + 0.5);
   float g[7] = float[7](0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
@@ -149,8 +161,8 @@ float aoValue(int v, vec3 p, vec3 n) {
     }
   }
   int par = int(aoTableAt(AO_PARENT0 + bone) + 0.5);
-  // R_p^T R_b in the rig frame: C^T (C R_p C^T)^T (C R_b C^T) C
-  mat3 bend = transpose(AO_C) * transpose(aoBoneRotation(par)) * aoBoneRotation(bone) * AO_C;
+  // R_p^T R_b in the rig frame: F^T R_p^T R_b F (a viewer .glb: F = C, v_y = C v_z)
+  mat3 bend = transpose(aoFrame) * transpose(aoBoneRotation(par)) * aoBoneRotation(bone) * aoFrame;
   float t = g[0] + g[1] + g[2] + g[3] + g[4] + g[5];
   int c = bone * AO_NCOEF;                              // the bone's u8 parameter rows
   float ao = aoCoefAt(v, 0, c) + aoCoefAt(v, 8, c + 8) * t * t;
@@ -172,53 +184,72 @@ vec3 aoHeat(float e) {
 }
 `;
 
+const C_Y_UP = new THREE.Matrix3().set(1, 0, 0, 0, 0, 1, 0, -1, 0);   // v_y = C v_z (the rig's Z up -> Y up)
+
 export class AOModel {
   /** Read the AO model of an aomitsuba .glb loaded by GLTFLoader (the promise resolves once
-   *  its data textures are built). */
+   *  its data textures are built): a viewer / export .glb (the model under meshes[0].extras)
+   *  or a user's own file written by `aomitsuba export --into` (under the document's extras;
+   *  every primitive that carries _AO_COEF* gets the AO, its bones mapped from into.joint_nodes
+   *  to its skin's joints). Build it before posing: it reads the scene's frames at rest. */
   static async fromGLTF(gltf) {
-    const json = gltf.parser.json;
-    const info = json.meshes?.[0]?.extras?.aomitsuba;
-    if (!info) throw new Error('aomitsuba: this glTF has no meshes[0].extras.aomitsuba (not an aomitsuba export)');
-    let mesh = null;
-    gltf.scene.traverse((o) => { if (o.isSkinnedMesh && !mesh) mesh = o; });
-    if (!mesh) throw new Error('aomitsuba: no skinned mesh in this glTF');
-    const arrays = await readArrays(gltf.parser, info.arrays);
-    const host = info.host ? await readArrays(gltf.parser, info.host.arrays) : null;
-    return new AOModel(gltf, mesh, info, arrays, host);
+    const parser = gltf.parser, json = parser.json;
+    const doc = json.extras?.aomitsuba;
+    const info = doc || json.meshes?.[0]?.extras?.aomitsuba;
+    if (!info) {
+      throw new Error('aomitsuba: this glTF has no aomitsuba model (neither extras.aomitsuba of an --into file '
+                      + 'nor meshes[0].extras.aomitsuba of an aomitsuba export)');
+    }
+    const into = doc ? info.into : null;
+    if (doc && !into) throw new Error('aomitsuba: extras.aomitsuba has no "into" block (not written by --into)');
+    const prims = into ? into.primitives : [[0, 0]];
+    const counts = prims.map(([m, k]) => json.accessors[json.meshes[m].primitives[k].attributes.POSITION].count);
+    const offsets = counts.map((_, i) => counts.slice(0, i).reduce((a, b) => a + b, 0));
+    const parts = [];
+    gltf.scene.traverse((o) => {
+      const a = o.isSkinnedMesh && parser.associations.get(o);
+      const i = a ? prims.findIndex(([m, k]) => m === a.meshes && k === (a.primitives ?? 0)) : -1;
+      if (i >= 0) parts.push({ mesh: o, offset: offsets[i] });
+    });
+    if (!parts.length) throw new Error('aomitsuba: no skinned mesh of this glTF carries the AO coefficients');
+    let jointNodes = into?.joint_nodes;
+    if (!jointNodes) {       // a viewer .glb: the model's bones are its one skin's joints
+      const node = json.nodes.find((n) => n.mesh === 0 && n.skin !== undefined);
+      if (!node) throw new Error('aomitsuba: no skinned node uses mesh 0');
+      jointNodes = json.skins[node.skin].joints;
+    }
+    const bones = await Promise.all(jointNodes.map((n) => parser.getDependency('node', n)));
+    const arrays = await readArrays(parser, info.arrays);
+    const host = info.host ? await readArrays(parser, info.host.arrays) : null;
+    const vmap = into ? (await readArrays(parser, { m: into.vertex_map })).m.data : null;
+    return new AOModel(gltf, parts, info, arrays, host, bones, vmap);
   }
 
-  constructor(gltf, mesh, info, arrays, host) {
+  constructor(gltf, parts, info, arrays, host, bones, vmap = null) {
     this.gltf = gltf;
-    this.mesh = mesh;
     this.info = info;
     this.kind = info.kind === 'proxy' ? 'proxy' : 'clustered';
     this.clips = gltf.animations;
     this.fps = gltf.parser.json.animations?.[0]?.extras?.aomitsuba?.fps || 30;
-    mesh.frustumCulled = false;    // the bounding sphere is the rest pose's, the skin moves
-    const geom = mesh.geometry;
+    this.bones = bones;                  // the model's bones (Object3D), in its order
+    let top = gltf.scene;
+    while (top.parent) top = top.parent;
+    top.updateMatrixWorld();
     const enc = ENC[info.coefficients.encoding];
     if (enc === undefined) throw new Error(`aomitsuba: unknown encoding ${info.coefficients.encoding}`);
     const names = info.coefficients.attributes.map((n) => n.toLowerCase());
-    const V = geom.attributes.position.count;
     const N = names.length;
-    const Ctor = [Float32Array, Uint16Array, Uint8Array][enc];
-    const packed = new Ctor(V * N * 4);
-    names.forEach((name, i) => {
-      const a = geom.getAttribute(name);
-      if (!a || a.itemSize !== 4) throw new Error(`aomitsuba: attribute ${name} missing or not VEC4`);
-      for (let v = 0; v < V; v++) for (let c = 0; c < 4; c++) packed[(v * N + i) * 4 + c] = a.array[v * 4 + c];
-      geom.deleteAttribute(name);   // in the texture now: keep vertex attributes under 16
-    });
-    const type = [THREE.FloatType, THREE.HalfFloatType, THREE.UnsignedByteType][enc];
     const defines = { AO_N: N, AO_ENC: enc };
     // aoTable: proxy group table [J,S] first, then per bone its sphere list (count, then AO_L
-    // sphere indices: the spheres its table row lists, zero-padded) and its bone_parent, then
-    // u8 scale/offset pairs per parameter row
+    // sphere indices: the spheres its table row lists, zero-padded), its bone_parent and its
+    // index in the mesh's skeleton, then u8 scale/offset pairs per parameter row
     const table = [];
+    const J = bones.length;
     if (this.kind === 'proxy') {
       const grp = arrays.sphere_group;
       for (let i = 0; i < grp.data.length; i++) table.push(grp.data[i]);
-      const S = info.sizes.S, J = grp.data.length / S;
+      const S = info.sizes.S;
+      if (grp.data.length !== J * S) throw new Error(`aomitsuba: the sphere table is not [${J},${S}] (bones of the skin)`);
       const lists = [];
       for (let j = 0; j < J; j++) {
         const row = [];
@@ -235,10 +266,10 @@ export class AOModel {
       defines.AO_PARENT0 = table.length;            // then each bone's bone_parent
       if (!arrays.bone_parent) throw new Error('aomitsuba: the proxy extras lack bone_parent (export the model again)');
       for (let j = 0; j < J; j++) table.push(arrays.bone_parent.data[j]);
+      defines.AO_SKIN0 = table.length;              // then each bone's skeleton index (per mesh)
+      for (let j = 0; j < J; j++) table.push(0);
       defines.AO_S = S;
-      defines.AO_NCOEF = info.sizes.C;                  // coefficients per vertex (u8 rows per bone)
-      const bone = arrays.vertex_bone.data;
-      geom.setAttribute('aoBone', new THREE.BufferAttribute(Float32Array.from(bone), 1));
+      defines.AO_NCOEF = info.sizes.C;              // coefficients per vertex (u8 rows per bone)
     } else {
       const s = info.sizes;
       Object.assign(defines, { AO_K: s.K, AO_D: s.D, AO_M: info.n_blend });
@@ -253,45 +284,110 @@ export class AOModel {
       for (let i = 0; i < sc.length; i++) table.push(sc[i], off[i]);
     }
     this.defines = defines;
-    this.uniforms = {
-      aoCoef: { value: dataTexture(packed, type, V * N) },
-      aoTable: { value: dataTexture(Float32Array.from(table.length ? table : [0]), THREE.FloatType,
-                                    vec4Count(table.length)) },
-      aoErrorScale: { value: 0.2 },
+    const shared = this.kind === 'proxy' ? {} : {      // one pose, one blend: the same for every mesh
+      aoCluster: { value: new Float32Array(4 * defines.AO_NC) },
+      aoWeight: { value: new Float32Array(4 * defines.AO_NC) },
+      aoY: { value: new Float32Array(4 * defines.AO_NY) },
     };
-    if (this.kind === 'proxy') {
-      this.uniforms.aoSpheres = { value: new Float32Array(4 * info.sizes.S) };
-    } else {
-      this.uniforms.aoCluster = { value: new Float32Array(4 * defines.AO_NC) };
-      this.uniforms.aoWeight = { value: new Float32Array(4 * defines.AO_NC) };
-      this.uniforms.aoY = { value: new Float32Array(4 * defines.AO_NY) };
-    }
-    if (this.kind === 'proxy') this.step = new ProxyStep(mesh, arrays, this.uniforms);
-    else if (host) this.step = new ClusteredStep(gltf.scene, host, arrays, info, this.uniforms);
+    // the inverse of each bone's rest world matrix (scene frame): the host layout's, or (files
+    // before it was written) the skin's inverse bind matrices of a viewer .glb
+    const restInverse = bones.map((b, j) => host?.inverse_bind
+      ? new THREE.Matrix4().fromArray(host.inverse_bind.data, 16 * j).transpose()
+      : parts[0].mesh.skeleton.boneInverses[j].clone().multiply(parts[0].mesh.bindMatrix));
+    this.parts = parts.map(({ mesh, offset }) => {
+      mesh.frustumCulled = false;    // the bounding sphere is the rest pose's, the skin moves
+      const skin = bones.map((b) => mesh.skeleton.bones.indexOf(b));
+      const geom = mesh.geometry;
+      const V = geom.attributes.position.count;
+      const Ctor = [Float32Array, Uint16Array, Uint8Array][enc];
+      const packed = new Ctor(V * N * 4);
+      names.forEach((name, i) => {
+        const a = geom.getAttribute(name);
+        if (!a || a.itemSize !== 4) throw new Error(`aomitsuba: attribute ${name} missing or not VEC4`);
+        for (let v = 0; v < V; v++) for (let c = 0; c < 4; c++) packed[(v * N + i) * 4 + c] = a.array[v * 4 + c];
+        geom.deleteAttribute(name);   // in the texture now: keep vertex attributes under 16
+      });
+      const own = table.slice();
+      const part = { mesh, skin, uniforms: { ...shared } };
+      if (this.kind === 'proxy') {
+        const bone = arrays.vertex_bone.data;
+        const vb = new Float32Array(V);
+        for (let v = 0; v < V; v++) vb[v] = bone[vmap ? vmap[offset + v] : v];
+        for (let v = 0; v < V; v++) {
+          if (skin[vb[v]] < 0) throw new Error(`aomitsuba: bone ${vb[v]} of the model is not in the skin of ${mesh.name}`);
+        }
+        geom.setAttribute('aoBone', new THREE.BufferAttribute(vb, 1));
+        for (let j = 0; j < J; j++) own[defines.AO_SKIN0 + j] = Math.max(skin[j], 0);
+        part.uniforms.aoSpheres = { value: new Float32Array(4 * info.sizes.S) };
+        part.uniforms.aoFrame = { value: this.bendFrame(mesh, skin, restInverse, host) };
+        part.step = new ProxyStep(mesh, arrays, part.uniforms, restInverse, gltf.scene);
+      }
+      part.uniforms.aoCoef = { value: dataTexture(packed, type(enc), V * N) };
+      part.uniforms.aoTable = { value: dataTexture(Float32Array.from(own.length ? own : [0]), THREE.FloatType,
+                                                   vec4Count(own.length)) };
+      part.uniforms.aoErrorScale = { value: 0.2 };
+      return part;
+    });
+    this.mesh = parts[0].mesh;                    // the first carrying mesh (a viewer .glb: the one)
+    this.meshes = parts.map((p) => p.mesh);
+    this.uniforms = this.parts[0].uniforms;
+    if (this.kind === 'proxy') this.step = this.parts[0].step;
+    else if (host) this.step = new ClusteredStep(gltf.scene, host, arrays, info, shared);
     else this.step = null;   // a model whose features are no pose of this rig (info.host absent)
     if (this.step) this.update();
     this.frame = 0;          // update() calls since
   }
 
-  /** Set the AO uniforms from the skeleton's current pose (default: the mesh's). Call it after
-   *  posing (mixer.update, IK, ...) and before rendering; it refreshes the world matrices of the
-   *  object tree the mesh is in first, as renderer.render does. */
-  update(skeleton = this.mesh.skeleton) {
-    if (!this.step) throw new Error('aomitsuba: this .glb has no host layout (meshes[0].extras.aomitsuba.host): '
+  /** The proxy shader's aoFrame for ``mesh``: F with bend_rig = F^T R_p^T R_b F, R_j the
+   *  linear part of bindMatrixInverse * boneMatrix_j * bindMatrix (the mesh frame's skinning):
+   *  F = G^-1 Rm^T C, G that skinning at rest (the file's vertex units: cm under a 0.01
+   *  armature gives 0.01), Rm the mesh's turn in the scene, C the rig's Z up -> Y up. */
+  bendFrame(mesh, skin, restInverse, host) {
+    let r = host?.root ? host.root.data[0] : 0;
+    if (skin[r] < 0) r = skin.findIndex((i) => i >= 0);
+    const sceneInv = new THREE.Matrix4().copy(this.gltf.scene.matrixWorld).invert();
+    const meshInScene = new THREE.Matrix4().multiplyMatrices(sceneInv, mesh.matrixWorld);
+    const g = new THREE.Matrix4().copy(meshInScene).invert().multiply(restInverse[r].clone().invert())
+      .multiply(mesh.skeleton.boneInverses[skin[r]]).multiply(mesh.bindMatrix);
+    const G = new THREE.Matrix3().setFromMatrix4(g);
+    const Rm = new THREE.Matrix3().setFromMatrix4(new THREE.Matrix4().extractRotation(meshInScene));
+    return G.invert().multiply(Rm.transpose()).multiply(C_Y_UP);
+  }
+
+  /** Set the AO uniforms from the current pose. Call it after posing (mixer.update, IK, ...)
+   *  and before rendering; it refreshes the world matrices of the object tree the meshes are
+   *  in first, as renderer.render does. skeleton (optional): a skeleton to read instead of each
+   *  mesh's own (bones in the skin's joint order). */
+  update(skeleton = null) {
+    if (!this.step) throw new Error('aomitsuba: this .glb has no host layout (extras.aomitsuba.host): '
                                     + "the model's features are not a pose of this rig");
     let top = this.mesh;
     while (top.parent) top = top.parent;
     top.updateMatrixWorld();
-    this.step.update(skeleton);
+    const bonesOf = (part) => (skeleton ? part.skin.map((i) => skeleton.bones[i]) : this.bones);
+    if (this.kind === 'proxy') for (const part of this.parts) part.step.update(bonesOf(part));
+    else this.step.update(bonesOf(this.parts[0]));
     this.frame++;
+  }
+
+  /** Patch every mesh that carries the AO: each gets a patched clone of its material (or
+   *  make(mesh)'s material), options as patch(); returns the materials. */
+  patchAll(options = {}, make = null) {
+    return this.parts.map(({ mesh }) => {
+      mesh.material = this.patch(make ? make(mesh) : mesh.material.clone(), options, mesh);
+      return mesh.material;
+    });
   }
 
   /** Patch a three.js material (MeshStandardMaterial, MeshLambertMaterial, MeshBasicMaterial, ...)
    *  so the AO is evaluated per vertex on the skinned mesh. options.display: 'shade' (default:
    *  AO multiplies the indirect diffuse light), 'value' (the AO as a grey level, unlit: use a
    *  white MeshBasicMaterial), 'error' (heat map of |AO - ground truth|); options.source:
-   *  'model' (default) or 'gt' (a per-vertex float attribute aoGT the caller updates). */
-  patch(material, options = {}) {
+   *  'model' (default) or 'gt' (a per-vertex float attribute aoGT the caller updates). mesh: the
+   *  carrying mesh the material draws (default the first, this.mesh; see patchAll). */
+  patch(material, options = {}, mesh = this.mesh) {
+    const part = this.parts.find((p) => p.mesh === mesh);
+    if (!part) throw new Error('aomitsuba: patch(material, options, mesh): that mesh carries no AO of this model');
     const display = options.display || 'shade';
     const source = options.source || 'model';
     const gt = source === 'gt' || display === 'error';
@@ -307,7 +403,7 @@ export class AOModel {
 `;
     const frag = display === 'error' ? 'vec3(aoHeat(abs(vAO - vAOGT)))' : (source === 'gt' ? 'vAOGT' : 'vAO');
     material.onBeforeCompile = (shader) => {
-      Object.assign(shader.uniforms, this.uniforms);
+      Object.assign(shader.uniforms, part.uniforms);
       shader.vertexShader = shader.vertexShader
         .replace('#include <skinning_pars_vertex>', `#include <skinning_pars_vertex>\n${head}\n${body}`)
         .replace('#include <skinning_vertex>', `#include <skinning_vertex>\n${eval_}`);

@@ -1,11 +1,13 @@
 // aomitsuba per-frame step for three.js: the AO shader's inputs from the skeleton's live pose.
 // The same step as aomitsuba/export/host_step.py (the reference to port; its docstring has the
 // layout), here on three.js objects: imported by aomitsuba-ao.js (AOModel.update) and, with it,
-// bundled into the viewer. One class per model family, each with update(skeleton):
-//   ProxyStep: each proxy sphere's centre = its bone's skinning matrix (in the skinned mesh's
-//     frame, as three.js skins: bindMatrixInverse * bone.matrixWorld * boneInverse * bindMatrix)
-//     times its rest centre -> uniform aoSpheres [S] (xyz, radius^2). The bend input needs
-//     nothing here: the shader reads the bone matrices three.js uploads for skinning.
+// bundled into the viewer. One class per model family, each with update(bones) (the model's bones,
+// in its order: a viewer .glb's skin joints, a user's file's joint_nodes):
+//   ProxyStep: each proxy sphere's centre = its bone's turn from rest (bone.matrixWorld times the
+//     inverse of its rest world matrix, host layout inverse_bind) times its rest centre (glTF
+//     scene frame), in the skinned mesh's frame (bindMatrixInverse) -> uniform aoSpheres [S]
+//     (xyz, radius^2 in that frame's units). The bend input needs nothing here: the shader reads
+//     the bone matrices three.js uploads for skinning.
 //   ClusteredStep (clustered, regional and the baselines): the pose features from the bones'
 //     world rotations in the glTF scene's frame (H_b = U_b E_b; blocks: rotations relative to
 //     the parent, the root's tilt, head offsets, the root's height, constants), then per region
@@ -16,28 +18,33 @@ import * as THREE from 'three';
 const ROTATION = 0, ROOT_TILT = 1, OFFSET = 2, HEIGHT = 3, CONSTANT = 4;
 
 export class ProxyStep {
-  /** arrays: sphere_bone [S], sphere_center [S,3] (rest, glTF frame), sphere_radius [S]. */
-  constructor(mesh, arrays, uniforms) {
+  /** arrays: sphere_bone [S], sphere_center [S,3] (rest, the glTF scene's frame), sphere_radius
+   *  [S]; restInverse [J] Matrix4: the inverse of each model bone's world matrix at rest in the
+   *  scene's frame (host inverse_bind); root: the glTF scene (the frame those are in). update(bones)
+   *  takes the model's bones in its order (a user's file: mapped from its skin's joints). */
+  constructor(mesh, arrays, uniforms, restInverse, root) {
     this.mesh = mesh;
+    this.root = root;
     this.out = uniforms.aoSpheres.value;
     this.bone = Int32Array.from(arrays.sphere_bone.data);
     const S = this.bone.length;
-    const bind = mesh.bindMatrix, inv = mesh.skeleton.boneInverses;
-    this.rest = new Float64Array(4 * S);       // boneInverse * bindMatrix * centre: constant
+    this.rest = new Float64Array(4 * S);       // restInverse * centre: constant
+    this.radius = Float64Array.from(arrays.sphere_radius.data);
     const v = new THREE.Vector3();
     for (let s = 0; s < S; s++) {
       const c = arrays.sphere_center.data;
-      v.set(c[3 * s], c[3 * s + 1], c[3 * s + 2]).applyMatrix4(bind).applyMatrix4(inv[this.bone[s]]);
+      v.set(c[3 * s], c[3 * s + 1], c[3 * s + 2]).applyMatrix4(restInverse[this.bone[s]]);
       this.rest.set([v.x, v.y, v.z], 4 * s);
-      const r = arrays.sphere_radius.data[s];
-      this.out[4 * s + 3] = r * r;
     }
     this.m = new THREE.Matrix4();
   }
 
-  update(skeleton) {
-    const bones = skeleton.bones, S = this.bone.length, out = this.out, rest = this.rest;
+  update(bones) {
+    const S = this.bone.length, out = this.out, rest = this.rest;
     const m = this.m.elements;
+    // the mesh frame's unit in scene units (similarity transforms): radii scale by its inverse
+    const w = this.mesh.matrixWorld.elements, r = this.root.matrixWorld.elements;
+    const unit = Math.hypot(w[0], w[1], w[2]) / Math.hypot(r[0], r[1], r[2]);
     let last = -1;
     for (let s = 0; s < S; s++) {
       const b = this.bone[s];
@@ -46,6 +53,8 @@ export class ProxyStep {
       out[4 * s] = m[0] * x + m[4] * y + m[8] * z + m[12];
       out[4 * s + 1] = m[1] * x + m[5] * y + m[9] * z + m[13];
       out[4 * s + 2] = m[2] * x + m[6] * y + m[10] * z + m[14];
+      const q = this.radius[s] / unit;
+      out[4 * s + 3] = q * q;
     }
   }
 }
@@ -108,9 +117,10 @@ export class ClusteredStep {
     this.u = { cluster: uniforms.aoCluster.value, weight: uniforms.aoWeight.value, y: uniforms.aoY.value };
   }
 
-  /** The pose features [P] of the skeleton's current pose (host_step.pose_features). */
-  features(skeleton) {
-    const { H, pos, frames, x } = this, bones = skeleton.bones;
+  /** The pose features [P] of the bones' current pose (host_step.pose_features); bones: the
+   *  model's, in its order. */
+  features(bones) {
+    const { H, pos, frames, x } = this;
     this.inv.copy(this.root.matrixWorld).invert();
     for (const b of this.used) {
       const e = this.w.multiplyMatrices(this.inv, bones[b].matrixWorld).elements;
@@ -155,8 +165,8 @@ export class ClusteredStep {
     return x;
   }
 
-  update(skeleton) {
-    const x = this.features(skeleton);
+  update(bones) {
+    const x = this.features(bones);
     const { R, K, D, P, M, z, d, order } = this;
     for (let r = 0; r < R; r++) {
       for (let p = 0; p < P; p++) z[p] = (x[p] - this.mean[r * P + p]) / this.fscale[r * P + p];
