@@ -6,8 +6,10 @@ page's own bone matrices.
 
 The file: the procedural character as a Mixamo-named glb (centimetres under a 0.01 armature,
 scripts/rig_variants.py), its one primitive split in two (the loader welds the seam; the
-coefficients go back per source vertex) and its mesh node moved under the armature (a mesh
-frame in centimetres), with two animations of its own."""
+coefficients go back per source vertex), the second one's normals bent off the surface (hard
+normals: the AO is the welded skin's, whatever the file's shading normals), with two animations
+of its own; its mesh node beside the armature (the vertex frame is centimetres, the mesh frame
+metres) or under it (both centimetres)."""
 
 import importlib.util
 import shutil
@@ -32,9 +34,10 @@ SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "rig_variants.py"
 TURNS = [("bow", "mixamorig:Spine1", (1, 0, 0), 40), ("wave", "mixamorig:LeftArm", (0, 0, 1), 60)]
 
 
-def _split(src: Path, out: Path) -> None:
+def _split(src: Path, out: Path, under: bool) -> None:
     """``src`` with its one primitive split into two (faces halved, each half's vertices its
-    own: the seam's are duplicated) and the mesh node moved under the armature node."""
+    own: the seam's are duplicated), the second's normals bent by up to ~35 degrees, and
+    (``under``) the mesh node moved under the armature node."""
     from aomitsuba.character.gltf_file import GltfFile
     from aomitsuba.export.gltf import _Blob
     f = GltfFile(src)
@@ -47,9 +50,13 @@ def _split(src: Path, out: Path) -> None:
     blob = _Blob(gl)
     blob.data = bytearray(gl.binary_blob())
     parts = []
-    for half in (faces[: len(faces) // 2], faces[len(faces) // 2:]):
+    rng = np.random.default_rng(3)
+    for k, half in enumerate((faces[: len(faces) // 2], faces[len(faces) // 2:])):
         used, local = np.unique(half, return_inverse=True)
         attrs = {}
+        if k == 1:
+            bent = data["NORMAL"][used] + 0.6 * rng.uniform(-1, 1, (len(used), 3))
+            data["NORMAL"][used] = bent / np.linalg.norm(bent, axis=1, keepdims=True)
         for n in names:
             a = data[n][used].astype({5126: np.float32, 5121: np.uint8, 5123: np.uint16}[kinds[n]])
             attrs[n] = blob.accessor(a, kinds[n], "VEC3" if n in ("POSITION", "NORMAL") else "VEC4", 34962,
@@ -57,17 +64,18 @@ def _split(src: Path, out: Path) -> None:
         idx = blob.accessor(local.reshape(-1).astype(np.uint32), 5125, "SCALAR", 34963)
         parts.append(g.Primitive(attributes=g.Attributes(**attrs), indices=idx, mode=4))
     gl.meshes[0].primitives = parts
-    mesh_node = next(i for i, n in enumerate(gl.nodes) if n.mesh is not None)
-    arm = next(i for i, n in enumerate(gl.nodes) if n.name == "Armature")
-    gl.scenes[0].nodes = [n for n in gl.scenes[0].nodes if n != mesh_node]
-    gl.nodes[arm].children = [*gl.nodes[arm].children, mesh_node]
+    if under:
+        mesh_node = next(i for i, n in enumerate(gl.nodes) if n.mesh is not None)
+        arm = next(i for i, n in enumerate(gl.nodes) if n.name == "Armature")
+        gl.scenes[0].nodes = [n for n in gl.scenes[0].nodes if n != mesh_node]
+        gl.nodes[arm].children = [*gl.nodes[arm].children, mesh_node]
     gl.buffers[0].byteLength = len(blob.data)
     gl.set_binary_blob(bytes(blob.data))
     gl.save_binary(str(out))
 
 
 @lru_cache(maxsize=None)
-def _user(folder: str):
+def _user(folder: str, under: bool):
     """(user.glb, character, its own motion, models by kind) in ``folder``."""
     from _gltf_builder import add_turn_animations
 
@@ -82,7 +90,7 @@ def _user(folder: str):
     spec.loader.exec_module(rv)
     d = Path(folder)
     (d / "variant.glb").write_bytes(rv.variant_glb(build_procedural(), "mixamo"))
-    _split(d / "variant.glb", d / "split.glb")
+    _split(d / "variant.glb", d / "split.glb", under)
     add_turn_animations(d / "split.glb", d / "user.glb", TURNS)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -97,9 +105,9 @@ def _user(folder: str):
     return d / "user.glb", ch, m, {"proxy": proxy, "clustered": clustered}
 
 
-@pytest.fixture(scope="module")
-def user(tmp_path_factory):
-    return _user(str(tmp_path_factory.mktemp("user")))
+@pytest.fixture(scope="module", params=["beside", "under-armature"])
+def user(tmp_path_factory, request):
+    return _user(str(tmp_path_factory.mktemp("user")), request.param == "under-armature")
 
 
 def _file_bones(path, m) -> np.ndarray:

@@ -32,7 +32,7 @@
 // by vertex index (gl_VertexID); the _AO_COEF* attributes are dropped from the geometry.
 // Encodings: float32, float16 (half bits) and unorm8 (c = round(n*255) * scale + offset).
 import * as THREE from 'three';
-import { ClusteredStep, ProxyStep } from './aomitsuba-step.js';
+import { ClusteredStep, ProxyStep, meshFrames } from './aomitsuba-step.js';
 
 const WIDTH = 2048;                          // data texture width (WebGL2 guarantees 2048)
 const ENC = { float32: 0, float16: 1, unorm8: 2 };
@@ -127,6 +127,9 @@ float aoValue(int v, vec3 p, vec3 n) {
 const GLSL_PROXY = /* glsl */`
 uniform vec4 aoSpheres[AO_S];     // posed centre (mesh frame), radius^2
 attribute float aoBone;           // the vertex's dominant bone
+#ifdef AO_NORMAL
+attribute vec3 aoNormal;          // the normal the model was fitted with (--into files)
+#endif
 const float AO_PI = 3.14159265358979;
 float aoSphere(float c, float s) {
   if (c * c > s) return s * max(c, 0.0);
@@ -183,8 +186,6 @@ vec3 aoHeat(float e) {
   return clamp(vec3(3.0 * t - 1.0, 3.0 * t - 2.0, 1.0 - abs(3.0 * t - 1.0)), 0.0, 1.0);
 }
 `;
-
-const C_Y_UP = new THREE.Matrix3().set(1, 0, 0, 0, 0, 1, 0, -1, 0);   // v_y = C v_z (the rig's Z up -> Y up)
 
 export class AOModel {
   /** Read the AO model of an aomitsuba .glb loaded by GLTFLoader (the promise resolves once
@@ -270,6 +271,7 @@ export class AOModel {
       for (let j = 0; j < J; j++) table.push(0);
       defines.AO_S = S;
       defines.AO_NCOEF = info.sizes.C;              // coefficients per vertex (u8 rows per bone)
+      if (arrays.normals && vmap) defines.AO_NORMAL = 1;
     } else {
       const s = info.sizes;
       Object.assign(defines, { AO_K: s.K, AO_D: s.D, AO_M: info.n_blend });
@@ -319,7 +321,21 @@ export class AOModel {
         geom.setAttribute('aoBone', new THREE.BufferAttribute(vb, 1));
         for (let j = 0; j < J; j++) own[defines.AO_SKIN0 + j] = Math.max(skin[j], 0);
         part.uniforms.aoSpheres = { value: new Float32Array(4 * info.sizes.S) };
-        part.uniforms.aoFrame = { value: this.bendFrame(mesh, skin, restInverse, host) };
+        let r = host?.root ? host.root.data[0] : 0;              // a bone of this skin
+        if (skin[r] < 0) r = skin.findIndex((i) => i >= 0);
+        const { frame, bind } = meshFrames(gltf.scene, mesh, skin[r], restInverse[r]);
+        part.uniforms.aoFrame = { value: frame };
+        if (arrays.normals && vmap) {    // --into: the welded skin's normals (the file's may be split or hard)
+          const n = arrays.normals.data, an = new Float32Array(3 * V), e = bind.elements, w = new THREE.Vector3();
+          for (let v = 0; v < V; v++) {  // to the file's vertex frame: n_v = K^T n (K: vertex -> scene rest)
+            const i = 3 * vmap[offset + v];
+            w.set(n[i], n[i + 1], n[i + 2]);
+            an[3 * v] = e[0] * w.x + e[1] * w.y + e[2] * w.z;
+            an[3 * v + 1] = e[3] * w.x + e[4] * w.y + e[5] * w.z;
+            an[3 * v + 2] = e[6] * w.x + e[7] * w.y + e[8] * w.z;
+          }
+          geom.setAttribute('aoNormal', new THREE.BufferAttribute(an, 3));
+        }
         part.step = new ProxyStep(mesh, arrays, part.uniforms, restInverse, gltf.scene);
       }
       part.uniforms.aoCoef = { value: dataTexture(packed, type(enc), V * N) };
@@ -336,22 +352,6 @@ export class AOModel {
     else this.step = null;   // a model whose features are no pose of this rig (info.host absent)
     if (this.step) this.update();
     this.frame = 0;          // update() calls since
-  }
-
-  /** The proxy shader's aoFrame for ``mesh``: F with bend_rig = F^T R_p^T R_b F, R_j the
-   *  linear part of bindMatrixInverse * boneMatrix_j * bindMatrix (the mesh frame's skinning):
-   *  F = G^-1 Rm^T C, G that skinning at rest (the file's vertex units: cm under a 0.01
-   *  armature gives 0.01), Rm the mesh's turn in the scene, C the rig's Z up -> Y up. */
-  bendFrame(mesh, skin, restInverse, host) {
-    let r = host?.root ? host.root.data[0] : 0;
-    if (skin[r] < 0) r = skin.findIndex((i) => i >= 0);
-    const sceneInv = new THREE.Matrix4().copy(this.gltf.scene.matrixWorld).invert();
-    const meshInScene = new THREE.Matrix4().multiplyMatrices(sceneInv, mesh.matrixWorld);
-    const g = new THREE.Matrix4().copy(meshInScene).invert().multiply(restInverse[r].clone().invert())
-      .multiply(mesh.skeleton.boneInverses[skin[r]]).multiply(mesh.bindMatrix);
-    const G = new THREE.Matrix3().setFromMatrix4(g);
-    const Rm = new THREE.Matrix3().setFromMatrix4(new THREE.Matrix4().extractRotation(meshInScene));
-    return G.invert().multiply(Rm.transpose()).multiply(C_Y_UP);
   }
 
   /** Set the AO uniforms from the current pose. Call it after posing (mixer.update, IK, ...)
@@ -396,7 +396,11 @@ export class AOModel {
     const head = Object.entries(defines).map(([k, v]) => `#define ${k} ${v}`).join('\n');
     const body = GLSL_COMMON + (this.kind === 'proxy' ? GLSL_PROXY : GLSL_CLUSTERED);
     const eval_ = /* glsl */`
+#ifdef AO_NORMAL
+      vAO = aoValue(gl_VertexID, transformed, normalize((skinMatrix * vec4(aoNormal, 0.0)).xyz));
+#else
       vAO = aoValue(gl_VertexID, transformed, normalize(objectNormal));
+#endif
 #ifdef AO_GT
       vAOGT = aoGT;
 #endif

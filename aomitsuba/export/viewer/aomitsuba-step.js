@@ -59,6 +59,23 @@ export class ProxyStep {
   }
 }
 
+const C_Y_UP = new THREE.Matrix3().set(1, 0, 0, 0, 0, 1, 0, -1, 0);   // v_y = C v_z (the rig's Z up -> Y up)
+
+/** A skinned mesh's frames at rest, for the proxy shader: bind K (3x3: the file's vertex
+ *  coordinates -> the scene's rest frame, through skeleton bone skinBone whose rest world
+ *  inverse is restInverse; 0.01 I for centimetres under a 0.01 armature) and frame F with
+ *  bend_rig = F^T R_p^T R_b F for R_j the linear part of bindMatrixInverse * boneMatrix_j *
+ *  bindMatrix (the skinning in the mesh frame): F = G^-1 Rm^T C, G that skinning at rest, Rm
+ *  the mesh's turn in the scene, C the rig's Z up -> Y up (a viewer .glb: G = Rm = I, F = C). */
+export function meshFrames(scene, mesh, skinBone, restInverse) {
+  const meshInScene = new THREE.Matrix4().copy(scene.matrixWorld).invert().multiply(mesh.matrixWorld);
+  const k = new THREE.Matrix4().copy(restInverse).invert().multiply(mesh.skeleton.boneInverses[skinBone])
+    .multiply(mesh.bindMatrix);
+  const G = new THREE.Matrix3().setFromMatrix4(new THREE.Matrix4().copy(meshInScene).invert().multiply(k));
+  const Rm = new THREE.Matrix3().setFromMatrix4(new THREE.Matrix4().extractRotation(meshInScene));
+  return { bind: new THREE.Matrix3().setFromMatrix4(k), frame: G.invert().multiply(Rm.transpose()).multiply(C_Y_UP) };
+}
+
 // R_z(-yaw) g for a row-major 3x3 g (host_step.without_heading)
 function withoutHeading(g, out) {
   const w2 = Math.max(0, 1 + g[0] + g[4] + g[8]) / 4, z2 = Math.max(0, 1 - g[0] - g[4] + g[8]) / 4;
