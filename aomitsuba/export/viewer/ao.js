@@ -32,7 +32,7 @@
 // by vertex index (gl_VertexID); the _AO_COEF* attributes are dropped from the geometry.
 // Encodings: float32, float16 (half bits) and unorm8 (c = round(n*255) * scale + offset).
 import * as THREE from 'three';
-import { ClusteredStep, ProxyStep, meshFrames } from './aomitsuba-step.js';
+import { ClusteredStep, ProxyStep, meshFrames, readArrays, vertexNormals } from './aomitsuba-step.js';
 
 const WIDTH = 2048;                          // data texture width (WebGL2 guarantees 2048)
 const ENC = { float32: 0, float16: 1, unorm8: 2 };
@@ -51,25 +51,6 @@ function dataTexture(data, type, texels) {
 }
 
 const type = (enc) => [THREE.FloatType, THREE.HalfFloatType, THREE.UnsignedByteType][enc];
-
-function typedArray(buffer, dtype, shape) {
-  const n = shape.reduce((a, b) => a * b, 1);
-  const Ctor = { float64: Float64Array, float32: Float32Array, int32: Int32Array, uint8: Uint8Array, uint16: Uint16Array,
-                 uint32: Uint32Array,
-                 float16: Uint16Array }[dtype];
-  if (!Ctor) throw new Error(`aomitsuba: unsupported array dtype ${dtype}`);
-  return new Ctor(buffer.slice(0), 0, n);
-}
-
-async function readArrays(parser, described, names) {
-  const out = {};
-  for (const [name, d] of Object.entries(described || {})) {
-    if (names && !names.includes(name)) continue;
-    const buf = await parser.getDependency('bufferView', d.bufferView);
-    out[name] = { data: typedArray(buf, d.dtype, d.shape), shape: d.shape };
-  }
-  return out;
-}
 
 const vec4Count = (n) => Math.max(1, Math.ceil(n / 4));
 
@@ -326,15 +307,7 @@ export class AOModel {
         const { frame, bind } = meshFrames(gltf.scene, mesh, skin[r], restInverse[r]);
         part.uniforms.aoFrame = { value: frame };
         if (arrays.normals && vmap) {    // --into: the welded skin's normals (the file's may be split or hard)
-          const n = arrays.normals.data, an = new Float32Array(3 * V), e = bind.elements, w = new THREE.Vector3();
-          for (let v = 0; v < V; v++) {  // to the file's vertex frame: n_v = K^T n (K: vertex -> scene rest)
-            const i = 3 * vmap[offset + v];
-            w.set(n[i], n[i + 1], n[i + 2]);
-            an[3 * v] = e[0] * w.x + e[1] * w.y + e[2] * w.z;
-            an[3 * v + 1] = e[3] * w.x + e[4] * w.y + e[5] * w.z;
-            an[3 * v + 2] = e[6] * w.x + e[7] * w.y + e[8] * w.z;
-          }
-          geom.setAttribute('aoNormal', new THREE.BufferAttribute(an, 3));
+          geom.setAttribute('aoNormal', new THREE.BufferAttribute(vertexNormals(arrays.normals.data, vmap, offset, V, bind), 3));
         }
         part.step = new ProxyStep(mesh, arrays, part.uniforms, restInverse, gltf.scene);
       }

@@ -13,6 +13,9 @@
 //     the parent, the root's tilt, head offsets, the root's height, constants), then per region
 //     the standardized pose's distances to the K clusters, the m nearest, their MLS weights and
 //     the clipped PCA coordinates -> uniforms aoCluster, aoWeight, aoY (aomitsuba.model.blending).
+// Also what the layout needs read once at load: readArrays (the extras' arrays from the glTF's
+// buffer views), meshFrames (a skinned mesh's rest frames) and vertexNormals (the welded skin's
+// normals, for a user's --into file).
 import * as THREE from 'three';
 
 const ROTATION = 0, ROOT_TILT = 1, OFFSET = 2, HEIGHT = 3, CONSTANT = 4;
@@ -57,6 +60,39 @@ export class ProxyStep {
       out[4 * s + 3] = q * q;
     }
   }
+}
+
+function typedArray(buffer, dtype, shape) {
+  const n = shape.reduce((a, b) => a * b, 1);
+  const Ctor = { float64: Float64Array, float32: Float32Array, int32: Int32Array, uint8: Uint8Array, uint16: Uint16Array,
+                 uint32: Uint32Array,
+                 float16: Uint16Array }[dtype];
+  if (!Ctor) throw new Error(`aomitsuba: unsupported array dtype ${dtype}`);
+  return new Ctor(buffer.slice(0), 0, n);
+}
+
+/** The arrays a block of the .glb's extras describes ({name: {bufferView, dtype, shape}}),
+ *  all or those in names: {name: {data, shape}}. */
+export async function readArrays(parser, described, names) {
+  const out = {};
+  for (const [name, d] of Object.entries(described || {})) {
+    if (names && !names.includes(name)) continue;
+    const buf = await parser.getDependency('bufferView', d.bufferView);
+    out[name] = { data: typedArray(buf, d.dtype, d.shape), shape: d.shape };
+  }
+  return out;
+}
+
+/** [3V] a mesh's per-vertex normals for the proxy shader: the welded skin's normals [W,3]
+ *  (the scene's rest frame) of each vertex's welded vertex vmap[offset + v], turned into the
+ *  file's vertex frame, n_v = K^T n (bind K of meshFrames: vertex -> scene rest). */
+export function vertexNormals(normals, vmap, offset, V, bind) {
+  const out = new Float32Array(3 * V), e = bind.elements;
+  for (let v = 0; v < V; v++) {
+    const i = 3 * vmap[offset + v], x = normals[i], y = normals[i + 1], z = normals[i + 2];
+    for (let r = 0; r < 3; r++) out[3 * v + r] = e[3 * r] * x + e[3 * r + 1] * y + e[3 * r + 2] * z;
+  }
+  return out;
 }
 
 const C_Y_UP = new THREE.Matrix3().set(1, 0, 0, 0, 0, 1, 0, -1, 0);   // v_y = C v_z (the rig's Z up -> Y up)
