@@ -151,6 +151,25 @@ def test_the_into_files_host_layout_gives_the_models_inputs(user, tmp_path, kind
         assert np.abs(off - want).max() > 0.1
 
 
+@pytest.mark.parametrize("kind", ["proxy", "clustered"])
+def test_read_layout_of_a_viewer_glb_is_the_host_layout(tmp_path, kind):
+    """One layout, two places: read_layout of a viewer / export .glb (meshes[0].extras) gives
+    the step host.layout gives, on the viewer character's bone matrices."""
+    from aomitsuba.export import animation as an
+    from aomitsuba.export import gltf
+    from aomitsuba.motion import retarget
+    ch, m = vw.character(), vw.motion()
+    model = vw.model(kind)
+    (tmp_path / "c.glb").write_bytes(gltf.glb_bytes(model, ch, "f32", host_motion=m))
+    lay, want = read_layout(tmp_path / "c.glb"), host.layout(model, ch, m)
+    rot, root, moved = retarget.pose(ch, m)
+    bones = host.bone_matrices(ch, an.character_animation(ch, rot, root, m.fps, local_translations=moved))[::7]
+    key = "skin_inputs" if kind == "proxy" else "features"
+    got = np.stack([hs.step(lay, b)[key] for b in bones])
+    ref = np.stack([hs.step(want, b)[key] for b in bones])
+    assert np.abs(got - ref).max() < 1e-5 and np.ptp(ref, axis=0).max() > 0.3
+
+
 PAGE = """<!doctype html><link rel="icon" href="data:,"><script type="importmap">
 {"imports": {"three": "./three/build/three.module.js", "three/addons/": "./three/examples/jsm/"}}
 </script><script type="module">
@@ -236,12 +255,12 @@ def _page_folder(out: Path) -> None:
     (out / "live.html").write_text(PAGE)
 
 
-@pytest.mark.parametrize("kind", ["proxy", "clustered"])
-def test_a_users_file_plays_live_with_its_own_clips(user, tmp_path, browser, kind):
+@pytest.mark.parametrize("kind,encoding", [("proxy", "f32"), ("clustered", "f32"), ("proxy", "u8")])
+def test_a_users_file_plays_live_with_its_own_clips(user, tmp_path, browser, kind, encoding):
     src, ch, m, models = user
     out = tmp_path / "site"
     out.mkdir()
-    save_into(models[kind], str(src), out / "user_ao.glb", "f32")
+    save_into(models[kind], str(src), out / "user_ao.glb", encoding)
     _page_folder(out)
     model = read_into(out / "user_ao.glb")
     lay = read_layout(out / "user_ao.glb")
@@ -274,7 +293,7 @@ def test_a_users_file_plays_live_with_its_own_clips(user, tmp_path, browser, kin
         page = np.concatenate(r["ao"])
         err = np.abs(page - want).max()
         got[name] = (page, want)
-        print(f"{kind} {name}: max |page - python| = {err:.2e} over {len(page)} vertices")
+        print(f"{kind} {encoding} {name}: max |page - python| = {err:.2e} over {len(page)} vertices")
         assert err <= BOUND, (name, err)
         if r["features"] is not None:
             assert np.abs(np.asarray(r["features"]) - step["features"]).max() < 1e-5
