@@ -156,11 +156,11 @@ def add_tpose_animation(src, character, out, name: str = "TPose") -> None:
     the character's T-pose (each bone's rest local rotation times its ``tpose`` rotation)."""
     import pygltflib as g
 
-    from aomitsuba.export.gltf import _Z_UP_TO_Y_UP
+    from aomitsuba.export.gltf import Z_UP_TO_Y_UP
     from aomitsuba.motion.rotation import matrix_quaternion
     gl = g.GLTF2().load(str(src))
     c4 = np.eye(4)
-    c4[:3, :3] = _Z_UP_TO_Y_UP
+    c4[:3, :3] = Z_UP_TO_Y_UP
     rest = c4 @ character.skeleton.rest_matrices
     blob = bytearray(gl.binary_blob())
     acc = _float_accessors(gl, blob)

@@ -51,7 +51,7 @@ def test_keyframes_pose_the_skin_as_the_motion_stage(character, motion, anim):
     j, w = top_influences(character.weights, 4)
     dense = np.zeros_like(character.weights, dtype=np.float64)
     np.put_along_axis(dense, j, w / w.sum(1, keepdims=True), 1)
-    want = lbs_numpy(character.vertices, dense, a) @ an._C.T
+    want = lbs_numpy(character.vertices, dense, a) @ an.Z_UP_TO_Y_UP.T
     assert np.abs(got - want).max() < 1e-5
     assert np.abs(got[0] - got[-1]).max() > 0.05     # the motion moves the skin
 
@@ -103,8 +103,8 @@ def test_a_glb_characters_own_animation_keeps_its_joint_translations(tmp_path):
     tip = ch.skeleton.names.index("Tip")
     assert tip in anim.translations and len(anim.translations) == 2     # the root and Tip
     want, _ = retarget.skin(ch, m, backend="numpy")
-    got = an.skin_keyframes(ch, anim) @ an._C                           # glTF Y up -> Z up
+    got = an.skin_keyframes(ch, anim) @ an.Z_UP_TO_Y_UP                           # glTF Y up -> Z up
     np.testing.assert_allclose(got, want, atol=1e-5)
     # without the translations the tip would not slide: the check above can fail
-    still = an.skin_keyframes(ch, an.character_animation(ch, rot, root, m.fps)) @ an._C
+    still = an.skin_keyframes(ch, an.character_animation(ch, rot, root, m.fps)) @ an.Z_UP_TO_Y_UP
     assert np.abs(still - want).max() > 0.05

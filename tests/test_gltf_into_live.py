@@ -39,7 +39,7 @@ def _split(src: Path, out: Path, under: bool) -> None:
     own: the seam's are duplicated), the second's normals bent by up to ~35 degrees, and
     (``under``) the mesh node moved under the armature node."""
     from aomitsuba.character.gltf_file import GltfFile
-    from aomitsuba.export.gltf import _Blob
+    from aomitsuba.export.gltf import Blob
     f = GltfFile(src)
     gl = g.GLTF2().load(str(src))
     prim = gl.meshes[0].primitives[0]
@@ -47,7 +47,7 @@ def _split(src: Path, out: Path, under: bool) -> None:
     data = {n: f.accessor(getattr(prim.attributes, n)) for n in names}
     kinds = {n: gl.accessors[getattr(prim.attributes, n)].componentType for n in names}
     faces = f.accessor(prim.indices).reshape(-1, 3)
-    blob = _Blob(gl)
+    blob = Blob(gl)
     blob.data = bytearray(gl.binary_blob())
     parts = []
     rng = np.random.default_rng(3)

@@ -170,3 +170,36 @@ def test_library_modules_defer_only_heavy_or_cyclic_imports():
                         or reaches(t, m.__eq__, False)):              # at the top: an import cycle
                     bad.append(f"{files[m].relative_to(PKG.parent)}:{node.lineno} {t}")
     assert not bad, "function-level imports that belong at the top of their module:\n" + "\n".join(bad)
+
+
+#: modules still using private names of others: the experiments (issue 32, item 2: they move out
+#: of the package onto the public API)
+PRIVATE_USE_PENDING = ("aomitsuba/experiments/",)
+
+
+def private_uses() -> list[str]:
+    """Every use of another module's private name (``_x``) inside the package: imported by name
+    (``from .m import _x``) or read off an imported module (``from . import m``; ``m._x``)."""
+    out = []
+    for f in PKG.rglob("*.py"):
+        where = str(f.relative_to(PKG.parent))
+        tree = ast.parse(f.read_text())
+        modules = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("aomitsuba")):
+                for a in node.names:
+                    if a.name.startswith("_") and not a.name.startswith("__"):
+                        out.append(f"{where}:{node.lineno} imports {a.name}")
+                    if node.module is None or (PKG / Path(*(node.module or "").split("."))).is_dir():
+                        modules.add(a.asname or a.name)   # `from . import m`: m may be a module
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules
+                    and node.attr.startswith("_") and not node.attr.startswith("__")):
+                out.append(f"{where}:{node.lineno} reads {node.value.id}.{node.attr}")
+    return out
+
+
+def test_no_module_uses_another_modules_private_names():
+    bad = [u for u in private_uses() if not u.startswith(PRIVATE_USE_PENDING)]
+    assert not bad, "\n".join(bad)
+    assert any(u.startswith(PRIVATE_USE_PENDING) for u in private_uses())   # the scan sees them

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pygltflib as g
 
+from ..character.gltf_file import Y_UP_TO_Z_UP
 from ..character.kinematics import forward_kinematics
 from ..character.kinematics import quat_matrix as rotation_matrices  # [...,4] (x, y, z, w) -> [...,3,3]
 from ..character.skinning import top_influences
@@ -36,12 +37,12 @@ from ..errors import AomitsubaError
 from ..motion.rotation import matrix_quaternion
 
 FLOAT = 5126
-_C = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], np.float64)   # Z up -> Y up, as gltf._Z_UP_TO_Y_UP
+Z_UP_TO_Y_UP = Y_UP_TO_Z_UP.T   # Z up -> Y up (the glTF loader's turn undone), as gltf.Z_UP_TO_Y_UP
 
 
 def _c4() -> np.ndarray:
     c4 = np.eye(4)
-    c4[:3, :3] = _C
+    c4[:3, :3] = Z_UP_TO_Y_UP
     return c4
 
 
@@ -78,7 +79,7 @@ class Animation:
 
     def write(self, gl, blob) -> None:
         """Append the animation (samplers, channels, its accessors and the per-frame extras) to
-        ``gl`` / ``blob`` (:class:`.gltf._Blob`); called by :func:`.gltf.glb_bytes`."""
+        ``gl`` / ``blob`` (:class:`.gltf.Blob`); called by :func:`.gltf.glb_bytes`."""
         t = self.times()
         inp = blob.accessor(t[:, None], FLOAT, "SCALAR", None, minmax=True)
         samplers, channels = [], []
@@ -154,6 +155,6 @@ def skin_keyframes(character, anim: Animation) -> np.ndarray:
     weights = (weights / weights.sum(1, keepdims=True)).astype(np.float32).astype(np.float64)
     rest = _c4() @ character.skeleton.rest_matrices
     a = joint_matrices(character, anim) @ np.linalg.inv(rest)                 # [F,J,4,4]
-    pos = np.asarray(character.vertices, np.float64) @ _C.T
+    pos = np.asarray(character.vertices, np.float64) @ Z_UP_TO_Y_UP.T
     blend = np.einsum("vk,fvkrc->fvrc", weights, a[:, joints])                 # [F,V,4,4]
     return (np.einsum("fvrc,vc->fvr", blend[..., :3, :3], pos) + blend[..., :3, 3]).astype(np.float32)

@@ -49,7 +49,7 @@ FORMAT = "aomitsuba-aoz"
 SCHEMA_VERSION = 3  # 2: clamp ranges y_lo_, y_hi_; 3: R regions (2 reads as R = 1)
 READS = (2, 3)
 MANIFEST = "manifest.json"
-_BOUND_TEXT = {
+BOUND_TEXT = {
     "f32": "exact",
     "f16": "|c - c'| <= spacing_f16(c')/2 per coefficient",
     "u8": "|c - c'| <= scale/2 per coefficient",
@@ -115,7 +115,7 @@ def aoz_bytes(model, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) ->
         "character": {"name": meta.get("character"), "hash": meta.get("character_hash")},
         "sizes": {k: sizes[k] for k in ("R", "K", "V", "D", "P")},
         "quantization": {"format": q.format, "scheme": q.scheme,
-                         "n_static": int(q.static_mask.sum()), "error_bound": _BOUND_TEXT[q.format]},
+                         "n_static": int(q.static_mask.sum()), "error_bound": BOUND_TEXT[q.format]},
         "arrays": {},
     }
     return _zip(arrays, manifest)

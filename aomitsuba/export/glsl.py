@@ -74,7 +74,7 @@ def shader_buffers(q: qz.QuantizedCoef, region: np.ndarray | None = None) -> dic
         q: the quantized coefficients.
         region: [V] the vertex's region, for a shader with R > 1 regions (None: R = 1).
     """
-    static_values, _ = qz._dequantized_parts(q)
+    static_values, _ = qz.dequantized_parts(q)
     V = len(q.static_mask)
     slot = np.full(V, -1, np.int32)
     slot[~q.static_mask] = np.arange(int((~q.static_mask).sum()), dtype=np.int32)

@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 import pygltflib as g
 
+from ..character.gltf_file import Y_UP_TO_Z_UP
 from ..character.skinning import top_influences, vertex_normals
 from ..errors import AomitsubaError, file_error
 from ..model import state as st
@@ -42,14 +43,14 @@ from .aoz import write_atomic
 
 SCHEMA_VERSION = 3  # 2: clamp ranges y_lo_, y_hi_; 3: R regions (2 reads as R = 1)
 READS = (2, 3)
-_ENC = {"f32": "float32", "f16": "float16", "u8": "unorm8"}
+ENCODINGS = {"f32": "float32", "f16": "float16", "u8": "unorm8"}
 _FORMULA = ("AO = clamp(sum_i w_i (c[k_i,v,0] + c[k_i,v,1:] . y_i), 0, 1); idx, w, y of the vertex's "
             "region r (_AO_REGION, 0 if absent) from the pose and row r of the cluster arrays, "
             "as in aomitsuba.model.clustered.blend_weights")
 FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
 REGION_ATTRIBUTE = "_AO_REGION"
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
-_Z_UP_TO_Y_UP = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], np.float64)  # (x,y,z) -> (x,z,-y)
+Z_UP_TO_Y_UP = Y_UP_TO_Z_UP.T  # (x,y,z) -> (x,z,-y): the loader's turn undone
 
 
 def coefficient_columns(q, format: str) -> list[tuple[np.ndarray, int, bool]]:
@@ -73,7 +74,7 @@ def coefficient_columns(q, format: str) -> list[tuple[np.ndarray, int, bool]]:
     return out
 
 
-class _Blob:
+class Blob:
     """The binary chunk: appends 4-byte aligned buffer views."""
 
     def __init__(self, gltf):
@@ -124,10 +125,10 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     else:
         q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme, prune=False, region=state["region_"])
     gl = g.GLTF2(asset=g.Asset(version="2.0", generator="aomitsuba"))
-    blob = _Blob(gl)
+    blob = Blob(gl)
 
     # rest mesh, Y up
-    c = _Z_UP_TO_Y_UP
+    c = Z_UP_TO_Y_UP
     pos = (np.asarray(character.vertices, np.float64) @ c.T).astype(np.float32)
     nrm = vertex_normals(character.vertices, character.faces).astype(np.float64)
     bad = np.linalg.norm(nrm, axis=1) < 0.5
@@ -163,7 +164,7 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     if proxy:
         extras = px.gltf_extras(model, q, names, blob, character)
     else:
-        extras = _clustered_extras(model, state, size, q, names, format, character, blob, host_motion)
+        extras = clustered_extras(model, state, size, q, names, format, character, blob, host_motion)
 
     prim = g.Primitive(attributes=g.Attributes(**{k: v for k, v in attrs.items() if not k.startswith("_")}),
                        indices=blob.accessor(faces.astype(idx_dtype).reshape(-1), idx_type, "SCALAR",
@@ -199,7 +200,7 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     return b"".join(gl.save_to_bytes())
 
 
-def _clustered_extras(model, state, size, q, names, format, character, blob, host_motion=None) -> dict:
+def clustered_extras(model, state, size, q, names, format, character, blob, host_motion=None) -> dict:
     """``meshes[0].extras`` of a clustered-family model (schema in the module docstring)."""
     K = q.shape[0]
     arrays = {n: state[n] for n in st.CLUSTER_ARRAYS}
@@ -226,7 +227,7 @@ def _clustered_extras(model, state, size, q, names, format, character, blob, hos
         "regions": {"layout": "cluster arrays [R, ...]: row r is region r's",
                     **({"attribute": REGION_ATTRIBUTE} if size["R"] > 1 else {})},
         **({"host": host} if host else {}),
-        "coefficients": {"attributes": names, "encoding": _ENC[format],
+        "coefficients": {"attributes": names, "encoding": ENCODINGS[format],
                          "layout": "per vertex [K, D+1] cluster-major, zero-padded to a multiple of 4",
                          "dequantize": {"f32": "c = value", "f16": "c = half(bits)",
                                         "u8": "c = round(n * 255) * scale[r*K+k,j] + offset[r*K+k,j], "
@@ -242,25 +243,25 @@ def save_glb(model, character, path, format: str = "f32", scheme: str = qz.DEFAU
     return len(data)
 
 
-def _view(gl, blob: bytes, i: int) -> bytes:
+def view_bytes(gl, blob: bytes, i: int) -> bytes:
     bv = gl.bufferViews[i]
     return blob[(bv.byteOffset or 0):(bv.byteOffset or 0) + bv.byteLength]
 
 
-def _attribute(gl, blob: bytes, index: int) -> np.ndarray:
+def accessor_array(gl, blob: bytes, index: int) -> np.ndarray:
     """An accessor's data [count, n] (tightly packed views, as :func:`glb_bytes` writes them)."""
     acc = gl.accessors[index]
     dtype = {FLOAT: np.float32, UBYTE: np.uint8, USHORT: np.uint16, UINT: np.uint32}[acc.componentType]
     n = {"SCALAR": 1, "VEC3": 3, "VEC4": 4}[acc.type]
-    return np.frombuffer(_view(gl, blob, acc.bufferView), dtype).reshape(acc.count, n)
+    return np.frombuffer(view_bytes(gl, blob, acc.bufferView), dtype).reshape(acc.count, n)
 
 
 def _read_proxy(path, gl, blob, info, arrays):
     from . import proxy  # proxy imports this module
     prim = gl.meshes[0].primitives[0]
-    attributes = {n: _attribute(gl, blob, getattr(prim.attributes, n))
+    attributes = {n: accessor_array(gl, blob, getattr(prim.attributes, n))
                   for n in ("POSITION", "NORMAL", "JOINTS_0", "WEIGHTS_0")}
-    cols = [_attribute(gl, blob, getattr(prim.attributes, n)) for n in info["coefficients"]["attributes"]]
+    cols = [accessor_array(gl, blob, getattr(prim.attributes, n)) for n in info["coefficients"]["attributes"]]
     return proxy.read_gltf(path, info, arrays, attributes, cols)
 
 
@@ -275,7 +276,7 @@ def read_glb(path):
         if version not in READS:
             raise file_error(path, f"unsupported aomitsuba glTF schema version {version!r} "
                                    f"(this aomitsuba reads versions {', '.join(map(str, READS))})")
-        arrays = {n: np.frombuffer(_view(gl, blob, d["bufferView"]), np.dtype(d["dtype"]).newbyteorder("<"))
+        arrays = {n: np.frombuffer(view_bytes(gl, blob, d["bufferView"]), np.dtype(d["dtype"]).newbyteorder("<"))
                   .astype(d["dtype"]).reshape(d["shape"]) for n, d in info["arrays"].items()}
         if info.get("kind") == "proxy":
             return _read_proxy(path, gl, blob, info, arrays)
@@ -284,7 +285,7 @@ def read_glb(path):
         R = int(info["sizes"].get("R", 1))
         K, V, D = (int(info["sizes"][k]) for k in ("K", "V", "D"))
         prim = gl.meshes[0].primitives[0]
-        cols = [_attribute(gl, blob, getattr(prim.attributes, n)) for n in info["coefficients"]["attributes"]]
+        cols = [accessor_array(gl, blob, getattr(prim.attributes, n)) for n in info["coefficients"]["attributes"]]
         region = np.zeros(V, np.int32)
         if R > 1:
             acc = gl.accessors[getattr(prim.attributes, info["regions"]["attribute"])]
@@ -292,7 +293,7 @@ def read_glb(path):
             if acc.componentType != UBYTE or acc.type != "SCALAR" or acc.count != V:
                 raise file_error(path, f"{info['regions']['attribute']} must be {V} UNSIGNED_BYTE scalars")
             stride = bv.byteStride or 1
-            raw = np.frombuffer(_view(gl, blob, acc.bufferView), np.uint8)
+            raw = np.frombuffer(view_bytes(gl, blob, acc.bufferView), np.uint8)
             region = raw[(acc.byteOffset or 0)::stride][:V].astype(np.int32)
     except AomitsubaError:
         raise
@@ -313,7 +314,7 @@ def model_from_parts(path, info: dict, arrays: dict, flat: np.ndarray, region: n
     except Exception as e:  # malformed extras: one line naming the file
         raise file_error(path, f"not an aomitsuba glTF model ({type(e).__name__}: {e})") from None
     flat = flat[:, :K * (D + 1)]
-    fmt = {v: k for k, v in _ENC.items()}[enc]
+    fmt = {v: k for k, v in ENCODINGS.items()}[enc]
     data = (flat.view(np.float16) if fmt == "f16" else flat).reshape(V, K, D + 1)
     q = qz.QuantizedCoef(fmt, "column" if fmt == "u8" else "", np.zeros(V, bool),
                          np.zeros(0, data.dtype), np.ascontiguousarray(data),

@@ -108,7 +108,7 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
     q = px.quantize(model, format) if proxy else \
         qz.quantize(state["coef_"], state["static_mask_"], format, scheme, prune=False, region=state["region_"])
     cols = gx.coefficient_columns(q, format)
-    blob = gx._Blob(gl)
+    blob = gx.Blob(gl)
     blob.data = bytearray(gl.binary_blob() or b"")
     done: dict[tuple[int, int], np.ndarray] = {}  # (mesh, primitive) -> welded index [n]
     offset = 0
@@ -138,7 +138,7 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
     vmap = np.concatenate(list(done.values())).astype(np.uint32)
     if proxy:
         info = px.gltf_extras(model, q, names, blob, character, rest_world(source, layout.joints))["aomitsuba"]
-        c = gx._Z_UP_TO_Y_UP.astype(np.float32)
+        c = gx.Z_UP_TO_Y_UP.astype(np.float32)
         rig = model.rig_   # the merged skin the spheres were fitted to (the file's own is per primitive)
         for name, a in (("vertices", rig.vertices @ c.T), ("normals", rig.normals @ c.T),
                         ("joints", rig.joints.astype(np.uint16)), ("weights", rig.weights)):
@@ -146,7 +146,7 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
             info["arrays"][name] = {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
     else:
         posed = dataclasses.replace(character, tpose=rest_tpose(character.skeleton, character.humanoid))
-        info = gx._clustered_extras(model, state, size, q, names, format, posed, blob)["aomitsuba"]
+        info = gx.clustered_extras(model, state, size, q, names, format, posed, blob)["aomitsuba"]
     info[INTO_KEY] = {"primitives": [[int(m), int(k)] for (m, k) in done],
                       "vertex_map": {"bufferView": blob.view(vmap), "dtype": "uint32",
                                      "shape": [int(len(vmap))]},
@@ -184,16 +184,16 @@ def read_into(path):
         blob = gl.binary_blob()
         info = gl.extras["aomitsuba"]
         into = info[INTO_KEY]
-        arrays = {n: np.frombuffer(gx._view(gl, blob, d["bufferView"]), np.dtype(d["dtype"]).newbyteorder("<"))
+        arrays = {n: np.frombuffer(gx.view_bytes(gl, blob, d["bufferView"]), np.dtype(d["dtype"]).newbyteorder("<"))
                   .astype(d["dtype"]).reshape(d["shape"]) for n, d in info["arrays"].items()}
-        vmap = np.frombuffer(gx._view(gl, blob, into["vertex_map"]["bufferView"]), "<u4").astype(np.int64)
+        vmap = np.frombuffer(gx.view_bytes(gl, blob, into["vertex_map"]["bufferView"]), "<u4").astype(np.int64)
         V, R = int(info["sizes"]["V"]), int(info["sizes"].get("R", 1))
         proxy = info.get("kind") == px.KIND
         names = info["coefficients"]["attributes"]
         flat, region, offset = None, np.zeros(V, np.int32), 0
         for mesh, prim in into["primitives"]:
             p = gl.meshes[mesh].primitives[prim]
-            cols = np.concatenate([gx._attribute(gl, blob, getattr(p.attributes, n)) for n in names], 1)
+            cols = np.concatenate([gx.accessor_array(gl, blob, getattr(p.attributes, n)) for n in names], 1)
             welded = vmap[offset:offset + len(cols)]
             offset += len(cols)
             if flat is None:
@@ -201,7 +201,7 @@ def read_into(path):
             flat[welded] = cols
             if R > 1 and not proxy:
                 acc = gl.accessors[getattr(p.attributes, gx.REGION_ATTRIBUTE)]
-                raw = np.frombuffer(gx._view(gl, blob, acc.bufferView), np.uint8)
+                raw = np.frombuffer(gx.view_bytes(gl, blob, acc.bufferView), np.uint8)
                 region[welded] = raw[::gl.bufferViews[acc.bufferView].byteStride or 1][:len(cols)]
     except AomitsubaError:
         raise
@@ -231,7 +231,7 @@ def read_layout(path) -> dict:
         info = doc if doc is not None else gl.meshes[0].extras["aomitsuba"]
 
         def read(described):
-            return {n: np.frombuffer(gx._view(gl, blob, d["bufferView"]), np.dtype(d["dtype"]).newbyteorder("<"))
+            return {n: np.frombuffer(gx.view_bytes(gl, blob, d["bufferView"]), np.dtype(d["dtype"]).newbyteorder("<"))
                     .astype(d["dtype"]).reshape(d["shape"]) for n, d in described.items()}
         arrays, host = read(info["arrays"]), read(info["host"]["arrays"])
         joints = info[INTO_KEY]["joints"] if INTO_KEY in info else [gl.nodes[n].name for n in gl.skins[0].joints]
@@ -240,7 +240,7 @@ def read_layout(path) -> dict:
     out = {"bone_names": np.array(joints), "to_rig": hst.TO_RIG.copy(),
            **{n: a.astype(np.int32 if a.dtype.kind in "iu" else np.float64) for n, a in host.items()}}
     if info.get("kind") == px.KIND:
-        c = gx._Z_UP_TO_Y_UP
+        c = gx.Z_UP_TO_Y_UP
         out.update(kind="proxy", root=np.int32(out["root"].reshape(-1)[0]),
                    sphere_bone=arrays["sphere_bone"].astype(np.int32),
                    sphere_center=arrays["sphere_center"].astype(np.float64) @ c,   # Y up -> the rig's Z up

@@ -26,9 +26,9 @@ from ..model.proxy import ProxyAO
 from ..model.spheres import IGNORED, N_COEF, ProxyRig
 from . import host as hst
 from . import quantize as qz
-from .aoz import _BOUND_TEXT
+from .aoz import BOUND_TEXT
 from .glsl import run_shader
-from .gltf import _ENC, _Z_UP_TO_Y_UP, SCHEMA_VERSION
+from .gltf import ENCODINGS, SCHEMA_VERSION, Z_UP_TO_Y_UP
 
 KIND = "proxy"
 _FORMAT_CODE = {"f32": 0, "f16": 1, "u8": 2}
@@ -95,7 +95,7 @@ def aoz_arrays(model, fmt: str) -> tuple[dict, dict]:
     rig = model.rig_
     fields = {"kind": KIND, "sizes": {"V": len(rig.vertices), "S": len(rig.sphere_bone), "J": rig.n_joints},
               "quantization": {"format": q.format, "scheme": q.scheme, "n_static": 0,
-                               "error_bound": _BOUND_TEXT[q.format]}}
+                               "error_bound": BOUND_TEXT[q.format]}}
     return arrays, fields
 
 
@@ -211,7 +211,7 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character, r
     step's layout (:func:`.host.gltf_arrays`: ``inverse_bind``, the inverse of each bone's rest
     world matrix ``rest_world``, default :func:`.host.rest_frames`; ``root``)."""
     rig = model.rig_
-    arrays = {"sphere_bone": rig.sphere_bone, "sphere_center": (rig.sphere_center @ _Z_UP_TO_Y_UP.T.astype(np.float32)),
+    arrays = {"sphere_bone": rig.sphere_bone, "sphere_center": (rig.sphere_center @ Z_UP_TO_Y_UP.T.astype(np.float32)),
               "sphere_radius": rig.sphere_radius, "sphere_group": rig.sphere_group,
               "sphere_group_uncut": model.rig.sphere_group, "vertex_bone": rig.vertex_bone.astype(np.uint8),
               "bone_parent": rig.bone_parent.astype(np.uint8)}
@@ -232,7 +232,7 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character, r
         "formula": "AO = clamp(c0 + c1..c7 . g + c8 (g0+..+g5)^2 + c9..c11 . h + c12..c20 . B, 0, 1), g the "
                    "grouped sphere occlusion, h the penetration sums, B = R_p^T R_b - I the dominant bone's "
                    "bend (p = bone_parent[b]) (aomitsuba.model.spheres); see ao_proxy_vertex.glsl",
-        "coefficients": {"attributes": names, "encoding": _ENC[q.format],
+        "coefficients": {"attributes": names, "encoding": ENCODINGS[q.format],
                          "layout": f"per vertex the {N_COEF} coefficients, zero-padded to a multiple of 4",
                          "dequantize": {"f32": "c = value", "f16": "c = half(bits)",
                                         "u8": "c = round(n * 255) * scale[b,i] + offset[b,i], b the "
@@ -243,7 +243,7 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character, r
 def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.ndarray]):
     """The ProxyAO of a proxy ``.glb`` (``attributes``: POSITION, NORMAL, JOINTS_0, WEIGHTS_0
     of its primitive as arrays; ``cols``: the coefficient attributes [V,4] each)."""
-    fmt = {v: k for k, v in _ENC.items()}.get(info["coefficients"]["encoding"])
+    fmt = {v: k for k, v in ENCODINGS.items()}.get(info["coefficients"]["encoding"])
     if fmt is None:
         raise file_error(path, f"unknown coefficient encoding {info['coefficients']['encoding']!r}")
     missing = [n for n in ("vertex_bone", "sphere_bone", "sphere_center", "sphere_radius", "sphere_group",
@@ -253,7 +253,7 @@ def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.nd
                                "export the model again)")
     if sum(col.shape[1] for col in cols) < N_COEF:
         raise file_error(path, f"{sum(col.shape[1] for col in cols)} coefficients per vertex, expected {N_COEF}")
-    c = _Z_UP_TO_Y_UP.astype(np.float32)          # v_y = C v_z, so a row v_z = v_y @ C
+    c = Z_UP_TO_Y_UP.astype(np.float32)          # v_y = C v_z, so a row v_z = v_y @ C
     rig = ProxyRig.from_arrays({
         "vertices": (attributes["POSITION"] @ c).astype(np.float32),
         "normals": (attributes["NORMAL"] @ c).astype(np.float32),

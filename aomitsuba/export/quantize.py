@@ -204,7 +204,7 @@ def quantize(coef: np.ndarray, static_mask: np.ndarray | None, format: str,
                          np.asarray(s_scale, np.float32), np.asarray(s_offset, np.float32))
 
 
-def _dequantized_parts(q: QuantizedCoef) -> tuple[np.ndarray, np.ndarray]:
+def dequantized_parts(q: QuantizedCoef) -> tuple[np.ndarray, np.ndarray]:
     """(static values [Vs] f32, dynamic coefficients [Vd,K,D+1] f32) as the shader computes them."""
     if q.format != "u8":
         return q.static_values.astype(np.float32), q.data.astype(np.float32)
@@ -221,7 +221,7 @@ def _dequantized_parts(q: QuantizedCoef) -> tuple[np.ndarray, np.ndarray]:
 def dequantize(q: QuantizedCoef) -> np.ndarray:
     """The coefficients [K,V,D+1] float32 that ``q`` stands for."""
     K, V, D1 = q.shape
-    values, dyn = _dequantized_parts(q)
+    values, dyn = dequantized_parts(q)
     coef = np.zeros((K, V, D1), np.float32)
     coef[:, ~q.static_mask] = dyn.transpose(1, 0, 2)
     coef[:, q.static_mask, 0] = values

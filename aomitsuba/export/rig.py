@@ -30,7 +30,7 @@ from ..character.kinematics import forward_kinematics, skinning_matrices
 from ..character.skinning import lbs_numpy, top_influences, vertex_normals
 from ..errors import AomitsubaError
 from ..motion.rotation import matrix_quaternion
-from .gltf import _Z_UP_TO_Y_UP, ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, UBYTE, UINT, USHORT, _Blob
+from .gltf import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, UBYTE, UINT, USHORT, Z_UP_TO_Y_UP, Blob
 
 
 def rig_glb_bytes(character, names: dict | None = None, pose: np.ndarray | None = None,
@@ -60,16 +60,16 @@ def rig_glb_bytes(character, names: dict | None = None, pose: np.ndarray | None 
         parents.append(p)
         worlds.append(m)
     c4 = np.eye(4)
-    c4[:3, :3] = _Z_UP_TO_Y_UP
+    c4[:3, :3] = Z_UP_TO_Y_UP
     world = np.stack([c4 @ m for m in worlds])                                  # Y up, metres
     arm = np.diag([unit_scale, unit_scale, unit_scale, 1.0])
 
     gl = g.GLTF2(asset=g.Asset(version="2.0", generator="aomitsuba rig"))
-    blob = _Blob(gl)
-    pos = ((verts @ _Z_UP_TO_Y_UP.T) / unit_scale).astype(np.float32)
+    blob = Blob(gl)
+    pos = ((verts @ Z_UP_TO_Y_UP.T) / unit_scale).astype(np.float32)
     nrm = vertex_normals(verts[None].astype(np.float32), character.faces)[0].astype(np.float64)
     nrm[np.linalg.norm(nrm, axis=1) < 0.5] = (0, 0, 1)
-    nrm = (nrm @ _Z_UP_TO_Y_UP.T).astype(np.float32)
+    nrm = (nrm @ Z_UP_TO_Y_UP.T).astype(np.float32)
     joints, weights = top_influences(weights_in, 4)                            # at most 4 nonzero
     joints = np.pad(joints, ((0, 0), (0, 4 - joints.shape[1])))
     weights = np.pad(weights, ((0, 0), (0, 4 - weights.shape[1])))

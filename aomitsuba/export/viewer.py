@@ -128,7 +128,7 @@ def load_view_motion(path, character, frames: str | None = None) -> ViewMotion:
                       np.asarray(m.sequence), m)
 
 
-def _pose_features(model, motion_path, rows) -> np.ndarray:
+def pose_features_of(model, motion_path, rows) -> np.ndarray:
     m = Motion.load(motion_path).subset(rows)
     P = int(getattr(model, "n_features_in_", 0))
     x = pose_features(m)
@@ -196,7 +196,7 @@ def camera_at(camera, offset):
 
 def camera_json(camera, near: float = 0.05, far: float = 100.0) -> dict:
     """The camera in the glTF (Y up) frame, as ``main.js`` reads it."""
-    y = lambda p: [float(v) for v in an._C @ np.asarray(p, np.float64)]  # noqa: E731
+    y = lambda p: [float(v) for v in an.Z_UP_TO_Y_UP @ np.asarray(p, np.float64)]  # noqa: E731
     return {"eye": y(camera.eye), "target": y(camera.target), "up": y(camera.up), "fov": camera.fov_deg,
             "width": camera.width, "height": camera.height, "near": near, "far": far}
 
@@ -226,7 +226,7 @@ def build_viewer(model, character, motion_path, out, encoding: str = "f16", fram
         raise AomitsubaError(f"the model has {np.shape(model.coef_)[-2]} vertices, character {character.name!r} has {V}")
     vm = load_view_motion(motion_path, character, frames)
     if vm.features is None and not hasattr(model, "rig"):
-        vm.features = _pose_features(model, motion_path, vm.rows)
+        vm.features = pose_features_of(model, motion_path, vm.rows)
     if vm.features is not None and not hasattr(model, "rig") and vm.features.shape[1] != model.n_features_in_:
         raise file_error(motion_path, f"its features have {vm.features.shape[1]} dims, the model takes "
                                       f"{model.n_features_in_}")
@@ -247,7 +247,7 @@ def build_viewer(model, character, motion_path, out, encoding: str = "f16", fram
         a.name = name
         anims.append(a)
     glb = gltf.glb_bytes(model, character, encoding, "column", animation=anims, host_motion=vm.reference)
-    verts = an.skin_keyframes(character, anim) @ an._C                       # back to Z up
+    verts = an.skin_keyframes(character, anim) @ an.Z_UP_TO_Y_UP                       # back to Z up
     cam = default_camera(verts)
     root = int(np.flatnonzero(np.asarray(character.skeleton.parents) < 0)[0])
     meta = {"title": title or f"{character.name} · {Path(str(vm.source)).name}", "frames": int(anim.n_frames),

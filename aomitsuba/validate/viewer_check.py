@@ -44,10 +44,10 @@ def reference(folder, motion_path, frames: str | None, frame: int, ch, values=No
     m = gltf.read_glb(folder / "character.glb")
     vm = viewer.load_view_motion(motion_path, ch, frames)
     if vm.features is None and not hasattr(m, "rig"):
-        vm.features = viewer._pose_features(m, motion_path, vm.rows)
+        vm.features = viewer.pose_features_of(m, motion_path, vm.rows)
     anim = an.character_animation(ch, vm.local_rotations, vm.root_translation, vm.fps,
                                   local_translations=vm.local_translations)
-    verts = an.skin_keyframes(ch, anim) @ an._C                                   # Z up
+    verts = an.skin_keyframes(ch, anim) @ an.Z_UP_TO_Y_UP                                   # Z up
     cam = viewer.camera_at(viewer.default_camera(verts), viewer.follow_offsets(vm.root_translation)[frame])
     ao = m.predict(viewer.model_inputs(m, ch, vm)[frame:frame + 1])[0] if values is None else values
     img = Rasterizer(cam.width, cam.height, "float").render(verts[frame], ch.faces, cam, values=ao)
