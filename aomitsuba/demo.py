@@ -34,6 +34,7 @@ from rich.console import Console
 from .atomic import write_text
 from .bake.bake import bake
 from .bake.dataset import Dataset
+from .bake.scene import load_motion
 from .character import load_character
 from .character.assets import fetch_assets
 from .character.gltf_file import is_gltf, split_spec
@@ -49,7 +50,6 @@ from .model.select import cv_folds, select_model
 from .model.spheres import ProxyRig, skin_inputs
 from .motion.cmu import CREDIT, cmu_library
 from .motion.retarget import check_drivable
-from .scene import load_motion
 from .validate.inputs import load_inputs
 from .validate.report import Settings, run_validation
 from .validate.stability import label_holdout

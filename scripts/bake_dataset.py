@@ -29,9 +29,9 @@ def main(argv=None) -> int:
     from aomitsuba.bake.adaptive import scene_sampling
     from aomitsuba.bake.bake import bake
     from aomitsuba.bake.dataset import Dataset
+    from aomitsuba.bake.scene import load_scene
     from aomitsuba.character import load_character
     from aomitsuba.errors import AomitsubaError
-    from aomitsuba.scene import load_scene
     try:
         scene = load_scene(args.scene)
         b = dict(scene.bake)

@@ -14,11 +14,11 @@ from aomitsuba.bake import ao
 from aomitsuba.bake.bake import bake
 from aomitsuba.bake.dataset import Dataset
 from aomitsuba.bake.distributed import connect, distributed_bake, identical
+from aomitsuba.bake.scene import load_scene
 from aomitsuba.character import load_character
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.motion.retarget import skin
 from aomitsuba.motion.synth import synthesize
-from aomitsuba.scene import load_scene
 
 SETTINGS = ad.Adaptive(0.01, 16, 256)
 FRAMES, CHUNK = "0:12", 4

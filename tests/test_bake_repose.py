@@ -70,8 +70,8 @@ def test_rebuilt_motions_pose_the_frames_as_baked(dataset, character, cmu_motion
 
 
 def test_validation_inputs_pose_each_motion_with_its_own(dataset, character, cmu_motion):
+    from aomitsuba.bake.scene import load_scene
     from aomitsuba.model import StaticAO
-    from aomitsuba.scene import load_scene
     from aomitsuba.validate.inputs import Inputs, motion_at, scene_cameras
 
     ds = Dataset.open(dataset)

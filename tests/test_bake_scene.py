@@ -6,9 +6,9 @@ import sys
 import numpy as np
 import pytest
 
+from aomitsuba.bake.scene import load_motion, load_scene
 from aomitsuba.character import load_character
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.scene import load_motion, load_scene
 
 CAMERAS = {"front", "side", "three_quarter", "armpit", "knee", "crotch"}
 
@@ -94,7 +94,7 @@ def test_cameras_follow_the_character():
         view = np.subtract(front.eye, front.target)
         assert np.dot(view[:2], hips_fwd[:2]) / np.linalg.norm(view[:2]) / np.linalg.norm(hips_fwd[:2]) > 0.8
     with pytest.raises(AomitsubaError, match="no bone"):
-        from aomitsuba.scene import CameraSpec
+        from aomitsuba.bake.scene import CameraSpec
         CameraSpec("x", ("Tail",), (0, -1, 0), 1.0).resolve(c, m, 0)
     with pytest.raises(AomitsubaError, match="out of range"):
         s.camera("front").resolve(c, m, 500)

@@ -156,7 +156,7 @@ def test_limb_check_on_raw_clips(makehuman):
 
 
 def test_scene_motion_specs():
-    from aomitsuba.scene import load_motion
+    from aomitsuba.bake.scene import load_motion
     assert np.array_equal(load_motion("cmu:10").frame_index, cmu_library(fps=10).frame_index)
     m = load_motion({"cmu": {"subjects": [3], "fps": 5}})
     assert set(m.labels) == {"walk:s3"}

@@ -31,11 +31,11 @@ def no_hang(seconds=20):
 
 
 def _readers():
+    from aomitsuba.bake.scene import load_scene
     from aomitsuba.character.makehuman import load_character_file, read_obj_group, read_rig
     from aomitsuba.motion.bvh import read_bvh
     from aomitsuba.motion.deepmimic import read_deepmimic
     from aomitsuba.motion.jointmap import load_joint_map
-    from aomitsuba.scene import load_scene
     from aomitsuba.validate.thresholds import load_thresholds
     return {"map.json": load_joint_map, "map.toml": load_joint_map, "limits.toml": load_thresholds,
             "limits.json": load_thresholds, "scene.toml": load_scene, "me.toml": load_character_file,

@@ -198,7 +198,7 @@ def _times(values):
 @pytest.mark.parametrize("times, problem", [([0.0, 1e6], "keyframe times"), ([0.0, np.nan], "NaN or infinite"),
                                             ([-1.0, 1.0], "keyframe times"), ([1.0, 0.0], "keyframe times")])
 def test_animation_key_times_are_finite_and_bounded(tmp_path, times, problem):
-    from aomitsuba.scene import load_motion
+    from aomitsuba.bake.scene import load_motion
     path = _edited(tmp_path, _times(times))
     with pytest.raises(AomitsubaError, match=problem) as e:
         load_motion(f"{path}:Bend")
@@ -261,7 +261,7 @@ def test_a_singular_inverse_bind_matrix_of_an_unweighted_joint_changes_nothing(t
 
 
 def test_animation_values_and_targets_are_checked(tmp_path):
-    from aomitsuba.scene import load_motion
+    from aomitsuba.bake.scene import load_motion
 
     def bad_node(gl, folder):
         gl.animations[0].channels[0].target.node = 50

@@ -83,10 +83,10 @@ def test_raster_matches_the_bake_stage_reference_renderer():
     """The posed procedural character through the scene's cameras: the raster's silhouette and
     the bake stage's Mitsuba AO image (NaN = background) cover the same pixels."""
     from aomitsuba.bake.image import render_mesh_ao
+    from aomitsuba.bake.scene import load_scene
     from aomitsuba.character import load_character
     from aomitsuba.motion.retarget import skin
     from aomitsuba.motion.synth import synthesize
-    from aomitsuba.scene import load_scene
 
     ch = load_character("procedural")
     motion = synthesize(frames=100, seed=3).subset([40])

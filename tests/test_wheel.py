@@ -141,7 +141,7 @@ def test_cli_runs_from_an_installed_wheel(tmp_path, wheel):
     def run(*args):
         return subprocess.run([sys.executable, *args], cwd=work, env=env, capture_output=True, text=True,
                               timeout=600)
-    probe = run("-c", "import aomitsuba, aomitsuba.scene as s; print(aomitsuba.__file__); "
+    probe = run("-c", "import aomitsuba, aomitsuba.bake.scene as s; print(aomitsuba.__file__); "
                       "print(s.load_scene('procedural').name, s.load_scene('makehuman').name)")
     assert probe.returncode == 0, probe.stderr[-2000:]
     assert probe.stdout.splitlines()[0].startswith(str(target))      # the wheel, not the repository

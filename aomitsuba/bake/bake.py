@@ -84,7 +84,7 @@ class BakeSettings(TypedDict):
 
 
 #: The one table of bake-setting defaults: what a scene file's ``[bake]`` table starts from
-#: (its keys are the keys that table allows, ``aomitsuba.scene``); ``bake()``'s keywords and the
+#: (its keys are the keys that table allows, ``aomitsuba.bake.scene``); ``bake()``'s keywords and the
 #: sampler / replicates / chunk size / adaptive constants it takes its values from agree.
 DEFAULT_BAKE = {"spp": 1024, "seed": 0, "sampler": DEFAULT_SAMPLER, "replicates": DEFAULT_REPLICATES,
                 "chunk_frames": DEFAULT_CHUNK_FRAMES, "max_distance": math.inf, "ground": False,

@@ -55,8 +55,8 @@ def bake_command(
     from ..bake.bake import bake
     from ..bake.dataset import check_chunk_frames
     from ..bake.sampling import check_seed, check_settings
+    from ..bake.scene import load_motion
     from ..character import load_character
-    from ..scene import load_motion
     from .inputs import character_files, motion_files
     refuse_overwrite([out], [*character_files(character), *(f for m in motion for f in motion_files(m))])
     samples = sampling(spp, target_error, min_spp, max_spp)
@@ -205,9 +205,9 @@ def render_command(
     on the background)."""
     from ..atomic import refuse_overwrite
     from ..bake.image import render_ao_image, write_ao_exr, write_ao_png
+    from ..bake.scene import character_scene, load_motion, load_scene
     from ..character import load_character
     from ..character.gltf_file import is_gltf
-    from ..scene import character_scene, load_motion, load_scene
     from .inputs import character_files, motion_files
     if out.suffix.lower() != ".exr":
         raise AomitsubaError(f"{out}: --out must end in .exr")

@@ -44,11 +44,11 @@ def run(argv=None) -> int:
     from ..bake.adaptive import scene_sampling
     from ..bake.bake import bake
     from ..bake.dataset import Dataset
+    from ..bake.scene import load_motion, load_scene
     from ..character import load_character
     from ..model import ClusteredAO
     from ..model.data import training_meta
     from ..model.io import model_bytes, save_model
-    from ..scene import load_motion, load_scene
     from ..validate.stability import holdout_split
     from . import main as cli_main
 

@@ -25,6 +25,7 @@ from ..bake.ao import mesh_epsilon, vertex_ao
 from ..bake.bake import RECORDED_DEFAULTS, make_scene
 from ..bake.dataset import Dataset
 from ..bake.image import render_mesh_ao
+from ..bake.scene import SCENES_DIR, character_scene, load_scene
 from ..camera import Camera
 from ..character import load_recorded_character
 from ..errors import AomitsubaError, file_error
@@ -32,7 +33,6 @@ from ..export import load_model_file as load_model
 from ..model.data import check_character
 from ..model.spheres import skin_inputs
 from ..motion.retarget import skin
-from ..scene import SCENES_DIR, character_scene, load_scene
 
 
 def purpose_seed(purpose: str, spp: int, avoid: int) -> int:
@@ -231,7 +231,7 @@ def motion_at(motions, row: int) -> tuple[object, int]:
 
 
 def scene_cameras(scene, character, motions) -> Callable[[int, np.ndarray], list[Camera]]:
-    """cameras(row, vertices) for a :class:`aomitsuba.scene.Scene`'s camera specs; rows index
+    """cameras(row, vertices) for a :class:`aomitsuba.bake.scene.Scene`'s camera specs; rows index
     the concatenated frames of ``motions``."""
     specs = list(scene.cameras.values())
 
@@ -247,7 +247,7 @@ def load_inputs(model_path, dataset_path, scene=None, work=None) -> Inputs:
     Args:
         scene: scene name or path for the cameras (default: the scene named like the dataset's
             character, e.g. ``aomitsuba/scenes/makehuman.toml``; a glTF character's
-            :func:`aomitsuba.scene.character_scene`).
+            :func:`aomitsuba.bake.scene.character_scene`).
     """
     model = load_model(model_path)
     dataset_path = Path(dataset_path)

@@ -37,22 +37,22 @@ from pathlib import Path
 
 import numpy as np
 
-from .bake.bake import DEFAULT_BAKE
-from .bounded import read_text
-from .camera import Camera
-from .character.kinematics import forward_kinematics
-from .errors import AomitsubaError, file_error
-from .motion import Motion, retarget
-from .motion.bvh import read_bvh
-from .motion.cmu import cmu_library
-from .motion.gltf import DEFAULT_FPS, gltf_motion
-from .motion.retarget import skin
-from .motion.rotation import axis_rotation, yaw_about_z
-from .motion.synth import synthesize
-from .motion.transfer import bvh_to_motion
-from .tomlfile import read_toml
+from ..bounded import read_text
+from ..camera import Camera
+from ..character.kinematics import forward_kinematics
+from ..errors import AomitsubaError, file_error
+from ..motion import Motion, retarget
+from ..motion.bvh import read_bvh
+from ..motion.cmu import cmu_library
+from ..motion.gltf import DEFAULT_FPS, gltf_motion
+from ..motion.retarget import skin
+from ..motion.rotation import axis_rotation, yaw_about_z
+from ..motion.synth import synthesize
+from ..motion.transfer import bvh_to_motion
+from ..tomlfile import read_toml
+from .bake import DEFAULT_BAKE
 
-SCENES_DIR = Path(__file__).resolve().parent / "scenes"   # package data: works installed
+SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"   # package data: works installed
 _TOP_KEYS = {"name", "character", "out", "motions", "bake", "cameras", "description"}
 _CAMERA_KEYS = {"target", "offset", "direction", "distance", "fov", "width", "height", "up"}
 
