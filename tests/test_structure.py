@@ -1,5 +1,5 @@
 """The pipeline's folders show the order of its stages: a stage imports only the stages before it
-(character -> motion -> bake -> model -> validate / export -> experiments -> cli), and the import
+(character -> motion -> bake -> model -> export -> validate -> experiments -> cli), and the import
 graph of the package's units (stage packages and top-level modules) has no cycle. Every
 internal import counts, also those inside functions."""
 
@@ -10,8 +10,8 @@ import sys
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "aomitsuba"
-STAGES = ["character", "motion", "bake", "model", "validate", "export", "experiments", "cli"]
-SIBLINGS = {frozenset(("validate", "export"))}   # both come after model; they may use each other
+STAGES = ["character", "motion", "bake", "model", "export", "validate", "experiments", "cli"]
+SIBLINGS: set = set()   # none: validate checks exports (viewer, glTF), export never needs validate
 
 
 def _unit(parts: tuple) -> str:

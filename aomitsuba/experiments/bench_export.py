@@ -27,9 +27,9 @@ from ..export.aoz import load_aoz, read_aoz, save_aoz
 from ..model import make_estimator
 from ..model import state as st
 from ..model.data import load_training_data
+from ..model.evaluate import mean_abs_error
 from ..model.io import model_bytes
 from ..model.regions import dataset_regions
-from ..validate.metrics import mean_abs_error
 
 CASES = [("f32", ""), ("f16", ""), ("u8", "column"), ("u8", "vertex_cluster")]
 TARGETS = {"f16": (0.5, 0.0005), "u8": (0.25, 0.002)}  # (bytes ratio to f32, mean error increase)

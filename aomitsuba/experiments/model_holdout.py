@@ -21,8 +21,8 @@ import numpy as np
 
 from ..model import make_estimator
 from ..model.data import load_training_data
+from ..model.evaluate import mean_abs_error
 from ..model.select import select_model
-from ..validate.metrics import mean_abs_error
 from ..validate.stability import holdout_split
 
 GRID = ((5, 5), (10, 5), (5, 10), (10, 10), (15, 15))

@@ -25,13 +25,12 @@ import numpy as np
 from ..errors import AomitsubaError
 from ..model import NearestClusterAO, make_estimator
 from ..model.data import load_training_data
-from ..model.evaluate import predict
+from ..model.evaluate import mean_abs_error, predict
 from ..model.io import model_bytes
 from ..model.regions import dataset_regions
 from ..motion.features import FEATURE_VERSION
 from ..paper import TABLE1 as PAPER_TABLE1
 from ..paper import TABLE1_GRID as GRID
-from ..validate.metrics import mean_abs_error
 from . import write_report as write_files
 
 

@@ -24,7 +24,7 @@ from ..bake.dataset import Dataset
 from ..character import load_recorded_character
 from ..errors import AomitsubaError
 from ..model import state as st
-from ..validate.metrics import mean_abs_error
+from ..model.evaluate import mean_abs_error
 from . import aoz, glsl, gltf, host, proxy
 from . import quantize as qz
 

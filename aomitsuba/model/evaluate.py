@@ -117,6 +117,12 @@ def predict_drjit(model, features) -> np.ndarray:
     return out.reshape(f, nb * vb)[:, :v]
 
 
+def mean_abs_error(pred, ref) -> float:
+    """Mean |pred - ref| over every element, in float64 (pred and ref broadcast; AO [F,V] or
+    [V]): the error every table and threshold of the project reports."""
+    return float(np.abs(np.asarray(pred, np.float64) - ref).mean())
+
+
 def error_report(pred: np.ndarray, ao: np.ndarray, labels=None) -> dict:
     """Errors of pred [F,V] against ao [F,V]: mean/rms/p99/max abs error and per-class mean."""
     err = np.abs(pred.astype(np.float64) - ao)

@@ -92,12 +92,6 @@ def image_metrics(test: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> dict[s
             "pixels": int(m.sum())}
 
 
-def mean_abs_error(pred, ref) -> float:
-    """Mean |pred - ref| over every element, in float64 (pred and ref broadcast; AO [F,V] or
-    [V]): the error every table and threshold of the project reports."""
-    return float(np.abs(np.asarray(pred, np.float64) - ref).mean())
-
-
 def vertex_metrics(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
     """Per-vertex AO errors, pred/gt [F,V] (or [V]): ``mae``, ``rmse``, ``psnr``, ``max``, ``p99``."""
     p, g = np.asarray(pred, np.float64), np.asarray(gt, np.float64)

@@ -15,10 +15,11 @@ from sklearn.base import clone
 
 from ...camera import Camera
 from ...model import StaticAO
+from ...model.evaluate import mean_abs_error
 from ...model.io import model_bytes
 from ...plain import json_safe
 from .. import plots, stability
-from ..metrics import heatmap_png, mean_abs_error, vertex_metrics
+from ..metrics import heatmap_png, vertex_metrics
 from ..raster import Rasterizer
 from .context import Run, Step, label, shape
 from .reference import Reference

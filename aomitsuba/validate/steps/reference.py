@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..metrics import mean_abs_error
+from ...model.evaluate import mean_abs_error
 from .context import Run, Step, spread
 
 

@@ -13,11 +13,11 @@ import numpy as np
 from sklearn.base import clone
 
 from ...model.baselines import without_blending
+from ...model.evaluate import mean_abs_error
 from ...motion.cmu import label_class
 from .. import plots
 from .. import stability as suite
 from ..html import fmt
-from ..metrics import mean_abs_error
 from .accuracy import Accuracy
 from .context import Run, Step, clustered_template, shape, spread
 from .reference import Reference

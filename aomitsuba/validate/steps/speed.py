@@ -9,11 +9,10 @@ import time
 from dataclasses import dataclass
 
 from ...model import GlobalLinearAO, NearestClusterAO, StaticAO
-from ...model.evaluate import seconds_per_frame
+from ...model.evaluate import mean_abs_error, seconds_per_frame
 from ...model.io import model_bytes
 from ...paper import TABLE1 as PAPER_TABLE1
 from .. import plots, stability
-from ..metrics import mean_abs_error
 from .accuracy import Accuracy
 from .context import Run, Step, clustered_template, label, shape
 from .reference import Reference
