@@ -21,11 +21,11 @@ from typing import Callable, Sequence, TypedDict
 import numpy as np
 
 from ..errors import AomitsubaError
-from ..motion.features import FEATURE_VERSION, pose_features
+from ..motion.features import FEATURE_VERSION
 from ..motion.retarget import skin
 from . import adaptive as ad
 from . import ao as ao_mod
-from .dataset import DEFAULT_CHUNK_FRAMES, Dataset, check_chunk_frames
+from .dataset import DEFAULT_CHUNK_FRAMES, Dataset, check_chunk_frames, features_of
 from .lock import store_lock
 from .sampling import DEFAULT_REPLICATES, DEFAULT_SAMPLER, check_seed, check_settings
 
@@ -132,11 +132,6 @@ def adaptive_of(attrs) -> "ad.Adaptive | None":
     if attrs.get("target_error") is None:
         return None
     return ad.Adaptive(float(attrs["target_error"]), int(attrs["min_spp"]), int(attrs["max_spp"]))
-
-
-def features_of(motion, settings: dict) -> np.ndarray:
-    """[F,P] pose features; with a ground plane they carry the root tilt and height."""
-    return pose_features(motion, with_root=bool(settings["ground"]))
 
 
 @dataclass

@@ -54,7 +54,7 @@ import zarr
 from ..atomic import atomic_path
 from ..bounded import regular_file
 from ..errors import AomitsubaError, file_error
-from ..motion.features import FEATURE_VERSION
+from ..motion.features import FEATURE_VERSION, pose_features
 from ..plain import versions
 from .chunks import DIGEST_KEY, ChunkMarkers, attrs_digest
 from .motion_entries import MotionEntries
@@ -86,6 +86,12 @@ def check_chunk_frames(chunk_frames) -> int:
         raise AomitsubaError(f"chunk_frames must be an integer in [1, {MAX_CHUNK_FRAMES}], got {chunk_frames!r}")
     return int(chunk_frames)
 
+
+
+def features_of(motion, settings: dict) -> np.ndarray:
+    """[F,P] pose features of ``motion`` as a dataset with ``settings`` stores them: with a
+    ground plane they carry the root tilt and height."""
+    return pose_features(motion, with_root=bool(settings["ground"]))
 
 class Dataset(ChunkMarkers, MotionEntries):
     """A baked dataset on disk. Create with :meth:`create`, open with :meth:`open`.
@@ -295,7 +301,6 @@ class Dataset(ChunkMarkers, MotionEntries):
         """[F,P] pose features. Features are a pure function of the stored pose, so those of
         a dataset baked under an older ``feature_version`` are recomputed from its rotations
         (no rays): old datasets fit and score with the current features."""
-        from .bake import features_of  # bake.bake imports this module
         a = self.attrs
         if a.get("feature_version") == FEATURE_VERSION:
             return self._read("features")
