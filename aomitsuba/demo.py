@@ -227,9 +227,7 @@ def run_demo(out: Path, character: str | None = None, plan: DemoPlan = DemoPlan(
                                 f"label_holdout({hold_out!r}): the other sequences")
     model_path = out / "model.npz"
     save_model(model, model_path)
-    shape = (model.summary() if hasattr(model, "rig")
-             else f"K={model.n_clusters} D={model.n_dims}")
-    console.print(f"{model_path}: {type(model).__name__} {shape}, {model_bytes(model):,} bytes")
+    console.print(f"{model_path}: {type(model).__name__} {model.summary()}, {model_bytes(model):,} bytes")
 
     step(4, "export .aoz, .glb, .glsl")
     for fmt, quant, suffix in (("aoz", "u8", ".aoz"), ("gltf", "f16", ".glb"), ("glsl", "f16", ".glsl")):

@@ -68,7 +68,7 @@ def _export(model_path: Path, out: Path, fmt: str, quantize: str, dataset, max_b
             raise AomitsubaError(f"{out}: the glTF validator reports errors")
     if data is not None:
         features, ao = data.features, data.ao
-        if getattr(model, "input_kind", "pose") == "skin":
+        if model.input_kind == "skin":
             from ..model.data import skin_inputs_of
             features = skin_inputs_of(dataset, data.meta)[0]
         r = error_increase(model, res.model, features, ao)

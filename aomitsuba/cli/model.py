@@ -128,9 +128,7 @@ def fit(ds: Path = typer.Argument(..., help="dataset (bake zarr, or .npz from `d
                                regions=regions).fit(features, ao, groups=sequence)
     model.meta_ = training_meta(ds, meta, ao.shape[1], len(ao), time.perf_counter() - t0)
     save_model(model, out)
-    shape = (model.summary() if hasattr(model, "rig")
-             else f"K={model.coef_.shape[0]} D={model.coef_.shape[2] - 1}")
-    print(f"{out}: {type(model).__name__} {shape} "
+    print(f"{out}: {type(model).__name__} {model.summary()} "
           f"{model_bytes(model):,} bytes, fitted on {len(ao)} frames x {ao.shape[1]} vertices "
           f"in {model.meta_['fit_seconds']:.1f} s")
 
@@ -169,7 +167,7 @@ def evaluate(model_path: Path = typer.Argument(..., metavar="MODEL", help="model
     model = load_model(model_path)
     features, ao, std_error, labels, _, meta = load_training_data(ds)
     check_character(model, meta, ds)
-    if getattr(model, "input_kind", "pose") == "skin":
+    if model.input_kind == "skin":
         from ..model.data import skin_inputs_of
         features = skin_inputs_of(ds, meta)[0]
     rep = evaluate_model(model, features, ao, std_error, labels, meta.get("spp"), backend)

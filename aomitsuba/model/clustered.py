@@ -321,6 +321,13 @@ class ClusteredAO(BaseEstimator):
         """P: the pose features the fitted model takes."""
         return int(np.shape(self.feature_mean_)[0])
 
+    #: what :meth:`predict` takes: pose features [F,P] (ProxyAO: "skin", skinning matrices)
+    input_kind = "pose"
+
+    def summary(self) -> str:
+        """One line: the fitted shape (clusters K, reduced dims D)."""
+        return f"K={self.coef_.shape[0]} D={self.coef_.shape[2] - 1}"
+
     def predict(self, features, backend: str = "numpy") -> np.ndarray:
         """AO [F,V] float32 in [0,1] for features [F,P] (backend "numpy" or "drjit")."""
         return predict(self, features, backend=backend)

@@ -88,7 +88,7 @@ class Inputs:
     def inputs_for(self, model) -> np.ndarray:
         """[F,...] what ``model`` predicts from: the pose features, or for a model with
         ``input_kind == "skin"`` (ProxyAO) the skinning matrices of every frame."""
-        if getattr(model, "input_kind", "pose") != "skin":
+        if model.input_kind != "skin":
             return self.features
         if self.skin_features is None:
             self.skin_features = skin_inputs(self.character, self.motions)
