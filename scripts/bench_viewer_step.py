@@ -20,21 +20,18 @@ refresh it starts with), each over ``--batch`` calls (the browser's clock is coa
 from __future__ import annotations
 
 import argparse
-import functools
-import http.server
 import json
 import os
 import platform
 import sys
-import threading
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
+from aomitsuba.export.cdp import serve
 
 PAGE = """<!doctype html><link rel="icon" href="data:,"><script type="importmap">
 {"imports": {"three": "./three/build/three.module.js", "three/addons/": "./three/examples/jsm/"}}
@@ -64,21 +61,6 @@ window.result = Object.fromEntries(Object.entries(rows).map(([k, v]) => [k, { me
 window.result.bones = skeleton.bones.length;
 window.result.clips = acts.map((a) => a.getClip().name);
 </script>"""
-
-
-@contextmanager
-def serve(folder):
-    """A quiet static HTTP server of ``folder`` on 127.0.0.1 (ES modules need one); yields its URL."""
-    class Quiet(http.server.SimpleHTTPRequestHandler):
-        def log_message(self, *a):
-            pass
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(Quiet, directory=str(folder)))
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    try:
-        yield f"http://127.0.0.1:{server.server_address[1]}"
-    finally:
-        server.shutdown()
-        server.server_close()
 
 
 def _models(ch, m, work: Path) -> dict:

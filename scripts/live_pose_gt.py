@@ -79,19 +79,6 @@ def local_pose(character, bones_y: np.ndarray):
     return rot, root
 
 
-def _serve(folder):
-    import functools
-    import http.server
-    import threading
-
-    class Quiet(http.server.SimpleHTTPRequestHandler):
-        def log_message(self, *a):
-            pass
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(Quiet, directory=str(folder)))
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    return server
-
-
 def run(args) -> int:
     from aomitsuba.bake import ao as ao_mod
     from aomitsuba.bake.bake import bake, make_scene
@@ -101,7 +88,7 @@ def run(args) -> int:
     from aomitsuba.export import animation as an
     from aomitsuba.export import host
     from aomitsuba.export import host_step as hs
-    from aomitsuba.export.cdp import Browser
+    from aomitsuba.export.cdp import Browser, serve
     from aomitsuba.export.viewer import build_viewer
     from aomitsuba.model import ClusteredAO, ProxyAO
     from aomitsuba.model.data import load_training_data
@@ -132,7 +119,6 @@ def run(args) -> int:
     out = args.work.resolve() / "view"
     build_viewer(models["clustered (5,5)"], ch, ds_path, out, "f32", frames=f"{two[0]}:{two[-1] + 1}")
     (out / "live.html").write_text(PAGE)
-    server = _serve(out)
     specs = {"cross-fade 50 %": [], "between keyframes": [], "keyframes (check)": []}
     n_a, n_b = len(rows["A"]), len(rows["B"])
     for i in range(args.poses):
@@ -143,22 +129,18 @@ def run(args) -> int:
         specs["between keyframes"].append({"a": 0, "ta": ta})
     specs["keyframes (check)"] = [{"a": 0, "ta": k / fps} for k in (0, n_a // 2, n_a - 1)]
     bones = {}
-    try:
-        with Browser(chromium, 320, 240) as b:
-            b.open(f"http://127.0.0.1:{server.server_address[1]}/live.html")
-            b.wait_for("window.live", timeout=120)
-            for name, ss in specs.items():
-                got = [b.evaluate(f"window.live.pose({json.dumps(s)})") for s in ss]
-                if name.startswith("cross"):
-                    w = np.array([g["weights"][:2] for g in got])
-                    if np.abs(w - 0.5).max() > 1e-6:
-                        raise AomitsubaError(f"cross-fade weights {w.tolist()} are not 50 %")
-                bones[name] = np.stack([np.asarray(g["bones"]).reshape(-1, 4, 4).transpose(0, 2, 1) for g in got])
-            if b.errors():
-                raise AomitsubaError(f"console errors: {b.errors()[:3]}")
-    finally:
-        server.shutdown()
-        server.server_close()
+    with serve(out) as url, Browser(chromium, 320, 240) as b:
+        b.open(f"{url}/live.html")
+        b.wait_for("window.live", timeout=120)
+        for name, ss in specs.items():
+            got = [b.evaluate(f"window.live.pose({json.dumps(s)})") for s in ss]
+            if name.startswith("cross"):
+                w = np.array([g["weights"][:2] for g in got])
+                if np.abs(w - 0.5).max() > 1e-6:
+                    raise AomitsubaError(f"cross-fade weights {w.tolist()} are not 50 %")
+            bones[name] = np.stack([np.asarray(g["bones"]).reshape(-1, 4, 4).transpose(0, 2, 1) for g in got])
+        if b.errors():
+            raise AomitsubaError(f"console errors: {b.errors()[:3]}")
     # the inverse kinematics reproduce the pipeline's posing on keyframes
     rot, root = local_pose(ch, bones["keyframes (check)"])
     v, _ = skin_local(ch, rot, root, "numpy")

@@ -3,14 +3,11 @@ AO-only frame against the project's own raster of the same frame, camera and AO 
 
 from __future__ import annotations
 
-import functools
-import http.server
-import threading
-from contextlib import contextmanager
 from functools import lru_cache
 
 import numpy as np
 
+from aomitsuba.export.cdp import serve  # noqa: F401  (the tests serve folders with it)
 from aomitsuba.validate import viewer_check
 from aomitsuba.validate.viewer_check import MAE_BOUND, READY, compare, shot  # noqa: F401
 
@@ -84,19 +81,4 @@ def reference(folder, motion_path, frames, frame: int, ch=None, values=None) -> 
     """:func:`aomitsuba.validate.viewer_check.reference`, on the test character by default."""
     return viewer_check.reference(folder, motion_path, frames, frame, ch or character(), values)
 
-
-@contextmanager
-def serve(folder):
-    """A static HTTP server of ``folder`` on 127.0.0.1 (a user's web server); yields its URL."""
-    class Quiet(http.server.SimpleHTTPRequestHandler):
-        def log_message(self, *a):
-            pass
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(Quiet, directory=str(folder)))
-    t = threading.Thread(target=server.serve_forever, daemon=True)
-    t.start()
-    try:
-        yield f"http://127.0.0.1:{server.server_address[1]}"
-    finally:
-        server.shutdown()
-        server.server_close()
 

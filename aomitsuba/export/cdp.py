@@ -13,6 +13,8 @@ allows it without a GPU), so timings measure a CPU rasterizer, not a graphics ca
 from __future__ import annotations
 
 import base64
+import functools
+import http.server
 import json
 import os
 import queue
@@ -20,6 +22,7 @@ import subprocess
 import tempfile
 import threading
 import time
+from contextlib import contextmanager
 
 from ..atomic import write_bytes
 from ..errors import AomitsubaError
@@ -200,3 +203,19 @@ class Browser:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+@contextmanager
+def serve(folder):
+    """A quiet static HTTP server of ``folder`` on 127.0.0.1 (ES modules and a user's web
+    server need one; ``file://`` pages cannot import modules); yields its URL."""
+    class Quiet(http.server.SimpleHTTPRequestHandler):
+        def log_message(self, *a):
+            pass
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(Quiet, directory=str(folder)))
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}"
+    finally:
+        server.shutdown()
+        server.server_close()
