@@ -203,3 +203,74 @@ def test_no_module_uses_another_modules_private_names():
     bad = [u for u in private_uses() if not u.startswith(PRIVATE_USE_PENDING)]
     assert not bad, "\n".join(bad)
     assert any(u.startswith(PRIVATE_USE_PENDING) for u in private_uses())   # the scan sees them
+
+
+#: import cycles between the modules of one package still closed by function-level imports (issue
+#: 32: they go with the model protocol, item 1, which takes the per-type branches out of
+#: model.io and the exporters); no other cycle may appear
+KNOWN_MODULE_CYCLES = (
+    {"aomitsuba.model.clustered", "aomitsuba.model.evaluate", "aomitsuba.model.io", "aomitsuba.model.regional"},
+    {"aomitsuba.export.aoz", "aomitsuba.export.gltf", "aomitsuba.export.host", "aomitsuba.export.proxy"},
+)
+
+
+def module_graph() -> dict[str, set[str]]:
+    """{module: modules it imports} over the package's concrete modules (function-level imports
+    included; a package's ``__init__``, a re-export hub, is not a node)."""
+    def name(f):
+        parts = list(f.relative_to(PKG.parent).with_suffix("").parts)
+        return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+    files = {name(f): f for f in PKG.rglob("*.py")}
+    hubs = {m for m, f in files.items() if f.name == "__init__.py"}
+    graph = {}
+    for m, f in files.items():
+        if m in hubs:
+            continue
+        here = m.rsplit(".", 1)[0].split(".")
+        out = set()
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = here[:len(here) - node.level + 1] if node.level else []
+                target = ".".join(base + ([node.module] if node.module else []))
+                out |= {t for t in [target] + [f"{target}.{a.name}" for a in node.names] if t in files}
+            elif isinstance(node, ast.Import):
+                out |= {a.name for a in node.names if a.name in files}
+        graph[m] = out - hubs - {m}
+    return graph
+
+
+def cycles(graph) -> list[set[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = set()
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(comp)
+    for v in list(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_new_import_cycle_between_modules():
+    found = cycles(module_graph())
+    new = [sorted(c) for c in found if not any(c <= k for k in KNOWN_MODULE_CYCLES)]
+    assert not new, f"import cycles between modules: {new}"
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [{"a", "b", "c"}]   # the check sees one
