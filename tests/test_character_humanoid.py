@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from aomitsuba.character import load_character
-from aomitsuba.character.humanoid import REQUIRED, parse_name, recognise
+from aomitsuba.character.humanoid import recognise
 from aomitsuba.character.procedural import build_procedural
 from aomitsuba.character.regions import body_regions
+from aomitsuba.character.rig_names import REQUIRED, parse_name
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.model.spheres import ProxyRig, features, skin_inputs
 from aomitsuba.motion.cmu import cmu_library

@@ -46,7 +46,8 @@ from ..errors import AomitsubaError, Note, file_error
 from . import Character
 from .gltf_anim import tpose_from_frame
 from .gltf_file import Y_UP_TO_Z_UP, Y_UP_TO_Z_UP4, GltfFile, split_spec, world_matrices
-from .humanoid import CMU_JOINTS, rest_tpose
+from .humanoid import rest_tpose
+from .rig_names import CMU_JOINTS
 from .skeleton import Skeleton
 
 WELD_TOL = 1e-6      # of the rest bounding-box diagonal

@@ -15,7 +15,7 @@ import json
 from pathlib import Path
 
 from ..bounded import read_text
-from ..character.humanoid import CHARACTER_CREATOR_MAP, CMU_JOINTS, CMU_PARENTS
+from ..character.rig_names import CHARACTER_CREATOR_MAP, CMU_JOINTS, CMU_PARENTS
 from ..errors import file_error
 
 try:

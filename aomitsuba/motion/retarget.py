@@ -78,7 +78,7 @@ def tpose_rotations(character) -> np.ndarray:
 
 def check_drivable(character) -> None:
     """AomitsubaError (one line) unless canonical motions can drive ``character``'s legs and
-    arms: every :data:`~aomitsuba.character.humanoid.REQUIRED` joint has a bone, on its chain."""
+    arms: every :data:`~aomitsuba.character.rig_names.REQUIRED` joint has a bone, on its chain."""
     character.humanoid.require(f"character {character.name!r}")
 
 
