@@ -37,6 +37,7 @@ from ..errors import AomitsubaError, file_error
 from .kinematics import quat_matrix
 
 Y_UP_TO_Z_UP = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], np.float64)  # (x,y,z) -> (x,-z,y)
+Z_UP_TO_Y_UP = Y_UP_TO_Z_UP.T  # (x,y,z) -> (x,z,-y): what the exporters write
 Y_UP_TO_Z_UP4 = np.eye(4)
 Y_UP_TO_Z_UP4[:3, :3] = Y_UP_TO_Z_UP
 _DTYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32,

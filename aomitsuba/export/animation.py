@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pygltflib as g
 
-from ..character.gltf_file import Y_UP_TO_Z_UP
+from ..character.gltf_file import Z_UP_TO_Y_UP
 from ..character.kinematics import forward_kinematics
 from ..character.kinematics import quat_matrix as rotation_matrices  # [...,4] (x, y, z, w) -> [...,3,3]
 from ..character.skinning import top_influences
@@ -37,7 +37,6 @@ from ..errors import AomitsubaError
 from ..motion.rotation import matrix_quaternion
 
 FLOAT = 5126
-Z_UP_TO_Y_UP = Y_UP_TO_Z_UP.T   # Z up -> Y up (the glTF loader's turn undone), as gltf.Z_UP_TO_Y_UP
 
 
 def _c4() -> np.ndarray:

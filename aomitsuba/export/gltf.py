@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 import pygltflib as g
 
-from ..character.gltf_file import Y_UP_TO_Z_UP
+from ..character.gltf_file import Z_UP_TO_Y_UP
 from ..character.skinning import top_influences, vertex_normals
 from ..errors import AomitsubaError, file_error
 from ..model import state as st
@@ -50,7 +50,6 @@ _FORMULA = ("AO = clamp(sum_i w_i (c[k_i,v,0] + c[k_i,v,1:] . y_i), 0, 1); idx, 
 FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
 REGION_ATTRIBUTE = "_AO_REGION"
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
-Z_UP_TO_Y_UP = Y_UP_TO_Z_UP.T  # (x,y,z) -> (x,z,-y): the loader's turn undone
 
 
 def coefficient_columns(q, format: str) -> list[tuple[np.ndarray, int, bool]]:
