@@ -3,13 +3,12 @@ under every built-in naming (scripts/rig_variants.py) loads as the same humanoid
 CMU library poses it as it poses the original."""
 
 import dataclasses
-import importlib.util
 import json
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _scripts import load_script
 
 from aomitsuba.character import load_character
 from aomitsuba.character.humanoid import recognise
@@ -21,17 +20,13 @@ from aomitsuba.model.spheres import ProxyRig, features, skin_inputs
 from aomitsuba.motion.cmu import cmu_library
 from aomitsuba.motion.retarget import skin
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "rig_variants.py"
 NAMING_OF = {"mixamo": "mixamo", "mixamo-unprefixed": "mixamo", "unreal": "unreal", "vrm": "vrm",
              "character-creator": "character-creator", "blender": "blender"}
 
 
 @pytest.fixture(scope="module")
 def rv():
-    spec = importlib.util.spec_from_file_location("rig_variants", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("rig_variants")
 
 
 @pytest.fixture(scope="module")

@@ -4,23 +4,18 @@ the regional family and the proxy model, the three exports, validation on the he
 the AO written into a copy of the user's file and a viewer folder. `make demo` is the full-size run
 (README) on the built-in MakeHuman."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
+from _scripts import load_script
 
 from aomitsuba.demo import DemoPlan, held_out_animations, run_demo
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.export.gltf_into import read_into
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "rig_variants.py"
-
 
 def _variant(path, naming="mixamo"):
-    spec = importlib.util.spec_from_file_location("rig_variants", SCRIPT)
-    rv = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(rv)
+    rv = load_script("rig_variants")
     from aomitsuba.character.procedural import build_procedural
     path.write_bytes(rv.variant_glb(build_procedural(), naming))
     return path

@@ -3,7 +3,6 @@ docs site's generated parts (scripts/docs_site.py) cover every command of the CL
 committed report; every docs/ page is in the site's nav; the API reference's example runs as
 written. `make test` builds the site itself with `mkdocs build --strict` (broken links fail it)."""
 
-import importlib.util
 import os
 import re
 import subprocess
@@ -11,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from _scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -19,10 +19,7 @@ README_MAX_LINES = 250
 
 
 def _site():
-    spec = importlib.util.spec_from_file_location("docs_site", ROOT / "scripts" / "docs_site.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("docs_site")
 
 
 def _links(text: str) -> list[str]:

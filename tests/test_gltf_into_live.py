@@ -11,7 +11,6 @@ normals: the AO is the welded skin's, whatever the file's shading normals), with
 of its own; its mesh node beside the armature (the vertex frame is centimetres, the mesh frame
 metres) or under it (both centimetres)."""
 
-import importlib.util
 import shutil
 import warnings
 from functools import lru_cache
@@ -21,6 +20,7 @@ import _viewer as vw
 import numpy as np
 import pygltflib as g
 import pytest
+from _scripts import load_script
 
 from aomitsuba.export import host
 from aomitsuba.export import host_step as hs
@@ -30,7 +30,6 @@ pytest_plugins = ["_browser"]   # the chromium and browser fixtures, the console
 
 BOUND = 2e-3
 FPS = 8
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "rig_variants.py"
 TURNS = [("bow", "mixamorig:Spine1", (1, 0, 0), 40), ("wave", "mixamorig:LeftArm", (0, 0, 1), 60)]
 
 
@@ -85,9 +84,7 @@ def _user(folder: str, under: bool):
     from aomitsuba.model.spheres import ProxyRig, skin_inputs
     from aomitsuba.motion.features import pose_features
     from aomitsuba.motion.gltf import gltf_motion
-    spec = importlib.util.spec_from_file_location("rig_variants", SCRIPT)
-    rv = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(rv)
+    rv = load_script("rig_variants")
     d = Path(folder)
     (d / "variant.glb").write_bytes(rv.variant_glb(build_procedural(), "mixamo"))
     _split(d / "variant.glb", d / "split.glb", under)

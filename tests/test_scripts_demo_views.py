@@ -1,22 +1,16 @@
 """scripts/demo_views.py: the README's picture of the demo, composed from the images `make demo` writes."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "demo_views.py"
+from _scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def demo_views():
-    spec = importlib.util.spec_from_file_location("demo_views", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("demo_views")
 
 
 def _png(path, h, w, value):
