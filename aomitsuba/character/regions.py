@@ -10,6 +10,8 @@ and neck, torso (hips, spine, shoulders, hip joints), and per side upper arm, fo
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
 from ..errors import AomitsubaError
@@ -49,22 +51,20 @@ def bone_regions(character) -> np.ndarray:
         if out[j] < 0 and parents[j] >= 0:
             out[j] = out[parents[j]]
     for j in np.flatnonzero(out < 0):      # above every mapped bone: the nearest one below
-        frontier, seen = [j], {j}
-        while frontier and out[j] < 0:
-            nxt = []
-            for k in frontier:
-                for c in np.flatnonzero(parents == k):
-                    if mapped[c] >= 0:
-                        out[j] = mapped[c]
-                        break
-                    if c not in seen:
-                        seen.add(c)
-                        nxt.append(c)
-                if out[j] >= 0:
-                    break
-            frontier = nxt
+        out[j] = _nearest_below(j, parents, mapped)
     out[out < 0] = list(BODY_REGIONS).index("torso")
     return out
+
+
+def _nearest_below(j: int, parents: np.ndarray, mapped: np.ndarray) -> int:
+    """The region of the first mapped bone below bone ``j``, breadth first (-1: none)."""
+    queue = deque(np.flatnonzero(parents == j))
+    while queue:
+        c = queue.popleft()
+        if mapped[c] >= 0:
+            return int(mapped[c])
+        queue.extend(np.flatnonzero(parents == c))
+    return -1
 
 
 def body_regions(character) -> np.ndarray:
