@@ -62,6 +62,11 @@ class Humanoid:
     def recognised(self) -> bool:
         return not self.missing
 
+    @property
+    def drivable(self) -> bool:
+        """Whether canonical motions can drive the rig (:meth:`require` passes)."""
+        return not (self.missing or self.problems)
+
     def bone(self, canonical: str) -> str | None:
         """The rig bone that plays ``canonical``, or None."""
         return next((b for b, c in self.joint_map.items() if c == canonical), None)

@@ -116,7 +116,7 @@ def info(character: str = typer.Argument(..., help=CHARACTER_HELP),
         print(json.dumps({"character": char.name, "vertices": char.n_vertices, "bones": len(char.skeleton),
                           "naming": h.naming, "rest": h.rest, "arm_angle_deg": h.arm_angle,
                           "joint_map": h.joint_map, "ignored": h.ignored, "missing": list(h.missing),
-                          "problems": list(h.problems), "drivable": not (h.missing or h.problems),
+                          "problems": list(h.problems), "drivable": h.drivable,
                           "regions": {n: regions[r] for n, r in zip(char.skeleton.names, region)}}, indent=2))
         return
     print(f"{char.name}: {char.n_vertices:,} vertices, {len(char.faces):,} triangles, {len(char.skeleton)} bones")
