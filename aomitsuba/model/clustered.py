@@ -84,6 +84,7 @@ from .blending import blend_weights, cluster_distances, pose_clusters  # noqa: F
 from .data import check_fit_input, check_groups, weighted_mean_std
 from .evaluate import predict
 from .ridge import n_groups, ridge_fit
+from .state import ClusteredState
 
 FEATURE_STD_TOL = 1e-6   # below: a constant feature, scale 1
 RANK_RTOL = 1e-6         # PCA components with smaller relative singular value are dropped
@@ -93,7 +94,7 @@ RELEVANCE_FLOOR = 1e-3  # relevance below this fraction of the largest: that sca
 REDUCTIONS = ("pca", "rrr")
 
 
-class ClusteredAO(BaseEstimator):
+class ClusteredAO(ClusteredState, BaseEstimator):
     """k-means pose clusters, per-cluster PCA and per-vertex linear AO, MLS-blended.
 
     Parameters
@@ -168,9 +169,6 @@ class ClusteredAO(BaseEstimator):
         self.y_margin = y_margin
         self.feature_scaling = feature_scaling
         self.reduction = reduction
-
-    #: whether the fitted state holds one ClusteredAO per vertex region (``region_X`` arrays)
-    per_region_state = False
 
     @property
     def n_regions(self) -> int:

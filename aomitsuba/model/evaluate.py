@@ -17,7 +17,6 @@ import numpy as np
 
 from ..errors import AomitsubaError
 from .blending import blend_weights
-from .io import model_bytes
 
 _DRJIT_LANES = 1 << 24  # frames x vertices per Dr.Jit launch (64 MiB of float32 output)
 _VERTS_PER_LANE = 8     # vertices per kernel lane (frame-level values gathered once for them)
@@ -150,6 +149,6 @@ def evaluate_model(model, features, ao, std_error=None, labels=None, spp=None,
     if std_error is not None and np.isfinite(std_error).any():
         noise = float(np.nanmean(std_error))
     rep.update({"frames": int(ao.shape[0]), "vertices": int(ao.shape[1]),
-                "model_bytes": int(model_bytes(model)), "eval_ms_per_frame": 1e3 * elapsed / len(ao),
+                "model_bytes": int(model.n_bytes()), "eval_ms_per_frame": 1e3 * elapsed / len(ao),
                 "gt_spp": spp, "gt_noise": noise})
     return rep

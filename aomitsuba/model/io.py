@@ -60,14 +60,11 @@ from ..atomic import atomic_path
 from ..bounded import check_npz
 from ..errors import AomitsubaError, file_error
 from ..plain import json_safe
-from .proxy import proxy_bytes
-from .spheres import N_COEF, ProxyRig
-from .state import FITTED, check_state, model_state
+from .state import state_bytes  # noqa: F401  (the sizes-only byte count, beside model_bytes)
 
 FORMAT, VERSION = "aomitsuba-model", 2
-_V1_MISSING = ("y_lo_", "y_hi_")  # added in version 2
-#: a ClusteredAO's (and baseline's) file arrays: the contract's, without the region index
-_STATE = {n: np.dtype(dt) for n, (dt, _) in FITTED.items() if n != "region_"}
+#: the file's own keys; every other key is the estimator's ``file_state()``
+_HEADER = ("format", "version", "estimator", "params", "meta", "checksum")
 
 
 def _checksum(arrays: dict) -> str:
@@ -86,19 +83,11 @@ def save_model(model, path) -> Path:
     name = type(model).__name__
     if name not in ESTIMATORS or not hasattr(model, "coef_"):
         raise AomitsubaError(f"{path}: can only save a fitted aomitsuba model, got {name}")
-    params = model.get_params()
-    if "regions" in params:
-        params["regions"] = None   # stored once, as the fitted region_
-    if "rig" in params:
-        params["rig"] = None       # stored as the rig_* arrays
     arrays = {"format": np.array(FORMAT), "version": np.array(VERSION, np.int64),
               "estimator": np.array(name),
-              "params": np.array(json.dumps(json_safe(params))),
+              "params": np.array(json.dumps(json_safe(model.file_params()))),
               "meta": np.array(json.dumps(json_safe(getattr(model, "meta_", {}))))}
-    arrays.update({k: np.asarray(getattr(model, k), dt) for k, dt in _state_keys(name).items()})
-    if name == "ProxyAO":
-        arrays.update({"rig_" + k: v for k, v in model.rig.arrays().items()})   # the rig parameter
-        arrays["sphere_group_"] = model.rig_.sphere_group                          # its fitted (cut) table
+    arrays.update(model.file_state())          # the model protocol (aomitsuba.model.protocol)
     arrays["checksum"] = np.array(_checksum(arrays))
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
@@ -148,82 +137,12 @@ def _from_arrays(path, arrays: dict):
         raise file_error(path, f"bad estimator parameters ({type(e).__name__}: {e})") from None
     if not isinstance(params, dict):
         raise file_error(path, "bad estimator parameters (not a JSON object)")
-    if "feature_scaling" in ESTIMATORS[name]._get_param_names():
-        params.setdefault("feature_scaling", "std")  # files from before the parameter z-scored
-    if name == "ProxyAO":
-        params.setdefault("mirror", False)   # files from before the parameter: fitted without
-        params.setdefault("loss", "squared")   # ... and least squares
-        state = _proxy_state(path, arrays)
-        params["rig"] = state.pop("rig")     # saved as the rig_* arrays; state["rig_"]: with the cut table
-    else:
-        state = {}
-        for key, dt in _state_keys(name).items():
-            if version == 1 and key in _V1_MISSING:
-                k, d = need("pca_components_").shape[:2] if need("pca_components_").ndim == 3 else (0, 0)
-                state[key] = np.full((k, d), -np.inf if key == "y_lo_" else np.inf, np.float32)
-                continue
-            a = need(key)
-            if a.dtype != dt:
-                raise file_error(path, f"{key} has dtype {a.dtype}, expected {np.dtype(dt)}")
-            state[key] = a
-        if name == "RegionalAO" and params.get("regions") is None:
-            params["regions"] = state["region_"]   # saved once, as the fitted region index
-    try:
-        model = ESTIMATORS[name](**params)
-    except (TypeError, ValueError) as e:
-        raise file_error(path, f"bad estimator parameters ({e})") from None
-    for key, a in state.items():
-        setattr(model, key, a)
-    model.meta_ = meta
-    if name != "ProxyAO":
-        check_state(model_state(model), path)   # the contract's checks (aomitsuba.model.state)
-    return model
-
-
-def _proxy_state(path, arrays) -> dict:
-    """A ProxyAO file's ``coef_``, ``ridge_`` and its ``rig`` (from the ``rig_*`` arrays), checked."""
-    missing = [k for k in ("coef_", "ridge_") + tuple("rig_" + f for f in ProxyRig.FIELDS)
-               if k not in arrays]
-    if missing:
-        raise file_error(path, f"model file lacks {missing[0]!r}")
-    rig_arrays = {f: arrays["rig_" + f] for f in ProxyRig.FIELDS}
-    state = {"rig": ProxyRig.from_arrays(rig_arrays, path)}
-    state["rig_"] = state["rig"] if "sphere_group_" not in arrays else \
-        ProxyRig.from_arrays({**rig_arrays, "sphere_group": arrays["sphere_group_"]}, path)
-    v = len(state["rig"].vertices)
-    for key, shape in (("coef_", (v, N_COEF)), ("ridge_", (v,))):
-        a = arrays[key]
-        if a.dtype != np.float32 or a.shape != shape or not np.isfinite(a).all():
-            raise file_error(path, f"{key} must be finite float32 of shape {shape}, got {a.dtype} {a.shape}")
-        state[key] = a
-    return state
-
-
-def _state_keys(name: str) -> dict:
-    if name == "ProxyAO":
-        return {"coef_": np.float32, "ridge_": np.float32}
-    if name == "RegionalAO":
-        from .regional import REGIONAL_STATE  # regional imports this module
-        return REGIONAL_STATE
-    return _STATE
+    state = {k: v for k, v in arrays.items() if k not in _HEADER}
+    return ESTIMATORS[name].from_file_state(params, state, meta, version=version, where=path)
 
 
 def model_bytes(model) -> int:
-    """Bytes a renderer needs (float32): standardizer, centres, scales, PCA bases, clamp
-    ranges, the coefficients of varying vertices (padded to D+1 per cluster), one number per static
-    vertex and a 1-bit static mask (a RegionalAO: :func:`~aomitsuba.model.regional.regional_bytes`)."""
-    if hasattr(model, "rig"):
-        return proxy_bytes(model)
-    if model.per_region_state:
-        from .regional import regional_bytes  # regional imports this module
-        return regional_bytes(model)
-    k, v, d1 = model.coef_.shape
-    p = model.centers_.shape[1]
-    n_static = int(np.count_nonzero(model.static_mask_))
-    return state_bytes(k, d1 - 1, p, v, n_static)
-
-
-def state_bytes(k: int, d: int, p: int, v: int, n_static: int) -> int:
-    """:func:`model_bytes` from the sizes alone (K clusters, D dims, P features, V vertices)."""
-    floats = 2 * p + k * (2 * p + 1) + k * d * (p + 2) + k * (v - n_static) * (d + 1) + n_static
-    return 4 * floats + 4 * k + (v + 7) // 8
+    """Bytes a renderer needs: the model protocol's ``n_bytes()`` (the clustered family:
+    :meth:`~aomitsuba.model.state.ClusteredState.n_bytes`; ProxyAO:
+    :func:`~aomitsuba.model.proxy.proxy_bytes`)."""
+    return int(model.n_bytes())

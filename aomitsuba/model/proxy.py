@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from ..errors import AomitsubaError, ParameterError
+from ..errors import AomitsubaError, ParameterError, file_error
 from .mirror import TOLERANCE as MIRROR_TOLERANCE
 from .mirror import Mirror
 from .spheres import GROUPS, N_COEF, ProxyRig, clamped_ao, design, features, restrict, sphere_relevance
@@ -112,6 +112,8 @@ class ProxyAO(BaseEstimator):
     """
 
     input_kind = "skin"
+    #: the model protocol's family (:mod:`.protocol`): exported by ``aomitsuba.export.proxy``
+    family = "proxy"
 
     def __init__(self, rig: ProxyRig | None = None, ridge: str | float = DEFAULT_RIDGE,
                  sphere_share: float = DEFAULT_SHARE, monotone: bool = True, mirror: str | bool = "auto",
@@ -194,6 +196,53 @@ class ProxyAO(BaseEstimator):
     def summary(self) -> str:
         """"95 spheres, 28 per vertex, with mirror frames": the fitted rig and how it was fitted."""
         return self.rig_.summary() + (", with mirror frames" if getattr(self, "mirrored_", False) else "")
+
+    def file_state(self) -> dict[str, np.ndarray]:
+        """The arrays a model file stores: ``coef_``, ``ridge_``, the ``rig`` parameter as
+        ``rig_<field>`` (:class:`~.spheres.ProxyRig` fields) and ``sphere_group_``, the fitted
+        (cut) group table of ``rig_``."""
+        return {"coef_": np.asarray(self.coef_, np.float32), "ridge_": np.asarray(self.ridge_, np.float32),
+                **{"rig_" + k: v for k, v in self.rig.arrays().items()},
+                "sphere_group_": self.rig_.sphere_group}
+
+    def file_params(self) -> dict:
+        """The constructor parameters a file stores (the rig: null; it is stored as arrays)."""
+        return {**self.get_params(), "rig": None}
+
+    @classmethod
+    def from_file_state(cls, params: dict, arrays: dict, meta: dict, version: int = 2, where="model"):
+        """The fitted ProxyAO of a model file (see :meth:`file_state`; files without
+        ``sphere_group_`` evaluate the rig's own table; files from before ``mirror`` and
+        ``loss`` were fitted without mirror frames and by least squares), checked; one-line
+        errors naming ``where``."""
+        missing = [k for k in ("coef_", "ridge_") + tuple("rig_" + f for f in ProxyRig.FIELDS) if k not in arrays]
+        if missing:
+            raise file_error(where, f"model file lacks {missing[0]!r}")
+        params = {"mirror": False, "loss": "squared", **params}
+        rig_arrays = {f: arrays["rig_" + f] for f in ProxyRig.FIELDS}
+        params["rig"] = ProxyRig.from_arrays(rig_arrays, where)
+        try:
+            model = cls(**params)
+        except (TypeError, ValueError) as e:
+            raise file_error(where, f"bad estimator parameters ({e})") from None
+        model.rig_ = model.rig if "sphere_group_" not in arrays else \
+            ProxyRig.from_arrays({**rig_arrays, "sphere_group": arrays["sphere_group_"]}, where)
+        v = len(model.rig.vertices)
+        for key, shape in (("coef_", (v, N_COEF)), ("ridge_", (v,))):
+            a = arrays[key]
+            if a.dtype != np.float32 or a.shape != shape or not np.isfinite(a).all():
+                raise file_error(where, f"{key} must be finite float32 of shape {shape}, got {a.dtype} {a.shape}")
+            setattr(model, key, a)
+        model.meta_ = dict(meta or {})
+        return model
+
+    def n_bytes(self) -> int:
+        """:func:`proxy_bytes`."""
+        return proxy_bytes(self)
+
+    def grid(self) -> tuple[None, None]:
+        """(None, None): no pose clusters or reduced dims."""
+        return None, None
 
     def _mirror(self, x_rank) -> Mirror | None:
         """The rig's :class:`~.mirror.Mirror` when the fit uses it (see ``mirror``), else None."""

@@ -35,15 +35,12 @@ from ..errors import ParameterError
 from .clustered import ClusteredAO
 from .data import check_fit_input, check_groups
 from .evaluate import check_backend, predict_drjit, predict_numpy
-from .io import model_bytes
-from .state import CLUSTER_ARRAYS, FITTED
+from .state import CLUSTER_ARRAYS, REGIONAL_FILE_STATE
 
 #: ClusteredAO arrays stored per region (as ``region_<name>``, leading [R] axis)
 PER_REGION = CLUSTER_ARRAYS
 #: RegionalAO's fitted arrays and their dtypes (the model file stores exactly these)
-REGIONAL_STATE = {"region_": np.dtype(FITTED["region_"][0]), "coef_": np.dtype(FITTED["coef_"][0]),
-                  "static_mask_": np.dtype(FITTED["static_mask_"][0]),
-                  **{"region_" + n: np.dtype(FITTED[n][0]) for n in CLUSTER_ARRAYS}}
+REGIONAL_STATE = REGIONAL_FILE_STATE
 
 
 class RegionalAO(ClusteredAO):
@@ -149,10 +146,3 @@ class RegionalAO(ClusteredAO):
             out[:, self.region_ == r] = run(m, x)
         return out
 
-
-def regional_bytes(model: RegionalAO) -> int:
-    """Bytes a renderer needs: every region's :func:`~aomitsuba.model.io.model_bytes` (its
-    standardizer, centres, scales, bases, clamp ranges, coefficients, static values and mask)
-    plus the region index (int32) per vertex."""
-    return sum(model_bytes(m) for m in model.region_models()) \
-        + 4 * model.coef_.shape[1]

@@ -30,9 +30,9 @@ from sklearn.model_selection import GroupKFold, StratifiedGroupKFold
 from ..errors import AomitsubaError
 from .clustered import ClusteredAO
 from .data import weighted_mean_std
-from .io import state_bytes
 from .proxy import ProxyAO, proxy_bytes
 from .regional import RegionalAO
+from .state import state_bytes
 
 
 @dataclass

@@ -25,7 +25,7 @@ import json
 
 import numpy as np
 
-from ..errors import AomitsubaError
+from ..errors import AomitsubaError, file_error
 from ..plain import json_safe
 from .blending import blend_weights as bw
 
@@ -51,6 +51,15 @@ FITTED = {
 CLUSTER_ARRAYS = tuple(n for n in FITTED if n not in ("coef_", "static_mask_", "region_"))
 #: files store the region index as uint8 (and only when R > 1)
 MAX_REGIONS = 256
+#: a ClusteredAO's (and baseline's) model-file arrays (:mod:`.io`): its fitted attributes, without
+#: the [R] axis and the region index
+FILE_STATE = {n: np.dtype(dt) for n, (dt, _) in FITTED.items() if n != "region_"}
+#: a RegionalAO's: ``region_`` and ``region_<name>`` [R,...] for every cluster array
+REGIONAL_FILE_STATE = {"region_": np.dtype(FITTED["region_"][0]), "coef_": np.dtype(FITTED["coef_"][0]),
+                       "static_mask_": np.dtype(FITTED["static_mask_"][0]),
+                       **{"region_" + n: np.dtype(FITTED[n][0]) for n in CLUSTER_ARRAYS}}
+#: arrays version 1 model files lack (they predate the clamp ranges)
+V1_MISSING = ("y_lo_", "y_hi_")
 
 
 def model_state(model) -> dict[str, np.ndarray]:
@@ -190,3 +199,76 @@ def with_state(model, **arrays):
     K, _, D1 = np.shape(out.coef_)
     names = out._get_param_names()
     return out.set_params(**{n: v for n, v in (("n_clusters", K), ("n_dims", D1 - 1)) if n in names})
+
+
+class ClusteredState:
+    """The model protocol (:mod:`.protocol`) of the clustered family: ``ClusteredAO``,
+    ``RegionalAO`` (``per_region_state``) and the baselines, whose fitted state is this
+    module's contract."""
+
+    family = "clustered"
+    per_region_state = False
+
+    def file_state(self) -> dict[str, np.ndarray]:
+        """The arrays a model file stores: the fitted attributes as the estimator holds them
+        (:data:`FILE_STATE`, a RegionalAO's :data:`REGIONAL_FILE_STATE`)."""
+        keys = REGIONAL_FILE_STATE if self.per_region_state else FILE_STATE
+        return {k: np.asarray(getattr(self, k), dt) for k, dt in keys.items()}
+
+    def file_params(self) -> dict:
+        """The constructor parameters a file stores (JSON-able; see :func:`model_params`)."""
+        return model_params(self)
+
+    @classmethod
+    def from_file_state(cls, params: dict, arrays: dict, meta: dict, version: int = 2, where="model"):
+        """The fitted estimator of a model file's ``params``, ``arrays`` (by name; extra names
+        ignored) and ``meta``; version 1 files get unbounded clamp ranges (they predict as they
+        did). Checked against the contract; one-line errors naming ``where``."""
+        params = dict(params)
+        keys = REGIONAL_FILE_STATE if cls.per_region_state else FILE_STATE
+        state = {}
+        for key, dt in keys.items():
+            if version == 1 and key in V1_MISSING:
+                comp = arrays.get("pca_components_")
+                k, d = comp.shape[:2] if comp is not None and comp.ndim == 3 else (0, 0)
+                state[key] = np.full((k, d), -np.inf if key == "y_lo_" else np.inf, np.float32)
+                continue
+            if key not in arrays:
+                raise file_error(where, f"model file lacks {key!r}")
+            if arrays[key].dtype != dt:
+                raise file_error(where, f"{key} has dtype {arrays[key].dtype}, expected {np.dtype(dt)}")
+            state[key] = arrays[key]
+        if "feature_scaling" in cls._get_param_names():
+            params.setdefault("feature_scaling", "std")  # files from before the parameter z-scored
+        if cls.per_region_state and params.get("regions") is None:
+            params["regions"] = state["region_"]         # saved once, as the fitted region index
+        try:
+            model = cls(**params)
+        except (TypeError, ValueError) as e:
+            raise file_error(where, f"bad estimator parameters ({e})") from None
+        for key, a in state.items():
+            setattr(model, key, a)
+        model.meta_ = dict(meta or {})
+        check_state(model_state(model), where)
+        return model
+
+    def n_bytes(self) -> int:
+        """Bytes a renderer needs (float32): standardizer, centres, scales, PCA bases, clamp
+        ranges, the coefficients of varying vertices (padded to D+1 per cluster), one number per
+        static vertex and a 1-bit static mask (per region for a RegionalAO, plus its int32 region
+        index per vertex)."""
+        if self.per_region_state:
+            return sum(m.n_bytes() for m in self.region_models()) + 4 * self.coef_.shape[1]
+        k, v, d1 = self.coef_.shape
+        p = self.centers_.shape[1]
+        return state_bytes(k, d1 - 1, p, v, int(np.count_nonzero(self.static_mask_)))
+
+    def grid(self) -> tuple[int | None, int | None]:
+        """(K clusters, D reduced dims) of the fitted state."""
+        return int(self.coef_.shape[0]), int(self.coef_.shape[2] - 1)
+
+
+def state_bytes(k: int, d: int, p: int, v: int, n_static: int) -> int:
+    """:meth:`ClusteredState.n_bytes` from the sizes alone (K clusters, D dims, P features, V vertices)."""
+    floats = 2 * p + k * (2 * p + 1) + k * d * (p + 2) + k * (v - n_static) * (d + 1) + n_static
+    return 4 * floats + 4 * k + (v + 7) // 8
