@@ -205,13 +205,6 @@ def test_no_module_uses_another_modules_private_names():
     assert any(u.startswith(PRIVATE_USE_PENDING) for u in private_uses())   # the scan sees them
 
 
-#: import cycles between the modules of one package still closed by function-level imports (issue
-#: 32: they go with the model protocol, item 1, which takes the per-type branches out of
-#: model.io and the exporters); no other cycle may appear
-KNOWN_MODULE_CYCLES = (
-    {"aomitsuba.model.clustered", "aomitsuba.model.evaluate", "aomitsuba.model.io", "aomitsuba.model.regional"},
-    {"aomitsuba.export.aoz", "aomitsuba.export.gltf", "aomitsuba.export.host", "aomitsuba.export.proxy"},
-)
 
 
 def module_graph() -> dict[str, set[str]]:
@@ -271,6 +264,35 @@ def cycles(graph) -> list[set[str]]:
 
 def test_no_new_import_cycle_between_modules():
     found = cycles(module_graph())
-    new = [sorted(c) for c in found if not any(c <= k for k in KNOWN_MODULE_CYCLES)]
-    assert not new, f"import cycles between modules: {new}"
+    assert not found, f"import cycles between modules: {[sorted(c) for c in found]}"
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [{"a", "b", "c"}]   # the check sees one
+
+
+
+def switches_in(source: str, estimators) -> list[tuple[int, str]]:
+    """(line, what) for each place in ``source`` that asks a model what it is instead of using
+    the model protocol (aomitsuba.model.protocol): ``hasattr(model..., ...)``,
+    ``isinstance(x, <estimator>)`` and ``type(x) is/== <estimator>``."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        names = []
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.args:
+            if node.func.id == "hasattr" and isinstance(node.args[0], ast.Name) and "model" in node.args[0].id:
+                names.append("hasattr")
+            if node.func.id == "isinstance" and len(node.args) == 2:
+                kinds = node.args[1].elts if isinstance(node.args[1], ast.Tuple) else [node.args[1]]
+                names += [k.id for k in kinds if isinstance(k, ast.Name) and k.id in estimators]
+        if isinstance(node, ast.Compare) and any(isinstance(o, (ast.Is, ast.Eq)) for o in node.ops):
+            names += [c.id for c in node.comparators if isinstance(c, ast.Name) and c.id in estimators]
+        out += [(node.lineno, n) for n in names]
+    return out
+
+
+def test_no_type_switch_on_models_outside_the_model_package():
+    from aomitsuba.model import ESTIMATORS
+    bad = [f"{f.relative_to(PKG)}:{line} {what}" for f in PKG.rglob("*.py")
+           if f.relative_to(PKG).parts[0] not in ("model", "experiments")
+           for line, what in switches_in(f.read_text(), ESTIMATORS)]
+    assert not bad, bad
+    probe = "hasattr(model, 'rig')\nisinstance(m, (int, ProxyAO))\ntype(m) is ClusteredAO\nm.family == 'proxy'\n"
+    assert switches_in(probe, ESTIMATORS) == [(1, "hasattr"), (2, "ProxyAO"), (3, "ClusteredAO")]

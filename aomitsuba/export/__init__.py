@@ -6,11 +6,14 @@
 - :mod:`.gltf`: a ``.glb`` with the skinned rest mesh and the AO model.
 - :mod:`.glsl`: a GLSL 330 vertex shader evaluating the model, its per-frame uniforms and a
   headless moderngl run of it.
+- :mod:`.family`: how each model family goes into those formats; :mod:`.clustered` and
+  :mod:`.proxy` are the families (imported here, which registers them).
 """
 
 from pathlib import Path
 
 from ..model.io import load_model
+from . import clustered, proxy  # noqa: F401  (registers the export families, aomitsuba.export.family)
 from .aoz import load_aoz
 
 

@@ -43,6 +43,7 @@ from .. import atomic
 from ..bounded import check_npy_header, check_zip, regular_file
 from ..errors import file_error
 from ..model import state as st
+from . import family
 from . import quantize as qz
 
 FORMAT = "aomitsuba-aoz"
@@ -54,8 +55,8 @@ BOUND_TEXT = {
     "f16": "|c - c'| <= spacing_f16(c')/2 per coefficient",
     "u8": "|c - c'| <= scale/2 per coefficient",
 }
-# the quantized arrays each format must hold
-_COEF_ARRAYS = {"f32": ("data", "static_bits", "static_values"),
+#: the quantized arrays each format must hold
+COEF_ARRAYS = {"f32": ("data", "static_bits", "static_values"),
                 "f16": ("data", "static_bits", "static_values"),
                 "u8": ("data", "static_bits", "static_values", "scale", "offset",
                        "static_scale", "static_offset")}
@@ -70,7 +71,7 @@ class Aoz:
     state: dict[str, np.ndarray]
     coef: qz.QuantizedCoef | None
     manifest: dict
-    fitted: object = None      # a proxy model, read whole by :mod:`.proxy`
+    fitted: object = None      # a model its family read whole (the proxy's, :mod:`.proxy`)
 
     def model(self):
         """The fitted estimator, predicting with the dequantized coefficients; its
@@ -90,35 +91,10 @@ def _npy(a: np.ndarray) -> bytes:
 
 
 def aoz_bytes(model, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME) -> bytes:
-    """Encode ``model`` as ``.aoz`` bytes (see the module docstring)."""
-    if hasattr(model, "rig"):
-        from . import proxy  # proxy imports this module
-        arrays, fields = proxy.aoz_arrays(model, format)
-        meta = dict(getattr(model, "meta_", {}) or {})
-        manifest = {"format": FORMAT, "schema_version": SCHEMA_VERSION, **fields,
-                    "model": {"class": type(model).__name__, "params": proxy.file_params(model), "meta": meta},
-                    "character": {"name": meta.get("character"), "hash": meta.get("character_hash")},
-                    "arrays": {}}
-        return _zip(arrays, manifest)
-    state = st.model_state(model)
-    sizes = st.check_state(state, "model")
-    meta = st.model_meta(model)
-    q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme, region=state["region_"])
-    arrays = {n: state[n] for n in st.CLUSTER_ARRAYS}
-    if sizes["R"] > 1:
-        arrays["region"] = state["region_"].astype(np.uint8)
-    arrays["static_mask_bits"] = np.packbits(state["static_mask_"])
-    arrays.update({f"coef.{n}": a for n, a in q.arrays().items()})
-    manifest = {
-        "format": FORMAT, "schema_version": SCHEMA_VERSION,
-        "model": {"class": type(model).__name__, "params": st.model_params(model), "meta": meta},
-        "character": {"name": meta.get("character"), "hash": meta.get("character_hash")},
-        "sizes": {k: sizes[k] for k in ("R", "K", "V", "D", "P")},
-        "quantization": {"format": q.format, "scheme": q.scheme,
-                         "n_static": int(q.static_mask.sum()), "error_bound": BOUND_TEXT[q.format]},
-        "arrays": {},
-    }
-    return _zip(arrays, manifest)
+    """Encode ``model`` as ``.aoz`` bytes (see the module docstring; the arrays and manifest
+    entries are its family's, :mod:`.family`)."""
+    arrays, fields = family.of(model).aoz_content(model, format, scheme)
+    return _zip(arrays, {"format": FORMAT, "schema_version": SCHEMA_VERSION, **fields, "arrays": {}})
 
 
 def _zip(arrays: dict, manifest: dict) -> bytes:
@@ -211,81 +187,7 @@ def read_aoz(path) -> Aoz:
     # RuntimeError: zipfile's unsupported compression method or an encrypted member
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, RuntimeError) as e:
         raise file_error(path, f"not a readable .aoz (truncated or corrupted: {e})") from None
-    if m.get("kind") == "proxy":
-        from . import proxy  # proxy imports this module
-        return Aoz(str(path), {}, None, m, proxy.read_arrays(path, m, arr))
-    fmt = m["quantization"].get("format")
-    if fmt not in qz.FORMATS:
-        raise file_error(path, f"unknown quantization format {fmt!r}")
-    need = [n for n in st.CLUSTER_ARRAYS + ("static_mask_bits",)] + [f"coef.{n}" for n in _COEF_ARRAYS[fmt]]
-    missing = [n for n in need if n not in arr]
-    if missing:
-        raise file_error(path, f"missing arrays {', '.join(missing)}")
-    sizes = m["sizes"]
-    if m["schema_version"] == 2:  # before regions: one, without the [R] axis
-        sizes = {**sizes, "R": 1}
-        arr.update({n: arr[n][None] for n in st.CLUSTER_ARRAYS})
-    try:
-        R, K, V, D, P = (int(sizes[k]) for k in ("R", "K", "V", "D", "P"))
-    except (KeyError, TypeError, ValueError):
-        raise file_error(path, "manifest sizes must give integers R, K, V, D, P") from None
-    if R > 1:
-        if "region" not in arr:
-            raise file_error(path, f"missing array 'region' (the vertex region index; {R} regions)")
-        if arr["region"].dtype != np.uint8 or arr["region"].shape != (V,):
-            raise file_error(path, f"array 'region' must be uint8 [V={V}], got "
-                                   f"{arr['region'].dtype}{list(arr['region'].shape)}")
-        region = arr["region"].astype(np.int32)
-    else:
-        region = np.zeros(max(V, 0), np.int32)
-    for n in ("coef.static_bits", "static_mask_bits"):
-        if arr[n].dtype != np.uint8 or arr[n].ndim != 1:
-            raise file_error(path, f"array {n!r} must be uint8 [ceil(V/8)] bits")
-    static = np.unpackbits(arr["coef.static_bits"], count=V).astype(bool) \
-        if arr["coef.static_bits"].size * 8 >= V else None
-    model_static = np.unpackbits(arr["static_mask_bits"], count=V).astype(bool) \
-        if arr["static_mask_bits"].size * 8 >= V else None
-    if static is None or model_static is None:
-        raise file_error(path, f"static vertex masks are shorter than V={V}")
-    Vs = int(static.sum())
-    want = {"coef.data": (V - Vs, K, D + 1), "coef.static_values": (Vs,)}
-    scheme = m["quantization"].get("scheme", "")
-    if fmt == "u8":
-        if scheme not in qz.U8_SCHEMES:
-            raise file_error(path, f"unknown 8-bit scheme {scheme!r}")
-        want.update({"coef.scale": (R * K, D + 1) if scheme == "column" else (V - Vs, K),
-                     "coef.static_scale": (), "coef.static_offset": ()})
-        want["coef.offset"] = want["coef.scale"]
-    for n, shape in want.items():
-        if arr[n].shape != shape:
-            raise file_error(path, f"array {n!r} has shape {arr[n].shape}, expected {shape} from the sizes")
-    value = {"f32": "float32", "f16": "float16", "u8": "uint8"}[fmt]
-    dtypes = {"coef.data": value, "coef.static_values": value, "coef.static_bits": "uint8",
-              "static_mask_bits": "uint8"}
-    if fmt == "u8":
-        param = "float32" if scheme == "column" else "float16"
-        dtypes.update({"coef.scale": param, "coef.offset": param, "coef.static_scale": "float32",
-                       "coef.static_offset": "float32"})
-    for n, dt in dtypes.items():
-        if arr[n].dtype != dt:
-            raise file_error(path, f"array {n!r} is {arr[n].dtype}; the {fmt} format stores {dt}")
-    per_region = fmt == "u8" and scheme == "column" and R > 1  # column parameters per region
-    q = qz.QuantizedCoef(fmt, scheme if fmt == "u8" else "", static, arr["coef.static_values"],
-                         arr["coef.data"], *(arr.get(f"coef.{n}") for n in
-                                             ("scale", "offset", "static_scale", "static_offset")),
-                         region=region if per_region else None)
-    state = {n: arr[n] for n in st.CLUSTER_ARRAYS}
-    state["coef_"] = qz.dequantize(q)
-    state["static_mask_"] = model_static
-    state["region_"] = region
-    got = st.check_state(state, path)
-    if (got["R"], got["K"], got["V"], got["D"], got["P"]) != (R, K, V, D, P):
-        raise file_error(path, "array shapes disagree with the manifest sizes")
-    if not isinstance(m["model"].get("params"), dict) or not isinstance(m["model"].get("class"), str):
-        raise file_error(path, "manifest model needs a class name and a params object")
-    aoz = Aoz(str(path), state, q, m)
-    aoz.model()  # the estimator and its params must load now, not at first use
-    return aoz
+    return family.named(m.get("kind"), path).read_aoz(path, m, arr)
 
 
 def load_aoz(path):

@@ -23,9 +23,8 @@ import numpy as np
 from ..bake.dataset import Dataset
 from ..character import load_recorded_character
 from ..errors import AomitsubaError
-from ..model import state as st
 from ..model.evaluate import mean_abs_error
-from . import aoz, glsl, gltf, host, proxy
+from . import aoz, family, gltf, host
 from . import quantize as qz
 
 FORMATS = {"aoz": ".aoz", "gltf": ".glb", "glsl": ".glsl"}
@@ -90,18 +89,12 @@ def export_path(out: Path, key: str) -> Path:
 
 
 def _encode(model, fmt: str, quant: str, scheme: str, character) -> dict[str, bytes]:
-    if hasattr(model, "rig") and fmt != "gltf":      # ProxyAO
-        blobs = {".aoz": aoz.aoz_bytes(model, quant)}
-        if fmt == "glsl":
-            blobs = {".glsl": proxy.shader_source(proxy.quantize(model, quant), model.rig_).encode(), **blobs}
-        return blobs
-    if fmt == "aoz":
-        return {".aoz": aoz.aoz_bytes(model, quant, scheme)}
     if fmt == "gltf":
         return {".glb": gltf.glb_bytes(model, character, quant, scheme)}
-    q = qz.quantize(model.coef_, model.static_mask_, quant, scheme, region=st.model_state(model)["region_"])
-    src = glsl.shader_source(q, glsl.n_active(model), model.n_regions)
-    return {".glsl": src.encode(), ".aoz": aoz.aoz_bytes(model, quant, scheme)}
+    blobs = {".aoz": aoz.aoz_bytes(model, quant, scheme)}
+    if fmt == "glsl":
+        blobs = {".glsl": family.of(model).shader_source(model, quant, scheme).encode(), **blobs}
+    return blobs
 
 
 def export(model, out, format: str, quantize: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME,
@@ -118,12 +111,9 @@ def export(model, out, format: str, quantize: str = "f32", scheme: str = qz.DEFA
         raise AomitsubaError(f"unknown quantization {quantize!r} (choose from {', '.join(qz.FORMATS)})")
     ch = _character(model, character) if format == "gltf" else None
     steps = []
-    if max_bytes is not None and hasattr(model, "rig"):
-        raise AomitsubaError("--max-bytes trims clusters and dims; the proxy model has neither "
-                             "(use --quantize u8 or f16 to make it smaller)")
     if max_bytes is not None:
         size = lambda m: sum(len(b) for b in _encode(m, format, quantize, scheme, ch).values())
-        model, steps = qz.trim_to_budget(model, int(max_bytes), size)
+        model, steps = family.of(model).trim(model, int(max_bytes), size)
     blobs = _encode(model, format, quantize, scheme, ch)
     notes = []
     if format == "glsl":

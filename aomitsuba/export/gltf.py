@@ -35,21 +35,22 @@ import pygltflib as g
 from ..character.gltf_file import Z_UP_TO_Y_UP
 from ..character.skinning import top_influences, vertex_normals
 from ..errors import AomitsubaError, file_error
-from ..model import state as st
 from ..motion.rotation import matrix_quaternion
-from . import host as hst
+from . import family
 from . import quantize as qz
 from .aoz import write_atomic
 
 SCHEMA_VERSION = 3  # 2: clamp ranges y_lo_, y_hi_; 3: R regions (2 reads as R = 1)
 READS = (2, 3)
 ENCODINGS = {"f32": "float32", "f16": "float16", "u8": "unorm8"}
-_FORMULA = ("AO = clamp(sum_i w_i (c[k_i,v,0] + c[k_i,v,1:] . y_i), 0, 1); idx, w, y of the vertex's "
+FORMULA = ("AO = clamp(sum_i w_i (c[k_i,v,0] + c[k_i,v,1:] . y_i), 0, 1); idx, w, y of the vertex's "
             "region r (_AO_REGION, 0 if absent) from the pose and row r of the cluster arrays, "
             "as in aomitsuba.model.clustered.blend_weights")
 FLOAT, UBYTE, USHORT, UINT = 5126, 5121, 5123, 5125
 REGION_ATTRIBUTE = "_AO_REGION"
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
+#: the mesh's own attributes a family may need to rebuild its model (the proxy's skin)
+SKIN_ATTRIBUTES = ("POSITION", "NORMAL", "JOINTS_0", "WEIGHTS_0")
 
 
 def coefficient_columns(q, format: str) -> list[tuple[np.ndarray, int, bool]]:
@@ -109,20 +110,11 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
         raise AomitsubaError("glTF export stores 8-bit coefficients with per-column parameters "
                              "only (scheme 'column')")
     V = character.n_vertices
-    proxy = hasattr(model, "rig")          # ProxyAO: its own extras (aomitsuba.export.proxy)
-    if proxy:
-        from . import proxy as px  # proxy imports this module
-        size = {"V": int(np.shape(model.coef_)[0]), "R": 1}
-    else:
-        state = st.model_state(model)
-        size = st.check_state(state, "model")
-    if size["V"] != V:
-        raise AomitsubaError(f"the model has {size['V']} vertices, character {character.name!r} "
+    fam = family.of(model)
+    q, region = fam.gltf_coefficients(model, format, scheme)
+    if q.data.shape[0] != V:
+        raise AomitsubaError(f"the model has {q.data.shape[0]} vertices, character {character.name!r} "
                              f"has {V}")
-    if proxy:
-        q = px.quantize(model, format)
-    else:
-        q = qz.quantize(state["coef_"], state["static_mask_"], format, scheme, prune=False, region=state["region_"])
     gl = g.GLTF2(asset=g.Asset(version="2.0", generator="aomitsuba"))
     blob = Blob(gl)
 
@@ -145,13 +137,12 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     jtype, jdtype = (UBYTE, np.uint8) if J <= 256 else (USHORT, np.uint16)
     attrs["JOINTS_0"] = blob.accessor(joints.astype(jdtype), jtype, "VEC4", ARRAY_BUFFER)
     attrs["WEIGHTS_0"] = blob.accessor(weights, FLOAT, "VEC4", ARRAY_BUFFER)
-    if size["R"] > 1:  # one byte per vertex, padded to the 4-byte attribute alignment
+    if region is not None:  # one byte per vertex, padded to the 4-byte attribute alignment
         padded = np.zeros((V, 4), np.uint8)
-        padded[:, 0] = state["region_"]
+        padded[:, 0] = region
         gl.accessors.append(g.Accessor(bufferView=blob.view(padded, ARRAY_BUFFER, stride=4),
                                        componentType=UBYTE, count=V, type="SCALAR",
-                                       min=[int(state["region_"].min())],
-                                       max=[int(state["region_"].max())]))
+                                       min=[int(region.min())], max=[int(region.max())]))
         attrs[REGION_ATTRIBUTE] = len(gl.accessors) - 1
 
     # AO coefficients as custom attributes
@@ -160,10 +151,7 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
         names.append(f"_AO_COEF{i}")
         attrs[names[-1]] = blob.accessor(col, ctype, "VEC4", ARRAY_BUFFER, normalized=normalized)
 
-    if proxy:
-        extras = px.gltf_extras(model, q, names, blob, character)
-    else:
-        extras = clustered_extras(model, state, size, q, names, format, character, blob, host_motion)
+    extras = fam.gltf_extras(model, q, names, blob, character, host_motion)
 
     prim = g.Primitive(attributes=g.Attributes(**{k: v for k, v in attrs.items() if not k.startswith("_")}),
                        indices=blob.accessor(faces.astype(idx_dtype).reshape(-1), idx_type, "SCALAR",
@@ -199,41 +187,6 @@ def glb_bytes(model, character, format: str = "f32", scheme: str = qz.DEFAULT_U8
     return b"".join(gl.save_to_bytes())
 
 
-def clustered_extras(model, state, size, q, names, format, character, blob, host_motion=None) -> dict:
-    """``meshes[0].extras`` of a clustered-family model (schema in the module docstring)."""
-    K = q.shape[0]
-    arrays = {n: state[n] for n in st.CLUSTER_ARRAYS}
-    arrays["static_mask_bits"] = np.packbits(state["static_mask_"])
-    if format == "u8":
-        arrays["scale"], arrays["offset"] = q.scale, q.offset
-    described = {n: {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
-                 for n, a in arrays.items()}
-    try:
-        lay = hst.layout(model, character, host_motion)
-    except AomitsubaError:    # features that are no pose of this character: no live step
-        lay = None
-    host = None if lay is None else {
-        "features": "native" if lay["native"] else "canonical", "with_root": bool(lay["with_root"]),
-        "step": "aomitsuba.export.host_step (layout of aomitsuba.export.host)",
-        "arrays": {n: {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
-                   for n, a in hst.gltf_arrays(lay).items()}}
-    return {"aomitsuba": {
-        "schema_version": SCHEMA_VERSION, "model": {"class": type(model).__name__, "params": st.model_params(model),
-                                                 "meta": st.model_meta(model)},
-        "character": {"name": character.name, "hash": character.content_hash},
-        "sizes": {k: size[k] for k in ("R", "K", "V", "D", "P")}, "n_blend": min(int(getattr(model, "n_blend", 1)), K),
-        "formula": _FORMULA,
-        "regions": {"layout": "cluster arrays [R, ...]: row r is region r's",
-                    **({"attribute": REGION_ATTRIBUTE} if size["R"] > 1 else {})},
-        **({"host": host} if host else {}),
-        "coefficients": {"attributes": names, "encoding": ENCODINGS[format],
-                         "layout": "per vertex [K, D+1] cluster-major, zero-padded to a multiple of 4",
-                         "dequantize": {"f32": "c = value", "f16": "c = half(bits)",
-                                        "u8": "c = round(n * 255) * scale[r*K+k,j] + offset[r*K+k,j], "
-                                              "r the vertex's region"}[format]},
-        "arrays": described}}
-
-
 def save_glb(model, character, path, format: str = "f32", scheme: str = qz.DEFAULT_U8_SCHEME,
              animation=None) -> int:
     """Write the ``.glb`` atomically; returns its size in bytes."""
@@ -255,18 +208,9 @@ def accessor_array(gl, blob: bytes, index: int) -> np.ndarray:
     return np.frombuffer(view_bytes(gl, blob, acc.bufferView), dtype).reshape(acc.count, n)
 
 
-def _read_proxy(path, gl, blob, info, arrays):
-    from . import proxy  # proxy imports this module
-    prim = gl.meshes[0].primitives[0]
-    attributes = {n: accessor_array(gl, blob, getattr(prim.attributes, n))
-                  for n in ("POSITION", "NORMAL", "JOINTS_0", "WEIGHTS_0")}
-    cols = [accessor_array(gl, blob, getattr(prim.attributes, n)) for n in info["coefficients"]["attributes"]]
-    return proxy.read_gltf(path, info, arrays, attributes, cols)
-
-
 def read_glb(path):
-    """Rebuild the fitted model (``RegionalAO``, ``ClusteredAO`` or a baseline) stored in a
-    ``.glb`` written by :func:`save_glb`."""
+    """Rebuild the fitted model stored in a ``.glb`` written by :func:`save_glb` (its family's
+    :func:`~.family.Family.read_gltf`)."""
     try:
         gl = g.GLTF2().load_binary(str(path))
         blob = gl.binary_blob()
@@ -277,12 +221,8 @@ def read_glb(path):
                                    f"(this aomitsuba reads versions {', '.join(map(str, READS))})")
         arrays = {n: np.frombuffer(view_bytes(gl, blob, d["bufferView"]), np.dtype(d["dtype"]).newbyteorder("<"))
                   .astype(d["dtype"]).reshape(d["shape"]) for n, d in info["arrays"].items()}
-        if info.get("kind") == "proxy":
-            return _read_proxy(path, gl, blob, info, arrays)
-        if version == 2:  # before regions: one, without the [R] axis
-            arrays.update({n: arrays[n][None] for n in st.CLUSTER_ARRAYS})
-        R = int(info["sizes"].get("R", 1))
-        K, V, D = (int(info["sizes"][k]) for k in ("K", "V", "D"))
+        fam = family.named(info.get("kind"), path)
+        R, V = int(info["sizes"].get("R", 1)), int(info["sizes"]["V"])
         prim = gl.meshes[0].primitives[0]
         cols = [accessor_array(gl, blob, getattr(prim.attributes, n)) for n in info["coefficients"]["attributes"]]
         region = np.zeros(V, np.int32)
@@ -294,38 +234,10 @@ def read_glb(path):
             stride = bv.byteStride or 1
             raw = np.frombuffer(view_bytes(gl, blob, acc.bufferView), np.uint8)
             region = raw[(acc.byteOffset or 0)::stride][:V].astype(np.int32)
+        attributes = {n: accessor_array(gl, blob, getattr(prim.attributes, n)) for n in SKIN_ATTRIBUTES}
     except AomitsubaError:
         raise
     except Exception as e:  # malformed glb/JSON/extras: one line naming the file
         raise file_error(path, f"not an aomitsuba glTF model ({type(e).__name__}: {e})") from None
-    return model_from_parts(path, info, arrays, np.concatenate(cols, axis=1), region)
+    return fam.read_gltf(path, info, arrays, np.concatenate(cols, axis=1), region, attributes)
 
-
-def model_from_parts(path, info: dict, arrays: dict, flat: np.ndarray, region: np.ndarray):
-    """The fitted model of an ``extras["aomitsuba"]`` block (``info``), its decoded ``arrays``,
-    the coefficient attribute columns side by side ``flat`` [V, 4n] and the region [V]."""
-    try:
-        R = int(info["sizes"].get("R", 1))
-        K, V, D = (int(info["sizes"][k]) for k in ("K", "V", "D"))
-        enc = info["coefficients"]["encoding"]
-        state = {n: arrays[n] for n in st.CLUSTER_ARRAYS}
-        static_bits = arrays["static_mask_bits"]
-    except Exception as e:  # malformed extras: one line naming the file
-        raise file_error(path, f"not an aomitsuba glTF model ({type(e).__name__}: {e})") from None
-    flat = flat[:, :K * (D + 1)]
-    fmt = {v: k for k, v in ENCODINGS.items()}[enc]
-    data = (flat.view(np.float16) if fmt == "f16" else flat).reshape(V, K, D + 1)
-    q = qz.QuantizedCoef(fmt, "column" if fmt == "u8" else "", np.zeros(V, bool),
-                         np.zeros(0, data.dtype), np.ascontiguousarray(data),
-                         arrays.get("scale"), arrays.get("offset"),
-                         np.float32(1) if fmt == "u8" else None, np.float32(0) if fmt == "u8" else None,
-                         region if fmt == "u8" and R > 1 else None)
-    if fmt == "u8" and q.scale.shape != (R * K, D + 1):
-        raise file_error(path, f"u8 scale is {list(q.scale.shape)}, expected [{R * K}, {D + 1}] (R*K, D+1)")
-    state["coef_"] = qz.dequantize(q)
-    state["static_mask_"] = np.unpackbits(static_bits, count=V).astype(bool)
-    state["region_"] = region
-    if st.check_state(state, path)["R"] != R:
-        raise file_error(path, f"the cluster arrays hold {len(state['centers_'])} regions, the sizes say {R}")
-    return st.build_model(info["model"]["class"], info["model"]["params"], state,
-                          info["model"].get("meta"), path)

@@ -39,7 +39,6 @@ skin's joint order. :func:`read_layout` reads the layout back for :mod:`.host_st
 
 from __future__ import annotations
 
-import dataclasses
 import warnings
 
 import numpy as np
@@ -47,12 +46,10 @@ import pygltflib as g
 
 from ..character.gltf import read_gltf
 from ..character.gltf_file import GltfFile, split_spec, world_matrices
-from ..character.humanoid import rest_tpose
 from ..errors import AomitsubaError, Note, file_error
-from ..model import state as st
+from . import family
 from . import gltf as gx
 from . import host as hst
-from . import proxy as px
 from . import quantize as qz
 
 INTO_KEY = "into"
@@ -87,26 +84,20 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
     ``normalize_weights``: also replace skin weights that do not sum to 1 (as the loader
     normalizes them) by normalized float copies, so the validator has nothing to say."""
     path = split_spec(source)[0]
-    proxy = hasattr(model, "rig")          # ProxyAO: its own extras (aomitsuba.export.proxy)
+    fam = family.of(model)
     if format == "u8" and scheme != "column":
         raise AomitsubaError("glTF export stores 8-bit coefficients with per-column parameters only "
                              "(scheme 'column')")
     with warnings.catch_warnings():  # the loader's notes were given when the character was loaded
         warnings.simplefilter("ignore", Note)
         character, layout = read_gltf(source)
-    if proxy:
-        size = {"V": int(np.shape(model.coef_)[0]), "R": 1}
-    else:
-        state = st.model_state(model)
-        size = st.check_state(state, "model")
-    if size["V"] != character.n_vertices:
-        raise AomitsubaError(f"the model has {size['V']} vertices, {source} loads as "
+    q, region = fam.gltf_coefficients(model, format, scheme)
+    if q.data.shape[0] != character.n_vertices:
+        raise AomitsubaError(f"the model has {q.data.shape[0]} vertices, {source} loads as "
                              f"{character.n_vertices}")
     gl = g.GLTF2().load(str(path))
     if len(gl.buffers) != 1 or gl.buffers[0].uri is not None:
         raise file_error(path, "--into needs a .glb with its one binary buffer (no external buffers)")
-    q = px.quantize(model, format) if proxy else \
-        qz.quantize(state["coef_"], state["static_mask_"], format, scheme, prune=False, region=state["region_"])
     cols = gx.coefficient_columns(q, format)
     blob = gx.Blob(gl)
     blob.data = bytearray(gl.binary_blob() or b"")
@@ -126,9 +117,9 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
         for name, (data, ctype, norm) in zip(names, cols):
             setattr(p.attributes, name, blob.accessor(data[welded], ctype, "VEC4", gx.ARRAY_BUFFER,
                                                       normalized=norm))
-        if size["R"] > 1:
+        if region is not None:
             padded = np.zeros((count, 4), np.uint8)
-            padded[:, 0] = state["region_"][welded]
+            padded[:, 0] = region[welded]
             gl.accessors.append(g.Accessor(bufferView=blob.view(padded, gx.ARRAY_BUFFER, stride=4),
                                            componentType=gx.UBYTE, count=count, type="SCALAR",
                                            min=[int(padded[:, 0].min())], max=[int(padded[:, 0].max())]))
@@ -136,17 +127,7 @@ def into_bytes(model, source, format: str = "f32", scheme: str = qz.DEFAULT_U8_S
     if normalize_weights:
         _normalize_weights(gl, blob, done)
     vmap = np.concatenate(list(done.values())).astype(np.uint32)
-    if proxy:
-        info = px.gltf_extras(model, q, names, blob, character, rest_world(source, layout.joints))["aomitsuba"]
-        c = gx.Z_UP_TO_Y_UP.astype(np.float32)
-        rig = model.rig_   # the merged skin the spheres were fitted to (the file's own is per primitive)
-        for name, a in (("vertices", rig.vertices @ c.T), ("normals", rig.normals @ c.T),
-                        ("joints", rig.joints.astype(np.uint16)), ("weights", rig.weights)):
-            a = np.ascontiguousarray(a)
-            info["arrays"][name] = {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
-    else:
-        posed = dataclasses.replace(character, tpose=rest_tpose(character.skeleton, character.humanoid))
-        info = gx.clustered_extras(model, state, size, q, names, format, posed, blob)["aomitsuba"]
+    info = fam.into_extras(model, q, names, blob, character, lambda: rest_world(source, layout.joints))
     info[INTO_KEY] = {"primitives": [[int(m), int(k)] for (m, k) in done],
                       "vertex_map": {"bufferView": blob.view(vmap), "dtype": "uint32",
                                      "shape": [int(len(vmap))]},
@@ -188,7 +169,7 @@ def read_into(path):
                   .astype(d["dtype"]).reshape(d["shape"]) for n, d in info["arrays"].items()}
         vmap = np.frombuffer(gx.view_bytes(gl, blob, into["vertex_map"]["bufferView"]), "<u4").astype(np.int64)
         V, R = int(info["sizes"]["V"]), int(info["sizes"].get("R", 1))
-        proxy = info.get("kind") == px.KIND
+        fam = family.named(info.get("kind"), path)
         names = info["coefficients"]["attributes"]
         flat, region, offset = None, np.zeros(V, np.int32), 0
         for mesh, prim in into["primitives"]:
@@ -199,7 +180,7 @@ def read_into(path):
             if flat is None:
                 flat = np.zeros((V, cols.shape[1]), cols.dtype)
             flat[welded] = cols
-            if R > 1 and not proxy:
+            if R > 1:
                 acc = gl.accessors[getattr(p.attributes, gx.REGION_ATTRIBUTE)]
                 raw = np.frombuffer(gx.view_bytes(gl, blob, acc.bufferView), np.uint8)
                 region[welded] = raw[::gl.bufferViews[acc.bufferView].byteStride or 1][:len(cols)]
@@ -207,16 +188,8 @@ def read_into(path):
         raise
     except Exception as e:  # not written by save_into, or damaged
         raise file_error(path, f"holds no aomitsuba model written with --into ({type(e).__name__}: {e})") from None
-    if proxy:
-        attributes = {"POSITION": arrays["vertices"], "NORMAL": arrays["normals"],
-                      "JOINTS_0": arrays["joints"], "WEIGHTS_0": arrays["weights"]}
-        return px.read_gltf(path, info, arrays, attributes, [flat])
-    return gx.model_from_parts(path, info, arrays, flat, region)
-
-
-_LAYOUT_NAMES = {"feature_mean_": "feature_mean", "feature_scale_": "feature_scale", "centers_": "centers",
-                 "cluster_scale_": "cluster_scale", "pca_mean_": "pca_mean", "pca_components_": "pca_components",
-                 "y_lo_": "y_lo", "y_hi_": "y_hi"}
+    attributes = {n: arrays.get(a) for n, a in zip(gx.SKIN_ATTRIBUTES, ("vertices", "normals", "joints", "weights"))}
+    return fam.read_gltf(path, info, arrays, flat, region, attributes)
 
 
 def read_layout(path) -> dict:
@@ -235,17 +208,12 @@ def read_layout(path) -> dict:
                     .astype(d["dtype"]).reshape(d["shape"]) for n, d in described.items()}
         arrays, host = read(info["arrays"]), read(info["host"]["arrays"])
         joints = info[INTO_KEY]["joints"] if INTO_KEY in info else [gl.nodes[n].name for n in gl.skins[0].joints]
+        fam = family.named(info.get("kind"), path)
+        out = {"bone_names": np.array(joints), "to_rig": hst.TO_RIG.copy(),
+               **{n: a.astype(np.int32 if a.dtype.kind in "iu" else np.float64) for n, a in host.items()}}
+        out.update(fam.gltf_layout(info, arrays, out))
+    except AomitsubaError:
+        raise
     except Exception as e:  # no aomitsuba model, or one without a live step
         raise file_error(path, f"holds no aomitsuba host layout ({type(e).__name__}: {e})") from None
-    out = {"bone_names": np.array(joints), "to_rig": hst.TO_RIG.copy(),
-           **{n: a.astype(np.int32 if a.dtype.kind in "iu" else np.float64) for n, a in host.items()}}
-    if info.get("kind") == px.KIND:
-        c = gx.Z_UP_TO_Y_UP
-        out.update(kind="proxy", root=np.int32(out["root"].reshape(-1)[0]),
-                   sphere_bone=arrays["sphere_bone"].astype(np.int32),
-                   sphere_center=arrays["sphere_center"].astype(np.float64) @ c,   # Y up -> the rig's Z up
-                   sphere_radius=arrays["sphere_radius"].astype(np.float64))
-    else:
-        out.update(kind="clustered", n_blend=np.int32(info["n_blend"]),
-                   **{new: arrays[old] for old, new in _LAYOUT_NAMES.items()})
     return out

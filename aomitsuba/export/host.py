@@ -38,6 +38,7 @@ from ..errors import AomitsubaError
 from ..model import state as st
 from ..motion import retarget
 from ..motion.jointmap import CMU_JOINTS, CMU_PARENTS
+from . import family
 from . import host_step as hs
 from .animation import joint_matrices
 from .aoz import write_atomic
@@ -59,9 +60,7 @@ def layout(model, character, motion=None, rest_world=None) -> dict:
     default the rest frames :mod:`.gltf` writes, ``C @ Rest_j`` (metres, no scale). Its inverse
     is the layout's ``inverse_bind``: the skinning matrices are the bones' turns from rest."""
     base = {"bone_names": np.array(character.skeleton.names), "to_rig": TO_RIG.copy()}
-    if hasattr(model, "rig"):
-        return {**base, **_proxy(model, character, rest_world)}
-    return {**base, **_clustered(model, character, motion)}
+    return {**base, **family.of(model).host_layout(model, character, motion, rest_world)}
 
 
 def rest_frames(character) -> np.ndarray:
@@ -72,7 +71,8 @@ def rest_frames(character) -> np.ndarray:
     return c4 @ character.skeleton.rest_matrices
 
 
-def _proxy(model, character, rest_world=None) -> dict:
+def proxy_layout(model, character, motion=None, rest_world=None) -> dict:
+    """The proxy family's part of :func:`layout` (``motion``: unused; poses need no reference)."""
     rig, skel = model.rig_, character.skeleton
     if rig.n_joints != len(skel):
         raise AomitsubaError(f"the proxy model has {rig.n_joints} bones, character {character.name!r} {len(skel)}")
@@ -112,7 +112,9 @@ def feature_kind(character, n_features: int, motion=None) -> tuple[bool, bool]:
                          f"({' or '.join(map(str, native))})")
 
 
-def _clustered(model, character, motion) -> dict:
+def clustered_layout(model, character, motion=None, rest_world=None) -> dict:
+    """The clustered family's part of :func:`layout`: the feature blocks of the model's pose
+    features on ``character`` (``rest_world``: unused)."""
     state = st.model_state(model)
     P = int(state["feature_mean_"].shape[1])
     native, with_root = feature_kind(character, P, motion)

@@ -26,7 +26,8 @@ from ..model.proxy import ProxyAO
 from ..model.spheres import IGNORED, N_COEF, ProxyRig
 from . import host as hst
 from . import quantize as qz
-from .aoz import BOUND_TEXT
+from .aoz import BOUND_TEXT, Aoz
+from .family import Family, register
 from .glsl import run_shader
 from .gltf import ENCODINGS, SCHEMA_VERSION, Z_UP_TO_Y_UP
 
@@ -86,8 +87,9 @@ def file_params(model) -> dict:
             "mirror": model.mirror if model.mirror == "auto" else bool(model.mirror), "loss": str(model.loss)}
 
 
-def aoz_arrays(model, fmt: str) -> tuple[dict, dict]:
-    """(arrays, manifest fields) of a proxy ``.aoz``."""
+def aoz_content(model, fmt: str, scheme: str = "") -> tuple[dict, dict]:
+    """(arrays, manifest fields) of a proxy ``.aoz`` (``scheme``: unused, u8 columns are per
+    dominant bone)."""
     q = quantize(model, fmt)
     arrays = {f"rig.{k}": v for k, v in model.rig_.arrays().items()}     # the cut lists: what renders
     arrays["rig.sphere_group_uncut"] = model.rig.sphere_group            # the rig parameter's, for a refit
@@ -96,11 +98,15 @@ def aoz_arrays(model, fmt: str) -> tuple[dict, dict]:
     fields = {"kind": KIND, "sizes": {"V": len(rig.vertices), "S": len(rig.sphere_bone), "J": rig.n_joints},
               "quantization": {"format": q.format, "scheme": q.scheme, "n_static": 0,
                                "error_bound": BOUND_TEXT[q.format]}}
+    meta = dict(getattr(model, "meta_", {}) or {})
+    fields["model"] = {"class": type(model).__name__, "params": file_params(model), "meta": meta}
+    fields["character"] = {"name": meta.get("character"), "hash": meta.get("character_hash")}
     return arrays, fields
 
 
-def read_arrays(path, manifest: dict, arr: dict):
-    """The ProxyAO of a proxy ``.aoz`` (``arr``: its arrays by name); one-line errors naming ``path``."""
+def read_aoz(path, manifest: dict, arr: dict) -> Aoz:
+    """The contents of a proxy ``.aoz`` (``arr``: its arrays by name), its ProxyAO read whole;
+    one-line errors naming ``path``."""
     need = [f"rig.{f}" for f in ProxyRig.FIELDS] + ["coef.data", "coef.static_bits", "coef.static_values"]
     fmt = manifest.get("quantization", {}).get("format")
     if fmt not in qz.FORMATS:
@@ -125,7 +131,7 @@ def read_arrays(path, manifest: dict, arr: dict):
     if not np.isfinite(model.coef_).all():
         raise file_error(path, "coefficients hold NaN or inf")
     model.export_manifest_ = manifest
-    return model
+    return Aoz(str(path), {}, None, manifest, model)
 
 
 def uniform_components(n_joints: int, n_spheres: int) -> int:
@@ -203,7 +209,18 @@ def shader_agreement(model, q: qz.QuantizedCoef, inputs) -> dict:
             "max_abs_vs_f32": float(np.abs(gpu.astype(np.float64) - f32).max())}
 
 
-def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character, rest_world=None) -> dict:
+def glsl_source(model, fmt: str, scheme: str = "") -> str:
+    """:func:`shader_source` of ``model`` quantized as ``fmt``."""
+    return shader_source(quantize(model, fmt), model.rig_)
+
+
+def gltf_coefficients(model, fmt: str, scheme: str = ""):
+    """(the coefficients the ``_AO_COEF*`` attributes hold, None: one region)."""
+    return quantize(model, fmt), None
+
+
+def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character, host_motion=None,
+                rest_world=None) -> dict:
     """``meshes[0].extras`` of a proxy ``.glb``: the spheres (centres in the glTF's Y-up rest
     frame, as the engine's joint matrices move them), the group table, the dominant bone per
     vertex and, for u8, the per-bone dequantization; the mesh, its normals and its 4-influence
@@ -220,7 +237,7 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character, r
     described = {n: {"bufferView": blob.view(np.ascontiguousarray(a)), "dtype": str(a.dtype), "shape": list(a.shape)}
                  for n, a in arrays.items()}
     meta = dict(getattr(model, "meta_", {}) or {})
-    lay = hst.layout(model, character, rest_world=rest_world)
+    lay = hst.layout(model, character, rest_world=rest_world)   # host_motion: poses need no reference
     host = {"step": "aomitsuba.export.host_step (layout of aomitsuba.export.host)",
             "arrays": {n: {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
                        for n, a in hst.gltf_arrays(lay).items()}}
@@ -240,9 +257,40 @@ def gltf_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character, r
         "arrays": described}}
 
 
-def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.ndarray]):
-    """The ProxyAO of a proxy ``.glb`` (``attributes``: POSITION, NORMAL, JOINTS_0, WEIGHTS_0
-    of its primitive as arrays; ``cols``: the coefficient attributes [V,4] each)."""
+def into_extras(model, q: qz.QuantizedCoef, names: list[str], blob, character, rest_world) -> dict:
+    """The ``aomitsuba`` block of a user's file: :func:`gltf_extras` with the live step's
+    ``inverse_bind`` from the file's joints at rest (``rest_world()`` [J,4,4]) and the merged
+    skin the spheres were fitted to (``vertices``, ``normals`` Y up, ``joints``, ``weights``;
+    the file's own skin is per primitive)."""
+    info = gltf_extras(model, q, names, blob, character, rest_world=rest_world())["aomitsuba"]
+    c = Z_UP_TO_Y_UP.astype(np.float32)
+    rig = model.rig_
+    for name, a in (("vertices", rig.vertices @ c.T), ("normals", rig.normals @ c.T),
+                    ("joints", rig.joints.astype(np.uint16)), ("weights", rig.weights)):
+        a = np.ascontiguousarray(a)
+        info["arrays"][name] = {"bufferView": blob.view(a), "dtype": str(a.dtype), "shape": list(a.shape)}
+    return info
+
+
+def gltf_layout(info: dict, arrays: dict, host: dict) -> dict:
+    """The model part of the live step's layout stored in a glTF file's ``aomitsuba`` block
+    (``host``: its host arrays): the spheres back in the rig's Z-up frame."""
+    return {"kind": KIND, "root": np.int32(np.asarray(host["root"]).reshape(-1)[0]),
+            "sphere_bone": arrays["sphere_bone"].astype(np.int32),
+            "sphere_center": arrays["sphere_center"].astype(np.float64) @ Z_UP_TO_Y_UP,   # Y up -> Z up
+            "sphere_radius": arrays["sphere_radius"].astype(np.float64)}
+
+
+def trim(model, max_bytes: int, size):
+    """Refused: the proxy model has no clusters or dims to trim."""
+    raise AomitsubaError("--max-bytes trims clusters and dims; the proxy model has neither "
+                         "(use --quantize u8 or f16 to make it smaller)")
+
+
+def read_gltf(path, info: dict, arrays: dict, flat: np.ndarray, region=None, attributes=None):
+    """The ProxyAO of a proxy ``aomitsuba`` block (``attributes``: POSITION, NORMAL, JOINTS_0,
+    WEIGHTS_0 of the skin it was fitted to, as arrays; ``flat``: the coefficient attributes
+    side by side [V,4n]; ``region``: unused)."""
     fmt = {v: k for k, v in ENCODINGS.items()}.get(info["coefficients"]["encoding"])
     if fmt is None:
         raise file_error(path, f"unknown coefficient encoding {info['coefficients']['encoding']!r}")
@@ -251,8 +299,8 @@ def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.nd
     if missing:
         raise file_error(path, f"the proxy extras lack {', '.join(missing)} (written by an older aomitsuba? "
                                "export the model again)")
-    if sum(col.shape[1] for col in cols) < N_COEF:
-        raise file_error(path, f"{sum(col.shape[1] for col in cols)} coefficients per vertex, expected {N_COEF}")
+    if flat.shape[1] < N_COEF:
+        raise file_error(path, f"{flat.shape[1]} coefficients per vertex, expected {N_COEF}")
     c = Z_UP_TO_Y_UP.astype(np.float32)          # v_y = C v_z, so a row v_z = v_y @ C
     rig = ProxyRig.from_arrays({
         "vertices": (attributes["POSITION"] @ c).astype(np.float32),
@@ -262,8 +310,12 @@ def read_gltf(path, info: dict, arrays: dict, attributes: dict, cols: list[np.nd
         "sphere_center": (arrays["sphere_center"] @ c).astype(np.float32),
         "sphere_radius": arrays["sphere_radius"], "sphere_group": arrays["sphere_group"],
         "bone_parent": arrays["bone_parent"].astype(np.int32)}, path)
-    flat = np.concatenate(cols, axis=1)[:, :N_COEF]
+    flat = flat[:, :N_COEF]
     data = (flat.view(np.float16) if fmt == "f16" else flat).reshape(len(rig.vertices), 1, N_COEF)
     q = _stored(path, fmt, rig, data, arrays.get("scale"), arrays.get("offset"))
     return _fitted(rig, info["model"].get("params", {}), q, info["model"].get("meta"), None,
                    arrays.get("sphere_group_uncut"), path)
+
+
+FAMILY = register(Family(KIND, aoz_content, read_aoz, glsl_source, gltf_coefficients, gltf_extras,
+                         into_extras, read_gltf, hst.proxy_layout, gltf_layout, trim))

@@ -225,16 +225,16 @@ def build_viewer(model, character, motion_path, out, encoding: str = "f16", fram
     if np.shape(model.coef_)[-2] != V:
         raise AomitsubaError(f"the model has {np.shape(model.coef_)[-2]} vertices, character {character.name!r} has {V}")
     vm = load_view_motion(motion_path, character, frames)
-    if vm.features is None and not hasattr(model, "rig"):
+    pose = model.input_kind == "pose"     # pose features (else skinning matrices, from the motion)
+    if vm.features is None and pose:
         vm.features = pose_features_of(model, motion_path, vm.rows)
-    if vm.features is not None and not hasattr(model, "rig") and vm.features.shape[1] != model.n_features_in_:
+    if vm.features is not None and pose and vm.features.shape[1] != model.n_features_in_:
         raise file_error(motion_path, f"its features have {vm.features.shape[1]} dims, the model takes "
                                       f"{model.n_features_in_}")
     if vm.gt is not None and vm.gt.shape[1] != V:
         raise file_error(motion_path, f"its AO has {vm.gt.shape[1]} vertices, the character {V}")
-    kind = "proxy" if hasattr(model, "rig") else "clustered"
-    if kind == "clustered":
-        host.layout(model, character, vm.reference)          # the live step must exist: say why not here
+    kind = model.family
+    host.layout(model, character, vm.reference)              # the live step must exist: say why not here
     anim = an.character_animation(character, vm.local_rotations, vm.root_translation, vm.fps,
                                   local_translations=vm.local_translations)
     parts = clips(vm)

@@ -146,3 +146,11 @@ def without_blending(model: ClusteredAO) -> ClusteredAO:
     out = type(model)(**{**model.get_params(), "n_blend": 1})
     out.__dict__.update({k: v for k, v in vars(model).items() if k.endswith("_")})
     return out
+
+
+def clustered_like(model) -> ClusteredAO:
+    """An unfitted ClusteredAO with ``model``'s parameters where ``model`` is a plain
+    ClusteredAO, else with the defaults (a template for sweeps around a model of any family)."""
+    if type(model) is ClusteredAO:
+        return ClusteredAO(**model.get_params())
+    return ClusteredAO()

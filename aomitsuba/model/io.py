@@ -60,6 +60,7 @@ from ..atomic import atomic_path
 from ..bounded import check_npz
 from ..errors import AomitsubaError, file_error
 from ..plain import json_safe
+from . import ESTIMATORS
 from .state import state_bytes  # noqa: F401  (the sizes-only byte count, beside model_bytes)
 
 FORMAT, VERSION = "aomitsuba-model", 2
@@ -78,7 +79,6 @@ def _checksum(arrays: dict) -> str:
 
 def save_model(model, path) -> Path:
     """Write a fitted model atomically (temp file in the same folder, then rename)."""
-    from . import ESTIMATORS  # the package's estimators import this module
     path = Path(path)
     name = type(model).__name__
     if name not in ESTIMATORS or not hasattr(model, "coef_"):
@@ -111,7 +111,6 @@ def load_model(path):
 
 
 def _from_arrays(path, arrays: dict):
-    from . import ESTIMATORS  # the package's estimators import this module
 
     def need(key):
         if key not in arrays:

@@ -43,7 +43,7 @@ def reference(folder, motion_path, frames: str | None, frame: int, ch, values=No
     sRGB [H,W] and mask."""
     m = gltf.read_glb(folder / "character.glb")
     vm = viewer.load_view_motion(motion_path, ch, frames)
-    if vm.features is None and not hasattr(m, "rig"):
+    if vm.features is None and m.input_kind == "pose":
         vm.features = viewer.pose_features_of(m, motion_path, vm.rows)
     anim = an.character_animation(ch, vm.local_rotations, vm.root_translation, vm.fps,
                                   local_translations=vm.local_translations)

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ...model import ClusteredAO
 from ..settings import Settings
 
 NO_SPLIT_WHY = "no class has two or more sequences, so none can be held out"
@@ -79,19 +78,12 @@ def spread(n_total: int, n: int) -> np.ndarray:
 
 def shape(model) -> tuple[int | None, int | None]:
     """(K, D) of a fitted model's state; (None, None) for the proxy model (no pose clusters)."""
-    if hasattr(model, "rig"):
-        return None, None
-    return int(model.coef_.shape[0]), int(model.coef_.shape[2] - 1)
+    return model.grid()
 
 
 def label(model) -> str:
-    """The model's configuration in a few characters: ``K5 D5`` or ``proxy (S spheres)``."""
+    """The model's configuration in a few characters: ``K5 D5``, or its family and summary
+    (``proxy (95 spheres, ...)``) where it has no clusters."""
     k, d = shape(model)
-    return f"proxy ({len(model.rig_.sphere_bone)} spheres)" if k is None else f"K{k} D{d}"
+    return f"{model.family} ({model.summary()})" if k is None else f"K{k} D{d}"
 
-
-def clustered_template(model):
-    """A ClusteredAO with the model's settings where it is one (the grid, tiny clusters)."""
-    if type(model) is ClusteredAO:
-        return ClusteredAO(**model.get_params())
-    return ClusteredAO()

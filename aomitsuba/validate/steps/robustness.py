@@ -12,14 +12,14 @@ from dataclasses import dataclass
 import numpy as np
 from sklearn.base import clone
 
-from ...model.baselines import without_blending
+from ...model.baselines import clustered_like, without_blending
 from ...model.evaluate import mean_abs_error
 from ...motion.cmu import label_class
 from .. import plots
 from .. import stability as suite
 from ..html import fmt
 from .accuracy import Accuracy
-from .context import Run, Step, clustered_template, shape, spread
+from .context import Run, Step, shape, spread
 from .reference import Reference
 from .speed import SpeedAccuracy
 
@@ -133,7 +133,7 @@ def stability(run: Run, ref: Reference, acc: Accuracy, speed: SpeedAccuracy) -> 
                         mark=None if k is None else shape(acc.refit))
 
         # tiny clusters: more clusters than distinct motions
-        tc = suite.tiny_clusters(clustered_template(model), inp.features[train], inp.ao[train],
+        tc = suite.tiny_clusters(clustered_like(model), inp.features[train], inp.ao[train],
                                  inp.labels[train], inp.features[ref.rows], ref.ao,
                                  s.tiny_multiples, groups=inp.sequence[train])
         out["tiny_clusters"] = tc

@@ -9,12 +9,13 @@ import time
 from dataclasses import dataclass
 
 from ...model import GlobalLinearAO, NearestClusterAO, StaticAO
+from ...model.baselines import clustered_like
 from ...model.evaluate import mean_abs_error, seconds_per_frame
 from ...model.io import model_bytes
 from ...paper import TABLE1 as PAPER_TABLE1
 from .. import plots, stability
 from .accuracy import Accuracy
-from .context import Run, Step, clustered_template, label, shape
+from .context import Run, Step, label, shape
 from .reference import Reference
 
 
@@ -70,7 +71,7 @@ def speed_accuracy(run: Run, ref: Reference, acc: Accuracy) -> SpeedAccuracy:
             t0 = time.perf_counter()
             m = est.fit(xtr, atr, groups=gtr)
             add(name, name, m, time.perf_counter() - t0)
-        grid = stability.grid_sensitivity(clustered_template(inp.model), xtr, atr, xr, ao_ref,
+        grid = stability.grid_sensitivity(clustered_like(inp.model), xtr, atr, xr, ao_ref,
                                           s.grid_clusters, s.grid_dims, groups=gtr)
         for (k, d), m in grid["models"].items():
             add("clustered+MLS", f"K{k} D{d}", m, grid["fit_seconds"][(k, d)])
