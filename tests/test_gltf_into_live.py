@@ -237,14 +237,13 @@ window.live = {
 
 
 def _page_folder(out: Path) -> None:
-    """The runtime (aomitsuba-ao.js, aomitsuba-step.js, three.js) beside the page, as a user's site has it."""
-    from importlib import resources
-
+    """The runtime (aomitsuba-ao.js, aomitsuba-step.js, aomitsuba-shaders.js, three.js) beside the
+    page, as a user's site has it."""
+    from aomitsuba.export.chunks import runtime_files
     from aomitsuba.export.threejs import ensure_threejs
     from aomitsuba.export.viewer import THREE_FILES
-    viewer = resources.files("aomitsuba.export").joinpath("viewer")
-    (out / "aomitsuba-ao.js").write_bytes(viewer.joinpath("ao.js").read_bytes())
-    (out / "aomitsuba-step.js").write_bytes(viewer.joinpath("aomitsuba-step.js").read_bytes())
+    for name, data in runtime_files().items():
+        (out / name).write_bytes(data)
     three = ensure_threejs() / "node_modules" / "three"
     for rel in THREE_FILES:
         (out / "three" / rel).parent.mkdir(parents=True, exist_ok=True)

@@ -18,6 +18,9 @@
 // R16F or R8UI), ao_scale/ao_offset (8-bit: c = q * scale + offset, per dominant bone and
 // coefficient: texel bone * AO_C + i).
 // AO_FORMAT: 0 float32, 1 float16, 2 8-bit.
+// The formula (ao_sphere_occlusion, the sums, the linear combination: ao_proxy) is the chunk
+// aomitsuba/export/shaders/proxy_ao.glsl, put in after the host functions below by
+// aomitsuba.export.chunks (the same text three.js gets in aomitsuba-ao.js).
 // @DEFINES@
 
 uniform samplerBuffer ao_rest;
@@ -43,24 +46,25 @@ uniform mat4 ao_mvp;
 
 out float v_ao;
 
-const float PI = 3.14159265358979;
-
-// Cosine-weighted share of the hemisphere (normal n) a sphere covers: c = cos of the angle
-// between n and the direction to its centre, s = sin^2 of its angular radius (< 1).
-float sphere_occlusion(float c, float s) {
-    if (c * c > s) return s * max(c, 0.0);
-    float sin_t = sqrt(max(1.0 - c * c, 1e-12));
-    float x = sqrt(1.0 / s - 1.0);
-    float y = clamp(-x * c / sin_t, -1.0, 1.0);
-    float st = sin_t * sqrt(max(1.0 - y * y, 0.0));
-    return max(((c * acos(y) - x * st) * s + atan(st / x)) / PI, 0.0);
-}
-
 vec3 fetch3(samplerBuffer b, int v) {
     return vec3(texelFetch(b, 3 * v).r, texelFetch(b, 3 * v + 1).r, texelFetch(b, 3 * v + 2).r);
 }
 
-float coef(int v, int i, int bone) {
+// What the formula reads, from this shader's buffers and uniforms (the chunk's host functions)
+int ao_list_length(int bone) { return int(texelFetch(ao_count, bone).r); }
+int ao_list_sphere(int bone, int i) { return int(texelFetch(ao_list, bone * AO_L + i).r); }
+int ao_sphere_group(int bone, int s) { return int(texelFetch(ao_group, bone * AO_S + s).r); }
+vec4 ao_sphere(int s) { return ao_spheres[s]; }
+int ao_parent_bone(int bone) { return int(texelFetch(ao_parent, bone).r); }
+
+mat3 ao_bend_rotation(int par, int bone) {
+    // mat3() takes columns, so these are R_b^T and R_p^T (the uniforms hold the matrix rows)
+    mat3 rbt = mat3(ao_bones[3 * bone].xyz, ao_bones[3 * bone + 1].xyz, ao_bones[3 * bone + 2].xyz);
+    mat3 rpt = mat3(ao_bones[3 * par].xyz, ao_bones[3 * par + 1].xyz, ao_bones[3 * par + 2].xyz);
+    return rpt * transpose(rbt);  // R_p^T R_b
+}
+
+float ao_coefficient(int v, int i, int bone) {
 #if AO_FORMAT == 2
     return float(texelFetch(ao_coef, v * AO_C + i).r) * texelFetch(ao_scale, bone * AO_C + i).r
         + texelFetch(ao_offset, bone * AO_C + i).r;
@@ -68,6 +72,8 @@ float coef(int v, int i, int bone) {
     return texelFetch(ao_coef, v * AO_C + i).r;
 #endif
 }
+
+// @PROXY_AO@
 
 void main() {
     int v = gl_VertexID;
@@ -84,33 +90,6 @@ void main() {
     vec3 p = vec3(dot(r0, p0), dot(r1, p0), dot(r2, p0));
     vec3 n = normalize(vec3(dot(r0.xyz, n0), dot(r1.xyz, n0), dot(r2.xyz, n0)));
     int bone = int(texelFetch(ao_bone, v).r);
-    float g[7] = float[7](0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    vec3 h = vec3(0.0);
-    int listed = int(texelFetch(ao_count, bone).r);
-    for (int i = 0; i < listed; ++i) {
-        int s = int(texelFetch(ao_list, bone * AO_L + i).r);
-        uint grp = texelFetch(ao_group, bone * AO_S + s).r;
-        if (grp < 7u) {
-            vec3 d = ao_spheres[s].xyz - p;
-            float dd = max(dot(d, d), 1e-12);
-            g[grp] += sphere_occlusion(dot(d, n) * inversesqrt(dd), min(ao_spheres[s].w / dd, 0.999));
-            float q = dot(d, d) / ao_spheres[s].w;
-            if (grp == 6u) h.z += max(1.0 - q, 0.0);
-            else h.xy += max(vec2(1.0) - vec2(q, 0.25 * q), vec2(0.0));
-        }
-    }
-    int par = int(texelFetch(ao_parent, bone).r);
-    // mat3() takes columns, so these are R_b^T and R_p^T (the uniforms hold the matrix rows)
-    mat3 rbt = mat3(ao_bones[3 * bone].xyz, ao_bones[3 * bone + 1].xyz, ao_bones[3 * bone + 2].xyz);
-    mat3 rpt = mat3(ao_bones[3 * par].xyz, ao_bones[3 * par + 1].xyz, ao_bones[3 * par + 2].xyz);
-    mat3 bend = rpt * transpose(rbt);  // R_p^T R_b; entry (row i, column k) is bend[k][i]
-    float t = g[0] + g[1] + g[2] + g[3] + g[4] + g[5];
-    float ao = coef(v, 0, bone) + coef(v, 8, bone) * t * t;
-    for (int i = 0; i < 7; ++i) ao += coef(v, i + 1, bone) * g[i];
-    for (int i = 0; i < 3; ++i) ao += coef(v, 9 + i, bone) * h[i];
-    for (int i = 0; i < 3; ++i)
-        for (int k = 0; k < 3; ++k)
-            ao += coef(v, 12 + 3 * i + k, bone) * (bend[k][i] - (i == k ? 1.0 : 0.0));
-    v_ao = clamp(ao, 0.0, 1.0);
+    v_ao = ao_proxy(v, bone, p, n);
     gl_Position = ao_mvp * vec4(p, 1.0);
 }

@@ -8,10 +8,11 @@ before the cut, the model's ``rig`` parameter) and the coefficients ``coef_`` [V
 (``coef.*`` as in :mod:`.quantize`, K = 1, D = 20; u8: one scale/offset per dominant bone
 and coefficient, so a bone's vertices share a 256-level grid).
 
-GLSL: ``ao_proxy_vertex.glsl`` specialized by :func:`shader_source`; per frame the bone
-matrices and sphere centres (:func:`frame_uniforms`: 12 J + 4 S components, checked against
-the 1024 a GL 3.3 driver guarantees), per vertex its texture buffers and per bone its sphere
-list (:func:`shader_buffers`, :func:`sphere_lists`): a vertex loops over its bone's list only.
+GLSL: ``ao_proxy_vertex.glsl`` holding the formula's chunk (``shaders/proxy_ao.glsl``, the
+text three.js's shader includes too: :mod:`.chunks`), specialized by :func:`shader_source`; per
+frame the bone matrices and sphere centres (:func:`frame_uniforms`: 12 J + 4 S components,
+checked against the 1024 a GL 3.3 driver guarantees), per vertex its texture buffers and per
+bone its sphere list (:func:`shader_buffers`, :func:`sphere_lists`): a vertex loops over its bone's list only.
 :func:`shader_agreement` runs it headless and compares with the Python model.
 """
 
@@ -27,6 +28,7 @@ from ..model.spheres import IGNORED, N_COEF, ProxyRig
 from . import host as hst
 from . import quantize as qz
 from .aoz import BOUND_TEXT
+from .chunks import assemble
 from .glsl import run_shader
 from .gltf import ENCODINGS, SCHEMA_VERSION, Z_UP_TO_Y_UP
 
@@ -145,7 +147,7 @@ def shader_source(q: qz.QuantizedCoef, rig, every_sphere: bool = False) -> str:
     defines = "\n".join([f"#define AO_S {len(rig.sphere_bone)}", f"#define AO_J {rig.n_joints}",
                          f"#define AO_L {sphere_lists(rig, every_sphere)[0].shape[1]}",
                          f"#define AO_FORMAT {_FORMAT_CODE[q.format]}", f"#define AO_C {N_COEF}"])
-    return src.replace("// @DEFINES@", defines)
+    return assemble(src, KIND, "ao_proxy_vertex.glsl").replace("// @DEFINES@", defines)
 
 
 def sphere_lists(rig, every_sphere: bool = False) -> tuple[np.ndarray, np.ndarray]:

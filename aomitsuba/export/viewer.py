@@ -9,9 +9,10 @@
 - ``character.glb``: the skinned character with the AO model (:mod:`.gltf`, with the clustered
   models' host layout, :mod:`.host`) and the played rows as glTF animations, one per sequence
   (:mod:`.animation`, named by the sequence's label), so the same file plays in any glTF viewer
-  and, with ``aomitsuba-ao.js`` + ``aomitsuba-step.js`` (the three.js shader chunk and the
-  per-frame step), in a user's own three.js scene (``example.html``, served over HTTP, uses the
-  copy of three.js under ``three/``).
+  and, with ``aomitsuba-ao.js`` + ``aomitsuba-step.js`` + ``aomitsuba-shaders.js`` (the three.js
+  shader chunk, the per-frame step and the formulas' GLSL chunks, :mod:`.chunks`), in a user's
+  own three.js scene (``example.html``, served over HTTP, uses the copy of three.js under
+  ``three/``).
 
 Nothing per frame is precomputed: the page poses the skeleton with three.js's
 ``AnimationMixer`` (a clip, or a cross-fade of two) and ``AOModel.update`` computes the shader's
@@ -44,7 +45,7 @@ from ..errors import AomitsubaError, file_error
 from ..motion import Motion, retarget
 from ..motion.features import pose_features
 from . import animation as an
-from . import gltf, host
+from . import chunks, gltf, host
 from . import host_step as hs
 from .threejs import bundle, ensure_threejs
 
@@ -264,11 +265,12 @@ def build_viewer(model, character, motion_path, out, encoding: str = "f16", fram
         (tmp / "src").mkdir(parents=True)
         for name in ASSETS:
             (tmp / "src" / name).write_bytes(_asset(name))
+        (tmp / "src" / chunks.JS_MODULE).write_text(chunks.js_module())     # ao.js imports the shader chunks
         bundle(tmp / "src" / "main.js", tmp / "viewer.js")
         (tmp / "index.html").write_bytes(_asset("index.html"))
         (tmp / "example.html").write_bytes(_asset("example.html"))
-        (tmp / "aomitsuba-ao.js").write_bytes(_asset("ao.js"))
-        (tmp / "aomitsuba-step.js").write_bytes(_asset("aomitsuba-step.js"))
+        for name, data in chunks.runtime_files().items():     # aomitsuba-ao.js, -step.js, -shaders.js
+            (tmp / name).write_bytes(data)
         shutil.rmtree(tmp / "src")
         (tmp / "data.js").write_text("window.AOMITSUBA_VIEW = " + json.dumps(payload) + ";\n", encoding="utf-8")
         (tmp / "character.glb").write_bytes(glb)

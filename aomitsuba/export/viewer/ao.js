@@ -1,6 +1,6 @@
 // aomitsuba AO for three.js: the ambient occlusion of an aomitsuba .glb, from the live pose.
 //
-//   import { AOModel } from './aomitsuba-ao.js';        // (imports ./aomitsuba-step.js)
+//   import { AOModel } from './aomitsuba-ao.js';        // (imports ./aomitsuba-step.js, ./aomitsuba-shaders.js)
 //   const gltf = await new GLTFLoader().loadAsync('character.glb');
 //   const ao = await AOModel.fromGLTF(gltf);          // the skinned mesh, coefficients, host layout
 //   ao.patch(ao.mesh.material);                        // AO darkens the material's ambient (indirect) light
@@ -28,11 +28,14 @@
 //     bone_parent[b]; R from three.js's own bone matrices, turned back to the rig's Z-up frame),
 //     AO = clamp(c0 + c1..7 . g + c8 (g0+..+g5)^2 + c9..11 . h + c12..20 . B, 0, 1)
 //     (aomitsuba.model.spheres).
+// The formulas are the GLSL chunks of aomitsuba-shaders.js (generated from aomitsuba/export/shaders/,
+// the same text as in `aomitsuba export --format glsl`'s shaders); this file defines their inputs.
 // WebGL2 guarantees 16 vertex attributes, so the coefficients go into a data texture fetched
 // by vertex index (gl_VertexID); the _AO_COEF* attributes are dropped from the geometry.
 // Encodings: float32, float16 (half bits) and unorm8 (c = round(n*255) * scale + offset).
 import * as THREE from 'three';
 import { ClusteredStep, ProxyStep, meshFrames, readArrays, vertexNormals } from './aomitsuba-step.js';
+import { PROXY_AO } from './aomitsuba-shaders.js';
 
 const WIDTH = 2048;                          // data texture width (WebGL2 guarantees 2048)
 const ENC = { float32: 0, float16: 1, unorm8: 2 };
@@ -105,58 +108,32 @@ float aoValue(int v, vec3 p, vec3 n) {
 }
 `;
 
+// the proxy formula's inputs (the host functions of PROXY_AO, aomitsuba/export/shaders/proxy_ao.glsl)
 const GLSL_PROXY = /* glsl */`
 uniform vec4 aoSpheres[AO_S];     // posed centre (mesh frame), radius^2
 attribute float aoBone;           // the vertex's dominant bone
 #ifdef AO_NORMAL
 attribute vec3 aoNormal;          // the normal the model was fitted with (--into files)
 #endif
-const float AO_PI = 3.14159265358979;
-float aoSphere(float c, float s) {
-  if (c * c > s) return s * max(c, 0.0);
-  float sin_t = sqrt(max(1.0 - c * c, 1e-12));
-  float x = sqrt(1.0 / s - 1.0);
-  float y = clamp(-x * c / sin_t, -1.0, 1.0);
-  float st = sin_t * sqrt(max(1.0 - y * y, 0.0));
-  return max(((c * acos(y) - x * st) * s + atan(st / x)) / AO_PI, 0.0);
-}
 uniform mat3 aoFrame;              // F: the mesh frame's skinning -> the rig's Z-up frame
 // the linear part of model bone j's skinning matrix in the mesh frame (as skinning_vertex
 // applies it); the table maps the model's bone to the mesh skeleton's
 mat3 aoBoneRotation(int j) {
   return mat3(bindMatrixInverse * getBoneMatrix(aoTableAt(AO_SKIN0 + j)) * bindMatrix);
 }
-float aoValue(int v, vec3 p, vec3 n) {
-  int bone = int(aoBone + 0.5);
-  float g[7] = float[7](0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-  vec3 h = vec3(0.0);
-  int list = AO_LIST0 + bone * (AO_L + 1);          // the bone's sphere list: count, indices
-  int listed = int(aoTableAt(list) + 0.5);
-  for (int i = 0; i < listed; ++i) {
-    int s = int(aoTableAt(list + 1 + i) + 0.5);
-    int grp = int(aoTableAt(bone * AO_S + s) + 0.5);
-    if (grp < 7) {
-      vec3 d = aoSpheres[s].xyz - p;
-      float dd = max(dot(d, d), 1e-12);
-      g[grp] += aoSphere(dot(d, n) * inversesqrt(dd), min(aoSpheres[s].w / dd, 0.999));
-      float q = dot(d, d) / aoSpheres[s].w;
-      if (grp == 6) h.z += max(1.0 - q, 0.0);
-      else h.xy += max(vec2(1.0) - vec2(q, 0.25 * q), vec2(0.0));
-    }
-  }
-  int par = int(aoTableAt(AO_PARENT0 + bone) + 0.5);
-  // R_p^T R_b in the rig frame: F^T R_p^T R_b F (a viewer .glb: F = C, v_y = C v_z)
-  mat3 bend = transpose(aoFrame) * transpose(aoBoneRotation(par)) * aoBoneRotation(bone) * aoFrame;
-  float t = g[0] + g[1] + g[2] + g[3] + g[4] + g[5];
-  int c = bone * AO_NCOEF;                              // the bone's u8 parameter rows
-  float ao = aoCoefAt(v, 0, c) + aoCoefAt(v, 8, c + 8) * t * t;
-  for (int i = 0; i < 7; ++i) ao += aoCoefAt(v, i + 1, c + i + 1) * g[i];
-  for (int i = 0; i < 3; ++i) ao += aoCoefAt(v, 9 + i, c + 9 + i) * h[i];
-  for (int i = 0; i < 3; ++i)
-    for (int k = 0; k < 3; ++k)    // GLSL indexes [column][row]
-      ao += aoCoefAt(v, 12 + 3 * i + k, c + 12 + 3 * i + k) * (bend[k][i] - (i == k ? 1.0 : 0.0));
-  return clamp(ao, 0.0, 1.0);
+int aoList(int bone) { return AO_LIST0 + bone * (AO_L + 1); }   // the bone's sphere list: count, indices
+int ao_list_length(int bone) { return int(aoTableAt(aoList(bone)) + 0.5); }
+int ao_list_sphere(int bone, int i) { return int(aoTableAt(aoList(bone) + 1 + i) + 0.5); }
+int ao_sphere_group(int bone, int s) { return int(aoTableAt(bone * AO_S + s) + 0.5); }
+vec4 ao_sphere(int s) { return aoSpheres[s]; }
+int ao_parent_bone(int bone) { return int(aoTableAt(AO_PARENT0 + bone) + 0.5); }
+// R_p^T R_b in the rig frame: F^T R_p^T R_b F (a viewer .glb: F = C, v_y = C v_z)
+mat3 ao_bend_rotation(int par, int bone) {
+  return transpose(aoFrame) * transpose(aoBoneRotation(par)) * aoBoneRotation(bone) * aoFrame;
 }
+float ao_coefficient(int v, int i, int bone) { return aoCoefAt(v, i, bone * AO_NCOEF + i); }  // u8 rows per bone
+${PROXY_AO}
+float aoValue(int v, vec3 p, vec3 n) { return ao_proxy(v, int(aoBone + 0.5), p, n); }
 `;
 
 // error heat map: 0 black -> blue -> red -> yellow at |model - ground truth| = aoErrorScale
