@@ -1,5 +1,7 @@
 """Helpers of the web viewer tests: small models on the procedural character, the browser's
-AO-only frame against the project's own raster of the same frame, camera and AO values."""
+AO-only frame against the project's own raster of the same frame, camera and AO values, and
+the live page (:data:`LIVE_PAGE`: a viewer folder's aomitsuba-ao.js posed by three.js, its AO
+read back per vertex)."""
 
 from __future__ import annotations
 
@@ -82,3 +84,74 @@ def reference(folder, motion_path, frames, frame: int, ch=None, values=None) -> 
     return viewer_check.reference(folder, motion_path, frames, frame, ch or character(), values)
 
 
+# the test page: the folder's aomitsuba-ao.js in a bare three.js scene; pose(spec) poses the
+# skeleton with the mixer, runs ao.update() and renders the AO of every vertex into pixel v of
+# a float target (a SkinnedMesh drawn as points, the patched material's vAO as its colour)
+LIVE_PAGE = """<!doctype html><link rel="icon" href="data:,"><script type="importmap">
+{"imports": {"three": "./three/build/three.module.js", "three/addons/": "./three/examples/jsm/"}}
+</script><script type="module">
+import * as THREE from 'three';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { AOModel } from './aomitsuba-ao.js';
+const renderer = new THREE.WebGLRenderer();
+const gltf = await new GLTFLoader().loadAsync('character.glb');
+const scene = new THREE.Scene();
+scene.add(gltf.scene);
+const ao = await AOModel.fromGLTF(gltf);
+const mesh = ao.mesh, V = mesh.geometry.attributes.position.count, W = 256, H = Math.ceil(V / W);
+const mat = ao.patch(new THREE.MeshBasicMaterial({ color: 0xffffff }), { display: 'value' });
+const patched = mat.onBeforeCompile;
+mat.onBeforeCompile = (shader) => {
+  patched(shader);
+  shader.vertexShader = shader.vertexShader.replace(/}\\s*$/, `  gl_Position = vec4((float(gl_VertexID % ${W}) + 0.5)
+    / ${W}.0 * 2.0 - 1.0, (float(gl_VertexID / ${W}) + 0.5) / ${H}.0 * 2.0 - 1.0, 0.0, 1.0);\\n  gl_PointSize = 1.0;\\n}`);
+  shader.fragmentShader = shader.fragmentShader.replace(/}\\s*$/, '  gl_FragColor = vec4(vAO, 0.0, 0.0, 1.0);\\n}');
+};
+mat.customProgramCacheKey = () => 'aomitsuba-live-test';
+mat.blending = THREE.NoBlending;
+mat.depthTest = false;
+const points = new THREE.SkinnedMesh(mesh.geometry, mat);
+points.isMesh = false;
+points.isPoints = true;                      // drawn as points: one per vertex
+points.frustumCulled = false;
+points.bind(mesh.skeleton, mesh.bindMatrix);
+mesh.parent.add(points);
+mesh.visible = false;
+const target = new THREE.WebGLRenderTarget(W, H, { type: THREE.FloatType });
+const camera = new THREE.Camera();
+const mixer = new THREE.AnimationMixer(gltf.scene);
+const actions = gltf.animations.map((c) => mixer.clipAction(c));
+window.live = {
+  clips: gltf.animations.map((c) => c.name),
+  fps: gltf.parser.json.animations[0].extras.aomitsuba.fps,
+  pose({ a, ta, b = null, tb = 0, fade = 0 }) {
+    mixer.stopAllAction();
+    actions[a].reset().play();
+    if (b !== null) {
+      actions[b].reset().play();
+      actions[a].crossFadeTo(actions[b], fade, false);   // 1 -> 0 and 0 -> 1 over fade seconds
+      actions[b].time = tb;
+    }
+    actions[a].time = ta;
+    mixer.update(fade / 2);                              // half the fade: 50 % each
+    ao.update();
+    renderer.setRenderTarget(target);
+    renderer.render(scene, camera);
+    const px = new Float32Array(W * H * 4);
+    renderer.readRenderTargetPixels(target, 0, 0, W, H, px);
+    renderer.setRenderTarget(null);
+    const u = ao.uniforms;
+    return { ao: Array.from({ length: V }, (_, v) => px[4 * v]),
+             bones: mesh.skeleton.bones.map((x) => Array.from(x.matrixWorld.elements)),
+             weights: actions.map((x) => x.getEffectiveWeight()), times: actions.map((x) => x.time),
+             features: ao.step.x ? Array.from(ao.step.x) : null,
+             uniforms: u.aoWeight ? { w: Array.from(u.aoWeight.value), k: Array.from(u.aoCluster.value),
+                                      y: Array.from(u.aoY.value) } : null };
+  },
+};
+</script>"""
+
+
+def page_bones(r) -> np.ndarray:
+    """[J,4,4] the page's bone world matrices (three.js's column-major elements)."""
+    return np.asarray(r["bones"], np.float64).reshape(-1, 4, 4).transpose(0, 2, 1)

@@ -18,78 +18,6 @@ pytest_plugins = ["_browser"]   # the chromium and browser fixtures, the console
 
 BOUND = 2e-3        # the issue's bound in f32 (8-bit output rounding is 2e-3)
 
-# the test page: the folder's aomitsuba-ao.js in a bare three.js scene; pose(spec) poses the
-# skeleton with the mixer, runs ao.update() and renders the AO of every vertex into pixel v of
-# a float target (a SkinnedMesh drawn as points, the patched material's vAO as its colour)
-PAGE = """<!doctype html><link rel="icon" href="data:,"><script type="importmap">
-{"imports": {"three": "./three/build/three.module.js", "three/addons/": "./three/examples/jsm/"}}
-</script><script type="module">
-import * as THREE from 'three';
-import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
-import { AOModel } from './aomitsuba-ao.js';
-const renderer = new THREE.WebGLRenderer();
-const gltf = await new GLTFLoader().loadAsync('character.glb');
-const scene = new THREE.Scene();
-scene.add(gltf.scene);
-const ao = await AOModel.fromGLTF(gltf);
-const mesh = ao.mesh, V = mesh.geometry.attributes.position.count, W = 256, H = Math.ceil(V / W);
-const mat = ao.patch(new THREE.MeshBasicMaterial({ color: 0xffffff }), { display: 'value' });
-const patched = mat.onBeforeCompile;
-mat.onBeforeCompile = (shader) => {
-  patched(shader);
-  shader.vertexShader = shader.vertexShader.replace(/}\\s*$/, `  gl_Position = vec4((float(gl_VertexID % ${W}) + 0.5)
-    / ${W}.0 * 2.0 - 1.0, (float(gl_VertexID / ${W}) + 0.5) / ${H}.0 * 2.0 - 1.0, 0.0, 1.0);\\n  gl_PointSize = 1.0;\\n}`);
-  shader.fragmentShader = shader.fragmentShader.replace(/}\\s*$/, '  gl_FragColor = vec4(vAO, 0.0, 0.0, 1.0);\\n}');
-};
-mat.customProgramCacheKey = () => 'aomitsuba-live-test';
-mat.blending = THREE.NoBlending;
-mat.depthTest = false;
-const points = new THREE.SkinnedMesh(mesh.geometry, mat);
-points.isMesh = false;
-points.isPoints = true;                      // drawn as points: one per vertex
-points.frustumCulled = false;
-points.bind(mesh.skeleton, mesh.bindMatrix);
-mesh.parent.add(points);
-mesh.visible = false;
-const target = new THREE.WebGLRenderTarget(W, H, { type: THREE.FloatType });
-const camera = new THREE.Camera();
-const mixer = new THREE.AnimationMixer(gltf.scene);
-const actions = gltf.animations.map((c) => mixer.clipAction(c));
-window.live = {
-  clips: gltf.animations.map((c) => c.name),
-  fps: gltf.parser.json.animations[0].extras.aomitsuba.fps,
-  pose({ a, ta, b = null, tb = 0, fade = 0 }) {
-    mixer.stopAllAction();
-    actions[a].reset().play();
-    if (b !== null) {
-      actions[b].reset().play();
-      actions[a].crossFadeTo(actions[b], fade, false);   // 1 -> 0 and 0 -> 1 over fade seconds
-      actions[b].time = tb;
-    }
-    actions[a].time = ta;
-    mixer.update(fade / 2);                              // half the fade: 50 % each
-    ao.update();
-    renderer.setRenderTarget(target);
-    renderer.render(scene, camera);
-    const px = new Float32Array(W * H * 4);
-    renderer.readRenderTargetPixels(target, 0, 0, W, H, px);
-    renderer.setRenderTarget(null);
-    const u = ao.uniforms;
-    return { ao: Array.from({ length: V }, (_, v) => px[4 * v]),
-             bones: mesh.skeleton.bones.map((x) => Array.from(x.matrixWorld.elements)),
-             weights: actions.map((x) => x.getEffectiveWeight()), times: actions.map((x) => x.time),
-             features: ao.step.x ? Array.from(ao.step.x) : null,
-             uniforms: u.aoWeight ? { w: Array.from(u.aoWeight.value), k: Array.from(u.aoCluster.value),
-                                      y: Array.from(u.aoY.value) } : null };
-  },
-};
-</script>"""
-
-
-def _bones(r) -> np.ndarray:
-    """[J,4,4] the page's bone world matrices (three.js's column-major elements)."""
-    return np.asarray(r["bones"], np.float64).reshape(-1, 4, 4).transpose(0, 2, 1)
-
 
 @pytest.fixture(scope="module")
 def motion_file(tmp_path_factory):
@@ -117,7 +45,7 @@ def test_live_pose_ao_equals_the_python_model(tmp_path, browser, motion_file, ki
     out = tmp_path / "view"
     build_viewer(_ground_model() if kind == "ground" else vw.model(kind), ch, motion_file, out, encoding,
                  frames="0:48")
-    (out / "live.html").write_text(PAGE)
+    (out / "live.html").write_text(vw.LIVE_PAGE)
     doc = pygltflib.GLTF2().load_binary(str(out / "character.glb"))
     assert len(doc.animations) == 5                       # one clip per sequence, nothing per frame:
     assert not any(a.extras["aomitsuba"].get("frames") for a in doc.animations)
@@ -144,7 +72,7 @@ def test_live_pose_ao_equals_the_python_model(tmp_path, browser, motion_file, ki
     assert fade["times"][walk] * fps == pytest.approx(4.5) and fade["times"][crouch] * fps == pytest.approx(5.25)
     got = {}
     for name, r in (("fade", fade), ("between", between), ("key", key)):
-        want, step = predict(_bones(r))
+        want, step = predict(vw.page_bones(r))
         page = np.asarray(r["ao"])
         err = np.abs(page - want).max()
         got[name] = (page, want)
@@ -159,9 +87,9 @@ def test_live_pose_ao_equals_the_python_model(tmp_path, browser, motion_file, ki
     # the poses differ, and so does their AO: the previous pose's AO (stale) fails the bound
     assert np.abs(got["fade"][0] - got["key"][1]).max() > 3 * BOUND
     assert np.abs(got["fade"][0] - got["between"][1]).max() > 3 * BOUND
-    assert np.abs(_bones(fade) - _bones(between)).max() > 0.05
+    assert np.abs(vw.page_bones(fade) - vw.page_bones(between)).max() > 0.05
     if encoding == "u8":                                  # the file's model is the quantized one
-        f32 = vw.model(kind).predict(hs.step(lay, _bones(fade))["skin_inputs"][None])[0]
+        f32 = vw.model(kind).predict(hs.step(lay, vw.page_bones(fade))["skin_inputs"][None])[0]
         assert np.abs(got["fade"][0] - f32).max() > 1e-4
 
 
@@ -212,7 +140,7 @@ def test_live_pose_of_a_gltf_characters_own_clip(tmp_path, browser):
     model.meta_ = {"character": ch.name, "character_hash": ch.content_hash}
     out = tmp_path / "view"
     build_viewer(model, ch, tmp_path / "clip.npz", out, "f32")
-    (out / "live.html").write_text(PAGE)
+    (out / "live.html").write_text(vw.LIVE_PAGE)
     lay = host.layout(gltf.read_glb(out / "character.glb"), ch, m)
     assert (lay["blocks"][:, 0] == hs.OFFSET).any()
     with vw.serve(out) as url:
@@ -220,7 +148,7 @@ def test_live_pose_of_a_gltf_characters_own_clip(tmp_path, browser):
         browser.wait_for("window.live", timeout=60)
         rs = [browser.evaluate(f"window.live.pose({{a: 0, ta: {t / m.fps}}})") for t in (0.5, m.n_frames - 1.5)]
     for r in rs:
-        step = hs.clustered_step(lay, _bones(r))
+        step = hs.clustered_step(lay, vw.page_bones(r))
         assert np.abs(np.asarray(r["features"]) - step["features"]).max() < 1e-5
         assert np.abs(np.asarray(r["ao"]) - model.predict(step["features"][None])[0]).max() <= BOUND
     assert np.abs(np.asarray(rs[0]["features"]) - rs[1]["features"]).max() > 0.1     # the tip slid
