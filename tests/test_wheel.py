@@ -33,6 +33,7 @@ REQUIRED = [
     "aomitsuba/export/ao_vertex.glsl",
     "aomitsuba/export/ao_proxy_vertex.glsl",
     "aomitsuba/export/shaders/proxy_ao.glsl",
+    "aomitsuba/export/shaders/clustered_ao.glsl",
     "aomitsuba/export/viewer/index.html",
     "aomitsuba/export/viewer/example.html",
     "aomitsuba/export/viewer/main.js",

@@ -16,6 +16,9 @@
 //     AO_COLUMN_R = 1: columns shared), or per vertex slot and cluster (slot * AO_K + k)
 //
 // AO_FORMAT: 0 float32, 1 float16, 2 8-bit.  AO_U8_SCHEME: 0 per column, 1 per vertex-cluster.
+// The formula (the blend: ao_blend) is the chunk aomitsuba/export/shaders/clustered_ao.glsl, put
+// in after the host functions below by aomitsuba.export.chunks (the same text three.js gets in
+// aomitsuba-ao.js).
 // @DEFINES@
 
 #if AO_R > 1
@@ -41,7 +44,19 @@ uniform mat4 ao_mvp;
 in vec3 in_position;
 out float v_ao;
 
-float ao_coefficient(int region, int slot, int k, int j) {
+// What the formula reads, from this shader's buffers and uniforms (the chunk's host functions)
+int ao_blend_cluster(int i) { return ao_cluster[i]; }
+float ao_blend_weight(int i) { return ao_weight[i]; }
+float ao_blend_y(int i) {
+#if AO_D > 0
+    return ao_y[i];
+#else
+    return 0.0;   // never read: no reduced coordinates
+#endif
+}
+
+// coefficient j of cluster k of the vertex in slot ``slot`` of region ``region``
+float ao_cluster_coefficient(int slot, int region, int k, int j) {
     int t = (slot * AO_K + k) * (AO_D + 1) + j;
 #if AO_FORMAT == 2
     float q = float(texelFetch(ao_coef, t).r);
@@ -58,6 +73,8 @@ float ao_coefficient(int region, int slot, int k, int j) {
 #endif
 }
 
+// @CLUSTERED_AO@
+
 float ao_value(int vertex) {
     int slot = texelFetch(ao_slot, vertex).r;
     if (slot < 0)
@@ -67,18 +84,7 @@ float ao_value(int vertex) {
 #else
     int r = 0;
 #endif
-    int s0 = r * AO_M;  // the region's first uniform slot
-    float ao = 0.0;
-    for (int i = s0; i < s0 + AO_M; ++i) {
-        int k = ao_cluster[i];
-        float a = ao_coefficient(r, slot, k, 0);
-#if AO_D > 0
-        for (int j = 0; j < AO_D; ++j)
-            a += ao_coefficient(r, slot, k, j + 1) * ao_y[i * AO_D + j];
-#endif
-        ao += ao_weight[i] * a;
-    }
-    return clamp(ao, 0.0, 1.0);
+    return ao_blend(slot, r);
 }
 
 void main() {

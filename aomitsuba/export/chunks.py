@@ -1,8 +1,9 @@
 """One source per shader formula: the GLSL chunks of ``aomitsuba/export/shaders/``.
 
 Each AO formula is written once, as a chunk both shader languages compile: the GLSL 330 core
-vertex shaders of ``aomitsuba export --format glsl`` (``ao_proxy_vertex.glsl``; the host
-template, its ``// @PROXY_AO@`` line replaced by :func:`assemble`) and the three.js shader of
+vertex shaders of ``aomitsuba export --format glsl`` (``ao_proxy_vertex.glsl``, ``ao_vertex.glsl``:
+the host templates, their ``// @PROXY_AO@`` or ``// @CLUSTERED_AO@`` line replaced by
+:func:`assemble`) and the three.js shader of
 ``aomitsuba-ao.js`` (GLSL ES 3.00, WebGL2), which imports the same text from the generated ES
 module ``aomitsuba-shaders.js`` (:func:`js_module`; the viewer folder gets it with the rest of
 the runtime, :func:`runtime_files`). A chunk reads its data only through the few functions each
@@ -11,6 +12,9 @@ blend come from); its header lists them.
 
 - ``proxy``: ``shaders/proxy_ao.glsl``, ``ao_proxy(v, bone, p, n)``: the grouped sphere
   occlusion, the penetration sums, the bend term and the clamped linear combination.
+- ``clustered`` (clustered, nearest-cluster and regional models): ``shaders/clustered_ao.glsl``,
+  ``ao_blend(row, r)``: the blend over region r's m active clusters of the vertex's linear
+  models in the reduced pose coordinates, clamped.
 """
 
 from __future__ import annotations
@@ -20,7 +24,8 @@ from importlib import resources
 from ..errors import AomitsubaError
 
 #: kind -> (chunk file under shaders/, the marker line a host template puts it at, JS export name)
-CHUNKS = {"proxy": ("proxy_ao.glsl", "// @PROXY_AO@", "PROXY_AO")}
+CHUNKS = {"proxy": ("proxy_ao.glsl", "// @PROXY_AO@", "PROXY_AO"),
+          "clustered": ("clustered_ao.glsl", "// @CLUSTERED_AO@", "CLUSTERED_AO")}
 #: the generated ES module aomitsuba-ao.js imports the chunks from (same name in the source
 #: folder and in the viewer folder)
 JS_MODULE = "aomitsuba-shaders.js"

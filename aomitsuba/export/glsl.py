@@ -1,6 +1,7 @@
 """A GLSL 330 core vertex shader that evaluates the blended AO model per vertex.
 
-``ao_vertex.glsl`` is the template; :func:`shader_source` specializes it to one quantized
+``ao_vertex.glsl`` is the template, the blend its chunk ``shaders/clustered_ao.glsl`` (the text
+three.js's shader includes too: :mod:`.chunks`); :func:`shader_source` specializes it to one quantized
 model (R regions, K, D, m, format). The renderer uploads :func:`shader_buffers` once as
 texture buffers (with the vertex's region when R > 1) and, each frame, the uniforms of
 :func:`frame_uniforms` (every region's ``blend_weights``: cost O(R K P D) per frame on the
@@ -20,6 +21,7 @@ import numpy as np
 from ..errors import AomitsubaError
 from ..model import state as st
 from . import quantize as qz
+from .chunks import assemble
 
 _FORMAT_CODE = {"f32": 0, "f16": 1, "u8": 2}
 _SCHEME_CODE = {"column": 0, "vertex_cluster": 1, "": 0}
@@ -64,7 +66,7 @@ def shader_source(q: qz.QuantizedCoef, n_blend: int, n_regions: int = 1) -> str:
     src = template()
     if "// @DEFINES@" not in src:
         raise AomitsubaError("ao_vertex.glsl: template lacks the '// @DEFINES@' marker")
-    return src.replace("// @DEFINES@", defines)
+    return assemble(src, "clustered", "ao_vertex.glsl").replace("// @DEFINES@", defines)
 
 
 def shader_buffers(q: qz.QuantizedCoef, region: np.ndarray | None = None) -> dict[str, tuple[np.ndarray, str]]:

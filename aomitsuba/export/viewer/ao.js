@@ -35,7 +35,7 @@
 // Encodings: float32, float16 (half bits) and unorm8 (c = round(n*255) * scale + offset).
 import * as THREE from 'three';
 import { ClusteredStep, ProxyStep, meshFrames, readArrays, vertexNormals } from './aomitsuba-step.js';
-import { PROXY_AO } from './aomitsuba-shaders.js';
+import { CLUSTERED_AO, PROXY_AO } from './aomitsuba-shaders.js';
 
 const WIDTH = 2048;                          // data texture width (WebGL2 guarantees 2048)
 const ENC = { float32: 0, float16: 1, unorm8: 2 };
@@ -78,6 +78,7 @@ float aoCoefAt(int v, int n, int p) {
 }
 `;
 
+// the clustered formula's inputs (the host functions of CLUSTERED_AO, aomitsuba/export/shaders/clustered_ao.glsl)
 const GLSL_CLUSTERED = /* glsl */`
 uniform vec4 aoCluster[AO_NC];
 uniform vec4 aoWeight[AO_NC];
@@ -85,26 +86,20 @@ uniform vec4 aoY[AO_NY];
 #ifdef AO_REGIONS
 attribute float _ao_region;
 #endif
+int ao_blend_cluster(int i) { return int(aoCluster[i / 4][i % 4] + 0.5); }
+float ao_blend_weight(int i) { return aoWeight[i / 4][i % 4]; }
+float ao_blend_y(int i) { return aoY[i / 4][i % 4]; }
+// coefficient j of cluster k of vertex v (region r: the u8 parameter row of its column)
+float ao_cluster_coefficient(int v, int r, int k, int j) {
+  return aoCoefAt(v, k * (AO_D + 1) + j, (r * AO_K + k) * (AO_D + 1) + j);
+}
+${CLUSTERED_AO}
 float aoValue(int v, vec3 p, vec3 n) {
 #ifdef AO_REGIONS
-  int r = int(_ao_region + 0.5);
+  return ao_blend(v, int(_ao_region + 0.5));
 #else
-  int r = 0;
+  return ao_blend(v, 0);
 #endif
-  float ao = 0.0;
-  for (int s = 0; s < AO_M; ++s) {
-    int i = r * AO_M + s;
-    int k = int(aoCluster[i / 4][i % 4] + 0.5);
-    int c0 = k * (AO_D + 1);
-    int p0 = (r * AO_K + k) * (AO_D + 1);
-    float a = aoCoefAt(v, c0, p0);
-    for (int j = 0; j < AO_D; ++j) {
-      int y = i * AO_D + j;
-      a += aoCoefAt(v, c0 + j + 1, p0 + j + 1) * aoY[y / 4][y % 4];
-    }
-    ao += aoWeight[i / 4][i % 4] * a;
-  }
-  return clamp(ao, 0.0, 1.0);
 }
 `;
 
