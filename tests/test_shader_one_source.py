@@ -118,3 +118,21 @@ def test_the_formula_is_one_text_and_both_gpus_equal_numpy(tmp_path, browser, mo
               "js": np.abs(np.asarray(bad["ao"]) - want).max()}
     print("broken chunk", {k: f"{v:.1e}" for k, v in broken.items()})
     assert min(broken.values()) > 10 * TOL, broken
+
+
+def test_the_chunks_go_in_whole_and_a_bad_template_or_chunk_is_refused(monkeypatch):
+    js = chunks.js_module()
+    for kind, (_, marker, export) in chunks.CHUNKS.items():
+        text = chunks.chunk(kind)
+        assert f"export const {export} = /* glsl */`\n{text}`;" in js
+        src = chunks.assemble(f"#version 330 core\n{marker}\nvoid main() {{}}\n", kind)
+        assert text.rstrip("\n") in src and marker not in src
+        with pytest.raises(AomitsubaError, match="exactly once"):
+            chunks.assemble("#version 330 core\nvoid main() {}\n", kind)
+        with pytest.raises(AomitsubaError, match="exactly once"):
+            chunks.assemble(f"{marker}\n{marker}\n", kind)
+    assert set(chunks.runtime_files()) == {"aomitsuba-ao.js", "aomitsuba-step.js", chunks.JS_MODULE}
+    real = chunks.chunk
+    monkeypatch.setattr(chunks, "chunk", lambda kind: real(kind) + "// a `quoted` word\n")
+    with pytest.raises(AomitsubaError, match="backtick"):
+        chunks.js_module()

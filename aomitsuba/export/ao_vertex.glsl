@@ -55,7 +55,7 @@ float ao_blend_y(int i) {
 #endif
 }
 
-// coefficient j of cluster k of the vertex in slot ``slot`` of region ``region``
+// coefficient j of cluster k of the vertex whose coefficients are in slot "slot", its region "region"
 float ao_cluster_coefficient(int slot, int region, int k, int j) {
     int t = (slot * AO_K + k) * (AO_D + 1) + j;
 #if AO_FORMAT == 2

@@ -31,7 +31,8 @@ MIN_VERTEX_UNIFORM_COMPONENTS = 1024
 
 
 def template() -> str:
-    """The unspecialized shader (``// @DEFINES@`` marks where the constants go)."""
+    """The unspecialized host shader (``// @DEFINES@`` marks where the constants go,
+    ``// @CLUSTERED_AO@`` where :func:`shader_source` puts the formula's chunk, :mod:`.chunks`)."""
     return resources.files(__package__).joinpath("ao_vertex.glsl").read_text()
 
 
