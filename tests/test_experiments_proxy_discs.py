@@ -40,8 +40,8 @@ def test_discs_cover_each_bone_and_take_its_spheres_groups(procedural):
 
 
 def _reference(discs, rig, a):
-    from aomitsuba.model.spheres import _posed
-    p, n, _ = _posed(rig, a)
+    from aomitsuba.model.spheres import posed_skin
+    p, n, _ = posed_skin(rig, a)
     rb = a[:, discs.bone].astype(np.float64)
     c = np.einsum("fdrc,dc->fdr", rb[..., :3], discs.centre) + rb[..., 3]
     m = np.einsum("fdrc,dc->fdr", rb[..., :3], discs.area_vector / discs.area[:, None])

@@ -5,8 +5,8 @@ import numpy as np
 from aomitsuba.character.procedural import build_procedural
 from aomitsuba.experiments.proxy_select import INNER_RIDGE, _mae, _subject_stats
 from aomitsuba.model import ProxyAO
-from aomitsuba.model.proxy import _solve
-from aomitsuba.model.spheres import N_COEF, ProxyRig, design, features, skin_inputs
+from aomitsuba.model.proxy import ridge_coef
+from aomitsuba.model.spheres import ProxyRig, design, features, skin_inputs
 from aomitsuba.motion.synth import synthesize
 
 
@@ -23,9 +23,7 @@ def test_pooled_subject_statistics_give_the_proxy_fit():
     keep = subjects != 3
     xtx = stats[1][0] + stats[2][0]
     xty = stats[1][1] + stats[2][1]
-    pen = np.eye(N_COEF)
-    pen[0, 0] = 0
-    coef = _solve(xtx, xty, INNER_RIDGE * keep.sum() * pen)
+    coef = ridge_coef(xtx, xty, INNER_RIDGE, keep.sum())
     ref = ProxyAO(rig, ridge=INNER_RIDGE, sphere_share=1.0, monotone=False, mirror=False,
                   loss="squared").fit(x[keep], ao[keep])
     np.testing.assert_allclose(coef, ref.coef_, atol=1e-4)

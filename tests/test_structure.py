@@ -172,37 +172,78 @@ def test_library_modules_defer_only_heavy_or_cyclic_imports():
     assert not bad, "function-level imports that belong at the top of their module:\n" + "\n".join(bad)
 
 
-#: modules still using private names of others: the experiments (issue 32, item 2: they move out
-#: of the package onto the public API)
-PRIVATE_USE_PENDING = ("aomitsuba/experiments/",)
+def _private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
 
 
-def private_uses() -> list[str]:
-    """Every use of another module's private name (``_x``) inside the package: imported by name
-    (``from .m import _x``) or read off an imported module (``from . import m``; ``m._x``)."""
-    out = []
-    for f in PKG.rglob("*.py"):
-        where = str(f.relative_to(PKG.parent))
-        tree = ast.parse(f.read_text())
-        modules = set()
-        for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("aomitsuba")):
-                for a in node.names:
-                    if a.name.startswith("_") and not a.name.startswith("__"):
+def _dotted(node) -> str:
+    """``a.b.c`` for a chain of attributes on a name, else ''."""
+    if isinstance(node, ast.Attribute):
+        base = _dotted(node.value)
+        return f"{base}.{node.attr}" if base else ""
+    return node.id if isinstance(node, ast.Name) else ""
+
+
+def private_uses_in(tree, module: str, package: bool, where: str) -> list[str]:
+    """The uses of an aomitsuba module's private name (``_x``) in the parsed module ``module``
+    (``package``: it is a package's ``__init__``): imported by name (``from .m import _x``,
+    ``from aomitsuba.m import _x``) or read off an imported module (``from . import m``,
+    ``import aomitsuba.m as m``, ``import aomitsuba.m``; ``m._x``, ``aomitsuba.m._x``). Relative
+    imports resolve against ``module``; only those landing in aomitsuba count."""
+    out, modules = [], set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            here = module.split(".")
+            base = here[:len(here) - node.level + package] if node.level else []
+            target = ".".join(base + ([node.module] if node.module else []))
+            if target.split(".")[0] != "aomitsuba":
+                continue
+            for a in node.names:
+                if _private(a.name):
+                    out.append(f"{where}:{node.lineno} imports {a.name}")
+                if (PKG.parent / Path(*target.split("."))).is_dir():
+                    modules.add(a.asname or a.name)      # `from aomitsuba.p import m`: m may be a module
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.split(".")[0] == "aomitsuba":
+                    if any(map(_private, a.name.split("."))):
                         out.append(f"{where}:{node.lineno} imports {a.name}")
-                    if node.module is None or (PKG / Path(*(node.module or "").split("."))).is_dir():
-                        modules.add(a.asname or a.name)   # `from . import m`: m may be a module
-        for node in ast.walk(tree):
-            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules
-                    and node.attr.startswith("_") and not node.attr.startswith("__")):
-                out.append(f"{where}:{node.lineno} reads {node.value.id}.{node.attr}")
+                    modules.add(a.asname or "aomitsuba")
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            owner = _dotted(node.value)
+            if owner and (owner in modules or (owner.split(".")[0] == "aomitsuba" and "aomitsuba" in modules)):
+                out.append(f"{where}:{node.lineno} reads {owner}.{node.attr}")
     return out
 
 
+def private_uses(root: Path) -> list[str]:
+    """Every use of an aomitsuba module's private name by the Python files under ``root`` (the
+    package: a module using another's; the research code: any use)."""
+    out = []
+    for f in sorted(root.rglob("*.py")):
+        module = ".".join(f.relative_to(root.parent).with_suffix("").parts)
+        package = f.name == "__init__.py"
+        out += private_uses_in(ast.parse(f.read_text()), module.removesuffix(".__init__"), package,
+                               str(f.relative_to(root.parent)))
+    return out
+
+
+def test_the_private_name_scan_sees_each_form():
+    src = ("from .proxy import _solve\nfrom . import spheres\nfrom ..motion import cmu as c\n"
+           "from aomitsuba.model.io import _x\nimport aomitsuba.model.proxy as mp\nimport aomitsuba.bake.ao\n"
+           "from experiments import common\nimport numpy as np\n"
+           "spheres._posed(1); c._y; mp._z; aomitsuba.bake.ao._w; spheres.posed_skin; common._own; np._core\n")
+    got = sorted(private_uses_in(ast.parse(src), "aomitsuba.model.fake", False, "f"))
+    assert got == ["f:1 imports _solve", "f:4 imports _x", "f:9 reads aomitsuba.bake.ao._w", "f:9 reads c._y",
+                   "f:9 reads mp._z", "f:9 reads spheres._posed"], got
+    outside = sorted(private_uses_in(ast.parse(src), "experiments.fake", False, "f"))   # relative: not aomitsuba's
+    assert outside == ["f:4 imports _x", "f:9 reads aomitsuba.bake.ao._w", "f:9 reads mp._z"], outside
+
+
 def test_no_module_uses_another_modules_private_names():
-    bad = [u for u in private_uses() if not u.startswith(PRIVATE_USE_PENDING)]
+    bad = private_uses(PKG)
     assert not bad, "\n".join(bad)
-    assert any(u.startswith(PRIVATE_USE_PENDING) for u in private_uses())   # the scan sees them
 
 
 #: import cycles between the modules of one package still closed by function-level imports (issue

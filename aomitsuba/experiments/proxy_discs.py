@@ -43,8 +43,7 @@ from sklearn.cluster import KMeans
 
 from ..character.skinning import vertex_normals
 from ..model.proxy import DEFAULT_RIDGE, monotone_coef
-from ..model.spheres import GROUPS, IGNORED, N_COEF, ProxyRig, design, features
-from ..model.spheres import _posed as posed_skin
+from ..model.spheres import GROUPS, IGNORED, N_COEF, ProxyRig, design, features, posed_skin
 from . import protocol_markdown
 from .proxy_features import CHUNK, TIE, load_training, part_table, row_stats, scores
 

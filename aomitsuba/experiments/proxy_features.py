@@ -51,7 +51,7 @@ import numpy as np
 from ..character.regions import BODY_REGIONS, body_regions
 from ..errors import AomitsubaError
 from ..model.data import load_training_data, skin_inputs_of
-from ..model.proxy import DEFAULT_SHARE, SHARE_FRAMES, _solve, normal_equations
+from ..model.proxy import DEFAULT_SHARE, SHARE_FRAMES, normal_equations, ridge_coef
 from ..model.sphere_kernel import evaluate
 from ..model.spheres import GROUPS, IGNORED, ProxyRig, bend, design, features, restrict, sphere_relevance
 from ..motion.cmu import label_class, label_subject
@@ -174,9 +174,7 @@ def loso_coefs(stats: dict, candidates: dict, lam: float = INNER_RIDGE) -> dict:
         rest = [stats[k] for k in stats if k != s]
         xtx, xty, n = sum(x[0] for x in rest), sum(x[1] for x in rest), sum(x[2] for x in rest)
         for c, cols in candidates.items():
-            pen = lam * n * np.eye(len(cols))
-            pen[0, 0] = 0.0
-            out[c][s] = _solve(xtx[:, cols[:, None], cols], xty[:, cols], pen)
+            out[c][s] = ridge_coef(xtx[:, cols[:, None], cols], xty[:, cols], lam, n)
     return out
 
 

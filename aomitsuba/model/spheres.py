@@ -268,12 +268,15 @@ def design(feats: np.ndarray) -> np.ndarray:
 
 def posed_vertices(rig: ProxyRig, inputs) -> np.ndarray:
     """[F,V,3] f64: the skin posed by skin inputs [F,12J] (the 4 largest weights, as evaluated)."""
-    return _posed(rig, _matrices(inputs, rig.n_joints))[0]
+    return posed_skin(rig, _matrices(inputs, rig.n_joints))[0]
 
 
-def _posed(rig: ProxyRig, a: np.ndarray):
-    """Skinned positions and unit normals [F,V,3] and posed sphere centres [F,S,3] (float64)
-    for skinning matrices ``a`` [F,J,3,4]."""
+def posed_skin(rig: ProxyRig, a: np.ndarray) -> tuple:
+    """(positions [F,V,3], unit normals [F,V,3], sphere centres [F,S,3]), float64: the rig's
+    skin linearly blended by its 4 weights per vertex and its spheres carried by their
+    bones, for skinning matrices ``a`` [F,J,3,4] (any float dtype; computed in float64). This is
+    the pose every numpy path of the proxy model evaluates (:func:`posed_vertices`,
+    :func:`pair_occlusion`); the Dr.Jit kernel poses the same way in float32."""
     a = a.astype(np.float64)
     m = np.einsum("vk,fvkrc->fvrc", rig.weights.astype(np.float64), a[:, rig.joints])
     p = np.einsum("fvrc,vc->fvr", m[..., :3], rig.vertices) + m[..., 3]
@@ -291,7 +294,7 @@ def pair_occlusion(rig: ProxyRig, a: np.ndarray) -> np.ndarray:
 
 def _pairs(rig: ProxyRig, a: np.ndarray):
     """(occlusion, q = |c - p|^2 / r^2) [F,V,S] f64 of every (vertex, sphere) pair."""
-    p, n, c = _posed(rig, a)
+    p, n, c = posed_skin(rig, a)
     d = c[:, None] - p[:, :, None]                                       # [F,V,S,3]
     dd = np.maximum((d * d).sum(-1), 1e-12)
     r2 = rig.sphere_radius.astype(np.float64) ** 2
