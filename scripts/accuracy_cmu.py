@@ -4,7 +4,7 @@
     python scripts/accuracy_cmu.py --train data/cmu_train128.zarr --test data/cmu_test4096.zarr \
         --mocap data/mh_mocap5_4096.zarr --table1 reports/table1_cmu.json [--out reports/accuracy_cmu]
 
-Protocol and measurements: :mod:`aomitsuba.experiments.proxy_holdout` (written into the
+Protocol and measurements: :mod:`experiments.proxy_holdout` (written into the
 report). Writes OUT.md, OUT.json, OUT.png (error against evaluation time and bytes per
 vertex, Pareto fronts), OUT_parts.png (per body part) and OUT_worst.png (error maps of the
 worst held-out frames). ``--replot`` redraws OUT.md and the charts from OUT.json.
@@ -17,11 +17,12 @@ import json
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
 import numpy as np
 
 from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import proxy_holdout as ph
+from experiments import proxy_holdout as ph
 
 TARGETS = ph.TARGETS
 

@@ -3,7 +3,7 @@
 
     python scripts/bench_export.py --model-dataset TRAIN --test TEST [--out reports/export]
 
-The measurement is :mod:`aomitsuba.experiments.bench_export` (what it measures in its
+The measurement is :mod:`experiments.bench_export` (what it measures in its
 docstring). ``--synthetic V`` writes and uses stand-in datasets (smooth synthetic AO of V
 vertices, no rendering) so the script runs before real bakes exist; the report says so.
 """
@@ -17,8 +17,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments.bench_export import report, run, synthetic_datasets
+from experiments.bench_export import report, run, synthetic_datasets
 
 
 def main(argv=None) -> int:

@@ -20,13 +20,14 @@ import sys
 import time
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
 import numpy as np
 
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import write_report
 from aomitsuba.export import load_model_file, proxy
 from aomitsuba.export.glsl import run_shader
 from aomitsuba.model.data import skin_inputs_of
+from experiments import write_report
 
 
 def renderer() -> str:

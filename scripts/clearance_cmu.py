@@ -6,14 +6,16 @@
         [--out reports/clearance_cmu]
 
 The cleared datasets come from ``scripts/bake_cmu_data.sh`` (``aomitsuba motion clear-arms``).
-See :mod:`aomitsuba.experiments.clearance`. Writes OUT.json and OUT.md.
+See :mod:`experiments.clearance`. Writes OUT.json and OUT.md.
 """
 
 import argparse
 import sys
 from pathlib import Path
 
-from aomitsuba.experiments import clearance, write_report
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
+from experiments import clearance, write_report
 
 
 def main(argv=None) -> int:

@@ -4,7 +4,7 @@
     python scripts/error_analysis_cmu.py --train data/cmu_train128.zarr --test data/cmu_test4096.zarr \
         [--out reports/error_analysis_cmu]
 
-See :mod:`aomitsuba.experiments.error_analysis`. Writes OUT.json and OUT.md.
+See :mod:`experiments.error_analysis`. Writes OUT.json and OUT.md.
 """
 
 import argparse
@@ -12,8 +12,10 @@ import json
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.atomic import write_text
-from aomitsuba.experiments import error_analysis as ea
+from experiments import error_analysis as ea
 
 ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
 ap.add_argument("--train", required=True, type=Path)

@@ -3,7 +3,7 @@
 
     python scripts/knn_bound.py --train data/mh_train128.zarr --test data/mh_test4096.zarr [--out reports/knn_bound]
 
-The measurement is :mod:`aomitsuba.experiments.knn_bound` (protocol in its docstring). Writes
+The measurement is :mod:`experiments.knn_bound` (protocol in its docstring). Writes
 OUT.md/.json.
 """
 
@@ -12,8 +12,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.atomic import write_json, write_text
-from aomitsuba.experiments.knn_bound import markdown, run
+from experiments.knn_bound import markdown, run
 
 
 def main(argv=None) -> None:

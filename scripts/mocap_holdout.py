@@ -3,7 +3,7 @@
 
     python scripts/mocap_holdout.py --train DS --test DS_MOCAP [--out reports/mocap_holdout] [--figure]
 
-The measurement is :mod:`aomitsuba.experiments.mocap_holdout` (protocol in its docstring).
+The measurement is :mod:`experiments.mocap_holdout` (protocol in its docstring).
 Writes OUT.md and OUT.json; with ``--figure`` (a zarr DS_MOCAP) also OUT.png.
 """
 
@@ -13,9 +13,11 @@ import argparse
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.atomic import write_json, write_text
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments.mocap_holdout import figure, markdown, run
+from experiments.mocap_holdout import figure, markdown, run
 
 
 def main(argv=None) -> int:

@@ -3,7 +3,7 @@
 
     python scripts/model_holdout.py DS [--json OUT.json] [--select] [--ablate]
 
-The measurement is :mod:`aomitsuba.experiments.model_holdout` (protocol in its docstring).
+The measurement is :mod:`experiments.model_holdout` (protocol in its docstring).
 """
 
 from __future__ import annotations
@@ -12,7 +12,9 @@ import argparse
 import json
 import sys
 
-from aomitsuba.experiments.model_holdout import run
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
+from experiments.model_holdout import run
 
 
 def main(argv=None) -> int:

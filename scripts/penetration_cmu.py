@@ -3,14 +3,16 @@
 
     python scripts/penetration_cmu.py --dataset data/cmu_test4096.zarr [--out reports/penetration_cmu]
 
-See :mod:`aomitsuba.experiments.penetration`. Writes OUT.json and OUT.md.
+See :mod:`experiments.penetration`. Writes OUT.json and OUT.md.
 """
 
 import argparse
 import sys
 from pathlib import Path
 
-from aomitsuba.experiments import penetration, write_report
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
+from experiments import penetration, write_report
 
 
 def main(argv=None) -> int:

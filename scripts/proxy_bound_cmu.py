@@ -4,16 +4,18 @@
     python scripts/proxy_bound_cmu.py --train data/cmu_train128.zarr --test data/cmu_test4096.zarr \
         [--loss squared|absolute] [--out reports/proxy_bound_cmu]
 
-See :mod:`aomitsuba.experiments.proxy_bound`. Writes OUT.json and OUT.md.
+See :mod:`experiments.proxy_bound`. Writes OUT.json and OUT.md.
 """
 
 import argparse
 import sys
 from pathlib import Path
 
-from aomitsuba.experiments import proxy_bound, write_report
-from aomitsuba.experiments.proxy_holdout import LEAST_SQUARES, TARGETS
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.model.proxy import LOSSES
+from experiments import proxy_bound, write_report
+from experiments.proxy_holdout import LEAST_SQUARES, TARGETS
 
 
 def main(argv=None) -> int:

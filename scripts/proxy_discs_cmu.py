@@ -3,7 +3,7 @@
 
     python scripts/proxy_discs_cmu.py --train data/cmu_train128.zarr [--out reports/proxy_discs_cmu]
 
-Protocol: :mod:`aomitsuba.experiments.proxy_discs` (written into the report); no test frame is read. Writes OUT.md and OUT.json.
+Protocol: :mod:`experiments.proxy_discs` (written into the report); no test frame is read. Writes OUT.md and OUT.json.
 """
 
 from __future__ import annotations
@@ -12,8 +12,10 @@ import argparse
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import proxy_discs, write_report
+from experiments import proxy_discs, write_report
 
 
 def main(argv=None) -> int:

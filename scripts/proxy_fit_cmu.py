@@ -3,7 +3,7 @@
 
     python scripts/proxy_fit_cmu.py --train data/cmu_train128.zarr [--out reports/proxy_fit_cmu]
 
-Protocol: :mod:`aomitsuba.experiments.proxy_fit` (written into the report); no test frame is
+Protocol: :mod:`experiments.proxy_fit` (written into the report); no test frame is
 read. Writes OUT.md and OUT.json.
 """
 
@@ -13,8 +13,10 @@ import argparse
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import proxy_fit, write_report
+from experiments import proxy_fit, write_report
 
 
 def main(argv=None) -> int:

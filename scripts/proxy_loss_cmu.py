@@ -3,7 +3,7 @@
 
     python scripts/proxy_loss_cmu.py --train data/cmu_train128.zarr [--test data/cmu_test4096.zarr] [--out reports/proxy_loss_cmu]
 
-Protocol: :mod:`aomitsuba.experiments.proxy_loss` (written into the report); without --test no test frame is read. Writes OUT.md and OUT.json.
+Protocol: :mod:`experiments.proxy_loss` (written into the report); without --test no test frame is read. Writes OUT.md and OUT.json.
 """
 
 from __future__ import annotations
@@ -12,8 +12,10 @@ import argparse
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import proxy_loss, write_report
+from experiments import proxy_loss, write_report
 
 
 def main(argv=None) -> int:

@@ -5,7 +5,7 @@
     aomitsuba bake --character makehuman --motion data/cmu30_mix.npz --spp 128 --out data/cmu_mix_train128.zarr
     python scripts/proxy_mix_cmu.py --train data/cmu_train128.zarr --mix data/cmu_mix_train128.zarr [--out reports/proxy_mix_cmu]
 
-Protocol: :mod:`aomitsuba.experiments.proxy_mix` (written into the report); no test frame is read. The
+Protocol: :mod:`experiments.proxy_mix` (written into the report); no test frame is read. The
 first form writes the recombined motion of the training frames; the last writes OUT.md and OUT.json.
 """
 
@@ -15,10 +15,12 @@ import argparse
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.bake.bake import parse_frames
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import proxy_mix, write_report
 from aomitsuba.motion import Motion
+from experiments import proxy_mix, write_report
 
 
 def main(argv=None) -> int:

@@ -4,7 +4,7 @@
     python scripts/proxy_select_cmu.py --train data/cmu_train128.zarr --test data/cmu_test4096.zarr \
         [--out reports/proxy_select_cmu]
 
-Protocol: :mod:`aomitsuba.experiments.proxy_select` (written into the report). Writes OUT.md, OUT.json.
+Protocol: :mod:`experiments.proxy_select` (written into the report). Writes OUT.md, OUT.json.
 """
 
 from __future__ import annotations
@@ -14,9 +14,11 @@ import json
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import proxy_select as ps
+from experiments import proxy_select as ps
 
 
 def markdown(res: dict, command: str) -> str:

@@ -4,7 +4,7 @@
     python scripts/proxy_share_cmu.py --train data/cmu_train128.zarr --test data/cmu_test4096.zarr \
         [--out reports/proxy_share_cmu] [--replot]
 
-Protocol and the default it chooses: :mod:`aomitsuba.experiments.proxy_share` (written into the
+Protocol and the default it chooses: :mod:`experiments.proxy_share` (written into the
 report). Time it on a quiet machine: the default comes from its frames/s. Writes OUT.json, OUT.md
 and OUT.png (error against frames/s, one point per share); ``--replot`` redraws OUT.md and OUT.png
 from OUT.json.
@@ -15,8 +15,10 @@ import json
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import proxy_share, write_report
+from experiments import proxy_share, write_report
 
 
 def figure(res: dict, path: Path) -> Path:

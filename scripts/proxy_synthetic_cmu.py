@@ -5,7 +5,7 @@
 
 Data: `aomitsuba motion synth --out data/synth2454.npz --frames 2454 --classes walk,run,skip,reach,crouch,rom`,
 then `aomitsuba bake --character makehuman --motion data/synth2454.npz --spp 128 --out data/mh_synth_train128.zarr`.
-Protocol: :mod:`aomitsuba.experiments.proxy_synthetic` (written into the report); no test frame is read. Writes OUT.md and OUT.json.
+Protocol: :mod:`experiments.proxy_synthetic` (written into the report); no test frame is read. Writes OUT.md and OUT.json.
 """
 
 from __future__ import annotations
@@ -14,8 +14,10 @@ import argparse
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import proxy_synthetic, write_report
+from experiments import proxy_synthetic, write_report
 
 
 def main(argv=None) -> int:

@@ -4,7 +4,7 @@
     python scripts/robot_report.py [--robot ../shared/characters/RobotExpressive.glb] \
         [--spp 256] [--fps 30] [--work data/robot] [--out reports/robot]
 
-Protocol in :mod:`aomitsuba.experiments.robot`. Writes OUT.md, OUT.json and a few of the
+Protocol in :mod:`experiments.robot`. Writes OUT.md, OUT.json and a few of the
 validation report's images (OUT/*.png); the bake, models, exported files and the full
 validation report stay under --work.
 """
@@ -17,6 +17,8 @@ import os
 import shutil
 import sys
 from pathlib import Path
+
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
 
 from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
@@ -74,7 +76,7 @@ head offsets of the 42 non-root joints).
 Bake: {f['spp']} spp, {bake}; ground-truth noise (mean per-vertex standard error)
 {f['gt_noise_mean_std_error']:.4f}.
 
-Protocol (fixed before scoring, `aomitsuba/experiments/robot.py`): {f['split']}
+Protocol (fixed before scoring, `experiments/robot.py`): {f['split']}
 ({f['test_frames']} test frames, {f['train_frames']} training frames). Mean absolute per-vertex AO
 error on the test frames against the {f['spp']}-spp bake:
 
@@ -110,7 +112,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=ROOT / "reports" / "robot")
     p.add_argument("--no-validate", action="store_true")
     a = p.parse_args(argv)
-    from aomitsuba.experiments.robot import run
+    from experiments.robot import run
     try:
         if not a.robot.is_file():
             raise AomitsubaError(f"{a.robot}: no such file (RobotExpressive.glb lives in ../shared/characters)")

@@ -3,7 +3,7 @@
 
     python scripts/table1.py --train DS --test DS_TEST [--out reports/table1]
 
-The measurement is :mod:`aomitsuba.experiments.table1` (protocol in its docstring). Writes
+The measurement is :mod:`experiments.table1` (protocol in its docstring). Writes
 OUT.md and OUT.json (OUT defaults to reports/table1).
 """
 
@@ -13,8 +13,10 @@ import argparse
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments.table1 import run, write_report
+from experiments.table1 import run, write_report
 
 
 def main(argv=None) -> int:

@@ -4,7 +4,7 @@
     python scripts/table1_cmu.py --train data/cmu_train128.zarr --test data/cmu_test4096.zarr \
         [--mocap data/mh_mocap5_4096.zarr] [--out reports/table1_cmu]
 
-The protocol is in :mod:`aomitsuba.experiments.subject_holdout` (and written into the report).
+The protocol is in :mod:`experiments.subject_holdout` (and written into the report).
 Writes OUT.md and OUT.json.
 """
 
@@ -15,9 +15,11 @@ import json
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import subject_holdout as sh
+from experiments import subject_holdout as sh
 
 
 def _f(x, fmt=".4f"):

@@ -1,10 +1,10 @@
-"""The with/without arm-clearance report (aomitsuba.experiments.clearance): its estimators and page."""
+"""The with/without arm-clearance report (experiments.clearance): its estimators and page."""
 
 import numpy as np
 
-from aomitsuba.experiments.clearance import METHODS, _model, markdown
 from aomitsuba.model import ClusteredAO, GlobalLinearAO, ProxyAO, RegionalAO, StaticAO
 from aomitsuba.model.spheres import ProxyRig
+from experiments.clearance import METHODS, _model, markdown
 
 
 def test_every_method_name_makes_its_estimator():

@@ -4,7 +4,7 @@ import numpy as np
 import trimesh
 
 from aomitsuba.character.inside import inside_skin
-from aomitsuba.experiments.error_analysis import contact_distance, region_adjacency
+from experiments.error_analysis import contact_distance, region_adjacency
 
 
 def test_region_adjacency_follows_faces():

@@ -3,7 +3,7 @@
 import numpy as np
 
 from aomitsuba.character.inside import entered_part
-from aomitsuba.experiments.penetration import markdown
+from experiments.penetration import markdown
 
 
 def test_entered_part_is_the_nearest_other_part():

@@ -1,8 +1,8 @@
-"""The proxy model's floor report (aomitsuba.experiments.proxy_bound): its page."""
+"""The proxy model's floor report (experiments.proxy_bound): its page."""
 
 import pytest
 
-from aomitsuba.experiments.proxy_bound import markdown
+from experiments.proxy_bound import markdown
 
 
 def test_markdown_lists_every_fit_and_the_targets():
@@ -17,7 +17,7 @@ def test_markdown_lists_every_fit_and_the_targets():
 
 @pytest.mark.parametrize("loss", ["squared", "absolute"])
 def test_run_scores_each_subject_held_out_seen_and_on_its_own_frames(three_subjects, loss):
-    from aomitsuba.experiments.proxy_bound import run
+    from experiments.proxy_bound import run
     r = run(*three_subjects, loss=loss, log=lambda s: None)
     assert r["loss"] == loss and r["frames"] == 48 and set(r["rows"]) == {"held out", "subject seen", "fitted on the test frames"}
     held, own = r["rows"]["held out"], r["rows"]["fitted on the test frames"]

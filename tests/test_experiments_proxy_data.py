@@ -1,10 +1,10 @@
-"""The training-data report (aomitsuba.experiments.proxy_data): clip phases, the training sets of a
+"""The training-data report (experiments.proxy_data): clip phases, the training sets of a
 fold, the fit from per-cell normal equations, the run and its page."""
 
 import numpy as np
 import pytest
 
-from aomitsuba.experiments import proxy_data as pd
+from experiments import proxy_data as pd
 
 
 def test_clip_positions_count_within_each_sequence():
@@ -36,8 +36,8 @@ def procedural():
 
 
 def test_fit_cells_is_proxyao_default_fit_with_every_sphere(procedural):
-    from aomitsuba.experiments.proxy_features import row_stats, skin_design
     from aomitsuba.model.proxy import ProxyAO
+    from experiments.proxy_features import row_stats, skin_design
     rig, x = procedural
     ao = np.random.default_rng(0).uniform(0.2, 0.9, size=(len(x), len(rig.vertices))).astype(np.float32)
     from aomitsuba.model.mirror import Mirror

@@ -1,11 +1,11 @@
-"""The disc-occluder probe (aomitsuba.experiments.proxy_discs): disc construction, the Dr.Jit disc
+"""The disc-occluder probe (experiments.proxy_discs): disc construction, the Dr.Jit disc
 sums against a numpy reference, the run and its page."""
 
 import numpy as np
 import pytest
 
-from aomitsuba.experiments import proxy_discs as pdisc
 from aomitsuba.model.spheres import IGNORED
+from experiments import proxy_discs as pdisc
 
 
 @pytest.fixture(scope="module")

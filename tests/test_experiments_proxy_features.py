@@ -1,11 +1,11 @@
-"""The feature-map choice (aomitsuba.experiments.proxy_features): its features on hand-built
+"""The feature-map choice (experiments.proxy_features): its features on hand-built
 cases, its leave-one-subject-out fit and its choice rule."""
 
 import numpy as np
 
 from aomitsuba.character.regions import BODY_REGIONS
-from aomitsuba.experiments import proxy_features as pf
 from aomitsuba.model.spheres import GROUPS, IGNORED, ProxyRig
+from experiments import proxy_features as pf
 
 ADJ = GROUPS.index("adjacent")
 

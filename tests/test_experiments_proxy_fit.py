@@ -1,10 +1,10 @@
-"""The coefficient-fit choice (aomitsuba.experiments.proxy_fit): the mesh pooling, the candidates' fits
+"""The coefficient-fit choice (experiments.proxy_fit): the mesh pooling, the candidates' fits
 from per-cell statistics, the choice rule."""
 
 import numpy as np
 
-from aomitsuba.experiments import proxy_fit as pf
 from aomitsuba.model.proxy import SIGNED, ridge_coef
+from experiments import proxy_fit as pf
 
 
 def test_edge_mean_averages_the_one_ring():
@@ -54,7 +54,7 @@ def test_choose_takes_the_simplest_within_the_tie():
 
 def test_the_trees_of_the_nonlinear_check_follow_a_nonlinear_function():
     """proxy_nonlinear's per-vertex trees: a step in one feature that a line cannot follow."""
-    from aomitsuba.experiments.proxy_nonlinear import _trees
+    from experiments.proxy_nonlinear import _trees
     rng = np.random.default_rng(0)
     f = rng.uniform(size=(400, 2, 19))
     a = np.where(f[..., 3] > 0.5, 0.9, 0.2) + 0.01 * rng.normal(size=(400, 2))

@@ -1,11 +1,11 @@
-"""The squared-against-absolute fit (aomitsuba.experiments.proxy_loss): the reweighted fit and the page."""
+"""The squared-against-absolute fit (experiments.proxy_loss): the reweighted fit and the page."""
 
 import numpy as np
 import pytest
 
-from aomitsuba.experiments import proxy_loss as pl
 from aomitsuba.model.proxy import SIGNED
 from aomitsuba.model.spheres import N_COEF
+from experiments import proxy_loss as pl
 
 
 def _problem(outliers: float, seed=0):
@@ -53,8 +53,8 @@ def test_run_scores_both_fits_and_writes_its_page(three_subjects):
 
 
 def test_squared_is_proxyao_default_solve():
-    from aomitsuba.experiments.proxy_data import fit_cells
     from aomitsuba.model.proxy import normal_equations
+    from experiments.proxy_data import fit_cells
     d, a, _ = _problem(0.05)
     xtx, xty, yty, n = normal_equations(d.astype(np.float64), a.astype(np.float64))
     np.testing.assert_allclose(pl.fit(d, a, np.arange(len(d)), "squared"), fit_cells([(xtx, xty, yty, n)]), atol=1e-5)

@@ -1,7 +1,7 @@
-"""The mirror-frame choice (aomitsuba.experiments.proxy_mirror): its rule and its page."""
+"""The mirror-frame choice (experiments.proxy_mirror): its rule and its page."""
 
 from aomitsuba.character.regions import BODY_REGIONS
-from aomitsuba.experiments import proxy_mirror as pm
+from experiments import proxy_mirror as pm
 
 
 def _rows(a, b):

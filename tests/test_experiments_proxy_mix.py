@@ -1,12 +1,12 @@
-"""Recombined training poses (aomitsuba.experiments.proxy_mix): the recombination, its errors, the run
+"""Recombined training poses (experiments.proxy_mix): the recombination, its errors, the run
 and its page."""
 
 import numpy as np
 import pytest
 
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import proxy_mix as pmx
 from aomitsuba.motion.cmu import label_subject
+from experiments import proxy_mix as pmx
 
 
 def _labelled(frames=96):
@@ -64,8 +64,8 @@ def test_run_scores_both_fits_and_writes_its_page(three_subjects, tmp_path):
 def test_frames_without_a_subject_join_every_fold(three_subjects, tmp_path):
     from aomitsuba.bake.bake import bake
     from aomitsuba.character import load_character
-    from aomitsuba.experiments import proxy_synthetic
     from aomitsuba.motion.synth import synthesize
+    from experiments import proxy_synthetic
     extra = tmp_path / "synth.zarr"
     bake(load_character("procedural"), [synthesize(frames=20, seed=8, classes=("walk", "reach"))], extra,
          spp=4, replicates=2)

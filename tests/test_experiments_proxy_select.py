@@ -3,11 +3,11 @@
 import numpy as np
 
 from aomitsuba.character.procedural import build_procedural
-from aomitsuba.experiments.proxy_select import INNER_RIDGE, _mae, _subject_stats
 from aomitsuba.model import ProxyAO
 from aomitsuba.model.proxy import ridge_coef
 from aomitsuba.model.spheres import ProxyRig, design, features, skin_inputs
 from aomitsuba.motion.synth import synthesize
+from experiments.proxy_select import INNER_RIDGE, _mae, _subject_stats
 
 
 def test_pooled_subject_statistics_give_the_proxy_fit():

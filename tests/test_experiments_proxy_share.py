@@ -1,6 +1,6 @@
-"""The sphere-share report (aomitsuba.experiments.proxy_share): its run and its page."""
+"""The sphere-share report (experiments.proxy_share): its run and its page."""
 
-from aomitsuba.experiments import proxy_share
+from experiments import proxy_share
 
 
 def test_run_scores_every_share_and_the_page_marks_the_default(three_subjects, monkeypatch):

@@ -1,10 +1,10 @@
-"""The walks-only report (aomitsuba.experiments.proxy_walks): its fits, scores and page."""
+"""The walks-only report (experiments.proxy_walks): its fits, scores and page."""
 
 import numpy as np
 import pytest
 
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import proxy_walks as pw
+from experiments import proxy_walks as pw
 
 
 @pytest.fixture(scope="module")

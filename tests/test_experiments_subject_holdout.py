@@ -11,8 +11,8 @@ import pytest
 from model_data import smooth
 
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import subject_holdout as sh
 from aomitsuba.model import StaticAO
+from experiments import subject_holdout as sh
 
 SUBJECT_OF_SEQ = {0: "walk:s1", 1: "walk:s1", 2: "dance:s2", 3: "dance:s2", 4: "walk:s3", 5: "walk:s3"}
 

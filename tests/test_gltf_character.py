@@ -259,9 +259,9 @@ def test_robot_loads_and_poses_like_its_file():
 
 @needs_robot
 def test_robot_end_to_end_on_a_few_frames(tmp_path):
-    """The committed report's pipeline (aomitsuba.experiments.robot) at 2 fps and 16 spp."""
-    from aomitsuba.experiments.robot import TEST_ANIMATIONS, run
+    """The committed report's pipeline (experiments.robot) at 2 fps and 16 spp."""
     from aomitsuba.export.validator import installed
+    from experiments.robot import TEST_ANIMATIONS, run
     with pytest.warns(Note):
         f = run(ROBOT, tmp_path, tmp_path, spp=16, fps=2.0, validate=False)
     assert f["vertices"] == 1820 and f["joints"] == 43 and len(f["animations"]) == 14

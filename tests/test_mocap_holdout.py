@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from model_data import smooth
 
-from aomitsuba.experiments import mocap_holdout
+from experiments import mocap_holdout
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "mocap_holdout.py"
 
 
 def _script(*args):
     """scripts/mocap_holdout.py run as a user runs it (the argparse shim over
-    aomitsuba.experiments.mocap_holdout)."""
+    experiments.mocap_holdout)."""
     return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True)
 
 
@@ -49,7 +49,7 @@ def test_scores_every_model_per_clip(tmp_path):
 
 
 def test_pose_distances_match_brute_force():
-    from aomitsuba.experiments.poses import nearest_pose_distance, sq_distances
+    from experiments.poses import nearest_pose_distance, sq_distances
     rng = np.random.default_rng(0)
     a, b = rng.normal(size=(300, 7)), rng.normal(size=(40, 7))
     d = np.linalg.norm(b[:, None] - a[None], axis=-1)

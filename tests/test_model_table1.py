@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 from model_data import smooth
 
-from aomitsuba.experiments import table1
+from experiments import table1
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "table1.py"
 
 
 def _script(*args):
-    """scripts/table1.py run as a user runs it (the argparse shim over aomitsuba.experiments.table1)."""
+    """scripts/table1.py run as a user runs it (the argparse shim over experiments.table1)."""
     return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True)
 
 

@@ -1,5 +1,5 @@
-"""The Table 1 experiment (aomitsuba.experiments.table1.write_report, what scripts/table1.py
-writes with), aomitsuba.experiments.bench_bake and validate_pipeline (scripts/bench_bake.py, validate_pipeline.py) write their outputs atomically
+"""The Table 1 experiment (experiments.table1.write_report, what scripts/table1.py
+writes with), experiments.bench_bake and validate_pipeline (scripts/bench_bake.py, validate_pipeline.py) write their outputs atomically
 (aomitsuba.atomic): a write that fails at the rename keeps the old file and leaves no temp file.
 
 Table 1's result is measured on a tiny synthetic set; bench_bake's measurements are replaced by
@@ -17,7 +17,7 @@ import pytest
 
 def _script(name):
     """The library module behind ``scripts/<name>.py`` (the scripts are argparse shims)."""
-    package = "aomitsuba.cli" if name == "validate_pipeline" else "aomitsuba.experiments"
+    package = "aomitsuba.cli" if name == "validate_pipeline" else "experiments"
     return importlib.import_module(f"{package}.{name}")
 
 
@@ -33,7 +33,7 @@ def table1_result(tmp_path_factory):
     import numpy as np
     from model_data import smooth
 
-    from aomitsuba.experiments import table1
+    from experiments import table1
     d = tmp_path_factory.mktemp("t1w")
     x, ao, seq = smooth(f=300, v=30)
     paths = []
@@ -76,7 +76,7 @@ def _bench_stand_in() -> dict:
 def _patched(name, monkeypatch, table1_result):
     """The writer and (for the scripts) the script with its measurement replaced by a result."""
     if name == "table1":
-        from aomitsuba.experiments import table1
+        from experiments import table1
         return (table1, lambda mod, out: _run_table1(mod, out, table1_result), ("table1.md", "table1.json"),
                 table1_result)
     mod = _script(name)

@@ -1,7 +1,8 @@
 """The pipeline's folders show the order of its stages: a stage imports only the stages before it
-(character -> motion -> bake -> model -> export -> validate -> experiments -> cli), and the import
-graph of the package's units (stage packages and top-level modules) has no cycle. Every
-internal import counts, also those inside functions."""
+(character -> motion -> bake -> model -> export -> validate -> cli), and the import graph of the
+package's units (stage packages and top-level modules) has no cycle. Every internal import
+counts, also those inside functions. The research code (experiments/ at the repository root, not
+in the package) uses the library's public names only."""
 
 import ast
 import os
@@ -10,7 +11,8 @@ import sys
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "aomitsuba"
-STAGES = ["character", "motion", "bake", "model", "export", "validate", "experiments", "cli"]
+STAGES = ["character", "motion", "bake", "model", "export", "validate", "cli"]
+EXPERIMENTS = PKG.parent / "experiments"        # research: outside the package, on its public API
 SIBLINGS: set = set()   # none: validate checks exports (viewer, glTF), export never needs validate
 
 
@@ -243,6 +245,12 @@ def test_the_private_name_scan_sees_each_form():
 
 def test_no_module_uses_another_modules_private_names():
     bad = private_uses(PKG)
+    assert not bad, "\n".join(bad)
+
+
+def test_the_experiments_use_no_private_name_of_the_library():
+    assert (EXPERIMENTS / "__init__.py").is_file() and not (PKG / "experiments").exists()
+    bad = private_uses(EXPERIMENTS)
     assert not bad, "\n".join(bad)
 
 

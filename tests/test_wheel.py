@@ -1,8 +1,9 @@
 """The wheel: what it ships (the package's modules and data: scenes, shaders, the viewer, the CMU
 library, the built-in T-pose, thresholds; the MIT licence as an SPDX expression with its text) and
-what it does not (tests, scripts, reports, docs); and a non-editable install works: the CLI runs
-from it outside the repository. The wheel is built once per module, from a copy of the whole
-working tree (tests/ and scripts/ included, so that their absence from the wheel is a finding)."""
+what it does not (tests, scripts, the experiments, reports, docs); and a non-editable install
+works: the CLI runs from it outside the repository. The wheel is built once per module, from a
+copy of the whole working tree (tests/, scripts/ and experiments/ included, so that their absence
+from the wheel is a finding)."""
 
 import fnmatch
 import os
@@ -40,14 +41,16 @@ REQUIRED = [
     "aomitsuba/scenes/makehuman.toml",
     "aomitsuba/scenes/procedural.toml",
 ]
-# Top-level folders of the repository that must not ship. Research code leaving the package
-# (issue 32, item 2) is one more line here: "aomitsuba/experiments/".
+# Folders of the repository that must not ship: the top-level ones, and the research code, which
+# lives in experiments/ at the root and was once a subpackage.
 FORBIDDEN = [
     "tests/",
     "scripts/",
     "reports/",
     "docs/",
     "data/",
+    "experiments/",
+    "aomitsuba/experiments/",
 ]
 # What the copy of the tree leaves out: never part of a build, and large (the venv, baked data).
 _SKIP_TOP = {".git", ".venv", "data", "build", "site"}          # at the repository root only
@@ -73,7 +76,7 @@ def wheel(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("wheel")
     src, wheels = tmp / "src", tmp / "wheels"
     shutil.copytree(ROOT, src, ignore=_not_copied)
-    assert (src / "tests").is_dir() and (src / "scripts").is_dir()
+    assert (src / "tests").is_dir() and (src / "scripts").is_dir() and (src / "experiments").is_dir()
     # offline with the dev extras' setuptools; otherwise pip fetches the build backend
     no_iso = ["--no-build-isolation"] if _setuptools_ok() else []
     p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", *no_iso,

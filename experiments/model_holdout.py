@@ -19,11 +19,11 @@ import time
 
 import numpy as np
 
-from ..model import make_estimator
-from ..model.data import load_training_data
-from ..model.evaluate import mean_abs_error
-from ..model.select import select_model
-from ..validate.stability import holdout_split
+from aomitsuba.model import make_estimator
+from aomitsuba.model.data import load_training_data
+from aomitsuba.model.evaluate import mean_abs_error
+from aomitsuba.model.select import select_model
+from aomitsuba.validate.stability import holdout_split
 
 GRID = ((5, 5), (10, 5), (5, 10), (10, 10), (15, 15))
 

@@ -22,15 +22,16 @@ import time
 
 import numpy as np
 
-from ..errors import AomitsubaError
-from ..model import NearestClusterAO, make_estimator
-from ..model.data import load_training_data
-from ..model.evaluate import mean_abs_error, predict
-from ..model.io import model_bytes
-from ..model.regions import dataset_regions
-from ..motion.features import FEATURE_VERSION
-from ..paper import TABLE1 as PAPER_TABLE1
-from ..paper import TABLE1_GRID as GRID
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.model import NearestClusterAO, make_estimator
+from aomitsuba.model.data import load_training_data
+from aomitsuba.model.evaluate import mean_abs_error, predict
+from aomitsuba.model.io import model_bytes
+from aomitsuba.model.regions import dataset_regions
+from aomitsuba.motion.features import FEATURE_VERSION
+from aomitsuba.paper import TABLE1 as PAPER_TABLE1
+from aomitsuba.paper import TABLE1_GRID as GRID
+
 from . import write_report as write_files
 
 

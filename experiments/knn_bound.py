@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.data import load_training_data
+from aomitsuba.model.data import load_training_data
+
 from .poses import sq_distances
 
 KS = (1, 4, 16)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from ..atomic import write_json, write_text
+from aomitsuba.atomic import write_json, write_text
 
 
 def write_report(out, result: dict, page: str, indent: int = 1) -> Path:

@@ -37,9 +37,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.data import load_training_data, skin_inputs_of
-from ..model.mirror import Mirror
-from ..model.proxy import (
+from aomitsuba.model.data import load_training_data, skin_inputs_of
+from aomitsuba.model.mirror import Mirror
+from aomitsuba.model.proxy import (
     ABSOLUTE_DELTA,
     ABSOLUTE_STEPS,
     DEFAULT_RIDGE,
@@ -47,8 +47,9 @@ from ..model.proxy import (
     monotone_coef,
     weighted_normal_equations,
 )
-from ..model.spheres import design, features
-from ..motion.cmu import label_class, label_subject
+from aomitsuba.model.spheres import design, features
+from aomitsuba.motion.cmu import label_class, label_subject
+
 from . import protocol_markdown
 from .proxy_features import CHUNK, TIE, load_training, part_table, score_table, scores
 

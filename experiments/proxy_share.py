@@ -24,10 +24,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.evaluate import seconds_per_frame
-from ..model.proxy import ProxyAO
-from ..model.sphere_kernel import cells, pairs_per_vertex
-from ..model.spheres import IGNORED
+from aomitsuba.model.evaluate import seconds_per_frame
+from aomitsuba.model.proxy import ProxyAO
+from aomitsuba.model.sphere_kernel import cells, pairs_per_vertex
+from aomitsuba.model.spheres import IGNORED
+
 from . import protocol_markdown
 from .proxy_holdout import LEAST_SQUARES, TARGETS, load_holdout, scores
 

@@ -23,20 +23,21 @@ import time
 
 import numpy as np
 
-from ..bake.dataset import Dataset
-from ..camera import Camera
-from ..character import load_character
-from ..character.regions import BODY_REGIONS
-from ..errors import AomitsubaError
-from ..model import make_estimator
-from ..model.data import load_training_data
-from ..model.evaluate import predict
-from ..model.io import model_bytes
-from ..model.regions import dataset_regions
-from ..motion.retarget import skin
-from ..validate.inputs import motion_at
-from ..validate.metrics import save_figure
-from ..validate.raster import Rasterizer
+from aomitsuba.bake.dataset import Dataset
+from aomitsuba.camera import Camera
+from aomitsuba.character import load_character
+from aomitsuba.character.regions import BODY_REGIONS
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.model import make_estimator
+from aomitsuba.model.data import load_training_data
+from aomitsuba.model.evaluate import predict
+from aomitsuba.model.io import model_bytes
+from aomitsuba.model.regions import dataset_regions
+from aomitsuba.motion.retarget import skin
+from aomitsuba.validate.inputs import motion_at
+from aomitsuba.validate.metrics import save_figure
+from aomitsuba.validate.raster import Rasterizer
+
 from .poses import nearest_pose_distance
 
 # name -> estimator given the body regions of the character ([V], or None: model skipped)

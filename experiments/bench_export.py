@@ -20,16 +20,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import AomitsubaError
-from ..export import glsl
-from ..export import quantize as qz
-from ..export.aoz import load_aoz, read_aoz, save_aoz
-from ..model import make_estimator
-from ..model import state as st
-from ..model.data import load_training_data
-from ..model.evaluate import mean_abs_error
-from ..model.io import model_bytes
-from ..model.regions import dataset_regions
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.export import glsl
+from aomitsuba.export import quantize as qz
+from aomitsuba.export.aoz import load_aoz, read_aoz, save_aoz
+from aomitsuba.model import make_estimator
+from aomitsuba.model import state as st
+from aomitsuba.model.data import load_training_data
+from aomitsuba.model.evaluate import mean_abs_error
+from aomitsuba.model.io import model_bytes
+from aomitsuba.model.regions import dataset_regions
 
 CASES = [("f32", ""), ("f16", ""), ("u8", "column"), ("u8", "vertex_cluster")]
 TARGETS = {"f16": (0.5, 0.0005), "u8": (0.25, 0.002)}  # (bytes ratio to f32, mean error increase)

@@ -27,22 +27,22 @@ from pathlib import Path
 import numpy as np
 import pygltflib
 
-from ..bake.bake import bake
-from ..bake.dataset import Dataset
-from ..character import load_character
-from ..character.gltf import read_gltf
-from ..export.gltf_into import read_into, save_into
-from ..export.validator import installed, summary, validate_glb
-from ..model import ClusteredAO, ProxyAO
-from ..model.baselines import GlobalLinearAO, StaticAO
-from ..model.data import training_meta
-from ..model.io import model_bytes, save_model
-from ..model.spheres import ProxyRig, skin_inputs
-from ..motion.gltf import gltf_motion
-from ..validate.inputs import load_inputs
-from ..validate.report import Settings, run_validation
-from ..validate.stability import label_holdout
-from ..validate.thresholds import load_thresholds
+from aomitsuba.bake.bake import bake
+from aomitsuba.bake.dataset import Dataset
+from aomitsuba.character import load_character
+from aomitsuba.character.gltf import read_gltf
+from aomitsuba.export.gltf_into import read_into, save_into
+from aomitsuba.export.validator import installed, summary, validate_glb
+from aomitsuba.model import ClusteredAO, ProxyAO
+from aomitsuba.model.baselines import GlobalLinearAO, StaticAO
+from aomitsuba.model.data import training_meta
+from aomitsuba.model.io import model_bytes, save_model
+from aomitsuba.model.spheres import ProxyRig, skin_inputs
+from aomitsuba.motion.gltf import gltf_motion
+from aomitsuba.validate.inputs import load_inputs
+from aomitsuba.validate.report import Settings, run_validation
+from aomitsuba.validate.stability import label_holdout
+from aomitsuba.validate.thresholds import load_thresholds
 
 TEST_ANIMATIONS = ("Walking", "Wave", "Yes")
 DEFAULT = "proxy (the default)"

@@ -37,11 +37,12 @@ from itertools import combinations
 
 import numpy as np
 
-from ..errors import AomitsubaError
-from ..model.data import load_training_data, skin_inputs_of
-from ..model.mirror import Mirror
-from ..model.proxy import DEFAULT_RIDGE, monotone_coef
-from ..model.spheres import design, features
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.model.data import load_training_data, skin_inputs_of
+from aomitsuba.model.mirror import Mirror
+from aomitsuba.model.proxy import DEFAULT_RIDGE, monotone_coef
+from aomitsuba.model.spheres import design, features
+
 from . import protocol_markdown
 from .proxy_features import row_stats, skin_design
 from .proxy_holdout import TARGETS, load_holdout, scores

@@ -24,14 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import write_json, write_text
-from ..bake import ao
-from ..bake.benchmark import LIBRARY_FRAMES, bench_crosscheck, bench_frames, bench_noise, bench_rays
-from ..bake.benchmark import cpu_model as _cpu
-from ..character import load_character
-from ..motion.bvh import read_bvh
-from ..motion.synth import synthesize
-from ..motion.transfer import bvh_to_motion
+from aomitsuba.atomic import write_json, write_text
+from aomitsuba.bake import ao
+from aomitsuba.bake.benchmark import LIBRARY_FRAMES, bench_crosscheck, bench_frames, bench_noise, bench_rays
+from aomitsuba.bake.benchmark import cpu_model as _cpu
+from aomitsuba.character import load_character
+from aomitsuba.motion.bvh import read_bvh
+from aomitsuba.motion.synth import synthesize
+from aomitsuba.motion.transfer import bvh_to_motion
 
 TARGETS = {"ratio_vs_embreex": 2.5, "mean_abs_error_1024": 0.003, "full_bake_minutes": 40.0}
 

@@ -37,8 +37,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..model.proxy import DEFAULT_SHARE, fold_lambdas, monotone_coef, ridge_coef
-from ..model.spheres import N_COEF, design, features
+from aomitsuba.model.proxy import DEFAULT_SHARE, fold_lambdas, monotone_coef, ridge_coef
+from aomitsuba.model.spheres import N_COEF, design, features
+
 from . import protocol_markdown
 from .proxy_features import CHUNK, load_training, row_stats, scores
 

@@ -27,9 +27,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.mirror import Mirror
-from ..model.proxy import SHARE_FRAMES
-from ..model.spheres import design, features
+from aomitsuba.model.mirror import Mirror
+from aomitsuba.model.proxy import SHARE_FRAMES
+from aomitsuba.model.spheres import design, features
+
 from . import protocol_markdown
 from .proxy_data import fit_cells
 from .proxy_features import CHUNK, TIE, load_training, part_table, row_stats, score_table, scores, skin_design

@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.data import load_training_data, skin_inputs_of
-from ..model.proxy import ProxyAO, normal_equations, ridge_coef
-from ..model.spheres import N_COEF, ProxyRig, design, features
-from ..motion.cmu import label_subject
+from aomitsuba.model.data import load_training_data, skin_inputs_of
+from aomitsuba.model.proxy import ProxyAO, normal_equations, ridge_coef
+from aomitsuba.model.spheres import N_COEF, ProxyRig, design, features
+from aomitsuba.motion.cmu import label_subject
+
 from .proxy_holdout import EVERY_SPHERE, LEAST_SQUARES
 
 CANDIDATES = tuple((v, r) for v in (150, 300) for r in (0.9, 1.2))

@@ -48,13 +48,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..character.regions import BODY_REGIONS, body_regions
-from ..errors import AomitsubaError
-from ..model.data import load_training_data, skin_inputs_of
-from ..model.proxy import DEFAULT_SHARE, SHARE_FRAMES, normal_equations, ridge_coef
-from ..model.sphere_kernel import evaluate
-from ..model.spheres import GROUPS, IGNORED, ProxyRig, bend, design, features, restrict, sphere_relevance
-from ..motion.cmu import label_class, label_subject
+from aomitsuba.character.regions import BODY_REGIONS, body_regions
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.model.data import load_training_data, skin_inputs_of
+from aomitsuba.model.proxy import DEFAULT_SHARE, SHARE_FRAMES, normal_equations, ridge_coef
+from aomitsuba.model.sphere_kernel import evaluate
+from aomitsuba.model.spheres import GROUPS, IGNORED, ProxyRig, bend, design, features, restrict, sphere_relevance
+from aomitsuba.motion.cmu import label_class, label_subject
+
 from . import protocol_markdown
 from .proxy_holdout import HANDS
 

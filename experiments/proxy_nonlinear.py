@@ -25,9 +25,10 @@ from __future__ import annotations
 import numpy as np
 from sklearn.ensemble import HistGradientBoostingRegressor
 
-from ..character.regions import BODY_REGIONS
-from ..model.proxy import ProxyAO
-from ..model.spheres import FEATURES, features
+from aomitsuba.character.regions import BODY_REGIONS
+from aomitsuba.model.proxy import ProxyAO
+from aomitsuba.model.spheres import FEATURES, features
+
 from . import protocol_markdown
 from .proxy_holdout import LEAST_SQUARES, load_holdout
 

@@ -24,8 +24,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.proxy import ProxyAO
-from ..model.spheres import N_COEF
+from aomitsuba.model.proxy import ProxyAO
+from aomitsuba.model.spheres import N_COEF
+
 from . import protocol_markdown
 from .proxy_holdout import EVERY_SPHERE, LEAST_SQUARES, load_holdout, scores
 

@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..bake.dataset import Dataset
-from ..character import load_character
-from ..character.inside import NUDGE, entered_part, inside_skin
-from ..character.regions import BODY_REGIONS, body_regions
-from ..character.skinning import vertex_normals
-from ..motion.retarget import skin
+from aomitsuba.bake.dataset import Dataset
+from aomitsuba.character import load_character
+from aomitsuba.character.inside import NUDGE, entered_part, inside_skin
+from aomitsuba.character.regions import BODY_REGIONS, body_regions
+from aomitsuba.character.skinning import vertex_normals
+from aomitsuba.motion.retarget import skin
 
 ARMS = ("left upper arm", "right upper arm", "left forearm", "right forearm", "left hand", "right hand")
 BODY = ("torso", "left thigh", "right thigh")

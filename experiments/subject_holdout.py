@@ -25,15 +25,15 @@ import time
 
 import numpy as np
 
-from ..errors import AomitsubaError
-from ..model import NearestClusterAO, make_estimator
-from ..model.data import load_training_data
-from ..model.evaluate import predict
-from ..model.io import model_bytes
-from ..model.regions import dataset_regions
-from ..motion.cmu import label_class, label_subject
-from ..paper import TABLE1 as PAPER
-from ..paper import TABLE1_GRID as GRID
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.model import NearestClusterAO, make_estimator
+from aomitsuba.model.data import load_training_data
+from aomitsuba.model.evaluate import predict
+from aomitsuba.model.io import model_bytes
+from aomitsuba.model.regions import dataset_regions
+from aomitsuba.motion.cmu import label_class, label_subject
+from aomitsuba.paper import TABLE1 as PAPER
+from aomitsuba.paper import TABLE1_GRID as GRID
 
 
 def methods(regions, grid=GRID, regional_grid=((5, 5),)):

@@ -28,10 +28,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import AomitsubaError
-from ..model.data import load_training_data
-from ..model.proxy import DEFAULT_SHARE, ProxyAO
-from ..motion.cmu import label_class
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.model.data import load_training_data
+from aomitsuba.model.proxy import DEFAULT_SHARE, ProxyAO
+from aomitsuba.motion.cmu import label_class
+
 from . import protocol_markdown
 from .proxy_holdout import EVERY_SPHERE, LEAST_SQUARES, TARGETS, load_holdout
 

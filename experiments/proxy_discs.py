@@ -41,9 +41,10 @@ from dataclasses import dataclass
 import numpy as np
 from sklearn.cluster import KMeans
 
-from ..character.skinning import vertex_normals
-from ..model.proxy import DEFAULT_RIDGE, monotone_coef
-from ..model.spheres import GROUPS, IGNORED, N_COEF, ProxyRig, design, features, posed_skin
+from aomitsuba.character.skinning import vertex_normals
+from aomitsuba.model.proxy import DEFAULT_RIDGE, monotone_coef
+from aomitsuba.model.spheres import GROUPS, IGNORED, N_COEF, ProxyRig, design, features, posed_skin
+
 from . import protocol_markdown
 from .proxy_features import CHUNK, TIE, load_training, part_table, row_stats, scores
 

@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..bake.dataset import Dataset
-from ..character import load_character
-from ..model import make_estimator
-from ..motion.clearance import SIDES, arm_penetration
-from ..motion.jointmap import CMU_JOINTS
-from ..motion.retarget import global_deltas
-from ..motion.rotation import rotation_angle
+from aomitsuba.bake.dataset import Dataset
+from aomitsuba.character import load_character
+from aomitsuba.model import make_estimator
+from aomitsuba.motion.clearance import SIDES, arm_penetration
+from aomitsuba.motion.jointmap import CMU_JOINTS
+from aomitsuba.motion.retarget import global_deltas
+from aomitsuba.motion.rotation import rotation_angle
+
 from . import penetration, protocol_markdown
 from .proxy_holdout import LEAST_SQUARES, load_holdout, scores
 

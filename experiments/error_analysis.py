@@ -19,14 +19,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..bake.dataset import Dataset
-from ..character import load_character
-from ..character.inside import inside_skin
-from ..character.regions import BODY_REGIONS, body_regions
-from ..model import GlobalLinearAO, make_estimator
-from ..model.data import load_training_data
-from ..motion.cmu import label_class, label_subject
-from ..motion.retarget import skin
+from aomitsuba.bake.dataset import Dataset
+from aomitsuba.character import load_character
+from aomitsuba.character.inside import inside_skin
+from aomitsuba.character.regions import BODY_REGIONS, body_regions
+from aomitsuba.model import GlobalLinearAO, make_estimator
+from aomitsuba.model.data import load_training_data
+from aomitsuba.motion.cmu import label_class, label_subject
+from aomitsuba.motion.retarget import skin
 
 DISTANCE_BINS = (0.0, 0.01, 0.03, 0.10, np.inf)   # metres
 FRACTIONS = (0.25, 0.5, 1.0)

@@ -37,14 +37,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..character.regions import BODY_REGIONS, body_regions
-from ..export.proxy import dequantized_model, quantize
-from ..model import NearestClusterAO, StaticAO, make_estimator
-from ..model.data import load_training_data, skin_inputs_of
-from ..model.evaluate import seconds_per_frame
-from ..model.proxy import ProxyAO, proxy_bytes
-from ..model.spheres import ProxyRig
-from ..motion.cmu import label_class, label_subject
+from aomitsuba.character.regions import BODY_REGIONS, body_regions
+from aomitsuba.export.proxy import dequantized_model, quantize
+from aomitsuba.model import NearestClusterAO, StaticAO, make_estimator
+from aomitsuba.model.data import load_training_data, skin_inputs_of
+from aomitsuba.model.evaluate import seconds_per_frame
+from aomitsuba.model.proxy import ProxyAO, proxy_bytes
+from aomitsuba.model.spheres import ProxyRig
+from aomitsuba.motion.cmu import label_class, label_subject
 
 HANDS = ("left hand", "right hand")
 #: ``sphere_share`` of the reports measured with every sphere per vertex (proxy_bound,

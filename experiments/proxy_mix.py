@@ -28,13 +28,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import AomitsubaError
-from ..model.data import load_training_data, skin_inputs_of
-from ..model.mirror import Mirror
-from ..model.spheres import design, features
-from ..motion import Motion
-from ..motion.cmu import label_subject
-from ..motion.jointmap import CMU_JOINTS, CMU_PARENTS
+from aomitsuba.errors import AomitsubaError
+from aomitsuba.model.data import load_training_data, skin_inputs_of
+from aomitsuba.model.mirror import Mirror
+from aomitsuba.model.spheres import design, features
+from aomitsuba.motion import Motion
+from aomitsuba.motion.cmu import label_subject
+from aomitsuba.motion.jointmap import CMU_JOINTS, CMU_PARENTS
+
 from . import protocol_markdown
 from .proxy_data import fit_cells
 from .proxy_features import CHUNK, TIE, load_training, part_table, row_stats, score_table, scores, skin_design
