@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -26,14 +27,55 @@ import numpy as np
 
 from aomitsuba.atomic import write_json, write_text
 from aomitsuba.bake import ao
-from aomitsuba.bake.benchmark import LIBRARY_FRAMES, bench_crosscheck, bench_frames, bench_noise, bench_rays
+from aomitsuba.bake.bake import bake
+from aomitsuba.bake.benchmark import LIBRARY_FRAMES, bench_noise, bench_rays
 from aomitsuba.bake.benchmark import cpu_model as _cpu
+from aomitsuba.bake.crosscheck import compare, embree_ao
 from aomitsuba.character import load_character
 from aomitsuba.motion.bvh import read_bvh
+from aomitsuba.motion.retarget import skin
 from aomitsuba.motion.synth import synthesize
 from aomitsuba.motion.transfer import bvh_to_motion
 
 TARGETS = {"ratio_vs_embreex": 2.5, "mean_abs_error_1024": 0.003, "full_bake_minutes": 40.0}
+
+
+def bench_frames(character, motion, spp, stride):
+    """Seconds per frame of ``bake()`` over every ``stride``-th frame of ``motion``, extrapolated
+    to the library."""
+    with tempfile.TemporaryDirectory() as d:
+        t, c = time.perf_counter(), time.process_time()
+        s = bake(character, [motion], Path(d) / "ds", spp, frames=f"0:{motion.n_frames}:{stride}")
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+    import drjit as dr
+    per_frame = wall / s.frames_baked
+    cores = int(dr.thread_count())
+    # What the 2-core machine gives when nothing else runs: the CPU seconds spread over its
+    # cores (an upper bound on the speed; assumes perfect scaling).
+    idle_per_frame = cpu / s.frames_baked / cores
+    return {"frames_baked": s.frames_baked, "stride": stride, "spp": spp, "wall_seconds": wall,
+            "seconds_per_frame": per_frame, "rays_per_s": s.rays / wall,
+            "extrapolated_full_bake_frames": LIBRARY_FRAMES,
+            "extrapolated_full_bake_minutes": per_frame * LIBRARY_FRAMES / 60.0,
+            "cpu_seconds_per_frame": cpu / s.frames_baked, "threads": cores,
+            "idle_machine_seconds_per_frame": idle_per_frame,
+            "idle_machine_full_bake_minutes": idle_per_frame * LIBRARY_FRAMES / 60.0}
+
+
+def bench_crosscheck(character, motion, frames, n_points, spp):
+    """This bake against ``bake.crosscheck`` (numpy sampling + embreex) on ``n_points`` random
+    vertices of each of ``frames``."""
+    eps = ao.mesh_epsilon(character.vertices)
+    verts, normals = skin(character, motion, frames=frames)
+    rng = np.random.default_rng(0)
+    parts = []
+    for f, key in enumerate(frames):
+        sel = rng.choice(character.n_vertices, min(n_points, character.n_vertices), replace=False)
+        a, sa = ao.vertex_ao(verts[f], normals[f], character.faces, spp, frame_key=int(key), epsilon=eps)
+        b, sb = embree_ao(verts[f], character.faces, verts[f][sel], normals[f][sel], spp, eps, seed=f)
+        parts.append((a[sel], sa[sel], b, sb))
+    out = compare(*(np.concatenate([p[k] for p in parts]) for k in range(4)))
+    return {"source": motion.source, "frames": [int(k) for k in frames], "spp": spp, **out}
 
 
 def write_md(r: dict, path: Path) -> None:

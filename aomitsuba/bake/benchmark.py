@@ -1,4 +1,5 @@
-"""Measurements of the ground-truth bake, shared by ``scripts/bench_bake.py`` and ``aomitsuba bench``.
+"""Measurements of the ground-truth bake, shared by ``aomitsuba bench`` and the research benchmarks
+(``experiments/bench_bake.py``, ``scripts/bench_adaptive.py``).
 
 Each function measures one thing on a character and a motion and returns a JSON-ready dict:
 
@@ -7,8 +8,6 @@ Each function measures one thing on a character and a motion and returns a JSON-
   wall clock and process CPU time.
 - :func:`bench_noise`: GT noise against spp (mean abs / RMS error against a high-spp
   reference with its own seed stream) per sampler, and the cost of the replicates.
-- :func:`bench_frames`: time per frame of the full ``bake()`` (skinning, AO, chunk writes).
-- :func:`bench_crosscheck`: agreement with the independent numpy + embreex implementation.
 
 embreex is a development dependency (``pip install aomitsuba[dev]``).
 """
@@ -18,17 +17,13 @@ from __future__ import annotations
 import math
 import platform
 import statistics
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
 from ..motion.retarget import skin
 from . import adaptive as ad
 from . import ao
-from .bake import bake
-from .crosscheck import compare, embree_ao
 from .sampling import DEFAULT_SAMPLER
 
 LIBRARY_FRAMES = 4130  # frames of the default synthetic library (the paper's training set size)
@@ -159,44 +154,6 @@ def bench_noise(character, motion, frames, n_vertices, spps, ref_spp, seeds,
             "reference_rms_std_error": float(np.sqrt(np.mean(ref_se.astype(np.float64) ** 2))),
             "reference_inflation_1024_pct": inflation, "seeds": list(seeds), "rows": table,
             "float16_rounding": {"max_abs": float(np.abs(q).max()), "rms": float(np.sqrt(np.mean(q ** 2)))}}
-
-
-def bench_frames(character, motion, spp, stride):
-    """Seconds per frame of ``bake()`` over every ``stride``-th frame of ``motion``, extrapolated
-    to the library."""
-    with tempfile.TemporaryDirectory() as d:
-        t, c = time.perf_counter(), time.process_time()
-        s = bake(character, [motion], Path(d) / "ds", spp, frames=f"0:{motion.n_frames}:{stride}")
-        wall, cpu = time.perf_counter() - t, time.process_time() - c
-    import drjit as dr
-    per_frame = wall / s.frames_baked
-    cores = int(dr.thread_count())
-    # What the 2-core machine gives when nothing else runs: the CPU seconds spread over its
-    # cores (an upper bound on the speed; assumes perfect scaling).
-    idle_per_frame = cpu / s.frames_baked / cores
-    return {"frames_baked": s.frames_baked, "stride": stride, "spp": spp, "wall_seconds": wall,
-            "seconds_per_frame": per_frame, "rays_per_s": s.rays / wall,
-            "extrapolated_full_bake_frames": LIBRARY_FRAMES,
-            "extrapolated_full_bake_minutes": per_frame * LIBRARY_FRAMES / 60.0,
-            "cpu_seconds_per_frame": cpu / s.frames_baked, "threads": cores,
-            "idle_machine_seconds_per_frame": idle_per_frame,
-            "idle_machine_full_bake_minutes": idle_per_frame * LIBRARY_FRAMES / 60.0}
-
-
-def bench_crosscheck(character, motion, frames, n_points, spp):
-    """This bake against ``bake.crosscheck`` (numpy sampling + embreex) on ``n_points`` random
-    vertices of each of ``frames``."""
-    eps = ao.mesh_epsilon(character.vertices)
-    verts, normals = skin(character, motion, frames=frames)
-    rng = np.random.default_rng(0)
-    parts = []
-    for f, key in enumerate(frames):
-        sel = rng.choice(character.n_vertices, min(n_points, character.n_vertices), replace=False)
-        a, sa = ao.vertex_ao(verts[f], normals[f], character.faces, spp, frame_key=int(key), epsilon=eps)
-        b, sb = embree_ao(verts[f], character.faces, verts[f][sel], normals[f][sel], spp, eps, seed=f)
-        parts.append((a[sel], sa[sel], b, sb))
-    out = compare(*(np.concatenate([p[k] for p in parts]) for k in range(4)))
-    return {"source": motion.source, "frames": [int(k) for k in frames], "spp": spp, **out}
 
 
 BANDS = (("open (AO >= 0.9)", 0.9, 1.01), ("mid (0.5 <= AO < 0.9)", 0.5, 0.9), ("deep (AO < 0.5)", -0.01, 0.5))
