@@ -1,4 +1,3 @@
-#!/usr/bin/env python
 """Fixed-spp against adaptive bakes in one run -> reports/bench_adaptive.{json,md}.
 
     python scripts/bench_adaptive.py                  # MakeHuman (needs `aomitsuba assets fetch`)

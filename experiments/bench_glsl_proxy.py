@@ -1,4 +1,3 @@
-#!/usr/bin/env python
 """The proxy model's GLSL vertex shader: each bone's sphere list against looping over every sphere.
 
     python scripts/bench_glsl_proxy.py --model MODEL.npz --dataset DS.zarr [--frames 60] \
@@ -20,14 +19,14 @@ import sys
 import time
 from pathlib import Path
 
-import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
 import numpy as np
 
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.export import load_model_file, proxy
 from aomitsuba.export.glsl import run_shader
 from aomitsuba.model.data import skin_inputs_of
-from experiments import write_report
+
+from . import write_report
 
 
 def renderer() -> str:

@@ -1,4 +1,3 @@
-#!/usr/bin/env python
 """What the web viewer's AO shader costs in a browser: ms per frame with AO on vs off, same run.
 
     python scripts/bench_viewer.py --dataset DS.zarr --proxy-model reports/demo/model.npz \

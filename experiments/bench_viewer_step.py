@@ -1,4 +1,3 @@
-#!/usr/bin/env python
 """What the per-frame step costs in the browser: ms per ``AOModel.update`` on a live cross-fade.
 
     python scripts/bench_viewer_step.py [--character makehuman] [--n 300] [--batch 1000]

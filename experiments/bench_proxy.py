@@ -1,4 +1,3 @@
-#!/usr/bin/env python
 """Where the proxy model's evaluation time goes: frames/s against the number of spheres.
 
     python scripts/bench_proxy.py --model MODEL.npz --dataset DS.zarr [--out reports/bench_proxy]
