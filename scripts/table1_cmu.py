@@ -5,7 +5,7 @@
         [--mocap data/mh_mocap5_4096.zarr] [--out reports/table1_cmu] [--proxy-from reports/accuracy_cmu.json]
     python scripts/table1_cmu.py --replot --proxy-from reports/accuracy_cmu.json
 
-The protocol is in :mod:`aomitsuba.experiments.subject_holdout` (and written into the report).
+The protocol is in :mod:`experiments.subject_holdout` (and written into the report).
 Writes OUT.md, OUT.json and OUT.png. ``--proxy-from``: the report of ``scripts/accuracy_cmu.py``
 (the proxy model under this protocol, on the same train and test sets), whose proxy rows the
 chart draws beside this table's families (refused when its sets are not this table's).
@@ -18,9 +18,11 @@ import json
 import sys
 from pathlib import Path
 
+import _repo  # noqa: F401  (experiments/ at the repository root, see scripts/_repo.py)
+
 from aomitsuba.atomic import write_text
 from aomitsuba.errors import AomitsubaError
-from aomitsuba.experiments import subject_holdout as sh
+from experiments import subject_holdout as sh
 
 
 def _f(x, fmt=".4f"):

@@ -1,11 +1,11 @@
-"""The disc-occluder probe (aomitsuba.experiments.proxy_discs): disc construction, the Dr.Jit disc
+"""The disc-occluder probe (experiments.proxy_discs): disc construction, the Dr.Jit disc
 sums against a numpy reference, the run and its page."""
 
 import numpy as np
 import pytest
 
-from aomitsuba.experiments import proxy_discs as pdisc
 from aomitsuba.model.spheres import IGNORED
+from experiments import proxy_discs as pdisc
 
 
 @pytest.fixture(scope="module")
@@ -40,8 +40,8 @@ def test_discs_cover_each_bone_and_take_its_spheres_groups(procedural):
 
 
 def _reference(discs, rig, a):
-    from aomitsuba.model.spheres import _posed
-    p, n, _ = _posed(rig, a)
+    from aomitsuba.model.spheres import posed_skin
+    p, n, _ = posed_skin(rig, a)
     rb = a[:, discs.bone].astype(np.float64)
     c = np.einsum("fdrc,dc->fdr", rb[..., :3], discs.centre) + rb[..., 3]
     m = np.einsum("fdrc,dc->fdr", rb[..., :3], discs.area_vector / discs.area[:, None])

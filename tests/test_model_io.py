@@ -4,7 +4,8 @@ from model_data import smooth
 
 from aomitsuba.errors import AomitsubaError
 from aomitsuba.model import ClusteredAO, GlobalLinearAO, NearestClusterAO, StaticAO
-from aomitsuba.model.io import load_model, model_bytes, save_model, state_bytes
+from aomitsuba.model.io import load_model, model_bytes, save_model
+from aomitsuba.model.state import state_bytes
 
 
 @pytest.fixture(scope="module")

@@ -61,7 +61,6 @@ from ..bounded import check_npz
 from ..errors import AomitsubaError, file_error
 from ..plain import json_safe
 from . import ESTIMATORS
-from .state import state_bytes  # noqa: F401  (the sizes-only byte count, beside model_bytes)
 
 FORMAT, VERSION = "aomitsuba-model", 2
 #: the file's own keys; every other key is the estimator's ``file_state()``
