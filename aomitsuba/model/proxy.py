@@ -10,16 +10,11 @@ penetration sums, the dominant bone's bend) and
 fitted per vertex by ridge least squares (the constant unpenalized; penalty
 ``lambda * sum of weights`` on the other 20), by default lambda :data:`DEFAULT_RIDGE` and the
 coefficients of the 7 group sums and the 3 penetration sums held <= 0 (``monotone``: more
-occluder can only darken): the best inner score of ``reports/proxy_fit_cmu.md``
-(leave-one-subject-out CV on training frames; per-vertex lambdas by CV over clips,
-``ridge="auto"``, did 2.5 % worse on unseen subjects). That report's tie rule prefers plain
-ridge 1e-5 (``monotone=False``), 0.3 % behind; the report says why the default differs.
-The default fit then minimizes mean absolute error instead (``loss="absolute"``: a few
-reweighted re-solves of the same problem), what every score here measures:
-``reports/proxy_loss_cmu.md`` chose it by the same inner CV.
-A left-right symmetric character's fit sees every training frame twice, as baked and as its
-mirror pose (``mirror``, :mod:`.mirror`): ``reports/proxy_mirror_cmu.md`` chose that by the
-same inner CV.
+occluder can only darken). The default fit then minimizes mean absolute error instead
+(``loss="absolute"``: a few reweighted re-solves of the same problem), and a left-right
+symmetric character's fit sees every training frame twice, as baked and as its mirror pose
+(``mirror``, :mod:`.mirror`). How each default was chosen, and what it measured:
+``docs/model_defaults.md`` ("ProxyAO").
 ``ridge="auto"``: lambda per vertex from :data:`RIDGE_GRID` by cross-validation over whole
 sequences when ``fit`` gets ``groups`` (up to 5 folds, from per-fold sufficient statistics,
 so one pass over the frames; :func:`fold_lambdas`), else the grid's second value.
@@ -73,10 +68,7 @@ class ProxyAO(BaseEstimator):
         occlusion spread on :data:`SHARE_FRAMES` evenly spaced training frames
         (:func:`~.spheres.sphere_relevance`, :func:`~.spheres.restrict`); the rest are left
         out of the fit and the evaluation, so a vertex costs its bone's list (its cell's,
-        :func:`~.sphere_kernel.cells`), not every sphere. 1: every sphere. The default is
-        what ``reports/proxy_share_cmu.md`` chose (the largest share evaluating >= 1100
-        frames/s on 2 cores: about 27 spheres per vertex, 2.1x every sphere's speed, +3 %
-        inner-CV error).
+        :func:`~.sphere_kernel.cells`), not every sphere. 1: every sphere.
     monotone : bool, default True
         hold the :data:`SIGNED` coefficients (group and penetration sums) <= 0
         (:func:`monotone_coef`); False: plain ridge.
@@ -85,13 +77,11 @@ class ProxyAO(BaseEstimator):
         :data:`ABSOLUTE_STEPS` reweighting steps from the least-squares solution (each re-solves
         the same penalized, sign-constrained problem with per frame and vertex weights
         ``1 / max(|residual|, ABSOLUTE_DELTA)``, the penalty scaled by each vertex's weight sum;
-        :func:`absolute_weights`). ``reports/proxy_loss_cmu.md`` chose "absolute" by inner CV
-        (-2.3 %; held out -4.1 %), the default since 2026-12-24 (before: "squared"). "absolute"
-        passes over the frames ``1 + ABSOLUTE_STEPS`` times.
+        :func:`absolute_weights`). "absolute" passes over the frames ``1 + ABSOLUTE_STEPS`` times.
     mirror : "auto", True or False, default "auto"
         fit on every training frame and its mirror pose too (:class:`~.mirror.Mirror`: the
-        same motion on the other side of the body, its AO the mirror vertices', no bake):
-        ``reports/proxy_mirror_cmu.md`` chose it by inner CV. "auto": when the rig is
+        same motion on the other side of the body, its AO the mirror vertices', no bake).
+        "auto": when the rig is
         left-right symmetric (:meth:`Mirror.of` and :meth:`Mirror.error` on the ranking frames
         within :data:`~.mirror.TOLERANCE`), else not; True: AomitsubaError when it is not.
         Evaluation is unchanged (only the fit sees the mirror frames).
