@@ -340,7 +340,7 @@ def switches_in(source: str, estimators) -> list[tuple[int, str]]:
 def test_no_type_switch_on_models_outside_the_model_package():
     from aomitsuba.model import ESTIMATORS
     bad = [f"{f.relative_to(PKG)}:{line} {what}" for f in PKG.rglob("*.py")
-           if f.relative_to(PKG).parts[0] not in ("model", "experiments")
+           if f.relative_to(PKG).parts[0] != "model"
            for line, what in switches_in(f.read_text(), ESTIMATORS)]
     assert not bad, bad
     probe = "hasattr(model, 'rig')\nisinstance(m, (int, ProxyAO))\ntype(m) is ClusteredAO\nm.family == 'proxy'\n"
